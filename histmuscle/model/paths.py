@@ -1,0 +1,521 @@
+"""Musculotendon paths: lengths, lengthening velocities and moment arms.
+
+A path is an ordered list of points, each fixed in (or, for a *moving* point, sliding in) the
+frame of one segment of a :class:`~histmuscle.model.body.Body`. The MTU length is the sum of the
+straight segments between consecutive points (no wrapping surfaces). Moment arms follow the
+convention of OpenSim: ``r = -dL/dq`` (so that the generalised force of a muscle with tension
+``F`` is ``tau = r^T F``), computed analytically from joint Jacobians, including the
+dependence of moving points on their driving coordinate.
+
+Layout (model separate from data): :class:`MuscleTable` holds the validated, immutable
+parameters read from ``data/jumper_muscles.csv`` (+ path files); :class:`MusclePaths` holds
+the set-up work (joint ids, local point arrays, index arrays, spline coefficients);
+the algorithms are plain functions taking ``(paths, data, q[, v])`` where ``data`` is a
+``pin.Data`` from :meth:`Body.new_data`.
+
+Moving points use the cubic spline of Forsythe, Malcolm & Moler (1977, *Computer Methods for
+Mathematical Computations*, routine SPLINE): end conditions match the third derivative of
+the cubic through the first (last) four knots. This is the end condition of SIMM's splines,
+which OpenSim's ``SimmSpline`` carries over.
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from histmuscle.model.body import Body, check_vector
+from histmuscle.resources import data_file
+
+__all__ = [
+    "FMMSpline",
+    "PathPoint",
+    "MuscleTable",
+    "MusclePaths",
+    "fmm_spline",
+    "load_muscle_table",
+    "path_points",
+    "mtu_lengths",
+    "mtu_lengths_and_velocities",
+    "moment_arms",
+]
+
+
+# --------------------------------------------------------------------------------------------
+# Splines (SIMM / Forsythe-Malcolm-Moler end conditions)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FMMSpline:
+    """Piecewise cubic ``s(x) = a_i + b_i h + c_i h^2 + d_i h^3``, ``h = x - x_i``.
+
+    Outside ``[x_0, x_n]`` the first/last cubic is extended.
+    """
+
+    knots: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    d: np.ndarray
+
+    def __call__(self, x: float | np.ndarray) -> np.ndarray:
+        """Value at ``x``."""
+        i, h = self._interval(x)
+        return self.a[i] + h * (self.b[i] + h * (self.c[i] + h * self.d[i]))
+
+    def derivative(self, x: float | np.ndarray) -> np.ndarray:
+        """First derivative at ``x``."""
+        i, h = self._interval(x)
+        return self.b[i] + h * (2.0 * self.c[i] + 3.0 * h * self.d[i])
+
+    def _interval(self, x: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x = np.asarray(x, dtype=float)
+        i = np.clip(np.searchsorted(self.knots, x, side="right") - 1, 0, len(self.knots) - 2)
+        return i, x - self.knots[i]
+
+
+def fmm_spline(x: Sequence[float], y: Sequence[float]) -> FMMSpline:
+    """Interpolating cubic spline with Forsythe-Malcolm-Moler end conditions.
+
+    ``x`` strictly increasing, at least 2 knots (2 knots: a straight line; 3 knots: the
+    end third derivatives are set to zero). Cubic data are reproduced exactly for >= 4 knots.
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    n = x.size
+    if x.ndim != 1 or y.shape != x.shape or n < 2:
+        raise ValueError("spline needs 1-D x and y of equal length >= 2")
+    if not np.all(np.diff(x) > 0):
+        raise ValueError("spline knots must be strictly increasing")
+    if n == 2:
+        slope = (y[1] - y[0]) / (x[1] - x[0])
+        z = np.zeros(2)
+        return FMMSpline(x, y.copy(), np.array([slope, slope]), z, z.copy())
+    h = np.diff(x)
+    dy = np.diff(y) / h
+    # Tridiagonal system for sigma_i = s''(x_i)/6 (FMM formulation).
+    diag = np.empty(n)
+    rhs = np.empty(n)
+    diag[0] = -h[0]
+    diag[-1] = -h[-1]
+    diag[1:-1] = 2.0 * (h[:-1] + h[1:])
+    rhs[1:-1] = dy[1:] - dy[:-1]
+    rhs[0] = rhs[-1] = 0.0
+    if n > 3:
+        r0 = rhs[2] / (x[3] - x[1]) - rhs[1] / (x[2] - x[0])
+        rn = rhs[-2] / (x[-1] - x[-3]) - rhs[-3] / (x[-2] - x[-4])
+        rhs[0] = r0 * h[0] ** 2 / (x[3] - x[0])
+        rhs[-1] = -rn * h[-1] ** 2 / (x[-1] - x[-4])
+    off = h  # off-diagonal entries (symmetric)
+    for i in range(1, n):
+        t = off[i - 1] / diag[i - 1]
+        diag[i] -= t * off[i - 1]
+        rhs[i] -= t * rhs[i - 1]
+    sig = np.empty(n)
+    sig[-1] = rhs[-1] / diag[-1]
+    for i in range(n - 2, -1, -1):
+        sig[i] = (rhs[i] - off[i] * sig[i + 1]) / diag[i]
+    b = np.empty(n)
+    c = 3.0 * sig
+    d = np.empty(n)
+    b[:-1] = dy - h * (sig[1:] + 2.0 * sig[:-1])
+    d[:-1] = (sig[1:] - sig[:-1]) / h
+    b[-1] = dy[-1] + h[-1] * (sig[-2] + 2.0 * sig[-1])
+    d[-1] = d[-2]
+    return FMMSpline(x, y.copy(), b, c, d)
+
+
+# --------------------------------------------------------------------------------------------
+# Muscle table (parameters + path geometry), validated once
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PathPoint:
+    """One path point in the frame of ``segment`` (a frame name of the body), metres.
+
+    A moving point (``coordinate`` is a joint name) has its local x, y given by splines of that
+    joint's angle through ``knots_rad`` / ``x_values_m`` / ``y_values_m``; ``position_m`` then
+    holds the local position at angle 0 (informative only).
+    """
+
+    segment: str
+    position_m: tuple[float, float, float]
+    coordinate: str | None = None
+    knots_rad: tuple[float, ...] = ()
+    x_values_m: tuple[float, ...] = ()
+    y_values_m: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
+class MuscleTable:
+    """Rows of ``data/jumper_muscles.csv`` with their paths; arrays are (n_mtu,) in SI units."""
+
+    names: tuple[str, ...]
+    groups: tuple[str, ...]
+    sides: tuple[str, ...]
+    fmax_N: np.ndarray
+    l_opt_m: np.ndarray
+    tendon_slack_m: np.ndarray
+    pennation_rad: np.ndarray
+    vmax_lopt_per_s: np.ndarray
+    paths: tuple[tuple[PathPoint, ...], ...]
+    sources: tuple[str, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        n = len(self.names)
+        if n == 0:
+            raise ValueError("muscle table is empty")
+        if len(set(self.names)) != n:
+            raise ValueError("muscle names must be unique")
+        for attr in ("groups", "sides", "paths"):
+            if len(getattr(self, attr)) != n:
+                raise ValueError(f"muscle table: {attr} has {len(getattr(self, attr))} != {n}")
+        for attr in ("fmax_N", "l_opt_m", "tendon_slack_m", "pennation_rad", "vmax_lopt_per_s"):
+            arr = np.asarray(getattr(self, attr), dtype=float)
+            if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+                raise ValueError(f"muscle table: {attr} must be {n} finite numbers")
+            arr.setflags(write=False)
+            object.__setattr__(self, attr, arr)
+        for attr in ("fmax_N", "l_opt_m", "tendon_slack_m", "vmax_lopt_per_s"):
+            bad = np.flatnonzero(getattr(self, attr) <= 0)
+            if bad.size:
+                raise ValueError(f"muscle table: {attr} must be > 0 (e.g. {self.names[bad[0]]})")
+        bad = np.flatnonzero((self.pennation_rad < 0) | (self.pennation_rad >= np.pi / 2))
+        if bad.size:
+            raise ValueError(f"pennation must be in [0, pi/2) rad ({self.names[bad[0]]})")
+        for name, pts in zip(self.names, self.paths, strict=True):
+            if len(pts) < 2:
+                raise ValueError(f"muscle {name!r} needs at least 2 path points")
+
+    @property
+    def n(self) -> int:
+        """Number of MTUs."""
+        return len(self.names)
+
+    def index(self, name: str) -> int:
+        """Row of MTU ``name``; KeyError listing the names if absent."""
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(f"no MTU {name!r}; available: {', '.join(self.names)}") from None
+
+    def group_indices(self, group: str) -> np.ndarray:
+        """Rows belonging to ``group`` (e.g. 'VAS')."""
+        idx = np.flatnonzero(np.asarray(self.groups) == group)
+        if idx.size == 0:
+            raise KeyError(f"no group {group!r}; available: {sorted(set(self.groups))}")
+        return idx
+
+
+def _read_csv(path: Path) -> list[dict[str, str]]:
+    """CSV rows as dicts, skipping ``#`` comment lines; errors name the file."""
+    if not path.is_file():
+        raise FileNotFoundError(f"muscle data file not found: {path}")
+    with path.open(newline="") as fh:
+        lines = [ln for ln in fh if ln.strip() and not ln.lstrip().startswith("#")]
+    rows = list(csv.DictReader(lines))
+    if not rows:
+        raise ValueError(f"{path}: no data rows")
+    return rows
+
+
+def load_muscle_table(
+    path: str | Path | None = None,
+    paths_path: str | Path | None = None,
+    moving_path: str | Path | None = None,
+) -> MuscleTable:
+    """Read the muscle table, its path points and its moving-point splines.
+
+    Defaults: ``data/jumper_muscles.csv``, ``data/jumper_muscle_paths.csv`` and
+    ``data/jumper_moving_points.csv``; when only ``path`` is given the two others are looked
+    for next to it with the same stem prefix replaced (``*_muscles.csv`` ->
+    ``*_muscle_paths.csv``, ``*_moving_points.csv``).
+    """
+    path = Path(path) if path is not None else data_file("jumper_muscles.csv")
+    stem = path.name.replace("_muscles.csv", "")
+    if paths_path is None:
+        paths_path = path.with_name(f"{stem}_muscle_paths.csv")
+    if moving_path is None:
+        moving_path = path.with_name(f"{stem}_moving_points.csv")
+    paths_path, moving_path = Path(paths_path), Path(moving_path)
+
+    rows = _read_csv(path)
+    need = {"name", "group", "side", "fmax_N", "l_opt_m", "tendon_slack_m", "pennation_rad",
+            "vmax_lopt_per_s"}
+    missing = need - set(rows[0])
+    if missing:
+        raise ValueError(f"{path}: missing columns {sorted(missing)}")
+    try:
+        num = {k: np.array([float(r[k]) for r in rows]) for k in need - {"name", "group", "side"}}
+    except ValueError as exc:
+        raise ValueError(f"{path}: non-numeric value ({exc})") from None
+    names = tuple(r["name"] for r in rows)
+
+    knots: dict[tuple[str, int, str], list[tuple[float, float]]] = {}
+    if moving_path.is_file():
+        for r in _read_csv(moving_path):
+            key = (r["muscle"], int(r["order"]), r["axis"])
+            knots.setdefault(key, []).append((float(r["knot_rad"]), float(r["value_m"])))
+
+    pts: dict[str, list[tuple[int, PathPoint]]] = {n: [] for n in names}
+    for r in _read_csv(paths_path):
+        m = r["muscle"]
+        if m not in pts:
+            raise ValueError(f"{paths_path}: path point for unknown muscle {m!r}")
+        order = int(r["order"])
+        pos = (float(r["x_m"]), float(r["y_m"]), float(r.get("z_m") or 0.0))
+        coord = (r.get("moving_coordinate") or "").strip() or None
+        if coord is None:
+            pts[m].append((order, PathPoint(r["segment"], pos)))
+            continue
+        kx, ky = knots.get((m, order, "x")), knots.get((m, order, "y"))
+        if not kx or not ky:
+            raise ValueError(f"{moving_path}: no spline knots for moving point {m} #{order}")
+        kx.sort()
+        ky.sort()
+        if [k for k, _ in kx] != [k for k, _ in ky]:
+            raise ValueError(f"{moving_path}: x and y knots of {m} #{order} differ")
+        pts[m].append((order, PathPoint(
+            r["segment"], pos, coord, tuple(k for k, _ in kx),
+            tuple(v for _, v in kx), tuple(v for _, v in ky))))
+    paths = tuple(tuple(p for _, p in sorted(pts[n], key=lambda t: t[0])) for n in names)
+    return MuscleTable(
+        names=names,
+        groups=tuple(r["group"] for r in rows),
+        sides=tuple(r["side"] for r in rows),
+        fmax_N=num["fmax_N"],
+        l_opt_m=num["l_opt_m"],
+        tendon_slack_m=num["tendon_slack_m"],
+        pennation_rad=num["pennation_rad"],
+        vmax_lopt_per_s=num["vmax_lopt_per_s"],
+        paths=paths,
+        sources=tuple(r.get("source", "") for r in rows),
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Set-up: index arrays and local geometry
+# --------------------------------------------------------------------------------------------
+
+
+class MusclePaths:
+    """Set-up of the paths of ``table`` on ``body`` (done once, outside any RHS).
+
+    Attributes (read-only by convention): ``n_mtu``, ``n_points``, ``names``; private arrays
+    index points by joint, muscles by contiguous point ranges.
+    """
+
+    def __init__(self, body: Body, table: MuscleTable) -> None:
+        model = body.model
+        self.body = body
+        self.table = table
+        self.names = table.names
+        self.n_mtu = table.n
+        joint_of_point: list[int] = []
+        local: list[np.ndarray] = []
+        muscle_of_point: list[int] = []
+        moving: list[tuple[int, PathPoint, pin.SE3]] = []
+        for m, pts in enumerate(table.paths):
+            for p in pts:
+                fid = body.frame_id(p.segment)
+                frame = model.frames[fid]
+                k = len(local)
+                joint_of_point.append(int(frame.parentJoint))
+                local.append(frame.placement.act(np.asarray(p.position_m, dtype=float)))
+                muscle_of_point.append(m)
+                if p.coordinate is not None:
+                    moving.append((k, p, frame.placement))
+        self.n_points = len(local)
+        self._local = np.array(local)
+        mop = np.array(muscle_of_point)
+        self._muscle_of_point = mop
+        self._starts = np.flatnonzero(np.r_[True, mop[1:] != mop[:-1]])
+        # Segments between consecutive points of the same muscle.
+        same = mop[1:] == mop[:-1]
+        self._seg_a = np.flatnonzero(same)
+        self._seg_b = self._seg_a + 1
+        self._seg_muscle = mop[self._seg_a]
+        # Unique joints carrying points, and the slot of each point in that list.
+        self._joints = [int(j) for j in np.unique(joint_of_point)]
+        slot = {j: i for i, j in enumerate(self._joints)}
+        self._pt_slot = np.array([slot[j] for j in joint_of_point], dtype=int)
+        # Moving points: spline tables padded to a common number of knots.
+        self._mov_idx = np.array([k for k, _, _ in moving], dtype=int)
+        self._mov_rot = np.array([pl.rotation for _, _, pl in moving]).reshape(-1, 3, 3)
+        self._mov_trans = np.array([pl.translation for _, _, pl in moving]).reshape(-1, 3)
+        self._mov_q = np.empty(len(moving), dtype=int)
+        self._mov_v = np.empty(len(moving), dtype=int)
+        nk = max((len(p.knots_rad) for _, p, _ in moving), default=2)
+        nm = len(moving)
+        self._kn = np.full((nm, nk), np.inf)
+        self._nk = np.empty(nm, dtype=int)
+        self._coef = np.zeros((nm, 2, 4, nk))  # point, axis, (a,b,c,d), interval
+        for i, (_, p, _) in enumerate(moving):
+            jid = model.getJointId(p.coordinate) if model.existJointName(p.coordinate) else None
+            if jid is None or model.joints[jid].nq != 1:
+                raise ValueError(
+                    f"moving point on {p.segment!r}: coordinate {p.coordinate!r} is not a "
+                    "1-DOF joint of the model")
+            self._mov_q[i] = model.joints[jid].idx_q
+            self._mov_v[i] = model.joints[jid].idx_v
+            n = len(p.knots_rad)
+            self._kn[i, :n] = p.knots_rad
+            self._nk[i] = n
+            for ax, vals in enumerate((p.x_values_m, p.y_values_m)):
+                s = fmm_spline(p.knots_rad, vals)
+                self._coef[i, ax, :, :n] = np.array([s.a, s.b, s.c, s.d])
+        self._mov_identity = bool(
+            np.allclose(self._mov_rot, np.eye(3)) and np.allclose(self._mov_trans, 0.0))
+        self._mov_z = np.array([p.position_m[2] for _, p, _ in moving], dtype=float)
+        self._nv = model.nv
+        self._nq = model.nq
+
+    # -- moving points -------------------------------------------------------------------
+    def _moving_local(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Local positions (nm,3) in the joint frames and their d/dtheta (nm,3)."""
+        th = q[self._mov_q]
+        i = np.sum(th[:, None] >= self._kn[:, 1:], axis=1)
+        i = np.minimum(i, self._nk - 2)
+        rows = np.arange(th.size)
+        h = th - self._kn[rows, i]
+        c = self._coef[rows, :, :, i]  # (nm, 2, 4)
+        val = c[:, :, 0] + h[:, None] * (c[:, :, 1] + h[:, None] * (c[:, :, 2]
+                                                                     + h[:, None] * c[:, :, 3]))
+        der = c[:, :, 1] + h[:, None] * (2.0 * c[:, :, 2] + 3.0 * h[:, None] * c[:, :, 3])
+        p = np.column_stack([val, self._mov_z])
+        dp = np.column_stack([der, np.zeros(th.size)])
+        if not self._mov_identity:
+            p = np.einsum("kij,kj->ki", self._mov_rot, p) + self._mov_trans
+            dp = np.einsum("kij,kj->ki", self._mov_rot, dp)
+        return p, dp
+
+    def _local_points(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        if self._mov_idx.size == 0:
+            return self._local, None
+        local = self._local.copy()
+        p, dp = self._moving_local(q)
+        local[self._mov_idx] = p
+        return local, dp
+
+    def _placements(self, data: pin.Data) -> tuple[np.ndarray, np.ndarray]:
+        oMi = data.oMi
+        H = np.array([oMi[j].homogeneous for j in self._joints])
+        return H[:, :3, :3], H[:, :3, 3]
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (n,3) arrays (faster than np.cross for small n)."""
+    out = np.empty_like(b)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+def _check_q(paths: MusclePaths, q: np.ndarray) -> np.ndarray:
+    return check_vector(q, paths._nq, "q")
+
+
+def _world_points(paths: MusclePaths, data: pin.Data, q: np.ndarray):
+    """After forward kinematics: world points (np,3), offsets r = R p (np,3), rot, dp."""
+    rot, trans = paths._placements(data)
+    local, dp = paths._local_points(q)
+    r = np.einsum("kij,kj->ki", rot[paths._pt_slot], local)
+    return trans[paths._pt_slot] + r, r, rot, dp
+
+
+def _segments(paths: MusclePaths, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    d = pts[paths._seg_b] - pts[paths._seg_a]
+    ln = np.sqrt(np.einsum("ki,ki->k", d, d))
+    if np.any(ln < 1e-12):
+        k = int(np.argmin(ln))
+        raise ValueError(f"two consecutive path points of {paths.names[paths._seg_muscle[k]]!r}"
+                         " coincide; the length is not differentiable there")
+    return ln, d / ln[:, None]
+
+
+def path_points(paths: MusclePaths, data: pin.Data, q: np.ndarray) -> np.ndarray:
+    """World positions (n_points, 3) of all path points, metres, muscle by muscle."""
+    q = _check_q(paths, q)
+    pin.forwardKinematics(paths.body.model, data, q)
+    return _world_points(paths, data, q)[0]
+
+
+def mtu_lengths(paths: MusclePaths, data: pin.Data, q: np.ndarray) -> np.ndarray:
+    """MTU lengths (n_mtu,), metres, at configuration ``q`` (nq,)."""
+    q = _check_q(paths, q)
+    pin.forwardKinematics(paths.body.model, data, q)
+    pts = _world_points(paths, data, q)[0]
+    ln, _ = _segments(paths, pts)
+    return np.bincount(paths._seg_muscle, weights=ln, minlength=paths.n_mtu)
+
+
+def mtu_lengths_and_velocities(
+    paths: MusclePaths, data: pin.Data, q: np.ndarray, v: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """MTU lengths L (m) and lengthening velocities dL/dt (m/s), each (n_mtu,).
+
+    One forward-kinematics pass with velocities; no Jacobians (fast path for an ODE RHS).
+    """
+    q = _check_q(paths, q)
+    v = check_vector(v, paths._nv, "v")
+    model = paths.body.model
+    pin.forwardKinematics(model, data, q, v)
+    pts, r, rot, dp = _world_points(paths, data, q)
+    vel = data.v
+    V = np.array([vel[j].vector for j in paths._joints])  # (nj, 6) local [linear, angular]
+    # Local (joint-frame) spatial velocity -> world: v_o = R v_lin, w = R w_loc.
+    v_o = np.einsum("kij,kj->ki", rot, V[:, :3])
+    w = np.einsum("kij,kj->ki", rot, V[:, 3:])
+    s = paths._pt_slot
+    vp = v_o[s] + _cross(w[s], r)
+    if dp is not None:
+        mi = paths._mov_idx
+        vp[mi] += np.einsum("kij,kj->ki", rot[s[mi]], dp) * v[paths._mov_v][:, None]
+    ln, u = _segments(paths, pts)
+    rate = np.einsum("ki,ki->k", u, vp[paths._seg_b] - vp[paths._seg_a])
+    L = np.bincount(paths._seg_muscle, weights=ln, minlength=paths.n_mtu)
+    Ld = np.bincount(paths._seg_muscle, weights=rate, minlength=paths.n_mtu)
+    return L, Ld
+
+
+def moment_arms(paths: MusclePaths, data: pin.Data, q: np.ndarray) -> np.ndarray:
+    """Moment arms ``R = -dL/dq`` (n_mtu, nv), metres (or dimensionless for prismatic dofs).
+
+    Generalised force of MTU tensions ``F`` (N): ``tau = R.T @ F``. Requires nq == nv
+    (derivatives are taken with respect to the velocity coordinates).
+    """
+    q = _check_q(paths, q)
+    model = paths.body.model
+    pin.computeJointJacobians(model, data, q)
+    pts, r, rot, dp = _world_points(paths, data, q)
+    frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    J = np.zeros((len(paths._joints), 6, model.nv))
+    for k, j in enumerate(paths._joints):
+        if j > 0:  # joint 0 (universe) does not move
+            J[k] = np.reshape(pin.getJointJacobian(model, data, j, frame), (6, model.nv))
+    s = paths._pt_slot
+    Jv = J[s, :3, :]
+    Jw = J[s, 3:, :]
+    # v_p = v_o + w x r  ->  J_p = J_v - [r]x J_w = J_v + J_w x r (column-wise).
+    Jp = Jv.copy()
+    Jp[:, 0] += Jw[:, 1] * r[:, 2, None] - Jw[:, 2] * r[:, 1, None]
+    Jp[:, 1] += Jw[:, 2] * r[:, 0, None] - Jw[:, 0] * r[:, 2, None]
+    Jp[:, 2] += Jw[:, 0] * r[:, 1, None] - Jw[:, 1] * r[:, 0, None]
+    if dp is not None:
+        mi = paths._mov_idx
+        Jp[mi, :, paths._mov_v] += np.einsum("kij,kj->ki", rot[s[mi]], dp)
+    _, u = _segments(paths, pts)
+    g = np.zeros((paths.n_points, 3))
+    np.add.at(g, paths._seg_b, u)
+    np.subtract.at(g, paths._seg_a, u)
+    contrib = np.einsum("ki,kiv->kv", g, Jp)
+    dLdq = np.add.reduceat(contrib, paths._starts, axis=0)
+    return -dLdq

@@ -1,0 +1,252 @@
+"""The plugin interface and the musculotendon dynamics every plugin shares.
+
+A plugin (:class:`MuscleModel` subclass) states its options, its extra states and its history
+rule; :func:`mtu_dynamics` turns MTU length/velocity, excitation and states into state rates
+and forces, the same way for every plugin and for numpy or CasADi (``m`` namespace).
+
+States of one MTU (each an array over MTUs):
+
+- ``activation`` (0..1) and ``fibre_length`` (normalised by l_opt): every plugin;
+- continuous history states named in ``history_states`` (integrated as ODE states);
+- discrete history states named in ``discrete_states`` (updated by the integrator when one of
+  the plugin's ``switching_functions`` changes sign; constant in between).
+
+Sign convention: velocities are positive when lengthening.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any, ClassVar, Mapping
+
+import numpy as np
+
+from histmuscle.maths import NUMPY, MathNamespace
+from histmuscle.muscles import curves
+from histmuscle.muscles.params import MuscleParams
+
+# Lower bound on a * f_L in the force-velocity inversion, so an inactive fibre cannot divide by 0.
+_MIN_ACTIVE_FORCE = 1e-3
+# Fibres with zero pennation still need a lower length bound (REFERENCE section 7 pitfalls).
+_MIN_FIBRE_LENGTH = 0.2
+
+
+@dataclass
+class MuscleContext:
+    """What the force law and the history rules may look at (all normalised unless named)."""
+
+    t: Any  # time, s
+    activation: Any
+    fibre_length: Any  # l_M / l_opt
+    l_mtu_m: Any
+    v_mtu_m_per_s: Any
+    cos_pennation: Any
+    active_fl: Any  # active force-length multiplier
+    passive: Any  # passive fibre force / Fmax
+    fibre_force: Any = None  # fibre force along the fibre / Fmax (from the tendon)
+    fibre_velocity: Any = None  # fibre velocity, l_opt per s (positive lengthening)
+
+
+@dataclass
+class MuscleOutputs:
+    """Forces of the MTUs (N) and their history components along the fibre (N)."""
+
+    tendon_force_N: Any
+    fe_N: Any
+    fd_N: Any
+    fibre_velocity_lopt_per_s: Any
+    active_fibre_force_N: Any
+    passive_fibre_force_N: Any
+
+
+class MuscleModel:
+    """Base class of all muscle-model plugins: a Hill-type MTU without history effects.
+
+    Subclasses set ``name``/``description`` (registered with
+    :func:`histmuscle.muscles.registry.register`), declare ``option_defaults`` and their state
+    names, and override :meth:`history_forces`, :meth:`history_rates` and, for discrete
+    history, :meth:`switching_functions` and :meth:`update_discrete`.
+    """
+
+    name: ClassVar[str] = ""
+    description: ClassVar[str] = ""
+    history_states: ClassVar[tuple[str, ...]] = ()
+    discrete_states: ClassVar[tuple[str, ...]] = ()
+    option_defaults: ClassVar[Mapping[str, Any]] = MappingProxyType({})
+    # Options that must be >= 0 (others need only be finite); string options list their choices.
+    nonnegative_options: ClassVar[tuple[str, ...]] = ()
+    option_choices: ClassVar[Mapping[str, tuple[str, ...]]] = MappingProxyType({})
+
+    def __init__(self, **options: Any) -> None:
+        unknown = sorted(set(options) - set(self.option_defaults))
+        if unknown:
+            raise ValueError(
+                f"muscle model {self.name!r}: unknown option(s) {unknown}; "
+                f"options are {sorted(self.option_defaults)}"
+            )
+        merged = {**self.option_defaults, **options}
+        for key, value in merged.items():
+            if key in self.option_choices:
+                if value not in self.option_choices[key]:
+                    raise ValueError(
+                        f"muscle model {self.name!r}: option {key}={value!r} must be one of "
+                        f"{list(self.option_choices[key])}"
+                    )
+                continue
+            try:
+                v = float(value)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"muscle model {self.name!r}: option {key} must be a number, got {value!r}"
+                ) from None
+            if not math.isfinite(v) or (key in self.nonnegative_options and v < 0):
+                rule = ">= 0 and finite" if key in self.nonnegative_options else "finite"
+                raise ValueError(f"muscle model {self.name!r}: option {key} must be {rule}, got {v}")
+            merged[key] = v
+        self.options: Mapping[str, Any] = MappingProxyType(merged)
+
+    def __repr__(self) -> str:
+        changed = {k: v for k, v in self.options.items() if v != self.option_defaults[k]}
+        args = ", ".join(f"{k}={v!r}" for k, v in changed.items())
+        return f"{type(self).__name__}({args})"
+
+    # --- history: overridden by plugins -------------------------------------------------
+    def initial_history(self, n: int) -> dict[str, np.ndarray]:
+        """Continuous history states before any activity (zeros)."""
+        return {k: np.zeros(n) for k in self.history_states}
+
+    def initial_discrete(self, n: int) -> dict[str, np.ndarray]:
+        """Discrete history states before any activity (zeros)."""
+        return {k: np.zeros(n) for k in self.discrete_states}
+
+    def history_forces(
+        self, m: MathNamespace, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
+    ) -> tuple[Any, Any]:
+        """Force enhancement and force depression, normalised by Fmax (both >= 0)."""
+        return 0.0 * s.activation, 0.0 * s.activation
+
+    def history_rates(
+        self, m: MathNamespace, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
+    ) -> dict[str, Any]:
+        """Time derivatives of the continuous history states."""
+        return {}
+
+    def switching_functions(
+        self, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
+    ) -> np.ndarray | None:
+        """Array (k, n) whose sign changes mark discrete events; None for no events."""
+        return None
+
+    def update_discrete(
+        self, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
+    ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """New (continuous, discrete) history after an event at time ``s.t`` (numpy only)."""
+        return dict(h), dict(d)
+
+
+def activation_rate(m: MathNamespace, p: MuscleParams, u: Any, a: Any) -> Any:
+    """First-order activation dynamics, da/dt (1/s) (Zajac 1989; Raasch et al. 1997 form)."""
+    tau_act, tau_deact = m.const(p.tau_act_s), m.const(p.tau_deact_s)
+    return (u - a) * (u / tau_act + (1.0 - u) / tau_deact)
+
+
+def geometry(m: MathNamespace, p: MuscleParams, l_mtu: Any, lm_norm: Any) -> tuple[Any, Any]:
+    """(normalised tendon length, cos pennation) for a fibre of length lm_norm * l_opt.
+
+    Constant-thickness pennation: l_M sin(alpha) = l_opt sin(alpha_0).
+    """
+    l_opt, width = m.const(p.l_opt_m), m.const(p.fibre_width_m)
+    lm = lm_norm * l_opt
+    along = m.sqrt(m.fmax(lm * lm - width * width, 1e-12))
+    return (l_mtu - along) / m.const(p.tendon_slack_m), along / lm
+
+
+def context(
+    m: MathNamespace, p: MuscleParams, t: Any, l_mtu: Any, v_mtu: Any, a: Any, lm_norm: Any
+) -> MuscleContext:
+    """Length-dependent quantities and the fibre force from the tendon (no velocity yet)."""
+    lt_norm, cos_pen = geometry(m, p, l_mtu, lm_norm)
+    s = MuscleContext(
+        t=t,
+        activation=a,
+        fibre_length=lm_norm,
+        l_mtu_m=l_mtu,
+        v_mtu_m_per_s=v_mtu,
+        cos_pennation=cos_pen,
+        active_fl=curves.active_force_length(m, lm_norm),
+        passive=curves.passive_force_length(m, lm_norm, m.const(p.passive_strain)),
+    )
+    s.fibre_force = curves.tendon_force(m, lt_norm, m.const(p.tendon_strain)) / cos_pen
+    return s
+
+
+def mtu_dynamics(
+    m: MathNamespace,
+    model: MuscleModel,
+    p: MuscleParams,
+    t: Any,
+    excitation: Any,
+    l_mtu_m: Any,
+    v_mtu_m_per_s: Any,
+    states: Mapping[str, Any],
+    discrete: Mapping[str, Any],
+) -> tuple[dict[str, Any], MuscleOutputs, MuscleContext]:
+    """State rates and forces of elastic-tendon MTUs (explicit DeGroote-Fregly formulation).
+
+    The tendon force sets the fibre force; the force-velocity curve is inverted for the fibre
+    velocity: f_T / cos(alpha) = a f_L f_V + FE - FD + f_P (Eq. 6 of McGowan et al. 2013
+    applied to the contractile force). Returns (rates keyed by state name, outputs, context).
+    """
+    a, lm = states["activation"], states["fibre_length"]
+    s = context(m, p, t, l_mtu_m, v_mtu_m_per_s, a, lm)
+    fe, fd = model.history_forces(m, p, s, states, discrete)
+    active = s.fibre_force - s.passive
+    fv = (active - fe + fd) / m.fmax(a * s.active_fl, _MIN_ACTIVE_FORCE)
+    vmax = m.const(p.vmax_lopt_per_s)
+    v_lopt = curves.force_velocity_inverse(m, fv) * vmax
+    # A fibre at its lower length bound may lengthen but not shorten further.
+    v_lopt = m.where(lm <= _MIN_FIBRE_LENGTH, m.fmax(v_lopt, 0.0), v_lopt)
+    s.fibre_velocity = v_lopt
+    rates = {
+        "activation": activation_rate(m, p, excitation, a),
+        "fibre_length": v_lopt,
+        **model.history_rates(m, p, s, states, discrete),
+    }
+    fmax = m.const(p.fmax_N)
+    out = MuscleOutputs(
+        tendon_force_N=s.fibre_force * s.cos_pennation * fmax,
+        fe_N=fe * fmax,
+        fd_N=fd * fmax,
+        fibre_velocity_lopt_per_s=v_lopt,
+        active_fibre_force_N=active * fmax,
+        passive_fibre_force_N=s.passive * fmax,
+    )
+    return rates, out, s
+
+
+def static_fibre_length(
+    p: MuscleParams, l_mtu_m: np.ndarray, activation: np.ndarray, iterations: int = 80
+) -> np.ndarray:
+    """Normalised fibre length in static equilibrium (fibre velocity 0), by vectorised bisection.
+
+    Solves f_T(l_T) = (a f_L + f_P) cos(alpha) for each MTU; used for initial states and as an
+    independent check of the simulated isometric steady state.
+    """
+    m = NUMPY
+    l_mtu = np.broadcast_to(np.asarray(l_mtu_m, float), (p.n,))
+    a = np.broadcast_to(np.asarray(activation, float), (p.n,))
+    lo = np.maximum(_MIN_FIBRE_LENGTH, p.fibre_width_m / p.l_opt_m + 1e-9)
+    hi = np.full(p.n, 2.0)
+
+    def residual(lm: np.ndarray) -> np.ndarray:
+        s = context(m, p, 0.0, l_mtu, 0.0, a, lm)
+        return s.fibre_force - (a * s.active_fl + s.passive)  # decreasing in lm
+
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        positive = residual(mid) > 0
+        lo = np.where(positive, mid, lo)
+        hi = np.where(positive, hi, mid)
+    return 0.5 * (lo + hi)

@@ -1,0 +1,191 @@
+"""``hill_fd_fe``: Hill MTU + force depression + stretch-induced force enhancement.
+
+McGowan, Neptune & Herzog (2013), Eqs. 1-6, with the force depression of :mod:`hill_fd`.
+Forces are normalised by Fmax, lengths by l_opt (the paper's rest length L0):
+
+- dL: MTU length gained during the current active stretch / L0, held at 0.25 (Hisey et al.
+  2009). The stretch is measured on the MTU, as the experiments report it.
+- FE_res = min(a dL^2 + b dL + c, cap(L)), with cap = inf for L > 1 (Eq. 1a), 0.03 F for
+  0.85 < L <= 1 (Eq. 1b), 0.01 F below (Eq. 1c); L the normalised fibre length and F the
+  isometric Hill force a f_L. The limb changes only once L is 0.005 past a boundary
+  (hysteresis; the paper's discontinuity otherwise traps the fibre at L = 1). The min() is the paper's "FE_res grows along Eq. 1a until it
+  reaches the 3 % or 1 % target".
+- FE_dyn = 2.0 FE_res (Eq. 2) while the active MTU lengthens.
+- FE_trans = A exp(k t) (default) or max(A (1 + k t), 0) (option ``fe_transient_form``), with
+  A = FE_dyn - FE_res and dL at the end of the stretch, t the time since then and
+  k = 9.61 dL^2 - 5.44 dL per s (Eq. 4). The paper's Eq. 3 is missing from its text; the
+  exponential form with Eq. 4's k fits Herzog & Leonard (2002) (REFERENCE section 2).
+- FE_total (Eq. 5) = FE_dyn while lengthening, FE_res + FE_trans while isometric after a
+  stretch, 0 while shortening, before any active stretch, and after deactivation.
+  "Lengthening/isometric/shortening" uses the MTU velocity with a dead band of
+  ``velocity_tolerance_lopt_per_s`` (a measured or simulated length is never exactly constant).
+
+The phase (none / stretching / after a stretch) and the quantities frozen at its changes are
+discrete states, updated by the integrator at the sign changes of :meth:`switching_functions`.
+FE scales with the activation like FD (see :mod:`hill_fd`); at full activation it is Eqs. 1-6.
+"""
+
+from __future__ import annotations
+
+from types import MappingProxyType
+from typing import Any, Mapping
+
+import numpy as np
+
+from histmuscle.maths import NUMPY, MathNamespace
+from histmuscle.muscles.base import MuscleContext
+from histmuscle.muscles.hill_fd import HillFD
+from histmuscle.muscles.params import MuscleParams
+from histmuscle.muscles.registry import register
+
+NONE, STRETCHING, AFTER_STRETCH = 0.0, 1.0, 2.0  # fe_phase
+ASCENDING, PLATEAU, DESCENDING = 0.0, 1.0, 2.0  # fe_limb: L < 0.85, 0.85 < L < 1, L > 1
+_NO_CAP = 1e9
+
+
+@register("hill_fd_fe")
+class HillFDFE(HillFD):
+    """Hill MTU + force depression + stretch-induced force enhancement (McGowan et al. 2013)."""
+
+    discrete_states = (
+        "fe_phase",
+        "fe_limb",
+        "fe_start_length_m",
+        "fe_stretch_end",
+        "fe_end_time_s",
+        "fe_amp",
+    )
+    option_defaults = MappingProxyType(
+        {
+            **HillFD.option_defaults,
+            # Eq. 1a, mean of the 3, 9 and 27 mm/s fits (McGowan et al. 2013).
+            "fe_res_a": -2.00,
+            "fe_res_b": 1.10,
+            "fe_res_c": 0.00,
+            # Eqs. 1b, 1c: fractions of the Hill force on the plateau / ascending limb and the
+            # limb boundary (Lee et al. 2001; Hisey et al. 2009).
+            "fe_plateau_fraction": 0.03,
+            "fe_ascending_fraction": 0.01,
+            "fe_ascending_limit": 0.85,
+            # Eq. 2.
+            "fe_dyn_factor": 2.0,
+            # Eq. 4, per s.
+            "fe_k_a": 9.61,
+            "fe_k_b": -5.44,
+            "fe_k_c": 0.0,
+            # Stretch beyond 25 % of L0 adds no FE (Hisey et al. 2009).
+            "fe_max_stretch": 0.25,
+            "fe_transient_form": "exponential",
+            # Dead band of "isometric" MTU velocity, l_opt per s (ours).
+            "velocity_tolerance_lopt_per_s": 0.01,
+            # Hysteresis of the limb (Eq. 1a/1b/1c) switch, in l_opt (ours): without it the
+            # FE jump at L = 1 holds the fibre in a sliding mode there and stalls the solver.
+            "fe_limb_hysteresis": 0.005,
+        }
+    )
+    nonnegative_options = HillFD.nonnegative_options + (
+        "fe_plateau_fraction",
+        "fe_ascending_fraction",
+        "fe_ascending_limit",
+        "fe_dyn_factor",
+        "fe_max_stretch",
+        "velocity_tolerance_lopt_per_s",
+        "fe_limb_hysteresis",
+    )
+    option_choices = MappingProxyType({"fe_transient_form": ("exponential", "linear")})
+
+    # --- the equations (numpy or CasADi) -------------------------------------------------
+    def stretch(self, m: MathNamespace, p: MuscleParams, s: MuscleContext, d: Mapping) -> Any:
+        """dL: normalised active stretch so far (while stretching) or at its end (after)."""
+        now = (s.l_mtu_m - d["fe_start_length_m"]) / m.const(p.l_opt_m)
+        now = m.clip(now, 0.0, self.options["fe_max_stretch"])
+        return m.where(d["fe_phase"] == STRETCHING, now, d["fe_stretch_end"])
+
+    def residual(self, m: MathNamespace, s: MuscleContext, d: Mapping, dl: Any) -> Any:
+        """FE_res per unit activation, Eqs. 1a-1c (the limb is the discrete state fe_limb)."""
+        o = self.options
+        poly = o["fe_res_a"] * dl * dl + o["fe_res_b"] * dl + o["fe_res_c"]
+        limb, fl = d["fe_limb"], s.active_fl
+        cap = m.where(
+            limb == DESCENDING,
+            _NO_CAP,
+            m.where(
+                limb == PLATEAU,
+                o["fe_plateau_fraction"] * fl,
+                o["fe_ascending_fraction"] * fl,
+            ),
+        )
+        return m.fmax(m.fmin(poly, cap), 0.0)
+
+    def transient(self, m: MathNamespace, s: MuscleContext, d: Mapping) -> Any:
+        """FE_trans per unit activation (Eqs. 3-4)."""
+        o = self.options
+        dl = d["fe_stretch_end"]
+        k = o["fe_k_a"] * dl * dl + o["fe_k_b"] * dl + o["fe_k_c"]
+        t = m.fmax(s.t - d["fe_end_time_s"], 0.0)
+        if o["fe_transient_form"] == "exponential":
+            return d["fe_amp"] * m.exp(k * t)
+        return m.fmax(d["fe_amp"] * (1.0 + k * t), 0.0)
+
+    def enhancement(self, m: MathNamespace, p: MuscleParams, s: MuscleContext, d: Mapping) -> Any:
+        """FE_total normalised by Fmax (Eq. 5, scaled by activation)."""
+        res = self.residual(m, s, d, self.stretch(m, p, s, d))
+        phase = d["fe_phase"]
+        per_activation = m.where(
+            phase == STRETCHING,
+            self.options["fe_dyn_factor"] * res,
+            m.where(phase == AFTER_STRETCH, res + self.transient(m, s, d), 0.0),
+        )
+        return s.activation * per_activation
+
+    def history_forces(
+        self, m: MathNamespace, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
+    ) -> tuple[Any, Any]:
+        return self.enhancement(m, p, s, d), self.depression(m, s, h)
+
+    # --- discrete events (numpy) ---------------------------------------------------------
+    def switching_functions(
+        self, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
+    ) -> np.ndarray | None:
+        o = self.options
+        tol = o["velocity_tolerance_lopt_per_s"] * p.l_opt_m
+        v, lm, hy = s.v_mtu_m_per_s, s.fibre_length, o["fe_limb_hysteresis"]
+        edges = (1.0 + hy, 1.0 - hy, o["fe_ascending_limit"] + hy, o["fe_ascending_limit"] - hy)
+        return np.vstack(
+            [v - tol, v + tol, s.activation - o["active_threshold"], *(lm - e for e in edges)]
+        )
+
+    def update_discrete(
+        self, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
+    ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        h, d = super().update_discrete(p, s, h, d)
+        o = self.options
+        tol = o["velocity_tolerance_lopt_per_s"] * p.l_opt_m
+        phase = d["fe_phase"]
+        v = np.broadcast_to(s.v_mtu_m_per_s, phase.shape)
+        active = s.activation >= o["active_threshold"]
+        new = np.where(
+            ~active | (v < -tol),
+            NONE,
+            np.where(v > tol, STRETCHING, np.where(phase != NONE, AFTER_STRETCH, NONE)),
+        )
+        d = {k: np.array(val, dtype=float, copy=True) for k, val in d.items()}
+        d["fe_limb"] = self._limb(s.fibre_length, d["fe_limb"])
+        starts = (new == STRETCHING) & (phase == NONE)
+        d["fe_start_length_m"] = np.where(starts, s.l_mtu_m, d["fe_start_length_m"])
+        ends = (new == AFTER_STRETCH) & (phase == STRETCHING)
+        if ends.any():
+            dl = self.stretch(NUMPY, p, s, d)
+            res = self.residual(NUMPY, s, d, dl)
+            d["fe_stretch_end"] = np.where(ends, dl, d["fe_stretch_end"])
+            d["fe_end_time_s"] = np.where(ends, s.t, d["fe_end_time_s"])
+            d["fe_amp"] = np.where(ends, (o["fe_dyn_factor"] - 1.0) * res, d["fe_amp"])
+        d["fe_phase"] = new
+        return h, d
+
+    def _limb(self, lm: np.ndarray, old: np.ndarray) -> np.ndarray:
+        """Limb of the force-length curve, changed only past +-hysteresis of a boundary."""
+        hy, low = self.options["fe_limb_hysteresis"], self.options["fe_ascending_limit"]
+        going_up = np.where(lm > 1.0 + hy, DESCENDING, np.where(lm > low + hy, PLATEAU, ASCENDING))
+        going_down = np.where(lm < low - hy, ASCENDING, np.where(lm < 1.0 - hy, PLATEAU, DESCENDING))
+        return np.maximum(np.minimum(old, going_down), going_up)

@@ -1,0 +1,1 @@
+"""Integrators: the in situ muscle ergometer and (later) the whole-body jumper."""

@@ -1,0 +1,225 @@
+"""The in situ muscle ergometer: one MTU with prescribed length and stimulation.
+
+Replays the classic isolated-muscle experiments (Herzog & Leonard 1997, 2000, 2002): the
+MTU length follows a protocol (piecewise-linear ramps, or a hold-ramp-hold fitted to a
+measured length trace), the stimulation is on between two times, and the plugin's force,
+fibre length and FE/FD components are returned over time.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from histmuscle.maths import NUMPY
+from histmuscle.muscles import registry
+from histmuscle.muscles.base import MuscleModel, context, mtu_dynamics, static_fibre_length
+from histmuscle.muscles.params import MuscleParams
+from histmuscle.muscles.state import MuscleStateLayout
+from histmuscle.simulate.hybrid import HybridSystem, integrate_hybrid
+
+
+@dataclass(frozen=True, eq=False)
+class LengthProtocol:
+    """MTU length (m) piecewise linear through corner points, held constant outside them."""
+
+    corner_times_s: np.ndarray
+    corner_lengths_m: np.ndarray
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.corner_times_s, dtype=float)
+        ell = np.asarray(self.corner_lengths_m, dtype=float)
+        if t.ndim != 1 or t.shape != ell.shape or t.size < 1:
+            raise ValueError("corner_times_s and corner_lengths_m must be 1-D of equal length")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(ell))):
+            raise ValueError("length protocol contains NaN or infinite values")
+        if np.any(np.diff(t) <= 0):
+            raise ValueError("length protocol corner times must be strictly increasing")
+        if np.any(ell <= 0):
+            raise ValueError("MTU lengths must be positive")
+        object.__setattr__(self, "corner_times_s", t)
+        object.__setattr__(self, "corner_lengths_m", ell)
+
+    @classmethod
+    def ramps(cls, start_length_m: float, changes: list[tuple[float, float, float]]) -> LengthProtocol:
+        """From ``(start_s, end_s, change_m)`` ramps applied one after another."""
+        times, lengths = [0.0], [start_length_m]
+        for start, end, change in changes:
+            times += [start, end]
+            lengths += [lengths[-1], lengths[-1] + change]
+        t, ell = np.array(times), np.array(lengths)
+        keep = np.concatenate([[True], np.diff(t) > 0])  # drop repeated corner at t=0
+        return cls(t[keep], ell[keep])
+
+    def length(self, t: float | np.ndarray) -> np.ndarray:
+        return np.interp(t, self.corner_times_s, self.corner_lengths_m)
+
+    def velocity(self, t: float | np.ndarray) -> np.ndarray:
+        """Lengthening velocity (m/s); right-continuous at the corners."""
+        t = np.asarray(t, dtype=float)
+        # Slope of each segment; the hold after the last corner has slope 0.
+        slopes = np.append(np.diff(self.corner_lengths_m) / np.diff(self.corner_times_s), 0.0)
+        i = np.searchsorted(self.corner_times_s, t, side="right") - 1
+        return np.where(i >= 0, slopes[np.maximum(i, 0)], 0.0)
+
+
+def fit_ramp_protocol(
+    time_s: np.ndarray, length_m: np.ndarray, min_change_m: float = 5e-4
+) -> LengthProtocol:
+    """Best least-squares hold-ramp-hold through a measured length trace.
+
+    Measured in situ lengths are noisy (±0.05 mm at 100 Hz in Herzog & Leonard 2002, i.e.
+    ±5 mm/s when differentiated: more than the slowest ramp), while the protocol itself is
+    hold-ramp-hold; so the trace is represented by the hold-ramp-hold that fits it best.
+    A trace that changes by less than ``min_change_m`` is treated as isometric.
+    """
+    t = np.asarray(time_s, dtype=float)
+    ell = np.asarray(length_m, dtype=float)
+    ok = np.isfinite(t) & np.isfinite(ell)
+    t, ell = t[ok], ell[ok]
+    if t.size < 10:
+        raise ValueError("length trace has fewer than 10 finite samples")
+    n_edge = max(3, t.size // 20)
+    l_a, l_b = np.median(ell[:n_edge]), np.median(ell[-n_edge:])
+    if abs(l_b - l_a) < min_change_m:
+        mean = float(np.mean(ell))
+        return LengthProtocol(np.array([t[0]]), np.array([mean]))
+    frac = (ell - l_a) / (l_b - l_a)
+    t1 = t[np.argmax(frac > 0.1)]
+    t2 = t[np.argmax(frac > 0.9)]
+    dur = max((t2 - t1) / 0.8, 1e-3)
+    x0 = np.array([t1 - 0.1 * dur, t1 - 0.1 * dur + dur, l_a, l_b])
+
+    def model(x: np.ndarray) -> np.ndarray:
+        a, b = min(x[0], x[1] - 1e-4), x[1]
+        return np.interp(t, [a, b], [x[2], x[3]])
+
+    fit = least_squares(lambda x: model(x) - ell, x0, x_scale=[dur, dur, 1e-3, 1e-3])
+    a, b, la, lb = fit.x
+    return LengthProtocol(np.array([a, b]), np.array([la, lb]))
+
+
+@dataclass(frozen=True)
+class Stimulation:
+    """Excitation ``level`` between ``on_s`` and ``off_s``, ``baseline`` otherwise."""
+
+    on_s: float
+    off_s: float
+    level: float = 1.0
+    baseline: float = 0.01
+
+    def __post_init__(self) -> None:
+        for k in ("on_s", "off_s", "level", "baseline"):
+            if not np.isfinite(getattr(self, k)):
+                raise ValueError(f"stimulation {k} must be finite")
+        if self.off_s <= self.on_s:
+            raise ValueError(f"stimulation off_s ({self.off_s}) must be after on_s ({self.on_s})")
+        if not (0 <= self.baseline <= self.level <= 1):
+            raise ValueError("stimulation needs 0 <= baseline <= level <= 1")
+
+    def excitation(self, t: float) -> float:
+        return self.level if self.on_s <= t < self.off_s else self.baseline
+
+
+@dataclass
+class ErgometerResult:
+    """Time series of one ergometer run (SI units; forces in N)."""
+
+    muscle_model: str
+    time_s: np.ndarray
+    l_mtu_m: np.ndarray
+    l_fibre_m: np.ndarray
+    force_N: np.ndarray
+    fe_N: np.ndarray
+    fd_N: np.ndarray
+    activation: np.ndarray
+    fibre_velocity_m_per_s: np.ndarray
+    n_rhs: int = 0
+    n_events: int = 0
+
+    COLUMNS = ("time_s", "l_mtu_m", "l_fibre_m", "force_N", "fe_N", "fd_N", "activation",
+               "fibre_velocity_m_per_s")
+
+    def to_csv(self, path: str | Path) -> None:
+        with open(path, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(self.COLUMNS)
+            for row in zip(*(getattr(self, c) for c in self.COLUMNS)):
+                w.writerow([f"{v:.9g}" for v in row])
+
+
+def run_ergometer(
+    model: MuscleModel | str,
+    params: MuscleParams,
+    protocol: LengthProtocol,
+    stimulation: Stimulation,
+    t_end_s: float,
+    dt_out_s: float = 0.01,
+    t_start_s: float = 0.0,
+    rtol: float = 1e-7,
+    atol: float = 1e-9,
+    method: str = "LSODA",
+) -> ErgometerResult:
+    """Simulate one MTU (``params.n == 1``) driven by ``protocol`` and ``stimulation``.
+
+    The fibre starts in static equilibrium at the baseline activation. History states are
+    integrated with the rest; discrete history changes are located as events.
+    """
+    if isinstance(model, str):
+        model = registry.get(model)
+    if params.n != 1:
+        raise ValueError(f"the ergometer drives one MTU; got {params.n}")
+    if not (np.isfinite(t_end_s) and t_end_s > t_start_s):
+        raise ValueError(f"t_end_s ({t_end_s}) must be finite and after t_start_s ({t_start_s})")
+    m = NUMPY
+    layout = MuscleStateLayout.of(model, 1)
+    t_eval = np.arange(t_start_s, t_end_s + 0.5 * dt_out_s, dt_out_s)
+    t_eval[-1] = min(t_eval[-1], t_end_s)
+
+    def dynamics(t: float, y: np.ndarray, d: dict):
+        u = stimulation.excitation(t)
+        return mtu_dynamics(m, model, params, t, u, protocol.length(t), protocol.velocity(t),
+                            layout.unpack(y), d)
+
+    def rhs(t: float, y: np.ndarray, d: dict) -> np.ndarray:
+        return layout.pack(dynamics(t, y, d)[0])
+
+    def ctx(t: float, y: np.ndarray) -> tuple:
+        x = layout.unpack(y)
+        s = context(m, params, t, protocol.length(t), protocol.velocity(t), x["activation"],
+                    x["fibre_length"])
+        return s, x
+
+    def switching(t: float, y: np.ndarray, d: dict) -> np.ndarray | None:
+        s, x = ctx(t, y)
+        g = model.switching_functions(params, s, x, d)
+        return None if g is None else g.ravel()
+
+    def update(t: float, y: np.ndarray, d: dict):
+        s, x = ctx(t, y)
+        h, d = model.update_discrete(params, s, {k: v.copy() for k, v in x.items()}, d)
+        return layout.pack(h), d
+
+    a0 = np.array([stimulation.baseline])
+    l0 = protocol.length(t_start_s)
+    x0 = {"activation": a0, "fibre_length": static_fibre_length(params, l0, a0),
+          **model.initial_history(1)}
+    tstops = [*protocol.corner_times_s, stimulation.on_s, stimulation.off_s]
+    sol = integrate_hybrid(HybridSystem(rhs, switching, update), layout.pack(x0),
+                           model.initial_discrete(1), t_eval, tstops, method=method,
+                           rtol=rtol, atol=atol)
+    cols = {k: np.empty(t_eval.size) for k in ErgometerResult.COLUMNS[1:]}
+    for i, (t, y, d) in enumerate(zip(sol.t, sol.y, sol.discrete)):
+        rates, out, s = dynamics(t, y, d)
+        cols["l_mtu_m"][i] = protocol.length(t)
+        cols["l_fibre_m"][i] = s.fibre_length[0] * params.l_opt_m[0]
+        cols["force_N"][i] = out.tendon_force_N[0]
+        cols["fe_N"][i] = out.fe_N[0]
+        cols["fd_N"][i] = out.fd_N[0]
+        cols["activation"][i] = s.activation[0]
+        cols["fibre_velocity_m_per_s"][i] = out.fibre_velocity_lopt_per_s[0] * params.l_opt_m[0]
+    return ErgometerResult(model.name, sol.t, n_rhs=sol.n_rhs, n_events=sol.n_events, **cols)

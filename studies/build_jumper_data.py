@@ -1,0 +1,475 @@
+"""Derive the planar 13-DOF jumper (URDF + anthropometry + muscle tables) from gait2392.
+
+Usage::
+
+    python studies/build_jumper_data.py ../shared/opensim-models/gait2392_thelen2003muscle.osim \
+        [--out-root .]
+
+Writes ``urdf/jumper.urdf``, ``data/jumper_anthropometry.csv``, ``data/jumper_muscles.csv``,
+``data/jumper_muscle_paths.csv`` and ``data/jumper_moving_points.csv`` under ``--out-root``
+(default: the repository root). The committed files are this script's output.
+
+Sources: gait2392 (Delp et al. 1990, IEEE Trans Biomed Eng 37:757; anthropometry Anderson &
+Pandy 1999, Comput Methods Biomech Biomed Eng 2:201; Thelen 2003 muscle parameters as
+distributed with OpenSim). Subject of McGowan, Neptune & Herzog (2013): female, 1.62 m,
+71.2 kg. gait2392 represents a subject about 1.80 m tall, 75.16 kg (OpenSim documentation;
+the mass is the sum of the file's body masses).
+
+Modelling decisions (also written into the CSV headers):
+
+* Scaling: lengths x (1.62 / 1.80); masses x (71.2 / m_gait2392); inertias x mass ratio x
+  length ratio^2; optimal fibre and tendon slack lengths x length ratio; Fmax x mass
+  ratio^(2/3) (geometric similarity: force ~ area ~ mass^(2/3)); pennation and
+  vmax = 10 l_opt/s unchanged.
+* Planar kinematics, 3-D geometry: every joint rotates about +z (oblique ankle and MTP axes
+  become +z; subtalar and lumbar joints locked at 0), so the mediolateral (z) coordinate of
+  every point is constant. We keep gait2392's z of joint centres, mass centres and path
+  points (legs at z = +-0.0835 m x scale): motion and dynamics are planar (z never enters the
+  planar equations), while MTU lengths keep the 3-D distances that gait2392's tendon slack
+  and optimal fibre lengths were tuned to (dropping z shortens e.g. gluteus maximus by ~25 %,
+  leaving it slack). ``--drop-z`` writes the pure sagittal projection instead.
+* trunk = pelvis + torso (head-arms-trunk), frame = gait2392 pelvis frame.
+* Knee: gait2392 moves the tibia on splines of the knee angle. We use a revolute knee at the
+  least-squares fixed centre of that motion over the range -120 deg..0 deg (the point fixed in
+  the tibia whose femur-frame position varies least); shank frame origin = that centre.
+* Patella: massless and not a segment; its effect is carried by the quadriceps insertion
+  points, which follow gait2392's MovingPathPoint splines of the knee angle in the shank frame
+  (moment arms include d(point)/d(knee angle)).
+* Foot: hindfoot = talus + rear of calcn (frame origin at the ankle centre); midfoot = front of
+  calcn, from a mid-tarsal (Chopart) joint at 40 % of the heel-MTP distance, 2 cm above the
+  calcn origin (unscaled); toes = gait2392 toes. calcn mass split 40/60 in proportion to the
+  lengths, COMs at the centres of the two parts, shifted together to keep gait2392's COM,
+  inertia residual (after the parallel-axis terms) split in proportion to m L^2.
+* Paths: no wrapping surfaces in gait2392 (its wrap sets are empty). Conditional via points
+  that are active in upright standing (all coordinates 0) are kept always active (hamstring
+  and gastrocnemius condyle points, iliopsoas pelvic-brim point); the others (deep-flexion
+  quadriceps points on the femoral condyles) are dropped, so lengths stay smooth in q.
+* Muscles: 25 MTUs per leg as listed in ``ACTUATORS``; multi-part muscles are lumped as the
+  path and fibre/tendon lengths of a representative part with the summed Fmax.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from histmuscle.model.paths import fmm_spline  # noqa: E402
+
+SOURCE_HEIGHT_M = 1.80
+SUBJECT_HEIGHT_M = 1.62
+SUBJECT_MASS_KG = 71.2
+MIDFOOT_FRACTION = 0.40
+MIDFOOT_Y_CALCN_M = 0.02
+MIDFOOT_RANGE_RAD = (-0.35, 0.35)  # ~ +-20 deg, midtarsal sagittal range (assumed)
+KNEE_FIT_RANGE_RAD = (-2.0944, 0.0)
+VMAX = 10.0
+CITE = "gait2392_thelen2003muscle.osim (Delp et al. 1990; Anderson & Pandy 1999)"
+
+# (jumper name, group, representative gait2392 muscle, [(other part, share of its Fmax)])
+ACTUATORS: list[tuple[str, str, str, list[tuple[str, float]]]] = [
+    ("iliacus", "IL", "iliacus", []),
+    ("psoas", "IL", "psoas", []),
+    ("glut_max", "GMAX", "glut_max2", [("glut_max1", 1.0), ("glut_max3", 1.0)]),
+    ("add_mag", "GMAX", "add_mag3", [("add_mag1", 1.0), ("add_mag2", 1.0)]),
+    ("glut_med_ant", "GMED", "glut_med1", [("glut_med2", 0.5)]),
+    ("glut_med_post", "GMED", "glut_med3", [("glut_med2", 0.5)]),
+    ("vas_med", "VAS", "vas_med", []),
+    ("vas_int", "VAS", "vas_int", []),
+    ("vas_lat", "VAS", "vas_lat", []),
+    ("rect_fem", "RF", "rect_fem", []),
+    ("med_ham", "HAM", "semimem", [("semiten", 1.0)]),
+    ("bifemlh", "HAM", "bifemlh", []),
+    ("bifemsh", "BFsh", "bifemsh", []),
+    ("med_gas", "GAS", "med_gas", []),
+    ("lat_gas", "GAS", "lat_gas", []),
+    ("soleus", "SOL", "soleus", []),
+    ("tib_post", "SOL", "tib_post", []),
+    ("tib_ant", "TA", "tib_ant", []),
+    ("per_tert", "TA", "per_tert", []),
+    ("per_long", "PR", "per_long", []),
+    ("per_brev", "PR", "per_brev", []),
+    ("flex_dig", "FLXDG", "flex_dig", []),
+    ("flex_hal", "FLXDG", "flex_hal", []),
+    ("ext_dig", "EXTDG", "ext_dig", []),
+    ("ext_hal", "EXTDG", "ext_hal", []),
+]
+
+# gait2392 coordinate -> jumper joint (same sign conventions)
+COORD_MAP = {"knee_angle": "knee", "hip_flexion": "hip", "ankle_angle": "ankle",
+             "mtp_angle": "toe"}
+
+
+def vec(text: str | None) -> np.ndarray:
+    return np.array([float(t) for t in (text or "").split()])
+
+
+def inertia_matrix(six: np.ndarray) -> np.ndarray:
+    ixx, iyy, izz, ixy, ixz, iyz = six
+    return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+
+
+def combine(parts: list[tuple[float, np.ndarray, np.ndarray]]):
+    """Mass, COM and inertia about the COM of rigidly joined parts (m, com, I_com)."""
+    m = sum(p[0] for p in parts)
+    com = sum(p[0] * p[1] for p in parts) / m
+    inertia = np.zeros((3, 3))
+    for mi, ci, ii in parts:
+        d = ci - com
+        inertia += ii + mi * (d @ d * np.eye(3) - np.outer(d, d))
+    return m, com, inertia
+
+
+class Gait2392:
+    """The bits of gait2392 the jumper needs, read with xml.etree."""
+
+    def __init__(self, path: Path) -> None:
+        model = ET.parse(path).getroot().find("Model")
+        if model is None:
+            raise ValueError(f"{path}: no <Model> element")
+        self.bodies = {}
+        for b in model.iter("Body"):
+            self.bodies[b.get("name")] = (float(b.findtext("mass")), vec(b.findtext(
+                "mass_center")), inertia_matrix(vec(b.findtext("inertia"))))
+        self.joints = {}
+        for j in model.find("JointSet").find("objects"):
+            frames = {f.get("name"): (f.findtext("socket_parent").split("/")[-1],
+                                      vec(f.findtext("translation")))
+                      for f in j.find("frames")}
+            coords = {c.get("name"): vec(c.findtext("range")) for c in j.find("coordinates")}
+            splines = {}
+            for ta in j.find("SpatialTransform"):
+                fn = list(ta)[-1]
+                if fn.tag == "SimmSpline":
+                    splines[ta.get("name")] = (vec(fn.findtext("x")), vec(fn.findtext("y")))
+            parent = frames[j.findtext("socket_parent_frame")]
+            self.joints[j.get("name")] = {"parent_offset": parent[1], "coords": coords,
+                                          "splines": splines}
+        self.muscles = {}
+        for mu in model.iter("Thelen2003Muscle"):
+            pts = []
+            for pp in mu.find("GeometryPath").find("PathPointSet").find("objects"):
+                body = pp.findtext("socket_parent_frame").split("/")[-1]
+                entry = {"kind": pp.tag, "body": body}
+                if pp.tag == "MovingPathPoint":
+                    coord = pp.findtext("socket_x_coordinate").split("/")[-1]
+                    xs = pp.find("x_location")[0]
+                    ys = pp.find("y_location")[0]
+                    zs = pp.find("z_location")[0]
+                    entry.update(coord=coord, x=(vec(xs.findtext("x")), vec(xs.findtext("y"))),
+                                 y=(vec(ys.findtext("x")), vec(ys.findtext("y"))),
+                                 z=float(np.mean(vec(zs.findtext("y")))))
+                else:
+                    entry["loc"] = vec(pp.findtext("location"))
+                if pp.tag == "ConditionalPathPoint":
+                    entry["coord"] = pp.findtext("socket_coordinate").split("/")[-1]
+                    entry["range"] = vec(pp.findtext("range"))
+                pts.append(entry)
+            self.muscles[mu.get("name")] = {
+                "fmax": float(mu.findtext("max_isometric_force")),
+                "lopt": float(mu.findtext("optimal_fiber_length")),
+                "lts": float(mu.findtext("tendon_slack_length")),
+                "penn": float(mu.findtext("pennation_angle_at_optimal")),
+                "vmax": float(mu.findtext("max_contraction_velocity")),
+                "points": pts,
+            }
+
+
+def fit_knee_centre(osim: Gait2392, side: str) -> tuple[np.ndarray, np.ndarray, float]:
+    """Least-squares fixed knee centre: c_f (femur frame) and c_t (tibia frame), 2-D, metres.
+
+    Minimises sum_i |p(th_i) + R(th_i) c_t - c_f|^2 where p(th) is gait2392's tibia origin in
+    the femur frame (translation splines) and R(th) the rotation by th about z.
+    """
+    spl = osim.joints[f"knee_{side}"]["splines"]
+    sx, sy = fmm_spline(*spl["translation1"]), fmm_spline(*spl["translation2"])
+    th = np.linspace(*KNEE_FIT_RANGE_RAD, 121)
+    rows, rhs = [], []
+    for t in th:
+        c, s = np.cos(t), np.sin(t)
+        # unknowns (ctx, cty, cfx, cfy): R c_t - c_f = -p
+        rows += [[c, -s, -1.0, 0.0], [s, c, 0.0, -1.0]]
+        rhs += [-float(sx(t)), -float(sy(t))]
+    sol, *_ = np.linalg.lstsq(np.array(rows), np.array(rhs), rcond=None)
+    resid = np.array(rows) @ sol - np.array(rhs)
+    rms = float(np.sqrt(np.mean(resid.reshape(-1, 2) ** 2 @ np.ones(2))))
+    return sol[2:], sol[:2], rms
+
+
+KEEP_Z = True  # set by --drop-z
+
+
+def z0(p: np.ndarray) -> np.ndarray:
+    """Keep the mediolateral coordinate (default) or project onto z = 0 (--drop-z)."""
+    return np.array([p[0], p[1], p[2] if KEEP_Z else 0.0])
+
+
+def build(osim_path: Path, out_root: Path) -> dict:
+    osim = Gait2392(osim_path)
+    s_len = SUBJECT_HEIGHT_M / SOURCE_HEIGHT_M
+    m_src = sum(b[0] for b in osim.bodies.values())
+    s_mass = SUBJECT_MASS_KG / m_src
+    s_inertia = s_mass * s_len**2
+    s_force = s_mass ** (2.0 / 3.0)
+
+    segments = []  # dicts: name, parent, joint, joint_xyz, lower, upper, mass, com, inertia
+    body_map: dict[str, tuple[str, np.ndarray]] = {}  # gait body -> (segment, offset) ; calcn
+    pelvis, torso = osim.bodies["pelvis"], osim.bodies["torso"]
+    back = osim.joints["back"]["parent_offset"]
+    m, com, inertia = combine([(pelvis[0], pelvis[1], pelvis[2]),
+                               (torso[0], torso[1] + back, torso[2])])
+    segments.append(dict(name="trunk", parent=None, joint=None, xyz=None, lim=None,
+                         mass=m, com=com, inertia=inertia, src="pelvis + torso (HAT)"))
+    body_map["pelvis"] = ("trunk", np.zeros(3))
+    body_map["torso"] = ("trunk", back)
+    knee_info = {}
+    for side in ("r", "l"):
+        hip = osim.joints[f"hip_{side}"]
+        c_f, c_t, rms = fit_knee_centre(osim, side)
+        knee_info[side] = (c_f, c_t, rms)
+        c_f3, c_t3 = np.r_[c_f, 0.0], np.r_[c_t, 0.0]
+        ankle_in_tibia = osim.joints[f"ankle_{side}"]["parent_offset"]
+        subtalar = osim.joints[f"subtalar_{side}"]["parent_offset"]  # calcn origin in talus
+        mtp = osim.joints[f"mtp_{side}"]["parent_offset"]  # toes origin in calcn
+        mid = np.array([MIDFOOT_FRACTION * mtp[0], MIDFOOT_Y_CALCN_M, 0.0])  # in calcn
+
+        fem, tib, tal = (osim.bodies[f"{b}_{side}"] for b in ("femur", "tibia", "talus"))
+        cal, toe = osim.bodies[f"calcn_{side}"], osim.bodies[f"toes_{side}"]
+        # calcn split at x = mid[0]
+        length = mtp[0]
+        lh, lm = mid[0], length - mid[0]
+        mh, mm = cal[0] * lh / length, cal[0] * lm / length
+        xh, xm = lh / 2.0, mid[0] + lm / 2.0
+        shift = cal[1][0] - (mh * xh + mm * xm) / cal[0]
+        ch = np.array([xh + shift, cal[1][1], cal[1][2]])
+        cm = np.array([xm + shift, cal[1][1], cal[1][2]])
+        par = np.zeros((3, 3))
+        for mi, ci in ((mh, ch), (mm, cm)):
+            d = ci - cal[1]
+            par += mi * (d @ d * np.eye(3) - np.outer(d, d))
+        resid = np.clip(np.diag(cal[2] - par), 1e-6, None)
+        wh = mh * lh**2 / (mh * lh**2 + mm * lm**2)
+        ih, im = np.diag(wh * resid), np.diag((1.0 - wh) * resid)
+        # hindfoot frame = talus frame (origin at the ankle centre); calcn origin at `subtalar`
+        hm, hcom, hin = combine([(tal[0], tal[1], tal[2]), (mh, ch + subtalar, ih)])
+        jl = {k: osim.joints[f"{j}_{side}"]["coords"][f"{k}_{side}"] for j, k in
+              (("hip", "hip_flexion"), ("knee", "knee_angle"), ("ankle", "ankle_angle"),
+               ("mtp", "mtp_angle"))}
+        segments += [
+            dict(name=f"thigh_{side}", parent="trunk", joint=f"hip_{side}",
+                 xyz=hip["parent_offset"], lim=jl["hip_flexion"], mass=fem[0], com=fem[1],
+                 inertia=fem[2], src=f"femur_{side}"),
+            dict(name=f"shank_{side}", parent=f"thigh_{side}", joint=f"knee_{side}", xyz=c_f3,
+                 lim=jl["knee_angle"], mass=tib[0], com=tib[1] - c_t3, inertia=tib[2],
+                 src=f"tibia_{side} (origin moved to the fitted knee centre)"),
+            dict(name=f"hindfoot_{side}", parent=f"shank_{side}", joint=f"ankle_{side}",
+                 xyz=ankle_in_tibia - c_t3, lim=jl["ankle_angle"], mass=hm, com=hcom,
+                 inertia=hin, src=f"talus_{side} + rear {MIDFOOT_FRACTION:.0%} of calcn_{side}"),
+            dict(name=f"midfoot_{side}", parent=f"hindfoot_{side}", joint=f"midfoot_{side}",
+                 xyz=subtalar + mid, lim=np.array(MIDFOOT_RANGE_RAD), mass=mm, com=cm - mid,
+                 inertia=im, src=f"front of calcn_{side}"),
+            dict(name=f"toes_{side}", parent=f"midfoot_{side}", joint=f"toe_{side}",
+                 xyz=mtp - mid, lim=jl["mtp_angle"], mass=toe[0], com=toe[1],
+                 inertia=toe[2], src=f"toes_{side}"),
+        ]
+        body_map[f"femur_{side}"] = (f"thigh_{side}", np.zeros(3))
+        body_map[f"tibia_{side}"] = (f"shank_{side}", -c_t3)
+        body_map[f"talus_{side}"] = (f"hindfoot_{side}", np.zeros(3))
+        body_map[f"calcn_{side}"] = ("calcn", np.zeros(3))  # resolved per point below
+        body_map[f"toes_{side}"] = (f"toes_{side}", np.zeros(3))
+        body_map[f"_calcn_split_{side}"] = ("", np.r_[mid[0], subtalar[0], subtalar[1],
+                                                      mid[1], subtalar[2], mid[2]])
+
+    def map_point(body: str, loc: np.ndarray) -> tuple[str, np.ndarray]:
+        """gait2392 (body, location) -> (jumper segment, location), unscaled, z dropped."""
+        if body.startswith("calcn_"):
+            side = body[-1]
+            xm, sx, sy, my, sz, sz_mid = body_map[f"_calcn_split_{side}"][1]
+            if loc[0] < xm:
+                return f"hindfoot_{side}", z0(loc + np.array([sx, sy, sz]))
+            return f"midfoot_{side}", z0(loc - np.array([xm, my, sz_mid]))
+        seg, off = body_map[body]
+        return seg, z0(loc + off)
+
+    # ---------------- muscles ----------------
+    muscles, points, moving = [], [], []
+    for side in ("r", "l"):
+        for name, group, rep, extra in ACTUATORS:
+            src = osim.muscles[f"{rep}_{side}"]
+            fmax = src["fmax"] + sum(share * osim.muscles[f"{o}_{side}"]["fmax"]
+                                     for o, share in extra)
+            note = f"{rep}_{side}" + "".join(f" + {share:g} {o}_{side} Fmax" for o, share in extra)
+            jname = f"{name}_{side}"
+            muscles.append(dict(name=jname, group=group, side=side, fmax_N=fmax * s_force,
+                                l_opt_m=src["lopt"] * s_len, tendon_slack_m=src["lts"] * s_len,
+                                pennation_rad=src["penn"], vmax_lopt_per_s=src["vmax"],
+                                source=f"{note}; {CITE}; scaled"))
+            order = 0
+            for p in src["points"]:
+                if p["kind"] == "ConditionalPathPoint":
+                    lo, hi = p["range"]
+                    if not lo <= 0.0 <= hi:
+                        continue
+                if p["kind"] == "MovingPathPoint":
+                    seg, off = body_map[p["body"]]
+                    kn, xv = p["x"]
+                    kn2, yv = p["y"]
+                    if not np.allclose(kn, kn2):
+                        raise ValueError(f"{jname}: x and y splines on different knots")
+                    coord = p["coord"].rsplit("_", 1)[0]
+                    joint = f"{COORD_MAP[coord]}_{side}"
+                    xv_s = (xv + off[0]) * s_len
+                    yv_s = (yv + off[1]) * s_len
+                    x0 = float(fmm_spline(kn, xv_s)(0.0))
+                    y0 = float(fmm_spline(kn, yv_s)(0.0))
+                    zv = p["z"] + off[2] if KEEP_Z else 0.0
+                    points.append(dict(muscle=jname, order=order, segment=seg, x_m=x0, y_m=y0,
+                                       z_m=zv * s_len, moving_coordinate=joint))
+                    for k, xvi, yvi in zip(kn, xv_s, yv_s, strict=True):
+                        moving.append(dict(muscle=jname, order=order, axis="x",
+                                           knot_rad=k, value_m=xvi))
+                        moving.append(dict(muscle=jname, order=order, axis="y",
+                                           knot_rad=k, value_m=yvi))
+                else:
+                    seg, loc = map_point(p["body"], p["loc"])
+                    points.append(dict(muscle=jname, order=order, segment=seg,
+                                       x_m=loc[0] * s_len, y_m=loc[1] * s_len,
+                                       z_m=loc[2] * s_len, moving_coordinate=""))
+                order += 1
+
+    # ---------------- write ----------------
+    (out_root / "data").mkdir(parents=True, exist_ok=True)
+    (out_root / "urdf").mkdir(parents=True, exist_ok=True)
+    scaling = (f"lengths x {s_len:.6f} (= {SUBJECT_HEIGHT_M} m / {SOURCE_HEIGHT_M} m); masses x "
+               f"{s_mass:.6f} (= {SUBJECT_MASS_KG} kg / {m_src:.4f} kg); inertias x "
+               f"{s_inertia:.6f} (mass ratio x length ratio^2)")
+    header_common = [
+        "Generated by studies/build_jumper_data.py from " + CITE + ".",
+        "Subject: female, 1.62 m, 71.2 kg (McGowan, Neptune & Herzog 2013).",
+        "Scaling: " + scaling + ".",
+        ("Planar: all joints about +z; z (mediolateral) of points kept from gait2392, so it is "
+         "constant and MTU lengths are 3-D." if KEEP_Z else
+         "Planar: 3-D points projected on the sagittal x-y plane by dropping z."),
+    ]
+    seg_rows = []
+    for sgm in segments:
+        xyz = sgm["xyz"] if sgm["xyz"] is not None else np.zeros(3)
+        lim = sgm["lim"] if sgm["lim"] is not None else (np.nan, np.nan)
+        inertia = sgm["inertia"] * s_inertia
+        seg_rows.append(dict(
+            segment=sgm["name"], parent=sgm["parent"] or "", joint=sgm["joint"] or "root_joint",
+            joint_x_m=xyz[0] * s_len, joint_y_m=xyz[1] * s_len,
+            joint_z_m=(xyz[2] if KEEP_Z else 0.0) * s_len, lower_rad=lim[0],
+            upper_rad=lim[1], mass_kg=sgm["mass"] * s_mass, com_x_m=sgm["com"][0] * s_len,
+            com_y_m=sgm["com"][1] * s_len,
+            com_z_m=(sgm["com"][2] if KEEP_Z else 0.0) * s_len, ixx_kg_m2=inertia[0, 0],
+            iyy_kg_m2=inertia[1, 1],
+            izz_kg_m2=inertia[2, 2], ixy_kg_m2=inertia[0, 1], source=sgm["src"] + "; " + CITE))
+    c_f, c_t, rms = knee_info["r"]
+    write_csv(out_root / "data" / "jumper_anthropometry.csv", seg_rows, header_common + [
+        "Joint position in the parent segment frame; COM in the segment frame; inertia about the",
+        "COM in segment axes. Joint limits from gait2392 coordinate ranges (midfoot assumed",
+        f"{MIDFOOT_RANGE_RAD} rad). Knee: revolute at the least-squares centre of gait2392's",
+        f"knee motion over {KNEE_FIT_RANGE_RAD} rad: femur ({c_f[0]:.5f}, {c_f[1]:.5f}) m,",
+        f"tibia ({c_t[0]:.5f}, {c_t[1]:.5f}) m (unscaled), rms residual {rms * 1000:.2f} mm.",
+        f"Midfoot joint at {MIDFOOT_FRACTION:.0%} of the heel-MTP distance of calcn, "
+        f"{MIDFOOT_Y_CALCN_M} m above the calcn origin (unscaled); calcn mass split by length.",
+        "Lumbar and subtalar joints locked at 0; trunk = pelvis + torso (head-arms-trunk).",
+    ])
+    write_csv(out_root / "data" / "jumper_muscles.csv", muscles, header_common + [
+        "25 MTUs per leg in the 13 excitation groups of McGowan et al. 2013:",
+        "IL: iliacus, psoas | GMAX: glut_max (glut_max2 path, Fmax of glut_max1-3),",
+        "add_mag (add_mag3 path, Fmax of add_mag1-3) | GMED: glut_med_ant (glut_med1 + half",
+        "glut_med2 Fmax), glut_med_post (glut_med3 + half glut_med2 Fmax) | VAS: vas_med,",
+        "vas_int, vas_lat | RF: rect_fem | HAM: med_ham (semimem path, Fmax of semimem +",
+        "semiten), bifemlh | BFsh: bifemsh | GAS: med_gas, lat_gas | SOL: soleus, tib_post |",
+        "TA: tib_ant, per_tert | PR: per_long, per_brev | FLXDG: flex_dig, flex_hal |",
+        "EXTDG: ext_dig, ext_hal. Lumped MTUs keep the l_opt/tendon slack of the path part.",
+        f"l_opt, tendon slack x {s_len:.6f}; Fmax x {s_force:.6f} (mass ratio^(2/3));",
+        "pennation and vmax (10 l_opt/s, gait2392 Thelen default) unchanged.",
+    ])
+    write_csv(out_root / "data" / "jumper_muscle_paths.csv", points, header_common + [
+        "Path points in the jumper segment frames (see jumper_anthropometry.csv), metres.",
+        "No wrapping surfaces (gait2392 has none). Conditional via points active in upright",
+        "standing (all coordinates 0) are kept always active; the others (deep-flexion",
+        "quadriceps points) are dropped. moving_coordinate: a joint whose angle moves the",
+        "point (knots in jumper_moving_points.csv); x_m, y_m then give the position at 0.",
+    ])
+    write_csv(out_root / "data" / "jumper_moving_points.csv", moving, header_common + [
+        "Knee-angle splines of the quadriceps insertion (patella) points in the shank frame,",
+        "from gait2392 MovingPathPoint SimmSplines (evaluate with Forsythe-Malcolm-Moler end",
+        "conditions, histmuscle.model.paths.fmm_spline). knot_rad: knee angle (flexion < 0).",
+    ])
+    write_urdf(out_root / "urdf" / "jumper.urdf", seg_rows, header_common)
+    return dict(segments=seg_rows, muscles=muscles, knee=knee_info)
+
+
+def write_csv(path: Path, rows: list[dict], header: list[str]) -> None:
+    with path.open("w", newline="") as fh:
+        for line in header:
+            fh.write(f"# {line}\n")
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]), lineterminator="\n")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.8g}" if isinstance(v, float) else v) for k, v in r.items()})
+
+
+def write_urdf(path: Path, seg_rows: list[dict], header: list[str]) -> None:
+    lines = ['<?xml version="1.0"?>', "<!--"] + [f"  {h}" for h in header] + [
+        "  Planar jumper: all joints revolute about +z; the floating base (PX, PY, RZ) is added",
+        "  by histmuscle.model.body.load_body. Segment data: data/jumper_anthropometry.csv.",
+        "-->", '<robot name="jumper">']
+    for r in seg_rows:
+        lines += [
+            f'  <link name="{r["segment"]}">', "    <inertial>",
+            f'      <origin xyz="{r["com_x_m"]:.8g} {r["com_y_m"]:.8g} {r["com_z_m"]:.8g}" '
+            'rpy="0 0 0"/>',
+            f'      <mass value="{r["mass_kg"]:.8g}"/>',
+            f'      <inertia ixx="{r["ixx_kg_m2"]:.8g}" ixy="{r["ixy_kg_m2"]:.8g}" ixz="0" '
+            f'iyy="{r["iyy_kg_m2"]:.8g}" iyz="0" izz="{r["izz_kg_m2"]:.8g}"/>',
+            "    </inertial>", "  </link>"]
+    for r in seg_rows:
+        if not r["parent"]:
+            continue
+        lines += [
+            f'  <joint name="{r["joint"]}" type="revolute">',
+            f'    <parent link="{r["parent"]}"/>', f'    <child link="{r["segment"]}"/>',
+            f'    <origin xyz="{r["joint_x_m"]:.8g} {r["joint_y_m"]:.8g} {r["joint_z_m"]:.8g}" '
+            'rpy="0 0 0"/>',
+            '    <axis xyz="0 0 1"/>',
+            f'    <limit lower="{r["lower_rad"]:.8g}" upper="{r["upper_rad"]:.8g}" '
+            'effort="1000" velocity="50"/>',
+            "  </joint>"]
+    lines.append("</robot>")
+    path.write_text("\n".join(lines) + "\n")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("osim", type=Path, help="path to gait2392_thelen2003muscle.osim")
+    ap.add_argument("--out-root", type=Path, default=ROOT, help="root for data/ and urdf/")
+    ap.add_argument("--drop-z", action="store_true",
+                    help="project every point onto z = 0 (pure sagittal projection)")
+    args = ap.parse_args(argv)
+    global KEEP_Z
+    KEEP_Z = not args.drop_z
+    if not args.osim.is_file():
+        ap.error(f"no such file: {args.osim}")
+    info = build(args.osim, args.out_root)
+    tot = sum(r["mass_kg"] for r in info["segments"])
+    c_f, c_t, rms = info["knee"]["r"]
+    print(f"segments: {len(info['segments'])}, total mass {tot:.4f} kg, "
+          f"MTUs: {len(info['muscles'])}; knee centre fit rms {rms * 1000:.2f} mm")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
