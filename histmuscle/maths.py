@@ -12,9 +12,10 @@ loaded into one Python process, so nothing here imports CasADi unless it is aske
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 

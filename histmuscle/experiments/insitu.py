@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import json
 from dataclasses import dataclass
+from dataclasses import fields as dataclass_fields
 from pathlib import Path
 
 import numpy as np
@@ -39,21 +40,39 @@ class InSituMuscle:
 
     params: MuscleParams
     rest_fibre_length: float = 1.0
+    # Force (N) by which force enhancement is normalised (Eq. 1a); None = the muscle's Fmax.
+    fe_normalising_force_N: float | None = None
+
+    def plugin_options(self, plugin: str) -> dict[str, float]:
+        """Options this muscle implies for ``plugin`` (the FE normalisation, if it has one)."""
+        if self.fe_normalising_force_N is None:
+            return {}
+        if "fe_force_ratio" not in registry.get_class(plugin).option_defaults:
+            return {}
+        return {"fe_force_ratio": self.fe_normalising_force_N / float(self.params.fmax_N[0])}
 
     @classmethod
     def from_json(cls, path: str | Path | None = None) -> InSituMuscle:
-        """Read ``data/cat_soleus.json`` (default) or a file of the same layout."""
-        path = Path(path) if path else data_file("cat_soleus.json")
+        """Read a muscle JSON; default ``data/cat_soleus_fitted.json`` (the paper's cat soleus
+        with Fmax, rest length, passive stiffness and activation time fitted to the isometric
+        and passive trials by ``studies/fit_cat_soleus.py``); ``data/cat_soleus.json`` holds
+        the paper's own values."""
+        path = Path(path) if path else data_file("cat_soleus_fitted.json")
         cfg = json.loads(path.read_text())
-        fields = ("fmax_N", "l_opt_m", "tendon_slack_m", "pennation_rad", "vmax_lopt_per_s")
-        missing = [k for k in fields if k not in cfg]
+        required = ("fmax_N", "l_opt_m", "tendon_slack_m")
+        missing = [k for k in required if k not in cfg]
         if missing:
             raise ValueError(f"{path}: missing muscle parameter(s) {missing}")
-        params = MuscleParams((cfg.get("name", "muscle"),), **{k: cfg[k] for k in fields})
+        optional = [f.name for f in dataclass_fields(MuscleParams) if f.name != "names"]
+        params = MuscleParams((cfg.get("name", "muscle"),),
+                              **{k: cfg[k] for k in optional if k in cfg})
         rest = float(cfg.get("rest_fibre_length", 1.0))
         if not (0.3 < rest < 1.8):
             raise ValueError(f"{path}: rest_fibre_length {rest} outside (0.3, 1.8)")
-        return cls(params, rest)
+        fe_force = cfg.get("fe_normalising_force_N")
+        if fe_force is not None and not (np.isfinite(fe_force) and fe_force > 0):
+            raise ValueError(f"{path}: fe_normalising_force_N must be positive, got {fe_force}")
+        return cls(params, rest, None if fe_force is None else float(fe_force))
 
     @property
     def zero_length_m(self) -> float:
@@ -63,7 +82,17 @@ class InSituMuscle:
         return float(along + p.tendon_slack_m[0])
 
     def with_fmax(self, fmax_N: float) -> InSituMuscle:
-        return InSituMuscle(self.params.replace(fmax_N=fmax_N), self.rest_fibre_length)
+        return InSituMuscle(self.params.replace(fmax_N=fmax_N), self.rest_fibre_length,
+                            self.fe_normalising_force_N)
+
+    def to_json(self, path: str | Path, **extra: object) -> None:
+        p = self.params
+        cfg = {**extra, "name": p.names[0], "rest_fibre_length": self.rest_fibre_length,
+               "fe_normalising_force_N": self.fe_normalising_force_N}
+        for f in dataclass_fields(MuscleParams):
+            if f.name != "names":
+                cfg[f.name] = float(getattr(p, f.name)[0])
+        Path(path).write_text(json.dumps(cfg, indent=2) + "\n")
 
 
 def steady_force(time_s: np.ndarray, force_N: np.ndarray, stim_off_s: float) -> float:
@@ -78,18 +107,20 @@ def rmse(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt(np.mean((np.asarray(a) - np.asarray(b)) ** 2)))
 
 
-def _simulate(plugin: str, muscle: InSituMuscle, protocol: LengthProtocol, stim: Stimulation,
-              t_end: float) -> ErgometerResult:
+def simulate_trial(plugin: str, muscle: InSituMuscle, protocol: LengthProtocol,
+                   stim: Stimulation, t_end: float, **options: object) -> ErgometerResult:
+    """Run ``plugin`` on ``muscle`` with ``protocol`` given as length change from 0 mm (m)."""
     shifted = LengthProtocol(protocol.corner_times_s,
                              protocol.corner_lengths_m + muscle.zero_length_m)
-    return run_ergometer(registry.get(plugin), muscle.params, shifted, stim, t_end)
+    model = registry.get(plugin, **{**muscle.plugin_options(plugin), **options})
+    return run_ergometer(model, muscle.params, shifted, stim, t_end)
 
 
 def scale_fmax_to(plugin: str, muscle: InSituMuscle, protocol: LengthProtocol,
                   stim: Stimulation, target_N: float, iterations: int = 3) -> InSituMuscle:
     """Scale Fmax so that the simulated steady force under ``protocol`` equals ``target_N``."""
     for _ in range(iterations):
-        r = _simulate(plugin, muscle, protocol, stim, stim.off_s)
+        r = simulate_trial(plugin, muscle, protocol, stim, stim.off_s)
         sim = steady_force(r.time_s, r.force_N, stim.off_s)
         muscle = muscle.with_fmax(float(muscle.params.fmax_N[0]) * target_N / sim)
     return muscle
@@ -148,7 +179,7 @@ def run_manifest(
                 protocol = fit_ramp_protocol(tr.time_s, tr.length_m)
                 stim = Stimulation(t.stim_on_s, t.stim_off_s)
                 t_end = min(float(tr.time_s[-1]), t.stim_off_s + 1.0)
-                sim = _simulate(plugin, m, protocol, stim, t_end)
+                sim = simulate_trial(plugin, m, protocol, stim, t_end)
                 results.append(TrialResult(plugin, t, tr, sim, float(protocol.corner_times_s[0]),
                                            float(m.params.fmax_N[0])))
     return results
@@ -160,6 +191,15 @@ def write_rmse_table(results: list[TrialResult], path: str | Path) -> list[dict]
             for r in results for w in ("stimulated", "from_stretch")]
     _write_csv(path, rows, ("plugin", "trial", "window", "rmse_N"))
     return rows
+
+
+def mean_rmse(rows: list[dict]) -> list[dict]:
+    """Mean RMSE per plugin and window over the trials of :func:`write_rmse_table`."""
+    keys = list(dict.fromkeys((r["plugin"], r["window"]) for r in rows))
+    return [{"plugin": p, "window": w,
+             "mean_rmse_N": float(np.mean([r["rmse_N"] for r in rows
+                                           if r["plugin"] == p and r["window"] == w]))}
+            for p, w in keys]
 
 
 def plot_trials(results: list[TrialResult], out_dir: str | Path) -> list[Path]:
@@ -216,15 +256,43 @@ def run_protocols(
             stim = Stimulation(stim_on_s, off)
             if speed not in refs:
                 iso = LengthProtocol(np.array([0.0]), np.array([9e-3]))
-                r = _simulate(plugin, muscle, iso, stim, off)
+                r = simulate_trial(plugin, muscle, iso, stim, off)
                 refs[speed] = steady_force(r.time_s, r.force_N, off)
                 rows.append(_row(plugin, speed, 9.0, "iso_ref_N", refs[speed], p["iso_ref_N"]))
             start = end - stretch / speed
             ramp = LengthProtocol(np.array([start, end]), np.array([9.0 - stretch, 9.0]) * 1e-3)
-            r = _simulate(plugin, muscle, ramp, stim, off)
+            r = simulate_trial(plugin, muscle, ramp, stim, off)
             fe = steady_force(r.time_s, r.force_N, off) - refs[speed]
             rows.append(_row(plugin, speed, stretch, "fe_N", fe, p["fe_N"]))
     return rows
+
+
+def plot_protocols(rows: list[dict], path: str | Path) -> Path:
+    """Simulated vs published steady force enhancement per speed and stretch."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fe = [r for r in rows if r["quantity"] == "fe_N"]
+    speeds = sorted({r["speed_mm_per_s"] for r in fe})
+    fig, axes = plt.subplots(1, len(speeds), figsize=(3.6 * len(speeds), 3.4), sharey=True)
+    for ax, speed in zip(np.atleast_1d(axes), speeds):
+        pub = [r for r in fe if r["speed_mm_per_s"] == speed and r["plugin"] == fe[0]["plugin"]]
+        ax.plot([r["stretch_mm"] for r in pub], [r["published_N"] for r in pub], "ko",
+                label="Herzog & Leonard 2002")
+        for k, plugin in enumerate(dict.fromkeys(r["plugin"] for r in fe)):
+            sim = [r for r in fe if r["speed_mm_per_s"] == speed and r["plugin"] == plugin]
+            ax.plot([r["stretch_mm"] for r in sim], [r["simulated_N"] for r in sim], "-s",
+                    color=f"C{k}", label=plugin)
+        ax.set_title(f"{speed:g} mm/s")
+        ax.set_xlabel("stretch (mm)")
+    np.atleast_1d(axes)[0].set_ylabel("steady force enhancement (N)")
+    np.atleast_1d(axes)[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
 
 
 def _row(plugin: str, speed: float, stretch: float, quantity: str, sim: float, pub: str) -> dict:
@@ -263,14 +331,17 @@ def cycle_protocol(cycle: str, preceding_mm: int, speed_mm_per_s: float = 4.0,
 def run_cycles(
     plugins: tuple[str, ...] = DEFAULT_PLUGINS,
     muscle: InSituMuscle | None = None,
-    stim: Stimulation = Stimulation(0.5, 6.0),
+    stim: Stimulation | None = None,
 ) -> tuple[list[dict], dict]:
-    """Final (steady) force after each cycle; also returns the time series for plotting."""
+    """Final (steady) force after each cycle; also returns the time series for plotting.
+
+    Stimulation defaults to 0.5-6.0 s; the length changes start at 1.5 s."""
     muscle = muscle or InSituMuscle.from_json()
+    stim = stim or Stimulation(0.5, 6.0)
     rows, series = [], {}
     for plugin in plugins:
         for cycle, pre in CYCLES:
-            r = _simulate(plugin, muscle, cycle_protocol(cycle, pre), stim, stim.off_s + 0.5)
+            r = simulate_trial(plugin, muscle, cycle_protocol(cycle, pre), stim, stim.off_s + 0.5)
             series[(plugin, cycle, pre)] = r
             rows.append({"plugin": plugin, "cycle": cycle, "preceding_mm": pre,
                          "final_force_N": steady_force(r.time_s, r.force_N, stim.off_s)})

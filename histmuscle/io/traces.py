@@ -48,7 +48,9 @@ def read_manifest(path: str | Path) -> list[Trial]:
         raise ValueError(f"manifest {path} has no trials")
     missing = [c for c in MANIFEST_COLUMNS if c not in rows[0]]
     if missing:
-        raise ValueError(f"manifest {path} lacks column(s) {missing}; needs {list(MANIFEST_COLUMNS)}")
+        raise ValueError(
+            f"manifest {path} lacks column(s) {missing}; needs {list(MANIFEST_COLUMNS)}"
+        )
     trials = []
     for i, r in enumerate(rows, start=2):
         where = f"manifest {path.name} line {i} (trial {r['trial']!r})"
@@ -101,3 +103,30 @@ def _number(text: str) -> float:
         return float(text) if text else math.nan
     except ValueError:
         return math.nan
+
+
+def read_digitized_blocks(path: str | Path) -> dict[str, np.ndarray]:
+    """Curves digitised one after another: a ``x,<name>`` header line, then ``x,y`` rows.
+
+    Returns ``{name: array (n, 2)}`` sorted by x (digitised points are not in order).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"digitised data file not found: {path}")
+    blocks: dict[str, list[tuple[float, float]]] = {}
+    current = None
+    for i, line in enumerate(path.read_text().splitlines(), start=1):
+        line = line.strip()
+        if not line:
+            continue
+        parts = line.split(",")
+        if len(parts) != 2:
+            raise ValueError(f"{path.name} line {i}: expected two comma-separated values")
+        if parts[0].strip() == "x":
+            current = parts[1].strip()
+            blocks[current] = []
+            continue
+        if current is None:
+            raise ValueError(f"{path.name} line {i}: data before the first 'x,<name>' header")
+        blocks[current].append((float(parts[0]), float(parts[1])))
+    return {k: np.array(sorted(v)) for k, v in blocks.items()}

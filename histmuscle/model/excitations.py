@@ -142,7 +142,9 @@ class ExcitationPattern:
         # flat arrays for the evaluator (n_groups * 4 bursts)
         flat = p.reshape(-1, 3)
         dur = flat[:, 1] - flat[:, 0]
-        omega = np.where(dur > 0.0, _TWO_PI / np.where(dur > 0.0, dur, 1.0), 0.0)
+        # bursts shorter than 1 ns contribute nothing (and would overflow 2 pi / duration)
+        real = dur > 1e-9
+        omega = np.where(real, _TWO_PI / np.where(real, dur, 1.0), 0.0)
         half = 0.5 * flat[:, 2]
         sel = np.zeros((len(groups), flat.shape[0]))  # (n_groups, n_slots) block of M/2
         for gi in range(len(groups)):

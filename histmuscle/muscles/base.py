@@ -17,9 +17,10 @@ Sign convention: velocities are positive when lengthening.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Any, ClassVar, Mapping
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -31,6 +32,8 @@ from histmuscle.muscles.params import MuscleParams
 _MIN_ACTIVE_FORCE = 1e-3
 # Fibres with zero pennation still need a lower length bound (REFERENCE section 7 pitfalls).
 _MIN_FIBRE_LENGTH = 0.2
+# |f_V| beyond which the inverse force-velocity curve is evaluated no further (v >> vmax there).
+_FV_BOUND = 10.0
 
 
 @dataclass
@@ -103,7 +106,9 @@ class MuscleModel:
                 ) from None
             if not math.isfinite(v) or (key in self.nonnegative_options and v < 0):
                 rule = ">= 0 and finite" if key in self.nonnegative_options else "finite"
-                raise ValueError(f"muscle model {self.name!r}: option {key} must be {rule}, got {v}")
+                raise ValueError(
+                    f"muscle model {self.name!r}: option {key} must be {rule}, got {v}"
+                )
             merged[key] = v
         self.options: Mapping[str, Any] = MappingProxyType(merged)
 
@@ -205,7 +210,10 @@ def mtu_dynamics(
     active = s.fibre_force - s.passive
     fv = (active - fe + fd) / m.fmax(a * s.active_fl, _MIN_ACTIVE_FORCE)
     vmax = m.const(p.vmax_lopt_per_s)
-    v_lopt = curves.force_velocity_inverse(m, fv) * vmax
+    # The fibre moves at most at vmax either way: bounds the explicit formulation's velocity
+    # when a * f_L collapses (deactivation under load) instead of overflowing sinh().
+    v_norm = m.clip(curves.force_velocity_inverse(m, m.clip(fv, -_FV_BOUND, _FV_BOUND)), -1.0, 1.0)
+    v_lopt = v_norm * vmax
     # A fibre at its lower length bound may lengthen but not shorten further.
     v_lopt = m.where(lm <= _MIN_FIBRE_LENGTH, m.fmax(v_lopt, 0.0), v_lopt)
     s.fibre_velocity = v_lopt

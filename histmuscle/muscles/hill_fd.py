@@ -20,8 +20,9 @@ and read from ``data/fd_calibration.json``.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -91,6 +92,8 @@ class HillFD(MuscleModel):
         o = self.options
         active = s.fibre_force - s.passive
         power = m.fmax(active, 0.0) * m.fmax(-s.fibre_velocity, 0.0)  # normalised shortening power
+        # Only an active muscle accumulates depression (matches the reset on deactivation).
+        power = m.where(s.activation >= o["active_threshold"], power, 0.0)
         return {
             "fd_work": power,
             "fd_transient": o["fd_transient_coefficient"] * power

@@ -8,8 +8,8 @@ Forces are normalised by Fmax, lengths by l_opt (the paper's rest length L0):
 - FE_res = min(a dL^2 + b dL + c, cap(L)), with cap = inf for L > 1 (Eq. 1a), 0.03 F for
   0.85 < L <= 1 (Eq. 1b), 0.01 F below (Eq. 1c); L the normalised fibre length and F the
   isometric Hill force a f_L. The limb changes only once L is 0.005 past a boundary
-  (hysteresis; the paper's discontinuity otherwise traps the fibre at L = 1). The min() is the paper's "FE_res grows along Eq. 1a until it
-  reaches the 3 % or 1 % target".
+  (hysteresis; the paper's discontinuity otherwise traps the fibre at L = 1). The min() is
+  the paper's "FE_res grows along Eq. 1a until it reaches the 3 % or 1 % target".
 - FE_dyn = 2.0 FE_res (Eq. 2) while the active MTU lengthens.
 - FE_trans = A exp(k t) (default) or max(A (1 + k t), 0) (option ``fe_transient_form``), with
   A = FE_dyn - FE_res and dL at the end of the stretch, t the time since then and
@@ -27,8 +27,9 @@ FE scales with the activation like FD (see :mod:`hill_fd`); at full activation i
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -69,6 +70,9 @@ class HillFDFE(HillFD):
             "fe_ascending_limit": 0.85,
             # Eq. 2.
             "fe_dyn_factor": 2.0,
+            # Force that Eq. 1a's FE is normalised by, as a multiple of this muscle's Fmax
+            # (1 = its own Fmax; the in situ fit uses the paper's 28.6 N / fitted Fmax).
+            "fe_force_ratio": 1.0,
             # Eq. 4, per s.
             "fe_k_a": 9.61,
             "fe_k_b": -5.44,
@@ -88,6 +92,7 @@ class HillFDFE(HillFD):
         "fe_ascending_fraction",
         "fe_ascending_limit",
         "fe_dyn_factor",
+        "fe_force_ratio",
         "fe_max_stretch",
         "velocity_tolerance_lopt_per_s",
         "fe_limb_hysteresis",
@@ -104,7 +109,7 @@ class HillFDFE(HillFD):
     def residual(self, m: MathNamespace, s: MuscleContext, d: Mapping, dl: Any) -> Any:
         """FE_res per unit activation, Eqs. 1a-1c (the limb is the discrete state fe_limb)."""
         o = self.options
-        poly = o["fe_res_a"] * dl * dl + o["fe_res_b"] * dl + o["fe_res_c"]
+        poly = o["fe_force_ratio"] * (o["fe_res_a"] * dl * dl + o["fe_res_b"] * dl + o["fe_res_c"])
         limb, fl = d["fe_limb"], s.active_fl
         cap = m.where(
             limb == DESCENDING,
@@ -186,6 +191,6 @@ class HillFDFE(HillFD):
     def _limb(self, lm: np.ndarray, old: np.ndarray) -> np.ndarray:
         """Limb of the force-length curve, changed only past +-hysteresis of a boundary."""
         hy, low = self.options["fe_limb_hysteresis"], self.options["fe_ascending_limit"]
-        going_up = np.where(lm > 1.0 + hy, DESCENDING, np.where(lm > low + hy, PLATEAU, ASCENDING))
-        going_down = np.where(lm < low - hy, ASCENDING, np.where(lm < 1.0 - hy, PLATEAU, DESCENDING))
-        return np.maximum(np.minimum(old, going_down), going_up)
+        up = np.where(lm > 1.0 + hy, DESCENDING, np.where(lm > low + hy, PLATEAU, ASCENDING))
+        down = np.where(lm < low - hy, ASCENDING, np.where(lm < 1.0 - hy, PLATEAU, DESCENDING))
+        return np.maximum(np.minimum(old, down), up)

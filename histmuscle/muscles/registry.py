@@ -7,8 +7,9 @@ its plugins on import, or a :class:`~histmuscle.muscles.base.MuscleModel` subcla
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from importlib.metadata import entry_points
-from typing import Any, Callable, TypeVar
+from typing import Any, TypeVar
 
 from histmuscle.muscles.base import MuscleModel
 
@@ -26,7 +27,9 @@ def register(name: str, description: str | None = None) -> Callable[[M], M]:
         if not (isinstance(cls, type) and issubclass(cls, MuscleModel)):
             raise TypeError(f"@register({name!r}) expects a MuscleModel subclass, got {cls!r}")
         if name in _REGISTRY and _REGISTRY[name] is not cls:
-            raise ValueError(f"muscle model name {name!r} is already registered by {_REGISTRY[name]}")
+            raise ValueError(
+                f"muscle model name {name!r} is already registered by {_REGISTRY[name]}"
+            )
         cls.name = name
         if description is not None:
             cls.description = description

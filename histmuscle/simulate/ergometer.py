@@ -25,7 +25,11 @@ from histmuscle.simulate.hybrid import HybridSystem, integrate_hybrid
 
 @dataclass(frozen=True, eq=False)
 class LengthProtocol:
-    """MTU length (m) piecewise linear through corner points, held constant outside them."""
+    """Length (m) piecewise linear through corner points, held constant outside them.
+
+    Absolute MTU length for :func:`run_ergometer`; study code also uses it for length changes
+    relative to a reference length and shifts it.
+    """
 
     corner_times_s: np.ndarray
     corner_lengths_m: np.ndarray
@@ -39,13 +43,13 @@ class LengthProtocol:
             raise ValueError("length protocol contains NaN or infinite values")
         if np.any(np.diff(t) <= 0):
             raise ValueError("length protocol corner times must be strictly increasing")
-        if np.any(ell <= 0):
-            raise ValueError("MTU lengths must be positive")
         object.__setattr__(self, "corner_times_s", t)
         object.__setattr__(self, "corner_lengths_m", ell)
 
     @classmethod
-    def ramps(cls, start_length_m: float, changes: list[tuple[float, float, float]]) -> LengthProtocol:
+    def ramps(
+        cls, start_length_m: float, changes: list[tuple[float, float, float]]
+    ) -> LengthProtocol:
         """From ``(start_s, end_s, change_m)`` ramps applied one after another."""
         times, lengths = [0.0], [start_length_m]
         for start, end, change in changes:
@@ -173,6 +177,8 @@ def run_ergometer(
         model = registry.get(model)
     if params.n != 1:
         raise ValueError(f"the ergometer drives one MTU; got {params.n}")
+    if np.any(protocol.corner_lengths_m <= 0):
+        raise ValueError("the ergometer needs positive MTU lengths (m) in the protocol")
     if not (np.isfinite(t_end_s) and t_end_s > t_start_s):
         raise ValueError(f"t_end_s ({t_end_s}) must be finite and after t_start_s ({t_start_s})")
     m = NUMPY

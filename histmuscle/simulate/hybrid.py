@@ -11,8 +11,9 @@ stimulation on/off) restart the solver too, so it never steps across a known dis
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from scipy import integrate
@@ -43,6 +44,10 @@ class HybridSolution:
     n_steps: int = 0
     n_events: int = 0
     event_times: list[float] = field(default_factory=list)
+    # Watched events (``events=`` of :func:`integrate_hybrid`): crossing times of each, and the
+    # time at which a terminal one stopped the integration (None if it ran to the end).
+    t_events: list[list[float]] = field(default_factory=list)
+    t_terminal: float | None = None
 
 
 def integrate_hybrid(
@@ -56,8 +61,17 @@ def integrate_hybrid(
     atol: float | np.ndarray = 1e-8,
     max_step: float = np.inf,
     max_events: int = 100_000,
+    events: tuple[Callable[[float, np.ndarray, Discrete], float], ...] | list = (),
 ) -> HybridSolution:
-    """Integrate from ``t_eval[0]`` to ``t_eval[-1]``, returning the states at ``t_eval``."""
+    """Integrate from ``t_eval[0]`` to ``t_eval[-1]``, returning the states at ``t_eval``.
+
+    ``events``: optional watched scalar functions ``g(t, y, d)`` (as in ``solve_ivp``: an
+    attribute ``direction`` of -1 / +1 / 0 selects falling / rising / any crossings, and
+    ``terminal = True`` stops the integration at the first crossing). Crossings are located by
+    bisection on the dense output after each accepted step; their times are in ``t_events``.
+    After a terminal crossing at ``t_terminal`` the returned ``t``/``y``/``discrete`` hold the
+    output times up to it, with the state at ``t_terminal`` appended as the last row.
+    """
     if method not in _METHODS:
         raise ValueError(f"unknown integration method {method!r}; choose from {list(_METHODS)}")
     t_eval = np.asarray(t_eval, dtype=float)
@@ -75,6 +89,10 @@ def integrate_hybrid(
     k_out = 1  # next output index
     n_steps = n_events = 0
     event_times: list[float] = []
+    watched = list(events)
+    t_events: list[list[float]] = [[] for _ in watched]
+    t_terminal: float | None = None
+    w_prev = [float(g(t, y, d)) for g in watched]
 
     def record(dense: Callable[[float], np.ndarray], t_hi: float) -> None:
         nonlocal k_out
@@ -106,6 +124,12 @@ def integrate_hybrid(
                 dense = solver.dense_output()
                 if g_prev is not None and np.any(g_new != g_prev):
                     t_hi = _first_crossing(system, dense, d, g_prev, solver.t_old, solver.t)
+                    if watched:
+                        hit = _watch(watched, w_prev, dense, d, solver.t_old, t_hi, t_events)
+                        if hit is not None:
+                            record(dense, hit)
+                            t_terminal, y = hit, dense(hit)
+                            break
                     record(dense, t_hi)
                     t, y = t_hi, dense(t_hi)
                     y, d = system.update(t, y, d)
@@ -115,12 +139,65 @@ def integrate_hybrid(
                         raise RuntimeError(f"more than {max_events} discrete events: chattering?")
                     switched = True
                     break
+                if watched:
+                    hit = _watch(watched, w_prev, dense, d, solver.t_old, solver.t, t_events)
+                    if hit is not None:
+                        record(dense, hit)
+                        t_terminal, y = hit, dense(hit)
+                        break
                 record(dense, solver.t)
                 g_prev = g_new
+            if t_terminal is not None:
+                break
             if not switched:
                 t, y = stop, solver.y.copy()
                 y, d = system.update(t, y, d)
-    return HybridSolution(t_eval, out_y, out_d, n_rhs[0], n_steps, n_events, event_times)
+        if t_terminal is not None:
+            break
+    if t_terminal is not None:
+        t_out = np.append(t_eval[:k_out], t_terminal)
+        out_y = np.vstack([out_y[:k_out], y])
+        out_d = [*out_d[:k_out], d]
+    else:
+        t_out = t_eval
+    return HybridSolution(t_out, out_y, out_d, n_rhs[0], n_steps, n_events, event_times,
+                          t_events, t_terminal)
+
+
+def _watch(
+    watched: list,
+    w_prev: list[float],
+    dense: Callable[[float], np.ndarray],
+    d: Discrete,
+    t_lo: float,
+    t_hi: float,
+    t_events: list[list[float]],
+) -> float | None:
+    """Record crossings of watched events in (t_lo, t_hi]; the first terminal time or None.
+
+    ``w_prev`` holds each function's value at ``t_lo`` and is advanced to ``t_hi``.
+    """
+    terminal_at: float | None = None
+    for i, g in enumerate(watched):
+        g_hi = float(g(t_hi, dense(t_hi), d))
+        direction = getattr(g, "direction", 0)
+        up = w_prev[i] < 0.0 <= g_hi
+        down = w_prev[i] > 0.0 >= g_hi
+        if (up and direction >= 0) or (down and direction <= 0):
+            a, b = t_lo, t_hi
+            sign_lo = w_prev[i] > 0.0
+            tol = 1e-10 * max(1.0, abs(t_hi))
+            while b - a > tol:
+                mid = 0.5 * (a + b)
+                if (float(g(mid, dense(mid), d)) > 0.0) == sign_lo:
+                    a = mid
+                else:
+                    b = mid
+            t_events[i].append(b)
+            if getattr(g, "terminal", False) and (terminal_at is None or b < terminal_at):
+                terminal_at = b
+        w_prev[i] = g_hi
+    return terminal_at
 
 
 def _signs(g: np.ndarray | None) -> np.ndarray | None:

@@ -1,0 +1,147 @@
+"""``histmuscle`` command line: every subcommand calls the public API and writes into --out."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from histmuscle.resources import data_file
+
+
+def _plugins(text: str) -> tuple[str, ...]:
+    from histmuscle.muscles import registry
+
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    if not names:
+        raise argparse.ArgumentTypeError("give at least one muscle model name")
+    for n in names:
+        try:
+            registry.get_class(n)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    return names
+
+
+def _print_table(rows: list[dict], columns: tuple[str, ...]) -> None:
+    def fmt(v: object) -> str:
+        return f"{v:.3f}" if isinstance(v, float) else str(v)
+
+    cells = [[fmt(r[c]) for c in columns] for r in rows]
+    widths = [max(len(c), *(len(row[i]) for row in cells)) for i, c in enumerate(columns)]
+    print("  ".join(c.ljust(w) for c, w in zip(columns, widths)))
+    for row in cells:
+        print("  ".join(v.ljust(w) for v, w in zip(row, widths)))
+
+
+def cmd_plugins(args: argparse.Namespace) -> int:
+    from histmuscle.muscles import registry
+
+    for name in registry.available():
+        print(f"{name:20s} {registry.get_class(name).description}")
+    return 0
+
+
+def cmd_insitu(args: argparse.Namespace) -> int:
+    from histmuscle.experiments import insitu
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    muscle = insitu.InSituMuscle.from_json(args.muscle)
+    t0 = time.perf_counter()
+    if args.traces is None:
+        rows = insitu.run_protocols(args.plugins, muscle)
+        cols = ("plugin", "speed_mm_per_s", "stretch_mm", "quantity", "simulated_N",
+                "published_N")
+        insitu.write_csv(out / "insitu_protocols.csv", rows, cols)
+        insitu.plot_protocols(rows, out / "insitu_protocols.png")
+        _print_table(rows, cols)
+        print(f"\nwrote {out / 'insitu_protocols.csv'} ({time.perf_counter() - t0:.1f} s); "
+              "give --traces DIR to compare with the measured traces")
+        return 0
+    manifest = args.manifest or data_file("herzog_leonard_2002_manifest.csv")
+    results = insitu.run_manifest(manifest, args.traces, args.plugins,
+                                  scale_to_reference=args.scale_to_reference, muscle=muscle)
+    rows = insitu.write_rmse_table(results, out / "insitu_rmse.csv")
+    insitu.plot_trials(results, out)
+    _print_table(rows, ("plugin", "trial", "window", "rmse_N"))
+    print()
+    _print_table(insitu.mean_rmse(rows), ("plugin", "window", "mean_rmse_N"))
+    print(f"\nwrote {out / 'insitu_rmse.csv'} ({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+def cmd_cycles(args: argparse.Namespace) -> int:
+    from histmuscle.experiments import insitu
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows, series = insitu.run_cycles(args.plugins, insitu.InSituMuscle.from_json(args.muscle))
+    cols = ("plugin", "cycle", "preceding_mm", "final_force_N")
+    insitu.write_csv(out / "cycles.csv", rows, cols)
+    insitu.plot_cycles(series, out / "cycles.png")
+    _print_table(rows, cols)
+    print(f"\nwrote {out / 'cycles.csv'}")
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from histmuscle.simulate.jumper import simulate_to_dir
+
+    summary = simulate_to_dir(args.muscle_model, args.excitations, args.duration, args.out)
+    for k, v in summary.items():
+        print(f"{k:24s} {v}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="histmuscle",
+        description="Muscle-driven simulation with history-dependent muscle properties.",
+    )
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("plugins", help="list the registered muscle models")
+    p.set_defaults(func=cmd_plugins)
+
+    muscle_help = ("muscle JSON (default: data/cat_soleus_fitted.json; the paper's parameters "
+                   "are data/cat_soleus.json)")
+    p = sub.add_parser("insitu", help="in situ stretches of Herzog & Leonard 2002 (paper Fig. 2)")
+    p.add_argument("--manifest", type=Path, help="trial manifest CSV (default: the shipped one)")
+    p.add_argument("--traces", type=Path, help="folder of the measured traces; without it the "
+                   "nine stretches run as protocols against the published summary values")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--plugins", type=_plugins, default=("hill", "hill_fd", "hill_fd_fe"))
+    p.add_argument("--scale-to-reference", action="store_true",
+                   help="scale Fmax so the simulated reference trial matches the measured one")
+    p.add_argument("--muscle", type=Path, default=None, help=muscle_help)
+    p.set_defaults(func=cmd_insitu)
+
+    p = sub.add_parser("cycles", help="stretch-shorten and shorten-stretch cycles (paper Fig. 3)")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--plugins", type=_plugins, default=("hill", "hill_fd", "hill_fd_fe"))
+    p.add_argument("--muscle", type=Path, default=None, help=muscle_help)
+    p.set_defaults(func=cmd_cycles)
+
+    p = sub.add_parser("simulate", help="forward simulation of the planar jumper")
+    p.add_argument("--muscle-model", type=lambda s: _plugins(s)[0], default="hill")
+    p.add_argument("--excitations", type=Path, default=None,
+                   help="excitation JSON (default: data/default_excitations.json)")
+    p.add_argument("--duration", type=float, default=1.2, help="simulated time, s")
+    p.add_argument("--out", type=Path, required=True)
+    p.set_defaults(func=cmd_simulate)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, FileNotFoundError, KeyError, RuntimeError) as exc:
+        print(f"histmuscle {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

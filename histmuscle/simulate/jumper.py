@@ -1,0 +1,514 @@
+"""The whole-body jumper: 13-DOF planar skeleton, 50 MTUs, foot-ground contact.
+
+State vector ``y = [q (13), v (13), muscle states (name-major, see MuscleStateLayout)]``.
+The right-hand side does, at ``(t, y)``:
+
+1. kinematics -> MTU lengths and lengthening velocities (:mod:`histmuscle.model.paths`);
+2. muscle dynamics of the chosen plugin, vectorised over all MTUs
+   (:func:`histmuscle.muscles.base.mtu_dynamics`);
+3. generalised forces: muscles (``R^T F``, mapped through the joint Jacobians), contact
+   (:func:`histmuscle.model.contact.contact_dynamics`), and passive joint torques
+   (:class:`JointPassive`: exponential soft limits, a little viscous damping, arch and toe
+   springs);
+4. ``pin.aba`` for the accelerations.
+
+Integration is stiff (BDF by default, with the structured Jacobian of :meth:`Jumper.jacobian`:
+finite differences over the 26 q/v columns, and each muscle-state type perturbed in all muscles
+at once because muscles are independent; REFERENCE section 7). Discrete history states of
+``hill_fd_fe`` go through :func:`histmuscle.simulate.hybrid.integrate_hybrid`'s
+switching/update. Watched events: take-off (total vertical GRF falls below a threshold) and
+apex (vertical COM velocity crosses zero while airborne; terminal by default).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+from scipy import sparse
+
+from histmuscle.maths import NUMPY
+from histmuscle.model.body import Body, load_body
+from histmuscle.model.contact import (
+    ContactModel,
+    ContactParams,
+    ContactPointTable,
+    contact_dynamics,
+)
+from histmuscle.model.excitations import GROUPS, ExcitationPattern
+from histmuscle.model.paths import (
+    MusclePaths,
+    MuscleTable,
+    load_muscle_table,
+    moment_arms,
+    mtu_lengths_and_velocities,
+)
+from histmuscle.model.posture import JointPassive
+from histmuscle.muscles import registry
+from histmuscle.muscles.base import MuscleModel, context, mtu_dynamics, static_fibre_length
+from histmuscle.muscles.params import MuscleParams
+from histmuscle.muscles.state import MuscleStateLayout
+from histmuscle.resources import DATA_DIR, data_file
+from histmuscle.simulate.hybrid import HybridSystem, integrate_hybrid
+
+__all__ = [
+    "DEFAULT_EXCITATIONS",
+    "JointPassive",
+    "Jumper",
+    "Trajectory",
+    "build_jumper",
+    "simulate_jump",
+    "simulate_to_dir",
+]
+
+DEFAULT_EXCITATIONS = DATA_DIR / "default_excitations.json"
+_NQ = 13
+_TAKEOFF_FORCE_N = 1.0  # total vertical GRF below which the body counts as airborne
+
+
+# ---------------------------------------------------------------------------------------------
+# the simulator
+# ---------------------------------------------------------------------------------------------
+
+
+class Jumper:
+    """Set-up of one whole-body simulation: body, paths, contact, muscles (model, not state).
+
+    Args:
+        muscle_model: registry name or plugin instance (``hill``, ``hill_fd``, ``hill_fd_fe``).
+        excitation: callable ``u(t) -> (n_mtu,)`` excitations in [0, 1]; or an
+            :class:`ExcitationPattern` (both legs share a group's column via
+            :meth:`ExcitationPattern.columns`).
+        muscles_on / contact_on / gravity_on / passive_on: switch force sources off (tests).
+
+    Like ``pin.Data``, one instance per thread.
+    """
+
+    def __init__(
+        self,
+        muscle_model: str | MuscleModel,
+        excitation: ExcitationPattern | Callable[[float], np.ndarray] | None = None,
+        body: Body | None = None,
+        table: MuscleTable | None = None,
+        contact_params: ContactParams | None = None,
+        passive: JointPassive | None = None,
+        muscles_on: bool = True,
+        contact_on: bool = True,
+        gravity_on: bool = True,
+        passive_on: bool = True,
+    ) -> None:
+        self.plugin = registry.get(muscle_model) if isinstance(muscle_model, str) else muscle_model
+        self.body = body if body is not None else _default_body()
+        self.model = self.body.model
+        self.data = self.body.new_data()
+        if not gravity_on:
+            self.model = self.model.copy()
+            self.model.gravity.linear = np.zeros(3)
+            self.data = self.model.createData()
+        self.nq, self.nv = self.model.nq, self.model.nv
+        self.table = table if table is not None else load_muscle_table()
+        self.paths = MusclePaths(self.body, self.table)
+        t = self.table
+        self.params = MuscleParams(t.names, t.fmax_N, t.l_opt_m, t.tendon_slack_m,
+                                   t.pennation_rad, t.vmax_lopt_per_s)
+        self.n_mtu = t.n
+        self.layout = MuscleStateLayout.of(self.plugin, self.n_mtu)
+        self.n_y = self.nq + self.nv + self.layout.size
+        self.cm = ContactModel(
+            self.model, ContactPointTable.from_csv(data_file("jumper_contact_points.csv")),
+            contact_params if contact_params is not None else ContactParams.from_json(
+                data_file("contact_default.json")))
+        self.passive = passive if passive is not None else JointPassive()
+        self._pj = self.passive.arrays(self.body)
+        self.muscles_on, self.contact_on, self.passive_on = muscles_on, contact_on, passive_on
+        self.mass_kg = float(sum(i.mass for i in self.model.inertias))
+        self.set_excitation(excitation)
+        self._setup_force_map()
+        self.n_rhs = 0
+        self.n_jac = 0
+
+    # -- excitations -------------------------------------------------------------------------
+    def set_excitation(
+        self, excitation: ExcitationPattern | Callable[[float], np.ndarray] | None
+    ) -> None:
+        """Use ``excitation`` (pattern or per-MTU callable; None = zero pattern)."""
+        if excitation is None:
+            excitation = ExcitationPattern.zeros()
+        if isinstance(excitation, ExcitationPattern):
+            cols = {s: excitation.columns(s) for s in set(self.table.sides)}
+            gi = {g: i for i, g in enumerate(GROUPS)}
+            idx = np.array([cols[s][gi[g]] for g, s in zip(self.table.groups, self.table.sides,
+                                                            strict=True)], dtype=np.intp)
+            pattern = excitation
+            self.excitation: Callable[[float], np.ndarray] = (
+                lambda t: pattern.evaluate(float(t))[idx])
+            self.pattern: ExcitationPattern | None = pattern
+        else:
+            self.excitation = excitation
+            self.pattern = None
+
+    # -- force mapping (muscle point forces -> generalised forces) ----------------------------
+    def _setup_force_map(self) -> None:
+        m = self.model
+        # subtree incidence: T[a, b] = 1 if joint b is in the subtree of joint a
+        nj = m.njoints
+        T = np.zeros((nj, nj))
+        for b in range(nj):
+            a = b
+            while True:
+                T[a, b] = 1.0
+                if a == 0:
+                    break
+                a = m.parents[a]
+        self._joint_of_dof = np.empty(m.nv, dtype=np.intp)
+        for j in range(1, nj):
+            iv, n = m.joints[j].idx_v, m.joints[j].nv
+            self._joint_of_dof[iv:iv + n] = j
+        # rows of T for each dof, restricted to the joints that carry path points
+        self._T_dof = T[self._joint_of_dof][:, self.paths._joints]  # (nv, n_path_joints)
+
+    def muscle_generalized_forces(self, q: np.ndarray, force_N: np.ndarray) -> np.ndarray:
+        """``R(q)^T F`` (nv,), N m / N, for MTU tensions ``force_N`` (n_mtu,).
+
+        Requires forward kinematics and ``pin.computeJointJacobians`` at ``q`` in ``self.data``
+        (done by the RHS). Point forces along the path segments are reduced to wrenches about
+        the world origin per joint, summed over subtrees and projected on the joints' world
+        motion subspaces (``data.J``); equal to ``moment_arms(...).T @ F`` (tested).
+        """
+        # Uses the path set-up arrays of MusclePaths (same package) to avoid building R.
+        from histmuscle.model import paths as _p
+
+        P = self.paths
+        pts, _r, rot, dp = _p._world_points(P, self.data, q)
+        _, u = _p._segments(P, pts)
+        fseg = u * force_N[P._seg_muscle][:, None]  # tension pulls a towards b
+        f = np.zeros((P.n_points, 3))
+        np.add.at(f, P._seg_a, fseg)
+        np.subtract.at(f, P._seg_b, fseg)
+        wr = np.empty((P.n_points, 6))
+        wr[:, :3] = f
+        wr[:, 3:] = np.cross(pts, f)
+        W = np.zeros((len(P._joints), 6))
+        np.add.at(W, P._pt_slot, wr)
+        W_dof = self._T_dof @ W  # (nv, 6) subtree wrench seen by each dof
+        tau = np.einsum("kv,vk->v", self.data.J, W_dof)
+        if dp is not None:
+            mi = P._mov_idx
+            tau_mov = np.einsum("ki,ki->k", np.einsum("kij,kj->ki", rot[P._pt_slot[mi]], dp),
+                                f[mi])
+            np.add.at(tau, P._mov_v, tau_mov)
+        return tau
+
+    # -- passive torques ----------------------------------------------------------------------
+    def passive_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Soft joint limits, springs and damping (nv,), N m (see :class:`JointPassive`)."""
+        idx, lo, hi, ks, c = self._pj
+        p = self.passive
+        s = p.limit_sharpness_per_rad
+        qi, vi = q[idx], v[idx]
+        tau = np.zeros(self.nv)
+        lim = p.limit_torque_Nm * (np.exp(-s * (qi - lo)) - np.exp(s * (qi - hi)))
+        tau[idx] = lim - ks * qi - c * vi
+        return tau
+
+    # -- the right-hand side ------------------------------------------------------------------
+    def evaluate(self, t: float, y: np.ndarray, d: dict, full: bool = False) -> dict[str, Any]:
+        """Everything at ``(t, y)``: ``ydot`` and, with ``full``, forces for the results."""
+        nq, nv = self.nq, self.nv
+        q, v = y[:nq], y[nq:nq + nv]
+        x = self.layout.unpack(y[nq + nv:])
+        model, data = self.model, self.data
+        L, Ld = mtu_lengths_and_velocities(self.paths, data, q, v)  # FK with v
+        u = np.clip(self.excitation(t), 0.0, 1.0)
+        rates, out, ctx = mtu_dynamics(NUMPY, self.plugin, self.params, t, u, L, Ld, x, d)
+        tau = np.zeros(nv)
+        if self.contact_on:
+            cs = contact_dynamics(self.cm, model, data, q, v)  # also computeJointJacobians
+            tau += cs.generalized
+        else:
+            cs = None
+            pin.computeJointJacobians(model, data, q)
+        if self.muscles_on:
+            tau += self.muscle_generalized_forces(q, np.asarray(out.tendon_force_N))
+        if self.passive_on:
+            tau += self.passive_torques(q, v)
+        a = pin.aba(model, data, q, v, tau)
+        ydot = np.empty_like(y)
+        ydot[:nq] = v
+        ydot[nq:nq + nv] = a
+        ydot[nq + nv:] = self.layout.pack(rates)
+        res: dict[str, Any] = {"ydot": ydot}
+        if full:
+            res.update(q=q, v=v, a=np.array(a), excitation=u, outputs=out, ctx=ctx,
+                       contact=cs, tau=tau, L=L, Ld=Ld)
+        return res
+
+    def rhs(self, t: float, y: np.ndarray, d: dict) -> np.ndarray:
+        """dy/dt at ``(t, y)`` with discrete history ``d``."""
+        self.n_rhs += 1
+        return self.evaluate(t, y, d)["ydot"]
+
+    # -- structured Jacobian ------------------------------------------------------------------
+    def jacobian(self, t: float, y: np.ndarray, d: dict) -> sparse.csc_matrix:
+        """d(ydot)/dy: FD over q/v columns, muscle-state types perturbed all muscles at once.
+
+        Muscles are independent, so a state of muscle i affects only muscle i's rates; the
+        skeleton sees fibre lengths only through the tendon force, mapped analytically as
+        ``M^-1 R^T diag(dF/dl_M)``. Activation does not enter the tendon force. Returned sparse
+        (CSC) so that BDF factorises it with SuperLU.
+        """
+        self.n_jac += 1
+        nq, nv, n = self.nq, self.nv, self.n_mtu
+        nb = nq + nv
+        f0 = self.evaluate(t, y, d)["ydot"]
+        cols = np.empty((self.n_y, nb))
+        for j in range(nb):
+            h = 1e-7 * max(1.0, abs(y[j]))
+            yp = y.copy()
+            yp[j] += h
+            cols[:, j] = (self.evaluate(t, yp, d)["ydot"] - f0) / h
+        # muscle block: fixed kinematics
+        q, v = y[:nq], y[nq:nb]
+        L, Ld = mtu_lengths_and_velocities(self.paths, self.data, q, v)
+        u = np.clip(self.excitation(t), 0.0, 1.0)
+        x0 = self.layout.unpack(y[nb:])
+        r0, o0, _ = mtu_dynamics(NUMPY, self.plugin, self.params, t, u, L, Ld, x0, d)
+        r0p = self.layout.pack(r0)
+        F0 = np.asarray(o0.tendon_force_N)
+        names = self.layout.names
+        k = len(names)
+        diag_blocks = np.zeros((k, k, n))  # [row type, col type, muscle]
+        dF_dlm = np.zeros(n)
+        for ci, name in enumerate(names):
+            xs = {kk: vv.copy() for kk, vv in x0.items()}
+            h = 1e-7 * np.maximum(1.0, np.abs(xs[name]))
+            xs[name] = xs[name] + h
+            rp, op, _ = mtu_dynamics(NUMPY, self.plugin, self.params, t, u, L, Ld, xs, d)
+            dr = (self.layout.pack(rp) - r0p).reshape(k, n) / h
+            diag_blocks[:, ci, :] = dr
+            if name == "fibre_length":
+                dF_dlm = (np.asarray(op.tendon_force_N) - F0) / h
+        rows, colsi, vals = [], [], []
+        # dense q/v columns
+        rr, cc = np.nonzero(cols)
+        rows.append(rr)
+        colsi.append(cc)
+        vals.append(cols[rr, cc])
+        idx = np.arange(n)
+        for ri in range(k):
+            for ci in range(k):
+                dv = diag_blocks[ri, ci]
+                nz = dv != 0.0
+                rows.append(nb + ri * n + idx[nz])
+                colsi.append(nb + ci * n + idx[nz])
+                vals.append(dv[nz])
+        if self.muscles_on:
+            R = moment_arms(self.paths, self.data, q)  # (n, nv)
+            M = pin.crba(self.model, self.data, q)
+            M = np.triu(M) + np.triu(M, 1).T
+            block = np.linalg.solve(M, R.T * dF_dlm[None, :])  # (nv, n)
+            li = names.index("fibre_length")
+            rr, cc = np.nonzero(block)
+            rows.append(nq + rr)
+            colsi.append(nb + li * n + cc)
+            vals.append(block[rr, cc])
+        J = sparse.coo_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(colsi))),
+            shape=(self.n_y, self.n_y))
+        return J.tocsc()
+
+    # -- discrete history ------------------------------------------------------------------------
+    def _context(self, t: float, y: np.ndarray) -> tuple:
+        nq, nv = self.nq, self.nv
+        q, v = y[:nq], y[nq:nq + nv]
+        L, Ld = mtu_lengths_and_velocities(self.paths, self.data, q, v)
+        x = self.layout.unpack(y[nq + nv:])
+        s = context(NUMPY, self.params, t, L, Ld, x["activation"], x["fibre_length"])
+        return s, x
+
+    def switching(self, t: float, y: np.ndarray, d: dict) -> np.ndarray | None:
+        """Switching functions of the plugin's discrete history (flat) or None."""
+        if not self.plugin.discrete_states and type(self.plugin).switching_functions is \
+                MuscleModel.switching_functions:
+            return None
+        s, x = self._context(t, y)
+        g = self.plugin.switching_functions(self.params, s, x, d)
+        return None if g is None else np.asarray(g).ravel()
+
+    def update(self, t: float, y: np.ndarray, d: dict) -> tuple[np.ndarray, dict]:
+        """Discrete update of the plugin at ``(t, y)``: new (y, d)."""
+        s, x = self._context(t, y)
+        h, d2 = self.plugin.update_discrete(self.params, s, {k: v.copy() for k, v in x.items()},
+                                            d)
+        y2 = y.copy()
+        y2[self.nq + self.nv:] = self.layout.pack(h)
+        return y2, d2
+
+    # -- events ----------------------------------------------------------------------------------
+    def vertical_grf(self, y: np.ndarray) -> float:
+        """Total vertical ground reaction (N) at state ``y``."""
+        q, v = y[:self.nq], y[self.nq:self.nq + self.nv]
+        cs = contact_dynamics(self.cm, self.model, self.data, q, v)
+        return float(cs.forces[:, 1].sum())
+
+    def com(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Centre of mass (3,) m and its velocity (3,) m/s at state ``y``."""
+        q, v = y[:self.nq], y[self.nq:self.nq + self.nv]
+        c = pin.centerOfMass(self.model, self.data, q, v)
+        return np.array(c), np.array(self.data.vcom[0])
+
+    def events(self, stop_at_apex: bool) -> list[Callable[[float, np.ndarray, dict], float]]:
+        """[take-off, apex] watched event functions for :func:`integrate_hybrid`."""
+        def takeoff(t: float, y: np.ndarray, d: dict) -> float:
+            return self.vertical_grf(y) - _TAKEOFF_FORCE_N
+
+        def apex(t: float, y: np.ndarray, d: dict) -> float:
+            if self.vertical_grf(y) >= _TAKEOFF_FORCE_N:
+                return 1.0
+            return float(self.com(y)[1][1])
+
+        takeoff.direction = -1  # type: ignore[attr-defined]
+        apex.direction = -1  # type: ignore[attr-defined]
+        apex.terminal = stop_at_apex  # type: ignore[attr-defined]
+        return [takeoff, apex]
+
+    # -- initial state -------------------------------------------------------------------------
+    def initial_state(
+        self, q0: np.ndarray, v0: np.ndarray | None = None, activation: np.ndarray | None = None
+    ) -> tuple[np.ndarray, dict]:
+        """State with fibres in static equilibrium at ``activation`` (default: u(0))."""
+        v0 = np.zeros(self.nv) if v0 is None else np.asarray(v0, float)
+        a0 = np.clip(self.excitation(0.0), 0.0, 1.0) if activation is None else np.asarray(
+            activation, float)
+        L, _ = mtu_lengths_and_velocities(self.paths, self.data, q0, v0)
+        lm = static_fibre_length(self.params, L, a0)
+        x = {"activation": a0, "fibre_length": lm, **self.plugin.initial_history(self.n_mtu)}
+        y0 = np.concatenate([q0, v0, self.layout.pack(x)])
+        return y0, self.plugin.initial_discrete(self.n_mtu)
+
+    def atol(self, base: float) -> np.ndarray:
+        """Absolute tolerances per state: ``base`` for q (m, rad), 10x for v, muscles."""
+        tol = np.full(self.n_y, base)
+        tol[self.nq:self.nq + self.nv] = 10 * base
+        return tol
+
+
+@cache
+def _default_body() -> Body:
+    return load_body()
+
+
+def build_jumper(muscle_model: str | MuscleModel, **kwargs: Any) -> Jumper:
+    """A :class:`Jumper` (convenience alias)."""
+    return Jumper(muscle_model, **kwargs)
+
+
+# ---------------------------------------------------------------------------------------------
+# results
+# ---------------------------------------------------------------------------------------------
+
+from histmuscle.simulate.results import Trajectory  # noqa: E402  (after Jumper, avoids cycle)
+
+
+def simulate(
+    jumper: Jumper,
+    y0: np.ndarray,
+    d0: dict,
+    duration_s: float,
+    output_dt_s: float = 0.002,
+    method: str = "BDF",
+    rtol: float = 1e-5,
+    atol: float = 1e-6,
+    stop_at_apex: bool = True,
+    max_step: float = np.inf,
+    use_jacobian: bool = True,
+    standing_com_y_m: float | None = None,
+) -> Trajectory:
+    """Integrate ``jumper`` from ``(y0, d0)`` for ``duration_s`` s and collect the results.
+
+    Raises RuntimeError naming the time and the reason when the integration fails.
+    """
+    if not (np.isfinite(duration_s) and duration_s > 0):
+        raise ValueError(f"duration_s must be positive and finite, got {duration_s}")
+    n_out = int(np.floor(duration_s / output_dt_s + 1e-9))
+    t_eval = np.linspace(0.0, n_out * output_dt_s, n_out + 1)
+    if t_eval[-1] < duration_s - 1e-12:
+        t_eval = np.append(t_eval, duration_s)
+    jac = jumper.jacobian if (use_jacobian and method in ("BDF", "Radau")) else None
+    system = HybridSystem(jumper.rhs, jumper.switching, jumper.update, jac)
+    n_rhs0, n_jac0 = jumper.n_rhs, jumper.n_jac
+    wall0 = time.perf_counter()
+    try:
+        with np.errstate(over="raise", invalid="raise"):
+            sol = integrate_hybrid(system, y0, d0, t_eval, method=method, rtol=rtol,
+                                   atol=jumper.atol(atol), max_step=max_step,
+                                   events=jumper.events(stop_at_apex))
+    except (RuntimeError, FloatingPointError, ValueError, np.linalg.LinAlgError) as exc:
+        raise RuntimeError(f"jumper integration failed ({jumper.plugin.name}): {exc}") from exc
+    wall = time.perf_counter() - wall0
+    traj = Trajectory.from_solution(jumper, sol, standing_com_y_m=standing_com_y_m)
+    traj.wall_time_s = wall
+    traj.n_rhs = jumper.n_rhs - n_rhs0
+    traj.n_jac = jumper.n_jac - n_jac0
+    traj.n_steps = sol.n_steps
+    return traj
+
+
+def _load_pattern(excitations: ExcitationPattern | str | Path | None) -> ExcitationPattern:
+    if excitations is None:
+        return ExcitationPattern.from_json(DEFAULT_EXCITATIONS)
+    if isinstance(excitations, ExcitationPattern):
+        return excitations
+    return ExcitationPattern.from_json(excitations)
+
+
+def simulate_jump(
+    muscle_model: str,
+    excitations: ExcitationPattern | str | Path | None = None,
+    duration_s: float = 1.5,
+    *,
+    output_dt_s: float = 0.002,
+    method: str = "BDF",
+    rtol: float = 1e-5,
+    atol: float = 1e-6,
+    stop_at_apex: bool = True,
+    **posture_options: Any,
+) -> Trajectory:
+    """Simulate a jump from the standing posture of :func:`histmuscle.model.posture.standing`.
+
+    ``excitations``: a pattern, a JSON path, or None for ``data/default_excitations.json``.
+    Initial activations are the pattern's excitations at t = 0 (the default pattern starts with
+    the standing activations, so the body starts in equilibrium); fibres start in static
+    equilibrium. Integration stops at ``duration_s`` or at the apex (``stop_at_apex``).
+    Errors: unknown plugin -> the registry's ValueError; bad excitations -> the excitation
+    module's errors; failed integration -> RuntimeError with the time and the reason.
+    """
+    from histmuscle.model.posture import standing_posture
+
+    plugin = registry.get(muscle_model)
+    pattern = _load_pattern(excitations)
+    t0 = time.perf_counter()
+    posture = standing_posture(**posture_options)
+    jumper = Jumper(plugin, pattern)
+    y0, d0 = jumper.initial_state(posture.q)
+    traj = simulate(jumper, y0, d0, duration_s, output_dt_s, method, rtol, atol, stop_at_apex,
+                    standing_com_y_m=posture.com_y_m)
+    traj.total_wall_time_s = time.perf_counter() - t0
+    return traj
+
+
+def simulate_to_dir(
+    muscle_model: str, excitations_path: str | None, duration_s: float, out_dir: str
+) -> dict:
+    """Simulate a jump and write ``summary.json``, ``grf.csv``, ``kinematics.csv``,
+    ``muscles.csv`` and PNG plots into ``out_dir`` (created). Returns the summary dict."""
+    traj = simulate_jump(muscle_model, excitations_path, duration_s)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    traj.write(out)
+    return traj.summary()

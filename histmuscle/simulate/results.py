@@ -1,0 +1,275 @@
+"""Results of a whole-body simulation: the :class:`Trajectory`, its CSV files, summary, plots."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from histmuscle.simulate.hybrid import HybridSolution
+    from histmuscle.simulate.jumper import Jumper
+
+G = 9.81  # m/s^2, as the body's gravity
+
+
+@dataclass
+class Trajectory:
+    """Time series of one jumper run (SI units; forces N; lengths m; angles rad).
+
+    Arrays are (n_t, ...) at the output times ``time_s``. ``grf_N`` is the ground reaction
+    summed over both feet, (n_t, 2) as (fx, fy), y up. ``com_m``/``com_velocity_m_per_s`` are
+    (n_t, 2) (x, y). Muscle arrays are (n_t, n_mtu) in ``mtu_names`` order.
+    """
+
+    muscle_model: str
+    time_s: np.ndarray
+    coordinate_names: tuple[str, ...]
+    q: np.ndarray
+    v: np.ndarray
+    mtu_names: tuple[str, ...]
+    force_N: np.ndarray
+    fe_N: np.ndarray
+    fd_N: np.ndarray
+    activation: np.ndarray
+    excitation: np.ndarray
+    fibre_length_m: np.ndarray
+    grf_N: np.ndarray
+    com_m: np.ndarray
+    com_velocity_m_per_s: np.ndarray
+    com_acceleration_m_per_s2: np.ndarray
+    body_mass_kg: float
+    standing_com_y_m: float
+    takeoff_time_s: float | None = None
+    apex_time_s: float | None = None
+    wall_time_s: float = float("nan")
+    total_wall_time_s: float = float("nan")
+    n_rhs: int = 0
+    n_jac: int = 0
+    n_steps: int = 0
+    n_discrete_events: int = 0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    # -- construction --------------------------------------------------------------------------
+    @classmethod
+    def from_solution(
+        cls, jumper: Jumper, sol: HybridSolution, standing_com_y_m: float | None = None
+    ) -> Trajectory:
+        """Evaluate forces, GRF and COM at every output sample of ``sol``."""
+        import pinocchio as pin
+
+        n_t, n = sol.t.size, jumper.n_mtu
+        arrs = {k: np.empty((n_t, n)) for k in ("force", "fe", "fd", "act", "u", "lm")}
+        grf = np.empty((n_t, 2))
+        com = np.empty((n_t, 2))
+        vcom = np.empty((n_t, 2))
+        acom = np.empty((n_t, 2))
+        nq, nv = jumper.nq, jumper.nv
+        l_opt = jumper.params.l_opt_m
+        counters = (jumper.n_rhs, jumper.n_jac)
+        for i, (t, y, d) in enumerate(zip(sol.t, sol.y, sol.discrete, strict=True)):
+            r = jumper.evaluate(float(t), y, d, full=True)
+            out, ctx = r["outputs"], r["ctx"]
+            arrs["force"][i] = out.tendon_force_N
+            arrs["fe"][i] = out.fe_N
+            arrs["fd"][i] = out.fd_N
+            arrs["act"][i] = ctx.activation
+            arrs["u"][i] = r["excitation"]
+            arrs["lm"][i] = ctx.fibre_length * l_opt
+            if r["contact"] is not None:
+                grf[i] = r["contact"].forces[:, :2].sum(axis=0)
+            else:
+                grf[i] = 0.0
+            c = pin.centerOfMass(jumper.model, jumper.data, r["q"], r["v"], r["a"])
+            com[i] = np.asarray(c)[:2]
+            vcom[i] = np.asarray(jumper.data.vcom[0])[:2]
+            acom[i] = np.asarray(jumper.data.acom[0])[:2]
+        jumper.n_rhs, jumper.n_jac = counters
+        takeoff = sol.t_events[0][0] if sol.t_events and sol.t_events[0] else None
+        apex = None
+        if len(sol.t_events) > 1 and sol.t_events[1]:
+            apex = sol.t_events[1][0]
+        return cls(
+            muscle_model=jumper.plugin.name,
+            time_s=np.asarray(sol.t, dtype=float),
+            coordinate_names=jumper.body.coordinate_names,
+            q=sol.y[:, :nq].copy(),
+            v=sol.y[:, nq:nq + nv].copy(),
+            mtu_names=jumper.table.names,
+            force_N=arrs["force"],
+            fe_N=arrs["fe"],
+            fd_N=arrs["fd"],
+            activation=arrs["act"],
+            excitation=arrs["u"],
+            fibre_length_m=arrs["lm"],
+            grf_N=grf,
+            com_m=com,
+            com_velocity_m_per_s=vcom,
+            com_acceleration_m_per_s2=acom,
+            body_mass_kg=jumper.mass_kg,
+            standing_com_y_m=float(com[0, 1] if standing_com_y_m is None else standing_com_y_m),
+            takeoff_time_s=takeoff,
+            apex_time_s=apex,
+            n_discrete_events=sol.n_events,
+        )
+
+    # -- scalar outcomes -------------------------------------------------------------------------
+    def jump_height(self) -> tuple[float, str]:
+        """(COM rise above standing at the apex, m; how it was obtained).
+
+        ``apex``: simulated apex; ``ballistic``: airborne at the end, apex extrapolated from
+        the last COM height and vertical velocity; ``none``: no take-off (NaN).
+        """
+        if self.apex_time_s is not None:
+            k = int(np.argmin(np.abs(self.time_s - self.apex_time_s)))
+            return float(self.com_m[k, 1] - self.standing_com_y_m), "apex"
+        if self.takeoff_time_s is not None:
+            y, vy = self.com_m[-1, 1], self.com_velocity_m_per_s[-1, 1]
+            return float(y + max(vy, 0.0) ** 2 / (2 * G) - self.standing_com_y_m), "ballistic"
+        return float("nan"), "none"
+
+    def summary(self) -> dict[str, Any]:
+        """Scalar outcomes (JSON-ready; NaN -> None)."""
+        h, how = self.jump_height()
+        weight = self.body_mass_kg * G
+        k_to = None
+        if self.takeoff_time_s is not None:
+            k_to = int(np.argmin(np.abs(self.time_s - self.takeoff_time_s)))
+        s = {
+            "muscle_model": self.muscle_model,
+            "jump_height_m": h,
+            "jump_height_method": how,
+            "takeoff_time_s": self.takeoff_time_s,
+            "apex_time_s": self.apex_time_s,
+            "takeoff_com_velocity_m_per_s": (
+                float(self.com_velocity_m_per_s[k_to, 1]) if k_to is not None else None),
+            "peak_vertical_grf_bw": float(np.max(self.grf_N[:, 1]) / weight),
+            "min_vertical_grf_bw": float(np.min(self.grf_N[: (k_to or len(self.time_s)), 1])
+                                         / weight),
+            "com_lowering_m": float(self.standing_com_y_m - np.min(
+                self.com_m[: (k_to or len(self.time_s)), 1])),
+            "body_mass_kg": self.body_mass_kg,
+            "standing_com_y_m": self.standing_com_y_m,
+            "end_time_s": float(self.time_s[-1]),
+            "wall_time_s": self.wall_time_s,
+            "total_wall_time_s": self.total_wall_time_s,
+            "n_rhs": self.n_rhs,
+            "n_jacobians": self.n_jac,
+            "n_steps": self.n_steps,
+            "n_discrete_events": self.n_discrete_events,
+            "peak_fe_N": float(np.max(self.fe_N)),
+            "peak_fd_N": float(np.max(self.fd_N)),
+        }
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                for k, v in s.items()}
+
+    # -- files -----------------------------------------------------------------------------------
+    def grf_columns(self) -> dict[str, np.ndarray]:
+        return {"time_s": self.time_s, "fx_N": self.grf_N[:, 0], "fy_N": self.grf_N[:, 1]}
+
+    def kinematics_columns(self) -> dict[str, np.ndarray]:
+        cols = {"time_s": self.time_s}
+        for i, name in enumerate(self.coordinate_names):
+            unit = "m" if name in ("trunk_tx", "trunk_ty") else "rad"
+            cols[f"{name}_{unit}"] = self.q[:, i]
+        cols["com_x_m"] = self.com_m[:, 0]
+        cols["com_y_m"] = self.com_m[:, 1]
+        return cols
+
+    def muscle_columns(self) -> dict[str, np.ndarray]:
+        cols = {"time_s": self.time_s}
+        for i, name in enumerate(self.mtu_names):
+            cols[f"{name}_force_N"] = self.force_N[:, i]
+            cols[f"{name}_fe_N"] = self.fe_N[:, i]
+            cols[f"{name}_fd_N"] = self.fd_N[:, i]
+            cols[f"{name}_activation"] = self.activation[:, i]
+            cols[f"{name}_excitation"] = self.excitation[:, i]
+            cols[f"{name}_fibre_length_m"] = self.fibre_length_m[:, i]
+        return cols
+
+    def write(self, out_dir: str | Path, plots: bool = True) -> None:
+        """Write summary.json, grf.csv, kinematics.csv, muscles.csv (+ PNG plots)."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        _write_csv(out / "grf.csv", self.grf_columns())
+        _write_csv(out / "kinematics.csv", self.kinematics_columns())
+        _write_csv(out / "muscles.csv", self.muscle_columns())
+        with open(out / "summary.json", "w", encoding="utf-8") as fh:
+            json.dump(self.summary(), fh, indent=2)
+            fh.write("\n")
+        if plots:
+            self.plot(out)
+
+    def plot(self, out_dir: str | Path) -> list[Path]:
+        """PNG plots: GRF, joint angles, COM height, a few muscles. Returns the paths."""
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        out = Path(out_dir)
+        t = self.time_s
+        files = []
+        weight = self.body_mass_kg * G
+
+        def save(fig: Any, name: str) -> None:
+            for ax in fig.axes:
+                if self.takeoff_time_s is not None:
+                    ax.axvline(self.takeoff_time_s, color="0.6", ls="--", lw=0.8)
+                ax.set_xlabel("time (s)")
+            fig.tight_layout()
+            fig.savefig(out / name, dpi=110)
+            plt.close(fig)
+            files.append(out / name)
+
+        fig, ax = plt.subplots(figsize=(6, 3.5))
+        ax.plot(t, self.grf_N[:, 1] / weight, label="vertical")
+        ax.plot(t, self.grf_N[:, 0] / weight, label="horizontal")
+        ax.set_ylabel("GRF (BW)")
+        ax.legend()
+        ax.set_title(f"Ground reaction ({self.muscle_model})")
+        save(fig, "grf.png")
+
+        fig, ax = plt.subplots(figsize=(6, 3.5))
+        for name in ("hip_r", "knee_r", "ankle_r", "midfoot_r", "toe_r"):
+            if name in self.coordinate_names:
+                ax.plot(t, np.degrees(self.q[:, self.coordinate_names.index(name)]), label=name)
+        ax.set_ylabel("angle (deg)")
+        ax.legend(fontsize=8)
+        ax.set_title("Joint angles (right leg)")
+        save(fig, "joint_angles.png")
+
+        fig, ax = plt.subplots(figsize=(6, 3.5))
+        ax.plot(t, self.com_m[:, 1])
+        ax.axhline(self.standing_com_y_m, color="0.6", lw=0.8)
+        ax.set_ylabel("COM height (m)")
+        ax.set_title("Centre of mass")
+        save(fig, "com_height.png")
+
+        picks = [n for n in ("glut_max_r", "vas_lat_r", "soleus_r", "med_gas_r")
+                 if n in self.mtu_names]
+        fig, axes = plt.subplots(len(picks), 1, figsize=(6, 2.0 * len(picks)), sharex=True)
+        for ax, name in zip(np.atleast_1d(axes), picks, strict=True):
+            i = self.mtu_names.index(name)
+            ax.plot(t, self.force_N[:, i], label="force")
+            ax.plot(t, self.fe_N[:, i], label="FE")
+            ax.plot(t, self.fd_N[:, i], label="FD")
+            ax.set_ylabel(f"{name} (N)", fontsize=8)
+        np.atleast_1d(axes)[0].legend(fontsize=7)
+        save(fig, "muscles.png")
+        return files
+
+
+def _write_csv(path: Path, cols: dict[str, np.ndarray]) -> None:
+    names = list(cols)
+    data = np.column_stack([np.asarray(cols[k], dtype=float) for k in names])
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(names)
+        for row in data:
+            w.writerow([f"{x:.9g}" for x in row])

@@ -1,0 +1,52 @@
+"""The command line: subcommands run, bad input gives a one-line error (exit 2), not a traceback."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+
+import pytest
+
+from histmuscle.cli import main
+from histmuscle.muscles import registry
+
+
+def test_plugins_lists_every_registered_model(capsys):
+    assert main(["plugins"]) == 0
+    out = capsys.readouterr().out
+    for name in registry.available():
+        assert name in out
+
+
+def test_unknown_plugin_is_a_clean_usage_error():
+    proc = subprocess.run(
+        [sys.executable, "-m", "histmuscle.cli", "cycles", "--out", "x", "--plugins", "hil"],
+        capture_output=True, text=True,
+    )
+    assert proc.returncode == 2
+    assert "unknown muscle model 'hil'" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_missing_traces_folder_is_a_clean_error(tmp_path, capsys):
+    code = main(["insitu", "--traces", str(tmp_path / "none"), "--out", str(tmp_path)])
+    assert code == 2
+    assert "not found" in capsys.readouterr().err
+
+
+def test_cycles_writes_the_table(tmp_path):
+    assert main(["cycles", "--out", str(tmp_path), "--plugins", "hill_fd_fe"]) == 0
+    with open(tmp_path / "cycles.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert list(rows[0]) == ["plugin", "cycle", "preceding_mm", "final_force_N"]
+    assert {(r["cycle"], r["preceding_mm"]) for r in rows} == {
+        (c, p) for c in ("stretch_shorten", "shorten_stretch") for p in ("0", "2", "4")
+    }
+    assert (tmp_path / "cycles.png").stat().st_size > 1000
+
+
+@pytest.mark.slow
+def test_insitu_protocols_out_of_the_box(tmp_path):
+    assert main(["insitu", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "insitu_protocols.csv").is_file()
