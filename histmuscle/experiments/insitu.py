@@ -355,13 +355,14 @@ def plot_cycles(series: dict, path: str | Path) -> Path:
     import matplotlib.pyplot as plt
 
     plugins = list(dict.fromkeys(k[0] for k in series))
+    history, plain = plugins[-1], plugins[0]  # solid: last plugin; dotted: first, 0 mm only
     fig, axes = plt.subplots(2, 2, figsize=(9, 6), sharex=True)
     for j, cycle in enumerate(("stretch_shorten", "shorten_stretch")):
         for (plugin, c, pre), r in series.items():
-            if c != cycle:
+            if c != cycle or plugin not in (history, plain) or (plugin == plain and pre):
                 continue
-            ls = "-" if plugin == plugins[-1] else ":"
-            label = f"{plugin}, {pre} mm" if ls == "-" or pre == 0 else None
+            ls = "-" if plugin == history else ":"
+            label = f"{plugin}, {pre} mm before"
             axes[0][j].plot(r.time_s, r.force_N, ls, color=f"C{pre // 2}", label=label)
             axes[1][j].plot(r.time_s, (r.l_mtu_m - r.l_mtu_m[-1]) * 1e3, color=f"C{pre // 2}")
         axes[0][j].set_title(cycle.replace("_", "-"))
