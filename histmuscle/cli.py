@@ -95,6 +95,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_moment_arms(args: argparse.Namespace) -> int:
+    from histmuscle.model.moment_arm_curves import moment_arms_to_dir
+
+    summary = moment_arms_to_dir(args.out, args.osim)
+    for k, v in summary.items():
+        print(f"{k:16s} {v}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="histmuscle",
@@ -131,6 +140,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=1.2, help="simulated time, s")
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("moment-arms", help="moment arm of each muscle group over its joints")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--osim", type=Path, default=None,
+                   help="gait2392 .osim model: draw OpenSim 4.6's curves beside ours")
+    p.set_defaults(func=cmd_moment_arms)
     return ap
 
 

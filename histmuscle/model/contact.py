@@ -38,9 +38,12 @@ import math
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
+
+from histmuscle.maths import NUMPY, MathNamespace
 
 __all__ = [
     "ContactParams",
@@ -49,6 +52,10 @@ __all__ = [
     "ContactState",
     "GroundReaction",
     "smooth_ramp",
+    "smooth_ramp_m",
+    "normal_force",
+    "friction_force",
+    "element_forces",
     "contact_points_state",
     "contact_forces",
     "normal_forces",
@@ -66,6 +73,18 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 # ---------------------------------------------------------------------------------------------
 
 
+def smooth_ramp_m(m: MathNamespace, x: Any, width: float) -> Any:
+    """:func:`smooth_ramp` written against the math namespace ``m`` (numpy or CasADi).
+
+    ``width`` is a plain float (a model constant); ``x`` may be a numpy array or a CasADi
+    expression. Units are those of ``x``.
+    """
+    if width <= 0.0:
+        return m.fmax(x, 0.0)
+    xc = m.fmin(m.fmax(x, 0.0), width)
+    return m.where(x >= width, x, xc * xc * (2.0 * width - xc) / (width * width))
+
+
 def smooth_ramp(x: np.ndarray | float, width: float) -> np.ndarray:
     """C1 ramp: 0 for ``x <= 0``, ``x`` for ``x >= width``, a cubic in between.
 
@@ -73,11 +92,99 @@ def smooth_ramp(x: np.ndarray | float, width: float) -> np.ndarray:
     at both ends, it is monotonic and lies in ``[0, x]``. ``width = 0`` gives ``max(x, 0)``.
     Units are those of ``x`` (and ``width``).
     """
-    x = np.asarray(x, dtype=float)
-    if width <= 0.0:
-        return np.maximum(x, 0.0)
-    xc = np.minimum(np.maximum(x, 0.0), width)
-    return np.where(x >= width, x, xc * xc * (2.0 * width - xc) / (width * width))
+    return smooth_ramp_m(NUMPY, np.asarray(x, dtype=float), width)
+
+
+def _power(m: MathNamespace, x: Any, exponent: float) -> Any:
+    """``x ** exponent`` for ``x >= 0``, exactly 0 at ``x = 0`` with a NaN-free derivative.
+
+    The guard matters for CasADi: the derivative of ``x sqrt(x)`` at 0 evaluates
+    ``0 * inf``; the unselected branch of ``m.where`` does not propagate it.
+    """
+    if exponent == 1.0:
+        return x
+    if exponent == 0.0:
+        return 1.0
+    if exponent == 1.5:
+        return m.where(x > 0.0, x * m.sqrt(x), 0.0)
+    return m.where(x > 0.0, x**exponent, 0.0)
+
+
+def normal_force(
+    m: MathNamespace,
+    params: ContactParams,
+    penetration: Any,
+    penetration_rate: Any,
+    area: Any = 1.0,
+) -> tuple[Any, Any]:
+    """Normal force (N, >= 0) of elements and their smoothed penetration (m).
+
+    Args:
+        m: math namespace (:data:`~histmuscle.maths.NUMPY` or ``casadi_namespace()``).
+        params: element constants.
+        penetration: geometric penetration ``y_ground - p_y``, m (negative above ground).
+        penetration_rate: ``-v_y``, m/s (positive while sinking in).
+        area: area factor(s) ``A`` multiplying the force (dimensionless).
+
+    Returns ``(f_n, d)`` with ``d`` the C1-smoothed penetration.
+    """
+    p = params
+    d = smooth_ramp_m(m, penetration, p.penetration_smoothing_m)
+    e = p.damping_velocity_exponent
+    if e == 1.0:
+        srate = penetration_rate
+    else:
+        sign = m.where(penetration_rate < 0.0, -1.0, m.where(penetration_rate > 0.0, 1.0, 0.0))
+        srate = sign * m.fabs(penetration_rate) ** e
+    elastic = p.stiffness * _power(m, d, p.stiffness_exponent)
+    damp = p.damping * _power(m, d, p.damping_penetration_exponent) * srate
+    fn = area * smooth_ramp_m(m, elastic + damp, p.force_smoothing_N)
+    return fn, d
+
+
+def friction_force(
+    m: MathNamespace,
+    params: ContactParams,
+    f_n: Any,
+    slip_x: Any,
+    slip_z: Any | None = None,
+) -> tuple[Any, Any]:
+    """Smoothed Coulomb friction (N) opposing the tangential velocity, ``|f_t| < mu f_n``.
+
+    With ``slip_z`` (m/s) the law is isotropic in the ground plane,
+    ``f_t = -mu f_n tanh(|v_t| / v_s) v_t / |v_t|``, returned as ``(f_x, f_z)``. Without it
+    (planar models, ``v_z = 0``) the same law reduces exactly to
+    ``f_x = -mu f_n tanh(v_x / v_s)``, which is smooth at ``v_x = 0`` (no ``|v|``), and
+    ``(f_x, None)`` is returned.
+    """
+    p = params
+    vs = p.slip_velocity_m_per_s
+    if slip_z is None:
+        return -p.friction_coefficient * f_n * m.tanh(slip_x * (1.0 / vs)), None
+    # s = |v_t| / v_slip, floored so that tanh(s)/s -> 1 (its limit) without a division by 0
+    s = m.fmax(m.sqrt(slip_x * slip_x + slip_z * slip_z) * (1.0 / vs), 1e-150)
+    scale = (f_n * m.tanh(s) / s) * (-p.friction_coefficient / vs)
+    return scale * slip_x, scale * slip_z
+
+
+def element_forces(
+    m: MathNamespace,
+    params: ContactParams,
+    penetration: Any,
+    penetration_rate: Any,
+    slip_x: Any,
+    slip_z: Any | None = None,
+    area: Any = 1.0,
+) -> tuple[Any, Any, Any]:
+    """The per-element force law, once for numpy and CasADi: ``(f_n, f_x, f_z)`` in N.
+
+    ``penetration`` = ``y_ground - p_y`` (m), ``penetration_rate`` = ``-v_y`` (m/s),
+    ``slip_x``/``slip_z`` the tangential velocity (m/s; ``slip_z=None`` for the planar,
+    smooth form, then ``f_z`` is None). See :func:`normal_force`, :func:`friction_force`.
+    """
+    fn, _ = normal_force(m, params, penetration, penetration_rate, area)
+    fx, fz = friction_force(m, params, fn, slip_x, slip_z)
+    return fn, fx, fz
 
 
 # ---------------------------------------------------------------------------------------------
@@ -513,17 +620,7 @@ def contact_points_state(
 
 def _normal_and_penetration(cm: ContactModel, pos: np.ndarray, vel: np.ndarray):
     p = cm.params
-    d = smooth_ramp(p.ground_height_m - pos[:, 1], p.penetration_smoothing_m)
-    rate = -vel[:, 1]
-    if p.damping_velocity_exponent == 1.0:
-        srate = rate
-    else:
-        srate = np.sign(rate) * np.abs(rate) ** p.damping_velocity_exponent
-    b, dd = p.stiffness_exponent, p.damping_penetration_exponent
-    elastic = p.stiffness * (d * np.sqrt(d) if b == 1.5 else d**b)
-    damp = p.damping * (d if dd == 1.0 else d**dd) * srate
-    fn = cm.area * smooth_ramp(elastic + damp, p.force_smoothing_N)
-    return fn, d
+    return normal_force(NUMPY, p, p.ground_height_m - pos[:, 1], -vel[:, 1], cm.area)
 
 
 def normal_forces(cm: ContactModel, pos: np.ndarray, vel: np.ndarray) -> np.ndarray:
@@ -538,17 +635,12 @@ def contact_forces(cm: ContactModel, pos: np.ndarray, vel: np.ndarray) -> np.nda
     :func:`contact_points_state`. Column 1 is the normal force, columns 0 and 2 the smoothed
     Coulomb friction, opposing the tangential velocity and bounded by ``mu f_n``.
     """
-    p = cm.params
     fn = normal_forces(cm, pos, vel)
-    vx, vz = vel[:, 0], vel[:, 2]
-    # s = |v_t| / v_slip, floored so that tanh(s)/s -> 1 (its limit) without a division by 0
-    s = np.maximum(np.sqrt(vx * vx + vz * vz) * (1.0 / p.slip_velocity_m_per_s), 1e-150)
-    scale = fn * np.tanh(s) / s
-    scale *= -p.friction_coefficient / p.slip_velocity_m_per_s
+    fx, fz = friction_force(NUMPY, cm.params, fn, vel[:, 0], vel[:, 2])
     out = np.empty((fn.shape[0], 3))
-    out[:, 0] = scale * vx
+    out[:, 0] = fx
     out[:, 1] = fn
-    out[:, 2] = scale * vz
+    out[:, 2] = fz
     return out
 
 

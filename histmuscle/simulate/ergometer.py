@@ -45,6 +45,8 @@ class LengthProtocol:
             raise ValueError("length protocol corner times must be strictly increasing")
         object.__setattr__(self, "corner_times_s", t)
         object.__setattr__(self, "corner_lengths_m", ell)
+        # Slope of each segment; the hold after the last corner has slope 0.
+        object.__setattr__(self, "_slopes", np.append(np.diff(ell) / np.diff(t), 0.0))
 
     @classmethod
     def ramps(
@@ -64,11 +66,8 @@ class LengthProtocol:
 
     def velocity(self, t: float | np.ndarray) -> np.ndarray:
         """Lengthening velocity (m/s); right-continuous at the corners."""
-        t = np.asarray(t, dtype=float)
-        # Slope of each segment; the hold after the last corner has slope 0.
-        slopes = np.append(np.diff(self.corner_lengths_m) / np.diff(self.corner_times_s), 0.0)
         i = np.searchsorted(self.corner_times_s, t, side="right") - 1
-        return np.where(i >= 0, slopes[np.maximum(i, 0)], 0.0)
+        return np.where(i >= 0, self._slopes[np.maximum(i, 0)], 0.0)
 
 
 def fit_ramp_protocol(
