@@ -290,9 +290,11 @@ class SymbolicBody:
                 th = th + qi
                 r = (tx, ty)
             else:
-                ca_, sa_ = np.cos(th0 + el.angle_rad), np.sin(th0 + el.angle_rad)
-                if isinstance(th0, ca.SX):
-                    ca_, sa_ = ca.cos(th0 + el.angle_rad), ca.sin(th0 + el.angle_rad)
+                phi = th0 + el.angle_rad
+                if isinstance(phi, ca.SX):
+                    ca_, sa_ = ca.cos(phi), ca.sin(phi)
+                else:
+                    ca_, sa_ = float(np.cos(phi)), float(np.sin(phi))
                 ux, uy = (ca_, sa_) if el.kind == "PX" else (-sa_, ca_)
                 axis = (ux, uy)
                 r = (tx + ux * qi, ty + uy * qi)

@@ -31,6 +31,10 @@ Gotchas found against OpenSim 4.6 (see also the tests):
   and accepts rows with too few values; ``TimeSeriesTable`` reads a non-numeric value as
   NaN. :func:`read_table` is stricter: each of these is an :class:`OpenSimFileError` naming
   the file and line.
+* ``TimeSeriesTable`` keeps the name line as metadata ``header`` and every other
+  ``key=value`` line as metadata (``nRows``, ``nColumns``, ``inDegrees``, user keys), except
+  ``DataType``, which it consumes. Files written by OpenSim 4's ``STOFileAdapter`` have
+  ``version=3``, no name line and no ``nRows``/``nColumns``; :func:`read_table` reads both.
 * Column labels are tab-separated by ``TimeSeriesTable`` but split on whitespace by older
   readers: the writers refuse labels containing whitespace.
 """
@@ -121,8 +125,9 @@ def _check_columns(columns: Mapping[str, object], n: int,
         if not allow_nan:
             bad = np.flatnonzero(~np.isfinite(col))
             if bad.size:
+                k = int(bad[0])
                 raise ValueError(
-                    f"column {label!r}: non-finite value {col[bad[0]]!r} at row {bad[0]} "
+                    f"column {label!r}: non-finite value {float(col[k])!r} at row {k} "
                     "(OpenSim Storage stops reading there and TimeSeriesTable turns inf into "
                     "NaN); pass allow_nan=True to write NaN anyway")
         labels.append(label)

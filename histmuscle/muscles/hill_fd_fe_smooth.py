@@ -147,12 +147,15 @@ class HillFDFESmooth(HillFDFE):
         o = self.options
         wv, tol = o["smooth_velocity_width_lopt_per_s"], o["velocity_tolerance_lopt_per_s"]
         v = s.v_mtu_m_per_s / m.const(p.l_opt_m)
+        # v^2 / (v^2 + w^2): exactly 0 at v = 0, so an exactly isometric MTU leaks nothing
+        # through the tanh tails (which are e^(-2 tol / w) at v = 0).
+        moving = v * v / (v * v + wv * wv)
         return {
             "v": v,
             "active": m.smooth_step(s.activation - o["active_threshold"],
                                     o["smooth_activation_width"]),
-            "lengthening": m.smooth_step(v - tol, wv),
-            "shortening": m.smooth_step(-v - tol, wv),
+            "lengthening": moving * m.smooth_step(v - tol, wv),
+            "shortening": moving * m.smooth_step(-v - tol, wv),
         }
 
     def capped_stretch(self, m: MathNamespace, h: Mapping) -> Any:
