@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 from scipy.stats import qmc
 
 from histmuscle.maths import NUMPY, MathNamespace
@@ -417,11 +418,19 @@ def _cache_key(body: Body, table: MuscleTable, settings: Mapping[str, Any]) -> s
 
 
 def _fit_one(cols: np.ndarray, box: np.ndarray, q_fit: np.ndarray, L: np.ndarray,
-             dLdq: np.ndarray, degree: int, moment_weight: float) -> MtuPolynomial:
-    """Least squares on lengths and weighted derivatives (one MTU), Chebyshev basis."""
+             dLdq: np.ndarray, degree: int, moment_weight: float,
+             samples_per_term: int = 12, min_samples: int = 800) -> MtuPolynomial:
+    """Least squares on lengths and weighted derivatives (one MTU), Chebyshev basis.
+
+    Uses the first ``max(samples_per_term * T, min_samples)`` postures of the sample (a
+    uniform random subsample of the Latin hypercube) to keep the systems small.
+    """
     center = 0.5 * (box[cols, 0] + box[cols, 1])
     half = 0.5 * (box[cols, 1] - box[cols, 0])
     exps = monomial_exponents(len(cols), degree)
+    # enough postures for the number of unknowns (each gives 1 + k rows), not more
+    n_use = min(q_fit.shape[0], max(samples_per_term * len(exps), min_samples))
+    q_fit, L, dLdq = q_fit[:n_use], L[:n_use], dLdq[:n_use]
     x = [(q_fit[:, c] - c0) / h for c, c0, h in zip(cols, center, half, strict=True)]
     n = q_fit.shape[0]
     values, grads = _basis(NUMPY, x, exps)
@@ -433,7 +442,7 @@ def _fit_one(cols: np.ndarray, box: np.ndarray, q_fit: np.ndarray, L: np.ndarray
         rhs.append(moment_weight * dLdq[:, cols[i]])
     A = np.vstack(rows)
     b = np.concatenate(rhs)
-    coef = np.linalg.lstsq(A, b, rcond=None)[0]
+    coef = scipy.linalg.lstsq(A, b, lapack_driver="gelsy", check_finite=False)[0]
     return MtuPolynomial(cols.astype(int), center, half, exps, coef, degree)
 
 
@@ -447,7 +456,7 @@ def fit_path_surrogates(
     n_validate: int = 1500,
     max_degree: Mapping[int, int] | None = None,
     moment_weight: float = 1.0,
-    target_fraction: float = 0.8,
+    target_fraction: float = 0.6,
     crossing_tol_m: float = 1e-7,
     cache_path: str | Path | None = None,
     use_cache: bool = True,
@@ -508,6 +517,7 @@ def fit_path_surrogates(
             raise ValueError(f"MTU {table.names[k]!r} crosses no coordinate in the fit box")
         degree = INITIAL_DEGREE.get(cols.size, 4)
         top = max_deg.get(cols.size, 10)
+        best: tuple[float, MtuPolynomial, float, float] | None = None
         while True:
             poly = _fit_one(cols, box, q_fit, L_fit[:, k], -R_fit[:, k, :], degree,
                             moment_weight)
@@ -515,14 +525,17 @@ def fit_path_surrogates(
             eL = float(np.max(np.abs(length - L_val[:, k])))
             eR = float(np.max([np.max(np.abs(-g - R_val[:, k, j]))
                                for j, g in zip(cols, grads, strict=True)]))
-            ok = eL <= target_fraction * LENGTH_TOL_M and eR <= target_fraction * MOMENT_ARM_TOL_M
-            if ok or degree >= top:
+            score = max(eL / LENGTH_TOL_M, eR / MOMENT_ARM_TOL_M)
+            if best is None or score < best[0]:
+                best = (score, poly, eL, eR)
+            if score <= target_fraction or degree >= top:
                 break
             degree = min(top, degree + (1 if degree < 10 else 2))
+        _, poly, eL, eR = best
         polys.append(poly)
         err_L[k], err_R[k] = eL, eR
         if verbose:
-            print(f"{table.names[k]:>16s} coords {cols.tolist()} degree {degree}: "
+            print(f"{table.names[k]:>16s} coords {cols.tolist()} degree {poly.degree}: "
                   f"L {eL * 1e3:.4f} mm, r {eR * 1e3:.4f} mm")
     errors = {"length_m": err_L, "moment_arm_m": err_R,
               "ranges_rad": {body.coordinate_names[i]: box[i].tolist() for i in range(body.nq)},

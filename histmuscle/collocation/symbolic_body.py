@@ -30,6 +30,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -364,7 +365,8 @@ class SymbolicBody:
                 fy[p] = fy[p] + fy[e]
         return ca.vertcat(*tau)
 
-    def _frame_point(self, frame_id: int, local_point: np.ndarray | ca.SX):
+    def _frame_point(self, frame_id: int, local_point: np.ndarray | ca.SX
+                     ) -> tuple[Any, ca.SX]:
         """Angle of the frame's parent joint and world position (3,) of ``local_point``."""
         frame = self.model.frames[frame_id]
         j = int(frame.parentJoint)
@@ -408,18 +410,19 @@ class SymbolicBody:
             self._point_functions[fid] = (pos, vel)
         return self._point_functions[fid]
 
-    def frame_position(self, frame: str | int, q, local_point: Sequence[float] | None = None):
+    def frame_position(self, frame: str | int, q: Any,
+                       local_point: Sequence[float] | None = None) -> Any:
         """World position (3,) m of the frame origin, or of ``local_point`` (frame coords)."""
         lp = np.zeros(3) if local_point is None else np.asarray(local_point, dtype=float)
         return self.frame_point_functions(frame)[0](q, lp)
 
-    def frame_velocity(self, frame: str | int, q, v,
-                       local_point: Sequence[float] | None = None):
+    def frame_velocity(self, frame: str | int, q: Any, v: Any,
+                       local_point: Sequence[float] | None = None) -> Any:
         """World velocity (3,) m/s of the frame origin, or of ``local_point``."""
         lp = np.zeros(3) if local_point is None else np.asarray(local_point, dtype=float)
         return self.frame_point_functions(frame)[1](q, v, lp)
 
-    def frame_angle(self, frame: str | int, q):
+    def frame_angle(self, frame: str | int, q: Any) -> Any:
         """World orientation angle about z (rad) of a frame (planar frames only)."""
         fid = self.frame_index(frame)
         if self._frame_angle[fid] is None:

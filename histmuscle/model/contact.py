@@ -19,6 +19,12 @@ x-y). For an element at world position ``p`` moving with velocity ``v``:
 
       f_t = -mu f_n tanh(|v_t| / v_slip) v_t / |v_t|,   |f_t| < mu f_n.
 
+The per-element law (ramps, damping, friction) is :func:`element_forces` (with
+:func:`normal_force`, :func:`friction_force`, :func:`smooth_ramp_m`), written against the
+math namespace ``m`` of :mod:`histmuscle.maths`: the numpy code below calls it with ``NUMPY``
+and the direct-collocation model (:mod:`histmuscle.collocation.symbolic_body`) with
+``casadi_namespace()``, so both solvers share one source of truth.
+
 Usage inside an ODE right-hand side (set-up once, everything vectorised over the elements,
 one Pinocchio frame query per *segment frame*, not per element)::
 

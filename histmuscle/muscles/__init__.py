@@ -7,7 +7,7 @@
 """
 
 from histmuscle.muscles import hill, hill_fd, hill_fd_fe  # noqa: F401  (register built-ins)
-from histmuscle.muscles import hill_fd_fe_smooth  # noqa: F401  (register built-in)
+from histmuscle.muscles import hill_fd_fe_smooth as _smooth  # noqa: F401  (register built-in)
 from histmuscle.muscles.base import MuscleContext, MuscleModel, MuscleOutputs, mtu_dynamics
 from histmuscle.muscles.params import MuscleParams
 from histmuscle.muscles.registry import available, get, get_class, register

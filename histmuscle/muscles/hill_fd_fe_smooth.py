@@ -5,7 +5,7 @@ The equations are those of :mod:`hill_fd_fe` (McGowan, Neptune & Herzog 2013, Eq
 ``option_defaults``; Eq. 1a through :meth:`HillFDFE.residual`, FD through
 :meth:`HillFD.depression`). What changes is how the history is carried: there are no discrete
 states and no events (``discrete_states = ()``, :meth:`switching_functions` returns None);
-every switch of Eq. 5 is a smooth function with a width option, and the history is five ODE
+every switch of Eq. 5 is a smooth function with a width option, and the history is four ODE
 states. So CasADi + IPOPT can differentiate the whole model, and the forward simulator runs
 it as an ordinary (stiff) ODE.
 
@@ -38,11 +38,13 @@ History states (all >= 0 by construction; zero before any activity):
 Smooth functions and why each was chosen (default widths in brackets):
 
 - Velocity switches (``smooth_velocity_width_lopt_per_s`` [0.001 l_opt/s]):
-  S_len = step(v - tol), S_sh = step(-v - tol), centred on the edges of hill_fd_fe's dead
-  band tol = ``velocity_tolerance_lopt_per_s`` (0.01). The tanh tails leak: at v = 0 the
-  shortening switch is e^(-2 tol/w) ~ 2e-9 (default), which times 1/tau_reset is a decay of
-  dL of ~4e-7 /s while isometric. A width above ~tol/5 would bleed the residual FE away in a
-  few seconds of isometric hold, so keep w_v well below tol.
+  S_len = M(v) step(v - tol), S_sh = M(v) step(-v - tol), centred on the edges of hill_fd_fe's
+  dead band tol = ``velocity_tolerance_lopt_per_s`` (0.01), times M(v) = v^2 / (v^2 + w^2).
+  Without M the tanh tails leak e^(-2 tol / w) at v = 0: times 1/tau_reset, that would bleed
+  the residual FE away during a long isometric hold once w > ~tol / 5 (and make y relax
+  toward 1 while isometric). M is exactly 0 at v = 0 and ~1 beyond a few w, so an exactly
+  isometric MTU is exactly "isometric" (S_len = S_sh = 0) at any width. The width must stay
+  well below the slowest ramp (3 mm/s = 0.083 l_opt/s for the cat soleus).
 - Positive parts x^+ (velocity or force): x^2 step(x, w) / sqrt(x^2 + w^2): C-infinity,
   exactly 0 at x = 0 (no work or stretch is accumulated while exactly isometric, unlike
   ``smooth_max0`` which is w/2 there), >= 0 everywhere (so W, z and dL cannot go negative),
@@ -65,8 +67,18 @@ Smooth functions and why each was chosen (default widths in brackets):
   (blending an "infinite" cap would leak it into the other limbs).
 - Linear-form floor (``smooth_transient_width`` [0.01, fraction of A]): g(y) above.
 
-As in hill_fd_fe, FE and FD are multiplied by the activation. As every width -> 0 (and the time
-constants -> 0) the model approaches hill_fd_fe (``tests/muscles/test_smooth_plugin.py``).
+As in hill_fd_fe, FE and FD are multiplied by the activation.
+
+Sharp limit: as every width and fast time constant -> 0 the model approaches hill_fd_fe
+(``tests/muscles/test_smooth_plugin.py``: force RMSE on the nine Herzog & Leonard 2002 ramps
+and a stretch-shorten cycle falls with the width, <= 0.16 N at the defaults). Two residual
+differences do not vanish with the width, both from hill_fd_fe's limb switch: (1) its
+hysteresis moves the L = 1 and L = 0.85 switches to +-0.005 l_opt (the smooth limit is the
+paper's switch at exactly 1 and 0.85; against hill_fd_fe with a near-zero hysteresis the
+RMSE keeps falling); (2) its FE jump at L = 1 (plateau cap -> Eq. 1a, ~4 N for the cat soleus)
+makes the fibre recoil by ~0.002 l_opt, and that shortening is counted as FD work (~0.3 N
+transient FD, 0.08 N lasting), whatever the hysteresis; the smooth model crosses L = 1 with FE
+rising continuously and does no such work (the 9 mm stretches keep an RMSE floor ~0.1 N).
 """
 
 from __future__ import annotations
