@@ -264,7 +264,8 @@ def standing_posture(
     ``hip_flexion_rad`` (> 0 flexes) and ``knee_flexion_rad`` (> 0 flexes; the knee coordinate
     is negative in flexion) set the posture; ``com_forward_of_ankle_m`` places the COM (and so
     the centre of pressure) in front of the ankle, as in quiet standing (~4-5 cm); the rest is
-    solved (module docstring). Cached per arguments. RuntimeError if no equilibrium within the activation bounds is found.
+    solved (module docstring). Cached per arguments. RuntimeError if no equilibrium within
+    the activation bounds is found.
     """
     return _solve(float(hip_flexion_rad), -float(knee_flexion_rad),
                   float(com_forward_of_ankle_m), passive)

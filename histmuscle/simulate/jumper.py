@@ -171,6 +171,13 @@ class Jumper:
             self._joint_of_dof[iv:iv + n] = j
         # rows of T for each dof, restricted to the joints that carry path points
         self._T_dof = T[self._joint_of_dof][:, self.paths._joints]  # (nv, n_path_joints)
+        P = self.paths
+        n_seg = P._seg_a.size
+        self._seg_to_pt = np.zeros((P.n_points, n_seg))  # point force = sum of +-u F
+        self._seg_to_pt[P._seg_a, np.arange(n_seg)] = 1.0
+        self._seg_to_pt[P._seg_b, np.arange(n_seg)] = -1.0
+        self._pt_to_joint = np.zeros((len(P._joints), P.n_points))
+        self._pt_to_joint[P._pt_slot, np.arange(P.n_points)] = 1.0
 
     def muscle_generalized_forces(self, q: np.ndarray, force_N: np.ndarray) -> np.ndarray:
         """``R(q)^T F`` (nv,), N m / N, for MTU tensions ``force_N`` (n_mtu,).
@@ -187,14 +194,13 @@ class Jumper:
         pts, _r, rot, dp = _p._world_points(P, self.data, q)
         _, u = _p._segments(P, pts)
         fseg = u * force_N[P._seg_muscle][:, None]  # tension pulls a towards b
-        f = np.zeros((P.n_points, 3))
-        np.add.at(f, P._seg_a, fseg)
-        np.subtract.at(f, P._seg_b, fseg)
+        f = self._seg_to_pt @ fseg
         wr = np.empty((P.n_points, 6))
         wr[:, :3] = f
-        wr[:, 3:] = np.cross(pts, f)
-        W = np.zeros((len(P._joints), 6))
-        np.add.at(W, P._pt_slot, wr)
+        wr[:, 3] = pts[:, 1] * f[:, 2] - pts[:, 2] * f[:, 1]
+        wr[:, 4] = pts[:, 2] * f[:, 0] - pts[:, 0] * f[:, 2]
+        wr[:, 5] = pts[:, 0] * f[:, 1] - pts[:, 1] * f[:, 0]
+        W = self._pt_to_joint @ wr
         W_dof = self._T_dof @ W  # (nv, 6) subtree wrench seen by each dof
         tau = np.einsum("kv,vk->v", self.data.J, W_dof)
         if dp is not None:
