@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
 
 from histmuscle.resources import data_file
+
+# One BLAS thread per simulation process (set before numpy loads): with default threading and
+# a second busy process, one simulation ran 15x slower (REFERENCE section 7).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 def _plugins(text: str) -> tuple[str, ...]:
@@ -95,6 +100,30 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_jump(args: argparse.Namespace) -> int:
+    from histmuscle.optimize.jump import TrackingTarget, run_jump
+
+    if args.track and args.target_run:
+        raise ValueError("give either --track or --target-run, not both")
+    target = None
+    if args.target_run:
+        target = TrackingTarget.from_run(args.target_run)
+    elif args.track:
+        if not args.track_grf:
+            raise ValueError("--track FILE.mot needs --track-grf GRF.mot (experimental GRF)")
+        target = TrackingTarget.from_opensim(args.track, args.track_grf, args.body_mass)
+    budget = QUICK_BUDGET if args.quick else args.budget
+    summary = run_jump(args.out, args.muscle_model, args.optimizer, budget, args.seed, target,
+                       args.start, args.workers, args.dask_scheduler, args.resume)
+    for k in ("mode", "muscle_model", "optimizer", "evaluations", "best_cost", "jump_height_m",
+              "peak_vertical_grf_bw", "com_lowering_m", "optimization_wall_time_s"):
+        print(f"{k:26s} {summary.get(k)}")
+    return 0
+
+
+QUICK_BUDGET = 60
+
+
 def cmd_moment_arms(args: argparse.Namespace) -> int:
     from histmuscle.model.moment_arm_curves import moment_arms_to_dir
 
@@ -140,6 +169,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=1.2, help="simulated time, s")
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("jump", help="optimise a countermovement jump (paper Figs. 5-6)")
+    p.add_argument("--muscle-model", type=lambda s: _plugins(s)[0], default="hill")
+    p.add_argument("--optimizer", choices=("sa", "cmaes"), default="cmaes")
+    p.add_argument("--budget", type=int, default=2000, help="number of simulations")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--track", type=Path, help="experimental kinematics .mot/.sto to track")
+    p.add_argument("--track-grf", type=Path, help="experimental GRF .mot (with --track)")
+    p.add_argument("--body-mass", type=float, default=71.2, help="subject mass for --track, kg")
+    p.add_argument("--target-run", type=Path, help="a previous run's --out folder to track")
+    p.add_argument("--start", type=Path, help="a previous run's --out folder to start from")
+    p.add_argument("--workers", type=int, default=1, help="parallel simulations")
+    p.add_argument("--dask-scheduler", help="evaluate on a Dask cluster at this address")
+    p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.json")
+    p.add_argument("--quick", action="store_true",
+                   help=f"a {QUICK_BUDGET}-simulation demo (a few minutes)")
+    p.add_argument("--out", type=Path, required=True)
+    p.set_defaults(func=cmd_jump)
 
     p = sub.add_parser("moment-arms", help="moment arm of each muscle group over its joints")
     p.add_argument("--out", type=Path, required=True)

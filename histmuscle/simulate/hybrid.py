@@ -85,8 +85,7 @@ def integrate_hybrid(
     y, d = system.update(t, y, d0)
     out_y = np.empty((t_eval.size, y.size))
     out_d: list[Discrete] = [d] * t_eval.size
-    out_y[0] = y
-    k_out = 1  # next output index
+    k_out = 0  # next output index
     n_steps = n_events = 0
     event_times: list[float] = []
     watched = list(events)
@@ -94,22 +93,40 @@ def integrate_hybrid(
     t_terminal: float | None = None
     w_prev = [float(g(t, y, d)) for g in watched]
 
-    def record(dense: Callable[[float], np.ndarray], t_hi: float) -> None:
+    def record(dense: Callable[[float], np.ndarray], t_hi: float, inclusive: bool = True) -> None:
+        """Outputs inside a step; one at an event/stop time waits for the update there."""
         nonlocal k_out
-        while k_out < t_eval.size and t_eval[k_out] <= t_hi:
+        while k_out < t_eval.size and (
+            t_eval[k_out] < t_hi or (inclusive and t_eval[k_out] == t_hi)
+        ):
             out_y[k_out] = dense(t_eval[k_out])
             out_d[k_out] = d
             k_out += 1
 
+    def record_now() -> None:
+        """Outputs at the current time ``t``, after a discrete update."""
+        nonlocal k_out
+        while k_out < t_eval.size and t_eval[k_out] <= t:
+            out_y[k_out] = y
+            out_d[k_out] = d
+            k_out += 1
+
+    record_now()
+
     for stop in stops:
         while t < stop:
-            def fun(tt: float, yy: np.ndarray, _d: Discrete = d) -> np.ndarray:
+            # Inputs switch at a stop time and take their new value there; inside the
+            # segment the right-hand side must see their left limit, so time is capped
+            # just below the stop.
+            t_cap = float(np.nextafter(stop, -np.inf))
+
+            def fun(tt: float, yy: np.ndarray, _d: Discrete = d, _c: float = t_cap) -> np.ndarray:
                 n_rhs[0] += 1
-                return system.rhs(tt, yy, _d)
+                return system.rhs(min(tt, _c), yy, _d)
 
             kwargs: dict[str, Any] = {"rtol": rtol, "atol": atol, "max_step": max_step}
             if system.jac is not None and method in ("BDF", "Radau", "LSODA"):
-                kwargs["jac"] = lambda tt, yy, _d=d: system.jac(tt, yy, _d)
+                kwargs["jac"] = lambda tt, yy, _d=d, _c=t_cap: system.jac(min(tt, _c), yy, _d)
             solver = _METHODS[method](fun, t, y, stop, **kwargs)
             g_prev = _signs(system.switching(t, y, d))
             switched = False
@@ -130,9 +147,10 @@ def integrate_hybrid(
                             record(dense, hit)
                             t_terminal, y = hit, dense(hit)
                             break
-                    record(dense, t_hi)
+                    record(dense, t_hi, inclusive=False)
                     t, y = t_hi, dense(t_hi)
                     y, d = system.update(t, y, d)
+                    record_now()
                     n_events += 1
                     event_times.append(t)
                     if n_events > max_events:
@@ -145,13 +163,14 @@ def integrate_hybrid(
                         record(dense, hit)
                         t_terminal, y = hit, dense(hit)
                         break
-                record(dense, solver.t)
+                record(dense, solver.t, inclusive=solver.status == "running")
                 g_prev = g_new
             if t_terminal is not None:
                 break
             if not switched:
                 t, y = stop, solver.y.copy()
                 y, d = system.update(t, y, d)
+                record_now()
         if t_terminal is not None:
             break
     if t_terminal is not None:

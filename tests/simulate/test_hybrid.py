@@ -110,20 +110,9 @@ def test_switched_rhs_piecewise_linear(method: str) -> None:
     np.testing.assert_array_equal(dirs[inside], np.where(phase < 1.0, 1.0, -1.0)[inside])
 
 
-# integrate_hybrid evaluates the rhs *at* the stop time while integrating the segment that
-# ends there, so a right-continuous input (like Stimulation.excitation and
-# LengthProtocol.velocity) enters the last step with the next segment's value: the result is
-# right only to the tolerance. LSODA happens to be exact; the others are not. Fix: evaluate
-# the rhs at min(t, nextafter(stop, -inf)) inside a segment (reported to the lead).
-_LEFT_LIMIT_BUG = pytest.mark.xfail(
-    strict=True, reason="hybrid.py: rhs evaluated at the stop time from the wrong side"
-)
-
-
 @pytest.mark.parametrize(
     "method",
-    ["LSODA", pytest.param("RK45", marks=_LEFT_LIMIT_BUG),
-     pytest.param("BDF", marks=_LEFT_LIMIT_BUG), pytest.param("Radau", marks=_LEFT_LIMIT_BUG)],
+    ["LSODA", "RK45", "BDF", "Radau"],
 )
 def test_tstop_discontinuous_input(method: str) -> None:
     """dy/dt = u(t), u = 1 before t* and -2 from t* on (right-continuous): exact with t* a stop."""

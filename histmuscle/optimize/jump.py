@@ -1,0 +1,286 @@
+"""The countermovement-jump optimisation problem (paper Figs. 5-6): decision vector, costs.
+
+Decision vector (documented bounds in :data:`BOUNDS`):
+
+- ``[0:2]``: initial posture, hip and knee flexion (rad); the rest of the posture and the
+  standing activations follow from :func:`histmuscle.model.posture.standing_posture`
+  (static standing with slightly flexed legs, as the paper's starting guess);
+- then, per muscle group (13, in :data:`~histmuscle.model.excitations.GROUPS` order), bursts
+  2-4 as (onset_s, duration_s, magnitude): 117 values. Burst 1 of every group is the
+  *standing* burst: a Hann window on [-0.3, 0.3] s whose peak at t = 0 is the group's
+  standing activation, so every candidate starts in static equilibrium; its decay is the
+  unweighting. With the paper's 4 bursts x 13 groups, 3 of each group's bursts are free.
+
+Costs (smaller is better):
+
+- ``predictive``: -(jump height) plus penalties: a countermovement shallower than
+  ``countermovement_depth_m``, no take-off, trunk pitch beyond +-0.6 rad from standing,
+  a failed simulation (1e3);
+- ``tracking``: the paper's tracking cost against a target (another run's ``kinematics.csv``
+  and ``grf.csv``, or experimental data): RMSE of hip/knee/ankle angles (deg) / 5 deg + hip
+  height (m; the trunk/pelvis origin) / 0.02 m + vertical and horizontal GRF (BW) / 0.05 BW,
+  from the start to the target's take-off.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from histmuscle.model.excitations import GROUPS, MAX_BURSTS, ExcitationPattern
+
+STANDING_BURST = (-0.3, 0.3)  # s
+FREE_BURSTS = MAX_BURSTS - 1
+# Bounds of one free burst: onset (s), duration (s), magnitude.
+BURST_BOUNDS = ((-0.1, 1.0), (0.0, 0.8), (0.0, 1.0))
+POSTURE_BOUNDS = ((0.0, 0.5), (0.05, 0.6))  # hip, knee flexion (rad)
+FAILED_COST = 1e3
+G = 9.81
+
+
+def _bounds() -> tuple[np.ndarray, np.ndarray]:
+    lo = [b[0] for b in POSTURE_BOUNDS] + [b[0] for b in BURST_BOUNDS] * len(GROUPS) * FREE_BURSTS
+    hi = [b[1] for b in POSTURE_BOUNDS] + [b[1] for b in BURST_BOUNDS] * len(GROUPS) * FREE_BURSTS
+    return np.array(lo), np.array(hi)
+
+
+BOUNDS = _bounds()
+
+
+def decode(x: np.ndarray) -> tuple[dict[str, float], ExcitationPattern]:
+    """(posture keyword arguments, excitation pattern) of a decision vector."""
+    from histmuscle.model.posture import standing_posture
+
+    x = np.asarray(x, dtype=float)
+    if x.shape != BOUNDS[0].shape:
+        raise ValueError(f"decision vector must have {BOUNDS[0].size} entries, got {x.size}")
+    if not np.all(np.isfinite(x)):
+        bad = np.flatnonzero(~np.isfinite(x))
+        raise ValueError(f"decision vector has NaN/inf at entries {bad}")
+    posture = {"hip_flexion_rad": float(x[0]), "knee_flexion_rad": float(x[1])}
+    standing = standing_posture(**posture).group_activation
+    bursts = x[2:].reshape(len(GROUPS), FREE_BURSTS, 3)
+    params = np.zeros((len(GROUPS), MAX_BURSTS, 3))
+    for g, name in enumerate(GROUPS):
+        params[g, 0] = (*STANDING_BURST, standing[name])
+        onset, duration, magnitude = bursts[g].T
+        params[g, 1:] = np.stack([onset, onset + duration, magnitude], axis=1)
+    return posture, ExcitationPattern.from_vector(params.reshape(-1), GROUPS,
+                                                  min_excitation=0.01)
+
+
+def encode(posture: dict[str, float], pattern: ExcitationPattern) -> np.ndarray:
+    """Decision vector of a posture and a pattern (its bursts 2-4; burst 1 is implied)."""
+    p = pattern.params
+    free = p[:, 1:, :]
+    x = [posture["hip_flexion_rad"], posture["knee_flexion_rad"]]
+    for g in range(len(GROUPS)):
+        for k in range(FREE_BURSTS):
+            onset, offset, mag = free[g, k]
+            x += [onset, max(offset - onset, 0.0), mag]
+    return np.clip(np.array(x), *BOUNDS)
+
+
+@dataclass(frozen=True)
+class TrackingTarget:
+    """Time series to track: hip/knee/ankle angles (rad), hip height (m), GRF (BW)."""
+
+    time_s: np.ndarray
+    angles_rad: dict[str, np.ndarray]
+    hip_height_m: np.ndarray
+    grf_bw: dict[str, np.ndarray]
+    end_s: float
+
+    @classmethod
+    def from_run(cls, run_dir: str | Path) -> TrackingTarget:
+        """From a ``histmuscle simulate``/``jump`` output folder (kinematics.csv, grf.csv,
+        summary.json)."""
+        import json
+
+        run_dir = Path(run_dir)
+        for name in ("kinematics.csv", "grf.csv", "summary.json"):
+            if not (run_dir / name).is_file():
+                raise FileNotFoundError(f"target run {run_dir} has no {name}")
+        kin, grf = _read_csv(run_dir / "kinematics.csv"), _read_csv(run_dir / "grf.csv")
+        summary = json.loads((run_dir / "summary.json").read_text())
+        weight = summary["body_mass_kg"] * G
+        angles = {k: kin[f"{k}_r_rad"] for k in ("hip", "knee", "ankle")}
+        end = summary.get("takeoff_time_s") or float(kin["time_s"][-1])
+        return cls(kin["time_s"], angles, kin["hip_height_m"] if "hip_height_m" in kin
+                   else kin["trunk_ty_m"], {"fy": grf["fy_N"] / weight, "fx": grf["fx_N"] / weight},
+                   float(end))
+
+    @classmethod
+    def from_opensim(cls, kinematics_mot: str | Path, grf_mot: str | Path,
+                     body_mass_kg: float) -> TrackingTarget:
+        """From experimental OpenSim files: coordinates ``hip_flexion_r``, ``knee_angle_r``,
+        ``ankle_angle_r``, ``pelvis_ty`` (.mot/.sto, degrees as the header says) and a GRF .mot
+        (``ground_force_vy``/``vx`` summed over the columns that have those endings)."""
+        from histmuscle.io.opensim_files import read_table
+
+        angle_cols = ("hip_flexion_r", "knee_angle_r", "ankle_angle_r")
+        _, kin = read_table(kinematics_mot, to_radians=angle_cols)
+        _, grf = read_table(grf_mot)
+        missing = [c for c in (*angle_cols, "pelvis_ty") if c not in kin]
+        if missing:
+            raise ValueError(f"{kinematics_mot}: missing column(s) {missing}")
+        weight = body_mass_kg * G
+        fy = sum(v for k, v in grf.items() if k.endswith("force_vy"))
+        fx = sum(v for k, v in grf.items() if k.endswith("force_vx"))
+        t = kin["time"]
+        return cls(t, dict(zip(("hip", "knee", "ankle"), (kin[c] for c in angle_cols))),
+                   kin["pelvis_ty"], {"fy": np.interp(t, grf["time"], fy) / weight,
+                                      "fx": np.interp(t, grf["time"], fx) / weight},
+                   float(t[-1]))
+
+
+def _read_csv(path: Path) -> dict[str, np.ndarray]:
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    return {h: np.array([float(r[i]) for r in rows[1:]]) for i, h in enumerate(rows[0])}
+
+
+@dataclass(frozen=True)
+class JumpProblem:
+    """A picklable cost function of the decision vector (for process pools and Dask)."""
+
+    muscle_model: str = "hill"
+    duration_s: float = 1.2
+    countermovement_depth_m: float = 0.15
+    target: TrackingTarget | None = None
+    rtol: float = 1e-4
+
+    def simulate(self, x: np.ndarray):
+        from histmuscle.simulate.jumper import simulate_jump
+
+        posture, pattern = decode(x)
+        return simulate_jump(self.muscle_model, pattern, self.duration_s, rtol=self.rtol,
+                             **posture)
+
+    def terms(self, traj) -> dict[str, float]:
+        """The cost's terms for a trajectory (see module docstring)."""
+        s = traj.summary()
+        if self.target is not None:
+            return tracking_errors(traj, self.target)
+        height = s["jump_height_m"] if s["jump_height_m"] is not None else -1.0
+        rz = traj.q[:, traj.coordinate_names.index("trunk_rz")]
+        return {
+            "jump_height_m": height,
+            "depth_shortfall_m": max(0.0, self.countermovement_depth_m - s["com_lowering_m"]),
+            "no_takeoff": float(s["takeoff_time_s"] is None),
+            "trunk_pitch_excess_rad": max(0.0, float(np.max(np.abs(rz - rz[0]))) - 0.6),
+        }
+
+    def cost_of(self, terms: dict[str, float]) -> float:
+        if self.target is not None:
+            return (terms["angles_rmse_deg"] / 5.0 + terms["hip_height_rmse_m"] / 0.02
+                    + terms["grf_rmse_bw"] / 0.05)
+        return (-terms["jump_height_m"] + 10.0 * terms["depth_shortfall_m"]
+                + 1.0 * terms["no_takeoff"] + 2.0 * terms["trunk_pitch_excess_rad"])
+
+    def __call__(self, x: np.ndarray) -> float:
+        try:
+            traj = self.simulate(x)
+        except (RuntimeError, ValueError):
+            return FAILED_COST
+        c = self.cost_of(self.terms(traj))
+        return c if math.isfinite(c) else FAILED_COST
+
+
+def tracking_errors(traj, target: TrackingTarget) -> dict[str, float]:
+    """RMSE of joint angles (deg), hip height (m) and GRF (BW) over the target's stance."""
+    t = target.time_s[target.time_s <= target.end_s]
+    names = traj.coordinate_names
+    weight = traj.body_mass_kg * G
+
+    def sim(col: np.ndarray) -> np.ndarray:
+        # after the simulation ends (e.g. at its apex) hold the last value
+        return np.interp(t, traj.time_s, col)
+
+    angle_err = [sim(traj.q[:, names.index(f"{j}_r")]) - np.interp(t, target.time_s, a)
+                 for j, a in target.angles_rad.items()]
+    hip = sim(traj.q[:, names.index("trunk_ty")]) - np.interp(t, target.time_s,
+                                                             target.hip_height_m)
+    grf_err = [sim(traj.grf_N[:, k] / weight) - np.interp(t, target.time_s, target.grf_bw[c])
+               for k, c in ((1, "fy"), (0, "fx"))]
+    rms = lambda e: float(np.sqrt(np.mean(np.square(e))))  # noqa: E731
+    return {
+        "angles_rmse_deg": float(np.degrees(rms(np.concatenate(angle_err)))),
+        "hip_height_rmse_m": rms(hip),
+        "grf_rmse_bw": rms(np.concatenate(grf_err)),
+    }
+
+
+def run_jump(
+    out_dir: str | Path,
+    muscle_model: str = "hill",
+    optimizer: str = "cmaes",
+    budget: int = 200,
+    seed: int = 0,
+    target: TrackingTarget | None = None,
+    start: str | Path | None = None,
+    workers: int = 1,
+    dask_scheduler: str | None = None,
+    resume: bool = False,
+    duration_s: float = 1.2,
+    checkpoint_every: int = 20,
+) -> dict:
+    """Optimise a jump and write the best run into ``out_dir``.
+
+    Writes what ``histmuscle simulate`` writes (summary.json, grf.csv, kinematics.csv,
+    muscles.csv, plots) for the best candidate, plus ``optimization.csv``
+    (evaluation,cost,best_cost), ``best_excitations.json``, ``best_posture.json`` and the
+    checkpoint ``checkpoint.json`` (``resume=True`` continues from it). ``start``: a folder
+    with a previous run's best_excitations.json/best_posture.json to start from (default:
+    ``data/default_excitations.json`` at the default posture).
+    """
+    import json
+    import time
+
+    from histmuscle.optimize.executors import make_executor
+    from histmuscle.optimize.optimizers import minimize
+    from histmuscle.resources import data_file
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if start is not None:
+        start = Path(start)
+        pattern = ExcitationPattern.from_json(start / "best_excitations.json")
+        posture = json.loads((start / "best_posture.json").read_text())
+    else:
+        pattern = ExcitationPattern.from_json(data_file("default_excitations.json"))
+        posture = {"hip_flexion_rad": 0.15, "knee_flexion_rad": 0.2}
+    problem = JumpProblem(muscle_model, duration_s, target=target)
+    x0 = encode(posture, pattern)
+    executor = make_executor(workers, dask_scheduler)
+    t0 = time.perf_counter()
+    try:
+        result = minimize(problem, x0, *BOUNDS, method=optimizer, budget=budget, seed=seed,
+                          executor=executor, workers=workers,
+                          checkpoint=out / "checkpoint.json", resume=resume,
+                          checkpoint_every=checkpoint_every)
+    finally:
+        if executor is not None and hasattr(executor, "shutdown"):
+            executor.shutdown()
+    best_posture, best_pattern = decode(result.x)
+    traj = problem.simulate(result.x)
+    traj.write(out)
+    best_pattern.to_json(out / "best_excitations.json")
+    (out / "best_posture.json").write_text(json.dumps(best_posture, indent=2) + "\n")
+    with open(out / "optimization.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(("evaluation", "cost", "best_cost"))
+        w.writerows(result.history)
+    summary = json.loads((out / "summary.json").read_text())
+    summary.update({
+        "optimizer": optimizer, "budget": budget, "seed": seed,
+        "evaluations": result.n_evaluations, "best_cost": result.cost,
+        "cost_terms": problem.terms(traj), "mode": "tracking" if target else "predictive",
+        "optimization_wall_time_s": time.perf_counter() - t0, "workers": workers,
+    })
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    return summary
