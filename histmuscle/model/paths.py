@@ -43,6 +43,9 @@ __all__ = [
     "mtu_lengths",
     "mtu_lengths_and_velocities",
     "moment_arms",
+    "PathKinematics",
+    "path_kinematics",
+    "path_generalized_forces",
 ]
 
 
@@ -376,6 +379,51 @@ class MusclePaths:
         self._mov_z = np.array([p.position_m[2] for _, p, _ in moving], dtype=float)
         self._nv = model.nv
         self._nq = model.nq
+        self._setup_fused(model)
+
+    def _setup_fused(self, model: pin.Model) -> None:
+        """Arrays of the one-pass evaluation (:func:`path_kinematics`)."""
+        nj, n_pt = len(self._joints), self.n_points
+        # pts = A @ blocks, blocks = [R_k^T; t_k^T] stacked per joint slot (4 nj x 3).
+        A = np.zeros((n_pt, 4 * nj))
+        for k in range(n_pt):
+            c = 4 * self._pt_slot[k]
+            A[k, c:c + 3] = self._local[k]
+            A[k, c + 3] = 1.0
+        self._A = A
+        self._mov_cols = (4 * self._pt_slot[self._mov_idx])[:, None] + np.arange(3)[None, :]
+        # Coefficients flattened to (point, interval, axis*4 + power) for one fancy index.
+        nm, nk = self._kn.shape
+        self._coef_rows = np.ascontiguousarray(
+            self._coef.transpose(0, 3, 2, 1).reshape(nm * nk, 4, 2))  # (point*interval, pow, ax)
+        self._kn_flat = self._kn.ravel().copy()
+        self._mov_base = np.arange(nm) * nk
+        self._kn_inner = np.ascontiguousarray(self._kn[:, 1:])
+        if self._mov_identity:  # the local z of a moving point is constant
+            A[self._mov_idx, 4 * self._pt_slot[self._mov_idx] + 2] = self._mov_z
+        # Support of each joint slot: S[dof, slot] = 1 if dof moves the slot's joint.
+        parents = list(model.parents)
+        S = np.zeros((model.nv, nj))
+        for slot, j in enumerate(self._joints):
+            a = j
+            while a > 0:
+                jm = model.joints[a]
+                S[jm.idx_v:jm.idx_v + jm.nv, slot] = 1.0
+                a = parents[a]
+        self._support = S
+        n_seg = self._seg_a.size
+        # Point forces from segment forces (+u at a, -u at b), then per joint slot.
+        seg_to_pt = np.zeros((n_pt, n_seg))
+        seg_to_pt[self._seg_a, np.arange(n_seg)] = 1.0
+        seg_to_pt[self._seg_b, np.arange(n_seg)] = -1.0
+        self._seg_to_pt = seg_to_pt
+        pt_to_slot = np.zeros((nj, n_pt))
+        pt_to_slot[self._pt_slot, np.arange(n_pt)] = 1.0
+        self._pt_to_slot = pt_to_slot
+        seg_to_mtu = np.zeros((self.n_mtu, n_seg))
+        seg_to_mtu[self._seg_muscle, np.arange(n_seg)] = 1.0
+        self._seg_to_mtu = seg_to_mtu
+        self._mov_slot = self._pt_slot[self._mov_idx]
 
     # -- moving points -------------------------------------------------------------------
     def _moving_local(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -519,3 +567,122 @@ def moment_arms(paths: MusclePaths, data: pin.Data, q: np.ndarray) -> np.ndarray
     contrib = np.einsum("ki,kiv->kv", g, Jp)
     dLdq = np.add.reduceat(contrib, paths._starts, axis=0)
     return -dLdq
+
+
+# --------------------------------------------------------------------------------------------
+# One pass for an ODE right-hand side: lengths, rates and generalised forces
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class PathKinematics:
+    """Result of :func:`path_kinematics` at one ``(q, v)`` (arrays owned by the caller).
+
+    ``L``/``Ld`` (n_mtu,) MTU lengths (m) and lengthening velocities (m/s); ``points`` world
+    path points (n_points, 3); ``u`` unit vectors of the segments (a -> b); ``dp_world`` world
+    d(point)/d(theta) of the moving points (n_moving, 3), or None.
+    """
+
+    L: np.ndarray
+    Ld: np.ndarray
+    points: np.ndarray
+    u: np.ndarray
+    dp_world: np.ndarray | None
+
+
+_POWERS = np.arange(4.0)
+_DPOWERS = np.array([1.0, 2.0, 3.0])
+
+
+def _moving_fused(paths: MusclePaths, th: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Moving-point local x, y (nm, 2) and their d/dtheta (nm, 2) (same splines)."""
+    i = np.minimum((th[:, None] >= paths._kn_inner).sum(axis=1), paths._nk - 2)
+    fi = paths._mov_base + i
+    h = th - paths._kn_flat[fi]
+    c = paths._coef_rows[fi]  # (nm, 4, 2): power, axis
+    hp = h[:, None] ** _POWERS  # (nm, 4): 1, h, h^2, h^3
+    val = np.einsum("kp,kpa->ka", hp, c)
+    der = np.einsum("kp,kpa->ka", hp[:, :3] * _DPOWERS, c[:, 1:])
+    return val, der
+
+
+def path_kinematics(
+    paths: MusclePaths, data: pin.Data, q: np.ndarray, v: np.ndarray
+) -> PathKinematics:
+    """Lengths, lengthening velocities and the geometry for :func:`path_generalized_forces`.
+
+    Requires ``pin.computeJointJacobians(model, data, q)`` already done for this ``q``
+    (placements ``data.oMi`` and world joint Jacobians ``data.J``); no further kinematics
+    pass. Equal to :func:`mtu_lengths_and_velocities` (tested to 1e-12).
+    """
+    oMi = data.oMi
+    H = np.array([oMi[j].homogeneous for j in paths._joints])  # (nj, 4, 4)
+    nj = H.shape[0]
+    R, t = H[:, :3, :3], H[:, :3, 3]
+    # Per joint: point = R l + t, velocity = v_o + w x (R l + t) = [w]x R l + (v_o + w x t)
+    # with (v_o, w) the world spatial velocity at the origin; both are [l, 1] @ block.
+    Vw = ((data.J * v) @ paths._support).T  # (nj, 6)
+    w = Vw[:, 3:]
+    wx = np.zeros((nj, 3, 3))
+    wx[:, 0, 1], wx[:, 0, 2], wx[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+    wx[:, 1, 0], wx[:, 2, 0], wx[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+    blocks = np.empty((nj, 4, 6))
+    blocks[:, :3, :3] = R.transpose(0, 2, 1)
+    blocks[:, 3, :3] = t
+    blocks[:, :3, 3:] = (wx @ R).transpose(0, 2, 1)
+    blocks[:, 3, 3:] = Vw[:, :3] + (wx @ t[:, :, None])[:, :, 0]
+    A = paths._A
+    dpw = None
+    if paths._mov_idx.size:
+        A = A.copy()
+        val, der = _moving_fused(paths, q[paths._mov_q])
+        if paths._mov_identity:
+            A[paths._mov_idx[:, None], paths._mov_cols[:, :2]] = val
+            dpw = np.einsum("kij,kj->ki", R[paths._mov_slot, :, :2], der)
+        else:
+            nm = val.shape[0]
+            p = np.empty((nm, 3))
+            p[:, :2] = val
+            p[:, 2] = paths._mov_z
+            dp = np.zeros((nm, 3))
+            dp[:, :2] = der
+            p = np.einsum("kij,kj->ki", paths._mov_rot, p) + paths._mov_trans
+            dp = np.einsum("kij,kj->ki", paths._mov_rot, dp)
+            A[paths._mov_idx[:, None], paths._mov_cols] = p
+            dpw = np.einsum("kij,kj->ki", R[paths._mov_slot], dp)  # world d(point)/d(theta)
+    pv = A @ blocks.reshape(4 * nj, 6)
+    pts, vp = pv[:, :3], pv[:, 3:]
+    if dpw is not None:
+        vp[paths._mov_idx] += dpw * v[paths._mov_v][:, None]
+    dd = pv[paths._seg_b] - pv[paths._seg_a]  # (n_seg, 6): positions and velocities
+    d = dd[:, :3]
+    ln = np.sqrt(np.einsum("ki,ki->k", d, d))
+    if ln.min() < 1e-12:
+        _segments(paths, pts)  # raises with the muscle's name
+    u = d / ln[:, None]
+    rate = np.einsum("ki,ki->k", u, dd[:, 3:])
+    S = paths._seg_to_mtu
+    return PathKinematics(S @ ln, S @ rate, pts, u, dpw)
+
+
+def path_generalized_forces(
+    paths: MusclePaths, data: pin.Data, kin: PathKinematics, force_N: np.ndarray
+) -> np.ndarray:
+    """``R(q)^T F`` (nv,) for MTU tensions ``force_N``, from :func:`path_kinematics` output.
+
+    Segment forces are reduced to wrenches about the world origin per joint, summed over the
+    joints each dof moves, and projected on the world joint Jacobians ``data.J`` (same
+    ``data`` and ``q`` as ``kin``). Equal to ``moment_arms(...).T @ F`` (tested).
+    """
+    fseg = kin.u * np.asarray(force_N)[paths._seg_muscle][:, None]  # pulls a towards b
+    f = paths._seg_to_pt @ fseg
+    pts = kin.points
+    wr = np.empty((paths.n_points, 6))
+    wr[:, :3] = f
+    wr[:, 3:] = _cross(pts, f)
+    W = paths._pt_to_slot @ wr  # (nj, 6)
+    tau = (data.J * (W.T @ paths._support.T)).sum(axis=0)
+    if kin.dp_world is not None:
+        mi = paths._mov_idx
+        np.add.at(tau, paths._mov_v, (kin.dp_world * f[mi]).sum(axis=1))
+    return tau

@@ -8,8 +8,9 @@ Decision vector (documented bounds in :data:`BOUNDS`):
 - then, per muscle group (13, in :data:`~histmuscle.model.excitations.GROUPS` order), bursts
   2-4 as (onset_s, duration_s, magnitude): 117 values. Burst 1 of every group is the
   *standing* burst: a Hann window on [-0.3, 0.3] s whose peak at t = 0 is the group's
-  standing activation, so every candidate starts in static equilibrium; its decay is the
-  unweighting. With the paper's 4 bursts x 13 groups, 3 of each group's bursts are free.
+  standing activation (none for groups at the 0.01 floor), so every candidate starts in
+  static equilibrium; its decay is the unweighting. Of the paper's 4 bursts per group, 3 are
+  free.
 
 Costs (smaller is better):
 
@@ -26,6 +27,9 @@ from __future__ import annotations
 
 import csv
 import math
+import signal
+import threading
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,6 +43,7 @@ FREE_BURSTS = MAX_BURSTS - 1
 BURST_BOUNDS = ((-0.1, 1.0), (0.0, 0.8), (0.0, 1.0))
 POSTURE_BOUNDS = ((0.0, 0.5), (0.05, 0.6))  # hip, knee flexion (rad)
 FAILED_COST = 1e3
+MIN_EXCITATION = 0.01  # excitation floor, as the standing posture's activation bound
 G = 9.81
 
 
@@ -66,21 +71,26 @@ def decode(x: np.ndarray) -> tuple[dict[str, float], ExcitationPattern]:
     bursts = x[2:].reshape(len(GROUPS), FREE_BURSTS, 3)
     params = np.zeros((len(GROUPS), MAX_BURSTS, 3))
     for g, name in enumerate(GROUPS):
-        params[g, 0] = (*STANDING_BURST, standing[name])
+        if standing[name] > MIN_EXCITATION + 1e-9:  # at the floor, the floor holds it
+            params[g, 0] = (*STANDING_BURST, standing[name])
         onset, duration, magnitude = bursts[g].T
         params[g, 1:] = np.stack([onset, onset + duration, magnitude], axis=1)
     return posture, ExcitationPattern.from_vector(params.reshape(-1), GROUPS,
-                                                  min_excitation=0.01)
+                                                  min_excitation=MIN_EXCITATION)
 
 
 def encode(posture: dict[str, float], pattern: ExcitationPattern) -> np.ndarray:
-    """Decision vector of a posture and a pattern (its bursts 2-4; burst 1 is implied)."""
-    p = pattern.params
-    free = p[:, 1:, :]
+    """Decision vector of a posture and a pattern: its bursts other than the standing one
+    (a burst on exactly :data:`STANDING_BURST`, implied by the posture); at most 3 a group."""
     x = [posture["hip_flexion_rad"], posture["knee_flexion_rad"]]
-    for g in range(len(GROUPS)):
-        for k in range(FREE_BURSTS):
-            onset, offset, mag = free[g, k]
+    for g, name in enumerate(pattern.groups):
+        free = [b for b in pattern.params[g]
+                if b[2] > 0 and not (b[0] == STANDING_BURST[0] and b[1] == STANDING_BURST[1])]
+        if len(free) > FREE_BURSTS:
+            raise ValueError(f"group {name}: {len(free)} bursts besides the standing one; "
+                             f"at most {FREE_BURSTS} are free")
+        free += [np.zeros(3)] * (FREE_BURSTS - len(free))
+        for onset, offset, mag in free:
             x += [onset, max(offset - onset, 0.0), mag]
     return np.clip(np.array(x), *BOUNDS)
 
@@ -153,6 +163,9 @@ class JumpProblem:
     countermovement_depth_m: float = 0.15
     target: TrackingTarget | None = None
     rtol: float = 1e-4
+    # A candidate that falls or lands makes the integration crawl (stiff knee limits and
+    # impacts); past this wall time it counts as failed.
+    max_wall_s: float = 30.0
 
     def simulate(self, x: np.ndarray):
         from histmuscle.simulate.jumper import simulate_jump
@@ -184,11 +197,32 @@ class JumpProblem:
 
     def __call__(self, x: np.ndarray) -> float:
         try:
-            traj = self.simulate(x)
-        except (RuntimeError, ValueError):
+            with _time_limit(self.max_wall_s):
+                traj = self.simulate(x)
+        except (RuntimeError, ValueError, TimeoutError):
             return FAILED_COST
         c = self.cost_of(self.terms(traj))
         return c if math.isfinite(c) else FAILED_COST
+
+
+@contextmanager
+def _time_limit(seconds: float):
+    """Raise TimeoutError in this block after ``seconds`` of wall time (main thread only;
+    elsewhere, e.g. in a Dask thread worker, no limit)."""
+    if threading.current_thread() is not threading.main_thread() or seconds <= 0:
+        yield
+        return
+
+    def expire(signum, frame):
+        raise TimeoutError(f"simulation exceeded {seconds} s")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 def tracking_errors(traj, target: TrackingTarget) -> dict[str, float]:

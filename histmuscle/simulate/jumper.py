@@ -45,8 +45,11 @@ from histmuscle.model.paths import (
     MusclePaths,
     MuscleTable,
     load_muscle_table,
+    PathKinematics,
     moment_arms,
     mtu_lengths_and_velocities,
+    path_generalized_forces,
+    path_kinematics,
 )
 from histmuscle.model.posture import JointPassive
 from histmuscle.muscles import registry
@@ -139,6 +142,7 @@ class Jumper:
         """Use ``excitation`` (pattern or per-MTU callable; None = zero pattern)."""
         if excitation is None:
             excitation = ExcitationPattern.zeros()
+        self._u_cache: tuple[float, np.ndarray] | None = None
         if isinstance(excitation, ExcitationPattern):
             cols = {s: excitation.columns(s) for s in set(self.table.sides)}
             gi = {g: i for i, g in enumerate(GROUPS)}
@@ -179,14 +183,19 @@ class Jumper:
         self._pt_to_joint = np.zeros((len(P._joints), P.n_points))
         self._pt_to_joint[P._pt_slot, np.arange(P.n_points)] = 1.0
 
-    def muscle_generalized_forces(self, q: np.ndarray, force_N: np.ndarray) -> np.ndarray:
+    def muscle_generalized_forces(
+        self, q: np.ndarray, force_N: np.ndarray, kin: PathKinematics | None = None
+    ) -> np.ndarray:
         """``R(q)^T F`` (nv,), N m / N, for MTU tensions ``force_N`` (n_mtu,).
 
         Requires forward kinematics and ``pin.computeJointJacobians`` at ``q`` in ``self.data``
         (done by the RHS). Point forces along the path segments are reduced to wrenches about
         the world origin per joint, summed over subtrees and projected on the joints' world
-        motion subspaces (``data.J``); equal to ``moment_arms(...).T @ F`` (tested).
+        motion subspaces (``data.J``); equal to ``moment_arms(...).T @ F`` (tested). With
+        ``kin`` (:func:`path_kinematics` at the same ``q``) the path geometry is reused.
         """
+        if kin is not None:
+            return path_generalized_forces(self.paths, self.data, kin, force_N)
         # Uses the path set-up arrays of MusclePaths (same package) to avoid building R.
         from histmuscle.model import paths as _p
 
@@ -210,6 +219,16 @@ class Jumper:
             np.add.at(tau, P._mov_v, tau_mov)
         return tau
 
+    def _excitation_at(self, t: float) -> np.ndarray:
+        """Clipped excitations at ``t``, cached for repeated calls at the same time."""
+        c = self._u_cache
+        if c is not None and c[0] == t:
+            return c[1]
+        u = np.clip(self.excitation(t), 0.0, 1.0)
+        u.setflags(write=False)
+        self._u_cache = (t, u)
+        return u
+
     # -- passive torques ----------------------------------------------------------------------
     def passive_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Soft joint limits, springs and damping (nv,), N m (see :class:`JointPassive`)."""
@@ -229,18 +248,20 @@ class Jumper:
         q, v = y[:nq], y[nq:nq + nv]
         x = self.layout.unpack(y[nq + nv:])
         model, data = self.model, self.data
-        L, Ld = mtu_lengths_and_velocities(self.paths, data, q, v)  # FK with v
-        u = np.clip(self.excitation(t), 0.0, 1.0)
-        rates, out, ctx = mtu_dynamics(NUMPY, self.plugin, self.params, t, u, L, Ld, x, d)
-        tau = np.zeros(nv)
+        # One kinematics pass: joint placements and world Jacobians serve contact and paths.
         if self.contact_on:
-            cs = contact_dynamics(self.cm, model, data, q, v)  # also computeJointJacobians
-            tau += cs.generalized
+            cs = contact_dynamics(self.cm, model, data, q, v)  # computeJointJacobians first
+            tau = cs.generalized.copy()
         else:
             cs = None
             pin.computeJointJacobians(model, data, q)
+            tau = np.zeros(nv)
+        kin = path_kinematics(self.paths, data, q, v)
+        L, Ld = kin.L, kin.Ld
+        u = self._excitation_at(t)
+        rates, out, ctx = mtu_dynamics(NUMPY, self.plugin, self.params, t, u, L, Ld, x, d)
         if self.muscles_on:
-            tau += self.muscle_generalized_forces(q, np.asarray(out.tendon_force_N))
+            tau += path_generalized_forces(self.paths, data, kin, np.asarray(out.tendon_force_N))
         if self.passive_on:
             tau += self.passive_torques(q, v)
         a = pin.aba(model, data, q, v, tau)

@@ -1,0 +1,94 @@
+"""The jump problem: decision vector <-> excitations, equilibrium start, tracking costs."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+
+from histmuscle.model.excitations import GROUPS, ExcitationPattern
+from histmuscle.model.posture import standing_posture
+from histmuscle.optimize.jump import (
+    BOUNDS,
+    FAILED_COST,
+    JumpProblem,
+    TrackingTarget,
+    decode,
+    encode,
+    tracking_errors,
+)
+from histmuscle.resources import data_file
+
+POSTURE = {"hip_flexion_rad": 0.15, "knee_flexion_rad": 0.2}
+
+
+def test_decode_starts_every_candidate_in_standing_equilibrium():
+    rng = np.random.default_rng(0)
+    x = BOUNDS[0] + rng.random(BOUNDS[0].size) * (BOUNDS[1] - BOUNDS[0])
+    x[:2] = [POSTURE["hip_flexion_rad"], POSTURE["knee_flexion_rad"]]
+    x[2::3] = np.maximum(x[2::3], 0.05)  # free bursts start after t = 0 here
+    posture, pattern = decode(x)
+    standing = standing_posture(**posture).group_activation
+    u0 = pattern.evaluate(0.0)
+    for g, name in enumerate(GROUPS):
+        assert u0[g] == pytest.approx(max(standing[name], 0.01), abs=1e-12)
+
+
+def test_encode_decode_round_trip_of_the_default_pattern():
+    pattern = ExcitationPattern.from_json(data_file("default_excitations.json"))
+    x = encode(POSTURE, pattern)
+    posture, back = decode(x)
+    assert posture == POSTURE
+    t = np.linspace(-0.2, 1.2, 400)
+    np.testing.assert_allclose(back.evaluate(t), pattern.evaluate(t), atol=1e-9)
+
+
+def test_bad_decision_vectors_are_named():
+    with pytest.raises(ValueError, match="must have 119 entries"):
+        decode(np.zeros(5))
+    x = encode(POSTURE, ExcitationPattern.from_json(data_file("default_excitations.json")))
+    x[7] = np.nan
+    with pytest.raises(ValueError, match=r"NaN/inf at entries \[7\]"):
+        decode(x)
+
+
+def test_problem_is_picklable_and_a_failed_simulation_is_just_costly():
+    problem = pickle.loads(pickle.dumps(JumpProblem("hill", duration_s=0.05)))
+    assert problem(np.full(BOUNDS[0].size, np.nan)) == FAILED_COST
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    problem = JumpProblem("hill", duration_s=0.25)
+    x = encode(POSTURE, ExcitationPattern.from_json(data_file("default_excitations.json")))
+    traj = problem.simulate(x)
+    out = tmp_path_factory.mktemp("run")
+    traj.write(out, plots=False)
+    return problem, x, traj, out
+
+
+def test_tracking_a_run_against_itself_costs_nothing(short_run):
+    _, x, traj, out = short_run
+    target = TrackingTarget.from_run(out)
+    errors = tracking_errors(traj, target)
+    assert max(errors.values()) < 1e-6  # only the CSV's 9 significant digits differ
+    # and a different run does not track it
+    other = JumpProblem("hill", duration_s=0.25).simulate(
+        np.where(np.arange(x.size) == 1, x + 0.2, x))
+    assert tracking_errors(other, target)["angles_rmse_deg"] > 0.5
+
+
+def test_predictive_terms_see_the_missing_countermovement(short_run):
+    problem, _, traj, _ = short_run
+    terms = problem.terms(traj)
+    # 0.25 s is before take-off and the countermovement is not yet 0.15 m deep
+    assert terms["no_takeoff"] == 1.0
+    assert terms["depth_shortfall_m"] > 0
+    assert problem.cost_of(terms) > 0
+
+
+def test_a_simulation_past_its_wall_time_counts_as_failed():
+    problem = JumpProblem("hill", duration_s=1.0, max_wall_s=0.05)
+    x = encode(POSTURE, ExcitationPattern.from_json(data_file("default_excitations.json")))
+    assert problem(x) == FAILED_COST
