@@ -7,6 +7,13 @@ step the switching functions are evaluated; where any changed sign, the first cr
 located on the solver's dense output by bisection, the step is cut there, the discrete update
 is applied and the solver restarts. Fixed stop times (corners of a prescribed protocol,
 stimulation on/off) restart the solver too, so it never steps across a known discontinuity.
+
+Options for expensive stiff systems (off by default): ``skip_null_events`` keeps stepping with
+the same solver when the discrete update at a crossing changes neither ``y`` nor ``d`` (a
+switching function crossed but the rule left the state as it was: nothing to restart for);
+``warm_restart`` starts the solver after an event with the last step size and the last
+Jacobian (recomputed by the solver only if its Newton iteration fails) instead of a cold start
+that selects a tiny first step and evaluates a fresh Jacobian.
 """
 
 from __future__ import annotations
@@ -48,6 +55,7 @@ class HybridSolution:
     # time at which a terminal one stopped the integration (None if it ran to the end).
     t_events: list[list[float]] = field(default_factory=list)
     t_terminal: float | None = None
+    n_null_events: int = 0  # crossings whose update changed nothing (``skip_null_events``)
 
 
 def integrate_hybrid(
@@ -62,6 +70,9 @@ def integrate_hybrid(
     max_step: float = np.inf,
     max_events: int = 100_000,
     events: tuple[Callable[[float, np.ndarray, Discrete], float], ...] | list = (),
+    skip_null_events: bool = False,
+    warm_restart: bool = False,
+    crossing: str = "bisection",
 ) -> HybridSolution:
     """Integrate from ``t_eval[0]`` to ``t_eval[-1]``, returning the states at ``t_eval``.
 
@@ -71,7 +82,14 @@ def integrate_hybrid(
     bisection on the dense output after each accepted step; their times are in ``t_events``.
     After a terminal crossing at ``t_terminal`` the returned ``t``/``y``/``discrete`` hold the
     output times up to it, with the state at ``t_terminal`` appended as the last row.
+
+    ``skip_null_events`` / ``warm_restart``: see the module docstring. ``crossing``:
+    ``"bisection"`` or ``"illinois"`` (regula falsi on the switching values, bracketing to the
+    same tolerance in a few evaluations instead of ~30).
     """
+    if crossing not in ("bisection", "illinois"):
+        raise ValueError(f"unknown crossing locator {crossing!r}; 'bisection' or 'illinois'")
+    locate = _first_crossing if crossing == "bisection" else _first_crossing_illinois
     if method not in _METHODS:
         raise ValueError(f"unknown integration method {method!r}; choose from {list(_METHODS)}")
     t_eval = np.asarray(t_eval, dtype=float)
@@ -86,7 +104,9 @@ def integrate_hybrid(
     out_y = np.empty((t_eval.size, y.size))
     out_d: list[Discrete] = [d] * t_eval.size
     k_out = 0  # next output index
-    n_steps = n_events = 0
+    n_steps = n_events = n_null = 0
+    last_jac: list[Any] = [None]  # last Jacobian evaluated by a solver (warm restarts)
+    h_last: float | None = None  # step size of the solver before the last event
     event_times: list[float] = []
     watched = list(events)
     t_events: list[list[float]] = [[] for _ in watched]
@@ -125,8 +145,12 @@ def integrate_hybrid(
                 return system.rhs(min(tt, _c), yy, _d)
 
             kwargs: dict[str, Any] = {"rtol": rtol, "atol": atol, "max_step": max_step}
+            warm = warm_restart and h_last is not None
             if system.jac is not None and method in ("BDF", "Radau", "LSODA"):
-                kwargs["jac"] = lambda tt, yy, _d=d, _c=t_cap: system.jac(min(tt, _c), yy, _d)
+                kwargs["jac"] = _jac_wrapper(system.jac, d, t_cap, last_jac,
+                                             reuse_first=warm and last_jac[0] is not None)
+            if warm and method != "LSODA":
+                kwargs["first_step"] = min(float(h_last), stop - t)  # type: ignore[arg-type]
             solver = _METHODS[method](fun, t, y, stop, **kwargs)
             g_prev = _signs(system.switching(t, y, d))
             switched = False
@@ -139,8 +163,20 @@ def integrate_hybrid(
                     raise FloatingPointError(f"non-finite state at t = {solver.t:.6g} s")
                 g_new = _signs(system.switching(solver.t, solver.y, d))
                 dense = solver.dense_output()
-                if g_prev is not None and np.any(g_new != g_prev):
-                    t_hi = _first_crossing(system, dense, d, g_prev, solver.t_old, solver.t)
+                t_lo, g_lo = solver.t_old, g_prev
+                event: tuple[float, np.ndarray, Discrete] | None = None
+                while g_lo is not None and np.any(g_new != g_lo):
+                    t_hi = locate(system, dense, d, g_lo, t_lo, solver.t)
+                    y_hi = dense(t_hi)
+                    y2, d2 = system.update(t_hi, y_hi, d)
+                    if skip_null_events and _unchanged(y_hi, y2, d, d2):
+                        n_null += 1
+                        t_lo, g_lo = t_hi, _signs(system.switching(t_hi, y_hi, d))
+                        continue
+                    event = (t_hi, y2, d2)
+                    break
+                if event is not None:
+                    t_hi = event[0]
                     if watched:
                         hit = _watch(watched, w_prev, dense, d, solver.t_old, t_hi, t_events)
                         if hit is not None:
@@ -148,13 +184,13 @@ def integrate_hybrid(
                             t_terminal, y = hit, dense(hit)
                             break
                     record(dense, t_hi, inclusive=False)
-                    t, y = t_hi, dense(t_hi)
-                    y, d = system.update(t, y, d)
+                    t, y, d = event
                     record_now()
                     n_events += 1
                     event_times.append(t)
                     if n_events > max_events:
                         raise RuntimeError(f"more than {max_events} discrete events: chattering?")
+                    h_last = solver.step_size
                     switched = True
                     break
                 if watched:
@@ -168,6 +204,7 @@ def integrate_hybrid(
             if t_terminal is not None:
                 break
             if not switched:
+                h_last = solver.step_size
                 t, y = stop, solver.y.copy()
                 y, d = system.update(t, y, d)
                 record_now()
@@ -180,7 +217,31 @@ def integrate_hybrid(
     else:
         t_out = t_eval
     return HybridSolution(t_out, out_y, out_d, n_rhs[0], n_steps, n_events, event_times,
-                          t_events, t_terminal)
+                          t_events, t_terminal, n_null)
+
+
+def _jac_wrapper(
+    jac: Callable, d: Discrete, t_cap: float, last: list, reuse_first: bool
+) -> Callable[[float, np.ndarray], Any]:
+    """The solver's ``jac(t, y)``; remembers each result in ``last[0]``. With ``reuse_first``
+    the first call (the solver's initialisation) returns ``last[0]`` instead of evaluating."""
+    first = [reuse_first]
+
+    def wrapped(tt: float, yy: np.ndarray) -> Any:
+        if first[0]:
+            first[0] = False
+            return last[0]
+        last[0] = jac(min(tt, t_cap), yy, d)
+        return last[0]
+
+    return wrapped
+
+
+def _unchanged(y: np.ndarray, y2: np.ndarray, d: Discrete, d2: Discrete) -> bool:
+    """True if a discrete update left the continuous and the discrete state as they were."""
+    if not np.array_equal(y, y2) or d.keys() != d2.keys():
+        return False
+    return all(np.array_equal(d[k], d2[k]) for k in d)
 
 
 def _watch(
@@ -239,4 +300,54 @@ def _first_crossing(
             t_hi = mid
         else:
             t_lo = mid
+    return t_hi
+
+
+def _first_crossing_illinois(
+    system: HybridSystem,
+    dense: Callable[[float], np.ndarray],
+    d: Discrete,
+    g_prev: np.ndarray,
+    t_lo: float,
+    t_hi: float,
+) -> float:
+    """As :func:`_first_crossing` (a time in (t_lo, t_hi] at which a sign has changed).
+
+    Bracketing like bisection (the returned time is the upper end of a bracket narrower than
+    the tolerance, the signs at its lower end being ``g_prev``), but trial points come from the
+    Illinois variant of regula falsi on the earliest crossing component, with a bisection
+    whenever a trial does not at least halve the bracket.
+    """
+    tol = 1e-10 * max(1.0, abs(t_hi))
+    g_lo = np.asarray(system.switching(t_lo, dense(t_lo), d), dtype=float).ravel()
+    g_hi = np.asarray(system.switching(t_hi, dense(t_hi), d), dtype=float).ravel()
+    side = 0  # end kept twice in a row: -1 lower, +1 upper (Illinois halving)
+    width_prev = t_hi - t_lo
+    bisect = False
+    while t_hi - t_lo > tol:
+        mid = 0.5 * (t_lo + t_hi)
+        if not bisect:
+            changed = (g_hi > 0.0) != g_prev
+            den = g_lo[changed] - g_hi[changed]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                frac = np.where(den != 0.0, g_lo[changed] / den, 0.5)
+            frac = float(np.clip(np.nanmin(frac) if frac.size else 0.5, 0.0, 1.0))
+            mid = t_lo + frac * (t_hi - t_lo)
+            # stay strictly inside, at least a fraction of the tolerance from the ends
+            eps = 0.25 * tol
+            mid = min(max(mid, t_lo + eps), t_hi - eps)
+        g_mid = np.asarray(system.switching(mid, dense(mid), d), dtype=float).ravel()
+        if np.any((g_mid > 0.0) != g_prev):
+            t_hi, g_hi = mid, g_mid
+            if side == 1:
+                g_lo = 0.5 * g_lo
+            side = 1
+        else:
+            t_lo, g_lo = mid, g_mid
+            if side == -1:
+                g_hi = 0.5 * g_hi
+            side = -1
+        width = t_hi - t_lo
+        bisect = (not bisect) and width > 0.5 * width_prev
+        width_prev = width
     return t_hi

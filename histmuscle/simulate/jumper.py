@@ -44,8 +44,8 @@ from histmuscle.model.excitations import GROUPS, ExcitationPattern
 from histmuscle.model.paths import (
     MusclePaths,
     MuscleTable,
-    load_muscle_table,
     PathKinematics,
+    load_muscle_table,
     moment_arms,
     mtu_lengths_and_velocities,
     path_generalized_forces,
@@ -134,6 +134,7 @@ class Jumper:
         self._setup_force_map()
         self.n_rhs = 0
         self.n_jac = 0
+        self._grf_cache: tuple[np.ndarray, float] | None = None
 
     # -- excitations -------------------------------------------------------------------------
     def set_excitation(
@@ -353,7 +354,9 @@ class Jumper:
     def _context(self, t: float, y: np.ndarray) -> tuple:
         nq, nv = self.nq, self.nv
         q, v = y[:nq], y[nq:nq + nv]
-        L, Ld = mtu_lengths_and_velocities(self.paths, self.data, q, v)
+        pin.computeJointJacobians(self.model, self.data, q)
+        kin = path_kinematics(self.paths, self.data, q, v)
+        L, Ld = kin.L, kin.Ld
         x = self.layout.unpack(y[nq + nv:])
         s = context(NUMPY, self.params, t, L, Ld, x["activation"], x["fibre_length"])
         return s, x
@@ -378,10 +381,16 @@ class Jumper:
 
     # -- events ----------------------------------------------------------------------------------
     def vertical_grf(self, y: np.ndarray) -> float:
-        """Total vertical ground reaction (N) at state ``y``."""
+        """Total vertical ground reaction (N) at state ``y`` (the last result is cached:
+        the take-off and apex events ask for the same state)."""
+        c = self._grf_cache
+        if c is not None and np.array_equal(c[0], y):
+            return c[1]
         q, v = y[:self.nq], y[self.nq:self.nq + self.nv]
         cs = contact_dynamics(self.cm, self.model, self.data, q, v)
-        return float(cs.forces[:, 1].sum())
+        f = float(cs.forces[:, 1].sum())
+        self._grf_cache = (np.array(y, dtype=float, copy=True), f)
+        return f
 
     def com(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Centre of mass (3,) m and its velocity (3,) m/s at state ``y``."""
@@ -455,8 +464,13 @@ def simulate(
     max_step: float = np.inf,
     use_jacobian: bool = True,
     standing_com_y_m: float | None = None,
+    fast_events: bool = True,
 ) -> Trajectory:
     """Integrate ``jumper`` from ``(y0, d0)`` for ``duration_s`` s and collect the results.
+
+    ``fast_events``: at discrete-history events skip crossings whose update changes nothing,
+    restart the solver warm (last step size and Jacobian) and locate crossings by regula falsi
+    (:func:`integrate_hybrid` options); False gives the cold-restart/bisection reference.
 
     Raises RuntimeError naming the time and the reason when the integration fails.
     """
@@ -474,7 +488,9 @@ def simulate(
         with np.errstate(over="raise", invalid="raise"):
             sol = integrate_hybrid(system, y0, d0, t_eval, method=method, rtol=rtol,
                                    atol=jumper.atol(atol), max_step=max_step,
-                                   events=jumper.events(stop_at_apex))
+                                   events=jumper.events(stop_at_apex),
+                                   skip_null_events=fast_events, warm_restart=fast_events,
+                                   crossing="illinois" if fast_events else "bisection")
     except (RuntimeError, FloatingPointError, ValueError, np.linalg.LinAlgError) as exc:
         raise RuntimeError(f"jumper integration failed ({jumper.plugin.name}): {exc}") from exc
     wall = time.perf_counter() - wall0
@@ -483,6 +499,7 @@ def simulate(
     traj.n_rhs = jumper.n_rhs - n_rhs0
     traj.n_jac = jumper.n_jac - n_jac0
     traj.n_steps = sol.n_steps
+    traj.n_null_events = sol.n_null_events
     return traj
 
 

@@ -10,7 +10,12 @@ import pinocchio as pin
 import pytest
 
 from histmuscle.model.excitations import ExcitationPattern
-from histmuscle.model.paths import moment_arms
+from histmuscle.model.paths import (
+    moment_arms,
+    mtu_lengths_and_velocities,
+    path_generalized_forces,
+    path_kinematics,
+)
 from histmuscle.model.posture import standing_posture
 from histmuscle.simulate.jumper import DEFAULT_EXCITATIONS, Jumper, simulate, simulate_to_dir
 
@@ -96,6 +101,78 @@ def test_muscle_force_map_equals_moment_arms(posture):
     R = moment_arms(j.paths, j.data, q)
     assert r["ydot"].shape == y0.shape
     np.testing.assert_allclose(tau, R.T @ F, atol=1e-9 * np.abs(R.T @ F).max())
+
+
+def test_fused_path_evaluation_equals_reference_functions(posture):
+    """One-pass lengths, rates and R^T F (the RHS) equal the separate reference functions."""
+    j = Jumper("hill")
+    rng = np.random.default_rng(5)
+    for _ in range(4):
+        q = posture.q + rng.normal(0, 0.3, j.nq)
+        v = rng.normal(0, 1.5, j.nv)
+        F = rng.uniform(0, 2000.0, j.n_mtu)
+        L, Ld = mtu_lengths_and_velocities(j.paths, j.data, q, v)
+        R = moment_arms(j.paths, j.data, q)  # also computeJointJacobians at q
+        kin = path_kinematics(j.paths, j.data, q, v)
+        np.testing.assert_allclose(kin.L, L, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(kin.Ld, Ld, rtol=0, atol=1e-12 * max(1.0, np.abs(Ld).max()))
+        tau = path_generalized_forces(j.paths, j.data, kin, F)
+        ref = R.T @ F
+        np.testing.assert_allclose(tau, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+        # the old two-pass force mapping of the Jumper agrees too
+        np.testing.assert_allclose(j.muscle_generalized_forces(q, F), ref, rtol=0,
+                                   atol=1e-12 * np.abs(ref).max())
+        # and the RHS uses exactly these lengths
+        y, d = j.initial_state(q)
+        y[j.nq:j.nq + j.nv] = v
+        r = j.evaluate(0.0, y, d, full=True)
+        np.testing.assert_array_equal(r["L"], kin.L)
+
+
+def test_fast_events_agree_with_cold_restarts(posture):
+    """Skipping null events, warm restarts and regula falsi: same jump within tolerance."""
+    pattern = ExcitationPattern.from_json(DEFAULT_EXCITATIONS)
+    runs = {}
+    for fast in (True, False):
+        j = Jumper("hill_fd_fe", pattern)
+        y0, d0 = j.initial_state(posture.q)
+        runs[fast] = simulate(j, y0, d0, 0.2, stop_at_apex=False, fast_events=fast)
+    fast, cold = runs[True], runs[False]
+    assert fast.n_null_events > 0
+    assert fast.n_discrete_events < cold.n_discrete_events
+    assert fast.n_jac < cold.n_jac
+    assert np.max(np.linalg.norm(fast.com_m - cold.com_m, axis=1)) < 2e-4
+
+
+def test_hybrid_fast_options_on_a_bouncing_ball():
+    """integrate_hybrid's skip_null_events / warm_restart / illinois keep the event times."""
+    import math
+
+    from histmuscle.simulate.hybrid import HybridSystem, integrate_hybrid
+
+    g, e = 9.81, 0.8
+
+    def update(t, y, d):
+        if y[0] <= 0.0 and y[1] < 0.0:
+            return np.array([-y[0], -e * y[1]]), {"n": d["n"] + 1}
+        return y, d
+
+    # the second switching function (height 0.5 m) crosses without changing anything
+    system = HybridSystem(lambda t, y, d: np.array([y[1], -g]),
+                          lambda t, y, d: np.array([y[0], y[0] - 0.5]), update,
+                          lambda t, y, d: np.array([[0.0, 1.0], [0.0, 0.0]]))
+    t1 = math.sqrt(2.0 / g)
+    times = [t1, t1 + 2 * e * g * t1 / g, t1 + 2 * e * g * t1 / g + 2 * e * e * g * t1 / g]
+    t_eval = np.linspace(0.0, times[2] + 0.05, 50)
+    for method in ("Radau", "BDF", "LSODA"):
+        sol = integrate_hybrid(system, np.array([1.0, 0.0]), {"n": 0}, t_eval, method=method,
+                               rtol=1e-10, atol=1e-12, skip_null_events=True,
+                               warm_restart=True, crossing="illinois")
+        assert sol.discrete[-1]["n"] == 3
+        np.testing.assert_allclose(sol.event_times, times, atol=1e-6)
+        assert sol.n_events == 3 and sol.n_null_events >= 1  # crossings of 0.5 m
+    with pytest.raises(ValueError, match="crossing"):
+        integrate_hybrid(system, np.array([1.0, 0.0]), {"n": 0}, t_eval, crossing="newton")
 
 
 def test_structured_jacobian_matches_finite_differences(posture):
