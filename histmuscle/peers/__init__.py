@@ -1,0 +1,1 @@
+"""Peer implementations run side by side with histmuscle (each in its own process)."""
