@@ -14,9 +14,11 @@ Decision vector (documented bounds in :data:`BOUNDS`):
 
 Costs (smaller is better):
 
-- ``predictive``: -(jump height) plus penalties: a countermovement shallower than
-  ``countermovement_depth_m``, no take-off, trunk pitch beyond +-0.6 rad from standing,
-  a failed simulation (1e3);
+- ``predictive``: -(jump height, m) + 3 x (countermovement shortfall below
+  ``countermovement_depth_m``, m) + 1 if no take-off + 2 x (trunk pitch beyond +-0.6 rad from
+  standing) + 0.2 x (peak vertical GRF above 3.5 BW); a failed simulation costs 1e3. The GRF
+  term stops the optimiser from "jumping" by crashing (a quick run found a 11 BW hop whose
+  apex was below standing).
 - ``tracking``: the paper's tracking cost against a target (another run's ``kinematics.csv``
   and ``grf.csv``, or experimental data): RMSE of hip/knee/ankle angles (deg) / 5 deg + hip
   height (m; the trunk/pelvis origin) / 0.02 m + vertical and horizontal GRF (BW) / 0.05 BW,
@@ -43,7 +45,9 @@ FREE_BURSTS = MAX_BURSTS - 1
 BURST_BOUNDS = ((-0.1, 1.0), (0.0, 0.8), (0.0, 1.0))
 POSTURE_BOUNDS = ((0.0, 0.5), (0.05, 0.6))  # hip, knee flexion (rad)
 FAILED_COST = 1e3
-MIN_EXCITATION = 0.01  # excitation floor, as the standing posture's activation bound
+MIN_EXCITATION = 0.01
+# Human countermovement jumps peak at 2.0-3.4 BW (REFERENCE section 6); more is a crash.
+MAX_PLAUSIBLE_GRF_BW = 3.5  # excitation floor, as the standing posture's activation bound
 G = 9.81
 
 
@@ -186,14 +190,16 @@ class JumpProblem:
             "depth_shortfall_m": max(0.0, self.countermovement_depth_m - s["com_lowering_m"]),
             "no_takeoff": float(s["takeoff_time_s"] is None),
             "trunk_pitch_excess_rad": max(0.0, float(np.max(np.abs(rz - rz[0]))) - 0.6),
+            "grf_excess_bw": max(0.0, s["peak_vertical_grf_bw"] - MAX_PLAUSIBLE_GRF_BW),
         }
 
     def cost_of(self, terms: dict[str, float]) -> float:
         if self.target is not None:
             return (terms["angles_rmse_deg"] / 5.0 + terms["hip_height_rmse_m"] / 0.02
                     + terms["grf_rmse_bw"] / 0.05)
-        return (-terms["jump_height_m"] + 10.0 * terms["depth_shortfall_m"]
-                + 1.0 * terms["no_takeoff"] + 2.0 * terms["trunk_pitch_excess_rad"])
+        return (-terms["jump_height_m"] + 3.0 * terms["depth_shortfall_m"]
+                + 1.0 * terms["no_takeoff"] + 2.0 * terms["trunk_pitch_excess_rad"]
+                + 0.2 * terms["grf_excess_bw"])
 
     def __call__(self, x: np.ndarray) -> float:
         try:
