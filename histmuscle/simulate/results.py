@@ -53,6 +53,10 @@ class Trajectory:
     n_jac: int = 0
     n_steps: int = 0
     n_discrete_events: int = 0
+    # Per foot (right, left): force (n_t, 2, 3), N, and centre of pressure (n_t, 2, 3), m
+    # (0 where the foot carries no load, as OpenSim's external-loads files expect).
+    grf_feet_N: np.ndarray | None = None
+    cop_feet_m: np.ndarray | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     # -- construction --------------------------------------------------------------------------
@@ -66,6 +70,11 @@ class Trajectory:
         n_t, n = sol.t.size, jumper.n_mtu
         arrs = {k: np.empty((n_t, n)) for k in ("force", "fe", "fd", "act", "u", "lm")}
         grf = np.empty((n_t, 2))
+        feet = np.zeros((n_t, 2, 3))
+        cops = np.zeros((n_t, 2, 3))
+        from histmuscle.model.contact import ground_reaction
+
+        sides = [jumper.cm.indices(f"_{side}") for side in ("r", "l")]
         com = np.empty((n_t, 2))
         vcom = np.empty((n_t, 2))
         acom = np.empty((n_t, 2))
@@ -82,7 +91,12 @@ class Trajectory:
             arrs["u"][i] = r["excitation"]
             arrs["lm"][i] = ctx.fibre_length * l_opt
             if r["contact"] is not None:
-                grf[i] = r["contact"].forces[:, :2].sum(axis=0)
+                cs = r["contact"]
+                grf[i] = cs.forces[:, :2].sum(axis=0)
+                for k, sel in enumerate(sides):
+                    gr = ground_reaction(jumper.cm, cs.forces, cs.positions, select=sel)
+                    feet[i, k] = gr.force
+                    cops[i, k] = np.nan_to_num(gr.cop) if gr.force[1] > 0 else 0.0
             else:
                 grf[i] = 0.0
             c = pin.centerOfMass(jumper.model, jumper.data, r["q"], r["v"], r["a"])
@@ -108,6 +122,8 @@ class Trajectory:
             excitation=arrs["u"],
             fibre_length_m=arrs["lm"],
             grf_N=grf,
+            grf_feet_N=feet,
+            cop_feet_m=cops,
             com_m=com,
             com_velocity_m_per_s=vcom,
             com_acceleration_m_per_s2=acom,
@@ -202,8 +218,31 @@ class Trajectory:
         with open(out / "summary.json", "w", encoding="utf-8") as fh:
             json.dump(self.summary(), fh, indent=2)
             fh.write("\n")
+        self.write_opensim(out)
         if plots:
             self.plot(out)
+
+    def write_opensim(self, out_dir: str | Path) -> list[Path]:
+        """``kinematics.mot`` (angles in degrees, translations in m), ``grf.mot`` (OpenSim
+        external-loads layout, one plate per foot: ``r_ground_force``, ``l_ground_force``)
+        and ``muscles.sto`` (force, FE, FD in N, activation, fibre length in m per MTU)."""
+        from histmuscle.io.opensim_files import write_grf_mot, write_mot, write_sto
+
+        out = Path(out_dir)
+        kin = {}
+        for i, name in enumerate(self.coordinate_names):
+            linear = name in ("trunk_tx", "trunk_ty")
+            kin[name] = self.q[:, i] if linear else np.degrees(self.q[:, i])
+        paths = [write_mot(out / "kinematics.mot", self.time_s, kin, True, "kinematics")]
+        if self.grf_feet_N is not None and self.cop_feet_m is not None:
+            paths.append(write_grf_mot(
+                out / "grf.mot", self.time_s, self.grf_feet_N.transpose(1, 0, 2),
+                self.cop_feet_m.transpose(1, 0, 2), np.zeros((2, self.time_s.size, 3)),
+                ("r_ground_force", "l_ground_force"),
+                torque_prefix=("r_ground_torque", "l_ground_torque"), name="grf"))
+        cols = {k: v for k, v in self.muscle_columns().items() if k != "time_s"}
+        paths.append(write_sto(out / "muscles.sto", self.time_s, cols, name="muscles"))
+        return paths
 
     def plot(self, out_dir: str | Path) -> list[Path]:
         """PNG plots: GRF, joint angles, COM height, a few muscles. Returns the paths."""
