@@ -12,7 +12,7 @@ import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-SUITES = ("insitu", "opensim_insitu", "optimizers", "jumper")
+SUITES = ("insitu", "opensim_insitu", "optimizers", "opensim_jumper", "jumper")
 
 
 def main() -> None:
