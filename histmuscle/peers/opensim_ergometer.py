@@ -9,12 +9,13 @@ own CasADi and cannot share a process with the CasADi that histmuscle uses.
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 
 from histmuscle.muscles.params import MuscleParams
+from histmuscle.peers.runner import opensim_available, run_python_json
+
+__all__ = ["opensim_available", "run_opensim_ergometer"]
 
 _SCRIPT = r"""
 import json, sys, time
@@ -92,15 +93,5 @@ def run_opensim_ergometer(
         "tendon_strain", "passive_strain")}
     cfg.update(times_s=list(map(float, times_s)), lengths_m=list(map(float, lengths_m)),
                output_times_s=list(map(float, output_times_s)), accuracy=accuracy)
-    proc = subprocess.run([sys.executable, "-c", _SCRIPT], input=json.dumps(cfg),
-                          capture_output=True, text=True, timeout=timeout_s)
-    if proc.returncode != 0:
-        raise RuntimeError(f"OpenSim ergometer failed: {proc.stderr.strip()[-800:]}")
-    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    out = run_python_json(_SCRIPT, stdin=json.dumps(cfg), timeout_s=timeout_s)
     return {"force_N": np.array(out["force_N"]), "wall_time_s": out["wall_time_s"]}
-
-
-def opensim_available() -> bool:
-    """Whether ``import opensim`` works in a fresh interpreter."""
-    proc = subprocess.run([sys.executable, "-c", "import opensim"], capture_output=True)
-    return proc.returncode == 0

@@ -9,11 +9,7 @@ count, values (1e-9 relative) and header fields; files written by OpenSim are re
 
 from __future__ import annotations
 
-import functools
-import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +23,7 @@ from histmuscle.io.opensim_files import (
     write_mot,
     write_sto,
 )
+from histmuscle.peers.runner import opensim_available, run_python_json
 
 N = 40
 TIME = np.linspace(0.0, 0.39, N) + 1.0 / 3.0  # awkward decimals on purpose
@@ -121,21 +118,10 @@ print("JSON" + json.dumps({"tst": d + "/by_tst.sto", "storage": d + "/by_storage
 """
 
 
-@functools.lru_cache(maxsize=1)
-def _opensim_importable() -> bool:
-    probe = subprocess.run([sys.executable, "-c", "import opensim"], capture_output=True,
-                           timeout=120)
-    return probe.returncode == 0
-
-
 def _run_opensim(script: str, *args: str) -> dict:
-    if not _opensim_importable():
+    if not opensim_available():
         pytest.skip("opensim is not importable in a subprocess")
-    proc = subprocess.run([sys.executable, "-c", script, *args], capture_output=True,
-                          text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    line = next(ln for ln in proc.stdout.splitlines() if ln.startswith("JSON"))
-    return json.loads(line[4:])
+    return run_python_json(script, *args, timeout_s=300)
 
 
 @pytest.fixture(scope="module")

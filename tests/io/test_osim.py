@@ -10,10 +10,6 @@ OpenSim itself in a subprocess (skipped only if opensim is not importable there)
 from __future__ import annotations
 
 import csv
-import functools
-import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -26,6 +22,7 @@ from histmuscle.io.osim import (
     group_muscles,
     read_osim_muscles,
 )
+from histmuscle.peers.runner import opensim_available, run_python_json
 
 ROOT = Path(__file__).resolve().parents[2]
 GAIT2392 = ROOT.parent / "shared" / "opensim-models" / "gait2392_thelen2003muscle.osim"
@@ -417,21 +414,10 @@ print("JSON" + json.dumps(out))
 """
 
 
-@functools.lru_cache(maxsize=1)
-def _opensim_importable() -> bool:
-    probe = subprocess.run([sys.executable, "-c", "import opensim"], capture_output=True,
-                           timeout=120)
-    return probe.returncode == 0
-
-
 def _run_opensim(script: str, *args: str) -> dict:
-    if not _opensim_importable():
+    if not opensim_available():
         pytest.skip("opensim is not importable in a subprocess")
-    proc = subprocess.run([sys.executable, "-c", script, *args], capture_output=True,
-                          text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    line = next(ln for ln in proc.stdout.splitlines() if ln.startswith("JSON"))
-    return json.loads(line[4:])
+    return run_python_json(script, *args, timeout_s=300)
 
 
 @needs_gait2392
