@@ -108,6 +108,7 @@ class CollocationModel:
         self.mass_kg = self.sb.total_mass
         self._core: ca.Function | None = None
         self._node: ca.Function | None = None
+        self._implicit: ca.Function | None = None
         self.build_time_s = time.perf_counter() - t0
 
     # -- pieces -----------------------------------------------------------------------------
@@ -162,6 +163,53 @@ class CollocationModel:
                                      ["q", "v", "a", "x", "u"], ["res", "xdot", "F", "grf"])
         return self._node
 
+    def implicit_node_function(self) -> ca.Function:
+        """``(q, v, a, x, u, vm) -> (res, xdot, eq, F, grf)``: implicit fibre dynamics.
+
+        ``vm`` is the normalised fibre velocity (v / vmax, positive lengthening) as an NLP
+        variable and ``eq`` the fibre force balance (normalised by Fmax) that
+        :func:`mtu_dynamics` solves explicitly::
+
+            a f_L(l_M) f_V(vm) + FE - FD - (f_T / cos(alpha) - f_P) = 0
+
+        (De Groote et al. 2016's implicit formulation of the same equations; the explicit
+        version's safeguards -- the 1e-3 floor on ``a f_L`` and the velocity clip at vmax --
+        are replaced by bounds, vm in [-1, 1] and activation >= 0.01.) ``xdot`` has
+        ``dl_M/dt = vm * vmax`` for the fibre length and the plugin's rates otherwise.
+        """
+        if self._implicit is None:
+            from histmuscle.muscles import curves
+            from histmuscle.muscles.base import activation_rate, context
+
+            m = casadi_namespace()
+            nq, nv, n = self.nq, self.nv, self.n_mtu
+            q, v, a = ca.SX.sym("q", nq), ca.SX.sym("v", nv), ca.SX.sym("a", nv)
+            x, u, vm = ca.SX.sym("x", self.nx), ca.SX.sym("u", n), ca.SX.sym("vm", n)
+            L, R = self.surrogates.casadi_function()(q)
+            Ld = -ca.mtimes(R, v)
+            states = {k: x[i * n:(i + 1) * n] for i, k in enumerate(self.layout.names)}
+            p = self.params
+            act, lm = states["activation"], states["fibre_length"]
+            s = context(m, p, 0.0, L, Ld, act, lm)
+            fe, fd = self.plugin.history_forces(m, p, s, states, {})
+            vmax = m.const(p.vmax_lopt_per_s)
+            s.fibre_velocity = vm * vmax
+            eq = act * s.active_fl * curves.force_velocity(m, vm) + fe - fd \
+                - (s.fibre_force - s.passive)
+            rates = {"activation": activation_rate(m, p, u, act),
+                     "fibre_length": vm * vmax,
+                     **self.plugin.history_rates(m, p, s, states, {})}
+            F = s.fibre_force * s.cos_pennation * m.const(p.fmax_N)
+            fc, tau_c = self.contact.forces(q, v)
+            tau = ca.mtimes(R.T, F) + tau_c + self.passive_torques(q, v)
+            res = self.sb.rnea(q, v, a) - tau
+            xdot = ca.vertcat(*[rates[k] for k in self.layout.names])
+            grf = ca.vertcat(ca.sum1(fc[:, 0]), ca.sum1(fc[:, 1]))
+            self._implicit = ca.Function(
+                "node_implicit", [q, v, a, x, u, vm], [res, xdot, eq, F, grf],
+                ["q", "v", "a", "x", "u", "vm"], ["res", "xdot", "eq", "F", "grf"])
+        return self._implicit
+
     def com_function(self) -> ca.Function:
         """``(q, v) -> (com (3,), vcom (3,))``."""
         q, v = ca.SX.sym("q", self.nq), ca.SX.sym("v", self.nv)
@@ -186,7 +234,7 @@ class NLP:
     lbg: np.ndarray
     ubg: np.ndarray
     w0: np.ndarray
-    unpack: ca.Function  # w -> (T, Q, V, A, X, U)
+    unpack: ca.Function  # w -> (T, Q, V, A, X, U, VM)
     free_time: bool
     kind: str
     info: dict = field(default_factory=dict)
@@ -207,6 +255,7 @@ class Solution:
     a: np.ndarray
     x: np.ndarray
     u: np.ndarray
+    vm: np.ndarray
     stats: dict = field(default_factory=dict)
 
 
@@ -217,14 +266,15 @@ def _variables(cm: CollocationModel, N: int, free_time: bool):
     A = ca.MX.sym("A", cm.nv, N)
     X = ca.MX.sym("X", cm.nx, N)
     U = ca.MX.sym("U", cm.n_groups, N)
-    w = ca.vertcat(T, ca.vec(Q), ca.vec(V), ca.vec(A), ca.vec(X), ca.vec(U))
-    unpack = ca.Function("unpack", [w], [T, Q, V, A, X, U])
-    return w, T, Q, V, A, X, U, unpack
+    VM = ca.MX.sym("VM", cm.n_mtu, N)
+    w = ca.vertcat(T, ca.vec(Q), ca.vec(V), ca.vec(A), ca.vec(X), ca.vec(U), ca.vec(VM))
+    unpack = ca.Function("unpack", [w], [T, Q, V, A, X, U, VM])
+    return w, T, Q, V, A, X, U, VM, unpack
 
 
-def _stack(T0, Q0, V0, A0, X0, U0) -> np.ndarray:
+def _stack(T0, Q0, V0, A0, X0, U0, VM0) -> np.ndarray:
     return np.concatenate([np.atleast_1d(np.asarray(T0, float)).ravel()] + [
-        np.asarray(z, float).ravel(order="F") for z in (Q0, V0, A0, X0, U0)])
+        np.asarray(z, float).ravel(order="F") for z in (Q0, V0, A0, X0, U0, VM0)])
 
 
 def _state_bounds(cm: CollocationModel, N: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -250,23 +300,24 @@ def _state_bounds(cm: CollocationModel, N: int) -> dict[str, tuple[np.ndarray, n
         "x": (np.tile(np.concatenate(xlo)[:, None], (1, N)),
               np.tile(np.concatenate(xhi)[:, None], (1, N))),
         "u": (np.full((cm.n_groups, N), MIN_EXCITATION), np.ones((cm.n_groups, N))),
+        "vm": (np.full((cm.n_mtu, N), -1.0), np.ones((cm.n_mtu, N))),
     }
 
 
-def _dynamics_constraints(cm: CollocationModel, N: int, h, Q, V, A, X, U):
-    """Node residuals and trapezoidal defects; returns (g list, F, GRF)."""
-    node = cm.node_function().map(N)
+def _dynamics_constraints(cm: CollocationModel, N: int, h, Q, V, A, X, U, VM):
+    """Node residuals, fibre force balances and trapezoidal defects: (g list, F, GRF)."""
+    node = cm.implicit_node_function().map(N)
     Umtu = ca.mtimes(ca.DM(cm.group_matrix), U)
-    RES, XD, F, GRF = node(Q, V, A, X, Umtu)
-    g = [ca.vec(RES) * _RES_SCALE]
+    RES, XD, EQ, F, GRF = node(Q, V, A, X, Umtu, VM)
+    g = [ca.vec(RES) * _RES_SCALE, ca.vec(EQ)]
     for Z, D in ((Q, V), (V, A), (X, XD)):
         g.append(ca.vec(Z[:, 1:] - Z[:, :-1] - 0.5 * h * (D[:, 1:] + D[:, :-1])))
     return g, F, GRF
 
 
 def _flat_bounds(cm, N, b, T_bounds):
-    lbw = _stack(T_bounds[0], b["q"][0], b["v"][0], b["a"][0], b["x"][0], b["u"][0])
-    ubw = _stack(T_bounds[1], b["q"][1], b["v"][1], b["a"][1], b["x"][1], b["u"][1])
+    lbw = _stack(T_bounds[0], *(b[k][0] for k in ("q", "v", "a", "x", "u", "vm")))
+    ubw = _stack(T_bounds[1], *(b[k][1] for k in ("q", "v", "a", "x", "u", "vm")))
     return lbw, ubw
 
 
@@ -278,7 +329,8 @@ def standing_guess(cm: CollocationModel, posture: Any, N: int) -> dict[str, np.n
     ug = np.array([posture.group_activation[g] for g in GROUPS])
     return {"q": np.tile(posture.q[:, None], (1, N)), "v": np.zeros((cm.nv, N)),
             "a": np.zeros((cm.nv, N)), "x": np.tile(xs[:, None], (1, N)),
-            "u": np.tile(np.clip(ug, MIN_EXCITATION, 1.0)[:, None], (1, N))}
+            "u": np.tile(np.clip(ug, MIN_EXCITATION, 1.0)[:, None], (1, N)),
+            "vm": np.zeros((cm.n_mtu, N))}
 
 
 def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 0.3,
@@ -294,8 +346,8 @@ def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 
         posture = standing_posture()
     N = n_nodes
     h = duration_s / (N - 1)
-    w, T, Q, V, A, X, U, unpack = _variables(cm, N, False)
-    g, _, _ = _dynamics_constraints(cm, N, h, Q, V, A, X, U)
+    w, T, Q, V, A, X, U, VM, unpack = _variables(cm, N, False)
+    g, _, _ = _dynamics_constraints(cm, N, h, Q, V, A, X, U, VM)
     wg = ca.DM(np.bincount(cm.group_index, minlength=cm.n_groups).astype(float))
     J = h * ca.sum2(ca.mtimes(wg.T, U ** 2)) + accel_weight * h * ca.sumsqr(A)
     b = _state_bounds(cm, N)
@@ -304,7 +356,7 @@ def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 
     lbw, ubw = _flat_bounds(cm, N, b, (np.zeros(0), np.zeros(0)))
     gg = ca.vertcat(*g)
     guess = standing_guess(cm, posture, N)
-    w0 = _stack(np.zeros(0), guess["q"], guess["v"], guess["a"], guess["x"], guess["u"])
+    w0 = _stack(np.zeros(0), *(guess[k] for k in ("q", "v", "a", "x", "u", "vm")))
     return NLP(cm, N, {"x": w, "f": J, "g": gg}, lbw, ubw, np.zeros(gg.numel()),
                np.zeros(gg.numel()), w0, unpack, False, "standing",
                {"duration_s": duration_s, "posture": posture})
@@ -328,9 +380,9 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
 
         posture = standing_posture()
     N = n_nodes
-    w, T, Q, V, A, X, U, unpack = _variables(cm, N, True)
+    w, T, Q, V, A, X, U, VM, unpack = _variables(cm, N, True)
     h = T / (N - 1)
-    g, F, GRF = _dynamics_constraints(cm, N, h, Q, V, A, X, U)
+    g, F, GRF = _dynamics_constraints(cm, N, h, Q, V, A, X, U, VM)
     com = cm.com_function().map(N)
     C, VC = com(Q, V)
     y0 = float(posture.com_y_m)
@@ -360,8 +412,7 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     lb = [np.zeros(sum(int(z.numel()) for z in g)), [-np.inf], [0.0]]
     ub = [np.zeros(sum(int(z.numel()) for z in g)), [0.0], [np.inf]]
     gg = ca.vertcat(*gl)
-    w0 = _stack(np.atleast_1d(guess["T"]), guess["q"], guess["v"], guess["a"], guess["x"],
-                guess["u"])
+    w0 = _stack(np.atleast_1d(guess["T"]), *(guess[k] for k in ("q", "v", "a", "x", "u", "vm")))
     w0 = np.clip(w0, lbw, ubw)
     return NLP(cm, N, {"x": w, "f": J, "g": gg}, lbw, ubw, np.concatenate(lb),
                np.concatenate(ub), w0, unpack, True, "jump",
@@ -387,7 +438,7 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
     r = solver(x0=nlp.w0, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
     t_solve = time.perf_counter() - t1
     st = solver.stats()
-    T, Q, V, A, X, U = (np.array(z) for z in nlp.unpack(r["x"]))
+    T, Q, V, A, X, U, VM = (np.array(z) for z in nlp.unpack(r["x"]))
     N = nlp.n_nodes
     dur = float(T.ravel()[0]) if nlp.free_time else float(nlp.info["duration_s"])
     stats = {"build_time_s": t_build, "return_status": st.get("return_status"),
@@ -395,7 +446,7 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
     return Solution(status=str(st.get("return_status")), success=bool(st.get("success")),
                     iterations=int(st.get("iter_count", -1)), solve_time_s=t_solve,
                     objective=float(r["f"]), time_s=np.linspace(0.0, dur, N),
-                    q=Q.T, v=V.T, a=A.T, x=X.T, u=U.T, stats=stats)
+                    q=Q.T, v=V.T, a=A.T, x=X.T, u=U.T, vm=VM.T, stats=stats)
 
 
 def guess_from_trajectory(cm: CollocationModel, traj: Any, n_nodes: int,
@@ -412,6 +463,8 @@ def guess_from_trajectory(cm: CollocationModel, traj: Any, n_nodes: int,
     a = np.stack([np.gradient(v[j], tn) for j in range(cm.nv)])
     lm = interp(traj.fibre_length_m / cm.params.l_opt_m[None, :])
     act = interp(traj.activation)
+    vm = np.stack([np.gradient(lm[j], tn) for j in range(cm.n_mtu)]) / \
+        cm.params.vmax_lopt_per_s[:, None]
     x = {"activation": act, "fibre_length": lm}
     for k in cm.plugin.history_states:
         x[k] = np.zeros_like(act)
@@ -420,4 +473,5 @@ def guess_from_trajectory(cm: CollocationModel, traj: Any, n_nodes: int,
     cnt = np.bincount(cm.group_index, minlength=cm.n_groups)
     U = (cm.group_matrix.T @ exc) / np.maximum(cnt, 1)[:, None]
     return {"T": np.array([t_end]), "q": q, "v": v, "a": a, "x": X, "u": U,
+            "vm": np.clip(vm, -1.0, 1.0),
             "com_y": interp(traj.com_m)[1]}

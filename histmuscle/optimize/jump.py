@@ -131,24 +131,30 @@ class TrackingTarget:
     @classmethod
     def from_opensim(cls, kinematics_mot: str | Path, grf_mot: str | Path,
                      body_mass_kg: float) -> TrackingTarget:
-        """From experimental OpenSim files: coordinates ``hip_flexion_r``, ``knee_angle_r``,
-        ``ankle_angle_r``, ``pelvis_ty`` (.mot/.sto, degrees as the header says) and a GRF .mot
-        (``ground_force_vy``/``vx`` summed over the columns that have those endings)."""
+        """From OpenSim files: a kinematics .mot/.sto with gait2392 coordinate names
+        (``hip_flexion_r``, ``knee_angle_r``, ``ankle_angle_r``, ``pelvis_ty``) or this
+        project's (``hip_r``, ``knee_r``, ``ankle_r``, ``trunk_ty``), angles in degrees or
+        radians as its header says; and a GRF .mot whose ``*force_vy``/``*force_vx`` columns
+        are summed (all plates)."""
         from histmuscle.io.opensim_files import read_table
 
-        angle_cols = ("hip_flexion_r", "knee_angle_r", "ankle_angle_r")
-        _, kin = read_table(kinematics_mot, to_radians=angle_cols)
+        namings = (("hip_flexion_r", "knee_angle_r", "ankle_angle_r", "pelvis_ty"),
+                   ("hip_r", "knee_r", "ankle_r", "trunk_ty"))
+        header, kin = read_table(kinematics_mot)
+        names = next((n for n in namings if all(c in kin for c in n)), None)
+        if names is None:
+            raise ValueError(f"{kinematics_mot}: needs columns {namings[0]} or {namings[1]}")
+        _, kin = read_table(kinematics_mot, to_radians=names[:3])
         _, grf = read_table(grf_mot)
-        missing = [c for c in (*angle_cols, "pelvis_ty") if c not in kin]
-        if missing:
-            raise ValueError(f"{kinematics_mot}: missing column(s) {missing}")
+        fy = [v for k, v in grf.items() if k.endswith("force_vy")]
+        fx = [v for k, v in grf.items() if k.endswith("force_vx")]
+        if not fy:
+            raise ValueError(f"{grf_mot}: no '*force_vy' column")
         weight = body_mass_kg * G
-        fy = sum(v for k, v in grf.items() if k.endswith("force_vy"))
-        fx = sum(v for k, v in grf.items() if k.endswith("force_vx"))
         t = kin["time"]
-        return cls(t, dict(zip(("hip", "knee", "ankle"), (kin[c] for c in angle_cols))),
-                   kin["pelvis_ty"], {"fy": np.interp(t, grf["time"], fy) / weight,
-                                      "fx": np.interp(t, grf["time"], fx) / weight},
+        return cls(t, dict(zip(("hip", "knee", "ankle"), (kin[c] for c in names[:3]))),
+                   kin[names[3]], {"fy": np.interp(t, grf["time"], sum(fy)) / weight,
+                                   "fx": np.interp(t, grf["time"], sum(fx)) / weight},
                    float(t[-1]))
 
 

@@ -92,3 +92,13 @@ def test_a_simulation_past_its_wall_time_counts_as_failed():
     problem = JumpProblem("hill", duration_s=1.0, max_wall_s=0.05)
     x = encode(POSTURE, ExcitationPattern.from_json(data_file("default_excitations.json")))
     assert problem(x) == FAILED_COST
+
+
+def test_tracking_target_from_opensim_files_matches_the_csv_target(short_run):
+    _, _, traj, out = short_run
+    from_mot = TrackingTarget.from_opensim(out / "kinematics.mot", out / "grf.mot",
+                                           traj.body_mass_kg)
+    errors = tracking_errors(traj, from_mot)
+    assert max(errors.values()) < 1e-6
+    with pytest.raises(ValueError, match="needs columns"):
+        TrackingTarget.from_opensim(out / "muscles.sto", out / "grf.mot", 70.0)
