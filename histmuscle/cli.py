@@ -124,6 +124,16 @@ def cmd_jump(args: argparse.Namespace) -> int:
 QUICK_BUDGET = 60
 
 
+def cmd_collocate(args: argparse.Namespace) -> int:
+    from histmuscle.collocation.run import collocate_to_dir
+
+    summary = collocate_to_dir(args.muscle_model, args.nodes, args.out, args.warm_start_out,
+                               hessian=args.hessian, max_iter=args.max_iter)
+    for k, v in summary.items():
+        print(f"{k:26s} {v}")
+    return 0
+
+
 def cmd_moment_arms(args: argparse.Namespace) -> int:
     from histmuscle.model.moment_arm_curves import moment_arms_to_dir
 
@@ -187,6 +197,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"a {QUICK_BUDGET}-simulation demo (a few minutes)")
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=cmd_jump)
+
+    p = sub.add_parser("collocate", help="direct collocation of the jump (CasADi + IPOPT)")
+    p.add_argument("--muscle-model", choices=("hill", "hill_fd_fe_smooth"), default="hill")
+    p.add_argument("--nodes", type=int, default=50)
+    p.add_argument("--warm-start-out", type=Path, default=None,
+                   help="folder to also write the warm-start forward simulation into")
+    p.add_argument("--max-iter", type=int, default=1000, help="IPOPT iterations")
+    p.add_argument("--hessian", choices=("limited-memory", "exact"), default="limited-memory",
+                   help="IPOPT Hessian (exact stalls on the jump so far)")
+    p.add_argument("--out", type=Path, required=True)
+    p.set_defaults(func=cmd_collocate)
 
     p = sub.add_parser("moment-arms", help="moment arm of each muscle group over its joints")
     p.add_argument("--out", type=Path, required=True)

@@ -22,6 +22,13 @@ Pieces, in the order they build on each other:
   excitation as in :class:`histmuscle.model.excitations.ExcitationPattern`).
 * :func:`solve`: IPOPT (MUMPS) and the unpacked solution.
 
+Status (measured 2026-12-12, 2 cores): node dynamics equal the simulator's to round-off;
+quiet standing (20 nodes, 0.3 s) ends Solve_Succeeded in 178 iterations (~50 s solve
++ ~20 s NLP build); the 50-node jump with ``limited-memory`` improves on its warm start
+(0.147 m against 0.129 m) but stops at the iteration limit (1500 iterations, ~200 s)
+with primal infeasibility ~1e-2; the exact Hessian does not converge from either the
+simulation warm start or the L-BFGS point (large inertia regularisation).
+
 Importing this module imports CasADi (never import OpenSim in the same process).
 """
 
@@ -259,14 +266,16 @@ class Solution:
     stats: dict = field(default_factory=dict)
 
 
-def _variables(cm: CollocationModel, N: int, free_time: bool):
-    T = ca.MX.sym("T", 1 if free_time else 0)
-    Q = ca.MX.sym("Q", cm.nq, N)
-    V = ca.MX.sym("V", cm.nv, N)
-    A = ca.MX.sym("A", cm.nv, N)
-    X = ca.MX.sym("X", cm.nx, N)
-    U = ca.MX.sym("U", cm.n_groups, N)
-    VM = ca.MX.sym("VM", cm.n_mtu, N)
+def _variables(cm: CollocationModel, N: int, free_time: bool, sym: Any = None):
+    """Decision variables (SX by default: the NLP graph is built scalar, no expand step)."""
+    sym = ca.SX if sym is None else sym
+    T = sym.sym("T", 1 if free_time else 0)
+    Q = sym.sym("Q", cm.nq, N)
+    V = sym.sym("V", cm.nv, N)
+    A = sym.sym("A", cm.nv, N)
+    X = sym.sym("X", cm.nx, N)
+    U = sym.sym("U", cm.n_groups, N)
+    VM = sym.sym("VM", cm.n_mtu, N)
     w = ca.vertcat(T, ca.vec(Q), ca.vec(V), ca.vec(A), ca.vec(X), ca.vec(U), ca.vec(VM))
     unpack = ca.Function("unpack", [w], [T, Q, V, A, X, U, VM])
     return w, T, Q, V, A, X, U, VM, unpack
@@ -334,11 +343,13 @@ def standing_guess(cm: CollocationModel, posture: Any, N: int) -> dict[str, np.n
 
 
 def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 0.3,
-                   posture: Any = None, accel_weight: float = 1e-4) -> NLP:
+                   posture: Any = None, accel_weight: float = 1e-3,
+                   velocity_weight: float = 1.0) -> NLP:
     """Quiet standing for ``duration_s`` from the standing posture (q fixed at t = 0, v = 0).
 
-    Objective: ``h * sum(u^2) + accel_weight * h * sum(a^2)`` over nodes (group
-    excitations; MTU count weights each group). Muscle states at t = 0 are free.
+    Objective: ``h * sum(n_g u_g^2) + h * (accel_weight sum(a^2) + velocity_weight sum(v^2))``
+    over nodes (group excitations ``u_g`` weighted by their MTU count ``n_g``); the velocity
+    term makes the standing quiet. Muscle states at t = 0 are free.
     """
     if posture is None:
         from histmuscle.model.posture import standing_posture
@@ -349,7 +360,8 @@ def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 
     w, T, Q, V, A, X, U, VM, unpack = _variables(cm, N, False)
     g, _, _ = _dynamics_constraints(cm, N, h, Q, V, A, X, U, VM)
     wg = ca.DM(np.bincount(cm.group_index, minlength=cm.n_groups).astype(float))
-    J = h * ca.sum2(ca.mtimes(wg.T, U ** 2)) + accel_weight * h * ca.sumsqr(A)
+    J = h * ca.sum2(ca.mtimes(wg.T, U ** 2)) + accel_weight * h * ca.sumsqr(A) \
+        + velocity_weight * h * ca.sumsqr(V)
     b = _state_bounds(cm, N)
     b["q"][0][:, 0] = b["q"][1][:, 0] = posture.q
     b["v"][0][:, 0] = b["v"][1][:, 0] = 0.0
@@ -365,14 +377,18 @@ def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 
 def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = None,
                posture: Any = None, countermovement_m: float = 0.1,
                countermovement_node: int | None = None, T_bounds: tuple = (0.3, 1.2),
-               effort_weight: float = 1e-3, accel_weight: float = 1e-6) -> NLP:
+               effort_weight: float = 1e-3, accel_weight: float = 1e-8,
+               takeoff_grf_N: float | None = None) -> NLP:
     """Stance phase of a countermovement jump with free final time.
 
     From quiet standing (q fixed, v = 0 and the posture's activations at t = 0; fibres free),
     maximise the ballistic height ``com_y(T) + max(vy, 0)^2 / (2 g)`` at the end of stance
-    (minus a small effort/acceleration regularisation), with the COM at
+    (minus a small effort/acceleration regularisation: accelerations of the light foot
+    segments reach 1e4 rad/s^2 at contact, hence the tiny default weight), with the COM at
     ``countermovement_node`` (default: where the guess is lowest, else N/2) at least
-    ``countermovement_m`` below standing. ``guess``: dict with ``T`` and node arrays ``q, v, a,
+    ``countermovement_m`` below standing, ``v_y(T) >= 0`` and, unless ``takeoff_grf_N`` is
+    None, the vertical ground reaction at T at most ``takeoff_grf_N`` (take-off, the
+    simulator's threshold). ``guess``: dict with ``T`` and node arrays ``q, v, a,
     x, u`` (nq x N etc.), e.g. from :func:`guess_from_trajectory`.
     """
     if posture is None:
@@ -411,6 +427,10 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     gl = [ca.vertcat(*g), g_cm, vy]
     lb = [np.zeros(sum(int(z.numel()) for z in g)), [-np.inf], [0.0]]
     ub = [np.zeros(sum(int(z.numel()) for z in g)), [0.0], [np.inf]]
+    if takeoff_grf_N is not None:
+        gl.append(GRF[1, N - 1])
+        lb.append([-np.inf])
+        ub.append([float(takeoff_grf_N)])
     gg = ca.vertcat(*gl)
     w0 = _stack(np.atleast_1d(guess["T"]), *(guess[k] for k in ("q", "v", "a", "x", "u", "vm")))
     w0 = np.clip(w0, lbw, ubw)
@@ -422,8 +442,10 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
 
 
 def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 0,
-          hessian: str = "exact", expand: bool = True, extra: dict | None = None) -> Solution:
-    """Solve with IPOPT (MUMPS). ``hessian``: ``"exact"`` or ``"limited-memory"``."""
+          hessian: str = "exact", expand: bool = True, extra: dict | None = None,
+          w0: np.ndarray | None = None) -> Solution:
+    """Solve with IPOPT (MUMPS). ``hessian``: ``"exact"`` or ``"limited-memory"``;
+    ``w0`` overrides the NLP's initial guess (e.g. a previous solution's ``stats["w_opt"]``)."""
     opts = {"expand": expand, "print_time": False,
             "ipopt": {"max_iter": max_iter, "tol": tol, "print_level": print_level,
                       "linear_solver": "mumps", "hessian_approximation": hessian,
@@ -435,7 +457,7 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
     solver = ca.nlpsol("colloc", "ipopt", nlp.problem, opts)
     t_build = time.perf_counter() - t0
     t1 = time.perf_counter()
-    r = solver(x0=nlp.w0, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
+    r = solver(x0=nlp.w0 if w0 is None else w0, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
     t_solve = time.perf_counter() - t1
     st = solver.stats()
     T, Q, V, A, X, U, VM = (np.array(z) for z in nlp.unpack(r["x"]))

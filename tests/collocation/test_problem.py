@@ -1,0 +1,123 @@
+"""Collocation NLP of the jumper: node dynamics against the forward simulator, standing NLP."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+ca = pytest.importorskip("casadi")
+
+from histmuscle.collocation.path_surrogates import fit_path_surrogates  # noqa: E402
+from histmuscle.collocation.problem import (  # noqa: E402
+    CollocationModel,
+    build_jump,
+    build_standing,
+    solve,
+)
+from histmuscle.model.body import load_body  # noqa: E402
+from histmuscle.model.paths import (  # noqa: E402
+    MusclePaths,
+    load_muscle_table,
+    moment_arms,
+    path_kinematics,
+)
+from histmuscle.model.posture import standing_posture  # noqa: E402
+from histmuscle.simulate.jumper import Jumper  # noqa: E402
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
+@pytest.fixture(scope="module")
+def cm(tmp_path_factory: pytest.TempPathFactory) -> CollocationModel:
+    body, table = load_body(), load_muscle_table()
+    sur = fit_path_surrogates(body, table, MusclePaths(body, table), seed=0,
+                              cache_path=tmp_path_factory.mktemp("sur") / "paths.npz")
+    return CollocationModel("hill", body=body, table=table, surrogates=sur)
+
+
+def _random_states(cm: CollocationModel, rng: np.random.Generator):
+    p = standing_posture()
+    q = p.q + rng.normal(0.0, 0.05, cm.nq)
+    v = rng.normal(0.0, 0.5, cm.nv)
+    act = rng.uniform(0.01, 1.0, cm.n_mtu)
+    lm = p.fibre_length * rng.uniform(0.95, 1.05, cm.n_mtu)
+    u = rng.uniform(0.01, 1.0, cm.n_mtu)
+    return q, v, act, lm, u
+
+
+def test_core_dynamics_match_simulator(cm: CollocationModel) -> None:
+    """Same model two ways: at the simulator's accelerations the residual vanishes."""
+    rng = np.random.default_rng(7)
+    core = cm.core_function()
+    for _ in range(4):
+        q, v, act, lm, u = _random_states(cm, rng)
+        jm = Jumper("hill", lambda t, u=u: u)
+        y = np.concatenate([q, v, act, lm])
+        r = jm.evaluate(0.0, y, {}, full=True)
+        kin = path_kinematics(jm.paths, jm.data, q, v)
+        R = moment_arms(jm.paths, jm.data, q)
+        res, xd, F, _ = core(q, v, r["a"], np.r_[act, lm], u, kin.L, kin.Ld, R)
+        tau_scale = np.max(np.abs(r["tau"]))
+        assert np.max(np.abs(np.array(res).ravel())) <= 1e-6 * tau_scale
+        rates = r["ydot"][cm.nq + cm.nv:]
+        assert np.allclose(np.array(xd).ravel(), rates, rtol=1e-6,
+                           atol=1e-6 * np.max(np.abs(rates)))
+        assert np.allclose(np.array(F).ravel(), r["outputs"].tendon_force_N, rtol=1e-9,
+                           atol=1e-6)
+
+
+def test_implicit_fibre_balance_matches_explicit(cm: CollocationModel) -> None:
+    """The implicit force balance is zero at the explicit model's fibre velocity."""
+    rng = np.random.default_rng(3)
+    q, v, act, lm, u = _random_states(cm, rng)
+    node, imp = cm.node_function(), cm.implicit_node_function()
+    a = np.zeros(cm.nv)
+    x = np.r_[act, lm]
+    _, xd, _, _ = node(q, v, a, x, u)
+    vm_exp = np.array(xd).ravel()[cm.n_mtu:] / cm.params.vmax_lopt_per_s
+    inside = np.abs(vm_exp) < 0.999  # explicit velocity not clipped at vmax
+    res_i, xd_i, eq, _, _ = imp(q, v, a, x, u, vm_exp)
+    res_e = node(q, v, a, x, u)[0]
+    assert np.max(np.abs(np.array(eq).ravel()[inside])) < 1e-8
+    assert np.allclose(np.array(res_i), np.array(res_e), atol=1e-8)
+    assert np.allclose(np.array(xd_i).ravel(), np.array(xd).ravel(), atol=1e-8)
+
+
+def test_surrogate_dynamics_close_to_simulator(cm: CollocationModel) -> None:
+    """With the path surrogates the residual is small (length errors < 0.5 mm)."""
+    rng = np.random.default_rng(11)
+    q, v, act, lm, u = _random_states(cm, rng)
+    jm = Jumper("hill", lambda t: u)
+    r = jm.evaluate(0.0, np.concatenate([q, v, act, lm]), {}, full=True)
+    res, _, F, _ = cm.node_function()(q, v, r["a"], np.r_[act, lm], u)
+    Fs = r["outputs"].tendon_force_N
+    assert np.max(np.abs(np.array(res))) < 0.02 * np.max(np.abs(r["tau"])) + 5.0
+    assert np.max(np.abs(np.array(F).ravel() - Fs)) < 0.1 * np.max(Fs) + 10.0
+
+
+@pytest.mark.parametrize("n_nodes, duration_s", [
+    (8, 0.15),  # ~20 s in all
+    pytest.param(20, 0.3, marks=pytest.mark.slow),  # ~75 s (178 iterations)
+])
+def test_standing_nlp_solves(cm: CollocationModel, n_nodes: int, duration_s: float) -> None:
+    nlp = build_standing(cm, n_nodes=n_nodes, duration_s=duration_s)
+    sol = solve(nlp, max_iter=500, tol=1e-4, extra={"constr_viol_tol": 1e-6})
+    print(f"\nstanding NLP ({n_nodes} nodes): {sol.status}, {sol.iterations} it, "
+          f"{sol.solve_time_s:.1f} s")
+    assert sol.status == "Solve_Succeeded"
+    assert np.max(np.abs(sol.q - sol.q[0])) < 0.02
+    assert np.all(sol.u >= 0.01 - 1e-6) and np.all(sol.u <= 1.0 + 1e-6)
+
+
+def test_jump_nlp_builds_and_evaluates(cm: CollocationModel) -> None:
+    """The jump NLP assembles; at a standing guess its height is ~0 and the g are finite."""
+    nlp = build_jump(cm, n_nodes=6)
+    f = ca.Function("f", [nlp.problem["x"]], [nlp.problem["f"], nlp.problem["g"]])
+    fv, gv = (np.array(z).ravel() for z in f(nlp.w0))
+    assert np.all(np.isfinite(gv)) and np.isfinite(fv[0])
+    assert gv.size == nlp.lbg.size == nlp.ubg.size
+    height = float(nlp.info["outputs"](nlp.w0)[0])
+    assert abs(height) < 1e-3
+    assert nlp.lbw.size == nlp.w0.size == nlp.problem["x"].numel()
