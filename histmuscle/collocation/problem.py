@@ -185,8 +185,11 @@ class CollocationModel:
         ``dl_M/dt = vm * vmax`` for the fibre length and the plugin's rates otherwise.
         """
         if self._implicit is None:
-            from histmuscle.muscles import curves
-            from histmuscle.muscles.base import activation_rate, context
+            from histmuscle.muscles.base import (
+                activation_rate,
+                context,
+                fibre_equilibrium_residual,
+            )
 
             m = casadi_namespace()
             nq, nv, n = self.nq, self.nv, self.n_mtu
@@ -198,11 +201,9 @@ class CollocationModel:
             p = self.params
             act, lm = states["activation"], states["fibre_length"]
             s = context(m, p, 0.0, L, Ld, act, lm)
-            fe, fd = self.plugin.history_forces(m, p, s, states, {})
             vmax = m.const(p.vmax_lopt_per_s)
             s.fibre_velocity = vm * vmax
-            eq = act * s.active_fl * curves.force_velocity(m, vm) + fe - fd \
-                - (s.fibre_force - s.passive)
+            eq = fibre_equilibrium_residual(m, self.plugin, p, s, states, {}, vm)
             rates = {"activation": activation_rate(m, p, u, act),
                      "fibre_length": vm * vmax,
                      **self.plugin.history_rates(m, p, s, states, {})}

@@ -234,6 +234,19 @@ def mtu_dynamics(
     return rates, out, s
 
 
+def fibre_equilibrium_residual(
+    m: MathNamespace, model: MuscleModel, p: MuscleParams, s: MuscleContext,
+    states: Mapping[str, Any], discrete: Mapping[str, Any], v_norm: Any,
+) -> Any:
+    """Implicit form of the fibre force balance that :func:`mtu_dynamics` solves explicitly:
+    a f_L f_V(v) + FE - FD - (f_T / cos(alpha) - f_P), normalised by Fmax; zero at the fibre
+    velocity ``v_norm`` (in vmax l_opt / s). For direct collocation, where ``v_norm`` is a
+    decision variable and this residual a constraint."""
+    fe, fd = model.history_forces(m, p, s, states, discrete)
+    contractile = s.activation * s.active_fl * curves.force_velocity(m, v_norm) + fe - fd
+    return contractile - (s.fibre_force - s.passive)
+
+
 def static_fibre_length(
     p: MuscleParams, l_mtu_m: np.ndarray, activation: np.ndarray, iterations: int = 80
 ) -> np.ndarray:

@@ -87,8 +87,6 @@ from collections.abc import Mapping
 from types import MappingProxyType
 from typing import Any
 
-import numpy as np
-
 from histmuscle.maths import MathNamespace
 from histmuscle.muscles.base import MuscleContext, MuscleModel
 from histmuscle.muscles.hill_fd_fe import DESCENDING, HillFDFE
@@ -241,13 +239,6 @@ class HillFDFESmooth(HillFDFE):
             - fe_reset * y,
         }
 
-    # --- no discrete states --------------------------------------------------------------
-    def switching_functions(
-        self, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
-    ) -> np.ndarray | None:
-        return None
-
-    def update_discrete(
-        self, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
-    ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-        return MuscleModel.update_discrete(self, p, s, h, d)
+    # No discrete states: the base class's "no events, no updates".
+    switching_functions = MuscleModel.switching_functions
+    update_discrete = MuscleModel.update_discrete
