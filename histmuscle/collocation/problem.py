@@ -148,11 +148,8 @@ class CollocationModel:
             rates, out, _ = mtu_dynamics(casadi_namespace(), self.plugin, self.params, 0.0, u,
                                          L, Ld, states, {})
             F = out.tendon_force_N
-            fc, tau_c = self.contact.forces(q, v)
-            tau = ca.mtimes(R.T, F) + tau_c + self.passive_torques(q, v)
-            res = self.sb.rnea(q, v, a) - tau
+            res, grf = self._skeleton_residual(q, v, a, R, F)
             xdot = ca.vertcat(*[rates[k] for k in self.layout.names])
-            grf = ca.vertcat(ca.sum1(fc[:, 0]), ca.sum1(fc[:, 1]))
             self._core = ca.Function(
                 "node_core", [q, v, a, x, u, L, Ld, R], [res, xdot, F, grf],
                 ["q", "v", "a", "x", "u", "L", "Ldot", "R"], ["res", "xdot", "F", "grf"])
@@ -169,6 +166,14 @@ class CollocationModel:
             self._node = ca.Function("node", [q, v, a, x, u], list(outs),
                                      ["q", "v", "a", "x", "u"], ["res", "xdot", "F", "grf"])
         return self._node
+
+    def _skeleton_residual(self, q, v, a, R, F) -> tuple:
+        """Implicit skeleton dynamics ``rnea(q, v, a) - (R^T F + J_c^T f_c + tau_passive)``
+        and the summed ground reaction (fx, fy), N."""
+        fc, tau_c = self.contact.forces(q, v)
+        tau = ca.mtimes(R.T, F) + tau_c + self.passive_torques(q, v)
+        grf = ca.vertcat(ca.sum1(fc[:, 0]), ca.sum1(fc[:, 1]))
+        return self.sb.rnea(q, v, a) - tau, grf
 
     def implicit_node_function(self) -> ca.Function:
         """``(q, v, a, x, u, vm) -> (res, xdot, eq, F, grf)``: implicit fibre dynamics.
@@ -208,11 +213,8 @@ class CollocationModel:
                      "fibre_length": vm * vmax,
                      **self.plugin.history_rates(m, p, s, states, {})}
             F = s.fibre_force * s.cos_pennation * m.const(p.fmax_N)
-            fc, tau_c = self.contact.forces(q, v)
-            tau = ca.mtimes(R.T, F) + tau_c + self.passive_torques(q, v)
-            res = self.sb.rnea(q, v, a) - tau
+            res, grf = self._skeleton_residual(q, v, a, R, F)
             xdot = ca.vertcat(*[rates[k] for k in self.layout.names])
-            grf = ca.vertcat(ca.sum1(fc[:, 0]), ca.sum1(fc[:, 1]))
             self._implicit = ca.Function(
                 "node_implicit", [q, v, a, x, u, vm], [res, xdot, eq, F, grf],
                 ["q", "v", "a", "x", "u", "vm"], ["res", "xdot", "eq", "F", "grf"])

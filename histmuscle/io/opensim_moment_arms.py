@@ -194,17 +194,12 @@ print("JSON" + json.dumps({"moment_arms": out, "version": osim.GetVersion()}))
 
 
 def _run(payload: dict, timeout_s: float) -> dict:
+    from histmuscle.peers.runner import run_python_json
+
     try:
-        proc = subprocess.run([sys.executable, "-c", _SCRIPT], input=json.dumps(payload),
-                              capture_output=True, text=True, timeout=timeout_s)
+        result = run_python_json(_SCRIPT, stdin=json.dumps(payload), timeout_s=timeout_s)
     except subprocess.TimeoutExpired as exc:
         raise RuntimeError(f"OpenSim subprocess timed out after {timeout_s} s") from exc
-    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("JSON")]
-    if proc.returncode != 0 or not lines:
-        tail = (proc.stderr or proc.stdout).strip().splitlines()[-5:]
-        raise RuntimeError(f"OpenSim subprocess failed (exit {proc.returncode}): "
-                           + " | ".join(tail))
-    result = json.loads(lines[-1][4:])
     if "import_error" in result:
         raise OpenSimUnavailableError(
             f"opensim is not importable by {sys.executable}: {result['import_error']}")

@@ -89,7 +89,7 @@ def integrate_hybrid(
     """
     if crossing not in ("bisection", "illinois"):
         raise ValueError(f"unknown crossing locator {crossing!r}; 'bisection' or 'illinois'")
-    locate = _first_crossing if crossing == "bisection" else _first_crossing_illinois
+    regula_falsi = crossing == "illinois"
     if method not in _METHODS:
         raise ValueError(f"unknown integration method {method!r}; choose from {list(_METHODS)}")
     t_eval = np.asarray(t_eval, dtype=float)
@@ -166,7 +166,7 @@ def integrate_hybrid(
                 t_lo, g_lo = solver.t_old, g_prev
                 event: tuple[float, np.ndarray, Discrete] | None = None
                 while g_lo is not None and np.any(g_new != g_lo):
-                    t_hi = locate(system, dense, d, g_lo, t_lo, solver.t)
+                    t_hi = _first_crossing(system, dense, d, g_lo, t_lo, solver.t, regula_falsi)
                     y_hi = dense(t_hi)
                     y2, d2 = system.update(t_hi, y_hi, d)
                     if skip_null_events and _unchanged(y_hi, y2, d, d2):
@@ -291,39 +291,24 @@ def _first_crossing(
     g_prev: np.ndarray,
     t_lo: float,
     t_hi: float,
+    regula_falsi: bool = False,
 ) -> float:
-    """Earliest time in (t_lo, t_hi] at which any switching function has changed sign."""
-    tol = 1e-10 * max(1.0, abs(t_hi))
-    while t_hi - t_lo > tol:
-        mid = 0.5 * (t_lo + t_hi)
-        if np.any(_signs(system.switching(mid, dense(mid), d)) != g_prev):
-            t_hi = mid
-        else:
-            t_lo = mid
-    return t_hi
+    """Earliest time in (t_lo, t_hi] at which any switching function has changed sign.
 
-
-def _first_crossing_illinois(
-    system: HybridSystem,
-    dense: Callable[[float], np.ndarray],
-    d: Discrete,
-    g_prev: np.ndarray,
-    t_lo: float,
-    t_hi: float,
-) -> float:
-    """As :func:`_first_crossing` (a time in (t_lo, t_hi] at which a sign has changed).
-
-    Bracketing like bisection (the returned time is the upper end of a bracket narrower than
-    the tolerance, the signs at its lower end being ``g_prev``), but trial points come from the
+    The upper end of a bracket narrower than the tolerance whose lower end has the signs
+    ``g_prev``. Trial points bisect the bracket, or with ``regula_falsi`` come from the
     Illinois variant of regula falsi on the earliest crossing component, with a bisection
     whenever a trial does not at least halve the bracket.
     """
     tol = 1e-10 * max(1.0, abs(t_hi))
-    g_lo = np.asarray(system.switching(t_lo, dense(t_lo), d), dtype=float).ravel()
-    g_hi = np.asarray(system.switching(t_hi, dense(t_hi), d), dtype=float).ravel()
+    if regula_falsi:
+        g_lo = np.asarray(system.switching(t_lo, dense(t_lo), d), dtype=float).ravel()
+        g_hi = np.asarray(system.switching(t_hi, dense(t_hi), d), dtype=float).ravel()
+    else:
+        g_lo = g_hi = np.zeros(0)  # only regula falsi needs the values at the ends
     side = 0  # end kept twice in a row: -1 lower, +1 upper (Illinois halving)
     width_prev = t_hi - t_lo
-    bisect = False
+    bisect = not regula_falsi
     while t_hi - t_lo > tol:
         mid = 0.5 * (t_lo + t_hi)
         if not bisect:
@@ -348,6 +333,7 @@ def _first_crossing_illinois(
                 g_hi = 0.5 * g_hi
             side = -1
         width = t_hi - t_lo
-        bisect = (not bisect) and width > 0.5 * width_prev
+        if regula_falsi:
+            bisect = (not bisect) and width > 0.5 * width_prev
         width_prev = width
     return t_hi
