@@ -231,10 +231,85 @@ class CollocationModel:
 # NLPs
 # ---------------------------------------------------------------------------------------------
 
+SCHEMES = ("trapezoidal", "backward_euler")
+_BLOCKS = ("q", "v", "a", "x", "u", "vm")
+
+
+@dataclass
+class Scaling:
+    """Typical magnitudes the NLP is scaled by (SI units of each block).
+
+    Decision variables are ``w = scale * w_tilde`` (IPOPT sees ``w_tilde``; :attr:`NLP.unpack`
+    returns SI); the node residuals are divided by :attr:`res` (N for the base translations,
+    N m otherwise), the fibre force balances are already normalised by Fmax, and the defect of
+    a state ``z`` with rate ``zdot`` is divided by ``min(h * rate scale, scale of z)``.
+    """
+
+    T: float
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    vm: np.ndarray
+    xdot: np.ndarray
+    res: np.ndarray
+    h: float
+
+    def vector(self, N: int, free_time: bool) -> np.ndarray:
+        """Scale of every entry of ``w`` (layout of :func:`_stack`)."""
+        return _stack(np.array([self.T]) if free_time else np.zeros(0),
+                      *(np.tile(np.asarray(getattr(self, k), float)[:, None], (1, N))
+                        for k in _BLOCKS))
+
+
+def default_scaling(cm: CollocationModel, N: int, T: float,
+                    guess: dict | None = None) -> Scaling:
+    """Scales from a (consistent) guess where it has them, else typical values.
+
+    q: 1 (rad, m); v, a, muscle-state rates: the largest magnitude per row over the guess
+    (floors 1 rad/s, 10 rad/s^2, 1/s); muscle states: 1 for activation and fibre length, the
+    guess's largest value (floor 0.01) for history states; node residuals: body weight for the
+    base translations and body weight x 0.1 m for the rotations.
+    """
+    n = cm.n_mtu
+    weight = cm.mass_kg * G
+    res = np.full(cm.nv, 0.1 * weight)
+    res[:2] = weight
+    xs = np.ones(cm.nx)
+    xd = np.ones(cm.nx)
+    v = np.ones(cm.nv)
+    a = np.full(cm.nv, 10.0)
+    for i, k in enumerate(cm.layout.names):
+        sl = slice(i * n, (i + 1) * n)
+        if k == "activation":
+            xd[sl] = 1.0 / np.asarray(cm.params.tau_act_s, float) * np.ones(n)
+        elif k == "fibre_length":
+            xd[sl] = np.asarray(cm.params.vmax_lopt_per_s, float) * 0.5
+        else:
+            xs[sl] = 0.01
+            xd[sl] = 1.0
+    if guess is not None:
+        v = np.maximum(np.max(np.abs(guess["v"]), axis=1), 1.0)
+        a = np.maximum(np.max(np.abs(guess["a"]), axis=1), 10.0)
+        hist = np.ones(cm.nx, dtype=bool)
+        for i, k in enumerate(cm.layout.names):
+            if k in ("activation", "fibre_length"):
+                hist[i * n:(i + 1) * n] = False
+        xs[hist] = np.maximum(np.max(np.abs(guess["x"][hist]), axis=1), 0.01)
+        if "xdot" in guess:
+            xd = np.maximum(np.max(np.abs(guess["xdot"]), axis=1), 1.0)
+    return Scaling(T=float(T), q=np.ones(cm.nq), v=v, a=a, x=xs, u=np.ones(cm.n_groups),
+                   vm=np.ones(n), xdot=xd, res=res, h=float(T) / (N - 1))
+
 
 @dataclass
 class NLP:
-    """An assembled NLP: the CasADi problem, bounds, initial guess and how to unpack ``w``."""
+    """An assembled NLP: the CasADi problem, bounds, initial guess and how to unpack ``w``.
+
+    ``w`` (``problem["x"]``, ``lbw``, ``ubw``, ``w0``) is the *scaled* vector
+    ``w_tilde = w / scale_w``; ``unpack(w_tilde)`` gives SI ``(T, Q, V, A, X, U, VM)``.
+    """
 
     model: CollocationModel
     n_nodes: int
@@ -244,10 +319,20 @@ class NLP:
     lbg: np.ndarray
     ubg: np.ndarray
     w0: np.ndarray
-    unpack: ca.Function  # w -> (T, Q, V, A, X, U, VM)
+    unpack: ca.Function  # w_tilde -> (T, Q, V, A, X, U, VM), SI
     free_time: bool
     kind: str
     info: dict = field(default_factory=dict)
+    scale_w: np.ndarray | None = None
+    scaling: Scaling | None = None
+
+    def pack(self, guess: dict) -> np.ndarray:
+        """Scaled vector of a node guess dict (SI: ``T``, ``q, v, a, x, u, vm``), clipped to
+        the bounds."""
+        T0 = np.atleast_1d(guess["T"]) if self.free_time else np.zeros(0)
+        w = _stack(T0, *(guess[k] for k in _BLOCKS))
+        s = self.scale_w if self.scale_w is not None else np.ones_like(w)
+        return np.clip(w / s, self.lbw, self.ubw)
 
 
 @dataclass
@@ -269,17 +354,31 @@ class Solution:
     stats: dict = field(default_factory=dict)
 
 
-def _variables(cm: CollocationModel, N: int, free_time: bool, sym: Any = None):
-    """Decision variables (SX by default: the NLP graph is built scalar, no expand step)."""
+def _variables(cm: CollocationModel, N: int, free_time: bool, scaling: Scaling | None = None,
+               sym: Any = None):
+    """Decision variables (SX by default: the NLP graph is built scalar, no expand step).
+
+    Returns ``w_tilde`` (the scaled NLP vector), the SI expressions ``T, Q, V, A, X, U, VM``
+    and ``unpack: w_tilde -> SI``.
+    """
     sym = ca.SX if sym is None else sym
-    T = sym.sym("T", 1 if free_time else 0)
-    Q = sym.sym("Q", cm.nq, N)
-    V = sym.sym("V", cm.nv, N)
-    A = sym.sym("A", cm.nv, N)
-    X = sym.sym("X", cm.nx, N)
-    U = sym.sym("U", cm.n_groups, N)
-    VM = sym.sym("VM", cm.n_mtu, N)
-    w = ca.vertcat(T, ca.vec(Q), ca.vec(V), ca.vec(A), ca.vec(X), ca.vec(U), ca.vec(VM))
+    Tt = sym.sym("T", 1 if free_time else 0)
+    Qt = sym.sym("Q", cm.nq, N)
+    Vt = sym.sym("V", cm.nv, N)
+    At = sym.sym("A", cm.nv, N)
+    Xt = sym.sym("X", cm.nx, N)
+    Ut = sym.sym("U", cm.n_groups, N)
+    VMt = sym.sym("VM", cm.n_mtu, N)
+    w = ca.vertcat(Tt, ca.vec(Qt), ca.vec(Vt), ca.vec(At), ca.vec(Xt), ca.vec(Ut), ca.vec(VMt))
+    if scaling is None:
+        T, Q, V, A, X, U, VM = Tt, Qt, Vt, At, Xt, Ut, VMt
+    else:
+        def sc(Z, s):
+            return Z * ca.repmat(ca.DM(np.asarray(s, float)), 1, N)
+
+        T = Tt * scaling.T
+        Q, V, A = sc(Qt, scaling.q), sc(Vt, scaling.v), sc(At, scaling.a)
+        X, U, VM = sc(Xt, scaling.x), sc(Ut, scaling.u), sc(VMt, scaling.vm)
     unpack = ca.Function("unpack", [w], [T, Q, V, A, X, U, VM])
     return w, T, Q, V, A, X, U, VM, unpack
 
@@ -308,7 +407,7 @@ def _state_bounds(cm: CollocationModel, N: int) -> dict[str, tuple[np.ndarray, n
     return {
         "q": (np.tile(qlo[:, None], (1, N)), np.tile(qhi[:, None], (1, N))),
         "v": (np.full((cm.nv, N), -50.0), np.full((cm.nv, N), 50.0)),
-        "a": (np.full((cm.nv, N), -2000.0), np.full((cm.nv, N), 2000.0)),
+        "a": (np.full((cm.nv, N), -1e5), np.full((cm.nv, N), 1e5)),
         "x": (np.tile(np.concatenate(xlo)[:, None], (1, N)),
               np.tile(np.concatenate(xhi)[:, None], (1, N))),
         "u": (np.full((cm.n_groups, N), MIN_EXCITATION), np.ones((cm.n_groups, N))),
@@ -316,20 +415,55 @@ def _state_bounds(cm: CollocationModel, N: int) -> dict[str, tuple[np.ndarray, n
     }
 
 
-def _dynamics_constraints(cm: CollocationModel, N: int, h, Q, V, A, X, U, VM):
-    """Node residuals, fibre force balances and trapezoidal defects: (g list, F, GRF)."""
+def _defect(Z, D, h, scheme: str):
+    """Defects ``Z_{k+1} - Z_k - h * (rate)`` of one block (trapezoidal or backward Euler)."""
+    if scheme == "trapezoidal":
+        return Z[:, 1:] - Z[:, :-1] - 0.5 * h * (D[:, 1:] + D[:, :-1])
+    if scheme == "backward_euler":
+        return Z[:, 1:] - Z[:, :-1] - h * D[:, 1:]
+    raise ValueError(f"unknown collocation scheme {scheme!r}; choose from {SCHEMES}")
+
+
+def _skeleton_schemes(scheme: str | tuple[str, str]) -> tuple[str, str]:
+    """(scheme of dq/dt = v, scheme of dv/dt = a) from one name or a pair."""
+    if isinstance(scheme, str):
+        return scheme, scheme
+    sq, sv = scheme
+    return str(sq), str(sv)
+
+
+def _dynamics_constraints(cm: CollocationModel, N: int, h, Q, V, A, X, U, VM,
+                          scaling: Scaling | None = None, scheme: str = "trapezoidal",
+                          muscle_scheme: str = "backward_euler"):
+    """Node residuals, fibre force balances and defects, scaled: (g list, F, GRF)."""
     node = cm.implicit_node_function().map(N)
     Umtu = ca.mtimes(ca.DM(cm.group_matrix), U)
     RES, XD, EQ, F, GRF = node(Q, V, A, X, Umtu, VM)
-    g = [ca.vec(RES) * _RES_SCALE, ca.vec(EQ)]
-    for Z, D in ((Q, V), (V, A), (X, XD)):
-        g.append(ca.vec(Z[:, 1:] - Z[:, :-1] - 0.5 * h * (D[:, 1:] + D[:, :-1])))
+    if scaling is None:
+        rs = np.full(cm.nv, 1.0 / _RES_SCALE)
+        dq = dv = dx = np.ones(0)
+    else:
+        rs = scaling.res
+        dq = np.minimum(scaling.h * scaling.v, scaling.q)
+        dv = np.minimum(scaling.h * scaling.a, scaling.v)
+        dx = np.minimum(scaling.h * scaling.xdot, scaling.x)
+
+    def div(Z, s):
+        if s.size == 0:
+            return Z
+        return Z / ca.repmat(ca.DM(np.asarray(s, float)), 1, Z.shape[1])
+
+    g = [ca.vec(div(RES, rs)), ca.vec(EQ)]
+    sq, sv = _skeleton_schemes(scheme)
+    g.append(ca.vec(div(_defect(Q, V, h, sq), dq)))
+    g.append(ca.vec(div(_defect(V, A, h, sv), dv)))
+    g.append(ca.vec(div(_defect(X, XD, h, muscle_scheme), dx)))
     return g, F, GRF
 
 
 def _flat_bounds(cm, N, b, T_bounds):
-    lbw = _stack(T_bounds[0], *(b[k][0] for k in ("q", "v", "a", "x", "u", "vm")))
-    ubw = _stack(T_bounds[1], *(b[k][1] for k in ("q", "v", "a", "x", "u", "vm")))
+    lbw = _stack(T_bounds[0], *(b[k][0] for k in _BLOCKS))
+    ubw = _stack(T_bounds[1], *(b[k][1] for k in _BLOCKS))
     return lbw, ubw
 
 
@@ -347,7 +481,8 @@ def standing_guess(cm: CollocationModel, posture: Any, N: int) -> dict[str, np.n
 
 def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 0.3,
                    posture: Any = None, accel_weight: float = 1e-3,
-                   velocity_weight: float = 1.0) -> NLP:
+                   velocity_weight: float = 1.0, scheme: str = "trapezoidal",
+                   muscle_scheme: str = "backward_euler", scaled: bool = True) -> NLP:
     """Quiet standing for ``duration_s`` from the standing posture (q fixed at t = 0, v = 0).
 
     Objective: ``h * sum(n_g u_g^2) + h * (accel_weight sum(a^2) + velocity_weight sum(v^2))``
@@ -360,8 +495,11 @@ def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 
         posture = standing_posture()
     N = n_nodes
     h = duration_s / (N - 1)
-    w, T, Q, V, A, X, U, VM, unpack = _variables(cm, N, False)
-    g, _, _ = _dynamics_constraints(cm, N, h, Q, V, A, X, U, VM)
+    guess = standing_guess(cm, posture, N)
+    scaling = default_scaling(cm, N, duration_s) if scaled else None
+    w, T, Q, V, A, X, U, VM, unpack = _variables(cm, N, False, scaling)
+    g, _, _ = _dynamics_constraints(cm, N, h, Q, V, A, X, U, VM, scaling, scheme,
+                                    muscle_scheme)
     wg = ca.DM(np.bincount(cm.group_index, minlength=cm.n_groups).astype(float))
     J = h * ca.sum2(ca.mtimes(wg.T, U ** 2)) + accel_weight * h * ca.sumsqr(A) \
         + velocity_weight * h * ca.sumsqr(V)
@@ -369,19 +507,23 @@ def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 
     b["q"][0][:, 0] = b["q"][1][:, 0] = posture.q
     b["v"][0][:, 0] = b["v"][1][:, 0] = 0.0
     lbw, ubw = _flat_bounds(cm, N, b, (np.zeros(0), np.zeros(0)))
+    sw = scaling.vector(N, False) if scaling is not None else np.ones_like(lbw)
     gg = ca.vertcat(*g)
-    guess = standing_guess(cm, posture, N)
-    w0 = _stack(np.zeros(0), *(guess[k] for k in ("q", "v", "a", "x", "u", "vm")))
-    return NLP(cm, N, {"x": w, "f": J, "g": gg}, lbw, ubw, np.zeros(gg.numel()),
-               np.zeros(gg.numel()), w0, unpack, False, "standing",
-               {"duration_s": duration_s, "posture": posture})
+    nlp = NLP(cm, N, {"x": w, "f": J, "g": gg}, lbw / sw, ubw / sw, np.zeros(gg.numel()),
+              np.zeros(gg.numel()), np.zeros_like(lbw), unpack, False, "standing",
+              {"duration_s": duration_s, "posture": posture, "scheme": scheme,
+               "muscle_scheme": muscle_scheme}, sw, scaling)
+    nlp.w0 = nlp.pack(guess)
+    return nlp
 
 
 def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = None,
                posture: Any = None, countermovement_m: float = 0.1,
                countermovement_node: int | None = None, T_bounds: tuple = (0.3, 1.2),
                effort_weight: float = 1e-3, accel_weight: float = 1e-8,
-               takeoff_grf_N: float | None = None) -> NLP:
+               takeoff_grf_N: float | None = None, scheme: str = "trapezoidal",
+               muscle_scheme: str = "backward_euler", scaled: bool = True,
+               track: dict | None = None, track_weights: dict | None = None) -> NLP:
     """Stance phase of a countermovement jump with free final time.
 
     From quiet standing (q fixed, v = 0 and the posture's activations at t = 0; fibres free),
@@ -392,33 +534,73 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     ``countermovement_m`` below standing, ``v_y(T) >= 0`` and, unless ``takeoff_grf_N`` is
     None, the vertical ground reaction at T at most ``takeoff_grf_N`` (take-off, the
     simulator's threshold). ``guess``: dict with ``T`` and node arrays ``q, v, a,
-    x, u`` (nq x N etc.), e.g. from :func:`guess_from_trajectory`.
+    x, u, vm`` (nq x N etc.), e.g. from :func:`consistent_guess` (it also sets the scaling).
+
+    Discretisation: ``scheme`` for the skeleton (q, v), ``muscle_scheme`` for the muscle
+    states (backward Euler by default: trapezoidal rings on the stiff fibre / activation /
+    history dynamics).
+
+    Tracking mode (``track`` given): ``T`` is fixed to ``track["T"]`` and the objective is the
+    mean over nodes of squared, normalised errors against the reference at the nodes:
+    ``track["q"]`` (nq, N; rows with finite values are tracked: the joint angles and
+    ``trunk_ty``) and ``track["grf"]`` (2, N), N; ``track_weights``: ``{"angle_rad": 0.05,
+    "position_m": 0.01, "grf_bw": 0.1}`` (the error that costs 1), plus the effort term.
+    No countermovement or take-off constraint then (the reference has them).
     """
     if posture is None:
         from histmuscle.model.posture import standing_posture
 
         posture = standing_posture()
     N = n_nodes
-    w, T, Q, V, A, X, U, VM, unpack = _variables(cm, N, True)
-    h = T / (N - 1)
-    g, F, GRF = _dynamics_constraints(cm, N, h, Q, V, A, X, U, VM)
-    com = cm.com_function().map(N)
-    C, VC = com(Q, V)
-    y0 = float(posture.com_y_m)
     if guess is None:
         guess = standing_guess(cm, posture, N)
         guess["T"] = np.array([0.6])
+    if track is not None:
+        T_bounds = (float(track["T"]), float(track["T"]))
+    T_guess = float(np.clip(np.atleast_1d(guess["T"])[0], *T_bounds))
+    scaling = default_scaling(cm, N, T_guess, guess) if scaled else None
+    w, T, Q, V, A, X, U, VM, unpack = _variables(cm, N, True, scaling)
+    h = T / (N - 1)
+    g, F, GRF = _dynamics_constraints(cm, N, h, Q, V, A, X, U, VM, scaling, scheme,
+                                      muscle_scheme)
+    com = cm.com_function().map(N)
+    C, VC = com(Q, V)
+    y0 = float(posture.com_y_m)
     if countermovement_node is None:
         if "com_y" in guess:
             countermovement_node = int(np.argmin(guess["com_y"]))
         else:
             countermovement_node = N // 2
-    g_cm = C[1, countermovement_node] - (y0 - countermovement_m)  # <= 0
     vy = VC[1, N - 1]
-    height = C[1, N - 1] + ca.fmax(vy, 0.0) ** 2 / (2 * G) - y0
+    # vy^2 (not max(vy, 0)^2): v_y(T) >= 0 is a constraint of the predictive problem
+    height = C[1, N - 1] + vy ** 2 / (2 * G) - y0
     wg = ca.DM(np.bincount(cm.group_index, minlength=cm.n_groups).astype(float))
-    J = -height + effort_weight * h * ca.sum2(ca.mtimes(wg.T, U ** 2)) \
+    effort = effort_weight * h * ca.sum2(ca.mtimes(wg.T, U ** 2)) \
         + accel_weight * h * ca.sumsqr(A)
+    gl = [ca.vertcat(*g)]
+    n_dyn = int(gl[0].numel())
+    lb: list[Any] = [np.zeros(n_dyn)]
+    ub: list[Any] = [np.zeros(n_dyn)]
+    tracking_cost = None
+    if track is None:
+        J = -height + effort
+        gl += [C[1, countermovement_node] - (y0 - countermovement_m), vy]
+        lb += [[-np.inf], [0.0]]
+        ub += [[0.0], [np.inf]]
+        if takeoff_grf_N is not None:
+            gl.append(GRF[1, N - 1])
+            lb.append([-np.inf])
+            ub.append([float(takeoff_grf_N)])
+    else:
+        tw = {"angle_rad": 0.05, "position_m": 0.01, "grf_bw": 0.1, **(track_weights or {})}
+        qref = np.asarray(track["q"], float)
+        rows = [i for i in range(cm.nq) if np.all(np.isfinite(qref[i]))]
+        sig = np.array([tw["position_m"] if i < 2 else tw["angle_rad"] for i in rows])
+        eq_ = (Q[rows, :] - ca.DM(qref[rows])) / ca.repmat(ca.DM(sig), 1, N)
+        weight = cm.mass_kg * G
+        eg = (GRF - ca.DM(np.asarray(track["grf"], float))) / (tw["grf_bw"] * weight)
+        tracking_cost = (ca.sumsqr(eq_) + ca.sumsqr(eg)) / N
+        J = tracking_cost + effort
     b = _state_bounds(cm, N)
     b["q"][0][:, 0] = b["q"][1][:, 0] = posture.q
     b["v"][0][:, 0] = b["v"][1][:, 0] = 0.0
@@ -427,28 +609,30 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     b["x"][0][ia * na:(ia + 1) * na, 0] = np.maximum(posture.activation, MIN_EXCITATION)
     b["x"][1][ia * na:(ia + 1) * na, 0] = np.maximum(posture.activation, MIN_EXCITATION)
     lbw, ubw = _flat_bounds(cm, N, b, (np.array([T_bounds[0]]), np.array([T_bounds[1]])))
-    gl = [ca.vertcat(*g), g_cm, vy]
-    lb = [np.zeros(sum(int(z.numel()) for z in g)), [-np.inf], [0.0]]
-    ub = [np.zeros(sum(int(z.numel()) for z in g)), [0.0], [np.inf]]
-    if takeoff_grf_N is not None:
-        gl.append(GRF[1, N - 1])
-        lb.append([-np.inf])
-        ub.append([float(takeoff_grf_N)])
+    sw = scaling.vector(N, True) if scaling is not None else np.ones_like(lbw)
     gg = ca.vertcat(*gl)
-    w0 = _stack(np.atleast_1d(guess["T"]), *(guess[k] for k in ("q", "v", "a", "x", "u", "vm")))
-    w0 = np.clip(w0, lbw, ubw)
-    return NLP(cm, N, {"x": w, "f": J, "g": gg}, lbw, ubw, np.concatenate(lb),
-               np.concatenate(ub), w0, unpack, True, "jump",
-               {"posture": posture, "countermovement_node": countermovement_node,
-                "standing_com_y_m": y0,
-                "outputs": ca.Function("outputs", [w], [height, C, VC, F, GRF])})
+    outs = [height, C, VC, F, GRF]
+    nlp = NLP(cm, N, {"x": w, "f": J, "g": gg}, lbw / sw, ubw / sw, np.concatenate(lb),
+              np.concatenate(ub), np.zeros_like(lbw), unpack, True,
+              "jump" if track is None else "track",
+              {"posture": posture, "countermovement_node": countermovement_node,
+               "standing_com_y_m": y0, "scheme": scheme, "muscle_scheme": muscle_scheme,
+               "n_dynamics_constraints": n_dyn,
+               "outputs": ca.Function("outputs", [w], outs),
+               "tracking_cost": (None if tracking_cost is None
+                                 else ca.Function("tracking_cost", [w], [tracking_cost]))},
+              sw, scaling)
+    nlp.w0 = nlp.pack(guess)
+    return nlp
 
 
 def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 0,
           hessian: str = "exact", expand: bool = True, extra: dict | None = None,
           w0: np.ndarray | None = None) -> Solution:
     """Solve with IPOPT (MUMPS). ``hessian``: ``"exact"`` or ``"limited-memory"``;
-    ``w0`` overrides the NLP's initial guess (e.g. a previous solution's ``stats["w_opt"]``)."""
+    ``w0`` overrides the NLP's (scaled) initial guess, e.g. a previous solution's
+    ``stats["w_opt"]`` of the same NLP layout. ``stats`` gets IPOPT's final primal and dual
+    infeasibilities (``inf_pr``, ``inf_du``) and the largest unscaled dynamics violation."""
     opts = {"expand": expand, "print_time": False,
             "ipopt": {"max_iter": max_iter, "tol": tol, "print_level": print_level,
                       "linear_solver": "mumps", "hessian_approximation": hessian,
@@ -460,23 +644,37 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
     solver = ca.nlpsol("colloc", "ipopt", nlp.problem, opts)
     t_build = time.perf_counter() - t0
     t1 = time.perf_counter()
-    r = solver(x0=nlp.w0 if w0 is None else w0, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
+    r = solver(x0=nlp.w0 if w0 is None else w0, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg,
+               ubg=nlp.ubg)
     t_solve = time.perf_counter() - t1
     st = solver.stats()
     T, Q, V, A, X, U, VM = (np.array(z) for z in nlp.unpack(r["x"]))
     N = nlp.n_nodes
     dur = float(T.ravel()[0]) if nlp.free_time else float(nlp.info["duration_s"])
+    it = st.get("iterations", {})
+    gv = np.array(r["g"]).ravel()
+    viol = np.maximum(nlp.lbg - gv, 0.0) + np.maximum(gv - nlp.ubg, 0.0)
     stats = {"build_time_s": t_build, "return_status": st.get("return_status"),
-             "w_opt": np.array(r["x"]).ravel()}
+             "w_opt": np.array(r["x"]).ravel(),
+             "inf_pr": float(it["inf_pr"][-1]) if it.get("inf_pr") else float("nan"),
+             "inf_du": float(it["inf_du"][-1]) if it.get("inf_du") else float("nan"),
+             "max_constraint_violation": float(np.max(viol)) if viol.size else 0.0}
     return Solution(status=str(st.get("return_status")), success=bool(st.get("success")),
                     iterations=int(st.get("iter_count", -1)), solve_time_s=t_solve,
                     objective=float(r["f"]), time_s=np.linspace(0.0, dur, N),
                     q=Q.T, v=V.T, a=A.T, x=X.T, u=U.T, vm=VM.T, stats=stats)
 
 
+# ---------------------------------------------------------------------------------------------
+# warm starts
+# ---------------------------------------------------------------------------------------------
+
+
 def guess_from_trajectory(cm: CollocationModel, traj: Any, n_nodes: int,
                           t_end: float | None = None) -> dict[str, np.ndarray]:
-    """Node guess from a simulator :class:`Trajectory` on [0, t_end] (default: take-off)."""
+    """Node guess from a simulator :class:`Trajectory` on [0, t_end] (default: take-off):
+    states sampled at the nodes, finite-difference accelerations (not consistent with the
+    dynamics; :func:`consistent_guess` makes one that is)."""
     t_end = float(traj.takeoff_time_s if t_end is None else t_end)
     tn = np.linspace(0.0, t_end, n_nodes)
     ts = traj.time_s
@@ -494,9 +692,98 @@ def guess_from_trajectory(cm: CollocationModel, traj: Any, n_nodes: int,
     for k in cm.plugin.history_states:
         x[k] = np.zeros_like(act)
     X = np.concatenate([x[k] for k in cm.layout.names])
-    exc = interp(traj.excitation)  # MTU excitations: average per group
-    cnt = np.bincount(cm.group_index, minlength=cm.n_groups)
-    U = (cm.group_matrix.T @ exc) / np.maximum(cnt, 1)[:, None]
+    U = group_excitations(cm, interp(traj.excitation))
     return {"T": np.array([t_end]), "q": q, "v": v, "a": a, "x": X, "u": U,
             "vm": np.clip(vm, -1.0, 1.0),
             "com_y": interp(traj.com_m)[1]}
+
+
+def group_excitations(cm: CollocationModel, exc: np.ndarray) -> np.ndarray:
+    """(n_mtu, N) MTU excitations -> (13, N) group excitations (mean over the group)."""
+    cnt = np.bincount(cm.group_index, minlength=cm.n_groups)
+    return np.clip((cm.group_matrix.T @ exc) / np.maximum(cnt, 1)[:, None],
+                   MIN_EXCITATION, 1.0)
+
+
+def _step_residual(cm: CollocationModel, scheme: str, muscle_scheme: str) -> ca.Function:
+    """``(z1, [z0; u0; u1; h]) -> residual`` of one collocation interval, ``z = [q, v, a, x,
+    vm]`` at a node (for :func:`consistent_guess`); equations as in the NLP, scaled roughly."""
+    nq, nv, nx, n = cm.nq, cm.nv, cm.nx, cm.n_mtu
+    nz = nq + 2 * nv + nx + n
+    imp = cm.implicit_node_function()
+    z0, z1 = ca.SX.sym("z0", nz), ca.SX.sym("z1", nz)
+    u0, u1, h = ca.SX.sym("u0", n), ca.SX.sym("u1", n), ca.SX.sym("h")
+
+    def split(z):
+        i = np.cumsum([0, nq, nv, nv, nx, n])
+        return [z[i[k]:i[k + 1]] for k in range(5)]
+
+    q0, v0, a0, x0, vm0 = split(z0)
+    q1, v1, a1, x1, vm1 = split(z1)
+    r0, xd0, _, _, _ = imp(q0, v0, a0, x0, u0, vm0)
+    r1, xd1, eq1, _, _ = imp(q1, v1, a1, x1, u1, vm1)
+    weight = cm.mass_kg * G
+    Z = [ca.horzcat(q0, q1), ca.horzcat(v0, v1), ca.horzcat(x0, x1)]
+    D = [ca.horzcat(v0, v1), ca.horzcat(a0, a1), ca.horzcat(xd0, xd1)]
+    schemes = [*_skeleton_schemes(scheme), muscle_scheme]
+    res = [r1 / weight, eq1] + [_defect(Zk, Dk, h, s) / h for Zk, Dk, s in
+                                zip(Z, D, schemes, strict=True)]
+    return ca.Function("step", [z1, ca.vertcat(z0, u0, u1, h)], [ca.vertcat(*res)])
+
+
+def consistent_guess(cm: CollocationModel, u_groups: np.ndarray, T: float, posture: Any,
+                     scheme: str = "trapezoidal", muscle_scheme: str = "backward_euler",
+                     ) -> dict[str, np.ndarray]:
+    """Warm start that satisfies the NLP's dynamics: the discretised equations integrated
+    node by node (Newton on each interval) for the group excitations ``u_groups`` (13, N) on
+    [0, T], from the standing posture with static fibres (as the forward simulator starts).
+
+    Returns the node arrays (``T, q, v, a, x, u, vm``, plus ``xdot`` and ``com_y``); raises
+    RuntimeError naming the interval if Newton fails.
+    """
+    N = u_groups.shape[1]
+    h = T / (N - 1)
+    nq, nv, nx, n = cm.nq, cm.nv, cm.nx, cm.n_mtu
+    umtu = cm.group_matrix @ np.clip(u_groups, MIN_EXCITATION, 1.0)
+    imp = cm.implicit_node_function()
+    # node 0: a and vm from the node equations at the standing state
+    x0 = cm.layout.pack({"activation": np.maximum(posture.activation, MIN_EXCITATION),
+                         "fibre_length": posture.fibre_length,
+                         **cm.plugin.initial_history(n)})
+    q0, v0 = np.asarray(posture.q, float), np.zeros(nv)
+    av = ca.SX.sym("av", nv + n)
+    r, _, eq, _, _ = imp(q0, v0, av[:nv], x0, umtu[:, 0], av[nv:])
+    rf0 = ca.rootfinder("node0", "newton", ca.Function("f0", [av], [ca.vertcat(r, eq)]),
+                        {"abstol": 1e-10, "max_iter": 50})
+    s0 = np.array(rf0(np.zeros(nv + n))).ravel()
+    z = np.concatenate([q0, v0, s0[:nv], x0, s0[nv:]])
+    step = _step_residual(cm, scheme, muscle_scheme)
+    # KINSOL's line-search Newton (plain Newton overshoots on the smooth history switches)
+    solvers = [ca.rootfinder("step_ls", "kinsol", step, {"abstol": 1e-9, "max_iter": 200,
+                                                         "strategy": "linesearch"}),
+               ca.rootfinder("step", "newton", step, {"abstol": 1e-9, "max_iter": 100})]
+    Z = [z]
+    for k in range(N - 1):
+        p = np.concatenate([z, umtu[:, k], umtu[:, k + 1], [h]])
+        for j, rf in enumerate(solvers):
+            try:
+                z_new = np.array(rf(z, p)).ravel()
+                if np.all(np.isfinite(z_new)) and \
+                        np.max(np.abs(np.array(step(z_new, p)))) < 1e-6:
+                    break
+            except RuntimeError as exc:
+                if j == len(solvers) - 1:
+                    raise RuntimeError(f"consistent_guess: Newton failed on interval {k} "
+                                       f"(t = {k * h:.3f} s): {exc}") from exc
+        else:
+            raise RuntimeError(f"consistent_guess: no converged step on interval {k} "
+                               f"(t = {k * h:.3f} s)")
+        z = z_new
+        Z.append(z)
+    Zm = np.array(Z).T
+    i = np.cumsum([0, nq, nv, nv, nx, n])
+    q, v, a, X, VM = (Zm[i[k]:i[k + 1]] for k in range(5))
+    xdot = np.array(imp.map(N)(q, v, a, X, umtu, VM)[1])
+    com = cm.com_function().map(N)(q, v)
+    return {"T": np.array([T]), "q": q, "v": v, "a": a, "x": X, "u": u_groups.copy(),
+            "vm": VM, "xdot": xdot, "com_y": np.array(com[0])[1]}

@@ -386,6 +386,71 @@ class SymbolicBody:
 
     # -- frames and points ------------------------------------------------------------------
 
+    @property
+    def dof_parents(self) -> list[int]:
+        """Parent dof of each dof (-1 at the root): the elimination tree of the mass matrix."""
+        par = [-1] * self.nv
+        for el in self.elements:
+            par[el.iq] = -1 if el.parent < 0 else self.elements[el.parent].iq
+        return par
+
+    def solve_mass_matrix(self, M: ca.SX, b: ca.SX) -> ca.SX:
+        """``M^-1 b`` by the L^T D L factorisation with branch-induced sparsity
+        (Featherstone 2008, *Rigid Body Dynamics Algorithms*, section 6.5): ``M[i, j]`` is
+        non-zero only between a dof and its ancestors, so the factors have no fill-in and the
+        symbolic solve costs O(n depth) instead of a dense QR's O(n^3) (whose derivatives
+        dominated the compiled simulator's Jacobian). ``b`` may have several columns."""
+        lam = self.dof_parents
+        n = self.nv
+        for i in range(n):
+            if lam[i] >= i:
+                raise ValueError("dofs are not ordered parents-first")
+        H = [[M[i, j] for j in range(n)] for i in range(n)]
+        for k in range(n - 1, -1, -1):
+            i = lam[k]
+            while i != -1:
+                a = H[k][i] / H[k][k]
+                j = i
+                while j != -1:
+                    H[i][j] = H[i][j] - a * H[k][j]
+                    j = lam[j]
+                H[k][i] = a
+                i = lam[i]
+        x = [b[i, :] for i in range(n)]
+        for i in range(n - 1, -1, -1):  # L^T
+            j = lam[i]
+            while j != -1:
+                x[j] = x[j] - H[i][j] * x[i]
+                j = lam[j]
+        x = [x[i] / H[i][i] for i in range(n)]  # D
+        for i in range(n):  # L
+            j = lam[i]
+            while j != -1:
+                x[i] = x[i] - H[i][j] * x[j]
+                j = lam[j]
+        return ca.vertcat(*x)
+
+    def joint_point(self, joint_id: int, local_point: Sequence[Any]) -> ca.SX:
+        """World position (3,) of a point given in the coordinates of Pinocchio joint
+        ``joint_id``'s frame (numbers or SX), on the symbol ``self.q_symbol``."""
+        if joint_id == 0:
+            return ca.vertcat(*[ca.SX(x) for x in local_point])
+        e = self._last[joint_id]
+        k = self._kin
+        x, y = _rot(k.cos[e], k.sin[e], local_point[0], local_point[1])
+        return ca.vertcat(k.pos[e][0] + x, k.pos[e][1] + y, k.z[e] + local_point[2])
+
+    @property
+    def q_symbol(self) -> ca.SX:
+        """The configuration symbol (nq,) the stored kinematics are built on."""
+        return self._q
+
+    @property
+    def v_symbol(self) -> ca.SX:
+        """The velocity symbol (nv,) matching :attr:`q_symbol`."""
+        return self._v
+
+
     def frame_index(self, frame: str | int) -> int:
         """Frame id of a name (link frames win over joints of the same name) or an id."""
         if isinstance(frame, str):

@@ -21,12 +21,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 from scipy.optimize import minimize
 
-from histmuscle.maths import NUMPY
+from histmuscle.maths import NUMPY, MathNamespace
 from histmuscle.model.body import Body, load_body
 from histmuscle.model.contact import (
     ContactModel,
@@ -99,14 +100,22 @@ class JointPassive:
                      for k, a in enumerate((idx, lo, hi, ks, c)))
 
 
+    def joint_torques(self, m: MathNamespace, arrays: tuple[np.ndarray, ...], q_joint: Any,
+                      v_joint: Any) -> Any:
+        """The formula above on the leg joints ``arrays[0]`` (from :meth:`arrays`), for the
+        joint angles ``q_joint`` and rates ``v_joint`` at those indices (numpy or CasADi)."""
+        _, lo, hi, ks, c = arrays
+        s = self.limit_sharpness_per_rad
+        lim = self.limit_torque_Nm * (m.exp(-s * (q_joint - m.const(lo)))
+                                      - m.exp(s * (q_joint - m.const(hi))))
+        return lim - m.const(ks) * q_joint - m.const(c) * v_joint
+
     def torques(self, body: Body, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Passive generalised torques (nv,), N m, at ``(q, v)`` (zero on the base)."""
-        idx, lo, hi, ks, c = self.arrays(body)
-        s = self.limit_sharpness_per_rad
-        qi, vi = np.asarray(q)[idx], np.asarray(v)[idx]
+        arrays = self.arrays(body)
+        idx = arrays[0]
         tau = np.zeros(body.nv)
-        lim = self.limit_torque_Nm * (np.exp(-s * (qi - lo)) - np.exp(s * (qi - hi)))
-        tau[idx] = lim - ks * qi - c * vi
+        tau[idx] = self.joint_torques(NUMPY, arrays, np.asarray(q)[idx], np.asarray(v)[idx])
         return tau
 
 

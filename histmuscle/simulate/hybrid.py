@@ -64,7 +64,7 @@ def integrate_hybrid(
     d0: Discrete,
     t_eval: np.ndarray,
     tstops: tuple[float, ...] | list[float] = (),
-    method: str = "LSODA",
+    method: str | Callable[..., Any] = "LSODA",
     rtol: float = 1e-6,
     atol: float | np.ndarray = 1e-8,
     max_step: float = np.inf,
@@ -83,6 +83,9 @@ def integrate_hybrid(
     After a terminal crossing at ``t_terminal`` the returned ``t``/``y``/``discrete`` hold the
     output times up to it, with the state at ``t_terminal`` appended as the last row.
 
+    ``method``: a scipy method name, or a factory ``method(fun, t0, y0, t_bound, discrete=d,
+    rtol=, atol=, max_step=, ...)`` returning an object with scipy ``OdeSolver``'s stepping
+    attributes (as :meth:`histmuscle.simulate.compiled.CompiledJumper.stepper` does).
     ``skip_null_events`` / ``warm_restart``: see the module docstring. ``crossing``:
     ``"bisection"`` or ``"illinois"`` (regula falsi on the switching values, bracketing to the
     same tolerance in a few evaluations instead of ~30).
@@ -90,7 +93,8 @@ def integrate_hybrid(
     if crossing not in ("bisection", "illinois"):
         raise ValueError(f"unknown crossing locator {crossing!r}; 'bisection' or 'illinois'")
     regula_falsi = crossing == "illinois"
-    if method not in _METHODS:
+    custom = callable(method)  # a stepper factory, e.g. CompiledJumper.stepper()
+    if not custom and method not in _METHODS:
         raise ValueError(f"unknown integration method {method!r}; choose from {list(_METHODS)}")
     t_eval = np.asarray(t_eval, dtype=float)
     if t_eval.ndim != 1 or t_eval.size < 2 or np.any(np.diff(t_eval) <= 0):
@@ -98,6 +102,7 @@ def integrate_hybrid(
     t0, t1 = float(t_eval[0]), float(t_eval[-1])
     stops = sorted({float(s) for s in tstops if t0 < s < t1} | {t1})
     n_rhs = [0]
+    null_tol = 1e-3 * np.asarray(atol, dtype=float)  # far below what the solver resolves
 
     t, y = t0, np.array(y0, dtype=float)
     y, d = system.update(t, y, d0)
@@ -151,7 +156,10 @@ def integrate_hybrid(
                                              reuse_first=warm and last_jac[0] is not None)
             if warm and method != "LSODA":
                 kwargs["first_step"] = min(float(h_last), stop - t)  # type: ignore[arg-type]
-            solver = _METHODS[method](fun, t, y, stop, **kwargs)
+            if custom:
+                solver = method(fun, t, y, stop, discrete=d, **kwargs)
+            else:
+                solver = _METHODS[method](fun, t, y, stop, **kwargs)
             g_prev = _signs(system.switching(t, y, d))
             switched = False
             while solver.status == "running":
@@ -169,7 +177,7 @@ def integrate_hybrid(
                     t_hi = _first_crossing(system, dense, d, g_lo, t_lo, solver.t, regula_falsi)
                     y_hi = dense(t_hi)
                     y2, d2 = system.update(t_hi, y_hi, d)
-                    if skip_null_events and _unchanged(y_hi, y2, d, d2):
+                    if skip_null_events and _unchanged(y_hi, y2, d, d2, null_tol):
                         n_null += 1
                         t_lo, g_lo = t_hi, _signs(system.switching(t_hi, y_hi, d))
                         continue
@@ -237,9 +245,12 @@ def _jac_wrapper(
     return wrapped
 
 
-def _unchanged(y: np.ndarray, y2: np.ndarray, d: Discrete, d2: Discrete) -> bool:
-    """True if a discrete update left the continuous and the discrete state as they were."""
-    if not np.array_equal(y, y2) or d.keys() != d2.keys():
+def _unchanged(y: np.ndarray, y2: np.ndarray, d: Discrete, d2: Discrete,
+               y_tol: float | np.ndarray = 0.0) -> bool:
+    """True if a discrete update left the discrete state as it was and moved no continuous
+    state by more than ``y_tol`` (a reset of a state that is zero up to the solver's round-off
+    is no event)."""
+    if np.any(np.abs(y2 - y) > y_tol) or d.keys() != d2.keys():
         return False
     return all(np.array_equal(d[k], d2[k]) for k in d)
 

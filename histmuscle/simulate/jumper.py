@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from functools import cache
+from functools import cache, partial
 from pathlib import Path
 from typing import Any
 
@@ -61,6 +61,7 @@ from histmuscle.simulate.hybrid import HybridSystem, integrate_hybrid
 
 __all__ = [
     "DEFAULT_EXCITATIONS",
+    "ENGINES",
     "JointPassive",
     "Jumper",
     "Trajectory",
@@ -70,6 +71,7 @@ __all__ = [
 ]
 
 DEFAULT_EXCITATIONS = DATA_DIR / "default_excitations.json"
+ENGINES = ("cvodes", "pinocchio")
 _NQ = 13
 _TAKEOFF_FORCE_N = 1.0  # total vertical GRF below which the body counts as airborne
 
@@ -130,6 +132,7 @@ class Jumper:
         self._pj = self.passive.arrays(self.body)
         self.muscles_on, self.contact_on, self.passive_on = muscles_on, contact_on, passive_on
         self.mass_kg = float(sum(i.mass for i in self.model.inertias))
+        self._compiled: Any = None
         self.set_excitation(excitation)
         self._setup_force_map()
         self.n_rhs = 0
@@ -150,12 +153,31 @@ class Jumper:
             idx = np.array([cols[s][gi[g]] for g, s in zip(self.table.groups, self.table.sides,
                                                             strict=True)], dtype=np.intp)
             pattern = excitation
+            if self._compiled is not None and not self._compiled.accepts_layout(
+                    len(pattern.groups), idx):
+                self._compiled = None  # built for another group layout
+            self._pattern_columns = idx  # pattern column of each MTU
             self.excitation: Callable[[float], np.ndarray] = (
                 lambda t: pattern.evaluate(float(t))[idx])
             self.pattern: ExcitationPattern | None = pattern
         else:
             self.excitation = excitation
             self.pattern = None
+
+    @property
+    def compilable(self) -> bool:
+        """True if the compiled engine applies (a burst pattern, all force sources on)."""
+        return self.pattern is not None and self.contact_on and self.muscles_on and \
+            self.passive_on and self.model.gravity.linear[1] != 0.0
+
+    def compiled(self) -> Any:
+        """The :class:`~histmuscle.simulate.compiled.CompiledJumper` of this set-up (built on
+        first use and kept; :meth:`set_excitation` drops it for another group layout)."""
+        from histmuscle.simulate.compiled import CompiledJumper
+
+        if self._compiled is None:
+            self._compiled = CompiledJumper(self)
+        return self._compiled
 
     # -- force mapping (muscle point forces -> generalised forces) ----------------------------
     def _setup_force_map(self) -> None:
@@ -233,13 +255,9 @@ class Jumper:
     # -- passive torques ----------------------------------------------------------------------
     def passive_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Soft joint limits, springs and damping (nv,), N m (see :class:`JointPassive`)."""
-        idx, lo, hi, ks, c = self._pj
-        p = self.passive
-        s = p.limit_sharpness_per_rad
-        qi, vi = q[idx], v[idx]
+        idx = self._pj[0]
         tau = np.zeros(self.nv)
-        lim = p.limit_torque_Nm * (np.exp(-s * (qi - lo)) - np.exp(s * (qi - hi)))
-        tau[idx] = lim - ks * qi - c * vi
+        tau[idx] = self.passive.joint_torques(NUMPY, self._pj, q[idx], v[idx])
         return tau
 
     # -- the right-hand side ------------------------------------------------------------------
@@ -351,28 +369,35 @@ class Jumper:
         return J.tocsc()
 
     # -- discrete history ------------------------------------------------------------------------
-    def _context(self, t: float, y: np.ndarray) -> tuple:
+    def _context(self, t: float, y: np.ndarray, fast: bool = False) -> tuple:
         nq, nv = self.nq, self.nv
         q, v = y[:nq], y[nq:nq + nv]
-        pin.computeJointJacobians(self.model, self.data, q)
-        kin = path_kinematics(self.paths, self.data, q, v)
-        L, Ld = kin.L, kin.Ld
+        if fast:  # the compiled graph's MTU kinematics (equal to Pinocchio's to round-off)
+            L, Ld = self.compiled().probe(y)[:2]
+        else:
+            pin.computeJointJacobians(self.model, self.data, q)
+            kin = path_kinematics(self.paths, self.data, q, v)
+            L, Ld = kin.L, kin.Ld
         x = self.layout.unpack(y[nq + nv:])
         s = context(NUMPY, self.params, t, L, Ld, x["activation"], x["fibre_length"])
         return s, x
 
-    def switching(self, t: float, y: np.ndarray, d: dict) -> np.ndarray | None:
-        """Switching functions of the plugin's discrete history (flat) or None."""
+    def switching(self, t: float, y: np.ndarray, d: dict, fast: bool = False
+                  ) -> np.ndarray | None:
+        """Switching functions of the plugin's discrete history (flat) or None. ``fast``:
+        kinematics from the compiled graph (:meth:`compiled`) instead of Pinocchio."""
         if not self.plugin.discrete_states and type(self.plugin).switching_functions is \
                 MuscleModel.switching_functions:
             return None
-        s, x = self._context(t, y)
+        s, x = self._context(t, y, fast)
         g = self.plugin.switching_functions(self.params, s, x, d)
         return None if g is None else np.asarray(g).ravel()
 
-    def update(self, t: float, y: np.ndarray, d: dict) -> tuple[np.ndarray, dict]:
-        """Discrete update of the plugin at ``(t, y)``: new (y, d)."""
-        s, x = self._context(t, y)
+    def update(self, t: float, y: np.ndarray, d: dict, fast: bool = False
+               ) -> tuple[np.ndarray, dict]:
+        """Discrete update of the plugin at ``(t, y)``: new (y, d) (``fast``: as in
+        :meth:`switching`)."""
+        s, x = self._context(t, y, fast)
         h, d2 = self.plugin.update_discrete(self.params, s, {k: v.copy() for k, v in x.items()},
                                             d)
         y2 = y.copy()
@@ -398,15 +423,29 @@ class Jumper:
         c = pin.centerOfMass(self.model, self.data, q, v)
         return np.array(c), np.array(self.data.vcom[0])
 
-    def events(self, stop_at_apex: bool) -> list[Callable[[float, np.ndarray, dict], float]]:
-        """[take-off, apex] watched event functions for :func:`integrate_hybrid`."""
+    def events(self, stop_at_apex: bool, fast: bool = False
+               ) -> list[Callable[[float, np.ndarray, dict], float]]:
+        """[take-off, apex] watched event functions for :func:`integrate_hybrid` (``fast``:
+        GRF and COM from the compiled graph)."""
+        if fast:
+            def grf(y: np.ndarray) -> float:
+                return self.compiled().probe(y)[2]
+
+            def vcom_y(y: np.ndarray) -> float:
+                return self.compiled().probe(y)[4]
+        else:
+            grf = self.vertical_grf
+
+            def vcom_y(y: np.ndarray) -> float:
+                return float(self.com(y)[1][1])
+
         def takeoff(t: float, y: np.ndarray, d: dict) -> float:
-            return self.vertical_grf(y) - _TAKEOFF_FORCE_N
+            return grf(y) - _TAKEOFF_FORCE_N
 
         def apex(t: float, y: np.ndarray, d: dict) -> float:
-            if self.vertical_grf(y) >= _TAKEOFF_FORCE_N:
+            if grf(y) >= _TAKEOFF_FORCE_N:
                 return 1.0
-            return float(self.com(y)[1][1])
+            return vcom_y(y)
 
         takeoff.direction = -1  # type: ignore[attr-defined]
         apex.direction = -1  # type: ignore[attr-defined]
@@ -458,15 +497,24 @@ def simulate(
     duration_s: float,
     output_dt_s: float = 0.002,
     method: str = "BDF",
-    rtol: float = 1e-5,
-    atol: float = 1e-6,
+    rtol: float | None = None,
+    atol: float | None = None,
     stop_at_apex: bool = True,
     max_step: float = np.inf,
     use_jacobian: bool = True,
     standing_com_y_m: float | None = None,
     fast_events: bool = True,
+    engine: str = "auto",
 ) -> Trajectory:
     """Integrate ``jumper`` from ``(y0, d0)`` for ``duration_s`` s and collect the results.
+
+    ``engine``: ``"cvodes"`` integrates the right-hand side compiled into one CasADi graph with
+    SUNDIALS CVODES (:mod:`histmuscle.simulate.compiled`; needs an :class:`ExcitationPattern`
+    and all force sources on; ``method`` is ignored); ``"pinocchio"`` evaluates it with
+    ``pin.aba`` and numpy and integrates with scipy's ``method`` (the reference); ``"auto"``
+    (default) takes cvodes where it applies, else pinocchio. Default tolerances: ``rtol`` 1e-4,
+    ``atol`` 1e-5 for cvodes (centre of mass within 0.11 mm of an rtol 1e-9 run of the default
+    jump), 1e-5 / 1e-6 for pinocchio.
 
     ``fast_events``: at discrete-history events skip crossings whose update changes nothing,
     restart the solver warm (last step size and Jacobian) and locate crossings by regula falsi
@@ -476,19 +524,40 @@ def simulate(
     """
     if not (np.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration_s must be positive and finite, got {duration_s}")
+    if engine not in (*ENGINES, "auto"):
+        raise ValueError(f"unknown engine {engine!r}; choose from {(*ENGINES, 'auto')}")
+    if engine == "auto":
+        engine = "cvodes" if jumper.compilable else "pinocchio"
+    compiled = engine == "cvodes"
+    rtol = (1e-4 if compiled else 1e-5) if rtol is None else float(rtol)
+    atol = (1e-5 if compiled else 1e-6) if atol is None else float(atol)
     n_out = int(np.floor(duration_s / output_dt_s + 1e-9))
     t_eval = np.linspace(0.0, n_out * output_dt_s, n_out + 1)
     if t_eval[-1] < duration_s - 1e-12:
         t_eval = np.append(t_eval, duration_s)
     jac = jumper.jacobian if (use_jacobian and method in ("BDF", "Radau")) else None
-    system = HybridSystem(jumper.rhs, jumper.switching, jumper.update, jac)
-    n_rhs0, n_jac0 = jumper.n_rhs, jumper.n_jac
+    if compiled:  # built (graph, integrator) before the clock starts; kept on the jumper
+        stepper: Any = jumper.compiled().stepper(max_step_s=max_step)
+        jumper.compiled().integrator(rtol, atol)
+    if compiled:
+        system = HybridSystem(jumper.rhs, partial(jumper.switching, fast=True),
+                              partial(jumper.update, fast=True), None)
+    else:
+        system = HybridSystem(jumper.rhs, jumper.switching, jumper.update, jac)
+    def counts() -> tuple[int, int]:
+        if compiled:  # CVODES's own right-hand-side and Jacobian evaluations
+            st = jumper.compiled().stats
+            return int(st.get("nfevals", 0)), int(st.get("n_call_jacF", 0))
+        return jumper.n_rhs, jumper.n_jac
+
+    n_rhs0, n_jac0 = counts()
     wall0 = time.perf_counter()
     try:
         with np.errstate(over="raise", invalid="raise"):
-            sol = integrate_hybrid(system, y0, d0, t_eval, method=method, rtol=rtol,
+            sol = integrate_hybrid(system, y0, d0, t_eval,
+                                   method=stepper if compiled else method, rtol=rtol,
                                    atol=jumper.atol(atol), max_step=max_step,
-                                   events=jumper.events(stop_at_apex),
+                                   events=jumper.events(stop_at_apex, fast=compiled),
                                    skip_null_events=fast_events, warm_restart=fast_events,
                                    crossing="illinois" if fast_events else "bisection")
     except (RuntimeError, FloatingPointError, ValueError, np.linalg.LinAlgError) as exc:
@@ -496,10 +565,11 @@ def simulate(
     wall = time.perf_counter() - wall0
     traj = Trajectory.from_solution(jumper, sol, standing_com_y_m=standing_com_y_m)
     traj.wall_time_s = wall
-    traj.n_rhs = jumper.n_rhs - n_rhs0
-    traj.n_jac = jumper.n_jac - n_jac0
+    n_rhs1, n_jac1 = counts()
+    traj.n_rhs, traj.n_jac = n_rhs1 - n_rhs0, n_jac1 - n_jac0
     traj.n_steps = sol.n_steps
     traj.n_null_events = sol.n_null_events
+    traj.engine = engine
     return traj
 
 
@@ -518,9 +588,10 @@ def simulate_jump(
     *,
     output_dt_s: float = 0.002,
     method: str = "BDF",
-    rtol: float = 1e-5,
-    atol: float = 1e-6,
+    rtol: float | None = None,
+    atol: float | None = None,
     stop_at_apex: bool = True,
+    engine: str = "auto",
     **posture_options: Any,
 ) -> Trajectory:
     """Simulate a jump from the standing posture of :func:`histmuscle.model.posture.standing`.
@@ -541,7 +612,7 @@ def simulate_jump(
     jumper = Jumper(plugin, pattern)
     y0, d0 = jumper.initial_state(posture.q)
     traj = simulate(jumper, y0, d0, duration_s, output_dt_s, method, rtol, atol, stop_at_apex,
-                    standing_com_y_m=posture.com_y_m)
+                    standing_com_y_m=posture.com_y_m, engine=engine)
     traj.total_wall_time_s = time.perf_counter() - t0
     return traj
 

@@ -1,0 +1,328 @@
+"""The jumper's right-hand side compiled into one CasADi graph, integrated by SUNDIALS CVODES.
+
+Why: the Pinocchio/numpy right-hand side of :class:`~histmuscle.simulate.jumper.Jumper` costs
+~0.35 ms per call in Python overhead and scipy's BDF adds its own per-step overhead, which
+caps the jumper at ~0.3x real time (REFERENCE section 7: "an implicit integrator in compiled
+code with an analytic sparse Jacobian is the route past ~4x"). Here the same model is
+written once more *as a graph*, not as a second copy of any number or equation:
+
+* skeleton: :class:`~histmuscle.collocation.symbolic_body.SymbolicBody`, generated from the
+  ``pin.Model`` (tested against Pinocchio to round-off); accelerations by a sparse symbolic
+  solve of ``M(q) a = tau - h(q, v)``;
+* MTU paths: the exact path points of :class:`~histmuscle.model.paths.MusclePaths` (the same
+  local points and the same SIMM splines for moving points), lengths as sums of segment
+  lengths, ``dL/dt`` and ``R^T F`` by forward/reverse automatic differentiation;
+* contact: :func:`histmuscle.model.contact.element_forces` on CasADi symbols;
+* muscles: the plugin through :func:`histmuscle.muscles.base.mtu_dynamics` on CasADi symbols,
+  its discrete history states as parameters (constant between events);
+* excitations: the Hann-burst formula of :class:`~histmuscle.model.excitations.ExcitationPattern`
+  with the burst parameters as graph parameters (one graph serves every pattern);
+* passive joint torques: :meth:`JointPassive.joint_torques`.
+
+:class:`CvodesStepper` wraps CVODES (BDF, Newton with CasADi's sparse symbolic Jacobian and a
+sparse direct solver) as a scipy-``OdeSolver``-like stepper, so that
+:func:`~histmuscle.simulate.hybrid.integrate_hybrid` handles discrete events, take-off and
+apex exactly as for scipy's solvers: CVODES integrates a *chunk* (up to
+``max_chunk_s``, one call, no restart inside) with outputs on a grid; the stepper serves the
+grid intervals as steps with a cubic Hermite dense output (states and their derivatives at
+both ends). After an event the chunk restarts short and doubles, so little work past an event
+is thrown away.
+"""
+
+from __future__ import annotations
+
+import time
+from functools import partial
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from histmuscle.collocation.symbolic_body import SymbolicBody
+from histmuscle.maths import casadi_namespace
+from histmuscle.model.excitations import MAX_BURSTS, ExcitationPattern
+from histmuscle.model.paths import MusclePaths
+from histmuscle.muscles.base import mtu_dynamics
+
+__all__ = ["CompiledJumper", "CvodesStepper", "symbolic_mtu_lengths"]
+
+_TWO_PI = 2.0 * np.pi
+
+
+def _spline_expr(th: ca.SX, knots: np.ndarray, coef: np.ndarray) -> ca.SX:
+    """Piecewise cubic (coef (4, n_intervals): a, b, c, d) at ``th``, the first/last cubic
+    extended outside the knots, as :meth:`MusclePaths._moving_local` evaluates it."""
+    n_int = knots.size - 1
+
+    def cubic(i: int) -> ca.SX:
+        h = th - knots[i]
+        return coef[0, i] + h * (coef[1, i] + h * (coef[2, i] + h * coef[3, i]))
+
+    out = cubic(n_int - 1)
+    for i in range(n_int - 2, -1, -1):
+        out = ca.if_else(th < knots[i + 1], cubic(i), out)
+    return out
+
+
+def symbolic_mtu_lengths(sb: SymbolicBody, paths: MusclePaths) -> ca.SX:
+    """MTU lengths (n_mtu,) m as an SX expression of ``sb.q_symbol`` (exact paths)."""
+    q = sb.q_symbol
+    local: list[list[Any]] = [list(map(float, p)) for p in paths._local]
+    for i, k in enumerate(paths._mov_idx):
+        nk = int(paths._nk[i])
+        th = q[int(paths._mov_q[i])]
+        xy = [_spline_expr(th, paths._kn[i, :nk], paths._coef[i, ax, :, :nk - 1])
+              for ax in range(2)]
+        p = [xy[0], xy[1], float(paths._mov_z[i])]
+        if not paths._mov_identity:
+            rot, tr = paths._mov_rot[i], paths._mov_trans[i]
+            p = [tr[r] + sum(rot[r, c] * p[c] for c in range(3)) for r in range(3)]
+        local[int(k)] = p
+    world = [sb.joint_point(paths._joints[paths._pt_slot[k]], local[k])
+             for k in range(paths.n_points)]
+    lengths = [ca.SX(0.0) for _ in range(paths.n_mtu)]
+    for a, b, m in zip(paths._seg_a, paths._seg_b, paths._seg_muscle):
+        d = world[int(b)] - world[int(a)]
+        lengths[int(m)] = lengths[int(m)] + ca.sqrt(ca.sumsqr(d[:2]) + d[2] * d[2])
+    return ca.vertcat(*lengths)
+
+
+class CompiledJumper:
+    """The right-hand side of ``jumper`` (a :class:`Jumper` with an :class:`ExcitationPattern`)
+    as CasADi functions, and CVODES integrators over it. Build once per Jumper (a few s).
+
+    Attributes:
+        rhs: ``(t, y, p) -> ydot``; ``p`` = :meth:`parameters` (discrete states, bursts).
+        build_time_s: wall time of the graph construction.
+    """
+
+    def __init__(self, jumper: Any, chunk_intervals: int = 32) -> None:
+        if not jumper.compilable:
+            raise ValueError("the compiled engine needs an ExcitationPattern (burst "
+                             "parameters, not an excitation callable) and the full jumper "
+                             "(contact, muscles, passive torques and gravity on); use "
+                             "engine='pinocchio'")
+        t0 = time.perf_counter()
+        self.jumper = jumper
+        m = casadi_namespace()
+        sb = SymbolicBody(jumper.body)
+        self.sb = sb
+        q, v = sb.q_symbol, sb.v_symbol
+        nq, nv, n = jumper.nq, jumper.nv, jumper.n_mtu
+        t = ca.SX.sym("t")
+        x = ca.SX.sym("x", jumper.layout.size)
+        y = ca.vertcat(q, v, x)
+        # discrete history states and burst parameters
+        self._d_names = tuple(jumper.plugin.discrete_states)
+        d_sym = {k: ca.SX.sym(k, n) for k in self._d_names}
+        pattern = jumper.pattern
+        self._n_slots = len(pattern.groups) * MAX_BURSTS
+        self._n_groups = len(pattern.groups)
+        onset = ca.SX.sym("onset", self._n_slots)
+        omega = ca.SX.sym("omega", self._n_slots)
+        half = ca.SX.sym("half", self._n_slots)
+        umin = ca.SX.sym("umin")
+        p = ca.vertcat(*[d_sym[k] for k in self._d_names], onset, omega, half, umin)
+        self.n_p = int(p.numel())
+        # excitations (ExcitationPattern.evaluate's formula)
+        ph = ca.fmin(ca.fmax((t - onset) * omega, 0.0), _TWO_PI)
+        contrib = half * (1.0 - ca.cos(ph))
+        u_groups = [ca.sum1(contrib[g * MAX_BURSTS:(g + 1) * MAX_BURSTS])
+                    for g in range(self._n_groups)]
+        u_groups = [ca.fmin(ca.fmax(ug, umin), 1.0) for ug in u_groups]
+        u = ca.vertcat(*[u_groups[int(i)] for i in jumper._pattern_columns])
+        # paths, muscles, forces
+        L = symbolic_mtu_lengths(sb, jumper.paths)
+        Ld = ca.jtimes(L, q, v)
+        states = {k: x[i * n:(i + 1) * n] for i, k in enumerate(jumper.layout.names)}
+        rates, out, _ = mtu_dynamics(m, jumper.plugin, jumper.params, t, u, L, Ld, states, d_sym)
+        F = out.tendon_force_N
+        tau = -ca.jtimes(L, q, F, True)  # R^T F with R = -dL/dq
+        cf = sb.contact_functions(jumper.cm)
+        fc, tau_c = cf.forces(q, v)
+        tau = tau + tau_c
+        pj = jumper._pj
+        idx = [int(i) for i in pj[0]]
+        tp = jumper.passive.joint_torques(m, pj, q[idx], v[idx])
+        tau_p = ca.SX.zeros(nv)
+        for k, i in enumerate(idx):
+            tau_p[i] = tp[k]
+        tau = tau + tau_p
+        M = sb.mass_matrix(q)
+        h = sb.nonlinear_effects(q, v)
+        acc = sb.solve_mass_matrix(M, tau - h)
+        xdot = ca.vertcat(*[rates[k] for k in jumper.layout.names])
+        ydot = ca.vertcat(v, acc, xdot)
+        self.n_y = nq + nv + jumper.layout.size
+        self.rhs = ca.Function("jumper_rhs", [t, y, p], [ydot], ["t", "y", "p"], ["ydot"])
+        # what the event and switching functions need, without a Pinocchio pass
+        com = sb.center_of_mass(q)
+        self._probe = ca.Function(
+            "jumper_probe", [y], [L, Ld, ca.sum1(fc[:, 1]), com[1], ca.jtimes(com[1], q, v)],
+            ["y"], ["L", "Ldot", "grf_y", "com_y", "vcom_y"])
+        # time-scaled dynamics for chunks: s in [0, 1], t = t0 + s * h
+        s_, t_start, h_len = ca.SX.sym("s"), ca.SX.sym("t0"), ca.SX.sym("h")
+        self._dae = {"t": s_, "x": y, "p": ca.vertcat(t_start, h_len, p),
+                     "ode": h_len * ca.substitute(ydot, t, t_start + s_ * h_len)}
+        self._n_groups_layout = (self._n_groups, tuple(int(i) for i in jumper._pattern_columns))
+        self.K = int(chunk_intervals)
+        self._integrators: dict[tuple[float, float], ca.Function] = {}
+        self.stats: dict[str, float] = {}  # SUNDIALS counters summed over chunks
+        self._probe_cache: dict[bytes, tuple] = {}
+        self._probe_map = self._probe.map(self.K)
+        self.build_time_s = time.perf_counter() - t0
+
+    def integrator(self, rtol: float, atol: float) -> ca.Function:
+        """CVODES (BDF, Newton with the sparse symbolic Jacobian, sparse LU) over one chunk,
+        outputs at its K grid points; cached per tolerance."""
+        key = (float(rtol), float(atol))
+        if key not in self._integrators:
+            grid = list(np.arange(1, self.K + 1) / self.K)
+            opts = {"reltol": key[0], "abstol": key[1], "max_num_steps": 1_000_000,
+                    "linear_solver": "qr", "newton_scheme": "direct",
+                    "disable_internal_warnings": True}
+            self._integrators[key] = ca.integrator("jumper_cvodes", "cvodes", self._dae, 0.0,
+                                                   grid, opts)
+        return self._integrators[key]
+
+    def probe(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float, float]:
+        """MTU lengths (m), lengthening rates (m/s), total vertical GRF (N), COM height (m)
+        and vertical COM velocity (m/s) at state ``y``; the last result is cached (event
+        and switching functions ask for the same state several times)."""
+        key = np.asarray(y, dtype=float).tobytes()
+        out = self._probe_cache.get(key)
+        if out is None:
+            L, Ld, fy, cy, vy = self._probe(y)
+            out = (np.array(L).ravel(), np.array(Ld).ravel(), float(fy), float(cy), float(vy))
+            self._remember(key, out)
+        return out
+
+    def _remember(self, key: bytes, out: tuple) -> None:
+        if len(self._probe_cache) > 4 * self.K:
+            self._probe_cache.clear()
+        self._probe_cache[key] = out
+
+    def prefill(self, Y: np.ndarray) -> None:
+        """Probe the K states of a chunk (columns of ``Y``) in one mapped call."""
+        L, Ld, fy, cy, vy = (np.array(z) for z in self._probe_map(Y))
+        for k in range(Y.shape[1]):
+            self._remember(np.ascontiguousarray(Y[:, k]).tobytes(),
+                           (L[:, k], Ld[:, k], float(fy[0, k]), float(cy[0, k]),
+                            float(vy[0, k])))
+
+    def accepts_layout(self, n_groups: int, columns: np.ndarray) -> bool:
+        """True if a pattern of ``n_groups`` groups mapped to the MTUs by ``columns`` fits
+        the graph (the burst values are parameters; the layout is built in)."""
+        return self._n_groups_layout == (n_groups, tuple(int(i) for i in columns))
+
+    def parameters(self, d: dict[str, np.ndarray], pattern: ExcitationPattern) -> np.ndarray:
+        """The parameter vector ``p`` for discrete states ``d`` and the burst ``pattern``."""
+        if len(pattern.groups) != self._n_groups:
+            raise ValueError(f"pattern has {len(pattern.groups)} groups; this compiled "
+                             f"jumper was built for {self._n_groups}")
+        parts = [np.asarray(d[k], dtype=float).ravel() for k in self._d_names]
+        parts += [pattern._onset, pattern._omega,  # type: ignore[attr-defined]
+                  0.5 * pattern.params.reshape(-1, 3)[:, 2], [pattern.min_excitation]]
+        return np.concatenate(parts)
+
+    def stepper(self, max_step_s: float = np.inf, grid_s: float = 0.002,
+                min_grid_s: float = 0.000125) -> partial:
+        """A solver factory for :func:`integrate_hybrid` (``method=``): chunks of K grid
+        intervals, ``min_grid_s`` wide after a (re)start, doubling up to ``grid_s`` (and at
+        most ``max_step_s``)."""
+        grid = float(min(grid_s, max_step_s))
+        return partial(CvodesStepper, compiled=self, max_chunk_s=self.K * grid,
+                       min_chunk_s=self.K * min(min_grid_s, grid))
+
+
+class CvodesStepper:
+    """CVODES chunks served as steps (the ``OdeSolver`` attributes integrate_hybrid uses:
+    ``step()``, ``dense_output()``, ``t``, ``t_old``, ``y``, ``status``, ``step_size``).
+
+    ``discrete`` (the discrete states in force) is passed by :func:`integrate_hybrid`.
+    """
+
+    def __init__(self, fun: Any, t0: float, y0: np.ndarray, t_bound: float, *,
+                 compiled: CompiledJumper, discrete: dict, rtol: float = 1e-5,
+                 atol: float | np.ndarray = 1e-6, max_chunk_s: float = 0.064,
+                 min_chunk_s: float = 0.004, **_: Any) -> None:
+        self.c = compiled
+        self.t, self.t_bound = float(t0), float(t_bound)
+        self.y = np.array(y0, dtype=float)
+        self.t_old: float | None = None
+        self.status = "running" if self.t < self.t_bound else "finished"
+        self._p = compiled.parameters(discrete, compiled.jumper.pattern)
+        self._F = compiled.integrator(rtol, float(np.min(atol)))
+        self._f: np.ndarray | None = None  # dy/dt at the current point, on demand
+        self._chunk = float(min_chunk_s)
+        self._max_chunk = float(max_chunk_s)
+        self._buf: list[tuple[float, np.ndarray, np.ndarray]] = []
+        self.n_chunks = 0
+
+    @property
+    def step_size(self) -> float | None:
+        return None if self.t_old is None else self.t - self.t_old
+
+    def _integrate_chunk(self) -> None:
+        length = min(self._chunk, self.t_bound - self.t)
+        K = self.c.K
+        try:
+            Y = np.array(self._F(x0=self.y, p=np.r_[self.t, length, self._p])["xf"])
+        except RuntimeError as exc:
+            raise RuntimeError(f"CVODES failed in [{self.t:.6g}, {self.t + length:.6g}] s: "
+                               f"{str(exc).splitlines()[0]}") from exc
+        ts = self.t + length * np.arange(1, K + 1) / K
+        ts[-1] = self.t + length if self.t + length < self.t_bound else self.t_bound
+        self._buf = [(float(ts[k]), np.ascontiguousarray(Y[:, k]), None) for k in range(K)]
+        self.c.prefill(Y)
+        st = self._F.stats()
+        c = self.c.stats
+        for k in ("nsteps", "nfevals", "n_call_jacF", "netfails", "nncfails"):
+            c[k] = c.get(k, 0) + int(st.get(k, 0))
+        for k in ("t_wall_daeF", "t_wall_jacF", "t_wall_total"):
+            c[k] = c.get(k, 0.0) + float(st.get(k, 0.0))
+        c["chunks"] = c.get("chunks", 0) + 1
+        self._chunk = min(2.0 * self._chunk, self._max_chunk)
+        self.n_chunks += 1
+
+    def step(self) -> str | None:
+        if not self._buf:
+            self._integrate_chunk()
+        t1, y1, f1 = self._buf.pop(0)
+        self.t_old, self._y_old, self._f_old = self.t, self.y, self._f
+        self.t, self.y, self._f = t1, y1, f1
+        if self.t >= self.t_bound:
+            self.status = "finished"
+        return None
+
+    def _derivative(self, t: float, y: np.ndarray) -> np.ndarray:
+        return np.array(self.c.rhs(t, y, self._p)).ravel()
+
+    def dense_output(self):
+        """Cubic Hermite interpolant on the last step (values and derivatives at the ends;
+        the derivatives are evaluated on first use)."""
+        t0, t1 = float(self.t_old), self.t
+        y0, y1 = self._y_old, self.y
+        hstep = t1 - t0
+        ends: list[np.ndarray] = []
+
+        def dense(tt: float) -> np.ndarray:
+            if tt == t1:
+                return y1
+            if tt == t0:
+                return y0
+            if not ends:
+                if self._f_old is None:
+                    self._f_old = self._derivative(t0, y0)
+                if self._f is None:
+                    self._f = self._derivative(t1, y1)
+                ends.extend((self._f_old, self._f))
+            f0, f1 = ends
+            s = (tt - t0) / hstep
+            h00 = (1 + 2 * s) * (1 - s) ** 2
+            h10 = s * (1 - s) ** 2
+            h01 = s * s * (3 - 2 * s)
+            h11 = s * s * (s - 1)
+            return h00 * y0 + h10 * hstep * f0 + h01 * y1 + h11 * hstep * f1
+
+        return dense

@@ -1,0 +1,147 @@
+"""The compiled (CasADi graph + CVODES) engine against the Pinocchio/numpy reference engine."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from histmuscle.model.contact import contact_dynamics
+from histmuscle.model.excitations import ExcitationPattern
+from histmuscle.model.paths import path_kinematics
+from histmuscle.model.posture import standing_posture
+from histmuscle.muscles.hill_fd_fe import AFTER_STRETCH, DESCENDING
+from histmuscle.simulate.jumper import DEFAULT_EXCITATIONS, Jumper, simulate
+
+
+@pytest.fixture(scope="module")
+def posture():
+    return standing_posture()
+
+
+@pytest.fixture(scope="module")
+def pattern():
+    return ExcitationPattern.from_json(DEFAULT_EXCITATIONS)
+
+
+def _random_state(j: Jumper, y0: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    y = y0.copy()
+    y[:j.nq] += rng.normal(0.0, 0.05, j.nq)
+    y[j.nq:j.nq + j.nv] = rng.normal(0.0, 1.0, j.nv)
+    n = j.n_mtu
+    x = j.layout.unpack(y[j.nq + j.nv:])
+    x["activation"] = rng.uniform(0.02, 1.0, n)
+    x["fibre_length"] = x["fibre_length"] * rng.uniform(0.97, 1.03, n)
+    for k in j.plugin.history_states:
+        x[k] = rng.uniform(0.0, 0.05, n)
+    y[j.nq + j.nv:] = j.layout.pack(x)
+    return y
+
+
+@pytest.mark.parametrize("plugin", ["hill", "hill_fd", "hill_fd_fe", "hill_fd_fe_smooth"])
+def test_compiled_rhs_equals_pinocchio_rhs(plugin, posture, pattern):
+    rng = np.random.default_rng(3)
+    j = Jumper(plugin, pattern)
+    y0, d0 = j.initial_state(posture.q)
+    c = j.compiled()
+    for _ in range(3):
+        y = _random_state(j, y0, rng)
+        d = {k: v.copy() for k, v in d0.items()}
+        if "fe_phase" in d:  # every phase and limb, a stretch in progress or ended
+            n = j.n_mtu
+            d["fe_phase"] = rng.integers(0, 3, n).astype(float)
+            d["fe_limb"] = rng.integers(0, 3, n).astype(float)
+            d["fe_start_length_m"] = 0.9 * j.paths.table.tendon_slack_m
+            d["fe_stretch_end"] = rng.uniform(0.0, 0.2, n)
+            d["fe_end_time_s"] = np.full(n, 0.1)
+            d["fe_amp"] = rng.uniform(0.0, 0.05, n)
+            assert np.any(d["fe_phase"] == AFTER_STRETCH) and np.any(d["fe_limb"] == DESCENDING)
+        t = float(rng.uniform(0.0, 0.8))
+        ref = j.rhs(t, y, d)
+        got = np.array(c.rhs(t, y, c.parameters(d, pattern))).ravel()
+        np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+
+
+def test_probe_equals_pinocchio_kinematics(posture, pattern):
+    rng = np.random.default_rng(4)
+    j = Jumper("hill", pattern)
+    y0, _ = j.initial_state(posture.q)
+    y = _random_state(j, y0, rng)
+    y[1] -= 0.01  # press the feet into the ground: contact forces on
+    q, v = y[:j.nq], y[j.nq:j.nq + j.nv]
+    L, Ld, fy, com_y, vcom_y = j.compiled().probe(y)
+    pin.computeJointJacobians(j.model, j.data, q)
+    kin = path_kinematics(j.paths, j.data, q, v)
+    np.testing.assert_allclose(L, kin.L, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(Ld, kin.Ld, rtol=0, atol=1e-11)
+    cs = contact_dynamics(j.cm, j.model, j.data, q, v)
+    assert fy > 100.0
+    assert fy == pytest.approx(float(cs.forces[:, 1].sum()), rel=1e-10)
+    c, vc = j.com(y)
+    assert com_y == pytest.approx(c[1], abs=1e-12)
+    assert vcom_y == pytest.approx(vc[1], abs=1e-11)
+
+
+def test_tree_ltdl_solve_equals_dense_solve(posture):
+    import casadi as ca
+
+    from histmuscle.collocation.symbolic_body import SymbolicBody
+
+    j = Jumper("hill", None)
+    sb = SymbolicBody(j.body)
+    q = sb.q_symbol
+    b = ca.SX.sym("b", j.nv, 2)
+    f = ca.Function("f", [q, b], [sb.solve_mass_matrix(sb.mass_matrix(q), b)])
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        qq = posture.q + rng.normal(0.0, 0.3, j.nq)
+        bb = rng.normal(0.0, 10.0, (j.nv, 2))
+        M = pin.crba(j.model, j.data, qq)
+        M = np.triu(M) + np.triu(M, 1).T
+        np.testing.assert_allclose(np.array(f(qq, bb)), np.linalg.solve(M, bb), rtol=1e-9,
+                                   atol=1e-9)
+
+
+def test_engines_agree_on_the_default_jump(posture, pattern):
+    """Same jump (to the apex) with CVODES at its default tolerance and the reference engine."""
+    runs = {}
+    for engine in ("cvodes", "pinocchio"):
+        j = Jumper("hill", pattern)
+        y0, d0 = j.initial_state(posture.q)
+        runs[engine] = simulate(j, y0, d0, 1.0, engine=engine,
+                                standing_com_y_m=posture.com_y_m)
+    a, b = runs["cvodes"], runs["pinocchio"]
+    assert a.takeoff_time_s is not None and b.takeoff_time_s is not None
+    assert a.takeoff_time_s == pytest.approx(b.takeoff_time_s, abs=2e-3)
+    n = min(a.time_s.size, b.time_s.size) - 1  # the last row is the apex itself
+    np.testing.assert_array_equal(a.time_s[:n], b.time_s[:n])
+    assert np.max(np.linalg.norm(a.com_m[:n] - b.com_m[:n], axis=1)) < 1e-3
+    assert a.summary()["jump_height_m"] == pytest.approx(b.summary()["jump_height_m"], abs=1e-3)
+    assert a.n_rhs > 0 and a.n_jac > 0
+
+
+def test_engines_agree_with_discrete_history_events(posture, pattern):
+    runs = {}
+    for engine in ("cvodes", "pinocchio"):
+        j = Jumper("hill_fd_fe", pattern)
+        y0, d0 = j.initial_state(posture.q)
+        runs[engine] = simulate(j, y0, d0, 0.35, engine=engine, stop_at_apex=False)
+    a, b = runs["cvodes"], runs["pinocchio"]
+    assert b.n_discrete_events > 5
+    assert abs(a.n_discrete_events - b.n_discrete_events) <= 2
+    assert np.max(np.linalg.norm(a.com_m - b.com_m, axis=1)) < 1e-3
+    # FE jumps at limb switches: a sample that falls between the two engines' event times
+    # (which differ by far less than an output interval) differs by the jump; all others agree
+    off = np.abs(a.fe_N - b.fe_N) > 0.5
+    assert off.sum() <= 2 * max(a.n_discrete_events, 1) and off.mean() < 1e-3
+    assert np.median(np.abs(a.fe_N - b.fe_N)[b.fe_N > 1.0]) < 0.05
+
+
+def test_engine_errors(posture, pattern):
+    j = Jumper("hill", lambda t: np.zeros(50))
+    y0, d0 = j.initial_state(posture.q)
+    with pytest.raises(ValueError, match="ExcitationPattern"):
+        simulate(j, y0, d0, 0.01, engine="cvodes")
+    with pytest.raises(ValueError, match="unknown engine"):
+        simulate(j, y0, d0, 0.01, engine="euler")
+    assert not j.compilable and Jumper("hill", pattern).compilable
