@@ -1,12 +1,14 @@
-"""Benchmark of the whole-body jumper (not a test): wall time per plugin, accuracy, profile.
+"""Benchmark of the whole-body jumper (not a test): wall time per plugin and engine, accuracy.
 
 Run: ``OPENBLAS_NUM_THREADS=1 python bench/bench_jumper.py [--duration 1.0] [--profile]``.
-Prints, for the default jump on one core: integration wall time per plugin, real-time factor,
-RHS and Jacobian evaluations, discrete events (and crossings skipped because their update
-changed nothing), the hill_fd_fe / hill ratio, and the largest COM deviation from a reference
-run of the same jump at ``--ref-rtol`` (default 1e-8, atol 10x smaller; same plugin, cold
-restarts at events). ``--apex`` stops at the apex like :func:`simulate_jump`; ``--no-ref``
-skips the reference runs.
+For the default jump on one core, per plugin and engine (``cvodes``: the compiled graph and
+SUNDIALS CVODES at its default tolerance; ``pinocchio``: ``pin.aba`` + numpy + scipy BDF at
+its default): integration wall time, real-time factor, RHS and Jacobian evaluations, steps
+(grid intervals for cvodes), discrete events (and null crossings), the ratio to ``hill`` on the
+same engine, and the largest centre-of-mass deviation from a reference run of the same
+plugin with CVODES at ``--ref-rtol`` (default 1e-9, atol 10x smaller). The jump stops at the
+apex unless ``--no-apex``. Build times (graph, integrator) are printed apart: they are paid
+once per process and plugin.
 """
 
 from __future__ import annotations
@@ -25,64 +27,78 @@ from histmuscle.model.excitations import ExcitationPattern  # noqa: E402
 from histmuscle.model.posture import standing_posture  # noqa: E402
 from histmuscle.simulate.jumper import DEFAULT_EXCITATIONS, Jumper, simulate  # noqa: E402
 
+_JUMPERS: dict[str, Jumper] = {}
 
-def run(plugin: str, duration: float, rtol: float, atol: float, method: str = "BDF",
-        apex: bool = False, fast_events: bool = True):
+
+def jumper(plugin: str) -> Jumper:
+    """One Jumper per plugin (its compiled graph is built on first use and kept)."""
+    if plugin not in _JUMPERS:
+        _JUMPERS[plugin] = Jumper(plugin, ExcitationPattern.from_json(DEFAULT_EXCITATIONS))
+    return _JUMPERS[plugin]
+
+
+def run(plugin: str, duration: float, engine: str, rtol: float | None = None,
+        atol: float | None = None, apex: bool = True):
     """One simulation of the default jump; returns the Trajectory."""
     posture = standing_posture()
-    j = Jumper(plugin, ExcitationPattern.from_json(DEFAULT_EXCITATIONS))
+    j = jumper(plugin)
     y0, d0 = j.initial_state(posture.q)
-    return simulate(j, y0, d0, duration, output_dt_s=0.002, method=method, rtol=rtol,
-                    atol=atol, stop_at_apex=apex, standing_com_y_m=posture.com_y_m,
-                    fast_events=fast_events)
+    return simulate(j, y0, d0, duration, output_dt_s=0.002, rtol=rtol, atol=atol,
+                    stop_at_apex=apex, standing_com_y_m=posture.com_y_m, engine=engine)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=1.0)
-    ap.add_argument("--rtol", type=float, default=1e-5)
-    ap.add_argument("--atol", type=float, default=1e-6)
     ap.add_argument("--profile", action="store_true")
-    ap.add_argument("--plugins", default="hill,hill_fd,hill_fd_fe")
-    ap.add_argument("--ref-rtol", type=float, default=1e-8)
-    ap.add_argument("--no-ref", action="store_true")
-    ap.add_argument("--apex", action="store_true", help="stop at the apex (simulate_jump)")
+    ap.add_argument("--plugins", default="hill,hill_fd,hill_fd_fe,hill_fd_fe_smooth")
+    ap.add_argument("--engines", default="cvodes,pinocchio")
+    ap.add_argument("--ref-rtol", type=float, default=1e-9)
+    ap.add_argument("--no-apex", action="store_true", help="run the full duration")
     args = ap.parse_args()
+    apex = not args.no_apex
     standing_posture()  # solve (and cache) the posture outside the timings
-    rows = []
+    rows, builds = [], []
     for plugin in args.plugins.split(","):
-        tr = run(plugin, args.duration, args.rtol, args.atol, apex=args.apex)
-        simulated = float(tr.time_s[-1])
-        dev, ref_wall = float("nan"), float("nan")
-        if not args.no_ref:
-            ref = run(plugin, args.duration, args.ref_rtol, 0.1 * args.ref_rtol,
-                      apex=args.apex, fast_events=False)
-            n = min(len(tr.time_s), len(ref.time_s))
+        t0 = time.perf_counter()
+        c = jumper(plugin).compiled()
+        c.integrator(args.ref_rtol, 0.1 * args.ref_rtol)
+        c.integrator(1e-4, 1e-5)
+        builds.append((plugin, c.build_time_s, time.perf_counter() - t0))
+        ref = run(plugin, args.duration, "cvodes", args.ref_rtol, 0.1 * args.ref_rtol, apex)
+        for engine in args.engines.split(","):
+            tr = run(plugin, args.duration, engine, apex=apex)
+            n = min(len(tr.time_s), len(ref.time_s)) - 1  # common output times
             dev = float(np.max(np.linalg.norm(tr.com_m[:n] - ref.com_m[:n], axis=1)))
-            ref_wall = ref.wall_time_s
-        rows.append((plugin, tr.wall_time_s, simulated / tr.wall_time_s, tr.n_rhs,
-                     tr.n_jac, tr.n_steps, tr.n_discrete_events,
-                     getattr(tr, "n_null_events", 0), dev, ref_wall, simulated))
-        print(rows[-1], flush=True)
-    print(f"default jump, {args.duration} s{' (to the apex)' if args.apex else ''}, BDF rtol "
-          f"{args.rtol} atol {args.atol}, one core; reference rtol {args.ref_rtol}")
-    print(f"{'plugin':<11} {'sim s':>6} {'wall s':>7} {'x real':>7} {'RHS':>6} {'Jac':>5} "
-          f"{'steps':>6} {'events':>6} {'null':>5} {'COM dev mm':>10} {'ref wall s':>10}")
+            rows.append((plugin, engine, float(tr.time_s[-1]), tr.wall_time_s, tr.n_rhs,
+                         tr.n_jac, tr.n_steps, tr.n_discrete_events, tr.n_null_events, dev,
+                         ref.wall_time_s))
+            print(rows[-1], flush=True)
+    print(f"\ndefault jump, up to {args.duration} s{' (to the apex)' if apex else ''}, one core; "
+          f"reference: cvodes rtol {args.ref_rtol}")
+    print(f"{'plugin':<18} {'engine':<9} {'sim s':>6} {'wall s':>7} {'x real':>7} "
+          f"{'/hill':>6} {'RHS':>6} {'Jac':>5} {'steps':>6} {'events':>6} {'null':>5} "
+          f"{'COM dev mm':>10} {'ref wall s':>10}")
+    hill = {r[1]: r[3] for r in rows if r[0] == "hill"}
     for r in rows:
-        print(f"{r[0]:<11} {r[10]:6.3f} {r[1]:7.2f} {r[2]:7.2f} {r[3]:6d} {r[4]:5d} {r[5]:6d} "
-              f"{r[6]:6d} {r[7]:5d} {r[8] * 1e3:10.3f} {r[9]:10.1f}")
-    walls = {r[0]: r[1] for r in rows}
-    if "hill" in walls and "hill_fd_fe" in walls:
-        print(f"hill_fd_fe / hill wall-time ratio: {walls['hill_fd_fe'] / walls['hill']:.2f}")
+        ratio = r[3] / hill[r[1]] if r[1] in hill else float("nan")
+        print(f"{r[0]:<18} {r[1]:<9} {r[2]:6.3f} {r[3]:7.3f} {r[2] / r[3]:7.2f} {ratio:6.2f} "
+              f"{r[4]:6d} {r[5]:5d} {r[6]:6d} {r[7]:6d} {r[8]:5d} {r[9] * 1e3:10.3f} "
+              f"{r[10]:10.2f}")
+    if "cvodes" in hill and "pinocchio" in hill:
+        print(f"hill: cvodes is {hill['pinocchio'] / hill['cvodes']:.1f}x faster than pinocchio")
+    print("\nbuild (once per process and plugin): graph s, graph + 2 integrators s")
+    for b in builds:
+        print(f"  {b[0]:<18} {b[1]:6.2f} {b[2]:6.2f}")
     if args.profile:
         for plugin in ("hill", "hill_fd_fe"):
             pr = cProfile.Profile()
             t0 = time.perf_counter()
             pr.enable()
-            run(plugin, args.duration, args.rtol, args.atol)
+            run(plugin, args.duration, "cvodes", apex=apex)
             pr.disable()
-            print(f"\n--- cProfile {plugin} ({time.perf_counter() - t0:.2f} s with profiling)")
-            pstats.Stats(pr).sort_stats("tottime").print_stats(18)
+            print(f"\n--- cProfile {plugin} cvodes ({time.perf_counter() - t0:.2f} s)")
+            pstats.Stats(pr).sort_stats("tottime").print_stats(15)
 
 
 if __name__ == "__main__":

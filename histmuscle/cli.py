@@ -94,7 +94,8 @@ def cmd_cycles(args: argparse.Namespace) -> int:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from histmuscle.simulate.jumper import simulate_to_dir
 
-    summary = simulate_to_dir(args.muscle_model, args.excitations, args.duration, args.out)
+    summary = simulate_to_dir(args.muscle_model, args.excitations, args.duration, args.out,
+                              engine=args.engine)
     for k, v in summary.items():
         print(f"{k:24s} {v}")
     return 0
@@ -177,6 +178,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--excitations", type=Path, default=None,
                    help="excitation JSON (default: data/default_excitations.json)")
     p.add_argument("--duration", type=float, default=1.2, help="simulated time, s")
+    p.add_argument("--engine", choices=("auto", "cvodes", "pinocchio"), default="auto",
+                   help="cvodes: compiled graph + SUNDIALS (fast); pinocchio: pin.aba + "
+                        "scipy BDF (reference); auto: cvodes where it applies")
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=cmd_simulate)
 

@@ -35,7 +35,10 @@ G = 9.81
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("out/studies/cmj"))
-    ap.add_argument("--budget", type=int, default=2000)
+    ap.add_argument("--budget", type=int, default=2000, help="control optimisation")
+    ap.add_argument("--modified-budget", type=int, default=None,
+                    help="modified (hill_fd_fe tracking) optimisation; default --budget")
+    ap.add_argument("--sigma0", type=float, default=0.08)
     ap.add_argument("--quick", action="store_true", help="60 simulations per optimisation")
     ap.add_argument("--optimizer", default="cmaes", choices=("cmaes", "sa"))
     ap.add_argument("--workers", type=int, default=1)
@@ -43,11 +46,12 @@ def main() -> None:
     ap.add_argument("--resume", action="store_true")
     args = ap.parse_args()
     budget = 60 if args.quick else args.budget
+    budget_mod = 60 if args.quick else (args.modified_budget or args.budget)
     out = args.out
     t0 = time.perf_counter()
-    common = dict(optimizer=args.optimizer, budget=budget, seed=args.seed,
-                  workers=args.workers, resume=args.resume)
-    control = run_jump(out / "control", "hill", **common)
+    common = dict(optimizer=args.optimizer, seed=args.seed, workers=args.workers,
+                  resume=args.resume, sigma0=args.sigma0)
+    control = run_jump(out / "control", "hill", budget=budget, **common)
     t_control = time.perf_counter() - t0
 
     # replay: the control's excitations and posture, history effects on
@@ -61,7 +65,7 @@ def main() -> None:
     t1 = time.perf_counter()
     target = TrackingTarget.from_run(out / "control")
     modified = run_jump(out / "modified", "hill_fd_fe", target=target, start=out / "control",
-                        **common)
+                        budget=budget_mod, **common)
     t_modified = time.perf_counter() - t1
 
     runs = {"control": _load(out / "control"), "replay": _load(out / "replay"),

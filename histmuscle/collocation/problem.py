@@ -220,6 +220,24 @@ class CollocationModel:
                 ["q", "v", "a", "x", "u", "vm"], ["res", "xdot", "eq", "F", "grf"])
         return self._implicit
 
+    def history_force_function(self) -> ca.Function:
+        """``(q, x) -> (fe_N, fd_N)``: the plugin's FE and FD forces (N, per MTU; zero for
+        plugins without history), as :func:`mtu_dynamics` reports them."""
+        from histmuscle.muscles.base import context
+
+        m = casadi_namespace()
+        q, x = ca.SX.sym("q", self.nq), ca.SX.sym("x", self.nx)
+        n = self.n_mtu
+        L, _ = self.surrogates.casadi_function()(q)
+        states = {k: x[i * n:(i + 1) * n] for i, k in enumerate(self.layout.names)}
+        s = context(m, self.params, 0.0, L, ca.SX.zeros(n), states["activation"],
+                    states["fibre_length"])
+        fe, fd = self.plugin.history_forces(m, self.params, s, states, {})
+        fmax = m.const(self.params.fmax_N)
+        return ca.Function("history_forces", [q, x],
+                           [ca.SX(fe) * fmax * ca.SX.ones(n), ca.SX(fd) * fmax * ca.SX.ones(n)],
+                           ["q", "x"], ["fe_N", "fd_N"])
+
     def com_function(self) -> ca.Function:
         """``(q, v) -> (com (3,), vcom (3,))``."""
         q, v = ca.SX.sym("q", self.nq), ca.SX.sym("v", self.nv)

@@ -1,12 +1,23 @@
-"""Predictive jump by direct collocation, written like the forward simulator's output.
+"""Predictive (or tracking) jump by direct collocation, written like the forward simulator's
+output.
 
-:func:`collocate_to_dir` warm-starts :func:`histmuscle.collocation.problem.build_jump` from a
-forward simulation of the default jump (``data/default_excitations.json``) sampled at the
-nodes, solves it with IPOPT, writes ``summary.json``, ``kinematics.csv``, ``grf.csv``,
-``muscles.csv`` (node values) and, with ``replay=True``, replays the optimal excitations in the
-forward simulator (:class:`histmuscle.simulate.jumper.Jumper` with a per-MTU excitation
-callable, linear between nodes) and reports the RMSE of the hip (pelvis, ``trunk_ty``) height
-between the two.
+:func:`collocate_to_dir`:
+
+1. warm start: the forward simulation of the default jump (``data/default_excitations.json``,
+   plugin ``hill``: with the history plugins these excitations do not make a jump) gives the
+   stance duration and the group excitations at the nodes; with ``track_dir`` the reference's
+   own excitations (``muscles.csv``) and take-off time are used instead. The NLP's own
+   discretised dynamics are then integrated node by node for these excitations
+   (:func:`histmuscle.collocation.problem.consistent_guess`), so IPOPT starts feasible;
+2. :func:`histmuscle.collocation.problem.build_jump` (predictive: maximum height; with
+   ``track_dir``: least-squares tracking of the reference's joint angles, hip height and GRF),
+   solved with IPOPT (MUMPS);
+3. ``summary.json``, ``kinematics.csv``, ``grf.csv``, ``muscles.csv`` (node values, the
+   columns of ``histmuscle simulate``) and, with ``replay_solution``, the optimal excitations
+   replayed in the forward simulator (:class:`histmuscle.simulate.jumper.Jumper` with a
+   per-MTU excitation callable, held piecewise constant as the NLP's backward-Euler
+   activation dynamics see it): ``resim_hip_height_rmse_m`` is the
+   RMSE of the hip (pelvis, ``trunk_ty``) height between the two at the nodes.
 
 Imports CasADi (never import OpenSim in the same process).
 """
@@ -27,11 +38,20 @@ from histmuscle.collocation.problem import (
     G,
     Solution,
     build_jump,
+    consistent_guess,
+    group_excitations,
     guess_from_trajectory,
     solve,
 )
 
-__all__ = ["collocate_to_dir", "replay"]
+__all__ = ["collocate_to_dir", "read_csv", "reference_from_dir", "replay"]
+
+DEFAULT_SCHEME = ("trapezoidal", "backward_euler")
+"""Skeleton discretisation (dq/dt = v trapezoidal, dv/dt = a backward Euler): on the default
+jump the discretised dynamics stay within ~5 mm (hip height RMSE) of the forward simulation
+at 50 nodes, where the fully trapezoidal scheme rings on the stiff toe contact."""
+IPOPT_WARM = {"bound_push": 1e-8, "bound_frac": 1e-8, "mu_init": 1e-4}
+"""IPOPT options that keep the (feasible) warm start instead of pushing it off the bounds."""
 
 
 def _write_csv(path: Path, cols: dict[str, np.ndarray]) -> None:
@@ -43,13 +63,25 @@ def _write_csv(path: Path, cols: dict[str, np.ndarray]) -> None:
             w.writerow([f"{float(x):.9g}" for x in row])
 
 
+def read_csv(path: str | Path) -> dict[str, np.ndarray]:
+    """Columns of a CSV written by the simulator or this module (header row, floats)."""
+    with Path(path).open(newline="") as fh:
+        rows = list(csv.reader(fh))
+    head, body = rows[0], np.array(rows[1:], dtype=float)
+    return {k: body[:, i] for i, k in enumerate(head)}
+
+
 def _mtu_excitation(cm: CollocationModel, sol: Solution):
-    """Per-MTU excitation callable u(t) (linear between nodes, held after the last node)."""
+    """Per-MTU excitation callable u(t): on (t_k, t_k+1] the value at node k+1, the control the
+    backward-Euler activation dynamics of the NLP implies (linear interpolation between the
+    nodes shifts the activation by ~h/2 and, at 50 nodes, the replayed hip height by ~2 cm)."""
     t, ug = sol.time_s, sol.u
+    h = float(t[1] - t[0])
+    last = len(t) - 1
 
     def u(tt: float) -> np.ndarray:
-        g = np.array([np.interp(tt, t, ug[:, j]) for j in range(ug.shape[1])])
-        return g[cm.group_index]
+        k = int(np.clip(np.ceil(tt / h - 1e-9), 0, last))
+        return ug[k, cm.group_index]
 
     return u
 
@@ -67,58 +99,147 @@ def replay(cm: CollocationModel, sol: Solution, posture: Any, muscle_model: str)
     sim = np.interp(sol.time_s, traj.time_s, traj.q[:, iy])
     rmse = float(np.sqrt(np.mean((sim - sol.q[:, iy]) ** 2)))
     return {"resim_hip_height_rmse_m": rmse, "resim_wall_time_s": traj.wall_time_s,
-            "resim_takeoff_time_s": traj.takeoff_time_s}
+            "resim_takeoff_time_s": traj.takeoff_time_s,
+            "resim_peak_vertical_grf_bw": float(np.max(traj.grf_N[:, 1])
+                                                / (cm.mass_kg * G))}
+
+
+def reference_from_dir(track_dir: str | Path, cm: CollocationModel, nodes: int) -> dict:
+    """Tracking reference from a ``histmuscle simulate`` / ``jump`` output folder.
+
+    Reads ``summary.json`` (stance = [0, ``takeoff_time_s``], else the whole record),
+    ``kinematics.csv`` and ``grf.csv`` and samples them at the nodes: ``q`` (nq, N) with the
+    joint angles and ``trunk_ty`` (hip height; ``trunk_tx`` is NaN, i.e. not tracked),
+    ``grf`` (2, N) in N, ``T``, and, if ``muscles.csv`` has them, the group excitations
+    ``u`` (13, N) for the warm start.
+    """
+    d = Path(track_dir)
+    summary = json.loads((d / "summary.json").read_text())
+    kin = read_csv(d / "kinematics.csv")
+    grf = read_csv(d / "grf.csv")
+    T = summary.get("takeoff_time_s") or float(kin["time_s"][-1])
+    tn = np.linspace(0.0, float(T), nodes)
+    q = np.full((cm.nq, nodes), np.nan)
+    for i, name in enumerate(cm.body.coordinate_names):
+        if name == "trunk_tx":
+            continue
+        col = f"{name}_{'m' if name in ('trunk_tx', 'trunk_ty') else 'rad'}"
+        q[i] = np.interp(tn, kin["time_s"], kin[col])
+    ref: dict[str, Any] = {
+        "T": float(T), "time_s": tn, "q": q,
+        "grf": np.vstack([np.interp(tn, grf["time_s"], grf["fx_N"]),
+                          np.interp(tn, grf["time_s"], grf["fy_N"])])}
+    mpath = d / "muscles.csv"
+    if mpath.is_file():
+        mus = read_csv(mpath)
+        cols = [f"{name}_excitation" for name in cm.table.names]
+        if all(c in mus for c in cols):
+            exc = np.vstack([np.interp(tn, mus["time_s"], mus[c]) for c in cols])
+            ref["u"] = group_excitations(cm, exc)
+    return ref
+
+
+def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
+                ref: dict | None, warm_start_out: str | Path | None) -> tuple[dict, dict]:
+    """(consistent guess, info) -- see the module docstring."""
+    from histmuscle.simulate.jumper import simulate_jump
+
+    info: dict[str, Any] = {}
+    if ref is not None and "u" in ref:
+        U, T = ref["u"], ref["T"]
+        info["warm_start"] = "reference excitations"
+    else:
+        t0 = time.perf_counter()
+        traj = simulate_jump("hill")
+        info["warm_start_simulation_s"] = time.perf_counter() - t0
+        info["warm_start_jump_height_m"] = traj.summary()["jump_height_m"]
+        if warm_start_out is not None:
+            traj.write(Path(warm_start_out), plots=False)
+        T = float(ref["T"]) if ref is not None else float(traj.takeoff_time_s)
+        U = guess_from_trajectory(cm, traj, nodes, t_end=T)["u"]
+        info["warm_start"] = "default excitations (hill forward simulation)"
+    t0 = time.perf_counter()
+    guess = consistent_guess(cm, U, T, posture, scheme=scheme)
+    info["warm_start_integration_s"] = time.perf_counter() - t0
+    return guess, info
 
 
 def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
-                     track_dir: str | Path | None = None, *, replay_solution: bool = True,
-                     hessian: str = "exact", max_iter: int = 1000,
-                     print_level: int = 0) -> dict:
-    """Solve the predictive countermovement jump with ``nodes`` nodes; write ``out_dir``.
+                     warm_start_out: str | Path | None = None, *,
+                     track_dir: str | Path | None = None, replay_solution: bool = True,
+                     hessian: str = "limited-memory", max_iter: int = 3000,
+                     print_level: int = 0, tol: float = 1e-6,
+                     scheme: Any = DEFAULT_SCHEME, ipopt_options: dict | None = None,
+                     cm: CollocationModel | None = None) -> dict:
+    """Solve the predictive countermovement jump (or track ``track_dir``); write ``out_dir``.
 
-    ``track_dir``: if given, the warm-start forward simulation is also written there (the
-    simulator's own files). Returns the summary dict (also ``out_dir/summary.json``):
-    ``status``, ``iterations``, ``solve_time_s``, ``jump_height_m`` (COM height at take-off
-    plus ``v_y^2 / 2g`` above standing), ``takeoff_time_s``, ``resim_hip_height_rmse_m``
-    (replay), ``muscle_model``, ``nodes``, timings.
+    ``warm_start_out``: if given, the warm-start forward simulation is written there (the
+    simulator's own files). ``track_dir``: a ``histmuscle simulate`` / ``jump`` output folder
+    to track (kinematics and GRF, see :func:`reference_from_dir`) instead of maximising the
+    height. Returns the summary dict (also ``out_dir/summary.json``): ``status``,
+    ``iterations``, ``solve_time_s``, ``jump_height_m`` (COM height at the end of stance plus
+    ``v_y^2 / 2g`` above standing), ``takeoff_time_s``, ``resim_hip_height_rmse_m`` (replay),
+    ``muscle_model``, ``nodes``, timings; with tracking also the tracking RMSEs.
     """
     from histmuscle.model.posture import standing_posture
-    from histmuscle.simulate.jumper import simulate_jump
 
     t_all = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     posture = standing_posture()
-    cm = CollocationModel(muscle_model)
     t0 = time.perf_counter()
-    traj = simulate_jump(muscle_model)
-    t_sim = time.perf_counter() - t0
-    if track_dir is not None:
-        traj.write(Path(track_dir), plots=False)
-    guess = guess_from_trajectory(cm, traj, nodes)
+    cm = cm if cm is not None else CollocationModel(muscle_model)
+    t_model = time.perf_counter() - t0
+    ref = reference_from_dir(track_dir, cm, nodes) if track_dir is not None else None
+    guess, info = _warm_start(cm, nodes, posture, scheme, ref, warm_start_out)
     t0 = time.perf_counter()
-    nlp = build_jump(cm, nodes, guess=guess, posture=posture)
+    nlp = build_jump(cm, nodes, guess=guess, posture=posture, scheme=scheme, track=ref)
     t_build = time.perf_counter() - t0
-    sol = solve(nlp, max_iter=max_iter, hessian=hessian, print_level=print_level)
+    w_guess = nlp.w0.copy()
+    opts = {**IPOPT_WARM, **(ipopt_options or {})}
+    sol = solve(nlp, max_iter=max_iter, hessian=hessian, print_level=print_level, tol=tol,
+                extra=opts)
     height, C, VC, F, GRF = (np.array(z) for z in nlp.info["outputs"](sol.stats["w_opt"]))
+    FE, FD = (np.array(z) for z in cm.history_force_function().map(nodes)(
+        sol.q.T, sol.x.T))
+    weight = cm.mass_kg * G
     summary: dict[str, Any] = {
         "muscle_model": muscle_model,
         "nodes": nodes,
+        "mode": "track" if ref is not None else "predictive",
         "status": sol.status,
         "success": sol.success,
         "iterations": sol.iterations,
         "solve_time_s": sol.solve_time_s,
         "nlp_build_time_s": t_build + sol.stats["build_time_s"],
-        "warm_start_simulation_s": t_sim,
+        "model_build_time_s": t_model,
         "objective": sol.objective,
         "jump_height_m": float(height.ravel()[0]),
         "takeoff_time_s": float(sol.time_s[-1]),
         "takeoff_com_velocity_m_per_s": float(VC[1, -1]),
         "com_lowering_m": float(posture.com_y_m - C[1].min()),
-        "peak_vertical_grf_bw": float(GRF[1].max() / (cm.mass_kg * G)),
-        "warm_start_jump_height_m": traj.summary()["jump_height_m"],
+        "peak_vertical_grf_bw": float(GRF[1].max() / weight),
+        "final_vertical_grf_bw": float(GRF[1, -1] / weight),
+        "peak_fe_N": float(FE.max()),
+        "peak_fd_N": float(FD.max()),
+        "max_constraint_violation": sol.stats["max_constraint_violation"],
+        "inf_pr": sol.stats["inf_pr"],
+        "inf_du": sol.stats["inf_du"],
         "hessian_approximation": hessian,
+        "scheme": list(scheme) if not isinstance(scheme, str) else scheme,
+        "warm_start_height_m": float(np.array(nlp.info["outputs"](w_guess)[0]).ravel()[0]),
+        **info,
     }
+    if ref is not None:
+        rows = [i for i in range(cm.nq) if np.all(np.isfinite(ref["q"][i]))]
+        ang = [i for i in rows if i >= 2]
+        summary["track_joint_angle_rmse_deg"] = float(np.degrees(np.sqrt(np.mean(
+            (sol.q[:, ang].T - ref["q"][ang]) ** 2))))
+        summary["track_hip_height_rmse_m"] = float(np.sqrt(np.mean(
+            (sol.q[:, 1] - ref["q"][1]) ** 2)))
+        summary["track_grf_rmse_bw"] = float(np.sqrt(np.mean((GRF - ref["grf"]) ** 2))
+                                             / weight)
+        summary["track_dir"] = str(track_dir)
     if replay_solution:
         try:
             summary.update(replay(cm, sol, posture, muscle_model))
@@ -138,10 +259,13 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     u_mtu = sol.u[:, cm.group_index]
     for k, name in enumerate(cm.table.names):
         mus[f"{name}_force_N"] = F[k]
+        mus[f"{name}_fe_N"] = FE[k]
+        mus[f"{name}_fd_N"] = FD[k]
         mus[f"{name}_activation"] = sol.x[:, ia * n + k]
         mus[f"{name}_excitation"] = u_mtu[:, k]
         mus[f"{name}_fibre_length_m"] = sol.x[:, il * n + k] * cm.params.l_opt_m[k]
     _write_csv(out / "muscles.csv", mus)
+    np.save(out / "w_opt.npy", sol.stats["w_opt"])
     summary["total_wall_time_s"] = time.perf_counter() - t_all
     summary = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
                for k, v in summary.items()}

@@ -202,14 +202,19 @@ class _Statics:
         return np.append(r, (self.com_offset(z) - self.com_forward) * 100.0)
 
 
-def _jac(f, z: np.ndarray, h: float = 1e-7) -> np.ndarray:
+def _jac(f, z: np.ndarray, h: float = 1e-7, central: bool = True) -> np.ndarray:
+    """Finite-difference Jacobian (central, or forward: half the cost, enough for SLSQP's
+    search; the Newton polish uses central differences)."""
     f0 = f(z)
     J = np.empty((f0.size, z.size))
     for j in range(z.size):
         zp, zm = z.copy(), z.copy()
         zp[j] += h
-        zm[j] -= h
-        J[:, j] = (f(zp) - f(zm)) / (2 * h)
+        if central:
+            zm[j] -= h
+            J[:, j] = (f(zp) - f(zm)) / (2 * h)
+        else:
+            J[:, j] = (f(zp) - f0) / h
     return J
 
 
@@ -235,7 +240,8 @@ def _solve(hip: float, knee: float, com_forward: float,
     res = minimize(
         lambda z: float(np.sum(w * z[_NP:] ** 2)), z0,
         jac=lambda z: np.r_[np.zeros(_NP), 2 * w * z[_NP:]],
-        constraints=[{"type": "eq", "fun": st.residual, "jac": lambda z: _jac(st.residual, z)}],
+        constraints=[{"type": "eq", "fun": st.residual,
+                      "jac": lambda z: _jac(st.residual, z, central=False)}],
         bounds=list(zip(lb, ub, strict=True)), method="SLSQP",
         options={"maxiter": 300, "ftol": 1e-12})
     z = np.clip(res.x, lb, ub)

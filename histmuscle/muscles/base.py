@@ -248,7 +248,7 @@ def fibre_equilibrium_residual(
 
 
 def static_fibre_length(
-    p: MuscleParams, l_mtu_m: np.ndarray, activation: np.ndarray, iterations: int = 80
+    p: MuscleParams, l_mtu_m: np.ndarray, activation: np.ndarray, iterations: int = 60
 ) -> np.ndarray:
     """Normalised fibre length in static equilibrium (fibre velocity 0), by vectorised bisection.
 

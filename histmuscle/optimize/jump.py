@@ -49,6 +49,10 @@ MIN_EXCITATION = 0.01
 # Human countermovement jumps peak at 2.0-3.4 BW (REFERENCE section 6); more is a crash.
 MAX_PLAUSIBLE_GRF_BW = 3.5  # excitation floor, as the standing posture's activation bound
 G = 9.81
+# A COM this far below standing is a collapse, not a countermovement (human CMJs lower it
+# 0.15-0.4 m; REFERENCE section 6): the simulation stops there and the candidate scores as
+# a jump without take-off.
+COLLAPSE_DROP_M = 0.5
 
 
 def _bounds() -> tuple[np.ndarray, np.ndarray]:
@@ -172,17 +176,24 @@ class JumpProblem:
     duration_s: float = 1.2
     countermovement_depth_m: float = 0.15
     target: TrackingTarget | None = None
-    rtol: float = 1e-4
-    # A candidate that falls or lands makes the integration crawl (stiff knee limits and
+    rtol: float | None = None  # the engine's default (cvodes: 1e-4, COM within ~0.1 mm)
+    # A candidate that falls or lands can make the integration crawl (stiff knee limits and
     # impacts); past this wall time it counts as failed.
-    max_wall_s: float = 30.0
+    max_wall_s: float = 8.0
 
     def simulate(self, x: np.ndarray):
-        from histmuscle.simulate.jumper import simulate_jump
+        """The jump of decision vector ``x`` (a Trajectory), on this process's jumper."""
+        from histmuscle.model.posture import standing_posture
+        from histmuscle.simulate.jumper import simulate
 
-        posture, pattern = decode(x)
-        return simulate_jump(self.muscle_model, pattern, self.duration_s, rtol=self.rtol,
-                             **posture)
+        posture_kw, pattern = decode(x)
+        posture = standing_posture(**posture_kw)
+        jumper = _jumper(self.muscle_model)
+        jumper.set_excitation(pattern)
+        y0, d0 = jumper.initial_state(posture.q)
+        return simulate(jumper, y0, d0, self.duration_s, rtol=self.rtol,
+                        standing_com_y_m=posture.com_y_m,
+                        collapse_below_m=posture.com_y_m - COLLAPSE_DROP_M)
 
     def terms(self, traj) -> dict[str, float]:
         """The cost's terms for a trajectory (see module docstring)."""
@@ -215,6 +226,19 @@ class JumpProblem:
             return FAILED_COST
         c = self.cost_of(self.terms(traj))
         return c if math.isfinite(c) else FAILED_COST
+
+
+_JUMPERS: dict[str, object] = {}
+
+
+def _jumper(muscle_model: str):
+    """One Jumper per process and plugin, reused by every evaluation: its compiled graph
+    and CVODES integrator are built once (~1 s) and the bursts are graph parameters."""
+    from histmuscle.simulate.jumper import Jumper
+
+    if muscle_model not in _JUMPERS:
+        _JUMPERS[muscle_model] = Jumper(muscle_model, ExcitationPattern.zeros())
+    return _JUMPERS[muscle_model]
 
 
 @contextmanager
@@ -274,13 +298,16 @@ def run_jump(
     resume: bool = False,
     duration_s: float = 1.2,
     checkpoint_every: int = 20,
+    sigma0: float = 0.08,
 ) -> dict:
     """Optimise a jump and write the best run into ``out_dir``.
 
     Writes what ``histmuscle simulate`` writes (summary.json, grf.csv, kinematics.csv,
     muscles.csv, plots) for the best candidate, plus ``optimization.csv``
     (evaluation,cost,best_cost), ``best_excitations.json``, ``best_posture.json`` and the
-    checkpoint ``checkpoint.json`` (``resume=True`` continues from it). ``start``: a folder
+    checkpoint ``checkpoint.json`` (``resume=True`` continues from it). ``sigma0``: the
+    initial CMA-ES step, as a fraction of each variable's range (0.08: starting from a jump
+    that works, larger steps mostly sample falls). ``start``: a folder
     with a previous run's best_excitations.json/best_posture.json to start from (default:
     ``data/default_excitations.json`` at the default posture).
     """
@@ -308,7 +335,7 @@ def run_jump(
         result = minimize(problem, x0, *BOUNDS, method=optimizer, budget=budget, seed=seed,
                           executor=executor, workers=workers,
                           checkpoint=out / "checkpoint.json", resume=resume,
-                          checkpoint_every=checkpoint_every)
+                          checkpoint_every=checkpoint_every, sigma0=sigma0)
     finally:
         if executor is not None and hasattr(executor, "shutdown"):
             executor.shutdown()
@@ -327,6 +354,7 @@ def run_jump(
         "evaluations": result.n_evaluations, "best_cost": result.cost,
         "cost_terms": problem.terms(traj), "mode": "tracking" if target else "predictive",
         "optimization_wall_time_s": time.perf_counter() - t0, "workers": workers,
+        "sigma0": sigma0,
     })
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
     return summary

@@ -423,21 +423,30 @@ class Jumper:
         c = pin.centerOfMass(self.model, self.data, q, v)
         return np.array(c), np.array(self.data.vcom[0])
 
-    def events(self, stop_at_apex: bool, fast: bool = False
+    def events(self, stop_at_apex: bool, fast: bool = False,
+               collapse_below_m: float | None = None,
                ) -> list[Callable[[float, np.ndarray, dict], float]]:
-        """[take-off, apex] watched event functions for :func:`integrate_hybrid` (``fast``:
-        GRF and COM from the compiled graph)."""
+        """[take-off, apex(, collapse)] watched event functions for :func:`integrate_hybrid`
+        (``fast``: GRF and COM from the compiled graph). ``collapse_below_m``: a terminal
+        event when the COM falls below this height (m): a candidate that collapses stops
+        there instead of grinding through the impact on its joint limits."""
         if fast:
             def grf(y: np.ndarray) -> float:
                 return self.compiled().probe(y)[2]
 
             def vcom_y(y: np.ndarray) -> float:
                 return self.compiled().probe(y)[4]
+
+            def com_y(y: np.ndarray) -> float:
+                return self.compiled().probe(y)[3]
         else:
             grf = self.vertical_grf
 
             def vcom_y(y: np.ndarray) -> float:
                 return float(self.com(y)[1][1])
+
+            def com_y(y: np.ndarray) -> float:
+                return float(self.com(y)[0][1])
 
         def takeoff(t: float, y: np.ndarray, d: dict) -> float:
             return grf(y) - _TAKEOFF_FORCE_N
@@ -450,7 +459,16 @@ class Jumper:
         takeoff.direction = -1  # type: ignore[attr-defined]
         apex.direction = -1  # type: ignore[attr-defined]
         apex.terminal = stop_at_apex  # type: ignore[attr-defined]
-        return [takeoff, apex]
+        if collapse_below_m is None:
+            return [takeoff, apex]
+        floor = float(collapse_below_m)
+
+        def collapse(t: float, y: np.ndarray, d: dict) -> float:
+            return com_y(y) - floor
+
+        collapse.direction = -1  # type: ignore[attr-defined]
+        collapse.terminal = True  # type: ignore[attr-defined]
+        return [takeoff, apex, collapse]
 
     # -- initial state -------------------------------------------------------------------------
     def initial_state(
@@ -505,6 +523,7 @@ def simulate(
     standing_com_y_m: float | None = None,
     fast_events: bool = True,
     engine: str = "auto",
+    collapse_below_m: float | None = None,
 ) -> Trajectory:
     """Integrate ``jumper`` from ``(y0, d0)`` for ``duration_s`` s and collect the results.
 
@@ -519,6 +538,8 @@ def simulate(
     ``fast_events``: at discrete-history events skip crossings whose update changes nothing,
     restart the solver warm (last step size and Jacobian) and locate crossings by regula falsi
     (:func:`integrate_hybrid` options); False gives the cold-restart/bisection reference.
+    ``collapse_below_m``: stop when the COM falls below this height (see :meth:`Jumper.events`;
+    the trajectory then records ``collapse_time_s`` in ``extra``).
 
     Raises RuntimeError naming the time and the reason when the integration fails.
     """
@@ -557,7 +578,8 @@ def simulate(
             sol = integrate_hybrid(system, y0, d0, t_eval,
                                    method=stepper if compiled else method, rtol=rtol,
                                    atol=jumper.atol(atol), max_step=max_step,
-                                   events=jumper.events(stop_at_apex, fast=compiled),
+                                   events=jumper.events(stop_at_apex, fast=compiled,
+                                                        collapse_below_m=collapse_below_m),
                                    skip_null_events=fast_events, warm_restart=fast_events,
                                    crossing="illinois" if fast_events else "bisection")
     except (RuntimeError, FloatingPointError, ValueError, np.linalg.LinAlgError) as exc:
@@ -570,6 +592,8 @@ def simulate(
     traj.n_steps = sol.n_steps
     traj.n_null_events = sol.n_null_events
     traj.engine = engine
+    if collapse_below_m is not None and len(sol.t_events) > 2 and sol.t_events[2]:
+        traj.extra["collapse_time_s"] = sol.t_events[2][0]
     return traj
 
 
@@ -618,11 +642,12 @@ def simulate_jump(
 
 
 def simulate_to_dir(
-    muscle_model: str, excitations_path: str | None, duration_s: float, out_dir: str
+    muscle_model: str, excitations_path: str | None, duration_s: float, out_dir: str,
+    engine: str = "auto",
 ) -> dict:
     """Simulate a jump and write ``summary.json``, ``grf.csv``, ``kinematics.csv``,
     ``muscles.csv`` and PNG plots into ``out_dir`` (created). Returns the summary dict."""
-    traj = simulate_jump(muscle_model, excitations_path, duration_s)
+    traj = simulate_jump(muscle_model, excitations_path, duration_s, engine=engine)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     traj.write(out)

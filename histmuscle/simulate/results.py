@@ -53,6 +53,8 @@ class Trajectory:
     n_jac: int = 0
     n_steps: int = 0
     n_discrete_events: int = 0
+    n_null_events: int = 0
+    engine: str | None = None  # "cvodes" or "pinocchio" (histmuscle.simulate.jumper.simulate)
     # Per foot (right, left): force (n_t, 2, 3), N, and centre of pressure (n_t, 2, 3), m
     # (0 where the foot carries no load, as OpenSim's external-loads files expect).
     grf_feet_N: np.ndarray | None = None
@@ -178,6 +180,7 @@ class Trajectory:
             "n_jacobians": self.n_jac,
             "n_steps": self.n_steps,
             "n_discrete_events": self.n_discrete_events,
+            "engine": self.engine,
             "peak_fe_N": float(np.max(self.fe_N)),
             "peak_fd_N": float(np.max(self.fd_N)),
         }

@@ -145,3 +145,15 @@ def test_engine_errors(posture, pattern):
     with pytest.raises(ValueError, match="unknown engine"):
         simulate(j, y0, d0, 0.01, engine="euler")
     assert not j.compilable and Jumper("hill", pattern).compilable
+
+
+def test_collapse_event_stops_a_falling_body(posture):
+    """No excitation: the body sinks; the terminal collapse event stops it at the floor."""
+    j = Jumper("hill", ExcitationPattern.zeros())
+    y0, d0 = j.initial_state(posture.q, activation=posture.activation)
+    floor = posture.com_y_m - 0.2
+    tr = simulate(j, y0, d0, 1.5, collapse_below_m=floor, standing_com_y_m=posture.com_y_m)
+    t_c = tr.extra["collapse_time_s"]
+    assert 0.0 < t_c < 1.5 and tr.time_s[-1] == t_c and tr.engine == "cvodes"
+    assert tr.com_m[-1, 1] == pytest.approx(floor, abs=1e-6)
+    assert np.all(tr.com_m[:-1, 1] > floor)
