@@ -38,7 +38,7 @@ def main() -> None:
     ap.add_argument("--budget", type=int, default=2000, help="control optimisation")
     ap.add_argument("--modified-budget", type=int, default=None,
                     help="modified (hill_fd_fe tracking) optimisation; default --budget")
-    ap.add_argument("--sigma0", type=float, default=0.08)
+    ap.add_argument("--sigma0", type=float, default=0.05)
     ap.add_argument("--quick", action="store_true", help="60 simulations per optimisation")
     ap.add_argument("--optimizer", default="cmaes", choices=("cmaes", "sa"))
     ap.add_argument("--workers", type=int, default=1)

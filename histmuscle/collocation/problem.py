@@ -538,7 +538,7 @@ def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 
 def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = None,
                posture: Any = None, countermovement_m: float = 0.1,
                countermovement_node: int | None = None, T_bounds: tuple = (0.3, 1.2),
-               effort_weight: float = 1e-3, accel_weight: float = 1e-8,
+               effort_weight: float = 1e-2, accel_weight: float = 1e-8,
                takeoff_grf_N: float | None = None, scheme: str = "trapezoidal",
                muscle_scheme: str = "backward_euler", scaled: bool = True,
                track: dict | None = None, track_weights: dict | None = None) -> NLP:

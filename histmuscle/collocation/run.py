@@ -50,8 +50,11 @@ DEFAULT_SCHEME = ("trapezoidal", "backward_euler")
 """Skeleton discretisation (dq/dt = v trapezoidal, dv/dt = a backward Euler): on the default
 jump the discretised dynamics stay within ~5 mm (hip height RMSE) of the forward simulation
 at 50 nodes, where the fully trapezoidal scheme rings on the stiff toe contact."""
-IPOPT_WARM = {"bound_push": 1e-8, "bound_frac": 1e-8, "mu_init": 1e-4}
-"""IPOPT options that keep the (feasible) warm start instead of pushing it off the bounds."""
+IPOPT_WARM = {"bound_push": 1e-8, "bound_frac": 1e-8, "mu_init": 1e-4,
+              "mu_strategy": "monotone"}
+"""IPOPT options: keep the (feasible) warm start instead of pushing it off the bounds, and a
+monotone barrier (the adaptive strategy raised mu to ~25 within 3 iterations on the jump and
+never recovered)."""
 
 
 def _write_csv(path: Path, cols: dict[str, np.ndarray]) -> None:
@@ -167,7 +170,7 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
 def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
                      warm_start_out: str | Path | None = None, *,
                      track_dir: str | Path | None = None, replay_solution: bool = True,
-                     hessian: str = "limited-memory", max_iter: int = 3000,
+                     hessian: str = "exact", max_iter: int = 3000,
                      print_level: int = 0, tol: float = 1e-6,
                      scheme: Any = DEFAULT_SCHEME, ipopt_options: dict | None = None,
                      cm: CollocationModel | None = None) -> dict:

@@ -15,10 +15,14 @@ Decision vector (documented bounds in :data:`BOUNDS`):
 Costs (smaller is better):
 
 - ``predictive``: -(jump height, m) + 3 x (countermovement shortfall below
-  ``countermovement_depth_m``, m) + 1 if no take-off + 2 x (trunk pitch beyond +-0.6 rad from
-  standing) + 0.2 x (peak vertical GRF above 3.5 BW); a failed simulation costs 1e3. The GRF
-  term stops the optimiser from "jumping" by crashing (a quick run found a 11 BW hop whose
-  apex was below standing).
+  ``countermovement_depth_m``, m) + 0.05 if no take-off + 2 x (trunk pitch beyond +-0.6 rad
+  from standing) + 0.2 x (peak vertical GRF above 3.5 BW); a failed simulation costs 1e3.
+  Without a take-off the "height" is the best ballistic height the COM reached,
+  max(com_y + max(v_y, 0)^2 / 2g) - standing (Pandy et al. 1990's measure), which equals the
+  apex rise at take-off: the cost is continuous across the take-off boundary instead of a
+  cliff (with a -1 m / +1 penalty for no take-off, CMA-ES found nothing better than its
+  start in 330 evaluations). The GRF term stops the optimiser from "jumping" by crashing
+  (a quick run found a 11 BW hop whose apex was below standing).
 - ``tracking``: the paper's tracking cost against a target (another run's ``kinematics.csv``
   and ``grf.csv``, or experimental data): RMSE of hip/knee/ankle angles (deg) / 5 deg + hip
   height (m; the trunk/pelvis origin) / 0.02 m + vertical and horizontal GRF (BW) / 0.05 BW,
@@ -200,7 +204,11 @@ class JumpProblem:
         s = traj.summary()
         if self.target is not None:
             return tracking_errors(traj, self.target)
-        height = s["jump_height_m"] if s["jump_height_m"] is not None else -1.0
+        height = s["jump_height_m"]
+        if height is None or s["takeoff_time_s"] is None:
+            vy = np.maximum(traj.com_velocity_m_per_s[:, 1], 0.0)
+            height = float(np.max(traj.com_m[:, 1] + vy * vy / (2 * G))
+                           - traj.standing_com_y_m)
         rz = traj.q[:, traj.coordinate_names.index("trunk_rz")]
         return {
             "jump_height_m": height,
@@ -215,7 +223,7 @@ class JumpProblem:
             return (terms["angles_rmse_deg"] / 5.0 + terms["hip_height_rmse_m"] / 0.02
                     + terms["grf_rmse_bw"] / 0.05)
         return (-terms["jump_height_m"] + 3.0 * terms["depth_shortfall_m"]
-                + 1.0 * terms["no_takeoff"] + 2.0 * terms["trunk_pitch_excess_rad"]
+                + 0.05 * terms["no_takeoff"] + 2.0 * terms["trunk_pitch_excess_rad"]
                 + 0.2 * terms["grf_excess_bw"])
 
     def __call__(self, x: np.ndarray) -> float:
@@ -298,7 +306,7 @@ def run_jump(
     resume: bool = False,
     duration_s: float = 1.2,
     checkpoint_every: int = 20,
-    sigma0: float = 0.08,
+    sigma0: float = 0.05,
 ) -> dict:
     """Optimise a jump and write the best run into ``out_dir``.
 
@@ -306,7 +314,7 @@ def run_jump(
     muscles.csv, plots) for the best candidate, plus ``optimization.csv``
     (evaluation,cost,best_cost), ``best_excitations.json``, ``best_posture.json`` and the
     checkpoint ``checkpoint.json`` (``resume=True`` continues from it). ``sigma0``: the
-    initial CMA-ES step, as a fraction of each variable's range (0.08: starting from a jump
+    initial CMA-ES step, as a fraction of each variable's range (0.05: starting from a jump
     that works, larger steps mostly sample falls). ``start``: a folder
     with a previous run's best_excitations.json/best_posture.json to start from (default:
     ``data/default_excitations.json`` at the default posture).

@@ -83,7 +83,7 @@ def symbolic_mtu_lengths(sb: SymbolicBody, paths: MusclePaths) -> ca.SX:
     lengths = [ca.SX(0.0) for _ in range(paths.n_mtu)]
     for a, b, m in zip(paths._seg_a, paths._seg_b, paths._seg_muscle):
         d = world[int(b)] - world[int(a)]
-        lengths[int(m)] = lengths[int(m)] + ca.sqrt(ca.sumsqr(d[:2]) + d[2] * d[2])
+        lengths[int(m)] = lengths[int(m)] + ca.norm_2(d)
     return ca.vertcat(*lengths)
 
 
