@@ -12,7 +12,7 @@ import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-SUITES = ("insitu", "opensim_insitu", "optimizers", "opensim_jumper", "jumper")
+SUITES = ("insitu", "opensim_insitu", "optimizers", "opensim_jumper", "jumper", "collocation")
 
 
 def main() -> None:

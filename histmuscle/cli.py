@@ -129,7 +129,8 @@ def cmd_collocate(args: argparse.Namespace) -> int:
     from histmuscle.collocation.run import collocate_to_dir
 
     summary = collocate_to_dir(args.muscle_model, args.nodes, args.out, args.warm_start_out,
-                               hessian=args.hessian, max_iter=args.max_iter)
+                               track_dir=args.track, hessian=args.hessian,
+                               max_iter=args.max_iter)
     for k, v in summary.items():
         print(f"{k:26s} {v}")
     return 0
@@ -207,9 +208,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--nodes", type=int, default=50)
     p.add_argument("--warm-start-out", type=Path, default=None,
                    help="folder to also write the warm-start forward simulation into")
-    p.add_argument("--max-iter", type=int, default=1000, help="IPOPT iterations")
-    p.add_argument("--hessian", choices=("limited-memory", "exact"), default="limited-memory",
-                   help="IPOPT Hessian (exact stalls on the jump so far)")
+    p.add_argument("--track", type=Path, default=None,
+                   help="a `histmuscle simulate`/`jump` output folder to track instead of "
+                        "maximising the jump")
+    p.add_argument("--max-iter", type=int, default=3000,
+                   help="IPOPT iterations per continuation stage")
+    p.add_argument("--hessian", choices=("exact", "limited-memory"), default="exact",
+                   help="IPOPT Hessian (limited-memory does not converge on the jump)")
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=cmd_collocate)
 

@@ -23,6 +23,7 @@ import numpy as np
 from scipy.integrate import trapezoid
 
 from histmuscle.optimize.jump import TrackingTarget, run_jump
+from histmuscle.resources import DATA_DIR
 from histmuscle.simulate.jumper import simulate_jump
 
 # McGowan et al. 2013, Results: modified vs control RMSE and peak FE / FD (N) per muscle.
@@ -39,6 +40,10 @@ def main() -> None:
     ap.add_argument("--modified-budget", type=int, default=None,
                     help="modified (hill_fd_fe tracking) optimisation; default --budget")
     ap.add_argument("--sigma0", type=float, default=0.05)
+    ap.add_argument("--control-start", type=Path, default=None,
+                    help="folder with best_excitations.json/best_posture.json to start the "
+                         "control optimisation from (default: data/default_excitations.json; "
+                         "with --quick: the optimised control jump in data/cmj_control/)")
     ap.add_argument("--quick", action="store_true", help="60 simulations per optimisation")
     ap.add_argument("--optimizer", default="cmaes", choices=("cmaes", "sa"))
     ap.add_argument("--workers", type=int, default=1)
@@ -46,12 +51,19 @@ def main() -> None:
     ap.add_argument("--resume", action="store_true")
     args = ap.parse_args()
     budget = 60 if args.quick else args.budget
+    if args.quick and args.control_start is None:
+        args.control_start = DATA_DIR / "cmj_control"
     budget_mod = 60 if args.quick else (args.modified_budget or args.budget)
     out = args.out
     t0 = time.perf_counter()
     common = dict(optimizer=args.optimizer, seed=args.seed, workers=args.workers,
-                  resume=args.resume, sigma0=args.sigma0)
-    control = run_jump(out / "control", "hill", budget=budget, **common)
+                  sigma0=args.sigma0)
+
+    def resume(stage: str) -> bool:  # --resume continues the stages that have a checkpoint
+        return args.resume and (out / stage / "checkpoint.json").is_file()
+
+    control = run_jump(out / "control", "hill", budget=budget, start=args.control_start,
+                       resume=resume("control"), **common)
     t_control = time.perf_counter() - t0
 
     # replay: the control's excitations and posture, history effects on
@@ -65,7 +77,7 @@ def main() -> None:
     t1 = time.perf_counter()
     target = TrackingTarget.from_run(out / "control")
     modified = run_jump(out / "modified", "hill_fd_fe", target=target, start=out / "control",
-                        budget=budget_mod, **common)
+                        budget=budget_mod, resume=resume("modified"), **common)
     t_modified = time.perf_counter() - t1
 
     runs = {"control": _load(out / "control"), "replay": _load(out / "replay"),

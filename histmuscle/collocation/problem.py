@@ -17,17 +17,22 @@ Pieces, in the order they build on each other:
   :meth:`CollocationModel.core_function` takes the MTU kinematics ``L, Ldot, R`` as inputs
   (so it can be checked against the simulator with the exact paths);
   :meth:`CollocationModel.node_function` closes it with the surrogates.
-* :func:`build_standing` / :func:`build_jump`: trapezoidal collocation NLPs (``q, v, a``,
-  muscle states and the 13 group excitations at every node; both legs share a group's
-  excitation as in :class:`histmuscle.model.excitations.ExcitationPattern`).
-* :func:`solve`: IPOPT (MUMPS) and the unpacked solution.
+* :func:`build_standing` / :func:`build_jump`: collocation NLPs (``q, v, a``, muscle states,
+  fibre velocities and the 13 group excitations at every node; both legs share a group's
+  excitation as in :class:`histmuscle.model.excitations.ExcitationPattern`). Defects:
+  ``scheme`` for the skeleton (default trapezoidal for dq/dt = v and backward Euler for
+  dv/dt = a, see :data:`histmuscle.collocation.run.DEFAULT_SCHEME`), ``muscle_scheme``
+  (backward Euler) for the stiff muscle states. Variables and constraints are scaled
+  (:class:`Scaling`: ``w = scale * w_tilde``; residuals / typical torque; defects /
+  ``min(h * typical rate, typical value)``); :attr:`NLP.unpack` returns SI.
+* Warm starts: :func:`consistent_guess` integrates the NLP's own discretised equations node
+  by node (KINSOL Newton per interval) for given excitations, so IPOPT starts feasible.
+* :func:`solve` (IPOPT, MUMPS, solver cached per NLP) and :func:`solve_continuation`
+  (tracking weight ``beta`` of the warm start's kinematics/GRF lowered stage by stage to 0).
 
-Status (measured 2026-12-12, 2 cores): node dynamics equal the simulator's to round-off;
-quiet standing (20 nodes, 0.3 s) ends Solve_Succeeded in 178 iterations (~50 s solve
-+ ~20 s NLP build); the 50-node jump with ``limited-memory`` improves on its warm start
-(0.147 m against 0.129 m) but stops at the iteration limit (1500 iterations, ~200 s)
-with primal infeasibility ~1e-2; the exact Hessian does not converge from either the
-simulation warm start or the L-BFGS point (large inertia regularisation).
+Status (2026-12-12, 2 cores shared with another job): see ``bench/bench_collocation.py``
+and the report of issue 5; the exact Hessian with the scaled NLP, the consistent warm start
+and a monotone barrier converges on tracking problems in ~100 iterations (50 nodes).
 
 Importing this module imports CasADi (never import OpenSim in the same process).
 """
@@ -61,7 +66,12 @@ __all__ = [
     "Solution",
     "build_jump",
     "build_standing",
+    "consistent_guess",
+    "default_scaling",
+    "guess_from_trajectory",
+    "guess_reference",
     "solve",
+    "solve_continuation",
     "G",
 ]
 
@@ -250,6 +260,11 @@ class CollocationModel:
 # ---------------------------------------------------------------------------------------------
 
 SCHEMES = ("trapezoidal", "backward_euler")
+SKELETON_SCHEME = ("trapezoidal", "backward_euler")
+"""Default skeleton discretisation: dq/dt = v trapezoidal, dv/dt = a backward Euler. On the
+default jump the discretised dynamics stay within ~5 mm (hip height RMSE) of the forward
+simulation at 50 nodes, where the fully trapezoidal scheme rings on the stiff toe contact
+(and its node-by-node integration fails near take-off) and full backward Euler is 13 mm off."""
 _BLOCKS = ("q", "v", "a", "x", "u", "vm")
 
 
@@ -451,7 +466,7 @@ def _skeleton_schemes(scheme: str | tuple[str, str]) -> tuple[str, str]:
 
 
 def _dynamics_constraints(cm: CollocationModel, N: int, h, Q, V, A, X, U, VM,
-                          scaling: Scaling | None = None, scheme: str = "trapezoidal",
+                          scaling: Scaling | None = None, scheme: Any = SKELETON_SCHEME,
                           muscle_scheme: str = "backward_euler"):
     """Node residuals, fibre force balances and defects, scaled: (g list, F, GRF)."""
     node = cm.implicit_node_function().map(N)
@@ -499,7 +514,7 @@ def standing_guess(cm: CollocationModel, posture: Any, N: int) -> dict[str, np.n
 
 def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 0.3,
                    posture: Any = None, accel_weight: float = 1e-3,
-                   velocity_weight: float = 1.0, scheme: str = "trapezoidal",
+                   velocity_weight: float = 1.0, scheme: Any = SKELETON_SCHEME,
                    muscle_scheme: str = "backward_euler", scaled: bool = True) -> NLP:
     """Quiet standing for ``duration_s`` from the standing posture (q fixed at t = 0, v = 0).
 
@@ -539,12 +554,14 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
                posture: Any = None, countermovement_m: float = 0.1,
                countermovement_node: int | None = None, T_bounds: tuple = (0.3, 1.2),
                effort_weight: float = 1e-2, accel_weight: float = 1e-8,
-               takeoff_grf_N: float | None = None, scheme: str = "trapezoidal",
+               takeoff_grf_N: float | None = None, scheme: Any = SKELETON_SCHEME,
                muscle_scheme: str = "backward_euler", scaled: bool = True,
-               track: dict | None = None, track_weights: dict | None = None) -> NLP:
+               track: dict | None = None, track_weights: dict | None = None,
+               predictive: bool | None = None) -> NLP:
     """Stance phase of a countermovement jump with free final time.
 
-    From quiet standing (q fixed, v = 0 and the posture's activations at t = 0; fibres free),
+    From quiet standing (q fixed, v = 0 and the posture's activations at t = 0; fibres static,
+    vm = 0, and history states at their initial values, as the forward simulator starts),
     maximise the ballistic height ``com_y(T) + max(vy, 0)^2 / (2 g)`` at the end of stance
     (minus a small effort/acceleration regularisation: accelerations of the light foot
     segments reach 1e4 rad/s^2 at contact, hence the tiny default weight), with the COM at
@@ -564,7 +581,15 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     ``trunk_ty``) and ``track["grf"]`` (2, N), N; ``track_weights``: ``{"angle_rad": 0.05,
     "position_m": 0.01, "grf_bw": 0.1}`` (the error that costs 1), plus the effort term.
     No countermovement or take-off constraint then (the reference has them).
+
+    Both (``track`` given and ``predictive=True``): the predictive problem (free ``T``, its
+    constraints) with ``beta * tracking cost`` added, ``beta`` the NLP parameter ``p``
+    (``problem["p"]``, default 0, i.e. the pure predictive problem): a continuation from the
+    warm start (``beta`` large) to the predictive optimum (``beta = 0``) without rebuilding
+    the solver, see :func:`solve_continuation`.
     """
+    if predictive is None:
+        predictive = track is None
     if posture is None:
         from histmuscle.model.posture import standing_posture
 
@@ -573,7 +598,7 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     if guess is None:
         guess = standing_guess(cm, posture, N)
         guess["T"] = np.array([0.6])
-    if track is not None:
+    if track is not None and not predictive:
         T_bounds = (float(track["T"]), float(track["T"]))
     T_guess = float(np.clip(np.atleast_1d(guess["T"])[0], *T_bounds))
     scaling = default_scaling(cm, N, T_guess, guess) if scaled else None
@@ -600,16 +625,8 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     lb: list[Any] = [np.zeros(n_dyn)]
     ub: list[Any] = [np.zeros(n_dyn)]
     tracking_cost = None
-    if track is None:
-        J = -height + effort
-        gl += [C[1, countermovement_node] - (y0 - countermovement_m), vy]
-        lb += [[-np.inf], [0.0]]
-        ub += [[0.0], [np.inf]]
-        if takeoff_grf_N is not None:
-            gl.append(GRF[1, N - 1])
-            lb.append([-np.inf])
-            ub.append([float(takeoff_grf_N)])
-    else:
+    beta = ca.SX.sym("beta", 0)
+    if track is not None:
         tw = {"angle_rad": 0.05, "position_m": 0.01, "grf_bw": 0.1, **(track_weights or {})}
         qref = np.asarray(track["q"], float)
         rows = [i for i in range(cm.nq) if np.all(np.isfinite(qref[i]))]
@@ -618,6 +635,21 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
         weight = cm.mass_kg * G
         eg = (GRF - ca.DM(np.asarray(track["grf"], float))) / (tw["grf_bw"] * weight)
         tracking_cost = (ca.sumsqr(eq_) + ca.sumsqr(eg)) / N
+    if predictive:
+        J = -height + effort
+        if tracking_cost is not None:
+            beta = ca.SX.sym("beta")
+            J = J + beta * tracking_cost
+        gl += [C[1, countermovement_node] - (y0 - countermovement_m), vy]
+        lb += [[-np.inf], [0.0]]
+        ub += [[0.0], [np.inf]]
+        if takeoff_grf_N is not None:
+            gl.append(GRF[1, N - 1])
+            lb.append([-np.inf])
+            ub.append([float(takeoff_grf_N)])
+    else:
+        if tracking_cost is None:
+            raise ValueError("build_jump: predictive=False needs a tracking reference")
         J = tracking_cost + effort
     b = _state_bounds(cm, N)
     b["q"][0][:, 0] = b["q"][1][:, 0] = posture.q
@@ -626,13 +658,20 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     ia = cm.layout.names.index("activation")
     b["x"][0][ia * na:(ia + 1) * na, 0] = np.maximum(posture.activation, MIN_EXCITATION)
     b["x"][1][ia * na:(ia + 1) * na, 0] = np.maximum(posture.activation, MIN_EXCITATION)
+    # start as the forward simulator does: fibres in static equilibrium (vm = 0; the fibre
+    # lengths follow from the force balance) and no history yet
+    b["vm"][0][:, 0] = b["vm"][1][:, 0] = 0.0
+    h0 = cm.plugin.initial_history(na)
+    for k, val in h0.items():
+        i = cm.layout.names.index(k)
+        b["x"][0][i * na:(i + 1) * na, 0] = b["x"][1][i * na:(i + 1) * na, 0] = val
     lbw, ubw = _flat_bounds(cm, N, b, (np.array([T_bounds[0]]), np.array([T_bounds[1]])))
     sw = scaling.vector(N, True) if scaling is not None else np.ones_like(lbw)
     gg = ca.vertcat(*gl)
     outs = [height, C, VC, F, GRF]
-    nlp = NLP(cm, N, {"x": w, "f": J, "g": gg}, lbw / sw, ubw / sw, np.concatenate(lb),
-              np.concatenate(ub), np.zeros_like(lbw), unpack, True,
-              "jump" if track is None else "track",
+    nlp = NLP(cm, N, {"x": w, "f": J, "g": gg, "p": beta}, lbw / sw, ubw / sw,
+              np.concatenate(lb), np.concatenate(ub), np.zeros_like(lbw), unpack, True,
+              "jump" if predictive else "track",
               {"posture": posture, "countermovement_node": countermovement_node,
                "standing_com_y_m": y0, "scheme": scheme, "muscle_scheme": muscle_scheme,
                "n_dynamics_constraints": n_dyn,
@@ -646,24 +685,32 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
 
 def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 0,
           hessian: str = "exact", expand: bool = True, extra: dict | None = None,
-          w0: np.ndarray | None = None) -> Solution:
+          w0: np.ndarray | None = None, p: Any = None) -> Solution:
     """Solve with IPOPT (MUMPS). ``hessian``: ``"exact"`` or ``"limited-memory"``;
     ``w0`` overrides the NLP's (scaled) initial guess, e.g. a previous solution's
-    ``stats["w_opt"]`` of the same NLP layout. ``stats`` gets IPOPT's final primal and dual
-    infeasibilities (``inf_pr``, ``inf_du``) and the largest unscaled dynamics violation."""
-    opts = {"expand": expand, "print_time": False,
-            "ipopt": {"max_iter": max_iter, "tol": tol, "print_level": print_level,
-                      "linear_solver": "mumps", "hessian_approximation": hessian,
-                      "mu_strategy": "adaptive", "acceptable_tol": 1e-4,
-                      "acceptable_iter": 50, "nlp_scaling_method": "gradient-based"}}
+    ``stats["w_opt"]`` of the same NLP layout; ``p`` the NLP parameter (``beta`` of
+    :func:`build_jump`, default 0). The solver is cached on the NLP per option set (building
+    it costs ~30 s at 50 nodes). ``stats`` gets IPOPT's final primal and dual infeasibilities
+    (``inf_pr``, ``inf_du``) and the largest unscaled constraint violation."""
+    ipopt = {"max_iter": max_iter, "tol": tol, "print_level": print_level,
+             "linear_solver": "mumps", "hessian_approximation": hessian,
+             "mu_strategy": "adaptive", "acceptable_tol": 1e-4,
+             "acceptable_iter": 50, "nlp_scaling_method": "gradient-based"}
     if extra:
-        opts["ipopt"].update(extra)
+        ipopt.update(extra)
+    opts = {"expand": expand, "print_time": False, "ipopt": ipopt}
+    key = repr(sorted((k, repr(v)) for k, v in ipopt.items())) + repr(expand)
+    cache = nlp.info.setdefault("_solvers", {})
     t0 = time.perf_counter()
-    solver = ca.nlpsol("colloc", "ipopt", nlp.problem, opts)
+    if key not in cache:
+        cache[key] = ca.nlpsol("colloc", "ipopt", nlp.problem, opts)
+    solver = cache[key]
     t_build = time.perf_counter() - t0
+    np_ = int(nlp.problem["p"].numel()) if "p" in nlp.problem else 0
+    pv = np.zeros(np_) if p is None else np.atleast_1d(np.asarray(p, float))
     t1 = time.perf_counter()
     r = solver(x0=nlp.w0 if w0 is None else w0, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg,
-               ubg=nlp.ubg)
+               ubg=nlp.ubg, p=pv)
     t_solve = time.perf_counter() - t1
     st = solver.stats()
     T, Q, V, A, X, U, VM = (np.array(z) for z in nlp.unpack(r["x"]))
@@ -681,6 +728,30 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
                     iterations=int(st.get("iter_count", -1)), solve_time_s=t_solve,
                     objective=float(r["f"]), time_s=np.linspace(0.0, dur, N),
                     q=Q.T, v=V.T, a=A.T, x=X.T, u=U.T, vm=VM.T, stats=stats)
+
+
+def solve_continuation(nlp: NLP, betas: tuple = (1.0, 0.1, 0.01, 0.001, 0.0), **kwargs: Any
+                       ) -> tuple[Solution, list[dict]]:
+    """Solve ``nlp`` (built with ``track`` and ``predictive=True``) for each tracking weight
+    ``beta`` in turn, each warm-started from the previous solution; the last one (``beta = 0``:
+    the pure predictive problem) is returned with a log of the stages (``beta``, status,
+    iterations, solve time, objective). ``kwargs`` go to :func:`solve`. Iterations and solve
+    times in the returned solution are the totals over the stages."""
+    w = nlp.w0
+    log: list[dict] = []
+    sol = None
+    for b in betas:
+        sol = solve(nlp, w0=w, p=b, **kwargs)
+        log.append({"beta": float(b), "status": sol.status, "iterations": sol.iterations,
+                    "solve_time_s": sol.solve_time_s, "objective": sol.objective,
+                    "build_time_s": sol.stats["build_time_s"]})
+        w = sol.stats["w_opt"]
+    assert sol is not None
+    sol.iterations = int(sum(z["iterations"] for z in log))
+    sol.solve_time_s = float(sum(z["solve_time_s"] for z in log))
+    sol.stats["build_time_s"] = float(sum(z["build_time_s"] for z in log))
+    sol.stats["stages"] = log
+    return sol, log
 
 
 # ---------------------------------------------------------------------------------------------
@@ -750,58 +821,94 @@ def _step_residual(cm: CollocationModel, scheme: str, muscle_scheme: str) -> ca.
 
 
 def consistent_guess(cm: CollocationModel, u_groups: np.ndarray, T: float, posture: Any,
-                     scheme: str = "trapezoidal", muscle_scheme: str = "backward_euler",
+                     scheme: Any = SKELETON_SCHEME, muscle_scheme: str = "backward_euler",
                      ) -> dict[str, np.ndarray]:
     """Warm start that satisfies the NLP's dynamics: the discretised equations integrated
     node by node (Newton on each interval) for the group excitations ``u_groups`` (13, N) on
     [0, T], from the standing posture with static fibres (as the forward simulator starts).
 
-    Returns the node arrays (``T, q, v, a, x, u, vm``, plus ``xdot`` and ``com_y``); raises
-    RuntimeError naming the interval if Newton fails.
+    Where Newton fails on an interval it is retried from a start made of 2-16 substeps; if
+    the full step still fails the substepped state is kept (counted in
+    ``n_substepped_intervals``: the guess then has a small defect there). Returns the node
+    arrays (``T, q, v, a, x, u, vm``, plus ``xdot``, ``grf`` and ``com_y``); raises
+    RuntimeError naming the interval if even 16 substeps fail.
     """
     N = u_groups.shape[1]
     h = T / (N - 1)
     nq, nv, nx, n = cm.nq, cm.nv, cm.nx, cm.n_mtu
     umtu = cm.group_matrix @ np.clip(u_groups, MIN_EXCITATION, 1.0)
     imp = cm.implicit_node_function()
-    # node 0: a and vm from the node equations at the standing state
-    x0 = cm.layout.pack({"activation": np.maximum(posture.activation, MIN_EXCITATION),
-                         "fibre_length": posture.fibre_length,
-                         **cm.plugin.initial_history(n)})
+    # node 0: static fibres (vm = 0; fibre lengths from the force balance with the path
+    # surrogates, starting from the posture's) and the accelerations from the node residual
+    act0 = np.maximum(posture.activation, MIN_EXCITATION)
     q0, v0 = np.asarray(posture.q, float), np.zeros(nv)
-    av = ca.SX.sym("av", nv + n)
-    r, _, eq, _, _ = imp(q0, v0, av[:nv], x0, umtu[:, 0], av[nv:])
-    rf0 = ca.rootfinder("node0", "newton", ca.Function("f0", [av], [ca.vertcat(r, eq)]),
+    al = ca.SX.sym("al", nv + n)
+    xs0 = {"activation": act0, "fibre_length": al[nv:], **cm.plugin.initial_history(n)}
+    x0s = ca.vertcat(*[ca.DM(xs0[k]) if k != "fibre_length" else xs0[k]
+                       for k in cm.layout.names])
+    r, _, eq, _, _ = imp(q0, v0, al[:nv], x0s, umtu[:, 0], np.zeros(n))
+    rf0 = ca.rootfinder("node0", "newton", ca.Function("f0", [al], [ca.vertcat(r, eq)]),
                         {"abstol": 1e-10, "max_iter": 50})
-    s0 = np.array(rf0(np.zeros(nv + n))).ravel()
-    z = np.concatenate([q0, v0, s0[:nv], x0, s0[nv:]])
+    s0 = np.array(rf0(np.concatenate([np.zeros(nv), posture.fibre_length]))).ravel()
+    x0 = cm.layout.pack({"activation": act0, "fibre_length": s0[nv:],
+                         **cm.plugin.initial_history(n)})
+    z = np.concatenate([q0, v0, s0[:nv], x0, np.zeros(n)])
     step = _step_residual(cm, scheme, muscle_scheme)
     # KINSOL's line-search Newton (plain Newton overshoots on the smooth history switches)
     solvers = [ca.rootfinder("step_ls", "kinsol", step, {"abstol": 1e-9, "max_iter": 200,
                                                          "strategy": "linesearch"}),
                ca.rootfinder("step", "newton", step, {"abstol": 1e-9, "max_iter": 100})]
-    Z = [z]
-    for k in range(N - 1):
-        p = np.concatenate([z, umtu[:, k], umtu[:, k + 1], [h]])
-        for j, rf in enumerate(solvers):
+    def one_step(z0: np.ndarray, start: np.ndarray, u0: np.ndarray, u1: np.ndarray,
+                 hh: float) -> np.ndarray | None:
+        p = np.concatenate([z0, u0, u1, [hh]])
+        for rf in solvers:
             try:
-                z_new = np.array(rf(z, p)).ravel()
-                if np.all(np.isfinite(z_new)) and \
-                        np.max(np.abs(np.array(step(z_new, p)))) < 1e-6:
+                z1 = np.array(rf(start, p)).ravel()
+            except RuntimeError:
+                continue
+            if np.all(np.isfinite(z1)) and np.max(np.abs(np.array(step(z1, p)))) < 1e-6:
+                return z1
+        return None
+
+    Z = [z]
+    n_sub = 0
+    for k in range(N - 1):
+        z_new = one_step(z, z, umtu[:, k], umtu[:, k + 1], h)
+        if z_new is None:
+            # substeps (excitation linear in between) give a start close to the full step
+            for m in (2, 4, 8, 16):
+                zs, ok = z, True
+                for i in range(m):
+                    ua = umtu[:, k] + (umtu[:, k + 1] - umtu[:, k]) * i / m
+                    ub = umtu[:, k] + (umtu[:, k + 1] - umtu[:, k]) * (i + 1) / m
+                    zs = one_step(zs, zs, ua, ub, h / m)
+                    if zs is None:
+                        ok = False
+                        break
+                if ok:
                     break
-            except RuntimeError as exc:
-                if j == len(solvers) - 1:
-                    raise RuntimeError(f"consistent_guess: Newton failed on interval {k} "
-                                       f"(t = {k * h:.3f} s): {exc}") from exc
-        else:
-            raise RuntimeError(f"consistent_guess: no converged step on interval {k} "
-                               f"(t = {k * h:.3f} s)")
+            else:
+                raise RuntimeError(f"consistent_guess: Newton failed on interval {k} "
+                                   f"(t = {k * h:.3f} s), even with 16 substeps")
+            z_new = one_step(z, zs, umtu[:, k], umtu[:, k + 1], h)
+            if z_new is None:  # keep the substepped state (small defect on this interval)
+                z_new = zs
+                n_sub += 1
         z = z_new
         Z.append(z)
     Zm = np.array(Z).T
     i = np.cumsum([0, nq, nv, nv, nx, n])
     q, v, a, X, VM = (Zm[i[k]:i[k + 1]] for k in range(5))
-    xdot = np.array(imp.map(N)(q, v, a, X, umtu, VM)[1])
+    outs = imp.map(N)(q, v, a, X, umtu, VM)
     com = cm.com_function().map(N)(q, v)
     return {"T": np.array([T]), "q": q, "v": v, "a": a, "x": X, "u": u_groups.copy(),
-            "vm": VM, "xdot": xdot, "com_y": np.array(com[0])[1]}
+            "vm": VM, "xdot": np.array(outs[1]), "grf": np.array(outs[4]),
+            "com_y": np.array(com[0])[1], "n_substepped_intervals": n_sub}
+
+
+def guess_reference(guess: dict) -> dict:
+    """A tracking reference (see :func:`build_jump`) made of a consistent guess itself: its
+    joint angles and hip height (``trunk_tx`` free) and GRF, for the continuation."""
+    q = np.array(guess["q"], float)
+    q[0] = np.nan
+    return {"T": float(np.atleast_1d(guess["T"])[0]), "q": q, "grf": guess["grf"]}

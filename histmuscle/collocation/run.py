@@ -11,7 +11,12 @@ output.
    (:func:`histmuscle.collocation.problem.consistent_guess`), so IPOPT starts feasible;
 2. :func:`histmuscle.collocation.problem.build_jump` (predictive: maximum height; with
    ``track_dir``: least-squares tracking of the reference's joint angles, hip height and GRF),
-   solved with IPOPT (MUMPS);
+   solved with IPOPT (MUMPS, exact Hessian, monotone barrier). The predictive problem is
+   solved by continuation (:data:`CONTINUATION`): a tracking term of the warm start's own
+   kinematics and GRF with weight 1, 0.1, 0.01, 0.001, then 0 (the pure problem), each stage
+   warm-started from the previous one (straight from the warm start, or ending the
+   continuation at 0.01, IPOPT wandered off with huge dual infeasibility; L-BFGS did not
+   converge either);
 3. ``summary.json``, ``kinematics.csv``, ``grf.csv``, ``muscles.csv`` (node values, the
    columns of ``histmuscle simulate``) and, with ``replay_solution``, the optimal excitations
    replayed in the forward simulator (:class:`histmuscle.simulate.jumper.Jumper` with a
@@ -34,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from histmuscle.collocation.problem import (
+    SKELETON_SCHEME,
     CollocationModel,
     G,
     Solution,
@@ -41,20 +47,25 @@ from histmuscle.collocation.problem import (
     consistent_guess,
     group_excitations,
     guess_from_trajectory,
+    guess_reference,
     solve,
+    solve_continuation,
 )
 
 __all__ = ["collocate_to_dir", "read_csv", "reference_from_dir", "replay"]
 
-DEFAULT_SCHEME = ("trapezoidal", "backward_euler")
-"""Skeleton discretisation (dq/dt = v trapezoidal, dv/dt = a backward Euler): on the default
-jump the discretised dynamics stay within ~5 mm (hip height RMSE) of the forward simulation
-at 50 nodes, where the fully trapezoidal scheme rings on the stiff toe contact."""
+DEFAULT_SCHEME = SKELETON_SCHEME
+"""Skeleton discretisation (see :data:`histmuscle.collocation.problem.SKELETON_SCHEME`)."""
 IPOPT_WARM = {"bound_push": 1e-8, "bound_frac": 1e-8, "mu_init": 1e-4,
               "mu_strategy": "monotone"}
 """IPOPT options: keep the (feasible) warm start instead of pushing it off the bounds, and a
 monotone barrier (the adaptive strategy raised mu to ~25 within 3 iterations on the jump and
 never recovered)."""
+
+
+CONTINUATION = (1.0, 0.1, 0.01, 0.001, 0.0)
+"""Weights of the tracking term (of the warm start's kinematics and GRF) in the predictive
+continuation; the last stage (0) is the pure predictive problem."""
 
 
 def _write_csv(path: Path, cols: dict[str, np.ndarray]) -> None:
@@ -173,7 +184,8 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
                      hessian: str = "exact", max_iter: int = 3000,
                      print_level: int = 0, tol: float = 1e-6,
                      scheme: Any = DEFAULT_SCHEME, ipopt_options: dict | None = None,
-                     cm: CollocationModel | None = None) -> dict:
+                     cm: CollocationModel | None = None,
+                     continuation: tuple = CONTINUATION) -> dict:
     """Solve the predictive countermovement jump (or track ``track_dir``); write ``out_dir``.
 
     ``warm_start_out``: if given, the warm-start forward simulation is written there (the
@@ -182,7 +194,10 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     height. Returns the summary dict (also ``out_dir/summary.json``): ``status``,
     ``iterations``, ``solve_time_s``, ``jump_height_m`` (COM height at the end of stance plus
     ``v_y^2 / 2g`` above standing), ``takeoff_time_s``, ``resim_hip_height_rmse_m`` (replay),
-    ``muscle_model``, ``nodes``, timings; with tracking also the tracking RMSEs.
+    ``muscle_model``, ``nodes``, timings; with tracking also the tracking RMSEs; for the
+    predictive problem ``continuation`` (status, iterations, time of each stage; the
+    top-level ``iterations`` and ``solve_time_s`` are their sums and ``status`` is the last
+    stage's). ``max_iter`` is per stage.
     """
     from histmuscle.model.posture import standing_posture
 
@@ -196,12 +211,21 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     ref = reference_from_dir(track_dir, cm, nodes) if track_dir is not None else None
     guess, info = _warm_start(cm, nodes, posture, scheme, ref, warm_start_out)
     t0 = time.perf_counter()
-    nlp = build_jump(cm, nodes, guess=guess, posture=posture, scheme=scheme, track=ref)
+    if ref is None:  # predictive, with the continuation from the warm start
+        nlp = build_jump(cm, nodes, guess=guess, posture=posture, scheme=scheme,
+                         track=guess_reference(guess), predictive=True)
+    else:
+        nlp = build_jump(cm, nodes, guess=guess, posture=posture, scheme=scheme, track=ref)
     t_build = time.perf_counter() - t0
     w_guess = nlp.w0.copy()
     opts = {**IPOPT_WARM, **(ipopt_options or {})}
-    sol = solve(nlp, max_iter=max_iter, hessian=hessian, print_level=print_level, tol=tol,
-                extra=opts)
+    kw = {"max_iter": max_iter, "hessian": hessian, "print_level": print_level, "tol": tol,
+          "extra": opts}
+    if ref is None:
+        sol, stages = solve_continuation(nlp, continuation, **kw)
+        info["continuation"] = stages
+    else:
+        sol = solve(nlp, **kw)
     height, C, VC, F, GRF = (np.array(z) for z in nlp.info["outputs"](sol.stats["w_opt"]))
     FE, FD = (np.array(z) for z in cm.history_force_function().map(nodes)(
         sol.q.T, sol.x.T))

@@ -230,7 +230,8 @@ class JumpProblem:
         try:
             with _time_limit(self.max_wall_s):
                 traj = self.simulate(x)
-        except (RuntimeError, ValueError, TimeoutError):
+        except (RuntimeError, ValueError, TimeoutError, SystemError):
+            # SystemError: the time limit fired inside a CasADi call, which wraps it
             return FAILED_COST
         c = self.cost_of(self.terms(traj))
         return c if math.isfinite(c) else FAILED_COST

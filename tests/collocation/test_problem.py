@@ -121,3 +121,80 @@ def test_jump_nlp_builds_and_evaluates(cm: CollocationModel) -> None:
     height = float(nlp.info["outputs"](nlp.w0)[0])
     assert abs(height) < 1e-3
     assert nlp.lbw.size == nlp.w0.size == nlp.problem["x"].numel()
+
+
+# -- scaling, consistent warm start -------------------------------------------------------------
+
+def test_scaled_variables_unpack_to_si(cm: CollocationModel) -> None:
+    """The NLP sees w / scale; unpack returns SI values equal to the guess packed in."""
+    from histmuscle.collocation.problem import default_scaling
+
+    N = 5
+    rng = np.random.default_rng(5)
+    guess = {"T": np.array([0.5]), "q": rng.normal(0, 0.1, (cm.nq, N)),
+             "v": rng.normal(0, 3.0, (cm.nv, N)), "a": rng.normal(0, 300.0, (cm.nv, N)),
+             "x": rng.uniform(0.2, 0.9, (cm.nx, N)), "u": rng.uniform(0.1, 0.9, (13, N)),
+             "vm": rng.uniform(-0.5, 0.5, (cm.n_mtu, N))}
+    guess["q"][:, 0] = standing_posture().q
+    guess["v"][:, 0] = 0.0
+    sc = default_scaling(cm, N, 0.5, guess)
+    assert np.all(sc.a >= 10.0) and np.all(sc.v >= 1.0)
+    nlp = build_jump(cm, n_nodes=N, guess=guess)
+    assert not np.allclose(nlp.scale_w, 1.0)
+    T, Q, V, A, X, U, VM = (np.array(z) for z in nlp.unpack(nlp.w0))
+    inside = (guess["x"] >= 0.01)  # activations at t = 0 are fixed by bounds
+    assert np.allclose(V[:, 1:], guess["v"][:, 1:]) and np.allclose(A, guess["a"])
+    assert np.allclose(X[:, 1:][inside[:, 1:]], guess["x"][:, 1:][inside[:, 1:]])
+    assert np.allclose(U, guess["u"]) and np.isclose(float(T.ravel()[0]), 0.5)
+
+
+def test_consistent_guess_satisfies_the_nlp(cm: CollocationModel) -> None:
+    """The node-by-node integration of the discretised dynamics is feasible for the NLP
+    (evaluated by the NLP's own constraint function, not by the integrator)."""
+    from histmuscle.collocation.problem import consistent_guess
+
+    post = standing_posture()
+    N, T = 8, 0.2
+    ug = np.tile(np.linspace(0.05, 0.6, N)[None, :], (13, 1))
+    g = consistent_guess(cm, ug, T, post)
+    nlp = build_jump(cm, n_nodes=N, guess=g, T_bounds=(0.1, 1.0))
+    f = ca.Function("g", [nlp.problem["x"]], [nlp.problem["g"]])
+    gv = np.array(f(nlp.w0)).ravel()[:nlp.info["n_dynamics_constraints"]]
+    assert np.max(np.abs(gv)) < 1e-6
+    assert np.allclose(g["q"][:, 0], post.q) and np.allclose(g["v"][:, 0], 0.0)
+
+
+def test_discretised_jump_close_to_forward_simulation(cm: CollocationModel) -> None:
+    """The NLP's discretisation (trapezoidal q, backward-Euler v and muscles, 50 nodes) driven
+    by the default jump's excitations stays within 1 cm (hip height RMSE) of the forward
+    simulator's BDF integration of the same jump, up to take-off."""
+    from histmuscle.collocation.problem import consistent_guess, guess_from_trajectory
+    from histmuscle.collocation.run import DEFAULT_SCHEME
+    from histmuscle.simulate.jumper import simulate_jump
+
+    traj = simulate_jump("hill")
+    N = 50
+    ref = guess_from_trajectory(cm, traj, N)
+    g = consistent_guess(cm, ref["u"], float(traj.takeoff_time_s), standing_posture(),
+                         scheme=DEFAULT_SCHEME)
+    err = g["q"][1] - ref["q"][1]
+    assert np.sqrt(np.mean(err ** 2)) < 0.01
+    assert np.max(np.abs(err)) < 0.02
+
+
+def test_replay_excitation_is_the_backward_euler_hold(cm: CollocationModel) -> None:
+    """On (t_k, t_k+1] the replayed excitation is node k+1's (the NLP's activation dynamics)."""
+    from histmuscle.collocation.problem import Solution
+    from histmuscle.collocation.run import _mtu_excitation
+
+    N = 4
+    t = np.linspace(0.0, 0.3, N)
+    u = np.arange(N * 13, dtype=float).reshape(N, 13) / (N * 13)
+    z = np.zeros((N, 1))
+    sol = Solution("x", True, 0, 0.0, 0.0, t, z, z, z, z, u, z)
+    f = _mtu_excitation(cm, sol)
+    assert np.allclose(f(0.0), u[0, cm.group_index])
+    assert np.allclose(f(0.05), u[1, cm.group_index])
+    assert np.allclose(f(0.1), u[1, cm.group_index])
+    assert np.allclose(f(0.1001), u[2, cm.group_index])
+    assert np.allclose(f(1.0), u[-1, cm.group_index])

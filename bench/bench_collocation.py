@@ -1,0 +1,67 @@
+"""Benchmark of the direct collocation of the jump (not a test): build and solve times.
+
+Run: ``OPENBLAS_NUM_THREADS=1 python bench/bench_collocation.py [--plugins hill,hill_fd_fe_smooth]
+[--nodes 50,100] [--max-iter 3000] [--out DIR] [--no-replay]``.
+
+For each plugin and node count, :func:`histmuscle.collocation.run.collocate_to_dir` solves the
+predictive countermovement jump (warm start, continuation, IPOPT with MUMPS and the exact
+Hessian) and the table gives: build time (symbolic model + NLP + IPOPT solver set-up, s),
+IPOPT iterations and solve time (summed over the continuation stages), IPOPT's status, the
+jump height and, unless ``--no-replay``, the hip-height RMSE of the optimal excitations
+replayed in the forward simulator. One process, one core (BLAS one thread). Each run's files
+go to ``OUT/<plugin>_<nodes>/`` (default: a temporary folder).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
+def run_one(plugin: str, nodes: int, out: Path, max_iter: int, replay: bool,
+            max_wall_s: float) -> dict:
+    from histmuscle.collocation.run import collocate_to_dir
+
+    return collocate_to_dir(plugin, nodes, out / f"{plugin}_{nodes}", max_iter=max_iter,
+                            replay_solution=replay,
+                            ipopt_options={"max_wall_time": float(max_wall_s)})
+
+
+def _fmt(x: object, spec: str) -> str:
+    return "-" if x is None else format(x, spec)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--plugins", default="hill,hill_fd_fe_smooth")
+    ap.add_argument("--nodes", default="50,100")
+    ap.add_argument("--max-iter", type=int, default=3000, help="per continuation stage")
+    ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--no-replay", action="store_true")
+    ap.add_argument("--max-wall-s", type=float, default=600.0,
+                    help="IPOPT wall-time limit per continuation stage (the targets are "
+                         "5 min for hill and 10 min for the smooth plugin at 100 nodes)")
+    args = ap.parse_args(argv)
+    out = args.out if args.out is not None else Path(tempfile.mkdtemp(prefix="bench_colloc_"))
+    rows = []
+    for plugin in args.plugins.split(","):
+        for n in (int(z) for z in args.nodes.split(",")):
+            s = run_one(plugin, n, out, args.max_iter, not args.no_replay, args.max_wall_s)
+            build = (s.get("model_build_time_s") or 0.0) + (s.get("nlp_build_time_s") or 0.0)
+            rows.append((plugin, n, build, s["iterations"], s["solve_time_s"], s["status"],
+                         s["jump_height_m"], s.get("resim_hip_height_rmse_m")))
+            print(rows[-1], flush=True)
+    print(f"predictive CMJ by direct collocation (exact Hessian, MUMPS), one core; files: {out}")
+    print(f"{'plugin':<18} {'nodes':>5} {'build s':>8} {'iter':>5} {'solve s':>8} "
+          f"{'status':<28} {'jump m':>7} {'resim cm':>8}")
+    for r in rows:
+        print(f"{r[0]:<18} {r[1]:5d} {r[2]:8.1f} {r[3]:5d} {r[4]:8.1f} {r[5]:<28} "
+              f"{_fmt(r[6], '7.3f')} {_fmt(None if r[7] is None else 100 * r[7], '8.2f')}")
+
+
+if __name__ == "__main__":
+    main()
