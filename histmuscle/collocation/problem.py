@@ -131,15 +131,7 @@ class CollocationModel:
     # -- pieces -----------------------------------------------------------------------------
     def passive_torques(self, q: Any, v: Any) -> ca.SX:
         """JointPassive's formula on CasADi symbols (nv,), N m (zero on the base)."""
-        idx, lo, hi, ks, c = self.passive.arrays(self.body)
-        s = self.passive.limit_sharpness_per_rad
-        k = self.passive.limit_torque_Nm
-        tau = [ca.SX(0.0) for _ in range(self.nv)]
-        for n, i in enumerate(idx):
-            qi, vi = q[int(i)], v[int(i)]
-            tau[int(i)] = (k * (ca.exp(-s * (qi - lo[n])) - ca.exp(s * (qi - hi[n])))
-                           - ks[n] * qi - c[n] * vi)
-        return ca.vertcat(*tau)
+        return self.passive.torques(self.body, q, v, casadi_namespace())
 
     def core_function(self) -> ca.Function:
         """``(q, v, a, x, u, L, Ldot, R) -> (res, xdot, F, grf)`` (SX).

@@ -110,12 +110,19 @@ class JointPassive:
                                       - m.exp(s * (q_joint - m.const(hi))))
         return lim - m.const(ks) * q_joint - m.const(c) * v_joint
 
-    def torques(self, body: Body, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Passive generalised torques (nv,), N m, at ``(q, v)`` (zero on the base)."""
+    def torques(self, body: Body, q: Any, v: Any, m: MathNamespace = NUMPY) -> Any:
+        """Passive generalised torques (nv,), N m, at ``(q, v)`` (zero on the base); numpy
+        arrays, or CasADi SX symbols with ``m = casadi_namespace()``."""
         arrays = self.arrays(body)
-        idx = arrays[0]
-        tau = np.zeros(body.nv)
-        tau[idx] = self.joint_torques(NUMPY, arrays, np.asarray(q)[idx], np.asarray(v)[idx])
+        idx = [int(i) for i in arrays[0]]
+        if m is NUMPY:
+            tau = np.zeros(body.nv)
+            q, v = np.asarray(q), np.asarray(v)
+        else:
+            import casadi as ca
+
+            tau = ca.SX.zeros(body.nv)
+        tau[idx] = self.joint_torques(m, arrays, q[idx], v[idx])
         return tau
 
 

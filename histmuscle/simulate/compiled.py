@@ -141,13 +141,7 @@ class CompiledJumper:
         cf = sb.contact_functions(jumper.cm)
         fc, tau_c = cf.forces(q, v)
         tau = tau + tau_c
-        pj = jumper._pj
-        idx = [int(i) for i in pj[0]]
-        tp = jumper.passive.joint_torques(m, pj, q[idx], v[idx])
-        tau_p = ca.SX.zeros(nv)
-        for k, i in enumerate(idx):
-            tau_p[i] = tp[k]
-        tau = tau + tau_p
+        tau = tau + jumper.passive.torques(jumper.body, q, v, m)
         M = sb.mass_matrix(q)
         h = sb.nonlinear_effects(q, v)
         acc = sb.solve_mass_matrix(M, tau - h)

@@ -255,7 +255,7 @@ class Jumper:
     # -- passive torques ----------------------------------------------------------------------
     def passive_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Soft joint limits, springs and damping (nv,), N m (see :class:`JointPassive`)."""
-        idx = self._pj[0]
+        idx = self._pj[0]  # arrays() once at set-up: this is the hot path
         tau = np.zeros(self.nv)
         tau[idx] = self.passive.joint_torques(NUMPY, self._pj, q[idx], v[idx])
         return tau
