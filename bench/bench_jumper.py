@@ -38,13 +38,14 @@ def jumper(plugin: str) -> Jumper:
 
 
 def run(plugin: str, duration: float, engine: str, rtol: float | None = None,
-        atol: float | None = None, apex: bool = True):
+        atol: float | None = None, apex: bool = True, jit: bool = False):
     """One simulation of the default jump; returns the Trajectory."""
     posture = standing_posture()
     j = jumper(plugin)
     y0, d0 = j.initial_state(posture.q)
     return simulate(j, y0, d0, duration, output_dt_s=0.002, rtol=rtol, atol=atol,
-                    stop_at_apex=apex, standing_com_y_m=posture.com_y_m, engine=engine)
+                    stop_at_apex=apex, standing_com_y_m=posture.com_y_m, engine=engine,
+                    jit=jit)
 
 
 def main() -> None:
@@ -55,6 +56,9 @@ def main() -> None:
     ap.add_argument("--engines", default="cvodes,pinocchio")
     ap.add_argument("--ref-rtol", type=float, default=1e-9)
     ap.add_argument("--no-apex", action="store_true", help="run the full duration")
+    ap.add_argument("--jit-plugins", default="hill",
+                    help="plugins also run with the graph compiled to C (cvodes+jit; ~70 s "
+                         "compile each, not timed); empty to skip")
     args = ap.parse_args()
     apex = not args.no_apex
     standing_posture()  # solve (and cache) the posture outside the timings
@@ -66,8 +70,16 @@ def main() -> None:
         c.integrator(1e-4, 1e-5)
         builds.append((plugin, c.build_time_s, time.perf_counter() - t0))
         ref = run(plugin, args.duration, "cvodes", args.ref_rtol, 0.1 * args.ref_rtol, apex)
-        for engine in args.engines.split(","):
-            tr = run(plugin, args.duration, engine, apex=apex)
+        engines = args.engines.split(",")
+        if plugin in args.jit_plugins.split(","):
+            engines.append("cvodes+jit")
+        for engine in engines:
+            jit = engine == "cvodes+jit"
+            if jit:  # compile outside the timing
+                t1 = time.perf_counter()
+                jumper(plugin).compiled(jit=True).integrator(1e-4, 1e-5)
+                builds.append((f"{plugin} (jit)", 0.0, time.perf_counter() - t1))
+            tr = run(plugin, args.duration, "cvodes" if jit else engine, apex=apex, jit=jit)
             n = min(len(tr.time_s), len(ref.time_s)) - 1  # common output times
             dev = float(np.max(np.linalg.norm(tr.com_m[:n] - ref.com_m[:n], axis=1)))
             rows.append((plugin, engine, float(tr.time_s[-1]), tr.wall_time_s, tr.n_rhs,
@@ -76,18 +88,18 @@ def main() -> None:
             print(rows[-1], flush=True)
     print(f"\ndefault jump, up to {args.duration} s{' (to the apex)' if apex else ''}, one core; "
           f"reference: cvodes rtol {args.ref_rtol}")
-    print(f"{'plugin':<18} {'engine':<9} {'sim s':>6} {'wall s':>7} {'x real':>7} "
+    print(f"{'plugin':<18} {'engine':<10} {'sim s':>6} {'wall s':>7} {'x real':>7} "
           f"{'/hill':>6} {'RHS':>6} {'Jac':>5} {'steps':>6} {'events':>6} {'null':>5} "
           f"{'COM dev mm':>10} {'ref wall s':>10}")
     hill = {r[1]: r[3] for r in rows if r[0] == "hill"}
     for r in rows:
         ratio = r[3] / hill[r[1]] if r[1] in hill else float("nan")
-        print(f"{r[0]:<18} {r[1]:<9} {r[2]:6.3f} {r[3]:7.3f} {r[2] / r[3]:7.2f} {ratio:6.2f} "
+        print(f"{r[0]:<18} {r[1]:<10} {r[2]:6.3f} {r[3]:7.3f} {r[2] / r[3]:7.2f} {ratio:6.2f} "
               f"{r[4]:6d} {r[5]:5d} {r[6]:6d} {r[7]:6d} {r[8]:5d} {r[9] * 1e3:10.3f} "
               f"{r[10]:10.2f}")
     if "cvodes" in hill and "pinocchio" in hill:
         print(f"hill: cvodes is {hill['pinocchio'] / hill['cvodes']:.1f}x faster than pinocchio")
-    print("\nbuild (once per process and plugin): graph s, graph + 2 integrators s")
+    print("\nbuild (once per process and plugin): graph s, graph + integrators s")
     for b in builds:
         print(f"  {b[0]:<18} {b[1]:6.2f} {b[2]:6.2f}")
     if args.profile:

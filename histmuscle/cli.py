@@ -95,7 +95,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from histmuscle.simulate.jumper import simulate_to_dir
 
     summary = simulate_to_dir(args.muscle_model, args.excitations, args.duration, args.out,
-                              engine=args.engine)
+                              engine=args.engine, jit=args.jit)
     for k, v in summary.items():
         print(f"{k:24s} {v}")
     return 0
@@ -182,6 +182,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--engine", choices=("auto", "cvodes", "pinocchio"), default="auto",
                    help="cvodes: compiled graph + SUNDIALS (fast); pinocchio: pin.aba + "
                         "scipy BDF (reference); auto: cvodes where it applies")
+    p.add_argument("--jit", action="store_true",
+                   help="cvodes: compile the graph to C first (~70 s once, then ~2x faster)")
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=cmd_simulate)
 

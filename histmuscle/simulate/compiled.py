@@ -94,9 +94,13 @@ class CompiledJumper:
     Attributes:
         rhs: ``(t, y, p) -> ydot``; ``p`` = :meth:`parameters` (discrete states, bursts).
         build_time_s: wall time of the graph construction.
+        jit: compile CVODES's right-hand side and Jacobian to C with the system compiler
+            (``gcc -O1`` through CasADi's "shell" JIT) instead of CasADi's virtual machine:
+            measured 2.1x faster on the default jump (RHS 5x, Jacobian 2.5x) for a ~70 s
+            compile per integrator and process (not cached).
     """
 
-    def __init__(self, jumper: Any, chunk_intervals: int = 32) -> None:
+    def __init__(self, jumper: Any, chunk_intervals: int = 32, jit: bool = False) -> None:
         if not jumper.compilable:
             raise ValueError("the compiled engine needs an ExcitationPattern (burst "
                              "parameters, not an excitation callable) and the full jumper "
@@ -104,6 +108,7 @@ class CompiledJumper:
                              "engine='pinocchio'")
         t0 = time.perf_counter()
         self.jumper = jumper
+        self.jit = bool(jit)
         m = casadi_namespace()
         sb = SymbolicBody(jumper.body)
         self.sb = sb
@@ -175,6 +180,9 @@ class CompiledJumper:
             opts = {"reltol": key[0], "abstol": key[1], "max_num_steps": 1_000_000,
                     "linear_solver": "qr", "newton_scheme": "direct",
                     "disable_internal_warnings": True}
+            if self.jit:
+                opts.update({"jit": True, "compiler": "shell",
+                             "jit_options": {"flags": ["-O1"], "verbose": False}})
             self._integrators[key] = ca.integrator("jumper_cvodes", "cvodes", self._dae, 0.0,
                                                    grid, opts)
         return self._integrators[key]

@@ -170,13 +170,14 @@ class Jumper:
         return self.pattern is not None and self.contact_on and self.muscles_on and \
             self.passive_on and self.model.gravity.linear[1] != 0.0
 
-    def compiled(self) -> Any:
+    def compiled(self, jit: bool | None = None) -> Any:
         """The :class:`~histmuscle.simulate.compiled.CompiledJumper` of this set-up (built on
-        first use and kept; :meth:`set_excitation` drops it for another group layout)."""
+        first use and kept; :meth:`set_excitation` drops it for another group layout;
+        ``jit`` True/False rebuilds it if it was built the other way)."""
         from histmuscle.simulate.compiled import CompiledJumper
 
-        if self._compiled is None:
-            self._compiled = CompiledJumper(self)
+        if self._compiled is None or (jit is not None and self._compiled.jit != jit):
+            self._compiled = CompiledJumper(self, jit=bool(jit))
         return self._compiled
 
     # -- force mapping (muscle point forces -> generalised forces) ----------------------------
@@ -524,6 +525,7 @@ def simulate(
     fast_events: bool = True,
     engine: str = "auto",
     collapse_below_m: float | None = None,
+    jit: bool = False,
 ) -> Trajectory:
     """Integrate ``jumper`` from ``(y0, d0)`` for ``duration_s`` s and collect the results.
 
@@ -538,8 +540,9 @@ def simulate(
     ``fast_events``: at discrete-history events skip crossings whose update changes nothing,
     restart the solver warm (last step size and Jacobian) and locate crossings by regula falsi
     (:func:`integrate_hybrid` options); False gives the cold-restart/bisection reference.
-    ``collapse_below_m``: stop when the COM falls below this height (see :meth:`Jumper.events`;
-    the trajectory then records ``collapse_time_s`` in ``extra``).
+    ``jit`` (cvodes): compile the graph to C first (:class:`CompiledJumper`; ~70 s once, then
+    ~2x faster). ``collapse_below_m``: stop when the COM falls below this height (see
+    :meth:`Jumper.events`; the trajectory then records ``collapse_time_s`` in ``extra``).
 
     Raises RuntimeError naming the time and the reason when the integration fails.
     """
@@ -558,7 +561,7 @@ def simulate(
         t_eval = np.append(t_eval, duration_s)
     jac = jumper.jacobian if (use_jacobian and method in ("BDF", "Radau")) else None
     if compiled:  # built (graph, integrator) before the clock starts; kept on the jumper
-        stepper: Any = jumper.compiled().stepper(max_step_s=max_step)
+        stepper: Any = jumper.compiled(jit).stepper(max_step_s=max_step)
         jumper.compiled().integrator(rtol, atol)
     if compiled:
         system = HybridSystem(jumper.rhs, partial(jumper.switching, fast=True),
@@ -616,6 +619,7 @@ def simulate_jump(
     atol: float | None = None,
     stop_at_apex: bool = True,
     engine: str = "auto",
+    jit: bool = False,
     **posture_options: Any,
 ) -> Trajectory:
     """Simulate a jump from the standing posture of :func:`histmuscle.model.posture.standing`.
@@ -636,18 +640,18 @@ def simulate_jump(
     jumper = Jumper(plugin, pattern)
     y0, d0 = jumper.initial_state(posture.q)
     traj = simulate(jumper, y0, d0, duration_s, output_dt_s, method, rtol, atol, stop_at_apex,
-                    standing_com_y_m=posture.com_y_m, engine=engine)
+                    standing_com_y_m=posture.com_y_m, engine=engine, jit=jit)
     traj.total_wall_time_s = time.perf_counter() - t0
     return traj
 
 
 def simulate_to_dir(
     muscle_model: str, excitations_path: str | None, duration_s: float, out_dir: str,
-    engine: str = "auto",
+    engine: str = "auto", jit: bool = False,
 ) -> dict:
     """Simulate a jump and write ``summary.json``, ``grf.csv``, ``kinematics.csv``,
     ``muscles.csv`` and PNG plots into ``out_dir`` (created). Returns the summary dict."""
-    traj = simulate_jump(muscle_model, excitations_path, duration_s, engine=engine)
+    traj = simulate_jump(muscle_model, excitations_path, duration_s, engine=engine, jit=jit)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     traj.write(out)

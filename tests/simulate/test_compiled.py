@@ -157,3 +157,15 @@ def test_collapse_event_stops_a_falling_body(posture):
     assert 0.0 < t_c < 1.5 and tr.time_s[-1] == t_c and tr.engine == "cvodes"
     assert tr.com_m[-1, 1] == pytest.approx(floor, abs=1e-6)
     assert np.all(tr.com_m[:-1, 1] > floor)
+
+
+@pytest.mark.slow
+def test_jit_compiled_engine_equals_the_virtual_machine(posture, pattern):
+    """The graph compiled to C (gcc, ~70 s) integrates the same jump as CasADi's VM."""
+    runs = {}
+    for jit in (False, True):
+        j = Jumper("hill", pattern)
+        y0, d0 = j.initial_state(posture.q)
+        runs[jit] = simulate(j, y0, d0, 0.4, stop_at_apex=False, jit=jit)
+    assert runs[True].engine == "cvodes"
+    np.testing.assert_allclose(runs[True].com_m, runs[False].com_m, rtol=0, atol=1e-6)
