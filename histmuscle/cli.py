@@ -130,7 +130,7 @@ def cmd_collocate(args: argparse.Namespace) -> int:
 
     summary = collocate_to_dir(args.muscle_model, args.nodes, args.out, args.warm_start_out,
                                track_dir=args.track, hessian=args.hessian,
-                               max_iter=args.max_iter)
+                               max_iter=args.max_iter, warm_start_dir=args.warm_start)
     for k, v in summary.items():
         print(f"{k:26s} {v}")
     return 0
@@ -208,6 +208,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("collocate", help="direct collocation of the jump (CasADi + IPOPT)")
     p.add_argument("--muscle-model", choices=("hill", "hill_fd_fe_smooth"), default="hill")
     p.add_argument("--nodes", type=int, default=50)
+    p.add_argument("--warm-start", type=Path, default=None,
+                   help="start from an earlier solution's folder (a `collocate` output at any "
+                        "node count, or a `simulate`/`jump` output) instead of the default jump")
     p.add_argument("--warm-start-out", type=Path, default=None,
                    help="folder to also write the warm-start forward simulation into")
     p.add_argument("--track", type=Path, default=None,

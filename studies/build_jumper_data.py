@@ -3,7 +3,7 @@
 Usage::
 
     python studies/build_jumper_data.py ../shared/opensim-models/gait2392_thelen2003muscle.osim \
-        [--out-root .]
+        --strength-from ../shared/opensim-models/DynamicJumperModel.osim [--out-root .]
 
 Writes ``urdf/jumper.urdf``, ``data/jumper_anthropometry.csv``, ``data/jumper_muscles.csv``,
 ``data/jumper_muscle_paths.csv`` and ``data/jumper_moving_points.csv`` under ``--out-root``
@@ -46,12 +46,23 @@ Modelling decisions (also written into the CSV headers):
   quadriceps points on the femoral condyles) are dropped, so lengths stay smooth in q.
 * Muscles: 25 MTUs per leg as listed in ``ACTUATORS``; multi-part muscles are lumped as the
   path and fibre/tendon lengths of a representative part with the summed Fmax.
+* Jumping strength (``--strength-from``, used for the committed files): gait2392's Delp et al.
+  (1990) forces and fibre lengths come from cadaver data and make a weak jumper (our optimised
+  countermovement jump reached 0.19 m, below the 0.25-0.5 m human range, with shooting and
+  collocation agreeing). Anderson & Pandy's (1999) jumping model, distributed with OpenSim as
+  ``DynamicJumperModel.osim``, has the same skeleton and paths but stronger, longer-fibred
+  vasti, gastrocnemii and soleus. For each of our MTUs listed in ``JUMPING_SOURCES`` we take
+  Fmax x (that model's Fmax of its lumped actuator / gait2392's summed Fmax of the muscles it
+  lumps) and l_opt x (its l_opt / gait2392's l_opt of the same actuator), with the tendon slack
+  length shortened so that l_opt + tendon slack is unchanged (the jumping model keeps these sums
+  to 1 mm, which the script checks). Other MTUs keep gait2392's values.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import re
 import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -102,6 +113,16 @@ ACTUATORS: list[tuple[str, str, str, list[tuple[str, float]]]] = [
     ("ext_dig", "EXTDG", "ext_dig", []),
     ("ext_hal", "EXTDG", "ext_hal", []),
 ]
+
+# jumper MTU -> (DynamicJumperModel actuator, the gait2392 muscles whose summed Fmax it lumps;
+# the lumping is that model's: e.g. its vas_int carries 5000 N for gait2392's three vasti)
+_VASTI = ("vas_med", "vas_int", "vas_lat")
+JUMPING_SOURCES: dict[str, tuple[str, tuple[str, ...]]] = {
+    **dict.fromkeys(_VASTI, ("vas_int", _VASTI)),
+    **dict.fromkeys(("med_gas", "lat_gas"), ("med_gas", ("med_gas", "lat_gas"))),
+    "soleus": ("soleus", ("soleus",)),
+    **dict.fromkeys(("med_ham", "bifemlh"), ("bifemlh", ("semimem", "semiten", "bifemlh"))),
+}
 
 # gait2392 coordinate -> jumper joint (same sign conventions)
 COORD_MAP = {"knee_angle": "knee", "hip_flexion": "hip", "ankle_angle": "ankle",
@@ -183,6 +204,47 @@ class Gait2392:
             }
 
 
+def read_thelen_parameters(path: Path) -> dict[str, dict[str, float]]:
+    """Fmax, l_opt, tendon slack of every Thelen2003Muscle in an .osim file. A regular-expression
+    scan, because DynamicJumperModel.osim has element names (``HuntCrossleyForce::...``) that
+    are not well-formed XML."""
+    text = path.read_text(errors="replace")
+    out = {}
+    for m in re.finditer(r'<Thelen2003Muscle name="([^"]+)">(.*?)</Thelen2003Muscle>', text, re.S):
+        name, body = m.groups()
+        vals = {}
+        for key, tag in (("fmax", "max_isometric_force"), ("lopt", "optimal_fiber_length"),
+                         ("lts", "tendon_slack_length")):
+            hit = re.search(rf"<{tag}>\s*([^<\s]+)\s*</{tag}>", body)
+            if hit is None:
+                raise ValueError(f"{path}: muscle {name} has no <{tag}>")
+            vals[key] = float(hit.group(1))
+        out[name] = vals
+    if not out:
+        raise ValueError(f"{path}: no Thelen2003Muscle found")
+    return out
+
+
+def jumping_strength(osim: Gait2392, jumping: dict[str, dict[str, float]], name: str,
+                     side: str) -> tuple[float, float, str] | None:
+    """(Fmax factor, l_opt factor, note) for jumper MTU ``name`` from the jumping model, or None
+    if it keeps gait2392's values (see the module docstring)."""
+    if name not in JUMPING_SOURCES:
+        return None
+    actuator, lumped = JUMPING_SOURCES[name]
+    src = jumping.get(f"{actuator}_{side}")
+    if src is None:
+        raise ValueError(f"jumping model has no actuator {actuator}_{side}")
+    gait_act = osim.muscles[f"{actuator}_{side}"]
+    if abs(src["lopt"] + src["lts"] - gait_act["lopt"] - gait_act["lts"]) > 1e-3:
+        raise ValueError(f"{actuator}_{side}: l_opt + tendon slack differs from gait2392's")
+    f_factor = src["fmax"] / sum(osim.muscles[f"{m}_{side}"]["fmax"] for m in lumped)
+    l_factor = src["lopt"] / gait_act["lopt"]
+    return f_factor, l_factor, (f"Fmax x {f_factor:.4f}, l_opt x {l_factor:.4f} from "
+                                f"{actuator}_{side} of DynamicJumperModel.osim "
+                                "(Anderson & Pandy 1999)")
+
+
 def fit_knee_centre(osim: Gait2392, side: str) -> tuple[np.ndarray, np.ndarray, float]:
     """Least-squares fixed knee centre: c_f (femur frame) and c_t (tibia frame), 2-D, metres.
 
@@ -212,8 +274,9 @@ def z0(p: np.ndarray) -> np.ndarray:
     return np.array([p[0], p[1], p[2] if KEEP_Z else 0.0])
 
 
-def build(osim_path: Path, out_root: Path) -> dict:
+def build(osim_path: Path, out_root: Path, strength_path: Path | None = None) -> dict:
     osim = Gait2392(osim_path)
+    jumping = read_thelen_parameters(strength_path) if strength_path is not None else None
     s_len = SUBJECT_HEIGHT_M / SOURCE_HEIGHT_M
     m_src = sum(b[0] for b in osim.bodies.values())
     s_mass = SUBJECT_MASS_KG / m_src
@@ -308,8 +371,15 @@ def build(osim_path: Path, out_root: Path) -> dict:
                                      for o, share in extra)
             note = f"{rep}_{side}" + "".join(f" + {share:g} {o}_{side} Fmax" for o, share in extra)
             jname = f"{name}_{side}"
+            lopt, lts = src["lopt"], src["lts"]
+            strength = (jumping_strength(osim, jumping, name, side)
+                        if jumping is not None else None)
+            if strength is not None:
+                f_factor, l_factor, how = strength
+                fmax, lopt, lts = fmax * f_factor, lopt * l_factor, lopt + lts - lopt * l_factor
+                note = f"{note}; {how}"
             muscles.append(dict(name=jname, group=group, side=side, fmax_N=fmax * s_force,
-                                l_opt_m=src["lopt"] * s_len, tendon_slack_m=src["lts"] * s_len,
+                                l_opt_m=lopt * s_len, tendon_slack_m=lts * s_len,
                                 pennation_rad=src["penn"], vmax_lopt_per_s=src["vmax"],
                                 source=f"{note}; {CITE}; scaled"))
             order = 0
@@ -395,7 +465,11 @@ def build(osim_path: Path, out_root: Path) -> dict:
         "EXTDG: ext_dig, ext_hal. Lumped MTUs keep the l_opt/tendon slack of the path part.",
         f"l_opt, tendon slack x {s_len:.6f}; Fmax x {s_force:.6f} (mass ratio^(2/3));",
         "pennation and vmax (10 l_opt/s, gait2392 Thelen default) unchanged.",
-    ])
+    ] + ([
+        "Jumping strength: VAS, GAS, soleus and HAM take Fmax and l_opt (tendon slack shortened,",
+        "l_opt + slack kept) from Anderson & Pandy's (1999) jumping model DynamicJumperModel.osim",
+        "(factors in each row's source; studies/build_jumper_data.py --strength-from).",
+    ] if jumping is not None else []))
     write_csv(out_root / "data" / "jumper_muscle_paths.csv", points, header_common + [
         "Path points in the jumper segment frames (see jumper_anthropometry.csv), metres.",
         "No wrapping surfaces (gait2392 has none). Conditional via points active in upright",
@@ -456,6 +530,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("osim", type=Path, help="path to gait2392_thelen2003muscle.osim")
     ap.add_argument("--out-root", type=Path, default=ROOT, help="root for data/ and urdf/")
+    ap.add_argument("--strength-from", type=Path, default=None,
+                    help="DynamicJumperModel.osim: take the jumping model's strength for VAS, "
+                         "GAS, soleus and HAM (see the module docstring)")
     ap.add_argument("--drop-z", action="store_true",
                     help="project every point onto z = 0 (pure sagittal projection)")
     args = ap.parse_args(argv)
@@ -463,7 +540,9 @@ def main(argv: list[str] | None = None) -> int:
     KEEP_Z = not args.drop_z
     if not args.osim.is_file():
         ap.error(f"no such file: {args.osim}")
-    info = build(args.osim, args.out_root)
+    if args.strength_from is not None and not args.strength_from.is_file():
+        ap.error(f"no such file: {args.strength_from}")
+    info = build(args.osim, args.out_root, args.strength_from)
     tot = sum(r["mass_kg"] for r in info["segments"])
     c_f, c_t, rms = info["knee"]["r"]
     print(f"segments: {len(info['segments'])}, total mass {tot:.4f} kg, "

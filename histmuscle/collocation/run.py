@@ -66,6 +66,8 @@ never recovered)."""
 CONTINUATION = (1.0, 0.1, 0.01, 0.001, 0.0)
 """Weights of the tracking term (of the warm start's kinematics and GRF) in the predictive
 continuation; the last stage (0) is the pure predictive problem."""
+CONTINUATION_FROM_SOLUTION = (0.001, 0.0)
+"""The continuation when warm-started from an earlier solution (``warm_start_dir``)."""
 
 
 def _write_csv(path: Path, cols: dict[str, np.ndarray]) -> None:
@@ -154,12 +156,20 @@ def reference_from_dir(track_dir: str | Path, cm: CollocationModel, nodes: int) 
 
 
 def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
-                ref: dict | None, warm_start_out: str | Path | None) -> tuple[dict, dict]:
+                ref: dict | None, warm_start_out: str | Path | None,
+                warm_start_dir: str | Path | None = None) -> tuple[dict, dict]:
     """(consistent guess, info) -- see the module docstring."""
     from histmuscle.simulate.jumper import simulate_jump
 
     info: dict[str, Any] = {}
-    if ref is not None and "u" in ref:
+    if warm_start_dir is not None:
+        prev = reference_from_dir(warm_start_dir, cm, nodes)
+        if "u" not in prev:
+            raise ValueError(f"{warm_start_dir}: muscles.csv with every MTU's excitation "
+                             "column is needed for a warm start")
+        U, T = prev["u"], prev["T"]
+        info["warm_start"] = f"excitations of {warm_start_dir}"
+    elif ref is not None and "u" in ref:
         U, T = ref["u"], ref["T"]
         info["warm_start"] = "reference excitations"
     else:
@@ -185,7 +195,8 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
                      print_level: int = 0, tol: float = 1e-6,
                      scheme: Any = DEFAULT_SCHEME, ipopt_options: dict | None = None,
                      cm: CollocationModel | None = None,
-                     continuation: tuple = CONTINUATION) -> dict:
+                     continuation: tuple | None = None,
+                     warm_start_dir: str | Path | None = None) -> dict:
     """Solve the predictive countermovement jump (or track ``track_dir``); write ``out_dir``.
 
     ``warm_start_out``: if given, the warm-start forward simulation is written there (the
@@ -198,6 +209,12 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     predictive problem ``continuation`` (status, iterations, time of each stage; the
     top-level ``iterations`` and ``solve_time_s`` are their sums and ``status`` is the last
     stage's). ``max_iter`` is per stage.
+
+    ``warm_start_dir``: start from the excitations and take-off time of an earlier solution
+    (a ``collocate`` output at any node count, or a ``simulate``/``jump`` folder), integrated
+    at this node count as above, instead of the default jump. The predictive continuation
+    then defaults to :data:`CONTINUATION_FROM_SOLUTION` (the start is already near an
+    optimum), else to :data:`CONTINUATION`.
     """
     from histmuscle.model.posture import standing_posture
 
@@ -209,7 +226,9 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     cm = cm if cm is not None else CollocationModel(muscle_model)
     t_model = time.perf_counter() - t0
     ref = reference_from_dir(track_dir, cm, nodes) if track_dir is not None else None
-    guess, info = _warm_start(cm, nodes, posture, scheme, ref, warm_start_out)
+    guess, info = _warm_start(cm, nodes, posture, scheme, ref, warm_start_out, warm_start_dir)
+    if continuation is None:
+        continuation = CONTINUATION if warm_start_dir is None else CONTINUATION_FROM_SOLUTION
     t0 = time.perf_counter()
     if ref is None:  # predictive, with the continuation from the warm start
         nlp = build_jump(cm, nodes, guess=guess, posture=posture, scheme=scheme,

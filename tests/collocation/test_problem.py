@@ -198,3 +198,31 @@ def test_replay_excitation_is_the_backward_euler_hold(cm: CollocationModel) -> N
     assert np.allclose(f(0.1), u[1, cm.group_index])
     assert np.allclose(f(0.1001), u[2, cm.group_index])
     assert np.allclose(f(1.0), u[-1, cm.group_index])
+
+
+def test_warm_start_from_a_previous_run_is_feasible(cm: CollocationModel, tmp_path) -> None:
+    """``warm_start_dir``: the excitations and take-off time of an earlier run's folder (here a
+    forward simulation written by ``histmuscle simulate``), integrated at another node count,
+    start the NLP feasible; a folder without excitations is refused by name."""
+    from histmuscle.collocation.run import DEFAULT_SCHEME, _warm_start
+    from histmuscle.simulate.jumper import simulate_to_dir
+
+    run = tmp_path / "run"
+    summary = simulate_to_dir("hill", None, 1.0, str(run))
+    post = standing_posture()
+    N = 40  # KINSOL needs h below ~30 ms on the stiff contact
+    g, info = _warm_start(cm, N, post, DEFAULT_SCHEME, None, None, warm_start_dir=run)
+    assert info["warm_start"].startswith("excitations of")
+    assert g["T"] == pytest.approx(summary["takeoff_time_s"])
+    nlp = build_jump(cm, n_nodes=N, guess=g, T_bounds=(0.1, 1.0), scheme=DEFAULT_SCHEME,
+                     posture=post)
+    f = ca.Function("g", [nlp.problem["x"]], [nlp.problem["g"]])
+    gv = np.array(f(nlp.w0)).ravel()[:nlp.info["n_dynamics_constraints"]]
+    assert np.max(np.abs(gv)) < 1e-6
+
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    for name in ("summary.json", "kinematics.csv", "grf.csv"):
+        (bare / name).write_bytes((run / name).read_bytes())
+    with pytest.raises(ValueError, match="muscles.csv"):
+        _warm_start(cm, N, post, DEFAULT_SCHEME, None, None, warm_start_dir=bare)

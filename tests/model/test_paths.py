@@ -77,10 +77,13 @@ def test_table_has_the_papers_25_mtus_per_leg(setup):
         groups = Counter(g for g, s in zip(table.groups, table.sides, strict=True) if s == side)
         assert dict(groups) == PAPER_GROUPS
     assert np.all(table.vmax_lopt_per_s == 10.0)
-    # scaled gait2392 numbers: soleus l_opt 0.05 m x 0.9, tendon slack 0.25 m x 0.9
+    # soleus: Anderson & Pandy's jumping-model l_opt 0.08 m x 0.9 (DynamicJumperModel.osim),
+    # tendon slack shortened so that l_opt + slack keeps gait2392's 0.30 m x 0.9; tib_post
+    # keeps gait2392's 0.031 m x 0.9
     i = table.index("soleus_r")
-    assert table.l_opt_m[i] == pytest.approx(0.045)
-    assert table.tendon_slack_m[i] == pytest.approx(0.225)
+    assert table.l_opt_m[i] == pytest.approx(0.072)
+    assert table.l_opt_m[i] + table.tendon_slack_m[i] == pytest.approx(0.27)
+    assert table.l_opt_m[table.index("tib_post_r")] == pytest.approx(0.0279)
     with pytest.raises(KeyError, match="available"):
         table.index("biceps_r")
 
