@@ -1,7 +1,11 @@
 """Benchmark of the direct collocation of the jump (not a test): build and solve times.
 
 Run: ``OPENBLAS_NUM_THREADS=1 python bench/bench_collocation.py [--plugins hill,hill_fd_fe_smooth]
-[--nodes 50,100] [--max-iter 3000] [--out DIR] [--no-replay]``.
+[--nodes 50,100] [--max-iter 3000] [--out DIR] [--no-replay] [--warm-start DIR] [--refine]``.
+
+``--warm-start DIR``: every plugin's coarsest mesh starts from DIR (e.g. a shooting run,
+``histmuscle collocate --warm-start``); ``--refine``: each finer mesh starts from the
+previous mesh's solution (interpolated), and the ``total s`` column adds the coarser solves.
 
 For each plugin and node count, :func:`histmuscle.collocation.run.collocate_to_dir` solves the
 predictive countermovement jump (warm start, continuation, IPOPT with MUMPS and the exact
@@ -23,11 +27,11 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 def run_one(plugin: str, nodes: int, out: Path, max_iter: int, replay: bool,
-            max_wall_s: float) -> dict:
+            max_wall_s: float, warm_start: Path | None = None) -> dict:
     from histmuscle.collocation.run import collocate_to_dir
 
     return collocate_to_dir(plugin, nodes, out / f"{plugin}_{nodes}", max_iter=max_iter,
-                            replay_solution=replay,
+                            replay_solution=replay, warm_start_dir=warm_start,
                             ipopt_options={"max_wall_time": float(max_wall_s)})
 
 
@@ -45,22 +49,31 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--max-wall-s", type=float, default=600.0,
                     help="IPOPT wall-time limit per continuation stage (the targets are "
                          "5 min for hill and 10 min for the smooth plugin at 100 nodes)")
+    ap.add_argument("--warm-start", type=Path, default=None,
+                    help="start every plugin's coarsest mesh from this run folder")
+    ap.add_argument("--refine", action="store_true",
+                    help="start each finer mesh from the previous mesh's solution")
     args = ap.parse_args(argv)
     out = args.out if args.out is not None else Path(tempfile.mkdtemp(prefix="bench_colloc_"))
     rows = []
     for plugin in args.plugins.split(","):
-        for n in (int(z) for z in args.nodes.split(",")):
-            s = run_one(plugin, n, out, args.max_iter, not args.no_replay, args.max_wall_s)
+        start, total = args.warm_start, 0.0
+        for n in sorted(int(z) for z in args.nodes.split(",")):
+            s = run_one(plugin, n, out, args.max_iter, not args.no_replay, args.max_wall_s,
+                        start)
             build = (s.get("model_build_time_s") or 0.0) + (s.get("nlp_build_time_s") or 0.0)
-            rows.append((plugin, n, build, s["iterations"], s["solve_time_s"], s["status"],
-                         s["jump_height_m"], s.get("resim_hip_height_rmse_m")))
+            total = (total if args.refine else 0.0) + build + s["solve_time_s"]
+            rows.append((plugin, n, build, s["iterations"], s["solve_time_s"], total,
+                         s["status"], s["jump_height_m"], s.get("resim_hip_height_rmse_m")))
             print(rows[-1], flush=True)
+            if args.refine:
+                start = out / f"{plugin}_{n}"
     print(f"predictive CMJ by direct collocation (exact Hessian, MUMPS), one core; files: {out}")
     print(f"{'plugin':<18} {'nodes':>5} {'build s':>8} {'iter':>5} {'solve s':>8} "
-          f"{'status':<28} {'jump m':>7} {'resim cm':>8}")
+          f"{'total s':>8} {'status':<28} {'jump m':>7} {'resim cm':>8}")
     for r in rows:
-        print(f"{r[0]:<18} {r[1]:5d} {r[2]:8.1f} {r[3]:5d} {r[4]:8.1f} {r[5]:<28} "
-              f"{_fmt(r[6], '7.3f')} {_fmt(None if r[7] is None else 100 * r[7], '8.2f')}")
+        print(f"{r[0]:<18} {r[1]:5d} {r[2]:8.1f} {r[3]:5d} {r[4]:8.1f} {r[5]:8.1f} {r[6]:<28} "
+              f"{_fmt(r[7], '7.3f')} {_fmt(None if r[8] is None else 100 * r[8], '8.2f')}")
 
 
 if __name__ == "__main__":

@@ -18,7 +18,8 @@ output.
    continuation at 0.01, IPOPT wandered off with huge dual infeasibility; L-BFGS did not
    converge either);
 3. ``summary.json``, ``kinematics.csv``, ``grf.csv``, ``muscles.csv`` (node values, the
-   columns of ``histmuscle simulate``) and, with ``replay_solution``, the optimal excitations
+   columns of ``histmuscle simulate``), ``solution.npz`` (every node array, the warm start
+   of a finer mesh: ``warm_start_dir``) and, with ``replay_solution``, the optimal excitations
    replayed in the forward simulator (:class:`histmuscle.simulate.jumper.Jumper` with a
    per-MTU excitation callable, held piecewise constant as the NLP's backward-Euler
    activation dynamics see it): ``resim_hip_height_rmse_m`` is the
@@ -66,6 +67,9 @@ never recovered)."""
 CONTINUATION = (1.0, 0.1, 0.01, 0.001, 0.0)
 """Weights of the tracking term (of the warm start's kinematics and GRF) in the predictive
 continuation; the last stage (0) is the pure predictive problem."""
+TAKEOFF_GRF_BW = 0.05
+"""Vertical GRF (body weights) below which the predictive stance counts as ended (without
+this constraint two optima ended the stance mid-push, at 0.8 and 1.4 BW)."""
 CONTINUATION_FROM_SOLUTION = (0.001, 0.0)
 """The continuation when warm-started from an earlier solution (``warm_start_dir``)."""
 
@@ -155,6 +159,27 @@ def reference_from_dir(track_dir: str | Path, cm: CollocationModel, nodes: int) 
     return ref
 
 
+SOLUTION_FILE = "solution.npz"
+"""Node arrays of a collocation solution (guess layout: rows x nodes), for warm starts."""
+_GUESS_KEYS = ("q", "v", "a", "x", "u", "vm", "grf", "com_y")
+
+
+def interpolated_solution(path: Path, nodes: int) -> dict[str, Any]:
+    """A guess at ``nodes`` nodes from a saved solution (:data:`SOLUTION_FILE`): every node
+    array linearly interpolated in normalised time, the same stance duration ``T``. Not
+    feasible on the new mesh, but close to its optimum (mesh refinement)."""
+    with np.load(path) as z:
+        arrays = {k: np.atleast_2d(z[k]) for k in _GUESS_KEYS}
+        T = float(z["T"])
+    n_old = arrays["q"].shape[1]
+    s_old, s_new = np.linspace(0.0, 1.0, n_old), np.linspace(0.0, 1.0, nodes)
+    guess: dict[str, Any] = {k: np.stack([np.interp(s_new, s_old, row) for row in a])
+                             for k, a in arrays.items()}
+    guess["com_y"] = guess["com_y"][0]
+    guess["T"] = np.array([T])
+    return guess
+
+
 def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
                 ref: dict | None, warm_start_out: str | Path | None,
                 warm_start_dir: str | Path | None = None) -> tuple[dict, dict]:
@@ -162,7 +187,13 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
     from histmuscle.simulate.jumper import simulate_jump
 
     info: dict[str, Any] = {}
-    if warm_start_dir is not None:
+    saved = Path(warm_start_dir) / SOLUTION_FILE if warm_start_dir is not None else None
+    if saved is not None and saved.is_file():
+        guess = interpolated_solution(saved, nodes)
+        if guess["x"].shape[0] == cm.layout.size:  # same plugin: refine the mesh
+            info["warm_start"] = f"solution in {warm_start_dir}, interpolated to {nodes} nodes"
+            return guess, info
+    if warm_start_dir is not None:  # another plugin's solution, or a simulation
         prev = reference_from_dir(warm_start_dir, cm, nodes)
         if "u" not in prev:
             raise ValueError(f"{warm_start_dir}: muscles.csv with every MTU's excitation "
@@ -196,7 +227,8 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
                      scheme: Any = DEFAULT_SCHEME, ipopt_options: dict | None = None,
                      cm: CollocationModel | None = None,
                      continuation: tuple | None = None,
-                     warm_start_dir: str | Path | None = None) -> dict:
+                     warm_start_dir: str | Path | None = None,
+                     takeoff_grf_bw: float | None = TAKEOFF_GRF_BW) -> dict:
     """Solve the predictive countermovement jump (or track ``track_dir``); write ``out_dir``.
 
     ``warm_start_out``: if given, the warm-start forward simulation is written there (the
@@ -210,11 +242,14 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     top-level ``iterations`` and ``solve_time_s`` are their sums and ``status`` is the last
     stage's). ``max_iter`` is per stage.
 
-    ``warm_start_dir``: start from the excitations and take-off time of an earlier solution
-    (a ``collocate`` output at any node count, or a ``simulate``/``jump`` folder), integrated
-    at this node count as above, instead of the default jump. The predictive continuation
-    then defaults to :data:`CONTINUATION_FROM_SOLUTION` (the start is already near an
-    optimum), else to :data:`CONTINUATION`.
+    ``takeoff_grf_bw``: the predictive stance ends at take-off, the vertical ground reaction
+    at T at most this (body weights; None: no such constraint, T may end mid-push).
+    ``warm_start_dir``: start from an earlier run's folder instead of the default jump: a
+    ``collocate`` output of the same plugin (its :data:`SOLUTION_FILE`, interpolated to this
+    node count: mesh refinement), else (another plugin's solution, a ``simulate``/``jump``
+    folder) its excitations and take-off time, integrated at this node count as above. The
+    predictive continuation then defaults to :data:`CONTINUATION_FROM_SOLUTION` (the start is
+    already near an optimum), else to :data:`CONTINUATION`.
     """
     from histmuscle.model.posture import standing_posture
 
@@ -231,8 +266,11 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         continuation = CONTINUATION if warm_start_dir is None else CONTINUATION_FROM_SOLUTION
     t0 = time.perf_counter()
     if ref is None:  # predictive, with the continuation from the warm start
+        takeoff_N = (None if takeoff_grf_bw is None
+                     else float(takeoff_grf_bw) * cm.mass_kg * G)
         nlp = build_jump(cm, nodes, guess=guess, posture=posture, scheme=scheme,
-                         track=guess_reference(guess), predictive=True)
+                         track=guess_reference(guess), predictive=True,
+                         takeoff_grf_N=takeoff_N)
     else:
         nlp = build_jump(cm, nodes, guess=guess, posture=posture, scheme=scheme, track=ref)
     t_build = time.perf_counter() - t0
@@ -311,7 +349,8 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         mus[f"{name}_excitation"] = u_mtu[:, k]
         mus[f"{name}_fibre_length_m"] = sol.x[:, il * n + k] * cm.params.l_opt_m[k]
     _write_csv(out / "muscles.csv", mus)
-    np.save(out / "w_opt.npy", sol.stats["w_opt"])
+    np.savez(out / SOLUTION_FILE, T=float(sol.time_s[-1]), q=sol.q.T, v=sol.v.T, a=sol.a.T,
+             x=sol.x.T, u=sol.u.T, vm=sol.vm.T, grf=GRF, com_y=C[1])
     summary["total_wall_time_s"] = time.perf_counter() - t_all
     summary = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
                for k, v in summary.items()}

@@ -258,7 +258,13 @@ def _time_limit(seconds: float):
         yield
         return
 
+    expired = []
+
     def expire(signum, frame):
+        # CVODES treats a failed callback as recoverable and may swallow this exception:
+        # fire again shortly, and check the flag after the block
+        expired.append(True)
+        signal.setitimer(signal.ITIMER_REAL, 0.05)
         raise TimeoutError(f"simulation exceeded {seconds} s")
 
     previous = signal.signal(signal.SIGALRM, expire)
@@ -268,6 +274,8 @@ def _time_limit(seconds: float):
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
+    if expired:
+        raise TimeoutError(f"simulation exceeded {seconds} s")
 
 
 def tracking_errors(traj, target: TrackingTarget) -> dict[str, float]:

@@ -226,3 +226,22 @@ def test_warm_start_from_a_previous_run_is_feasible(cm: CollocationModel, tmp_pa
         (bare / name).write_bytes((run / name).read_bytes())
     with pytest.raises(ValueError, match="muscles.csv"):
         _warm_start(cm, N, post, DEFAULT_SCHEME, None, None, warm_start_dir=bare)
+
+
+def test_interpolated_solution_refines_the_mesh(tmp_path) -> None:
+    """A saved solution (``solution.npz``) re-sampled on a finer mesh: node arrays that are
+    linear in time come back exactly at the new nodes, T and the layout are kept."""
+    from histmuscle.collocation.run import SOLUTION_FILE, interpolated_solution
+
+    n_old, n_new, T = 5, 9, 0.7
+    s = np.linspace(0.0, 1.0, n_old)
+    rows = {"q": 13, "v": 13, "a": 13, "x": 100, "u": 13, "vm": 50, "grf": 2}
+    arrays = {k: np.outer(np.arange(1, r + 1), s) + 0.5 for k, r in rows.items()}
+    np.savez(tmp_path / SOLUTION_FILE, T=T, com_y=0.9 - 0.1 * s, **arrays)
+    g = interpolated_solution(tmp_path / SOLUTION_FILE, n_new)
+    s_new = np.linspace(0.0, 1.0, n_new)
+    for k, r in rows.items():
+        assert g[k].shape == (r, n_new)
+        assert np.allclose(g[k], np.outer(np.arange(1, r + 1), s_new) + 0.5)
+    assert np.allclose(g["com_y"], 0.9 - 0.1 * s_new)
+    assert float(g["T"][0]) == T
