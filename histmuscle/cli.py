@@ -130,7 +130,8 @@ def cmd_collocate(args: argparse.Namespace) -> int:
 
     summary = collocate_to_dir(args.muscle_model, args.nodes, args.out, args.warm_start_out,
                                track_dir=args.track, hessian=args.hessian,
-                               max_iter=args.max_iter, warm_start_dir=args.warm_start)
+                               max_iter=args.max_iter, warm_start_dir=args.warm_start,
+                               print_level=5 if args.verbose else 0)
     for k, v in summary.items():
         print(f"{k:26s} {v}")
     return 0
@@ -220,6 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="IPOPT iterations per continuation stage")
     p.add_argument("--hessian", choices=("exact", "limited-memory"), default="exact",
                    help="IPOPT Hessian (limited-memory does not converge on the jump)")
+    p.add_argument("--verbose", action="store_true", help="print IPOPT's iterations")
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=cmd_collocate)
 
