@@ -6,9 +6,12 @@ output.
 1. warm start: the forward simulation of the default jump (``data/default_excitations.json``,
    plugin ``hill``: with the history plugins these excitations do not make a jump) gives the
    stance duration and the group excitations at the nodes; with ``track_dir`` the reference's
-   own excitations (``muscles.csv``) and take-off time are used instead. The NLP's own
-   discretised dynamics are then integrated node by node for these excitations
-   (:func:`histmuscle.collocation.problem.consistent_guess`), so IPOPT starts feasible;
+   own excitations (``muscles.csv``) and take-off time are used instead, and with
+   ``warm_start_dir`` those of an earlier run. The NLP's own discretised dynamics are then
+   integrated node by node for these excitations
+   (:func:`histmuscle.collocation.problem.consistent_guess`), so IPOPT starts feasible; or an
+   earlier solution of the same plugin is interpolated to the new mesh
+   (:func:`interpolated_solution`);
 2. :func:`histmuscle.collocation.problem.build_jump` (predictive: maximum height; with
    ``track_dir``: least-squares tracking of the reference's joint angles, hip height and GRF),
    solved with IPOPT (MUMPS, exact Hessian, monotone barrier). The predictive problem is
