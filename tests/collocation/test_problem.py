@@ -245,3 +245,19 @@ def test_interpolated_solution_refines_the_mesh(tmp_path) -> None:
         assert np.allclose(g[k], np.outer(np.arange(1, r + 1), s_new) + 0.5)
     assert np.allclose(g["com_y"], 0.9 - 0.1 * s_new)
     assert float(g["T"][0]) == T
+
+
+def test_takeoff_constraint_bounds_the_final_vertical_grf(cm: CollocationModel) -> None:
+    """``takeoff_grf_N``: the predictive NLP gets one more constraint, the vertical GRF at the
+    last node, bounded above by that force (evaluated by the NLP's own constraint function)."""
+    from histmuscle.collocation.problem import consistent_guess
+
+    post = standing_posture()
+    N, T = 8, 0.2
+    g = consistent_guess(cm, np.full((13, N), 0.05), T, post)
+    free = build_jump(cm, n_nodes=N, guess=g, T_bounds=(0.1, 1.0))
+    cut = build_jump(cm, n_nodes=N, guess=g, T_bounds=(0.1, 1.0), takeoff_grf_N=35.0)
+    assert cut.ubg.size == free.ubg.size + 1
+    assert cut.ubg[-1] == 35.0 and cut.lbg[-1] == -np.inf
+    f = ca.Function("g", [cut.problem["x"]], [cut.problem["g"]])
+    assert float(np.array(f(cut.w0)).ravel()[-1]) == pytest.approx(g["grf"][1, -1], rel=1e-6)
