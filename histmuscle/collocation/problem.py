@@ -683,11 +683,15 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
     ``stats["w_opt"]`` of the same NLP layout; ``p`` the NLP parameter (``beta`` of
     :func:`build_jump`, default 0). The solver is cached on the NLP per option set (building
     it costs ~30 s at 50 nodes). ``stats`` gets IPOPT's final primal and dual infeasibilities
-    (``inf_pr``, ``inf_du``) and the largest unscaled constraint violation."""
+    (``inf_pr``, ``inf_du``) and the largest unscaled constraint violation.
+
+    Termination: ``tol``, or IPOPT's "acceptable" level once the objective has changed by less
+    than 1e-4 (relative) for 10 iterations: on the 100-node jump the tail past that point
+    took 300 of 441 s for 0.5 % of the objective (1.7 mm of jump height)."""
     ipopt = {"max_iter": max_iter, "tol": tol, "print_level": print_level,
              "linear_solver": "mumps", "hessian_approximation": hessian,
-             "mu_strategy": "adaptive", "acceptable_tol": 1e-4,
-             "acceptable_iter": 50, "nlp_scaling_method": "gradient-based"}
+             "mu_strategy": "adaptive", "acceptable_tol": 1e-3, "acceptable_iter": 10,
+             "acceptable_obj_change_tol": 1e-4, "nlp_scaling_method": "gradient-based"}
     if extra:
         ipopt.update(extra)
     opts = {"expand": expand, "print_time": False, "ipopt": ipopt}

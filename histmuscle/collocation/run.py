@@ -61,13 +61,10 @@ __all__ = ["collocate_to_dir", "read_csv", "reference_from_dir", "replay"]
 DEFAULT_SCHEME = SKELETON_SCHEME
 """Skeleton discretisation (see :data:`histmuscle.collocation.problem.SKELETON_SCHEME`)."""
 IPOPT_WARM = {"bound_push": 1e-8, "bound_frac": 1e-8, "mu_init": 1e-4,
-              "mu_strategy": "monotone", "acceptable_tol": 1e-3, "acceptable_iter": 10,
-              "acceptable_obj_change_tol": 1e-4}
-"""IPOPT options: keep the (feasible) warm start instead of pushing it off the bounds, a
+              "mu_strategy": "monotone"}
+"""IPOPT options: keep the (feasible) warm start instead of pushing it off the bounds, and a
 monotone barrier (the adaptive strategy raised mu to ~25 within 3 iterations on the jump and
-never recovered), and stop at IPOPT's "acceptable" level once the objective has changed by
-less than 1e-4 (relative) for 10 iterations: on the 100-node jump the tail past that point
-took 300 of 441 s for 0.5 % of the objective (1.7 mm of jump height)."""
+never recovered). Termination: :func:`histmuscle.collocation.problem.solve`."""
 
 
 CONTINUATION = (1.0, 0.1, 0.01, 0.001, 0.0)

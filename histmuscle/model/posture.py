@@ -110,17 +110,20 @@ class JointPassive:
                                       - m.exp(s * (q_joint - m.const(hi))))
         return lim - m.const(ks) * q_joint - m.const(c) * v_joint
 
-    def torques(self, body: Body, q: Any, v: Any, m: MathNamespace = NUMPY) -> Any:
+    def torques(self, body: Body, q: Any, v: Any, m: MathNamespace = NUMPY,
+                arrays: tuple[np.ndarray, ...] | None = None) -> Any:
         """Passive generalised torques (nv,), N m, at ``(q, v)`` (zero on the base); numpy
-        arrays, or CasADi SX symbols with ``m = casadi_namespace()``."""
-        arrays = self.arrays(body)
-        idx = [int(i) for i in arrays[0]]
+        arrays, or CasADi SX symbols with ``m = casadi_namespace()``. ``arrays``:
+        :meth:`arrays` of ``body``, computed once by callers on a hot path."""
+        arrays = self.arrays(body) if arrays is None else arrays
         if m is NUMPY:
+            idx: Any = arrays[0]
             tau = np.zeros(body.nv)
             q, v = np.asarray(q), np.asarray(v)
         else:
             import casadi as ca
 
+            idx = [int(i) for i in arrays[0]]
             tau = ca.SX.zeros(body.nv)
         tau[idx] = self.joint_torques(m, arrays, q[idx], v[idx])
         return tau
@@ -160,6 +163,7 @@ class _Statics:
             contact_params if contact_params is not None else ContactParams.from_json(
                 data_file("contact_default.json")))
         self.passive = passive
+        self._pj = passive.arrays(body)
         self.hip, self.knee = hip, knee
         self.com_forward = com_forward
         self.ankle = body.joint_id("ankle_r")
@@ -195,7 +199,7 @@ class _Statics:
         v = np.zeros(self.body.nv)
         tau = moment_arms(self.paths, self.data, q).T @ F
         tau += contact_dynamics(self.cm, self.model, self.data, q, v).generalized
-        tau += self.passive.torques(self.body, q, v)
+        tau += self.passive.torques(self.body, q, v, arrays=self._pj)
         return tau - pin.rnea(self.model, self.data, q, v, v)
 
     def com_offset(self, z: np.ndarray) -> float:

@@ -256,10 +256,7 @@ class Jumper:
     # -- passive torques ----------------------------------------------------------------------
     def passive_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Soft joint limits, springs and damping (nv,), N m (see :class:`JointPassive`)."""
-        idx = self._pj[0]  # arrays() once at set-up: this is the hot path
-        tau = np.zeros(self.nv)
-        tau[idx] = self.passive.joint_torques(NUMPY, self._pj, q[idx], v[idx])
-        return tau
+        return self.passive.torques(self.body, q, v, arrays=self._pj)  # arrays once: hot path
 
     # -- the right-hand side ------------------------------------------------------------------
     def evaluate(self, t: float, y: np.ndarray, d: dict, full: bool = False) -> dict[str, Any]:
