@@ -131,7 +131,8 @@ def cmd_collocate(args: argparse.Namespace) -> int:
     summary = collocate_to_dir(args.muscle_model, args.nodes, args.out, args.warm_start_out,
                                track_dir=args.track, hessian=args.hessian,
                                max_iter=args.max_iter, warm_start_dir=args.warm_start,
-                               print_level=5 if args.verbose else 0)
+                               print_level=5 if args.verbose else 0,
+                               **({"scheme": args.scheme} if args.scheme else {}))
     for k, v in summary.items():
         print(f"{k:26s} {v}")
     return 0
@@ -208,7 +209,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("collocate", help="direct collocation of the jump (CasADi + IPOPT)")
     p.add_argument("--muscle-model", choices=("hill", "hill_fd_fe_smooth"), default="hill")
-    p.add_argument("--nodes", type=int, default=50)
+    p.add_argument("--nodes", type=int, default=50,
+                   help="mesh points including t = 0 (radauD: 1 + K * D for K intervals)")
+    p.add_argument("--scheme", default=None,
+                   help="collocation scheme: radau2, radau3 (Radau IIA, every state), or "
+                        "backward_euler / trapezoidal (skeleton; muscles backward Euler); "
+                        "default: histmuscle.collocation.run.DEFAULT_SCHEME")
     p.add_argument("--warm-start", type=Path, default=None,
                    help="start from an earlier solution's folder (a `collocate` output at any "
                         "node count, or a `simulate`/`jump` output) instead of the default jump")

@@ -46,6 +46,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from histmuscle.collocation.mesh import Mesh, scheme_degree
 from histmuscle.collocation.path_surrogates import PathSurrogates, fit_path_surrogates
 from histmuscle.collocation.symbolic_body import SymbolicBody
 from histmuscle.maths import casadi_namespace
@@ -70,6 +71,7 @@ __all__ = [
     "default_scaling",
     "guess_from_trajectory",
     "guess_reference",
+    "mesh_of",
     "solve",
     "solve_continuation",
     "G",
@@ -77,6 +79,7 @@ __all__ = [
 
 G = 9.81
 MIN_EXCITATION = 0.01
+ACTIVATION_MAX = 1.2
 _RES_SCALE = 0.01  # dynamics residuals (N, N m) are imposed as res * _RES_SCALE = 0
 
 
@@ -289,7 +292,7 @@ class Scaling:
 
 
 def default_scaling(cm: CollocationModel, N: int, T: float,
-                    guess: dict | None = None) -> Scaling:
+                    guess: dict | None = None, n_intervals: int | None = None) -> Scaling:
     """Scales from a (consistent) guess where it has them, else typical values.
 
     q: 1 (rad, m); v, a, muscle-state rates: the largest magnitude per row over the guess
@@ -325,7 +328,8 @@ def default_scaling(cm: CollocationModel, N: int, T: float,
         if "xdot" in guess:
             xd = np.maximum(np.max(np.abs(guess["xdot"]), axis=1), 1.0)
     return Scaling(T=float(T), q=np.ones(cm.nq), v=v, a=a, x=xs, u=np.ones(cm.n_groups),
-                   vm=np.ones(n), xdot=xd, res=res, h=float(T) / (N - 1))
+                   vm=np.ones(n), xdot=xd, res=res,
+                   h=float(T) / (N - 1 if n_intervals is None else n_intervals))
 
 
 @dataclass
@@ -418,8 +422,10 @@ def _state_bounds(cm: CollocationModel, N: int) -> dict[str, tuple[np.ndarray, n
     xlo, xhi = [], []
     for k in cm.layout.names:
         if k == "activation":
-            xlo.append(np.full(n, MIN_EXCITATION))
-            xhi.append(np.ones(n))
+            # safeguards only: the dynamics keep a in [0.01, 1] for u in [0.01, 1], but a
+            # Radau polynomial's interior values overshoot where h >> the time constant
+            xlo.append(np.zeros(n))
+            xhi.append(np.full(n, ACTIVATION_MAX))
         elif k == "fibre_length":
             xlo.append(np.full(n, 0.2))
             xhi.append(np.full(n, 1.8))
@@ -440,27 +446,36 @@ def _state_bounds(cm: CollocationModel, N: int) -> dict[str, tuple[np.ndarray, n
     }
 
 
-def _defect(Z, D, h, scheme: str):
-    """Defects ``Z_{k+1} - Z_k - h * (rate)`` of one block (trapezoidal or backward Euler)."""
-    if scheme == "trapezoidal":
-        return Z[:, 1:] - Z[:, :-1] - 0.5 * h * (D[:, 1:] + D[:, :-1])
-    if scheme == "backward_euler":
-        return Z[:, 1:] - Z[:, :-1] - h * D[:, 1:]
-    raise ValueError(f"unknown collocation scheme {scheme!r}; choose from {SCHEMES}")
+def _block_schemes(scheme: Any, muscle_scheme: str | None) -> tuple[str, str, str]:
+    """(scheme of dq/dt = v, of dv/dt = a, of the muscle states) from ``scheme`` (one name or
+    a (q, v) pair) and ``muscle_scheme`` (None: backward Euler after one-step skeleton
+    schemes, the skeleton's own Radau scheme otherwise)."""
+    sq, sv = (scheme, scheme) if isinstance(scheme, str) else (str(scheme[0]), str(scheme[1]))
+    if muscle_scheme is None:
+        muscle_scheme = sv if scheme_degree(sv) > 1 else "backward_euler"
+    return sq, sv, str(muscle_scheme)
 
 
-def _skeleton_schemes(scheme: str | tuple[str, str]) -> tuple[str, str]:
-    """(scheme of dq/dt = v, scheme of dv/dt = a) from one name or a pair."""
-    if isinstance(scheme, str):
-        return scheme, scheme
-    sq, sv = scheme
-    return str(sq), str(sv)
+def mesh_of(n_nodes: int, scheme: Any = SKELETON_SCHEME, muscle_scheme: str | None = None
+            ) -> Mesh:
+    """The :class:`~histmuscle.collocation.mesh.Mesh` of ``n_nodes`` points that the schemes
+    share (ValueError if they differ in degree or the count does not fit)."""
+    return Mesh.for_schemes(n_nodes, *_block_schemes(scheme, muscle_scheme))
 
 
-def _dynamics_constraints(cm: CollocationModel, N: int, h, Q, V, A, X, U, VM,
+def _integral(mesh: Mesh, scheme: Any, muscle_scheme: str | None, duration: Any,
+              f: Any) -> Any:
+    """Integral over the stance of ``f`` (1, n_points) by the muscle scheme's quadrature."""
+    w = mesh.quadrature(_block_schemes(scheme, muscle_scheme)[2])
+    return duration * ca.mtimes(f, ca.DM(w))
+
+
+def _dynamics_constraints(cm: CollocationModel, mesh: Mesh, h, Q, V, A, X, U, VM,
                           scaling: Scaling | None = None, scheme: Any = SKELETON_SCHEME,
-                          muscle_scheme: str = "backward_euler"):
-    """Node residuals, fibre force balances and defects, scaled: (g list, F, GRF)."""
+                          muscle_scheme: str | None = None):
+    """Node residuals, fibre force balances, defects (``h``: interval length, s) and, on a
+    Radau mesh, the piecewise-constant excitations, scaled: (g list, F, GRF)."""
+    N = mesh.n_points
     node = cm.implicit_node_function().map(N)
     Umtu = ca.mtimes(ca.DM(cm.group_matrix), U)
     RES, XD, EQ, F, GRF = node(Q, V, A, X, Umtu, VM)
@@ -479,10 +494,14 @@ def _dynamics_constraints(cm: CollocationModel, N: int, h, Q, V, A, X, U, VM,
         return Z / ca.repmat(ca.DM(np.asarray(s, float)), 1, Z.shape[1])
 
     g = [ca.vec(div(RES, rs)), ca.vec(EQ)]
-    sq, sv = _skeleton_schemes(scheme)
-    g.append(ca.vec(div(_defect(Q, V, h, sq), dq)))
-    g.append(ca.vec(div(_defect(V, A, h, sv), dv)))
-    g.append(ca.vec(div(_defect(X, XD, h, muscle_scheme), dx)))
+    sq, sv, sx = _block_schemes(scheme, muscle_scheme)
+    g.append(ca.vec(div(mesh.defects(Q, V, h, sq), dq)))
+    g.append(ca.vec(div(mesh.defects(V, A, h, sv), dv)))
+    g.append(ca.vec(div(mesh.defects(X, XD, h, sx), dx)))
+    pairs = mesh.hold_pairs()
+    if pairs:
+        i, j = (list(z) for z in zip(*pairs, strict=True))
+        g.append(ca.vec(U[:, i] - U[:, j]))
     return g, F, GRF
 
 
@@ -507,7 +526,7 @@ def standing_guess(cm: CollocationModel, posture: Any, N: int) -> dict[str, np.n
 def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 0.3,
                    posture: Any = None, accel_weight: float = 1e-3,
                    velocity_weight: float = 1.0, scheme: Any = SKELETON_SCHEME,
-                   muscle_scheme: str = "backward_euler", scaled: bool = True) -> NLP:
+                   muscle_scheme: str | None = None, scaled: bool = True) -> NLP:
     """Quiet standing for ``duration_s`` from the standing posture (q fixed at t = 0, v = 0).
 
     Objective: ``h * sum(n_g u_g^2) + h * (accel_weight sum(a^2) + velocity_weight sum(v^2))``
@@ -519,15 +538,18 @@ def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 
 
         posture = standing_posture()
     N = n_nodes
-    h = duration_s / (N - 1)
+    mesh = mesh_of(N, scheme, muscle_scheme)
+    h = duration_s / mesh.n_intervals
     guess = standing_guess(cm, posture, N)
-    scaling = default_scaling(cm, N, duration_s) if scaled else None
+    scaling = default_scaling(cm, N, duration_s, n_intervals=mesh.n_intervals) \
+        if scaled else None
     w, T, Q, V, A, X, U, VM, unpack = _variables(cm, N, False, scaling)
-    g, _, _ = _dynamics_constraints(cm, N, h, Q, V, A, X, U, VM, scaling, scheme,
+    g, _, _ = _dynamics_constraints(cm, mesh, h, Q, V, A, X, U, VM, scaling, scheme,
                                     muscle_scheme)
     wg = ca.DM(np.bincount(cm.group_index, minlength=cm.n_groups).astype(float))
-    J = h * ca.sum2(ca.mtimes(wg.T, U ** 2)) + accel_weight * h * ca.sumsqr(A) \
-        + velocity_weight * h * ca.sumsqr(V)
+    J = _integral(mesh, scheme, muscle_scheme, duration_s,
+                  ca.mtimes(wg.T, U ** 2) + accel_weight * ca.sum1(A ** 2)
+                  + velocity_weight * ca.sum1(V ** 2))
     b = _state_bounds(cm, N)
     b["q"][0][:, 0] = b["q"][1][:, 0] = posture.q
     b["v"][0][:, 0] = b["v"][1][:, 0] = 0.0
@@ -537,7 +559,7 @@ def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 
     nlp = NLP(cm, N, {"x": w, "f": J, "g": gg}, lbw / sw, ubw / sw, np.zeros(gg.numel()),
               np.zeros(gg.numel()), np.zeros_like(lbw), unpack, False, "standing",
               {"duration_s": duration_s, "posture": posture, "scheme": scheme,
-               "muscle_scheme": muscle_scheme}, sw, scaling)
+               "muscle_scheme": muscle_scheme, "tau": mesh.tau}, sw, scaling)
     nlp.w0 = nlp.pack(guess)
     return nlp
 
@@ -547,7 +569,7 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
                countermovement_node: int | None = None, T_bounds: tuple = (0.3, 1.2),
                effort_weight: float = 1e-2, accel_weight: float = 1e-8,
                takeoff_grf_N: float | None = None, scheme: Any = SKELETON_SCHEME,
-               muscle_scheme: str = "backward_euler", scaled: bool = True,
+               muscle_scheme: str | None = None, scaled: bool = True,
                track: dict | None = None, track_weights: dict | None = None,
                predictive: bool | None = None) -> NLP:
     """Stance phase of a countermovement jump with free final time.
@@ -592,11 +614,13 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
         guess["T"] = np.array([0.6])
     if track is not None and not predictive:
         T_bounds = (float(track["T"]), float(track["T"]))
+    mesh = mesh_of(N, scheme, muscle_scheme)
     T_guess = float(np.clip(np.atleast_1d(guess["T"])[0], *T_bounds))
-    scaling = default_scaling(cm, N, T_guess, guess) if scaled else None
+    scaling = default_scaling(cm, N, T_guess, guess, n_intervals=mesh.n_intervals) \
+        if scaled else None
     w, T, Q, V, A, X, U, VM, unpack = _variables(cm, N, True, scaling)
-    h = T / (N - 1)
-    g, F, GRF = _dynamics_constraints(cm, N, h, Q, V, A, X, U, VM, scaling, scheme,
+    h = T / mesh.n_intervals
+    g, F, GRF = _dynamics_constraints(cm, mesh, h, Q, V, A, X, U, VM, scaling, scheme,
                                       muscle_scheme)
     com = cm.com_function().map(N)
     C, VC = com(Q, V)
@@ -610,8 +634,8 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     # vy^2 (not max(vy, 0)^2): v_y(T) >= 0 is a constraint of the predictive problem
     height = C[1, N - 1] + vy ** 2 / (2 * G) - y0
     wg = ca.DM(np.bincount(cm.group_index, minlength=cm.n_groups).astype(float))
-    effort = effort_weight * h * ca.sum2(ca.mtimes(wg.T, U ** 2)) \
-        + accel_weight * h * ca.sumsqr(A)
+    effort = _integral(mesh, scheme, muscle_scheme, T,
+                       effort_weight * ca.mtimes(wg.T, U ** 2) + accel_weight * ca.sum1(A ** 2))
     gl = [ca.vertcat(*g)]
     n_dyn = int(gl[0].numel())
     lb: list[Any] = [np.zeros(n_dyn)]
@@ -666,6 +690,7 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
               "jump" if predictive else "track",
               {"posture": posture, "countermovement_node": countermovement_node,
                "standing_com_y_m": y0, "scheme": scheme, "muscle_scheme": muscle_scheme,
+               "tau": mesh.tau,
                "n_dynamics_constraints": n_dyn,
                "outputs": ca.Function("outputs", [w], outs),
                "tracking_cost": (None if tracking_cost is None
@@ -722,7 +747,8 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
              "max_constraint_violation": float(np.max(viol)) if viol.size else 0.0}
     return Solution(status=str(st.get("return_status")), success=bool(st.get("success")),
                     iterations=int(st.get("iter_count", -1)), solve_time_s=t_solve,
-                    objective=float(r["f"]), time_s=np.linspace(0.0, dur, N),
+                    objective=float(r["f"]),
+                    time_s=dur * nlp.info.get("tau", np.linspace(0.0, 1.0, N)),
                     q=Q.T, v=V.T, a=A.T, x=X.T, u=U.T, vm=VM.T, stats=stats)
 
 
@@ -756,12 +782,14 @@ def solve_continuation(nlp: NLP, betas: tuple = (1.0, 0.1, 0.01, 0.001, 0.0), **
 
 
 def guess_from_trajectory(cm: CollocationModel, traj: Any, n_nodes: int,
-                          t_end: float | None = None) -> dict[str, np.ndarray]:
+                          t_end: float | None = None, tau: np.ndarray | None = None
+                          ) -> dict[str, np.ndarray]:
     """Node guess from a simulator :class:`Trajectory` on [0, t_end] (default: take-off):
-    states sampled at the nodes, finite-difference accelerations (not consistent with the
-    dynamics; :func:`consistent_guess` makes one that is)."""
+    states sampled at the nodes (normalised times ``tau``, default uniform), finite-difference
+    accelerations (not consistent with the dynamics; :func:`consistent_guess` makes one that
+    is)."""
     t_end = float(traj.takeoff_time_s if t_end is None else t_end)
-    tn = np.linspace(0.0, t_end, n_nodes)
+    tn = t_end * (np.linspace(0.0, 1.0, n_nodes) if tau is None else np.asarray(tau, float))
     ts = traj.time_s
 
     def interp(arr: np.ndarray) -> np.ndarray:
@@ -790,38 +818,45 @@ def group_excitations(cm: CollocationModel, exc: np.ndarray) -> np.ndarray:
                    MIN_EXCITATION, 1.0)
 
 
-def _step_residual(cm: CollocationModel, scheme: str, muscle_scheme: str) -> ca.Function:
-    """``(z1, [z0; u0; u1; h]) -> residual`` of one collocation interval, ``z = [q, v, a, x,
-    vm]`` at a node (for :func:`consistent_guess`); equations as in the NLP, scaled roughly."""
+def _step_residual(cm: CollocationModel, scheme: Any, muscle_scheme: str | None
+                   ) -> ca.Function:
+    """``(z_1..z_d, [z0; u_0..u_d; h]) -> residual`` of one collocation interval (``z = [q, v,
+    a, x, vm]`` at a point, ``d`` the mesh degree) for :func:`consistent_guess`: node
+    residuals at the interval's points and its defects, as in the NLP, scaled roughly."""
     nq, nv, nx, n = cm.nq, cm.nv, cm.nx, cm.n_mtu
     nz = nq + 2 * nv + nx + n
+    schemes = _block_schemes(scheme, muscle_scheme)
+    d = scheme_degree(schemes[0])
+    mesh = Mesh.for_schemes(d + 1, *schemes)
     imp = cm.implicit_node_function()
-    z0, z1 = ca.SX.sym("z0", nz), ca.SX.sym("z1", nz)
-    u0, u1, h = ca.SX.sym("u0", n), ca.SX.sym("u1", n), ca.SX.sym("h")
-
-    def split(z):
-        i = np.cumsum([0, nq, nv, nv, nx, n])
-        return [z[i[k]:i[k + 1]] for k in range(5)]
-
-    q0, v0, a0, x0, vm0 = split(z0)
-    q1, v1, a1, x1, vm1 = split(z1)
-    r0, xd0, _, _, _ = imp(q0, v0, a0, x0, u0, vm0)
-    r1, xd1, eq1, _, _ = imp(q1, v1, a1, x1, u1, vm1)
+    z0, zs = ca.SX.sym("z0", nz), ca.SX.sym("z", nz * d)
+    us, h = ca.SX.sym("u", n * (d + 1)), ca.SX.sym("h")
+    i = np.cumsum([0, nq, nv, nv, nx, n])
+    cols = [z0] + [zs[j * nz:(j + 1) * nz] for j in range(d)]
+    parts = [[c[i[k]:i[k + 1]] for k in range(5)] for c in cols]  # q, v, a, x, vm per point
+    outs = [imp(*p[:4], us[j * n:(j + 1) * n], p[4]) for j, p in enumerate(parts)]
     weight = cm.mass_kg * G
-    Z = [ca.horzcat(q0, q1), ca.horzcat(v0, v1), ca.horzcat(x0, x1)]
-    D = [ca.horzcat(v0, v1), ca.horzcat(a0, a1), ca.horzcat(xd0, xd1)]
-    schemes = [*_skeleton_schemes(scheme), muscle_scheme]
-    res = [r1 / weight, eq1] + [_defect(Zk, Dk, h, s) / h for Zk, Dk, s in
-                                zip(Z, D, schemes, strict=True)]
-    return ca.Function("step", [z1, ca.vertcat(z0, u0, u1, h)], [ca.vertcat(*res)])
+    res = []
+    for j in range(1, d + 1):
+        res += [outs[j][0] / weight, outs[j][2]]
+    blocks = [(1, 0), (2, 1)]  # (rate, state) part indices: dq/dt = v, dv/dt = a
+    for (ir, iz), sch in zip(blocks, schemes[:2], strict=True):
+        Z = ca.horzcat(*[p[iz] for p in parts])
+        D = ca.horzcat(*[p[ir] for p in parts])
+        res.append(ca.vec(mesh.defects(Z, D, h, sch)) / h)
+    X = ca.horzcat(*[p[3] for p in parts])
+    XD = ca.horzcat(*[o[1] for o in outs])
+    res.append(ca.vec(mesh.defects(X, XD, h, schemes[2])) / h)
+    return ca.Function("step", [zs, ca.vertcat(z0, us, h)], [ca.vertcat(*res)])
 
 
 def consistent_guess(cm: CollocationModel, u_groups: np.ndarray, T: float, posture: Any,
-                     scheme: Any = SKELETON_SCHEME, muscle_scheme: str = "backward_euler",
+                     scheme: Any = SKELETON_SCHEME, muscle_scheme: str | None = None,
                      ) -> dict[str, np.ndarray]:
     """Warm start that satisfies the NLP's dynamics: the discretised equations integrated
-    node by node (Newton on each interval) for the group excitations ``u_groups`` (13, N) on
-    [0, T], from the standing posture with static fibres (as the forward simulator starts).
+    interval by interval (Newton on each) for the group excitations ``u_groups`` (13, N) at
+    the mesh points on [0, T] (held within each interval on a Radau mesh, as the NLP
+    requires), from the standing posture with static fibres (as the forward simulator starts).
 
     Where Newton fails on an interval it is retried from a start made of 2-16 substeps; if
     the full step still fails the substepped state is kept (counted in
@@ -830,9 +865,12 @@ def consistent_guess(cm: CollocationModel, u_groups: np.ndarray, T: float, postu
     RuntimeError naming the interval if even 16 substeps fail.
     """
     N = u_groups.shape[1]
-    h = T / (N - 1)
+    mesh = mesh_of(N, scheme, muscle_scheme)
+    d = mesh.degree
+    h = T / mesh.n_intervals
     nq, nv, nx, n = cm.nq, cm.nv, cm.nx, cm.n_mtu
-    umtu = cm.group_matrix @ np.clip(u_groups, MIN_EXCITATION, 1.0)
+    u_groups = mesh.hold(np.clip(u_groups, MIN_EXCITATION, 1.0))
+    umtu = cm.group_matrix @ u_groups
     imp = cm.implicit_node_function()
     # node 0: static fibres (vm = 0; fibre lengths from the force balance with the path
     # surrogates, starting from the posture's) and the accelerations from the node residual
@@ -854,9 +892,9 @@ def consistent_guess(cm: CollocationModel, u_groups: np.ndarray, T: float, postu
     solvers = [ca.rootfinder("step_ls", "kinsol", step, {"abstol": 1e-9, "max_iter": 200,
                                                          "strategy": "linesearch"}),
                ca.rootfinder("step", "newton", step, {"abstol": 1e-9, "max_iter": 100})]
-    def one_step(z0: np.ndarray, start: np.ndarray, u0: np.ndarray, u1: np.ndarray,
-                 hh: float) -> np.ndarray | None:
-        p = np.concatenate([z0, u0, u1, [hh]])
+    def one_step(z0: np.ndarray, start: np.ndarray, u_loc: np.ndarray, hh: float
+                 ) -> np.ndarray | None:
+        p = np.concatenate([z0, u_loc.ravel(order="F"), [hh]])
         for rf in solvers:
             try:
                 z1 = np.array(rf(start, p)).ravel()
@@ -866,32 +904,42 @@ def consistent_guess(cm: CollocationModel, u_groups: np.ndarray, T: float, postu
                 return z1
         return None
 
+    tau_loc = mesh_of(d + 1, scheme, muscle_scheme).tau
+    # excitation inside an interval (for substeps): linear between the points of a one-step
+    # scheme, the held value on a Radau interval (its start point's value is not used there)
+    t_u = tau_loc if d == 1 else tau_loc[1:]
+
+    def u_sub(u_loc: np.ndarray, i: int, m: int) -> np.ndarray:
+        t = (i + tau_loc) / m
+        src = u_loc if d == 1 else u_loc[:, 1:]
+        return np.stack([np.interp(t, t_u, row) for row in src])
+
     Z = [z]
     n_sub = 0
-    for k in range(N - 1):
-        z_new = one_step(z, z, umtu[:, k], umtu[:, k + 1], h)
+    for k in range(mesh.n_intervals):
+        u_loc = umtu[:, mesh.interval_columns(k)]
+        z_new = one_step(z, np.tile(z, d), u_loc, h)
         if z_new is None:
-            # substeps (excitation linear in between) give a start close to the full step
+            # substeps give a start close to the full step
             for m in (2, 4, 8, 16):
                 zs, ok = z, True
                 for i in range(m):
-                    ua = umtu[:, k] + (umtu[:, k + 1] - umtu[:, k]) * i / m
-                    ub = umtu[:, k] + (umtu[:, k + 1] - umtu[:, k]) * (i + 1) / m
-                    zs = one_step(zs, zs, ua, ub, h / m)
-                    if zs is None:
+                    zz = one_step(zs, np.tile(zs, d), u_sub(u_loc, i, m), h / m)
+                    if zz is None:
                         ok = False
                         break
+                    zs = zz[-len(z):]
                 if ok:
                     break
             else:
                 raise RuntimeError(f"consistent_guess: Newton failed on interval {k} "
                                    f"(t = {k * h:.3f} s), even with 16 substeps")
-            z_new = one_step(z, zs, umtu[:, k], umtu[:, k + 1], h)
+            z_new = one_step(z, np.tile(zs, d), u_loc, h)
             if z_new is None:  # keep the substepped state (small defect on this interval)
-                z_new = zs
+                z_new = np.tile(zs, d)
                 n_sub += 1
-        z = z_new
-        Z.append(z)
+        Z += list(z_new.reshape(d, -1))
+        z = Z[-1]
     Zm = np.array(Z).T
     i = np.cumsum([0, nq, nv, nv, nx, n])
     q, v, a, X, VM = (Zm[i[k]:i[k + 1]] for k in range(5))

@@ -52,6 +52,7 @@ from histmuscle.collocation.problem import (
     group_excitations,
     guess_from_trajectory,
     guess_reference,
+    mesh_of,
     solve,
     solve_continuation,
 )
@@ -96,14 +97,15 @@ def read_csv(path: str | Path) -> dict[str, np.ndarray]:
 
 def _mtu_excitation(cm: CollocationModel, sol: Solution):
     """Per-MTU excitation callable u(t): on (t_k, t_k+1] the value at node k+1, the control the
-    backward-Euler activation dynamics of the NLP implies (linear interpolation between the
-    nodes shifts the activation by ~h/2 and, at 50 nodes, the replayed hip height by ~2 cm)."""
+    NLP's activation dynamics imply (backward Euler; on a Radau mesh the excitation is held
+    over each interval, whose last point this is). Linear interpolation between the nodes
+    would shift the activation by ~h/2 and, at 50 backward-Euler nodes, the replayed hip
+    height by ~2 cm."""
     t, ug = sol.time_s, sol.u
-    h = float(t[1] - t[0])
     last = len(t) - 1
 
     def u(tt: float) -> np.ndarray:
-        k = int(np.clip(np.ceil(tt / h - 1e-9), 0, last))
+        k = int(np.clip(np.searchsorted(t, tt - 1e-12, side="left"), 0, last))
         return ug[k, cm.group_index]
 
     return u
@@ -127,11 +129,13 @@ def replay(cm: CollocationModel, sol: Solution, posture: Any, muscle_model: str)
                                                 / (cm.mass_kg * G))}
 
 
-def reference_from_dir(track_dir: str | Path, cm: CollocationModel, nodes: int) -> dict:
+def reference_from_dir(track_dir: str | Path, cm: CollocationModel, nodes: int,
+                       tau: np.ndarray | None = None) -> dict:
     """Tracking reference from a ``histmuscle simulate`` / ``jump`` output folder.
 
     Reads ``summary.json`` (stance = [0, ``takeoff_time_s``], else the whole record),
-    ``kinematics.csv`` and ``grf.csv`` and samples them at the nodes: ``q`` (nq, N) with the
+    ``kinematics.csv`` and ``grf.csv`` and samples them at the nodes (normalised times
+    ``tau``, default uniform): ``q`` (nq, N) with the
     joint angles and ``trunk_ty`` (hip height; ``trunk_tx`` is NaN, i.e. not tracked),
     ``grf`` (2, N) in N, ``T``, and, if ``muscles.csv`` has them, the group excitations
     ``u`` (13, N) for the warm start.
@@ -141,7 +145,7 @@ def reference_from_dir(track_dir: str | Path, cm: CollocationModel, nodes: int) 
     kin = read_csv(d / "kinematics.csv")
     grf = read_csv(d / "grf.csv")
     T = summary.get("takeoff_time_s") or float(kin["time_s"][-1])
-    tn = np.linspace(0.0, float(T), nodes)
+    tn = float(T) * (np.linspace(0.0, 1.0, nodes) if tau is None else np.asarray(tau, float))
     q = np.full((cm.nq, nodes), np.nan)
     for i, name in enumerate(cm.body.coordinate_names):
         if name == "trunk_tx":
@@ -167,15 +171,18 @@ SOLUTION_FILE = "solution.npz"
 _GUESS_KEYS = ("q", "v", "a", "x", "u", "vm", "grf", "com_y")
 
 
-def interpolated_solution(path: Path, nodes: int) -> dict[str, Any]:
-    """A guess at ``nodes`` nodes from a saved solution (:data:`SOLUTION_FILE`): every node
-    array linearly interpolated in normalised time, the same stance duration ``T``. Not
-    feasible on the new mesh, but close to its optimum (mesh refinement)."""
+def interpolated_solution(path: Path, nodes: int, tau: np.ndarray | None = None
+                          ) -> dict[str, Any]:
+    """A guess at ``nodes`` nodes (normalised times ``tau``, default uniform) from a saved
+    solution (:data:`SOLUTION_FILE`): every node array linearly interpolated in normalised
+    time, the same stance duration ``T``. Not feasible on the new mesh, but close to its
+    optimum (mesh refinement)."""
     with np.load(path) as z:
         arrays = {k: np.atleast_2d(z[k]) for k in _GUESS_KEYS}
         T = float(z["T"])
-    n_old = arrays["q"].shape[1]
-    s_old, s_new = np.linspace(0.0, 1.0, n_old), np.linspace(0.0, 1.0, nodes)
+        n_old = arrays["q"].shape[1]
+        s_old = z["tau"] if "tau" in z else np.linspace(0.0, 1.0, n_old)
+    s_new = np.linspace(0.0, 1.0, nodes) if tau is None else np.asarray(tau, float)
     guess: dict[str, Any] = {k: np.stack([np.interp(s_new, s_old, row) for row in a])
                              for k, a in arrays.items()}
     guess["com_y"] = guess["com_y"][0]
@@ -190,14 +197,16 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
     from histmuscle.simulate.jumper import simulate_jump
 
     info: dict[str, Any] = {}
+    mesh = mesh_of(nodes, scheme)
     saved = Path(warm_start_dir) / SOLUTION_FILE if warm_start_dir is not None else None
     if saved is not None and saved.is_file():
-        guess = interpolated_solution(saved, nodes)
+        guess = interpolated_solution(saved, nodes, mesh.tau)
+        guess["u"] = mesh.hold(guess["u"])
         if guess["x"].shape[0] == cm.layout.size:  # same plugin: refine the mesh
             info["warm_start"] = f"solution in {warm_start_dir}, interpolated to {nodes} nodes"
             return guess, info
     if warm_start_dir is not None:  # another plugin's solution, or a simulation
-        prev = reference_from_dir(warm_start_dir, cm, nodes)
+        prev = reference_from_dir(warm_start_dir, cm, nodes, mesh.tau)
         if "u" not in prev:
             raise ValueError(f"{warm_start_dir}: muscles.csv with every MTU's excitation "
                              "column is needed for a warm start")
@@ -214,7 +223,7 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
         if warm_start_out is not None:
             traj.write(Path(warm_start_out), plots=False)
         T = float(ref["T"]) if ref is not None else float(traj.takeoff_time_s)
-        U = guess_from_trajectory(cm, traj, nodes, t_end=T)["u"]
+        U = guess_from_trajectory(cm, traj, nodes, t_end=T, tau=mesh.tau)["u"]
         info["warm_start"] = "default excitations (hill forward simulation)"
     t0 = time.perf_counter()
     guess = consistent_guess(cm, U, T, posture, scheme=scheme)
@@ -263,7 +272,8 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     t0 = time.perf_counter()
     cm = cm if cm is not None else CollocationModel(muscle_model)
     t_model = time.perf_counter() - t0
-    ref = reference_from_dir(track_dir, cm, nodes) if track_dir is not None else None
+    ref = reference_from_dir(track_dir, cm, nodes, mesh_of(nodes, scheme).tau) \
+        if track_dir is not None else None
     guess, info = _warm_start(cm, nodes, posture, scheme, ref, warm_start_out, warm_start_dir)
     if continuation is None:
         continuation = CONTINUATION if warm_start_dir is None else CONTINUATION_FROM_SOLUTION
@@ -352,7 +362,8 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         mus[f"{name}_excitation"] = u_mtu[:, k]
         mus[f"{name}_fibre_length_m"] = sol.x[:, il * n + k] * cm.params.l_opt_m[k]
     _write_csv(out / "muscles.csv", mus)
-    np.savez(out / SOLUTION_FILE, T=float(sol.time_s[-1]), q=sol.q.T, v=sol.v.T, a=sol.a.T,
+    np.savez(out / SOLUTION_FILE, T=float(sol.time_s[-1]), tau=sol.time_s / sol.time_s[-1],
+             q=sol.q.T, v=sol.v.T, a=sol.a.T,
              x=sol.x.T, u=sol.u.T, vm=sol.vm.T, grf=GRF, com_y=C[1])
     summary["total_wall_time_s"] = time.perf_counter() - t_all
     summary = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)

@@ -148,16 +148,19 @@ def test_scaled_variables_unpack_to_si(cm: CollocationModel) -> None:
     assert np.allclose(U, guess["u"]) and np.isclose(float(T.ravel()[0]), 0.5)
 
 
-def test_consistent_guess_satisfies_the_nlp(cm: CollocationModel) -> None:
-    """The node-by-node integration of the discretised dynamics is feasible for the NLP
-    (evaluated by the NLP's own constraint function, not by the integrator)."""
+@pytest.mark.parametrize("scheme,N", [(None, 8), ("radau2", 9), ("radau3", 10)])
+def test_consistent_guess_satisfies_the_nlp(cm: CollocationModel, scheme, N) -> None:
+    """The interval-by-interval integration of the discretised dynamics is feasible for the
+    NLP (evaluated by the NLP's own constraint function, not by the integrator), also the
+    held excitations of a Radau mesh."""
     from histmuscle.collocation.problem import consistent_guess
 
     post = standing_posture()
-    N, T = 8, 0.2
+    T = 0.2
+    kw = {} if scheme is None else {"scheme": scheme}
     ug = np.tile(np.linspace(0.05, 0.6, N)[None, :], (13, 1))
-    g = consistent_guess(cm, ug, T, post)
-    nlp = build_jump(cm, n_nodes=N, guess=g, T_bounds=(0.1, 1.0))
+    g = consistent_guess(cm, ug, T, post, **kw)
+    nlp = build_jump(cm, n_nodes=N, guess=g, T_bounds=(0.1, 1.0), **kw)
     f = ca.Function("g", [nlp.problem["x"]], [nlp.problem["g"]])
     gv = np.array(f(nlp.w0)).ravel()[:nlp.info["n_dynamics_constraints"]]
     assert np.max(np.abs(gv)) < 1e-6
@@ -180,6 +183,37 @@ def test_discretised_jump_close_to_forward_simulation(cm: CollocationModel) -> N
     err = g["q"][1] - ref["q"][1]
     assert np.sqrt(np.mean(err ** 2)) < 0.01
     assert np.max(np.abs(err)) < 0.02
+
+
+def test_radau_discretisation_converges_to_the_forward_simulation(cm: CollocationModel
+                                                                  ) -> None:
+    """The issue's cross-check, on the discretisation alone: the NLP's discretised dynamics
+    driven by the default jump's excitations (held over each mesh interval) against the
+    forward simulator (CVODES) replaying exactly those excitations. With 61 points, Radau IIA
+    (radau2, 30 intervals) stays within 5 mm (hip height RMSE, up to take-off) and is at
+    least 3x closer than the first-order default scheme on the same number of points."""
+    from histmuscle.collocation.problem import (
+        Solution,
+        consistent_guess,
+        guess_from_trajectory,
+        mesh_of,
+    )
+    from histmuscle.collocation.run import DEFAULT_SCHEME, replay
+    from histmuscle.simulate.jumper import simulate_jump
+
+    traj = simulate_jump("hill")
+    post = standing_posture()
+    T, N = float(traj.takeoff_time_s), 61
+    rmse = {}
+    for scheme in ("radau2", DEFAULT_SCHEME):
+        tau = mesh_of(N, scheme).tau
+        u = guess_from_trajectory(cm, traj, N, tau=tau)["u"]
+        g = consistent_guess(cm, u, T, post, scheme=scheme)
+        sol = Solution("guess", True, 0, 0.0, 0.0, T * tau, g["q"].T, g["v"].T, g["a"].T,
+                       g["x"].T, g["u"].T, g["vm"].T)
+        rmse[str(scheme)] = replay(cm, sol, post, "hill")["resim_hip_height_rmse_m"]
+    assert rmse["radau2"] < 0.005, rmse
+    assert rmse["radau2"] < rmse[str(DEFAULT_SCHEME)] / 3, rmse
 
 
 def test_replay_excitation_is_the_backward_euler_hold(cm: CollocationModel) -> None:
