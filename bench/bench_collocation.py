@@ -1,7 +1,8 @@
 """Benchmark of the direct collocation of the jump (not a test): build and solve times.
 
 Run: ``OPENBLAS_NUM_THREADS=1 python bench/bench_collocation.py [--plugins hill,hill_fd_fe_smooth]
-[--nodes 50,100] [--max-iter 3000] [--out DIR] [--no-replay] [--warm-start DIR] [--refine]``.
+[--nodes 50,100] [--max-iter 3000] [--out DIR] [--no-replay] [--warm-start DIR] [--refine]
+[--scheme radau2]``.
 
 ``--warm-start DIR``: every plugin's coarsest mesh starts from DIR (e.g. a shooting run,
 ``histmuscle collocate --warm-start``); ``--refine``: each finer mesh starts from the
@@ -27,12 +28,14 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 def run_one(plugin: str, nodes: int, out: Path, max_iter: int, replay: bool,
-            max_wall_s: float, warm_start: Path | None = None) -> dict:
+            max_wall_s: float, warm_start: Path | None = None, scheme: str | None = None
+            ) -> dict:
     from histmuscle.collocation.run import collocate_to_dir
 
     return collocate_to_dir(plugin, nodes, out / f"{plugin}_{nodes}", max_iter=max_iter,
                             replay_solution=replay, warm_start_dir=warm_start,
-                            ipopt_options={"max_wall_time": float(max_wall_s)})
+                            ipopt_options={"max_wall_time": float(max_wall_s)},
+                            **({"scheme": scheme} if scheme else {}))
 
 
 def _fmt(x: object, spec: str) -> str:
@@ -51,6 +54,9 @@ def main(argv: list[str] | None = None) -> None:
                          "5 min for hill and 10 min for the smooth plugin at 100 nodes)")
     ap.add_argument("--warm-start", type=Path, default=None,
                     help="start every plugin's coarsest mesh from this run folder")
+    ap.add_argument("--scheme", default=None,
+                    help="collocation scheme (radau2, radau3, backward_euler, ...; default: "
+                         "the library's, radau2)")
     ap.add_argument("--refine", action="store_true",
                     help="start each finer mesh from the previous mesh's solution")
     args = ap.parse_args(argv)
@@ -60,7 +66,7 @@ def main(argv: list[str] | None = None) -> None:
         start, total = args.warm_start, 0.0
         for n in sorted(int(z) for z in args.nodes.split(",")):
             s = run_one(plugin, n, out, args.max_iter, not args.no_replay, args.max_wall_s,
-                        start)
+                        start, args.scheme)
             build = (s.get("model_build_time_s") or 0.0) + (s.get("nlp_build_time_s") or 0.0)
             total = (total if args.refine else 0.0) + build + s["solve_time_s"]
             rows.append((plugin, n, build, s["iterations"], s["solve_time_s"], total,

@@ -4,7 +4,8 @@ Run: ``OPENBLAS_NUM_THREADS=1 python bench/bench_jumper.py [--duration 1.0] [--p
 For the default jump on one core, per plugin and engine (``cvodes``: the compiled graph and
 SUNDIALS CVODES at its default tolerance; ``pinocchio``: ``pin.aba`` + numpy + scipy BDF at
 its default): integration wall time, real-time factor, RHS and Jacobian evaluations, steps
-(grid intervals for cvodes), discrete events (and null crossings), the ratio to ``hill`` on the
+(grid intervals for cvodes), discrete events (and null crossings), solver (re)starts (events
+that changed the dynamics; the others keep the solver going), the ratio to ``hill`` on the
 same engine, and the largest centre-of-mass deviation from a reference run of the same
 plugin with CVODES at ``--ref-rtol`` (default 1e-9, atol 10x smaller). The jump stops at the
 apex unless ``--no-apex``. Build times (graph, integrator) are printed apart: they are paid
@@ -84,18 +85,18 @@ def main() -> None:
             dev = float(np.max(np.linalg.norm(tr.com_m[:n] - ref.com_m[:n], axis=1)))
             rows.append((plugin, engine, float(tr.time_s[-1]), tr.wall_time_s, tr.n_rhs,
                          tr.n_jac, tr.n_steps, tr.n_discrete_events, tr.n_null_events, dev,
-                         ref.wall_time_s))
+                         ref.wall_time_s, tr.n_restarts))
             print(rows[-1], flush=True)
     print(f"\ndefault jump, up to {args.duration} s{' (to the apex)' if apex else ''}, one core; "
           f"reference: cvodes rtol {args.ref_rtol}")
     print(f"{'plugin':<18} {'engine':<10} {'sim s':>6} {'wall s':>7} {'x real':>7} "
           f"{'/hill':>6} {'RHS':>6} {'Jac':>5} {'steps':>6} {'events':>6} {'null':>5} "
-          f"{'COM dev mm':>10} {'ref wall s':>10}")
+          f"{'restarts':>8} {'COM dev mm':>10} {'ref wall s':>10}")
     hill = {r[1]: r[3] for r in rows if r[0] == "hill"}
     for r in rows:
         ratio = r[3] / hill[r[1]] if r[1] in hill else float("nan")
         print(f"{r[0]:<18} {r[1]:<10} {r[2]:6.3f} {r[3]:7.3f} {r[2] / r[3]:7.2f} {ratio:6.2f} "
-              f"{r[4]:6d} {r[5]:5d} {r[6]:6d} {r[7]:6d} {r[8]:5d} {r[9] * 1e3:10.3f} "
+              f"{r[4]:6d} {r[5]:5d} {r[6]:6d} {r[7]:6d} {r[8]:5d} {r[11]:8d} {r[9] * 1e3:10.3f} "
               f"{r[10]:10.2f}")
     if "cvodes" in hill and "pinocchio" in hill:
         print(f"hill: cvodes is {hill['pinocchio'] / hill['cvodes']:.1f}x faster than pinocchio")

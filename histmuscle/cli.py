@@ -210,11 +210,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("collocate", help="direct collocation of the jump (CasADi + IPOPT)")
     p.add_argument("--muscle-model", choices=("hill", "hill_fd_fe_smooth"), default="hill")
     p.add_argument("--nodes", type=int, default=50,
-                   help="mesh points including t = 0 (radauD: 1 + K * D for K intervals)")
+                   help="mesh nodes (interval boundaries); a Radau scheme adds its "
+                        "collocation points between them (radau2: 2 * nodes - 1 points)")
     p.add_argument("--scheme", default=None,
-                   help="collocation scheme: radau2, radau3 (Radau IIA, every state), or "
-                        "backward_euler / trapezoidal (skeleton; muscles backward Euler); "
-                        "default: histmuscle.collocation.run.DEFAULT_SCHEME")
+                   help="collocation scheme: radau2 (default), radau3 (Radau IIA, every "
+                        "state; solved from a first-order solution on the same nodes), or "
+                        "backward_euler / trapezoidal (skeleton; muscles backward Euler)")
     p.add_argument("--warm-start", type=Path, default=None,
                    help="start from an earlier solution's folder (a `collocate` output at any "
                         "node count, or a `simulate`/`jump` output) instead of the default jump")

@@ -1,7 +1,9 @@
 """Time meshes and collocation schemes, as linear maps on node arrays.
 
-A mesh has ``K`` intervals of ``degree`` points each, plus the point at t = 0:
-``n_points = K * degree + 1``, normalised times :attr:`Mesh.tau` in [0, 1]. A scheme is
+A mesh has ``n_nodes`` nodes (interval boundaries, ``K = n_nodes - 1`` intervals) and
+``degree`` points per interval after its start: ``n_points = K * degree + 1`` points carry
+the NLP's variables (the nodes themselves for one-step schemes), at normalised times
+:attr:`Mesh.tau` in [0, 1]. A scheme is
 written once as two local matrices (``degree + 1`` points x ``degree`` equations) so that
 the defects of a state block ``Z`` with rates ``D`` (rows x points) over an interval are::
 
@@ -85,29 +87,40 @@ def _local_quadrature(scheme: str) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Mesh:
-    """``n_points`` points on [0, 1] for a scheme of ``degree`` points per interval."""
+    """``n_nodes`` uniform nodes on [0, 1]; ``degree`` points per interval."""
 
-    n_points: int
+    n_nodes: int
     degree: int = 1
 
     def __post_init__(self) -> None:
-        if self.degree < 1 or self.n_points < 2 or (self.n_points - 1) % self.degree:
-            raise ValueError(
-                f"a mesh of degree {self.degree} needs 1 + K * {self.degree} points "
-                f"(K >= 1 intervals), got {self.n_points}")
+        if self.degree < 1 or self.n_nodes < 2:
+            raise ValueError(f"a mesh needs at least 2 nodes and degree >= 1, got "
+                             f"{self.n_nodes} nodes, degree {self.degree}")
 
     @classmethod
-    def for_schemes(cls, n_points: int, *schemes: str) -> Mesh:
+    def for_schemes(cls, n_nodes: int, *schemes: str) -> Mesh:
         """The mesh the schemes share (they must have the same degree)."""
         degrees = {scheme_degree(s) for s in schemes}
         if len(degrees) != 1:
             raise ValueError(f"schemes {schemes} mix degrees {sorted(degrees)}; use one "
                              "Radau degree for every block, or only one-step schemes")
-        return cls(int(n_points), degrees.pop())
+        return cls(int(n_nodes), degrees.pop())
+
+    @classmethod
+    def from_points(cls, n_points: int, degree: int) -> Mesh:
+        """The mesh with ``n_points`` points (ValueError unless 1 + K * degree)."""
+        if n_points < 2 or (n_points - 1) % degree:
+            raise ValueError(f"{n_points} points do not make a mesh of degree {degree} "
+                             f"(1 + K * {degree} points needed)")
+        return cls((n_points - 1) // degree + 1, degree)
 
     @property
     def n_intervals(self) -> int:
-        return (self.n_points - 1) // self.degree
+        return self.n_nodes - 1
+
+    @property
+    def n_points(self) -> int:
+        return self.n_intervals * self.degree + 1
 
     @cached_property
     def tau(self) -> np.ndarray:
@@ -117,6 +130,17 @@ class Mesh:
         loc = _radau_points(self.degree)[1:]
         K = self.n_intervals
         return np.r_[0.0, ((np.arange(K)[:, None] + loc[None, :]) / K).ravel()]
+
+    @cached_property
+    def control_tau(self) -> np.ndarray:
+        """Normalised times (n_points,) at which to sample a continuous excitation for this
+        mesh: the points themselves for degree 1; on a Radau mesh, where the excitation is
+        held over each interval, the middle of the point's interval (t = 0: the first)."""
+        if self.degree == 1:
+            return self.tau
+        K, d = self.n_intervals, self.degree
+        k = np.maximum(np.arange(self.n_points) - 1, 0) // d
+        return (k + 0.5) / K
 
     def interval_columns(self, k: int) -> np.ndarray:
         """Point indices of interval ``k`` (its start and its ``degree`` points)."""

@@ -341,7 +341,7 @@ class NLP:
     """
 
     model: CollocationModel
-    n_nodes: int
+    n_points: int  # points carrying variables (the nodes for one-step schemes)
     problem: dict
     lbw: np.ndarray
     ubw: np.ndarray
@@ -458,8 +458,8 @@ def _block_schemes(scheme: Any, muscle_scheme: str | None) -> tuple[str, str, st
 
 def mesh_of(n_nodes: int, scheme: Any = SKELETON_SCHEME, muscle_scheme: str | None = None
             ) -> Mesh:
-    """The :class:`~histmuscle.collocation.mesh.Mesh` of ``n_nodes`` points that the schemes
-    share (ValueError if they differ in degree or the count does not fit)."""
+    """The :class:`~histmuscle.collocation.mesh.Mesh` of ``n_nodes`` nodes that the schemes
+    share (ValueError if they differ in degree); its ``n_points`` carry the variables."""
     return Mesh.for_schemes(n_nodes, *_block_schemes(scheme, muscle_scheme))
 
 
@@ -537,8 +537,8 @@ def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 
         from histmuscle.model.posture import standing_posture
 
         posture = standing_posture()
-    N = n_nodes
-    mesh = mesh_of(N, scheme, muscle_scheme)
+    mesh = mesh_of(n_nodes, scheme, muscle_scheme)
+    N = mesh.n_points
     h = duration_s / mesh.n_intervals
     guess = standing_guess(cm, posture, N)
     scaling = default_scaling(cm, N, duration_s, n_intervals=mesh.n_intervals) \
@@ -608,13 +608,13 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
         from histmuscle.model.posture import standing_posture
 
         posture = standing_posture()
-    N = n_nodes
+    mesh = mesh_of(n_nodes, scheme, muscle_scheme)
+    N = mesh.n_points
     if guess is None:
         guess = standing_guess(cm, posture, N)
         guess["T"] = np.array([0.6])
     if track is not None and not predictive:
         T_bounds = (float(track["T"]), float(track["T"]))
-    mesh = mesh_of(N, scheme, muscle_scheme)
     T_guess = float(np.clip(np.atleast_1d(guess["T"])[0], *T_bounds))
     scaling = default_scaling(cm, N, T_guess, guess, n_intervals=mesh.n_intervals) \
         if scaled else None
@@ -735,7 +735,7 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
     t_solve = time.perf_counter() - t1
     st = solver.stats()
     T, Q, V, A, X, U, VM = (np.array(z) for z in nlp.unpack(r["x"]))
-    N = nlp.n_nodes
+    N = nlp.n_points
     dur = float(T.ravel()[0]) if nlp.free_time else float(nlp.info["duration_s"])
     it = st.get("iterations", {})
     gv = np.array(r["g"]).ravel()
@@ -781,15 +781,15 @@ def solve_continuation(nlp: NLP, betas: tuple = (1.0, 0.1, 0.01, 0.001, 0.0), **
 # ---------------------------------------------------------------------------------------------
 
 
-def guess_from_trajectory(cm: CollocationModel, traj: Any, n_nodes: int,
+def guess_from_trajectory(cm: CollocationModel, traj: Any, n_points: int,
                           t_end: float | None = None, tau: np.ndarray | None = None
                           ) -> dict[str, np.ndarray]:
     """Node guess from a simulator :class:`Trajectory` on [0, t_end] (default: take-off):
-    states sampled at the nodes (normalised times ``tau``, default uniform), finite-difference
+    states sampled at ``n_points`` times (normalised ``tau``, default uniform), finite-difference
     accelerations (not consistent with the dynamics; :func:`consistent_guess` makes one that
     is)."""
     t_end = float(traj.takeoff_time_s if t_end is None else t_end)
-    tn = t_end * (np.linspace(0.0, 1.0, n_nodes) if tau is None else np.asarray(tau, float))
+    tn = t_end * (np.linspace(0.0, 1.0, n_points) if tau is None else np.asarray(tau, float))
     ts = traj.time_s
 
     def interp(arr: np.ndarray) -> np.ndarray:
@@ -827,7 +827,7 @@ def _step_residual(cm: CollocationModel, scheme: Any, muscle_scheme: str | None
     nz = nq + 2 * nv + nx + n
     schemes = _block_schemes(scheme, muscle_scheme)
     d = scheme_degree(schemes[0])
-    mesh = Mesh.for_schemes(d + 1, *schemes)
+    mesh = Mesh.for_schemes(2, *schemes)  # one interval
     imp = cm.implicit_node_function()
     z0, zs = ca.SX.sym("z0", nz), ca.SX.sym("z", nz * d)
     us, h = ca.SX.sym("u", n * (d + 1)), ca.SX.sym("h")
@@ -865,7 +865,7 @@ def consistent_guess(cm: CollocationModel, u_groups: np.ndarray, T: float, postu
     RuntimeError naming the interval if even 16 substeps fail.
     """
     N = u_groups.shape[1]
-    mesh = mesh_of(N, scheme, muscle_scheme)
+    mesh = Mesh.from_points(N, mesh_of(2, scheme, muscle_scheme).degree)
     d = mesh.degree
     h = T / mesh.n_intervals
     nq, nv, nx, n = cm.nq, cm.nv, cm.nx, cm.n_mtu
@@ -904,7 +904,7 @@ def consistent_guess(cm: CollocationModel, u_groups: np.ndarray, T: float, postu
                 return z1
         return None
 
-    tau_loc = mesh_of(d + 1, scheme, muscle_scheme).tau
+    tau_loc = mesh_of(2, scheme, muscle_scheme).tau
     # excitation inside an interval (for substeps): linear between the points of a one-step
     # scheme, the held value on a Radau interval (its start point's value is not used there)
     t_u = tau_loc if d == 1 else tau_loc[1:]

@@ -59,8 +59,16 @@ from histmuscle.collocation.problem import (
 
 __all__ = ["collocate_to_dir", "read_csv", "reference_from_dir", "replay"]
 
-DEFAULT_SCHEME = SKELETON_SCHEME
-"""Skeleton discretisation (see :data:`histmuscle.collocation.problem.SKELETON_SCHEME`)."""
+DEFAULT_SCHEME = "radau2"
+"""Discretisation of every state (:mod:`histmuscle.collocation.mesh`): Radau IIA with two
+points per interval (order 3, L-stable). The first-order scheme it replaced
+(:data:`FIRST_ORDER_SCHEME`) let the predictive optimum lean on its own error: replayed in the
+forward simulator, a 0.35 m optimum at 50 nodes drifted 6.8 cm (hip height); radau2 at 50
+nodes replays within 0.1 mm. It is solved from a first-order solution (see
+:func:`collocate_to_dir`), where IPOPT converges in a few hundred iterations: from a shooting
+warm start directly, radau2 crawled (Hessian regularisation ~1e2 every iteration)."""
+FIRST_ORDER_SCHEME = SKELETON_SCHEME
+"""Trapezoidal q, backward-Euler v and muscle states: the pre-solve of a Radau problem."""
 IPOPT_WARM = {"bound_push": 1e-8, "bound_frac": 1e-8, "mu_init": 1e-4,
               "mu_strategy": "monotone"}
 """IPOPT options: keep the (feasible) warm start instead of pushing it off the bounds, and a
@@ -76,6 +84,12 @@ TAKEOFF_GRF_BW = 0.05
 this constraint two optima ended the stance mid-push, at 0.8 and 1.4 BW)."""
 CONTINUATION_FROM_SOLUTION = (0.001, 0.0)
 """The continuation when warm-started from an earlier solution (``warm_start_dir``)."""
+IPOPT_FROM_SOLUTION = {"acceptable_tol": 1e-2, "acceptable_constr_viol_tol": 1e-6}
+"""IPOPT's acceptable level when warm-started from a solution (mesh refinement, the Radau
+stage after the first-order pre-solve): near the optimum the dual infeasibility stalls at
+~1e-3 while the objective changes < 1e-4 (relative) over 10 iterations; the constraints must
+still hold to 1e-6 (on the 50-node radau2 jump this stop came after 286 iterations instead of
+a crawl past 300 in the first stage alone)."""
 
 
 def _write_csv(path: Path, cols: dict[str, np.ndarray]) -> None:
@@ -129,13 +143,15 @@ def replay(cm: CollocationModel, sol: Solution, posture: Any, muscle_model: str)
                                                 / (cm.mass_kg * G))}
 
 
-def reference_from_dir(track_dir: str | Path, cm: CollocationModel, nodes: int,
-                       tau: np.ndarray | None = None) -> dict:
+def reference_from_dir(track_dir: str | Path, cm: CollocationModel, n_points: int,
+                       tau: np.ndarray | None = None,
+                       control_tau: np.ndarray | None = None) -> dict:
     """Tracking reference from a ``histmuscle simulate`` / ``jump`` output folder.
 
     Reads ``summary.json`` (stance = [0, ``takeoff_time_s``], else the whole record),
-    ``kinematics.csv`` and ``grf.csv`` and samples them at the nodes (normalised times
-    ``tau``, default uniform): ``q`` (nq, N) with the
+    ``kinematics.csv`` and ``grf.csv`` and samples them at ``n_points`` times (normalised
+    ``tau``, default uniform; the excitations at ``control_tau``, default ``tau``, see
+    :attr:`histmuscle.collocation.mesh.Mesh.control_tau`): ``q`` (nq, N) with the
     joint angles and ``trunk_ty`` (hip height; ``trunk_tx`` is NaN, i.e. not tracked),
     ``grf`` (2, N) in N, ``T``, and, if ``muscles.csv`` has them, the group excitations
     ``u`` (13, N) for the warm start.
@@ -145,8 +161,9 @@ def reference_from_dir(track_dir: str | Path, cm: CollocationModel, nodes: int,
     kin = read_csv(d / "kinematics.csv")
     grf = read_csv(d / "grf.csv")
     T = summary.get("takeoff_time_s") or float(kin["time_s"][-1])
-    tn = float(T) * (np.linspace(0.0, 1.0, nodes) if tau is None else np.asarray(tau, float))
-    q = np.full((cm.nq, nodes), np.nan)
+    tn = float(T) * (np.linspace(0.0, 1.0, n_points) if tau is None
+                     else np.asarray(tau, float))
+    q = np.full((cm.nq, n_points), np.nan)
     for i, name in enumerate(cm.body.coordinate_names):
         if name == "trunk_tx":
             continue
@@ -161,7 +178,8 @@ def reference_from_dir(track_dir: str | Path, cm: CollocationModel, nodes: int,
         mus = read_csv(mpath)
         cols = [f"{name}_excitation" for name in cm.table.names]
         if all(c in mus for c in cols):
-            exc = np.vstack([np.interp(tn, mus["time_s"], mus[c]) for c in cols])
+            tu = tn if control_tau is None else float(T) * np.asarray(control_tau, float)
+            exc = np.vstack([np.interp(tu, mus["time_s"], mus[c]) for c in cols])
             ref["u"] = group_excitations(cm, exc)
     return ref
 
@@ -171,9 +189,9 @@ SOLUTION_FILE = "solution.npz"
 _GUESS_KEYS = ("q", "v", "a", "x", "u", "vm", "grf", "com_y")
 
 
-def interpolated_solution(path: Path, nodes: int, tau: np.ndarray | None = None
+def interpolated_solution(path: Path, n_points: int, tau: np.ndarray | None = None
                           ) -> dict[str, Any]:
-    """A guess at ``nodes`` nodes (normalised times ``tau``, default uniform) from a saved
+    """A guess at ``n_points`` times (normalised ``tau``, default uniform) from a saved
     solution (:data:`SOLUTION_FILE`): every node array linearly interpolated in normalised
     time, the same stance duration ``T``. Not feasible on the new mesh, but close to its
     optimum (mesh refinement)."""
@@ -182,12 +200,21 @@ def interpolated_solution(path: Path, nodes: int, tau: np.ndarray | None = None
         T = float(z["T"])
         n_old = arrays["q"].shape[1]
         s_old = z["tau"] if "tau" in z else np.linspace(0.0, 1.0, n_old)
-    s_new = np.linspace(0.0, 1.0, nodes) if tau is None else np.asarray(tau, float)
+    s_new = np.linspace(0.0, 1.0, n_points) if tau is None else np.asarray(tau, float)
     guess: dict[str, Any] = {k: np.stack([np.interp(s_new, s_old, row) for row in a])
                              for k, a in arrays.items()}
     guess["com_y"] = guess["com_y"][0]
     guess["T"] = np.array([T])
     return guess
+
+
+def _is_solution(cm: CollocationModel, run_dir: str | Path | None) -> bool:
+    """True if ``run_dir`` holds a collocation solution of this plugin's state layout."""
+    path = None if run_dir is None else Path(run_dir) / SOLUTION_FILE
+    if path is None or not path.is_file():
+        return False
+    with np.load(path) as z:
+        return int(np.atleast_2d(z["x"]).shape[0]) == cm.layout.size
 
 
 def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
@@ -198,15 +225,14 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
 
     info: dict[str, Any] = {}
     mesh = mesh_of(nodes, scheme)
-    saved = Path(warm_start_dir) / SOLUTION_FILE if warm_start_dir is not None else None
-    if saved is not None and saved.is_file():
-        guess = interpolated_solution(saved, nodes, mesh.tau)
+    P = mesh.n_points
+    if _is_solution(cm, warm_start_dir):  # same plugin: refine the mesh / raise the order
+        guess = interpolated_solution(Path(warm_start_dir) / SOLUTION_FILE, P, mesh.tau)
         guess["u"] = mesh.hold(guess["u"])
-        if guess["x"].shape[0] == cm.layout.size:  # same plugin: refine the mesh
-            info["warm_start"] = f"solution in {warm_start_dir}, interpolated to {nodes} nodes"
-            return guess, info
+        info["warm_start"] = f"solution in {warm_start_dir}, interpolated to {nodes} nodes"
+        return guess, info
     if warm_start_dir is not None:  # another plugin's solution, or a simulation
-        prev = reference_from_dir(warm_start_dir, cm, nodes, mesh.tau)
+        prev = reference_from_dir(warm_start_dir, cm, P, mesh.tau, mesh.control_tau)
         if "u" not in prev:
             raise ValueError(f"{warm_start_dir}: muscles.csv with every MTU's excitation "
                              "column is needed for a warm start")
@@ -223,7 +249,7 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
         if warm_start_out is not None:
             traj.write(Path(warm_start_out), plots=False)
         T = float(ref["T"]) if ref is not None else float(traj.takeoff_time_s)
-        U = guess_from_trajectory(cm, traj, nodes, t_end=T, tau=mesh.tau)["u"]
+        U = guess_from_trajectory(cm, traj, P, t_end=T, tau=mesh.control_tau)["u"]
         info["warm_start"] = "default excitations (hill forward simulation)"
     t0 = time.perf_counter()
     guess = consistent_guess(cm, U, T, posture, scheme=scheme)
@@ -240,7 +266,8 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
                      cm: CollocationModel | None = None,
                      continuation: tuple | None = None,
                      warm_start_dir: str | Path | None = None,
-                     takeoff_grf_bw: float | None = TAKEOFF_GRF_BW) -> dict:
+                     takeoff_grf_bw: float | None = TAKEOFF_GRF_BW,
+                     presolve: bool = True) -> dict:
     """Solve the predictive countermovement jump (or track ``track_dir``); write ``out_dir``.
 
     ``warm_start_out``: if given, the warm-start forward simulation is written there (the
@@ -261,7 +288,15 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     node count: mesh refinement), else (another plugin's solution, a ``simulate``/``jump``
     folder) its excitations and take-off time, integrated at this node count as above. The
     predictive continuation then defaults to :data:`CONTINUATION_FROM_SOLUTION` (the start is
-    already near an optimum), else to :data:`CONTINUATION`.
+    already near an optimum) with :data:`IPOPT_FROM_SOLUTION`, else to :data:`CONTINUATION`.
+
+    ``scheme``: :data:`DEFAULT_SCHEME` (radau2) or any of
+    :data:`histmuscle.collocation.mesh.SCHEMES`; ``nodes`` are mesh nodes (interval
+    boundaries; a Radau scheme adds its collocation points between them). With ``presolve``
+    and a Radau scheme, unless ``warm_start_dir`` already holds a solution of this plugin, the
+    same problem is first solved with :data:`FIRST_ORDER_SCHEME` on the same nodes (into
+    ``out_dir/first_order``, summarised under ``first_order``) and the Radau problem starts
+    from that solution.
     """
     from histmuscle.model.posture import standing_posture
 
@@ -272,7 +307,18 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     t0 = time.perf_counter()
     cm = cm if cm is not None else CollocationModel(muscle_model)
     t_model = time.perf_counter() - t0
-    ref = reference_from_dir(track_dir, cm, nodes, mesh_of(nodes, scheme).tau) \
+    first_order = None
+    if presolve and mesh_of(2, scheme).degree > 1 and not _is_solution(cm, warm_start_dir):
+        # solve the first-order problem on the same nodes, then start from its solution
+        first_order = collocate_to_dir(
+            muscle_model, nodes, out / "first_order", warm_start_out, track_dir=track_dir,
+            replay_solution=False, hessian=hessian, max_iter=max_iter,
+            print_level=print_level, tol=tol, scheme=FIRST_ORDER_SCHEME,
+            ipopt_options=ipopt_options, cm=cm, continuation=continuation,
+            warm_start_dir=warm_start_dir, takeoff_grf_bw=takeoff_grf_bw, presolve=False)
+        warm_start_dir, continuation = out / "first_order", None
+    mesh = mesh_of(nodes, scheme)
+    ref = reference_from_dir(track_dir, cm, mesh.n_points, mesh.tau, mesh.control_tau) \
         if track_dir is not None else None
     guess, info = _warm_start(cm, nodes, posture, scheme, ref, warm_start_out, warm_start_dir)
     if continuation is None:
@@ -288,7 +334,9 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         nlp = build_jump(cm, nodes, guess=guess, posture=posture, scheme=scheme, track=ref)
     t_build = time.perf_counter() - t0
     w_guess = nlp.w0.copy()
-    opts = {**IPOPT_WARM, **(ipopt_options or {})}
+    from_solution = _is_solution(cm, warm_start_dir)
+    opts = {**IPOPT_WARM, **(IPOPT_FROM_SOLUTION if from_solution else {}),
+            **(ipopt_options or {})}
     kw = {"max_iter": max_iter, "hessian": hessian, "print_level": print_level, "tol": tol,
           "extra": opts}
     if ref is None:
@@ -297,12 +345,13 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     else:
         sol = solve(nlp, **kw)
     height, C, VC, F, GRF = (np.array(z) for z in nlp.info["outputs"](sol.stats["w_opt"]))
-    FE, FD = (np.array(z) for z in cm.history_force_function().map(nodes)(
+    FE, FD = (np.array(z) for z in cm.history_force_function().map(mesh.n_points)(
         sol.q.T, sol.x.T))
     weight = cm.mass_kg * G
     summary: dict[str, Any] = {
         "muscle_model": muscle_model,
         "nodes": nodes,
+        "points": mesh.n_points,
         "mode": "track" if ref is not None else "predictive",
         "status": sol.status,
         "success": sol.success,
@@ -327,6 +376,10 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         "warm_start_height_m": float(np.array(nlp.info["outputs"](w_guess)[0]).ravel()[0]),
         **info,
     }
+    if first_order is not None:
+        summary["first_order"] = {k: first_order.get(k) for k in (
+            "scheme", "status", "iterations", "solve_time_s", "nlp_build_time_s",
+            "jump_height_m", "total_wall_time_s")}
     if ref is not None:
         rows = [i for i in range(cm.nq) if np.all(np.isfinite(ref["q"][i]))]
         ang = [i for i in rows if i >= 2]

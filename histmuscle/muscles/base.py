@@ -150,6 +150,13 @@ class MuscleModel:
         """New (continuous, discrete) history after an event at time ``s.t`` (numpy only)."""
         return dict(h), dict(d)
 
+    def dynamics_discrete(self, d: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The discrete states as the continuous dynamics see them (numpy only): entries that
+        the force law ignores in the current discrete state replaced by a fixed value. Two
+        discrete states with equal views give the same right-hand side, so an event between
+        them needs no solver restart. Default: all entries count."""
+        return dict(d)
+
 
 def activation_rate(m: MathNamespace, p: MuscleParams, u: Any, a: Any) -> Any:
     """First-order activation dynamics, da/dt (1/s) (Zajac 1989; Raasch et al. 1997 form)."""

@@ -188,6 +188,21 @@ class HillFDFE(HillFD):
         d["fe_phase"] = new
         return h, d
 
+    def dynamics_discrete(self, d: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        # What enhancement() reads per phase: nothing but the phase before a stretch (FE = 0),
+        # limb and start length while stretching, limb and the frozen end values after it.
+        # Limb changes of a muscle that is not enhanced then need no solver restart.
+        if "fe_phase" not in d:  # a subclass without the discrete states
+            return dict(d)
+        phase = np.asarray(d["fe_phase"])
+        out = {k: np.array(v, dtype=float, copy=True) for k, v in d.items()}
+        out["fe_limb"][phase == NONE] = 0.0
+        out["fe_start_length_m"][phase != STRETCHING] = 0.0
+        after = phase == AFTER_STRETCH
+        for k in ("fe_stretch_end", "fe_end_time_s", "fe_amp"):
+            out[k][~after] = 0.0
+        return out
+
     def _limb(self, lm: np.ndarray, old: np.ndarray) -> np.ndarray:
         """Limb of the force-length curve, changed only past +-hysteresis of a boundary."""
         hy, low = self.options["fe_limb_hysteresis"], self.options["fe_ascending_limit"]

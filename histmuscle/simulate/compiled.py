@@ -168,7 +168,10 @@ class CompiledJumper:
         self._integrators: dict[tuple[float, float], ca.Function] = {}
         self.stats: dict[str, float] = {}  # SUNDIALS counters summed over chunks
         self._probe_cache: dict[bytes, tuple] = {}
-        self._probe_map = self._probe.map(self.K)
+        # The first chunk after a (re)start probes its grid states in blocks: it is often cut
+        # by the next event after a few intervals, and the later states are never looked at.
+        self.probe_block = min(8, self.K)
+        self._probe_maps = {b: self._probe.map(b) for b in {self.probe_block, self.K}}
         self.build_time_s = time.perf_counter() - t0
 
     def integrator(self, rtol: float, atol: float) -> ca.Function:
@@ -205,9 +208,13 @@ class CompiledJumper:
         self._probe_cache[key] = out
 
     def prefill(self, Y: np.ndarray) -> None:
-        """Probe the K states of a chunk (columns of ``Y``) in one mapped call."""
-        L, Ld, fy, cy, vy = (np.array(z) for z in self._probe_map(Y))
-        for k in range(Y.shape[1]):
+        """Probe the states in the columns of ``Y`` (at most K) in one mapped call."""
+        n = Y.shape[1]
+        b = min(m for m in self._probe_maps if m >= n)
+        if n < b:  # pad with the last column
+            Y = np.hstack([Y, np.repeat(Y[:, -1:], b - n, axis=1)])
+        L, Ld, fy, cy, vy = (np.array(z) for z in self._probe_maps[b](Y))
+        for k in range(n):
             self._remember(np.ascontiguousarray(Y[:, k]).tobytes(),
                            (L[:, k], Ld[:, k], float(fy[0, k]), float(cy[0, k]),
                             float(vy[0, k])))
@@ -276,7 +283,7 @@ class CvodesStepper:
         ts = self.t + length * np.arange(1, K + 1) / K
         ts[-1] = self.t + length if self.t + length < self.t_bound else self.t_bound
         self._buf = [(float(ts[k]), np.ascontiguousarray(Y[:, k]), None) for k in range(K)]
-        self.c.prefill(Y)
+        self._Y, self._k = Y, 0
         st = self._F.stats()
         c = self.c.stats
         for k in ("nsteps", "nfevals", "n_call_jacF", "netfails", "nncfails"):
@@ -290,6 +297,10 @@ class CvodesStepper:
     def step(self) -> str | None:
         if not self._buf:
             self._integrate_chunk()
+        B = self.c.probe_block if self.n_chunks == 1 else self.c.K
+        if self._k % B == 0:  # probe the next block of grid states when it is reached
+            self.c.prefill(self._Y[:, self._k:self._k + B])
+        self._k += 1
         t1, y1, f1 = self._buf.pop(0)
         self.t_old, self._y_old, self._f_old = self.t, self.y, self._f
         self.t, self.y, self._f = t1, y1, f1

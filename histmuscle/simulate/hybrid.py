@@ -10,7 +10,9 @@ stimulation on/off) restart the solver too, so it never steps across a known dis
 
 Options for expensive stiff systems (off by default): ``skip_null_events`` keeps stepping with
 the same solver when the discrete update at a crossing changes neither ``y`` nor ``d`` (a
-switching function crossed but the rule left the state as it was: nothing to restart for);
+switching function crossed but the rule left the state as it was: nothing to restart for), or
+changes only entries of ``d`` that the right-hand side ignores (``HybridSystem.same_dynamics``:
+the update is applied, counted as an event, and the solver keeps going);
 ``warm_restart`` starts the solver after an event with the last step size and the last
 Jacobian (recomputed by the solver only if its Newton iteration fails) instead of a cold start
 that selects a tiny first step and evaluates a fresh Jacobian.
@@ -32,12 +34,15 @@ _METHODS = {"LSODA": integrate.LSODA, "BDF": integrate.BDF, "Radau": integrate.R
 
 @dataclass
 class HybridSystem:
-    """``rhs(t, y, d)``, ``switching(t, y, d)`` (1-D array or None), ``update(t, y, d)``."""
+    """``rhs(t, y, d)``, ``switching(t, y, d)`` (1-D array or None), ``update(t, y, d)``;
+    optional ``same_dynamics(d1, d2)``: True if ``rhs(t, y, d1) == rhs(t, y, d2)`` for all
+    ``(t, y)`` (lets ``skip_null_events`` keep the solver across such an update)."""
 
     rhs: Callable[[float, np.ndarray, Discrete], np.ndarray]
     switching: Callable[[float, np.ndarray, Discrete], np.ndarray | None]
     update: Callable[[float, np.ndarray, Discrete], tuple[np.ndarray, Discrete]]
     jac: Callable[[float, np.ndarray, Discrete], np.ndarray] | None = None
+    same_dynamics: Callable[[Discrete, Discrete], bool] | None = None
 
 
 @dataclass
@@ -56,6 +61,7 @@ class HybridSolution:
     t_events: list[list[float]] = field(default_factory=list)
     t_terminal: float | None = None
     n_null_events: int = 0  # crossings whose update changed nothing (``skip_null_events``)
+    n_restarts: int = 0  # solver (re)starts: events that changed the dynamics, and stops
 
 
 def integrate_hybrid(
@@ -109,7 +115,7 @@ def integrate_hybrid(
     out_y = np.empty((t_eval.size, y.size))
     out_d: list[Discrete] = [d] * t_eval.size
     k_out = 0  # next output index
-    n_steps = n_events = n_null = 0
+    n_steps = n_events = n_null = n_restarts = 0
     last_jac: list[Any] = [None]  # last Jacobian evaluated by a solver (warm restarts)
     h_last: float | None = None  # step size of the solver before the last event
     event_times: list[float] = []
@@ -160,7 +166,9 @@ def integrate_hybrid(
                 solver = method(fun, t, y, stop, discrete=d, **kwargs)
             else:
                 solver = _METHODS[method](fun, t, y, stop, **kwargs)
-            g_prev = _signs(system.switching(t, y, d))
+            n_restarts += 1
+            v_prev = _values(system.switching(t, y, d))  # switching values, step start
+            g_prev = _signs(v_prev)
             switched = False
             while solver.status == "running":
                 message = solver.step()
@@ -169,24 +177,53 @@ def integrate_hybrid(
                     raise RuntimeError(f"integration failed at t = {solver.t:.6g} s: {message}")
                 if not np.all(np.isfinite(solver.y)):
                     raise FloatingPointError(f"non-finite state at t = {solver.t:.6g} s")
-                g_new = _signs(system.switching(solver.t, solver.y, d))
+                v_new = _values(system.switching(solver.t, solver.y, d))
+                g_new = _signs(v_new)
                 dense = solver.dense_output()
-                t_lo, g_lo = solver.t_old, g_prev
+                t_lo, g_lo, v_lo = solver.t_old, g_prev, v_prev
+                t_w = solver.t_old  # watched events are checked up to here
                 event: tuple[float, np.ndarray, Discrete] | None = None
+                hit = None
                 while g_lo is not None and np.any(g_new != g_lo):
-                    t_hi = _first_crossing(system, dense, d, g_lo, t_lo, solver.t, regula_falsi)
+                    t_hi = _first_crossing(system, dense, d, g_lo, t_lo, solver.t, regula_falsi,
+                                           v_lo, v_new)
                     y_hi = dense(t_hi)
                     y2, d2 = system.update(t_hi, y_hi, d)
-                    if skip_null_events and _unchanged(y_hi, y2, d, d2, null_tol):
-                        n_null += 1
-                        t_lo, g_lo = t_hi, _signs(system.switching(t_hi, y_hi, d))
+                    if skip_null_events and _unchanged(y_hi, y2, d, d, null_tol):  # y kept
+                        if _unchanged(y_hi, y2, d, d2, null_tol):
+                            n_null += 1
+                        elif system.same_dynamics is not None and system.same_dynamics(d, d2):
+                            # a real update the right-hand side cannot see: apply, keep stepping
+                            if watched:
+                                hit = _watch(watched, w_prev, dense, d, t_w, t_hi, t_events)
+                                if hit is not None:
+                                    break
+                                t_w = t_hi
+                            record(dense, t_hi, inclusive=False)
+                            d = d2
+                            v_new = _values(system.switching(solver.t, solver.y, d))
+                            g_new = _signs(v_new)
+                            n_events += 1
+                            event_times.append(t_hi)
+                            if n_events > max_events:
+                                raise RuntimeError(f"more than {max_events} discrete events: "
+                                                   "chattering?")
+                        else:
+                            event = (t_hi, y2, d2)
+                            break
+                        v_lo = _values(system.switching(t_hi, y_hi, d))
+                        t_lo, g_lo = t_hi, _signs(v_lo)
                         continue
                     event = (t_hi, y2, d2)
+                    break
+                if hit is not None:  # a terminal watched event before a silent update
+                    record(dense, hit)
+                    t_terminal, y = hit, dense(hit)
                     break
                 if event is not None:
                     t_hi = event[0]
                     if watched:
-                        hit = _watch(watched, w_prev, dense, d, solver.t_old, t_hi, t_events)
+                        hit = _watch(watched, w_prev, dense, d, t_w, t_hi, t_events)
                         if hit is not None:
                             record(dense, hit)
                             t_terminal, y = hit, dense(hit)
@@ -202,13 +239,13 @@ def integrate_hybrid(
                     switched = True
                     break
                 if watched:
-                    hit = _watch(watched, w_prev, dense, d, solver.t_old, solver.t, t_events)
+                    hit = _watch(watched, w_prev, dense, d, t_w, solver.t, t_events)
                     if hit is not None:
                         record(dense, hit)
                         t_terminal, y = hit, dense(hit)
                         break
                 record(dense, solver.t, inclusive=solver.status == "running")
-                g_prev = g_new
+                g_prev, v_prev = g_new, v_new
             if t_terminal is not None:
                 break
             if not switched:
@@ -225,7 +262,7 @@ def integrate_hybrid(
     else:
         t_out = t_eval
     return HybridSolution(t_out, out_y, out_d, n_rhs[0], n_steps, n_events, event_times,
-                          t_events, t_terminal, n_null)
+                          t_events, t_terminal, n_null, n_restarts)
 
 
 def _jac_wrapper(
@@ -291,6 +328,10 @@ def _watch(
     return terminal_at
 
 
+def _values(g: np.ndarray | None) -> np.ndarray | None:
+    return None if g is None else np.asarray(g, dtype=float).ravel()
+
+
 def _signs(g: np.ndarray | None) -> np.ndarray | None:
     return None if g is None else np.asarray(g).ravel() > 0.0
 
@@ -303,18 +344,21 @@ def _first_crossing(
     t_lo: float,
     t_hi: float,
     regula_falsi: bool = False,
+    v_lo: np.ndarray | None = None,
+    v_hi: np.ndarray | None = None,
 ) -> float:
     """Earliest time in (t_lo, t_hi] at which any switching function has changed sign.
 
     The upper end of a bracket narrower than the tolerance whose lower end has the signs
     ``g_prev``. Trial points bisect the bracket, or with ``regula_falsi`` come from the
     Illinois variant of regula falsi on the earliest crossing component, with a bisection
-    whenever a trial does not at least halve the bracket.
+    whenever a trial does not at least halve the bracket. ``v_lo`` / ``v_hi``: the switching
+    values at the ends if already known (saves two evaluations).
     """
     tol = 1e-10 * max(1.0, abs(t_hi))
     if regula_falsi:
-        g_lo = np.asarray(system.switching(t_lo, dense(t_lo), d), dtype=float).ravel()
-        g_hi = np.asarray(system.switching(t_hi, dense(t_hi), d), dtype=float).ravel()
+        g_lo = v_lo if v_lo is not None else _values(system.switching(t_lo, dense(t_lo), d))
+        g_hi = v_hi if v_hi is not None else _values(system.switching(t_hi, dense(t_hi), d))
     else:
         g_lo = g_hi = np.zeros(0)  # only regula falsi needs the values at the ends
     side = 0  # end kept twice in a row: -1 lower, +1 upper (Illinois halving)

@@ -402,6 +402,13 @@ class Jumper:
         y2[self.nq + self.nv:] = self.layout.pack(h)
         return y2, d2
 
+    def same_dynamics(self, d1: dict, d2: dict) -> bool:
+        """True if the right-hand side is the same under discrete states ``d1`` and ``d2``
+        (the plugin's :meth:`~histmuscle.muscles.base.MuscleModel.dynamics_discrete` views
+        agree): an update between them needs no solver restart."""
+        v1, v2 = self.plugin.dynamics_discrete(d1), self.plugin.dynamics_discrete(d2)
+        return v1.keys() == v2.keys() and all(np.array_equal(v1[k], v2[k]) for k in v1)
+
     # -- events ----------------------------------------------------------------------------------
     def vertical_grf(self, y: np.ndarray) -> float:
         """Total vertical ground reaction (N) at state ``y`` (the last result is cached:
@@ -535,8 +542,10 @@ def simulate(
     jump), 1e-5 / 1e-6 for pinocchio.
 
     ``fast_events``: at discrete-history events skip crossings whose update changes nothing,
-    restart the solver warm (last step size and Jacobian) and locate crossings by regula falsi
-    (:func:`integrate_hybrid` options); False gives the cold-restart/bisection reference.
+    keep the solver going across updates of discrete states the dynamics ignore
+    (:meth:`Jumper.same_dynamics`), restart the solver warm (last step size and Jacobian) and
+    locate crossings by regula falsi (:func:`integrate_hybrid` options); False gives the
+    cold-restart/bisection reference.
     ``jit`` (cvodes): compile the graph to C first (:class:`CompiledJumper`; ~70 s once, then
     ~2x faster). ``collapse_below_m``: stop when the COM falls below this height (see
     :meth:`Jumper.events`; the trajectory then records ``collapse_time_s`` in ``extra``).
@@ -562,9 +571,10 @@ def simulate(
         jumper.compiled().integrator(rtol, atol)
     if compiled:
         system = HybridSystem(jumper.rhs, partial(jumper.switching, fast=True),
-                              partial(jumper.update, fast=True), None)
+                              partial(jumper.update, fast=True), None, jumper.same_dynamics)
     else:
-        system = HybridSystem(jumper.rhs, jumper.switching, jumper.update, jac)
+        system = HybridSystem(jumper.rhs, jumper.switching, jumper.update, jac,
+                              jumper.same_dynamics)
     def counts() -> tuple[int, int]:
         if compiled:  # CVODES's own right-hand-side and Jacobian evaluations
             st = jumper.compiled().stats
@@ -591,6 +601,7 @@ def simulate(
     traj.n_rhs, traj.n_jac = n_rhs1 - n_rhs0, n_jac1 - n_jac0
     traj.n_steps = sol.n_steps
     traj.n_null_events = sol.n_null_events
+    traj.n_restarts = sol.n_restarts
     traj.engine = engine
     if collapse_below_m is not None and len(sol.t_events) > 2 and sol.t_events[2]:
         traj.extra["collapse_time_s"] = sol.t_events[2][0]

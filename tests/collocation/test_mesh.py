@@ -15,7 +15,7 @@ RADAU = ("radau1", "radau2", "radau3")
 @pytest.mark.parametrize("scheme", RADAU)
 def test_radau_defects_vanish_on_polynomials_up_to_the_degree(scheme):
     d = scheme_degree(scheme)
-    mesh = Mesh(1 + 4 * d, d)
+    mesh = Mesh(5, d)
     T = 0.7
     t = T * mesh.tau
     for p in range(d + 1):
@@ -33,7 +33,7 @@ def test_radau_defects_vanish_on_polynomials_up_to_the_degree(scheme):
 @pytest.mark.parametrize("scheme", [*RADAU, "trapezoidal"])
 def test_quadrature_is_exact_to_its_order(scheme):
     d = scheme_degree(scheme)
-    mesh = Mesh(1 + 3 * d, d)
+    mesh = Mesh(4, d)
     exact_to = 1 if scheme == "trapezoidal" else 2 * d - 2
     w = mesh.quadrature(scheme)
     assert w.sum() == pytest.approx(1.0, abs=1e-14)
@@ -44,7 +44,7 @@ def test_quadrature_is_exact_to_its_order(scheme):
 def _solve_linear(scheme: str, lam: float, n_intervals: int, T: float = 1.0) -> float:
     """z(T) of the collocation equations for z' = lam z, z(0) = 1 (one linear solve)."""
     d = scheme_degree(scheme)
-    mesh = Mesh(1 + n_intervals * d, d)
+    mesh = Mesh(n_intervals + 1, d)
     _, cz, cd = local_scheme(scheme)
     h = T / n_intervals
     z = 1.0
@@ -75,7 +75,8 @@ def test_radau_damps_stiff_modes_where_the_trapezoidal_rule_rings():
 
 
 def test_hold_makes_the_control_piecewise_constant():
-    mesh = Mesh(7, 3)
+    mesh = Mesh(3, 3)
+    assert mesh.n_points == 7
     u = np.arange(7.0)[None, :]
     held = mesh.hold(u)
     np.testing.assert_array_equal(held, [[3, 3, 3, 3, 6, 6, 6]])
@@ -86,10 +87,12 @@ def test_hold_makes_the_control_piecewise_constant():
 
 def test_bad_meshes_and_schemes_are_refused_by_name():
     with pytest.raises(ValueError, match="1 \\+ K \\* 3"):
-        Mesh(50, 3)
+        Mesh.from_points(50, 3)
+    with pytest.raises(ValueError, match="at least 2 nodes"):
+        Mesh(1, 2)
     with pytest.raises(ValueError, match="radau9x"):
         scheme_degree("radau9x")
     with pytest.raises(ValueError, match="mix degrees"):
         Mesh.for_schemes(7, "radau3", "backward_euler")
     with pytest.raises(ValueError, match="does not fit"):
-        Mesh(7, 3).defects(ca.DM.zeros(1, 7), ca.DM.zeros(1, 7), 0.1, "radau2")
+        Mesh(3, 3).defects(ca.DM.zeros(1, 7), ca.DM.zeros(1, 7), 0.1, "radau2")

@@ -148,19 +148,20 @@ def test_scaled_variables_unpack_to_si(cm: CollocationModel) -> None:
     assert np.allclose(U, guess["u"]) and np.isclose(float(T.ravel()[0]), 0.5)
 
 
-@pytest.mark.parametrize("scheme,N", [(None, 8), ("radau2", 9), ("radau3", 10)])
-def test_consistent_guess_satisfies_the_nlp(cm: CollocationModel, scheme, N) -> None:
+@pytest.mark.parametrize("scheme,nodes", [(None, 8), ("radau2", 5), ("radau3", 4)])
+def test_consistent_guess_satisfies_the_nlp(cm: CollocationModel, scheme, nodes) -> None:
     """The interval-by-interval integration of the discretised dynamics is feasible for the
     NLP (evaluated by the NLP's own constraint function, not by the integrator), also the
     held excitations of a Radau mesh."""
-    from histmuscle.collocation.problem import consistent_guess
+    from histmuscle.collocation.problem import consistent_guess, mesh_of
 
     post = standing_posture()
     T = 0.2
     kw = {} if scheme is None else {"scheme": scheme}
+    N = mesh_of(nodes, **kw).n_points
     ug = np.tile(np.linspace(0.05, 0.6, N)[None, :], (13, 1))
     g = consistent_guess(cm, ug, T, post, **kw)
-    nlp = build_jump(cm, n_nodes=N, guess=g, T_bounds=(0.1, 1.0), **kw)
+    nlp = build_jump(cm, n_nodes=nodes, guess=g, T_bounds=(0.1, 1.0), **kw)
     f = ca.Function("g", [nlp.problem["x"]], [nlp.problem["g"]])
     gv = np.array(f(nlp.w0)).ravel()[:nlp.info["n_dynamics_constraints"]]
     assert np.max(np.abs(gv)) < 1e-6
@@ -172,14 +173,14 @@ def test_discretised_jump_close_to_forward_simulation(cm: CollocationModel) -> N
     by the default jump's excitations stays within 1 cm (hip height RMSE) of the forward
     simulator's BDF integration of the same jump, up to take-off."""
     from histmuscle.collocation.problem import consistent_guess, guess_from_trajectory
-    from histmuscle.collocation.run import DEFAULT_SCHEME
+    from histmuscle.collocation.run import FIRST_ORDER_SCHEME
     from histmuscle.simulate.jumper import simulate_jump
 
     traj = simulate_jump("hill")
     N = 50
     ref = guess_from_trajectory(cm, traj, N)
     g = consistent_guess(cm, ref["u"], float(traj.takeoff_time_s), standing_posture(),
-                         scheme=DEFAULT_SCHEME)
+                         scheme=FIRST_ORDER_SCHEME)
     err = g["q"][1] - ref["q"][1]
     assert np.sqrt(np.mean(err ** 2)) < 0.01
     assert np.max(np.abs(err)) < 0.02
@@ -190,30 +191,31 @@ def test_radau_discretisation_converges_to_the_forward_simulation(cm: Collocatio
     """The issue's cross-check, on the discretisation alone: the NLP's discretised dynamics
     driven by the default jump's excitations (held over each mesh interval) against the
     forward simulator (CVODES) replaying exactly those excitations. With 61 points, Radau IIA
-    (radau2, 30 intervals) stays within 5 mm (hip height RMSE, up to take-off) and is at
-    least 3x closer than the first-order default scheme on the same number of points."""
+    (radau2, 30 intervals) stays within 5 mm (hip height RMSE, up to take-off; measured
+    0.6 mm) and is at least 3x closer than the first-order scheme on 61 nodes (9.5 mm)."""
     from histmuscle.collocation.problem import (
         Solution,
         consistent_guess,
         guess_from_trajectory,
         mesh_of,
     )
-    from histmuscle.collocation.run import DEFAULT_SCHEME, replay
+    from histmuscle.collocation.run import FIRST_ORDER_SCHEME, replay
     from histmuscle.simulate.jumper import simulate_jump
 
     traj = simulate_jump("hill")
     post = standing_posture()
-    T, N = float(traj.takeoff_time_s), 61
+    T = float(traj.takeoff_time_s)
     rmse = {}
-    for scheme in ("radau2", DEFAULT_SCHEME):
-        tau = mesh_of(N, scheme).tau
-        u = guess_from_trajectory(cm, traj, N, tau=tau)["u"]
+    for scheme, nodes in (("radau2", 31), (FIRST_ORDER_SCHEME, 61)):
+        mesh = mesh_of(nodes, scheme)
+        tau = mesh.tau
+        u = guess_from_trajectory(cm, traj, mesh.n_points, tau=tau)["u"]
         g = consistent_guess(cm, u, T, post, scheme=scheme)
         sol = Solution("guess", True, 0, 0.0, 0.0, T * tau, g["q"].T, g["v"].T, g["a"].T,
                        g["x"].T, g["u"].T, g["vm"].T)
         rmse[str(scheme)] = replay(cm, sol, post, "hill")["resim_hip_height_rmse_m"]
     assert rmse["radau2"] < 0.005, rmse
-    assert rmse["radau2"] < rmse[str(DEFAULT_SCHEME)] / 3, rmse
+    assert rmse["radau2"] < rmse[str(FIRST_ORDER_SCHEME)] / 3, rmse
 
 
 def test_replay_excitation_is_the_backward_euler_hold(cm: CollocationModel) -> None:

@@ -172,3 +172,30 @@ def test_chattering_is_reported() -> None:
     with pytest.raises(RuntimeError, match="events"):
         integrate_hybrid(system, np.array([0.0]), {"n": 0}, np.array([0.0, 1.0]),
                          method="RK45", max_events=10)
+
+
+@pytest.mark.parametrize("method", ["BDF", "LSODA"])
+def test_update_invisible_to_rhs_keeps_the_solver(method: str) -> None:
+    """dy/dt = -y; crossings of y = 0.5 and 0.25 bump a counter the rhs ignores: with
+    ``same_dynamics`` both are applied as events without a solver restart, the counter is in
+    force from each crossing on, and y is exp(-t) as without events."""
+    def rhs(t, y, d):
+        return -y
+
+    def switching(t, y, d):
+        return np.array([y[0] - 0.5, y[0] - 0.25])
+
+    def update(t, y, d):
+        return y, {"count": int(np.sum(y[0] < np.array([0.5, 0.25])))}
+
+    t_eval = np.linspace(0.0, 2.0, 41)
+    t_cross = np.log([2.0, 4.0])
+    for same in (None, lambda d1, d2: True):
+        sol = integrate_hybrid(HybridSystem(rhs, switching, update, same_dynamics=same),
+                               np.array([1.0]), {"count": 0}, t_eval, method=method,
+                               rtol=1e-9, atol=1e-12, skip_null_events=True)
+        np.testing.assert_allclose(sol.y[:, 0], np.exp(-t_eval), rtol=1e-6)
+        np.testing.assert_allclose(sol.event_times, t_cross, atol=1e-6)
+        expected = [int(np.sum(t >= t_cross - 1e-9)) for t in t_eval]
+        assert [d["count"] for d in sol.discrete] == expected
+        assert sol.n_events == 2 and sol.n_restarts == (3 if same is None else 1)
