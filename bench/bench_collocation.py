@@ -7,6 +7,8 @@ Run: ``OPENBLAS_NUM_THREADS=1 python bench/bench_collocation.py [--plugins hill,
 ``--warm-start DIR``: every plugin's coarsest mesh starts from DIR (e.g. a shooting run,
 ``histmuscle collocate --warm-start``); ``--refine``: each finer mesh starts from the
 previous mesh's solution (interpolated), and the ``total s`` column adds the coarser solves.
+``total s`` is the whole wall time of each run (model, the first-order pre-solve of a Radau
+scheme -- also shown as ``1st-ord s`` --, NLP builds, solves, replay, files).
 
 For each plugin and node count, :func:`histmuscle.collocation.run.collocate_to_dir` solves the
 predictive countermovement jump (warm start, continuation, IPOPT with MUMPS and the exact
@@ -68,18 +70,22 @@ def main(argv: list[str] | None = None) -> None:
             s = run_one(plugin, n, out, args.max_iter, not args.no_replay, args.max_wall_s,
                         start, args.scheme)
             build = (s.get("model_build_time_s") or 0.0) + (s.get("nlp_build_time_s") or 0.0)
-            total = (total if args.refine else 0.0) + build + s["solve_time_s"]
-            rows.append((plugin, n, build, s["iterations"], s["solve_time_s"], total,
-                         s["status"], s["jump_height_m"], s.get("resim_hip_height_rmse_m")))
+            total = (total if args.refine else 0.0) + s["total_wall_time_s"]
+            pre = s.get("first_order") or {}
+            rows.append((plugin, n, s.get("points", n), pre.get("total_wall_time_s"), build,
+                         s["iterations"], s["solve_time_s"], total, s["status"],
+                         s["jump_height_m"], s.get("resim_hip_height_rmse_m")))
             print(rows[-1], flush=True)
             if args.refine:
                 start = out / f"{plugin}_{n}"
     print(f"predictive CMJ by direct collocation (exact Hessian, MUMPS), one core; files: {out}")
-    print(f"{'plugin':<18} {'nodes':>5} {'build s':>8} {'iter':>5} {'solve s':>8} "
-          f"{'total s':>8} {'status':<28} {'jump m':>7} {'resim cm':>8}")
+    print(f"{'plugin':<18} {'nodes':>5} {'points':>6} {'1st-ord s':>9} {'build s':>8} "
+          f"{'iter':>5} {'solve s':>8} {'total s':>8} {'status':<28} {'jump m':>7} "
+          f"{'resim cm':>8}")
     for r in rows:
-        print(f"{r[0]:<18} {r[1]:5d} {r[2]:8.1f} {r[3]:5d} {r[4]:8.1f} {r[5]:8.1f} {r[6]:<28} "
-              f"{_fmt(r[7], '7.3f')} {_fmt(None if r[8] is None else 100 * r[8], '8.2f')}")
+        print(f"{r[0]:<18} {r[1]:5d} {r[2]:6d} {_fmt(r[3], '9.1f')} {r[4]:8.1f} {r[5]:5d} "
+              f"{r[6]:8.1f} {r[7]:8.1f} {r[8]:<28} {_fmt(r[9], '7.3f')} "
+              f"{_fmt(None if r[10] is None else 100 * r[10], '8.2f')}")
 
 
 if __name__ == "__main__":

@@ -6,7 +6,8 @@
 ``--shooting DIR``: a ``histmuscle jump`` or ``histmuscle simulate`` output folder
 (``summary.json``, ``grf.csv``, ``muscles.csv``). ``--collocation DIR``: an existing
 ``histmuscle collocate`` output folder; without it the predictive collocation is solved here
-(``--muscle-model``, ``--nodes``) into ``OUT/collocation``.
+(``--muscle-model``, ``--nodes``) into ``OUT/collocation``, warm-started from the shooting run
+(its excitations, take-off time and standing posture).
 
 Table (``OUT/collocation_vs_shooting.csv`` and a markdown print): jump height (m), peak
 vertical GRF (body weights) and, for SOL, VAS and GMAX (the MTUs of the paper's Fig. 6:
@@ -84,7 +85,8 @@ def main(argv: list[str] | None = None) -> None:
         from histmuscle.collocation.run import collocate_to_dir
 
         colloc = args.out / "collocation"
-        collocate_to_dir(args.muscle_model, args.nodes, colloc)
+        # the shooting run's excitations, take-off time and standing posture start it
+        collocate_to_dir(args.muscle_model, args.nodes, colloc, warm_start_dir=args.shooting)
     rows = compare(args.shooting, colloc)
     path = args.out / "collocation_vs_shooting.csv"
     with path.open("w", newline="") as fh:

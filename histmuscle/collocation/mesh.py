@@ -169,23 +169,22 @@ class Mesh:
             w[self.interval_columns(k)] += loc
         return w / self.n_intervals
 
-    def hold(self, values: np.ndarray) -> np.ndarray:
-        """Columns of ``values`` (rows, n_points) held at each interval's end value within
-        the interval (and at t = 0): the piecewise-constant control of a Radau mesh.
-        Identity for degree 1."""
+    def hold(self, values: np.ndarray, tie_start: bool = True) -> np.ndarray:
+        """Columns of ``values`` (rows, n_points) made equal as :meth:`hold_pairs` says: held
+        at each interval's end value within the interval (a Radau mesh's piecewise-constant
+        control) and, with ``tie_start``, at t = 0 the first interval's value."""
         out = np.array(values, float, copy=True)
-        for i, j in self.hold_pairs():
+        for i, j in self.hold_pairs(tie_start):
             out[:, i] = out[:, j]
         return out
 
-    def hold_pairs(self) -> list[tuple[int, int]]:
-        """(point, interval-end point) pairs that :meth:`hold` makes equal (empty for
-        degree 1): the NLP's piecewise-constant-control constraints."""
-        if self.degree == 1:
-            return []
+    def hold_pairs(self, tie_start: bool = True) -> list[tuple[int, int]]:
+        """(point, interval-end point) pairs of equal control: the points inside each
+        interval (degree > 1) and, with ``tie_start``, the point at t = 0 (for schemes that do
+        not use the rate at an interval's start -- backward Euler, Radau -- the control there
+        acts on nothing and would be a free variable of the NLP)."""
         d = self.degree
-        pairs = []
+        pairs = [(0, d)] if tie_start else []
         for k in range(self.n_intervals):
-            cols = self.interval_columns(k)[:-1] if k == 0 else self.interval_columns(k)[1:-1]
-            pairs += [(int(c), (k + 1) * d) for c in cols]
+            pairs += [(int(c), (k + 1) * d) for c in self.interval_columns(k)[1:-1]]
         return pairs

@@ -18,11 +18,14 @@ Pieces, in the order they build on each other:
   (so it can be checked against the simulator with the exact paths);
   :meth:`CollocationModel.node_function` closes it with the surrogates.
 * :func:`build_standing` / :func:`build_jump`: collocation NLPs (``q, v, a``, muscle states,
-  fibre velocities and the 13 group excitations at every node; both legs share a group's
-  excitation as in :class:`histmuscle.model.excitations.ExcitationPattern`). Defects:
-  ``scheme`` for the skeleton (default trapezoidal for dq/dt = v and backward Euler for
-  dv/dt = a, see :data:`histmuscle.collocation.run.DEFAULT_SCHEME`), ``muscle_scheme``
-  (backward Euler) for the stiff muscle states. Variables and constraints are scaled
+  fibre velocities and the 13 group excitations at every mesh point; both legs share a
+  group's excitation as in :class:`histmuscle.model.excitations.ExcitationPattern`). The
+  defects come from :mod:`histmuscle.collocation.mesh` (one matrix form for every scheme):
+  ``scheme`` for the skeleton (here :data:`SKELETON_SCHEME`, trapezoidal for dq/dt = v and
+  backward Euler for dv/dt = a; or ``radau2``/``radau3`` for every state, the default of
+  :func:`histmuscle.collocation.run.collocate_to_dir`), ``muscle_scheme`` for the stiff muscle
+  states (backward Euler after one-step skeleton schemes). On a Radau mesh the excitations
+  are held over each interval (equality constraints). Variables and constraints are scaled
   (:class:`Scaling`: ``w = scale * w_tilde``; residuals / typical torque; defects /
   ``min(h * typical rate, typical value)``); :attr:`NLP.unpack` returns SI.
 * Warm starts: :func:`consistent_guess` integrates the NLP's own discretised equations node
@@ -46,7 +49,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from histmuscle.collocation.mesh import Mesh, scheme_degree
+from histmuscle.collocation.mesh import Mesh, local_scheme, scheme_degree
 from histmuscle.collocation.path_surrogates import PathSurrogates, fit_path_surrogates
 from histmuscle.collocation.symbolic_body import SymbolicBody
 from histmuscle.maths import casadi_namespace
@@ -463,6 +466,12 @@ def mesh_of(n_nodes: int, scheme: Any = SKELETON_SCHEME, muscle_scheme: str | No
     return Mesh.for_schemes(n_nodes, *_block_schemes(scheme, muscle_scheme))
 
 
+def _start_rate_unused(scheme: str) -> bool:
+    """True if the scheme's defects ignore the rate at an interval's start (then the
+    excitation at t = 0 acts on nothing and is tied to the first interval's)."""
+    return not np.any(local_scheme(scheme)[2][0])
+
+
 def _integral(mesh: Mesh, scheme: Any, muscle_scheme: str | None, duration: Any,
               f: Any) -> Any:
     """Integral over the stance of ``f`` (1, n_points) by the muscle scheme's quadrature."""
@@ -498,7 +507,7 @@ def _dynamics_constraints(cm: CollocationModel, mesh: Mesh, h, Q, V, A, X, U, VM
     g.append(ca.vec(div(mesh.defects(Q, V, h, sq), dq)))
     g.append(ca.vec(div(mesh.defects(V, A, h, sv), dv)))
     g.append(ca.vec(div(mesh.defects(X, XD, h, sx), dx)))
-    pairs = mesh.hold_pairs()
+    pairs = mesh.hold_pairs(_start_rate_unused(sx))
     if pairs:
         i, j = (list(z) for z in zip(*pairs, strict=True))
         g.append(ca.vec(U[:, i] - U[:, j]))
@@ -869,7 +878,8 @@ def consistent_guess(cm: CollocationModel, u_groups: np.ndarray, T: float, postu
     d = mesh.degree
     h = T / mesh.n_intervals
     nq, nv, nx, n = cm.nq, cm.nv, cm.nx, cm.n_mtu
-    u_groups = mesh.hold(np.clip(u_groups, MIN_EXCITATION, 1.0))
+    u_groups = mesh.hold(np.clip(u_groups, MIN_EXCITATION, 1.0),
+                         _start_rate_unused(_block_schemes(scheme, muscle_scheme)[2]))
     umtu = cm.group_matrix @ u_groups
     imp = cm.implicit_node_function()
     # node 0: static fibres (vm = 0; fibre lengths from the force balance with the path

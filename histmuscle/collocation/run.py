@@ -208,6 +208,23 @@ def interpolated_solution(path: Path, n_points: int, tau: np.ndarray | None = No
     return guess
 
 
+POSTURE_FILES = ("posture.json", "best_posture.json")
+"""The standing posture a run started from (``standing_posture`` keyword arguments): written
+by ``collocate``, ``best_posture.json`` by ``histmuscle jump``."""
+
+
+def _posture_args(run_dir: str | Path | None) -> dict[str, float]:
+    """The standing posture of an earlier run (:data:`POSTURE_FILES`; {} = the default), so
+    that a warm start or a tracking reference starts from the same quiet standing."""
+    for name in POSTURE_FILES:
+        path = None if run_dir is None else Path(run_dir) / name
+        if path is not None and path.is_file():
+            args = json.loads(path.read_text())
+            return {k: float(args[k]) for k in ("hip_flexion_rad", "knee_flexion_rad")
+                    if k in args}
+    return {}
+
+
 def _is_solution(cm: CollocationModel, run_dir: str | Path | None) -> bool:
     """True if ``run_dir`` holds a collocation solution of this plugin's state layout."""
     path = None if run_dir is None else Path(run_dir) / SOLUTION_FILE
@@ -228,7 +245,7 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
     P = mesh.n_points
     if _is_solution(cm, warm_start_dir):  # same plugin: refine the mesh / raise the order
         guess = interpolated_solution(Path(warm_start_dir) / SOLUTION_FILE, P, mesh.tau)
-        guess["u"] = mesh.hold(guess["u"])
+        guess["u"] = mesh.hold(guess["u"], tie_start=mesh.degree > 1)
         info["warm_start"] = f"solution in {warm_start_dir}, interpolated to {nodes} nodes"
         return guess, info
     if warm_start_dir is not None:  # another plugin's solution, or a simulation
@@ -281,6 +298,10 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     top-level ``iterations`` and ``solve_time_s`` are their sums and ``status`` is the last
     stage's). ``max_iter`` is per stage.
 
+    The jump starts from the standing posture of ``warm_start_dir`` (else of ``track_dir``) if
+    that run recorded one (:data:`POSTURE_FILES`), else from the default; it is written to
+    ``out_dir/posture.json``.
+
     ``takeoff_grf_bw``: the predictive stance ends at take-off, the vertical ground reaction
     at T at most this (body weights; None: no such constraint, T may end mid-push).
     ``warm_start_dir``: start from an earlier run's folder instead of the default jump: a
@@ -303,7 +324,9 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     t_all = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    posture = standing_posture()
+    posture_args = _posture_args(warm_start_dir if warm_start_dir is not None else track_dir)
+    posture = standing_posture(**posture_args)
+    (out / "posture.json").write_text(json.dumps(posture_args, indent=1) + "\n")
     t0 = time.perf_counter()
     cm = cm if cm is not None else CollocationModel(muscle_model)
     t_model = time.perf_counter() - t0
@@ -373,6 +396,7 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         "inf_du": sol.stats["inf_du"],
         "hessian_approximation": hessian,
         "scheme": list(scheme) if not isinstance(scheme, str) else scheme,
+        "standing_posture": posture_args or "default",
         "warm_start_height_m": float(np.array(nlp.info["outputs"](w_guess)[0]).ravel()[0]),
         **info,
     }

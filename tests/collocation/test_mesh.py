@@ -82,7 +82,8 @@ def test_hold_makes_the_control_piecewise_constant():
     np.testing.assert_array_equal(held, [[3, 3, 3, 3, 6, 6, 6]])
     for i, j in mesh.hold_pairs():
         assert held[0, i] == held[0, j]
-    np.testing.assert_array_equal(Mesh(5).hold(u[:, :5]), u[:, :5])
+    np.testing.assert_array_equal(Mesh(5).hold(u[:, :5], tie_start=False), u[:, :5])
+    np.testing.assert_array_equal(Mesh(5).hold(u[:, :5]), [[1, 1, 2, 3, 4]])
 
 
 def test_bad_meshes_and_schemes_are_refused_by_name():

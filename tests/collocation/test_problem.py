@@ -297,3 +297,18 @@ def test_takeoff_constraint_bounds_the_final_vertical_grf(cm: CollocationModel) 
     assert cut.ubg[-1] == 35.0 and cut.lbg[-1] == -np.inf
     f = ca.Function("g", [cut.problem["x"]], [cut.problem["g"]])
     assert float(np.array(f(cut.w0)).ravel()[-1]) == pytest.approx(g["grf"][1, -1], rel=1e-6)
+
+
+def test_a_warm_start_keeps_the_standing_posture_of_its_run(tmp_path) -> None:
+    """A `jump` output's best_posture.json (or a `collocate` output's posture.json) sets the
+    collocation's initial posture, so both solvers start the same jump; none: the default."""
+    import json
+
+    from histmuscle.collocation.run import _posture_args
+
+    assert _posture_args(None) == {} and _posture_args(tmp_path) == {}
+    (tmp_path / "best_posture.json").write_text(json.dumps(
+        {"hip_flexion_rad": 0.13, "knee_flexion_rad": 0.24}))
+    assert _posture_args(tmp_path) == {"hip_flexion_rad": 0.13, "knee_flexion_rad": 0.24}
+    (tmp_path / "posture.json").write_text(json.dumps({"knee_flexion_rad": 0.3}))
+    assert _posture_args(tmp_path) == {"knee_flexion_rad": 0.3}
