@@ -126,7 +126,8 @@ def _mtu_excitation(cm: CollocationModel, sol: Solution):
 
 
 def replay(cm: CollocationModel, sol: Solution, posture: Any, muscle_model: str) -> dict:
-    """Forward-simulate the optimal excitations over [0, T]; hip-height RMSE at the nodes."""
+    """Forward-simulate the optimal excitations over [0, T]: hip-height RMSE at the nodes and
+    the jump height of the replay's state at T (as the NLP measures it)."""
     from histmuscle.simulate.jumper import Jumper, simulate
 
     jumper = Jumper(muscle_model, _mtu_excitation(cm, sol))
@@ -137,7 +138,11 @@ def replay(cm: CollocationModel, sol: Solution, posture: Any, muscle_model: str)
     iy = 1  # trunk_ty
     sim = np.interp(sol.time_s, traj.time_s, traj.q[:, iy])
     rmse = float(np.sqrt(np.mean((sim - sol.q[:, iy]) ** 2)))
-    return {"resim_hip_height_rmse_m": rmse, "resim_wall_time_s": traj.wall_time_s,
+    # the NLP's height measure on the replay's final state (COM height + v_y^2 / 2g)
+    c, vc = (np.array(z).ravel() for z in cm.com_function()(traj.q[-1], traj.v[-1]))
+    height = float(c[1] + max(float(vc[1]), 0.0) ** 2 / (2 * G) - posture.com_y_m)
+    return {"resim_hip_height_rmse_m": rmse, "resim_jump_height_m": height,
+            "resim_wall_time_s": traj.wall_time_s,
             "resim_takeoff_time_s": traj.takeoff_time_s,
             "resim_peak_vertical_grf_bw": float(np.max(traj.grf_N[:, 1])
                                                 / (cm.mass_kg * G))}

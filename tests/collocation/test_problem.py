@@ -213,7 +213,13 @@ def test_radau_discretisation_converges_to_the_forward_simulation(cm: Collocatio
         g = consistent_guess(cm, u, T, post, scheme=scheme)
         sol = Solution("guess", True, 0, 0.0, 0.0, T * tau, g["q"].T, g["v"].T, g["a"].T,
                        g["x"].T, g["u"].T, g["vm"].T)
-        rmse[str(scheme)] = replay(cm, sol, post, "hill")["resim_hip_height_rmse_m"]
+        r = replay(cm, sol, post, "hill")
+        rmse[str(scheme)] = r["resim_hip_height_rmse_m"]
+        c, vc = (np.array(z).ravel() for z in cm.com_function()(g["q"][:, -1], g["v"][:, -1]))
+        height = c[1] + max(vc[1], 0.0) ** 2 / (2 * 9.81) - post.com_y_m
+        if scheme == "radau2":  # the jump height the NLP would report, replayed (13 mm:
+            # the take-off transient of the contact inside the last 20 ms interval)
+            assert r["resim_jump_height_m"] == pytest.approx(height, abs=0.02)
     assert rmse["radau2"] < 0.005, rmse
     assert rmse["radau2"] < rmse[str(FIRST_ORDER_SCHEME)] / 3, rmse
 
