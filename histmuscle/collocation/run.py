@@ -82,8 +82,14 @@ continuation; the last stage (0) is the pure predictive problem."""
 TAKEOFF_GRF_BW = 0.05
 """Vertical GRF (body weights) below which the predictive stance counts as ended (without
 this constraint two optima ended the stance mid-push, at 0.8 and 1.4 BW)."""
-CONTINUATION_FROM_SOLUTION = (0.001, 0.0)
-"""The continuation when warm-started from an earlier solution (``warm_start_dir``)."""
+CONTINUATION_FROM_RUN = (0.001, 0.0)
+"""The continuation when warm-started from another run's excitations (a shooting optimum, a
+simulation, another plugin's solution)."""
+CONTINUATION_FROM_SOLUTION = (0.0,)
+"""The continuation when warm-started from an earlier solution (``warm_start_dir``): the pure
+problem at once. radau2, 50 nodes, from the first-order solution: 327 iterations, 265 s,
+0.3756 m; with a first stage at beta = 0.001: 387 iterations, 332 s, 0.3751 m (that stage's
+barrier restart cost 1.3 cm of height that the second did not win back)."""
 IPOPT_FROM_SOLUTION = {"acceptable_tol": 1e-2, "acceptable_constr_viol_tol": 1e-6}
 """IPOPT's acceptable level when warm-started from a solution (mesh refinement, the Radau
 stage after the first-order pre-solve): near the optimum the dual infeasibility stalls at
@@ -314,7 +320,9 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     node count: mesh refinement), else (another plugin's solution, a ``simulate``/``jump``
     folder) its excitations and take-off time, integrated at this node count as above. The
     predictive continuation then defaults to :data:`CONTINUATION_FROM_SOLUTION` (the start is
-    already near an optimum) with :data:`IPOPT_FROM_SOLUTION`, else to :data:`CONTINUATION`.
+    already near an optimum) with :data:`IPOPT_FROM_SOLUTION`, or for another run's
+    excitations to :data:`CONTINUATION_FROM_RUN`; without a warm start to
+    :data:`CONTINUATION`.
 
     ``scheme``: :data:`DEFAULT_SCHEME` (radau2) or any of
     :data:`histmuscle.collocation.mesh.SCHEMES`; ``nodes`` are mesh nodes (interval
@@ -350,7 +358,9 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         if track_dir is not None else None
     guess, info = _warm_start(cm, nodes, posture, scheme, ref, warm_start_out, warm_start_dir)
     if continuation is None:
-        continuation = CONTINUATION if warm_start_dir is None else CONTINUATION_FROM_SOLUTION
+        continuation = (CONTINUATION if warm_start_dir is None
+                        else CONTINUATION_FROM_SOLUTION if _is_solution(cm, warm_start_dir)
+                        else CONTINUATION_FROM_RUN)
     t0 = time.perf_counter()
     if ref is None:  # predictive, with the continuation from the warm start
         takeoff_N = (None if takeoff_grf_bw is None

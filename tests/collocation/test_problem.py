@@ -318,3 +318,32 @@ def test_a_warm_start_keeps_the_standing_posture_of_its_run(tmp_path) -> None:
     assert _posture_args(tmp_path) == {"hip_flexion_rad": 0.13, "knee_flexion_rad": 0.24}
     (tmp_path / "posture.json").write_text(json.dumps({"knee_flexion_rad": 0.3}))
     assert _posture_args(tmp_path) == {"knee_flexion_rad": 0.3}
+
+
+def test_collocate_runs_the_first_order_presolve_then_radau(cm: CollocationModel,
+                                                            tmp_path) -> None:
+    """The default pipeline on a tiny mesh (a few IPOPT iterations, the plumbing only): the
+    first-order problem on the same nodes is solved into ``first_order/``, the radau2 problem
+    starts from its solution (interpolated to 2 * nodes - 1 points) with the pure predictive
+    stage, and the standing posture of the warm start's run is kept."""
+    import json
+
+    from histmuscle.collocation.run import CONTINUATION_FROM_SOLUTION, collocate_to_dir
+    from histmuscle.simulate.jumper import simulate_to_dir
+
+    run = tmp_path / "run"
+    simulate_to_dir("hill", None, 1.0, str(run))
+    (run / "best_posture.json").write_text(json.dumps({"hip_flexion_rad": 0.15,
+                                                       "knee_flexion_rad": 0.25}))
+    out = tmp_path / "colloc"
+    s = collocate_to_dir("hill", 6, out, cm=cm, warm_start_dir=run, max_iter=3,
+                         replay_solution=False)
+    assert s["scheme"] == "radau2" and s["points"] == 11 and s["nodes"] == 6
+    assert s["first_order"]["scheme"] == ["trapezoidal", "backward_euler"]
+    assert [st["beta"] for st in s["continuation"]] == list(CONTINUATION_FROM_SOLUTION)
+    assert s["warm_start"].startswith(f"solution in {out / 'first_order'}")
+    for d in (out, out / "first_order"):
+        assert json.loads((d / "posture.json").read_text())["knee_flexion_rad"] == 0.25
+        with np.load(d / "solution.npz") as z:
+            assert z["q"].shape[1] == (11 if d == out else 6)
+    assert s["standing_posture"] == {"hip_flexion_rad": 0.15, "knee_flexion_rad": 0.25}
