@@ -257,12 +257,11 @@ class CollocationModel:
 # NLPs
 # ---------------------------------------------------------------------------------------------
 
-SCHEMES = ("trapezoidal", "backward_euler")
 SKELETON_SCHEME = ("trapezoidal", "backward_euler")
-"""Default skeleton discretisation: dq/dt = v trapezoidal, dv/dt = a backward Euler. On the
-default jump the discretised dynamics stay within ~5 mm (hip height RMSE) of the forward
-simulation at 50 nodes, where the fully trapezoidal scheme rings on the stiff toe contact
-(and its node-by-node integration fails near take-off) and full backward Euler is 13 mm off."""
+"""The first-order skeleton discretisation: dq/dt = v trapezoidal, dv/dt = a backward Euler
+(the fully trapezoidal scheme rings on the stiff toe contact, full backward Euler is further
+off). The schemes: :data:`histmuscle.collocation.mesh.SCHEMES`; Radau IIA (``radau2``) is
+the accurate one (:data:`histmuscle.collocation.run.DEFAULT_SCHEME`)."""
 _BLOCKS = ("q", "v", "a", "x", "u", "vm")
 
 
@@ -835,8 +834,8 @@ def _step_residual(cm: CollocationModel, scheme: Any, muscle_scheme: str | None
     nq, nv, nx, n = cm.nq, cm.nv, cm.nx, cm.n_mtu
     nz = nq + 2 * nv + nx + n
     schemes = _block_schemes(scheme, muscle_scheme)
-    d = scheme_degree(schemes[0])
     mesh = Mesh.for_schemes(2, *schemes)  # one interval
+    d = mesh.degree
     imp = cm.implicit_node_function()
     z0, zs = ca.SX.sym("z0", nz), ca.SX.sym("z", nz * d)
     us, h = ca.SX.sym("u", n * (d + 1)), ca.SX.sym("h")
