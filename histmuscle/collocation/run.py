@@ -256,7 +256,7 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
     P = mesh.n_points
     if _is_solution(cm, warm_start_dir):  # same plugin: refine the mesh / raise the order
         guess = interpolated_solution(Path(warm_start_dir) / SOLUTION_FILE, P, mesh.tau)
-        guess["u"] = mesh.hold(guess["u"], tie_start=mesh.degree > 1)
+        guess["u"] = mesh.hold(guess["u"])  # as the NLP ties them (its muscle schemes)
         info["warm_start"] = f"solution in {warm_start_dir}, interpolated to {nodes} nodes"
         return guess, info
     if warm_start_dir is not None:  # another plugin's solution, or a simulation
