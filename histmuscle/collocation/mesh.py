@@ -58,14 +58,15 @@ def local_scheme(scheme: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if scheme == "trapezoidal":
         return np.array([0.0, 1.0]), np.array([[-1.0], [1.0]]), np.array([[0.5], [0.5]])
     tau = _radau_points(d)
-    cz = np.zeros((d + 1, d))
-    for r in range(d + 1):
-        # l_r(t) = prod_{s != r} (t - tau_s) / (tau_r - tau_s); its derivative at tau_j
-        others = np.delete(tau, r)
-        lr = np.poly1d(others, r=True) / np.prod(tau[r] - others)
-        cz[r] = np.polyder(lr)(tau[1:])
+    cz = np.array([np.polyder(_lagrange(tau, r))(tau[1:]) for r in range(d + 1)])
     cd = np.vstack([np.zeros((1, d)), np.eye(d)])
     return tau, cz, cd
+
+
+def _lagrange(nodes: np.ndarray, r: int) -> np.poly1d:
+    """l_r(t) = prod_{s != r} (t - nodes_s) / (nodes_r - nodes_s)."""
+    others = np.delete(nodes, r)
+    return np.poly1d(others, r=True) / np.prod(nodes[r] - others)
 
 
 def _local_quadrature(scheme: str) -> np.ndarray:
@@ -77,12 +78,7 @@ def _local_quadrature(scheme: str) -> np.ndarray:
     if d == 1:
         return np.array([0.0, 1.0])
     # Radau quadrature: integrate the Lagrange basis through the collocation points
-    w = np.zeros(d + 1)
-    for j in range(1, d + 1):
-        others = np.delete(tau[1:], j - 1)
-        lj = np.poly1d(others, r=True) / np.prod(tau[j] - others)
-        w[j] = np.polyint(lj)(1.0) - np.polyint(lj)(0.0)
-    return w
+    return np.r_[0.0, [np.polyint(_lagrange(tau[1:], j))(1.0) for j in range(d)]]
 
 
 @dataclass(frozen=True)
