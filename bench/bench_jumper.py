@@ -57,9 +57,10 @@ def main() -> None:
     ap.add_argument("--engines", default="cvodes,pinocchio")
     ap.add_argument("--ref-rtol", type=float, default=1e-9)
     ap.add_argument("--no-apex", action="store_true", help="run the full duration")
-    ap.add_argument("--jit-plugins", default="hill",
-                    help="plugins also run with the graph compiled to C (cvodes+jit; ~70 s "
-                         "compile each, not timed); empty to skip")
+    ap.add_argument("--jit-plugins", default="hill,hill_fd_fe",
+                    help="plugins also run with the graph compiled to C (cvodes+jit; ~70-90 s "
+                         "compile each the first time, then from the disk cache; not timed); "
+                         "empty to skip")
     args = ap.parse_args()
     apex = not args.no_apex
     standing_posture()  # solve (and cache) the posture outside the timings
@@ -105,13 +106,16 @@ def main() -> None:
         print(f"  {b[0]:<18} {b[1]:6.2f} {b[2]:6.2f}")
     if args.profile:
         for plugin in ("hill", "hill_fd_fe"):
-            pr = cProfile.Profile()
-            t0 = time.perf_counter()
-            pr.enable()
-            run(plugin, args.duration, "cvodes", apex=apex)
-            pr.disable()
-            print(f"\n--- cProfile {plugin} cvodes ({time.perf_counter() - t0:.2f} s)")
-            pstats.Stats(pr).sort_stats("tottime").print_stats(15)
+            for jit in (False, True) if plugin in args.jit_plugins.split(",") else (False,):
+                jumper(plugin).compiled(jit=jit).integrator(1e-4, 1e-5)  # build outside
+                pr = cProfile.Profile()
+                t0 = time.perf_counter()
+                pr.enable()
+                run(plugin, args.duration, "cvodes", apex=apex, jit=jit)
+                pr.disable()
+                print(f"\n--- cProfile {plugin} cvodes{'+jit' if jit else ''} "
+                      f"({time.perf_counter() - t0:.2f} s)")
+                pstats.Stats(pr).sort_stats("tottime").print_stats(15)
 
 
 if __name__ == "__main__":

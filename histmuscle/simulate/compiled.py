@@ -27,22 +27,33 @@ apex exactly as for scipy's solvers: CVODES integrates a *chunk* (up to
 grid intervals as steps with a cubic Hermite dense output (states and their derivatives at
 both ends). After an event the chunk restarts short and doubles, so little work past an event
 is thrown away.
+
+The plugin's switching functions are traced into the graph too, next to the kinematics, GRF and
+COM that the watched events need: the states of a chunk's grid are probed in one mapped call,
+and a crossing search evaluates one small compiled function per trial instead of a kinematics
+probe plus the numpy muscle context. Small functions are called through CasADi's function
+buffers (:class:`_Buffered`), which cost a third of a plain call from Python.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
 import time
+import warnings
+from collections.abc import Callable
 from functools import partial
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from histmuscle.collocation.symbolic_body import SymbolicBody
-from histmuscle.maths import casadi_namespace
+from histmuscle.maths import NUMPY, casadi_namespace
 from histmuscle.model.excitations import MAX_BURSTS, ExcitationPattern
 from histmuscle.model.paths import MusclePaths
-from histmuscle.muscles.base import mtu_dynamics
+from histmuscle.muscles.base import MuscleModel, context, mtu_dynamics
 
 __all__ = ["CompiledJumper", "CvodesStepper", "symbolic_mtu_lengths"]
 
@@ -87,6 +98,93 @@ def symbolic_mtu_lengths(sb: SymbolicBody, paths: MusclePaths) -> ca.SX:
     return ca.vertcat(*lengths)
 
 
+def jit_cache_dir() -> Path:
+    """Where JIT-compiled integrators are kept: ``$HISTMUSCLE_JIT_CACHE`` or
+    ``~/.cache/histmuscle/jit`` (safe to delete)."""
+    env = os.environ.get("HISTMUSCLE_JIT_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "histmuscle" / "jit"
+
+
+_JIT_OPTIONS = {"jit": True, "compiler": "shell", "jit_serialize": "embed",
+                "jit_options": {"flags": ["-O1"], "verbose": False}}
+
+
+def _jit_cached(name: str, material: str, build: Callable[[dict], ca.Function]) -> ca.Function:
+    """``build(jit options)`` (CasADi compiles the generated C with gcc -O1: ~60 s for the
+    integrator, ~10-20 s for a smaller function), kept on disk with the compiled code embedded
+    and loaded from there by later processes; keyed by ``material`` (the serialised graph and
+    options) and the CasADi version."""
+    key = hashlib.sha256(f"{material}|{ca.__version__}".encode()).hexdigest()[:32]
+    path = jit_cache_dir() / f"{name}_{key}.casadi"
+    if path.exists():
+        try:
+            return ca.Function.load(str(path))
+        except RuntimeError:  # unreadable (e.g. written by another build): compile again
+            pass
+    F = build(_JIT_OPTIONS)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+        F.save(str(tmp))
+        os.replace(tmp, path)  # atomic: a concurrent process sees the whole file or none
+    except OSError:  # read-only home: the compiled function still serves this process
+        pass
+    return F
+
+
+def _jit_function(f: ca.Function) -> ca.Function:
+    """The SX function ``f`` compiled to C (cached, see :func:`_jit_cached`)."""
+    args = f.sx_in()
+    return _jit_cached(f.name(), f.serialize(), lambda jo: ca.Function(
+        f.name(), args, f.call(args), f.name_in(), f.name_out(), jo))
+
+
+class _Buffered:
+    """A CasADi Function evaluated through its buffer on numpy arrays: a third of the ~50 us
+    that a plain call spends converting arguments and results (measured on the probe and
+    switching functions). Outputs are new arrays, shaped as the function's (column-major)."""
+
+    def __init__(self, f: ca.Function) -> None:
+        if not all(f.sparsity_out(i).is_dense() for i in range(f.n_out())):
+            raise ValueError(f"{f.name()}: only dense outputs are buffered")
+        self._buf, self._eval = f.buffer()
+        self._n_in = [f.nnz_in(i) for i in range(f.n_in())]
+        self._shape = [f.size_out(i) for i in range(f.n_out())]
+
+    def __call__(self, *args: Any) -> list[np.ndarray]:
+        keep = []  # the buffer holds raw pointers: keep the arrays alive until the call ends
+        for i, a in enumerate(args):
+            arr = np.ascontiguousarray(np.asarray(a, dtype=float).T).ravel()
+            if arr.size != self._n_in[i]:
+                raise ValueError(f"argument {i}: {arr.size} values, {self._n_in[i]} expected")
+            keep.append(arr)
+            self._buf.set_arg(i, memoryview(arr))
+        outs = [np.empty(r * c) for r, c in self._shape]
+        for i, o in enumerate(outs):
+            self._buf.set_res(i, memoryview(o))
+        self._eval()
+        return [o.reshape(c, r).T if c > 1 else o for o, (r, c) in zip(outs, self._shape)]
+
+
+def _symbolic_switching(m: Any, jumper: Any, t: ca.SX, L: ca.SX, Ld: ca.SX,
+                        states: dict[str, ca.SX], d_sym: dict[str, ca.SX]) -> ca.SX | None:
+    """The plugin's switching functions (flat, as :meth:`Jumper.switching` returns them) on
+    the graph's symbols; None if it has none or its numpy code does not trace to CasADi (the
+    numpy path is then used; :meth:`CompiledJumper._switching_traced` checks the result)."""
+    plugin = jumper.plugin
+    if not plugin.discrete_states and \
+            type(plugin).switching_functions is MuscleModel.switching_functions:
+        return None
+    s = context(m, jumper.params, t, L, Ld, states["activation"], states["fibre_length"])
+    try:
+        with warnings.catch_warnings():  # numpy's vstack on CasADi values: CasADi warns
+            warnings.simplefilter("ignore")
+            g = plugin.switching_functions(jumper.params, s, states, d_sym)
+    except (TypeError, ValueError, NotImplementedError, RuntimeError):
+        return None
+    return g if isinstance(g, ca.SX) and g.is_column() else None
+
+
 class CompiledJumper:
     """The right-hand side of ``jumper`` (a :class:`Jumper` with an :class:`ExcitationPattern`)
     as CasADi functions, and CVODES integrators over it. Build once per Jumper (a few s).
@@ -94,10 +192,14 @@ class CompiledJumper:
     Attributes:
         rhs: ``(t, y, p) -> ydot``; ``p`` = :meth:`parameters` (discrete states, bursts).
         build_time_s: wall time of the graph construction.
-        jit: compile CVODES's right-hand side and Jacobian to C with the system compiler
-            (``gcc -O1`` through CasADi's "shell" JIT) instead of CasADi's virtual machine:
-            measured 2.1x faster on the default jump (RHS 5x, Jacobian 2.5x) for a ~70 s
-            compile per integrator and process (not cached).
+        jit: compile CVODES's right-hand side and Jacobian, and the probe, switching and
+            right-hand-side functions, to C with the system compiler (``gcc -O1`` through
+            CasADi's "shell" JIT) instead of CasADi's virtual machine: the default jump 2.3x
+            (``hill``) and 1.7x (``hill_fd_fe``) faster. The first build compiles (~70-90 s per
+            plugin set-up); the compiled functions are kept in :func:`jit_cache_dir` and later
+            processes load them in a few seconds.
+        has_switching: True if the plugin's switching functions are evaluated in the graph
+            (:meth:`switching`); they are traced from its numpy code and checked against it.
     """
 
     def __init__(self, jumper: Any, chunk_intervals: int = 32, jit: bool = False) -> None:
@@ -154,11 +256,19 @@ class CompiledJumper:
         ydot = ca.vertcat(v, acc, xdot)
         self.n_y = nq + nv + jumper.layout.size
         self.rhs = ca.Function("jumper_rhs", [t, y, p], [ydot], ["t", "y", "p"], ["ydot"])
-        # what the event and switching functions need, without a Pinocchio pass
+        # What the event and switching functions need, without a Pinocchio pass: kinematics,
+        # GRF, COM and (if the plugin's switching functions trace to CasADi) the switching
+        # functions in one graph, evaluated per state or mapped over a block of grid states.
         com = sb.center_of_mass(q)
+        d_vec = ca.vertcat(*[d_sym[k] for k in self._d_names])
+        self.n_d = int(d_vec.numel())
+        g = _symbolic_switching(m, jumper, t, L, Ld, states, d_sym)
+        self.has_switching = g is not None
         self._probe = ca.Function(
-            "jumper_probe", [y], [L, Ld, ca.sum1(fc[:, 1]), com[1], ca.jtimes(com[1], q, v)],
-            ["y"], ["L", "Ldot", "grf_y", "com_y", "vcom_y"])
+            "jumper_probe", [t, y, d_vec],
+            [L, Ld, ca.sum1(fc[:, 1]), com[1], ca.jtimes(com[1], q, v),
+             g if g is not None else ca.SX(0, 1)],
+            ["t", "y", "d"], ["L", "Ldot", "grf_y", "com_y", "vcom_y", "g"])
         # time-scaled dynamics for chunks: s in [0, 1], t = t0 + s * h
         s_, t_start, h_len = ca.SX.sym("s"), ca.SX.sym("t0"), ca.SX.sym("h")
         self._dae = {"t": s_, "x": y, "p": ca.vertcat(t_start, h_len, p),
@@ -167,12 +277,65 @@ class CompiledJumper:
         self.K = int(chunk_intervals)
         self._integrators: dict[tuple[float, float], ca.Function] = {}
         self.stats: dict[str, float] = {}  # SUNDIALS counters summed over chunks
-        self._probe_cache: dict[bytes, tuple] = {}
+        self._probe_cache: dict[bytes, tuple] = {}  # per y
+        self._sw_cache: dict[bytes, np.ndarray] = {}  # per (t, y, d)
         # The first chunk after a (re)start probes its grid states in blocks: it is often cut
         # by the next event after a few intervals, and the later states are never looked at.
         self.probe_block = min(8, self.K)
-        self._probe_maps = {b: self._probe.map(b) for b in {self.probe_block, self.K}}
+        # a single state's switching functions alone (crossing searches): 40 % cheaper
+        switch = ca.Function("jumper_switching", [t, y, d_vec],
+                             [g if g is not None else ca.SX(0, 1)], ["t", "y", "d"], ["g"])
+        rhs = self.rhs
+        if self.jit:
+            self._probe, switch, rhs = (_jit_function(f) for f in (self._probe, switch, rhs))
+        self._probe_fast = _Buffered(self._probe)
+        self._switch_fast = _Buffered(switch)
+        self._probe_maps = {b: _Buffered(self._probe.map(f"map{b}_jumper_probe", "serial", b,
+                                                         [2], []))
+                            for b in {self.probe_block, self.K}}
+        self._rhs_fast = _Buffered(rhs)
+        if self.has_switching and not self._switching_traced():
+            self.has_switching = False
         self.build_time_s = time.perf_counter() - t0
+
+    def _switching_traced(self) -> bool:
+        """The graph's switching functions equal the plugin's numpy ones at a sample state (a
+        plugin whose numpy code traced into something else falls back to numpy)."""
+        j, rng = self.jumper, np.random.default_rng(0)
+        y = np.zeros(self.n_y)
+        y[j.nq:j.nq + j.nv] = rng.normal(0.0, 0.5, j.nv)
+        x = j.layout.unpack(np.full(j.layout.size, 0.01))
+        x["activation"] = rng.uniform(0.0, 1.0, j.n_mtu)
+        x["fibre_length"] = rng.uniform(0.6, 1.4, j.n_mtu)
+        y[j.nq + j.nv:] = j.layout.pack(x)
+        d = j.plugin.initial_discrete(j.n_mtu)
+        L, Ld = self.probe(y)[:2]
+        s = context(NUMPY, j.params, 0.1, L, Ld, x["activation"], x["fibre_length"])
+        ref = np.asarray(j.plugin.switching_functions(j.params, s, x, d), dtype=float).ravel()
+        got = self.switching(0.1, y, d)
+        return got.shape == ref.shape and bool(np.allclose(got, ref, rtol=1e-12, atol=1e-12))
+
+    def discrete_vector(self, d: dict[str, np.ndarray]) -> np.ndarray:
+        """The discrete states ``d`` as the graph's parameter block."""
+        if not self._d_names:
+            return np.zeros(0)
+        return np.concatenate([np.asarray(d[k], dtype=float).ravel() for k in self._d_names])
+
+    def switching(self, t: float, y: np.ndarray, d: dict[str, np.ndarray] | np.ndarray
+                  ) -> np.ndarray:
+        """The plugin's switching functions (flat, as :meth:`Jumper.switching`) at ``(t, y)``
+        under discrete states ``d`` (a dict or :meth:`discrete_vector`), from the graph
+        (:attr:`has_switching`); cached per (t, y, d)."""
+        dv = d if isinstance(d, np.ndarray) else self.discrete_vector(d)
+        yb = np.ascontiguousarray(y, dtype=float).tobytes()
+        key = np.float64(t).tobytes() + yb + dv.tobytes()
+        g = self._sw_cache.get(key)
+        if g is None:
+            g = self._switch_fast(t, y, dv)[0]
+            if len(self._sw_cache) > 4 * self.K:
+                self._sw_cache.clear()
+            self._sw_cache[key] = g
+        return g
 
     def integrator(self, rtol: float, atol: float) -> ca.Function:
         """CVODES (BDF, Newton with the sparse symbolic Jacobian, sparse LU) over one chunk,
@@ -184,40 +347,52 @@ class CompiledJumper:
                     "linear_solver": "qr", "newton_scheme": "direct",
                     "disable_internal_warnings": True}
             if self.jit:
-                opts.update({"jit": True, "compiler": "shell",
-                             "jit_options": {"flags": ["-O1"], "verbose": False}})
-            self._integrators[key] = ca.integrator("jumper_cvodes", "cvodes", self._dae, 0.0,
-                                                   grid, opts)
+                f = ca.Function("dae", [self._dae["t"], self._dae["x"], self._dae["p"]],
+                                [self._dae["ode"]])
+                material = "|".join([f.serialize(), repr(sorted(opts.items())), repr(grid)])
+                self._integrators[key] = _jit_cached(
+                    "jumper_cvodes", material, lambda jo: ca.integrator(
+                        "jumper_cvodes", "cvodes", self._dae, 0.0, grid, {**opts, **jo}))
+            else:
+                self._integrators[key] = ca.integrator("jumper_cvodes", "cvodes", self._dae,
+                                                       0.0, grid, opts)
         return self._integrators[key]
 
     def probe(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float, float]:
         """MTU lengths (m), lengthening rates (m/s), total vertical GRF (N), COM height (m)
-        and vertical COM velocity (m/s) at state ``y``; the last result is cached (event
-        and switching functions ask for the same state several times)."""
-        key = np.asarray(y, dtype=float).tobytes()
-        out = self._probe_cache.get(key)
+        and vertical COM velocity (m/s) at state ``y``; cached (event and switching
+        functions ask for the same state several times)."""
+        yb = np.ascontiguousarray(y, dtype=float).tobytes()
+        out = self._probe_cache.get(yb)
         if out is None:
-            L, Ld, fy, cy, vy = self._probe(y)
-            out = (np.array(L).ravel(), np.array(Ld).ravel(), float(fy), float(cy), float(vy))
-            self._remember(key, out)
+            L, Ld, fy, cy, vy, _ = self._probe_fast(0.0, y, np.zeros(self.n_d))
+            out = (L, Ld, float(fy[0]), float(cy[0]), float(vy[0]))
+            if len(self._probe_cache) > 4 * self.K:
+                self._probe_cache.clear()
+            self._probe_cache[yb] = out
         return out
 
-    def _remember(self, key: bytes, out: tuple) -> None:
+    def _store(self, t: float, yb: bytes, dv: np.ndarray, out: tuple, g: np.ndarray) -> None:
         if len(self._probe_cache) > 4 * self.K:
             self._probe_cache.clear()
-        self._probe_cache[key] = out
+            self._sw_cache.clear()
+        self._probe_cache[yb] = out
+        self._sw_cache[np.float64(t).tobytes() + yb + dv.tobytes()] = g
 
-    def prefill(self, Y: np.ndarray) -> None:
-        """Probe the states in the columns of ``Y`` (at most K) in one mapped call."""
+    def prefill(self, Y: np.ndarray, ts: np.ndarray, dv: np.ndarray) -> None:
+        """Probe the states in the columns of ``Y`` (at most K) at times ``ts`` under discrete
+        states ``dv`` (:meth:`discrete_vector`) in one mapped call."""
         n = Y.shape[1]
         b = min(m for m in self._probe_maps if m >= n)
         if n < b:  # pad with the last column
             Y = np.hstack([Y, np.repeat(Y[:, -1:], b - n, axis=1)])
-        L, Ld, fy, cy, vy = (np.array(z) for z in self._probe_maps[b](Y))
+            ts = np.concatenate([ts, np.repeat(ts[-1:], b - n)])
+        L, Ld, fy, cy, vy, G = self._probe_maps[b](ts, Y, dv)
+        fy, cy, vy = fy.ravel(), cy.ravel(), vy.ravel()
+        G = G.reshape(-1, b)
         for k in range(n):
-            self._remember(np.ascontiguousarray(Y[:, k]).tobytes(),
-                           (L[:, k], Ld[:, k], float(fy[0, k]), float(cy[0, k]),
-                            float(vy[0, k])))
+            self._store(float(ts[k]), np.ascontiguousarray(Y[:, k]).tobytes(), dv,
+                        (L[:, k], Ld[:, k], float(fy[k]), float(cy[k]), float(vy[k])), G[:, k])
 
     def accepts_layout(self, n_groups: int, columns: np.ndarray) -> bool:
         """True if a pattern of ``n_groups`` groups mapped to the MTUs by ``columns`` fits
@@ -261,6 +436,7 @@ class CvodesStepper:
         self.t_old: float | None = None
         self.status = "running" if self.t < self.t_bound else "finished"
         self._p = compiled.parameters(discrete, compiled.jumper.pattern)
+        self._dv = self._p[:compiled.n_d]
         self._F = compiled.integrator(rtol, float(np.min(atol)))
         self._f: np.ndarray | None = None  # dy/dt at the current point, on demand
         self._chunk = float(min_chunk_s)
@@ -283,7 +459,7 @@ class CvodesStepper:
         ts = self.t + length * np.arange(1, K + 1) / K
         ts[-1] = self.t + length if self.t + length < self.t_bound else self.t_bound
         self._buf = [(float(ts[k]), np.ascontiguousarray(Y[:, k]), None) for k in range(K)]
-        self._Y, self._k = Y, 0
+        self._Y, self._ts, self._k = Y, ts, 0
         st = self._F.stats()
         c = self.c.stats
         for k in ("nsteps", "nfevals", "n_call_jacF", "netfails", "nncfails"):
@@ -299,7 +475,8 @@ class CvodesStepper:
             self._integrate_chunk()
         B = self.c.probe_block if self.n_chunks == 1 else self.c.K
         if self._k % B == 0:  # probe the next block of grid states when it is reached
-            self.c.prefill(self._Y[:, self._k:self._k + B])
+            self.c.prefill(self._Y[:, self._k:self._k + B], self._ts[self._k:self._k + B],
+                           self._dv)
         self._k += 1
         t1, y1, f1 = self._buf.pop(0)
         self.t_old, self._y_old, self._f_old = self.t, self.y, self._f
@@ -309,7 +486,7 @@ class CvodesStepper:
         return None
 
     def _derivative(self, t: float, y: np.ndarray) -> np.ndarray:
-        return np.array(self.c.rhs(t, y, self._p)).ravel()
+        return self.c._rhs_fast(t, y, self._p)[0]
 
     def dense_output(self):
         """Cubic Hermite interpolant on the last step (values and derivatives at the ends;

@@ -387,6 +387,8 @@ class Jumper:
         if not self.plugin.discrete_states and type(self.plugin).switching_functions is \
                 MuscleModel.switching_functions:
             return None
+        if fast and self.compiled().has_switching:
+            return self.compiled().switching(t, y, d)
         s, x = self._context(t, y, fast)
         g = self.plugin.switching_functions(self.params, s, x, d)
         return None if g is None else np.asarray(g).ravel()
@@ -546,9 +548,10 @@ def simulate(
     (:meth:`Jumper.same_dynamics`), restart the solver warm (last step size and Jacobian) and
     locate crossings by regula falsi (:func:`integrate_hybrid` options); False gives the
     cold-restart/bisection reference.
-    ``jit`` (cvodes): compile the graph to C first (:class:`CompiledJumper`; ~70 s once, then
-    ~2x faster). ``collapse_below_m``: stop when the COM falls below this height (see
-    :meth:`Jumper.events`; the trajectory then records ``collapse_time_s`` in ``extra``).
+    ``jit`` (cvodes): compile the graph to C first (:class:`CompiledJumper`; ~70-90 s the
+    first time, then loaded from a disk cache; 1.7-2.3x faster). ``collapse_below_m``: stop
+    when the COM falls below this height (see :meth:`Jumper.events`; the trajectory then
+    records ``collapse_time_s`` in ``extra``).
 
     Raises RuntimeError naming the time and the reason when the integration fails.
     """

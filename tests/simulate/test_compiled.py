@@ -82,6 +82,38 @@ def test_probe_equals_pinocchio_kinematics(posture, pattern):
     assert vcom_y == pytest.approx(vc[1], abs=1e-11)
 
 
+@pytest.mark.parametrize("plugin", ["hill_fd", "hill_fd_fe"])
+def test_graph_switching_equals_numpy_switching(plugin, posture, pattern):
+    """The switching functions traced into the graph (single states and mapped blocks) equal
+    the plugin's numpy code on Pinocchio kinematics."""
+    rng = np.random.default_rng(6)
+    j = Jumper(plugin, pattern)
+    y0, d0 = j.initial_state(posture.q)
+    c = j.compiled()
+    assert c.has_switching
+    ys = [_random_state(j, y0, rng) for _ in range(5)]
+    ts = rng.uniform(0.0, 0.8, len(ys))
+    for t, y in zip(ts, ys):
+        ref = j.switching(float(t), y, d0)
+        np.testing.assert_allclose(c.switching(float(t), y, d0), ref, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(j.switching(float(t), y, d0, fast=True), ref, rtol=1e-10,
+                                   atol=1e-12)
+    c2 = Jumper(plugin, pattern).compiled()  # fresh caches: the block comes from prefill
+    n0 = len(c2._sw_cache)
+    c2.prefill(np.column_stack(ys), ts, c2.discrete_vector(d0))
+    assert len(c2._sw_cache) == n0 + len(ys)
+    for t, y in zip(ts, ys):
+        np.testing.assert_allclose(c2.switching(float(t), y, d0), j.switching(float(t), y, d0),
+                                   rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(c2.probe(y)[1], c.probe(y)[1], rtol=0, atol=1e-12)
+    assert len(c2._sw_cache) == n0 + len(ys)  # all served from the block
+
+
+@pytest.mark.parametrize("plugin", ["hill", "hill_fd_fe_smooth"])
+def test_plugins_without_events_have_no_graph_switching(plugin, pattern):
+    assert not Jumper(plugin, pattern).compiled().has_switching
+
+
 def test_tree_ltdl_solve_equals_dense_solve(posture):
     import casadi as ca
 
@@ -160,12 +192,18 @@ def test_collapse_event_stops_a_falling_body(posture):
 
 
 @pytest.mark.slow
-def test_jit_compiled_engine_equals_the_virtual_machine(posture, pattern):
-    """The graph compiled to C (gcc, ~70 s) integrates the same jump as CasADi's VM."""
+def test_jit_compiled_engine_equals_the_virtual_machine(posture, pattern, tmp_path,
+                                                        monkeypatch):
+    """The graph compiled to C (gcc, ~2 min) integrates the same jump as CasADi's VM; a
+    second process-like build loads the compiled functions from the disk cache."""
+    monkeypatch.setenv("HISTMUSCLE_JIT_CACHE", str(tmp_path))
     runs = {}
-    for jit in (False, True):
-        j = Jumper("hill", pattern)
+    for jit in (False, True, "cached"):
+        j = Jumper("hill_fd_fe", pattern)
         y0, d0 = j.initial_state(posture.q)
-        runs[jit] = simulate(j, y0, d0, 0.4, stop_at_apex=False, jit=jit)
+        runs[jit] = simulate(j, y0, d0, 0.3, stop_at_apex=False, jit=bool(jit))
     assert runs[True].engine == "cvodes"
+    assert len(list(tmp_path.glob("*.casadi"))) == 4  # integrator, probe, switching, rhs
     np.testing.assert_allclose(runs[True].com_m, runs[False].com_m, rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(runs["cached"].com_m, runs[True].com_m)
+    assert runs[True].n_discrete_events == runs[False].n_discrete_events > 5
