@@ -132,6 +132,7 @@ def cmd_collocate(args: argparse.Namespace) -> int:
                                track_dir=args.track, hessian=args.hessian,
                                max_iter=args.max_iter, warm_start_dir=args.warm_start,
                                print_level=5 if args.verbose else 0,
+                               smoothing_scale=args.smoothing_scale,
                                **({"scheme": args.scheme} if args.scheme else {}))
     for k, v in summary.items():
         print(f"{k:26s} {v}")
@@ -209,6 +210,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("collocate", help="direct collocation of the jump (CasADi + IPOPT)")
     p.add_argument("--muscle-model", choices=("hill", "hill_fd_fe_smooth"), default="hill")
+    p.add_argument("--smoothing-scale", type=float, default=None,
+                   help="hill_fd_fe_smooth: its smoothing widths times this factor (default "
+                        "3: converges where 1 did not; see collocation.run.SMOOTHING_SCALE)")
     p.add_argument("--nodes", type=int, default=50,
                    help="mesh nodes (interval boundaries); a Radau scheme adds its "
                         "collocation points between them (radau2: 2 * nodes - 1 points)")

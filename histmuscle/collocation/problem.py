@@ -365,6 +365,20 @@ class NLP:
         s = self.scale_w if self.scale_w is not None else np.ones_like(w)
         return np.clip(w / s, self.lbw, self.ubw)
 
+    def outside_bounds(self, guess: dict) -> dict[str, int]:
+        """Entries of a node guess that :meth:`pack` clips, per block (``T``, ``q``, ... ``vm``):
+        a warm start integrated past a bound (e.g. a slack fibre shortening below its length
+        bound) is no longer consistent with the dynamics where it was clipped."""
+        T0 = np.atleast_1d(guess["T"]) if self.free_time else np.zeros(0)
+        parts = [T0] + [np.asarray(guess[k], float) for k in _BLOCKS]
+        w = _stack(*parts)
+        s = self.scale_w if self.scale_w is not None else np.ones_like(w)
+        out = (w / s < self.lbw) | (w / s > self.ubw)
+        sizes = np.cumsum([0] + [p.size for p in parts])
+        names = ("T",) + _BLOCKS
+        return {k: int(out[a:b].sum()) for k, a, b in zip(names, sizes[:-1], sizes[1:],
+                                                          strict=True) if out[a:b].any()}
+
 
 @dataclass
 class Solution:
@@ -579,7 +593,7 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
                takeoff_grf_N: float | None = None, scheme: Any = SKELETON_SCHEME,
                muscle_scheme: str | None = None, scaled: bool = True,
                track: dict | None = None, track_weights: dict | None = None,
-               predictive: bool | None = None) -> NLP:
+               predictive: bool | None = None, sym: Any = None) -> NLP:
     """Stance phase of a countermovement jump with free final time.
 
     From quiet standing (q fixed, v = 0 and the posture's activations at t = 0; fibres static,
@@ -626,7 +640,7 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     T_guess = float(np.clip(np.atleast_1d(guess["T"])[0], *T_bounds))
     scaling = default_scaling(cm, N, T_guess, guess, n_intervals=mesh.n_intervals) \
         if scaled else None
-    w, T, Q, V, A, X, U, VM, unpack = _variables(cm, N, True, scaling)
+    w, T, Q, V, A, X, U, VM, unpack = _variables(cm, N, True, scaling, sym)
     h = T / mesh.n_intervals
     g, F, GRF = _dynamics_constraints(cm, mesh, h, Q, V, A, X, U, VM, scaling, scheme,
                                       muscle_scheme)
@@ -649,7 +663,8 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     lb: list[Any] = [np.zeros(n_dyn)]
     ub: list[Any] = [np.zeros(n_dyn)]
     tracking_cost = None
-    beta = ca.SX.sym("beta", 0)
+    sym = ca.SX if sym is None else sym
+    beta = sym.sym("beta", 0)
     if track is not None:
         tw = {"angle_rad": 0.05, "position_m": 0.01, "grf_bw": 0.1, **(track_weights or {})}
         qref = np.asarray(track["q"], float)
@@ -662,7 +677,7 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     if predictive:
         J = -height + effort
         if tracking_cost is not None:
-            beta = ca.SX.sym("beta")
+            beta = sym.sym("beta")
             J = J + beta * tracking_cost
         gl += [C[1, countermovement_node] - (y0 - countermovement_m), vy]
         lb += [[-np.inf], [0.0]]

@@ -56,6 +56,8 @@ from histmuscle.collocation.problem import (
     solve,
     solve_continuation,
 )
+from histmuscle.muscles import registry
+from histmuscle.muscles.base import MuscleModel
 
 __all__ = ["collocate_to_dir", "read_csv", "reference_from_dir", "replay"]
 
@@ -90,12 +92,38 @@ CONTINUATION_FROM_SOLUTION = (0.0,)
 problem at once. radau2, 50 nodes, from the first-order solution: 327 iterations, 265 s,
 0.3756 m; with a first stage at beta = 0.001: 387 iterations, 332 s, 0.3751 m (that stage's
 barrier restart cost 1.3 cm of height that the second did not win back)."""
+SMOOTHING_SCALE = 3.0
+"""The collocation's ``hill_fd_fe_smooth``: every smoothing width and fast time constant
+(:data:`histmuscle.muscles.hill_fd_fe_smooth.SMOOTHING_DEFAULTS`) times this factor
+(:meth:`HillFDFESmooth.scaled`). The predictive jump (first order, 50 nodes, from the
+re-optimised ``hill_fd_fe`` jump) converged at 3x (329 iterations, 393 s) and not at 1x
+(662 iterations, 900 s wall limit, then restoration); the sharper switches (curvature
+~1 / width) left IPOPT's KKT system ill-conditioned. The cost in fidelity, force RMSE
+against ``hill_fd_fe`` on the nine Herzog & Leonard (2002) ramps and a stretch-shorten
+cycle: at most 0.22 N at 3x against 0.15 N at 1x (peaks 25-39 N). The replay simulates the
+same scaled plugin."""
 IPOPT_FROM_SOLUTION = {"acceptable_tol": 1e-2, "acceptable_constr_viol_tol": 1e-6}
 """IPOPT's acceptable level when warm-started from a solution (mesh refinement, the Radau
 stage after the first-order pre-solve): near the optimum the dual infeasibility stalls at
 ~1e-3 while the objective changes < 1e-4 (relative) over 10 iterations; the constraints must
 still hold to 1e-6 (on the 50-node radau2 jump this stop came after 286 iterations instead of
 a crawl past 300 in the first stage alone)."""
+
+
+def collocation_plugin(muscle_model: str, smoothing_scale: float | None = None) -> MuscleModel:
+    """The plugin ``muscle_model`` as the collocation uses it: a smooth plugin (one with
+    :meth:`scaled` widths) at ``smoothing_scale`` (default :data:`SMOOTHING_SCALE`) times its
+    default widths; ValueError if a scale other than 1 is asked of a plugin without widths."""
+    plugin = registry.get(muscle_model)
+    if not hasattr(plugin, "scaled"):
+        if smoothing_scale not in (None, 1.0):
+            raise ValueError(f"smoothing_scale: muscle model {muscle_model!r} has no "
+                             "smoothing widths to scale")
+        return plugin
+    scale = SMOOTHING_SCALE if smoothing_scale is None else float(smoothing_scale)
+    if not (np.isfinite(scale) and scale > 0):
+        raise ValueError(f"smoothing_scale must be a positive number, got {smoothing_scale!r}")
+    return plugin.scaled(scale)
 
 
 def _write_csv(path: Path, cols: dict[str, np.ndarray]) -> None:
@@ -131,12 +159,13 @@ def _mtu_excitation(cm: CollocationModel, sol: Solution):
     return u
 
 
-def replay(cm: CollocationModel, sol: Solution, posture: Any, muscle_model: str) -> dict:
-    """Forward-simulate the optimal excitations over [0, T]: hip-height RMSE at the nodes and
-    the jump height of the replay's state at T (as the NLP measures it)."""
+def replay(cm: CollocationModel, sol: Solution, posture: Any) -> dict:
+    """Forward-simulate the optimal excitations over [0, T] with the NLP's own plugin instance
+    (its options included): hip-height RMSE at the nodes and the jump height of the replay's
+    state at T (as the NLP measures it)."""
     from histmuscle.simulate.jumper import Jumper, simulate
 
-    jumper = Jumper(muscle_model, _mtu_excitation(cm, sol))
+    jumper = Jumper(cm.plugin, _mtu_excitation(cm, sol))
     y0, d0 = jumper.initial_state(posture.q, activation=np.maximum(posture.activation, 0.01))
     T = float(sol.time_s[-1])
     traj = simulate(jumper, y0, d0, T, output_dt_s=T / 200, stop_at_apex=False,
@@ -295,7 +324,7 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
                      continuation: tuple | None = None,
                      warm_start_dir: str | Path | None = None,
                      takeoff_grf_bw: float | None = TAKEOFF_GRF_BW,
-                     presolve: bool = True) -> dict:
+                     presolve: bool = True, smoothing_scale: float | None = None) -> dict:
     """Solve the predictive countermovement jump (or track ``track_dir``); write ``out_dir``.
 
     ``warm_start_out``: if given, the warm-start forward simulation is written there (the
@@ -331,6 +360,10 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     same problem is first solved with :data:`FIRST_ORDER_SCHEME` on the same nodes (into
     ``out_dir/first_order``, summarised under ``first_order``) and the Radau problem starts
     from that solution.
+
+    ``smoothing_scale``: for ``hill_fd_fe_smooth``, its widths times this (default
+    :data:`SMOOTHING_SCALE`; see :func:`collocation_plugin`); the options used are in the
+    summary (``muscle_options``). ``cm`` overrides the model (and so the plugin instance).
     """
     from histmuscle.model.posture import standing_posture
 
@@ -341,7 +374,8 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     posture = standing_posture(**posture_args)
     (out / "posture.json").write_text(json.dumps(posture_args, indent=1) + "\n")
     t0 = time.perf_counter()
-    cm = cm if cm is not None else CollocationModel(muscle_model)
+    cm = cm if cm is not None else CollocationModel(collocation_plugin(muscle_model,
+                                                                       smoothing_scale))
     t_model = time.perf_counter() - t0
     first_order = None
     if presolve and mesh_of(2, scheme).degree > 1 and not _is_solution(cm, warm_start_dir):
@@ -388,6 +422,7 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     weight = cm.mass_kg * G
     summary: dict[str, Any] = {
         "muscle_model": muscle_model,
+        "muscle_options": dict(cm.plugin.options),
         "nodes": nodes,
         "points": mesh.n_points,
         "mode": "track" if ref is not None else "predictive",
@@ -413,6 +448,7 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         "scheme": list(scheme) if not isinstance(scheme, str) else scheme,
         "standing_posture": posture_args or "default",
         "warm_start_height_m": float(np.array(nlp.info["outputs"](w_guess)[0]).ravel()[0]),
+        "warm_start_outside_bounds": nlp.outside_bounds(guess),
         **info,
     }
     if first_order is not None:
@@ -431,7 +467,7 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         summary["track_dir"] = str(track_dir)
     if replay_solution:
         try:
-            summary.update(replay(cm, sol, posture, muscle_model))
+            summary.update(replay(cm, sol, posture))
         except RuntimeError as exc:  # report, do not hide
             summary["resim_error"] = str(exc)
     t = sol.time_s

@@ -620,7 +620,7 @@ def _load_pattern(excitations: ExcitationPattern | str | Path | None) -> Excitat
 
 
 def simulate_jump(
-    muscle_model: str,
+    muscle_model: str | MuscleModel,
     excitations: ExcitationPattern | str | Path | None = None,
     duration_s: float = 1.5,
     *,
@@ -639,12 +639,13 @@ def simulate_jump(
     Initial activations are the pattern's excitations at t = 0 (the default pattern starts with
     the standing activations, so the body starts in equilibrium); fibres start in static
     equilibrium. Integration stops at ``duration_s`` or at the apex (``stop_at_apex``).
+    ``muscle_model``: a registry name or a plugin instance (e.g. with options).
     Errors: unknown plugin -> the registry's ValueError; bad excitations -> the excitation
     module's errors; failed integration -> RuntimeError with the time and the reason.
     """
     from histmuscle.model.posture import standing_posture
 
-    plugin = registry.get(muscle_model)
+    plugin = registry.get(muscle_model) if isinstance(muscle_model, str) else muscle_model
     pattern = _load_pattern(excitations)
     t0 = time.perf_counter()
     posture = standing_posture(**posture_options)

@@ -146,6 +146,13 @@ def test_scaled_variables_unpack_to_si(cm: CollocationModel) -> None:
     assert np.allclose(V[:, 1:], guess["v"][:, 1:]) and np.allclose(A, guess["a"])
     assert np.allclose(X[:, 1:][inside[:, 1:]], guess["x"][:, 1:][inside[:, 1:]])
     assert np.allclose(U, guess["u"]) and np.isclose(float(T.ravel()[0]), 0.5)
+    # what pack clips is reported per block: the t = 0 values that the bounds fix (random
+    # here), then two more: a fibre below its length bound at two points
+    n = cm.n_mtu
+    assert nlp.outside_bounds(guess) == {"x": n, "vm": n}
+    il = cm.layout.names.index("fibre_length") * n
+    guess["x"][il + 3, 2:4] = -0.4
+    assert nlp.outside_bounds(guess) == {"x": n + 2, "vm": n}
 
 
 @pytest.mark.parametrize("scheme,nodes", [(None, 8), ("radau2", 5), ("radau3", 4)])
@@ -213,7 +220,7 @@ def test_radau_discretisation_converges_to_the_forward_simulation(cm: Collocatio
         g = consistent_guess(cm, u, T, post, scheme=scheme)
         sol = Solution("guess", True, 0, 0.0, 0.0, T * tau, g["q"].T, g["v"].T, g["a"].T,
                        g["x"].T, g["u"].T, g["vm"].T)
-        r = replay(cm, sol, post, "hill")
+        r = replay(cm, sol, post)
         rmse[str(scheme)] = r["resim_hip_height_rmse_m"]
         c, vc = (np.array(z).ravel() for z in cm.com_function()(g["q"][:, -1], g["v"][:, -1]))
         height = c[1] + max(vc[1], 0.0) ** 2 / (2 * 9.81) - post.com_y_m
@@ -347,3 +354,21 @@ def test_collocate_runs_the_first_order_presolve_then_radau(cm: CollocationModel
         with np.load(d / "solution.npz") as z:
             assert z["q"].shape[1] == (11 if d == out else 6)
     assert s["standing_posture"] == {"hip_flexion_rad": 0.15, "knee_flexion_rad": 0.25}
+
+
+def test_collocation_plugin_scales_the_smooth_widths_only() -> None:
+    """The smooth plugin's widths times the scale (default SMOOTHING_SCALE); a scale for a
+    plugin without widths, or a non-positive one, is refused by name."""
+    from histmuscle.collocation.run import SMOOTHING_SCALE, collocation_plugin
+    from histmuscle.muscles.hill_fd_fe_smooth import SMOOTHING_DEFAULTS
+
+    default = collocation_plugin("hill_fd_fe_smooth")
+    for k, v in SMOOTHING_DEFAULTS.items():
+        assert default.options[k] == pytest.approx(SMOOTHING_SCALE * v)
+    assert collocation_plugin("hill_fd_fe_smooth", 1.0).options["smooth_length_width"] == \
+        SMOOTHING_DEFAULTS["smooth_length_width"]
+    assert collocation_plugin("hill").name == "hill"
+    with pytest.raises(ValueError, match="'hill' has no smoothing widths"):
+        collocation_plugin("hill", 2.0)
+    with pytest.raises(ValueError, match="positive"):
+        collocation_plugin("hill_fd_fe_smooth", 0.0)
