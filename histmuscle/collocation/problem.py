@@ -593,7 +593,7 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
                takeoff_grf_N: float | None = None, scheme: Any = SKELETON_SCHEME,
                muscle_scheme: str | None = None, scaled: bool = True,
                track: dict | None = None, track_weights: dict | None = None,
-               predictive: bool | None = None, sym: Any = None) -> NLP:
+               predictive: bool | None = None) -> NLP:
     """Stance phase of a countermovement jump with free final time.
 
     From quiet standing (q fixed, v = 0 and the posture's activations at t = 0; fibres static,
@@ -640,7 +640,7 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     T_guess = float(np.clip(np.atleast_1d(guess["T"])[0], *T_bounds))
     scaling = default_scaling(cm, N, T_guess, guess, n_intervals=mesh.n_intervals) \
         if scaled else None
-    w, T, Q, V, A, X, U, VM, unpack = _variables(cm, N, True, scaling, sym)
+    w, T, Q, V, A, X, U, VM, unpack = _variables(cm, N, True, scaling)
     h = T / mesh.n_intervals
     g, F, GRF = _dynamics_constraints(cm, mesh, h, Q, V, A, X, U, VM, scaling, scheme,
                                       muscle_scheme)
@@ -663,8 +663,7 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     lb: list[Any] = [np.zeros(n_dyn)]
     ub: list[Any] = [np.zeros(n_dyn)]
     tracking_cost = None
-    sym = ca.SX if sym is None else sym
-    beta = sym.sym("beta", 0)
+    beta = ca.SX.sym("beta", 0)
     if track is not None:
         tw = {"angle_rad": 0.05, "position_m": 0.01, "grf_bw": 0.1, **(track_weights or {})}
         qref = np.asarray(track["q"], float)
@@ -677,7 +676,7 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     if predictive:
         J = -height + effort
         if tracking_cost is not None:
-            beta = sym.sym("beta")
+            beta = ca.SX.sym("beta")
             J = J + beta * tracking_cost
         gl += [C[1, countermovement_node] - (y0 - countermovement_m), vy]
         lb += [[-np.inf], [0.0]]

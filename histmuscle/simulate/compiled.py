@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import tempfile
 import time
 import warnings
 from collections.abc import Callable
@@ -105,8 +106,10 @@ def jit_cache_dir() -> Path:
     return Path(env) if env else Path.home() / ".cache" / "histmuscle" / "jit"
 
 
+# CasADi's shell compiler writes its objects into the working directory unless told
 _JIT_OPTIONS = {"jit": True, "compiler": "shell", "jit_serialize": "embed",
-                "jit_options": {"flags": ["-O1"], "verbose": False}}
+                "jit_options": {"flags": ["-O1"], "verbose": False,
+                                "directory": tempfile.gettempdir() + os.sep}}
 
 
 def _jit_cached(name: str, material: str, build: Callable[[dict], ca.Function]) -> ca.Function:
