@@ -115,7 +115,8 @@ def cmd_jump(args: argparse.Namespace) -> int:
         target = TrackingTarget.from_opensim(args.track, args.track_grf, args.body_mass)
     budget = QUICK_BUDGET if args.quick else args.budget
     summary = run_jump(args.out, args.muscle_model, args.optimizer, budget, args.seed, target,
-                       args.start, args.workers, args.dask_scheduler, args.resume)
+                       args.start, args.workers, args.dask_scheduler, args.resume,
+                       jit=args.jit)
     for k in ("mode", "muscle_model", "optimizer", "evaluations", "best_cost", "jump_height_m",
               "peak_vertical_grf_bw", "com_lowering_m", "optimization_wall_time_s"):
         print(f"{k:26s} {summary.get(k)}")
@@ -123,6 +124,8 @@ def cmd_jump(args: argparse.Namespace) -> int:
 
 
 QUICK_BUDGET = 60
+_JIT_HELP = ("compile the simulator's graph to C (gcc): ~70-90 s the first time, then loaded "
+             "from ~/.cache/histmuscle/jit; 1.7-2.3x faster simulations")
 
 
 def cmd_collocate(args: argparse.Namespace) -> int:
@@ -185,8 +188,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--engine", choices=("auto", "cvodes", "pinocchio"), default="auto",
                    help="cvodes: compiled graph + SUNDIALS (fast); pinocchio: pin.aba + "
                         "scipy BDF (reference); auto: cvodes where it applies")
-    p.add_argument("--jit", action="store_true",
-                   help="cvodes: compile the graph to C first (~70 s once, then ~2x faster)")
+    p.add_argument("--jit", action="store_true", help=_JIT_HELP)
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=cmd_simulate)
 
@@ -203,6 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=1, help="parallel simulations")
     p.add_argument("--dask-scheduler", help="evaluate on a Dask cluster at this address")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.json")
+    p.add_argument("--jit", action="store_true", help=_JIT_HELP)
     p.add_argument("--quick", action="store_true",
                    help=f"a {QUICK_BUDGET}-simulation demo (a few minutes)")
     p.add_argument("--out", type=Path, required=True)
@@ -217,9 +220,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="mesh nodes (interval boundaries); a Radau scheme adds its "
                         "collocation points between them (radau2: 2 * nodes - 1 points)")
     p.add_argument("--scheme", default=None,
-                   help="collocation scheme: radau2 (default), radau3 (Radau IIA, every "
-                        "state; solved from a first-order solution on the same nodes), or "
-                        "backward_euler / trapezoidal (skeleton; muscles backward Euler)")
+                   help="collocation scheme: radau2 (default for hill), radau3 (Radau IIA, "
+                        "every state; solved from a first-order solution on the same nodes), "
+                        "first_order (trapezoidal q, backward-Euler v and muscles; default "
+                        "for hill_fd_fe_smooth), or backward_euler / trapezoidal (skeleton; "
+                        "muscles backward Euler)")
     p.add_argument("--warm-start", type=Path, default=None,
                    help="start from an earlier solution's folder (a `collocate` output at any "
                         "node count, or a `simulate`/`jump` output) instead of the default jump")

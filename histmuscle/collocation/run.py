@@ -70,7 +70,17 @@ nodes replays within 0.1 mm. It is solved from a first-order solution (see
 :func:`collocate_to_dir`), where IPOPT converges in a few hundred iterations: from a shooting
 warm start directly, radau2 crawled (Hessian regularisation ~1e2 every iteration)."""
 FIRST_ORDER_SCHEME = SKELETON_SCHEME
-"""Trapezoidal q, backward-Euler v and muscle states: the pre-solve of a Radau problem."""
+"""Trapezoidal q, backward-Euler v and muscle states: the pre-solve of a Radau problem, and
+the default scheme of plugins with history states (:func:`default_scheme`)."""
+
+
+def default_scheme(plugin: MuscleModel) -> Any:
+    """:data:`DEFAULT_SCHEME` (radau2), or :data:`FIRST_ORDER_SCHEME` for a plugin with
+    history states (``hill_fd_fe_smooth``): its radau2 KKT systems cost ~7.5 s per IPOPT
+    iteration at 50 nodes (MUMPS; ~0.8 s for ``hill``; METIS ordering, a capped pivot
+    tolerance: no gain), ~40 min for a solve, while its first-order optimum (50 nodes, 393 s)
+    already replays within 4.0 mm hip-height RMSE (the criterion is 1 cm)."""
+    return FIRST_ORDER_SCHEME if plugin.history_states else DEFAULT_SCHEME
 IPOPT_WARM = {"bound_push": 1e-8, "bound_frac": 1e-8, "mu_init": 1e-4,
               "mu_strategy": "monotone"}
 """IPOPT options: keep the (feasible) warm start instead of pushing it off the bounds, and a
@@ -319,7 +329,7 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
                      track_dir: str | Path | None = None, replay_solution: bool = True,
                      hessian: str = "exact", max_iter: int = 3000,
                      print_level: int = 0, tol: float = 1e-6,
-                     scheme: Any = DEFAULT_SCHEME, ipopt_options: dict | None = None,
+                     scheme: Any = None, ipopt_options: dict | None = None,
                      cm: CollocationModel | None = None,
                      continuation: tuple | None = None,
                      warm_start_dir: str | Path | None = None,
@@ -353,7 +363,8 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     excitations to :data:`CONTINUATION_FROM_RUN`; without a warm start to
     :data:`CONTINUATION`.
 
-    ``scheme``: :data:`DEFAULT_SCHEME` (radau2) or any of
+    ``scheme``: default :func:`default_scheme` of the plugin (radau2 for ``hill``),
+    ``"first_order"`` (:data:`FIRST_ORDER_SCHEME`), or any of
     :data:`histmuscle.collocation.mesh.SCHEMES`; ``nodes`` are mesh nodes (interval
     boundaries; a Radau scheme adds its collocation points between them). With ``presolve``
     and a Radau scheme, unless ``warm_start_dir`` already holds a solution of this plugin, the
@@ -377,6 +388,8 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     cm = cm if cm is not None else CollocationModel(collocation_plugin(muscle_model,
                                                                        smoothing_scale))
     t_model = time.perf_counter() - t0
+    scheme = (default_scheme(cm.plugin) if scheme is None
+              else FIRST_ORDER_SCHEME if scheme == "first_order" else scheme)
     first_order = None
     if presolve and mesh_of(2, scheme).degree > 1 and not _is_solution(cm, warm_start_dir):
         # solve the first-order problem on the same nodes, then start from its solution

@@ -184,6 +184,9 @@ class JumpProblem:
     # A candidate that falls or lands can make the integration crawl (stiff knee limits and
     # impacts); past this wall time it counts as failed.
     max_wall_s: float = 8.0
+    # compile the jumper's graph to C (see histmuscle.simulate.jumper.simulate): the first
+    # process compiles (~70-90 s), every later one loads it from the disk cache
+    jit: bool = False
 
     def simulate(self, x: np.ndarray):
         """The jump of decision vector ``x`` (a Trajectory), on this process's jumper."""
@@ -197,7 +200,7 @@ class JumpProblem:
         y0, d0 = jumper.initial_state(posture.q)
         return simulate(jumper, y0, d0, self.duration_s, rtol=self.rtol,
                         standing_com_y_m=posture.com_y_m,
-                        collapse_below_m=posture.com_y_m - COLLAPSE_DROP_M)
+                        collapse_below_m=posture.com_y_m - COLLAPSE_DROP_M, jit=self.jit)
 
     def terms(self, traj) -> dict[str, float]:
         """The cost's terms for a trajectory (see module docstring)."""
@@ -316,6 +319,7 @@ def run_jump(
     duration_s: float = 1.2,
     checkpoint_every: int = 20,
     sigma0: float = 0.05,
+    jit: bool = False,
 ) -> dict:
     """Optimise a jump and write the best run into ``out_dir``.
 
@@ -326,7 +330,8 @@ def run_jump(
     initial CMA-ES step, as a fraction of each variable's range (0.05: starting from a jump
     that works, larger steps mostly sample falls). ``start``: a folder
     with a previous run's best_excitations.json/best_posture.json to start from (default:
-    ``data/default_excitations.json`` at the default posture).
+    ``data/default_excitations.json`` at the default posture). ``jit``: simulate with the
+    compiled graph (:attr:`JumpProblem.jit`).
     """
     import json
     import time
@@ -344,7 +349,7 @@ def run_jump(
     else:
         pattern = ExcitationPattern.from_json(data_file("default_excitations.json"))
         posture = {"hip_flexion_rad": 0.15, "knee_flexion_rad": 0.2}
-    problem = JumpProblem(muscle_model, duration_s, target=target)
+    problem = JumpProblem(muscle_model, duration_s, target=target, jit=jit)
     x0 = encode(posture, pattern)
     executor = make_executor(workers, dask_scheduler)
     t0 = time.perf_counter()

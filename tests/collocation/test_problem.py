@@ -372,3 +372,15 @@ def test_collocation_plugin_scales_the_smooth_widths_only() -> None:
         collocation_plugin("hill", 2.0)
     with pytest.raises(ValueError, match="positive"):
         collocation_plugin("hill_fd_fe_smooth", 0.0)
+
+
+def test_default_scheme_is_radau_without_history_states() -> None:
+    from histmuscle.collocation.run import (
+        DEFAULT_SCHEME,
+        FIRST_ORDER_SCHEME,
+        collocation_plugin,
+        default_scheme,
+    )
+
+    assert default_scheme(collocation_plugin("hill")) == DEFAULT_SCHEME
+    assert default_scheme(collocation_plugin("hill_fd_fe_smooth")) == FIRST_ORDER_SCHEME

@@ -122,3 +122,15 @@ def test_tracking_target_from_opensim_files_matches_the_csv_target(short_run):
     assert max(errors.values()) < 1e-6
     with pytest.raises(ValueError, match="needs columns"):
         TrackingTarget.from_opensim(out / "muscles.sto", out / "grf.mot", 70.0)
+
+
+@pytest.mark.slow
+def test_jit_problem_simulates_the_same_jump(short_run, tmp_path, monkeypatch):
+    """``JumpProblem(jit=True)`` (compiled graph, ~70 s the first time) gives the jump of the
+    virtual machine; the flag survives pickling (process pools, Dask)."""
+    monkeypatch.setenv("HISTMUSCLE_JIT_CACHE", str(tmp_path))
+    _, x, traj, _ = short_run
+    problem = pickle.loads(pickle.dumps(JumpProblem("hill", duration_s=0.25, jit=True)))
+    assert problem.jit
+    fast = problem.simulate(x)
+    np.testing.assert_allclose(fast.com_m, traj.com_m, rtol=0, atol=1e-6)
