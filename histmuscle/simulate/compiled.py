@@ -42,7 +42,8 @@ import os
 import tempfile
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -106,10 +107,23 @@ def jit_cache_dir() -> Path:
     return Path(env) if env else Path.home() / ".cache" / "histmuscle" / "jit"
 
 
-# CasADi's shell compiler writes its objects into the working directory unless told
-_JIT_OPTIONS = {"jit": True, "compiler": "shell", "jit_serialize": "embed",
-                "jit_options": {"flags": ["-O1"], "verbose": False,
-                                "directory": tempfile.gettempdir() + os.sep}}
+# cleanups off: sources, objects and libraries live in the scratch directory (_scratch_cwd),
+# removed at once (a loaded library stays mapped); CasADi would try again later, and warn
+_JIT_OPTIONS = {"jit": True, "compiler": "shell", "jit_serialize": "embed", "jit_cleanup": False,
+                "jit_options": {"flags": ["-O1"], "verbose": False, "cleanup": False}}
+
+
+@contextmanager
+def _scratch_cwd() -> Iterator[None]:
+    """CasADi's JIT writes C sources, and unpacks the shared objects of loaded functions, into
+    the working directory: let it do so in a temporary one (a process-wide chdir, restored)."""
+    old = os.getcwd()
+    with tempfile.TemporaryDirectory(prefix="histmuscle_jit_") as scratch:
+        os.chdir(scratch)
+        try:
+            yield
+        finally:
+            os.chdir(old)
 
 
 def _jit_cached(name: str, material: str, build: Callable[[dict], ca.Function]) -> ca.Function:
@@ -117,21 +131,25 @@ def _jit_cached(name: str, material: str, build: Callable[[dict], ca.Function]) 
     integrator, ~10-20 s for a smaller function), kept on disk with the compiled code embedded
     and loaded from there by later processes; keyed by ``material`` (the serialised graph and
     options) and the CasADi version."""
-    key = hashlib.sha256(f"{material}|{ca.__version__}".encode()).hexdigest()[:32]
-    path = jit_cache_dir() / f"{name}_{key}.casadi"
-    if path.exists():
+    # the JIT options too: a function loaded from the cache keeps the options it was built with
+    # (e.g. where its shared object is unpacked)
+    tag = f"{material}|{_JIT_OPTIONS!r}|{ca.__version__}"
+    key = hashlib.sha256(tag.encode()).hexdigest()[:32]
+    path = (jit_cache_dir() / f"{name}_{key}.casadi").absolute()
+    with _scratch_cwd():
+        if path.exists():
+            try:
+                return ca.Function.load(str(path))
+            except RuntimeError:  # unreadable (e.g. written by another build): compile again
+                pass
+        F = build(_JIT_OPTIONS)
         try:
-            return ca.Function.load(str(path))
-        except RuntimeError:  # unreadable (e.g. written by another build): compile again
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+            F.save(str(tmp))
+            os.replace(tmp, path)  # atomic: a concurrent process sees the whole file or none
+        except OSError:  # read-only home: the compiled function still serves this process
             pass
-    F = build(_JIT_OPTIONS)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-        F.save(str(tmp))
-        os.replace(tmp, path)  # atomic: a concurrent process sees the whole file or none
-    except OSError:  # read-only home: the compiled function still serves this process
-        pass
     return F
 
 

@@ -127,10 +127,20 @@ def test_tracking_target_from_opensim_files_matches_the_csv_target(short_run):
 @pytest.mark.slow
 def test_jit_problem_simulates_the_same_jump(short_run, tmp_path, monkeypatch):
     """``JumpProblem(jit=True)`` (compiled graph, ~70 s the first time) gives the jump of the
-    virtual machine; the flag survives pickling (process pools, Dask)."""
-    monkeypatch.setenv("HISTMUSCLE_JIT_CACHE", str(tmp_path))
+    virtual machine; the flag survives pickling (process pools, Dask); compiling and loading
+    from the cache leave nothing in the working directory."""
+    monkeypatch.setenv("HISTMUSCLE_JIT_CACHE", str(tmp_path / "cache"))
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
     _, x, traj, _ = short_run
     problem = pickle.loads(pickle.dumps(JumpProblem("hill", duration_s=0.25, jit=True)))
     assert problem.jit
     fast = problem.simulate(x)
     np.testing.assert_allclose(fast.com_m, traj.com_m, rtol=0, atol=1e-6)
+    from histmuscle.optimize import jump
+
+    jump._JUMPERS.clear()  # a new jumper loads the compiled functions from the cache
+    again = problem.simulate(x)
+    np.testing.assert_array_equal(again.com_m, fast.com_m)
+    assert list(work.iterdir()) == []
