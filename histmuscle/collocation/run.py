@@ -72,15 +72,6 @@ warm start directly, radau2 crawled (Hessian regularisation ~1e2 every iteration
 FIRST_ORDER_SCHEME = SKELETON_SCHEME
 """Trapezoidal q, backward-Euler v and muscle states: the pre-solve of a Radau problem, and
 the default scheme of plugins with history states (:func:`default_scheme`)."""
-
-
-def default_scheme(plugin: MuscleModel) -> Any:
-    """:data:`DEFAULT_SCHEME` (radau2), or :data:`FIRST_ORDER_SCHEME` for a plugin with
-    history states (``hill_fd_fe_smooth``): its radau2 KKT systems cost ~7.5 s per IPOPT
-    iteration at 50 nodes (MUMPS; ~0.8 s for ``hill``; METIS ordering, a capped pivot
-    tolerance: no gain), ~40 min for a solve, while its first-order optimum (50 nodes, 393 s)
-    already replays within 4.0 mm hip-height RMSE (the criterion is 1 cm)."""
-    return FIRST_ORDER_SCHEME if plugin.history_states else DEFAULT_SCHEME
 IPOPT_WARM = {"bound_push": 1e-8, "bound_frac": 1e-8, "mu_init": 1e-4,
               "mu_strategy": "monotone"}
 """IPOPT options: keep the (feasible) warm start instead of pushing it off the bounds, and a
@@ -134,6 +125,15 @@ def collocation_plugin(muscle_model: str, smoothing_scale: float | None = None) 
     if not (np.isfinite(scale) and scale > 0):
         raise ValueError(f"smoothing_scale must be a positive number, got {smoothing_scale!r}")
     return plugin.scaled(scale)
+
+
+def default_scheme(plugin: MuscleModel) -> Any:
+    """:data:`DEFAULT_SCHEME` (radau2), or :data:`FIRST_ORDER_SCHEME` for a plugin with
+    history states (``hill_fd_fe_smooth``): its radau2 KKT systems cost ~7.5 s per IPOPT
+    iteration at 50 nodes (MUMPS; ~0.8 s for ``hill``; METIS ordering, a capped pivot
+    tolerance: no gain), ~40 min for a solve, while its first-order optimum (50 nodes, 393 s)
+    already replays within 4.0 mm hip-height RMSE (the criterion is 1 cm)."""
+    return FIRST_ORDER_SCHEME if plugin.history_states else DEFAULT_SCHEME
 
 
 def _write_csv(path: Path, cols: dict[str, np.ndarray]) -> None:
