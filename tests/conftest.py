@@ -3,8 +3,14 @@
 from __future__ import annotations
 
 import pytest
+from hypothesis import settings
 
 from histmuscle.muscles.params import MuscleParams
+
+# Property-based tests draw the same examples on every run (reproducible CI; a fresh clone
+# has no example database to replay a past failure from).
+settings.register_profile("histmuscle", derandomize=True)
+settings.load_profile("histmuscle")
 
 # Cat soleus, McGowan, Neptune & Herzog (2013), in situ section (REFERENCE section 1).
 CAT_SOLEUS = dict(fmax_N=28.6, l_opt_m=0.036, tendon_slack_m=0.074, vmax_lopt_per_s=3.3,

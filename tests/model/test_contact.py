@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
@@ -259,6 +259,7 @@ def test_elastic_force_matches_published_form_beyond_smoothing():
     vy=st.floats(-5, 5),
     vz=st.floats(-5, 5),
 )
+@example(depth=1.9087205328597342e-45, vx=1.0, vy=-1.0, vz=2.0)  # found by a CI run
 def test_friction_opposes_sliding_and_is_bounded(depth, vx, vy, vz):
     p = ContactParams()
     cm = _one_point_model(p)
@@ -266,7 +267,9 @@ def test_friction_opposes_sliding_and_is_bounded(depth, vx, vy, vz):
     ft = np.array([f[0], f[2]])
     vt = np.array([vx, vz])
     assert f[1] >= 0.0
-    assert np.linalg.norm(ft) <= p.friction_coefficient * f[1] * (1 + 1e-12)
+    # relative rounding, and 1e-12 N absolute: at a 1e-45 m depth (f_n ~ 1e-160 N) the
+    # smoothed normal force is rounded differently on the two paths (3e-5 relative)
+    assert np.linalg.norm(ft) <= p.friction_coefficient * f[1] * (1 + 1e-12) + 1e-12
     assert ft @ vt <= 0.0
     if f[1] > 0 and np.linalg.norm(vt) > 1e-3:
         # parallel to -v_t
