@@ -465,7 +465,10 @@ def _state_bounds(cm: CollocationModel, N: int) -> dict[str, tuple[np.ndarray, n
 def _block_schemes(scheme: Any, muscle_scheme: str | None) -> tuple[str, str, str]:
     """(scheme of dq/dt = v, of dv/dt = a, of the muscle states) from ``scheme`` (one name or
     a (q, v) pair) and ``muscle_scheme`` (None: backward Euler after one-step skeleton
-    schemes, the skeleton's own Radau scheme otherwise)."""
+    schemes, the skeleton's own Radau scheme otherwise); ``"first_order"`` names
+    :data:`SKELETON_SCHEME`."""
+    if isinstance(scheme, str) and scheme == "first_order":
+        scheme = SKELETON_SCHEME
     sq, sv = (scheme, scheme) if isinstance(scheme, str) else (str(scheme[0]), str(scheme[1]))
     if muscle_scheme is None:
         muscle_scheme = sv if scheme_degree(sv) > 1 else "backward_euler"

@@ -364,7 +364,7 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     :data:`CONTINUATION`.
 
     ``scheme``: default :func:`default_scheme` of the plugin (radau2 for ``hill``),
-    ``"first_order"`` (:data:`FIRST_ORDER_SCHEME`), or any of
+    ``"first_order"`` (:data:`FIRST_ORDER_SCHEME`, the same pair), or any of
     :data:`histmuscle.collocation.mesh.SCHEMES`; ``nodes`` are mesh nodes (interval
     boundaries; a Radau scheme adds its collocation points between them). With ``presolve``
     and a Radau scheme, unless ``warm_start_dir`` already holds a solution of this plugin, the
@@ -388,8 +388,7 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     cm = cm if cm is not None else CollocationModel(collocation_plugin(muscle_model,
                                                                        smoothing_scale))
     t_model = time.perf_counter() - t0
-    scheme = (default_scheme(cm.plugin) if scheme is None
-              else FIRST_ORDER_SCHEME if scheme == "first_order" else scheme)
+    scheme = default_scheme(cm.plugin) if scheme is None else scheme
     first_order = None
     if presolve and mesh_of(2, scheme).degree > 1 and not _is_solution(cm, warm_start_dir):
         # solve the first-order problem on the same nodes, then start from its solution

@@ -206,6 +206,12 @@ def _symbolic_switching(m: Any, jumper: Any, t: ca.SX, L: ca.SX, Ld: ca.SX,
     return g if isinstance(g, ca.SX) and g.is_column() else None
 
 
+def _state_key(t: float, y: np.ndarray, dv: np.ndarray) -> bytes:
+    """Cache key of a state ``y`` at time ``t`` under discrete states ``dv``."""
+    return (np.float64(t).tobytes() + np.ascontiguousarray(y, dtype=float).tobytes()
+            + dv.tobytes())
+
+
 class CompiledJumper:
     """The right-hand side of ``jumper`` (a :class:`Jumper` with an :class:`ExcitationPattern`)
     as CasADi functions, and CVODES integrators over it. Build once per Jumper (a few s).
@@ -348,15 +354,18 @@ class CompiledJumper:
         under discrete states ``d`` (a dict or :meth:`discrete_vector`), from the graph
         (:attr:`has_switching`); cached per (t, y, d)."""
         dv = d if isinstance(d, np.ndarray) else self.discrete_vector(d)
-        yb = np.ascontiguousarray(y, dtype=float).tobytes()
-        key = np.float64(t).tobytes() + yb + dv.tobytes()
+        key = _state_key(t, y, dv)
         g = self._sw_cache.get(key)
         if g is None:
             g = self._switch_fast(t, y, dv)[0]
-            if len(self._sw_cache) > 4 * self.K:
-                self._sw_cache.clear()
-            self._sw_cache[key] = g
+            self._remember(self._sw_cache, key, g)
         return g
+
+    def _remember(self, cache: dict, key: bytes, value: Any) -> None:
+        """Bounded caches: the event logic revisits the states of the current chunk only."""
+        if len(cache) > 4 * self.K:
+            cache.clear()
+        cache[key] = value
 
     def integrator(self, rtol: float, atol: float) -> ca.Function:
         """CVODES (BDF, Newton with the sparse symbolic Jacobian, sparse LU) over one chunk,
@@ -388,17 +397,8 @@ class CompiledJumper:
         if out is None:
             L, Ld, fy, cy, vy, _ = self._probe_fast(0.0, y, np.zeros(self.n_d))
             out = (L, Ld, float(fy[0]), float(cy[0]), float(vy[0]))
-            if len(self._probe_cache) > 4 * self.K:
-                self._probe_cache.clear()
-            self._probe_cache[yb] = out
+            self._remember(self._probe_cache, yb, out)
         return out
-
-    def _store(self, t: float, yb: bytes, dv: np.ndarray, out: tuple, g: np.ndarray) -> None:
-        if len(self._probe_cache) > 4 * self.K:
-            self._probe_cache.clear()
-            self._sw_cache.clear()
-        self._probe_cache[yb] = out
-        self._sw_cache[np.float64(t).tobytes() + yb + dv.tobytes()] = g
 
     def prefill(self, Y: np.ndarray, ts: np.ndarray, dv: np.ndarray) -> None:
         """Probe the states in the columns of ``Y`` (at most K) at times ``ts`` under discrete
@@ -412,8 +412,10 @@ class CompiledJumper:
         fy, cy, vy = fy.ravel(), cy.ravel(), vy.ravel()
         G = G.reshape(-1, b)
         for k in range(n):
-            self._store(float(ts[k]), np.ascontiguousarray(Y[:, k]).tobytes(), dv,
-                        (L[:, k], Ld[:, k], float(fy[k]), float(cy[k]), float(vy[k])), G[:, k])
+            y = Y[:, k]
+            self._remember(self._probe_cache, np.ascontiguousarray(y).tobytes(),
+                           (L[:, k], Ld[:, k], float(fy[k]), float(cy[k]), float(vy[k])))
+            self._remember(self._sw_cache, _state_key(float(ts[k]), y, dv), G[:, k])
 
     def accepts_layout(self, n_groups: int, columns: np.ndarray) -> bool:
         """True if a pattern of ``n_groups`` groups mapped to the MTUs by ``columns`` fits
@@ -425,8 +427,7 @@ class CompiledJumper:
         if len(pattern.groups) != self._n_groups:
             raise ValueError(f"pattern has {len(pattern.groups)} groups; this compiled "
                              f"jumper was built for {self._n_groups}")
-        parts = [np.asarray(d[k], dtype=float).ravel() for k in self._d_names]
-        parts += [pattern._onset, pattern._omega,  # type: ignore[attr-defined]
+        parts = [self.discrete_vector(d), pattern._onset, pattern._omega,  # type: ignore[attr-defined]
                   0.5 * pattern.params.reshape(-1, 3)[:, 2], [pattern.min_excitation]]
         return np.concatenate(parts)
 
@@ -457,7 +458,7 @@ class CvodesStepper:
         self.t_old: float | None = None
         self.status = "running" if self.t < self.t_bound else "finished"
         self._p = compiled.parameters(discrete, compiled.jumper.pattern)
-        self._dv = self._p[:compiled.n_d]
+        self._dv = compiled.discrete_vector(discrete)
         self._F = compiled.integrator(rtol, float(np.min(atol)))
         self._f: np.ndarray | None = None  # dy/dt at the current point, on demand
         self._chunk = float(min_chunk_s)

@@ -384,3 +384,6 @@ def test_default_scheme_is_radau_without_history_states() -> None:
 
     assert default_scheme(collocation_plugin("hill")) == DEFAULT_SCHEME
     assert default_scheme(collocation_plugin("hill_fd_fe_smooth")) == FIRST_ORDER_SCHEME
+    from histmuscle.collocation.problem import _block_schemes
+
+    assert _block_schemes("first_order", None) == _block_schemes(FIRST_ORDER_SCHEME, None)
