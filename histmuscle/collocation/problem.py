@@ -135,9 +135,44 @@ class CollocationModel:
         self.build_time_s = time.perf_counter() - t0
 
     # -- pieces -----------------------------------------------------------------------------
+    # -- coordinates: the identity here, the symmetric model's reduction in its subclass -----
+    @property
+    def full(self) -> CollocationModel:
+        """The model with every coordinate and MTU (this one)."""
+        return self
+
+    def _full_coordinates(self, z: Any) -> Any:
+        """(q, v or a) of this model -> of the full body (identity here)."""
+        return z
+
+    def _generalized(self, f: Any) -> Any:
+        """Generalised forces of the full body -> this model's coordinates (identity here)."""
+        return f
+
+    def _path_kinematics(self, q: Any) -> tuple[Any, Any]:
+        """Surrogate MTU lengths (n_mtu,) m and moment arms (n_mtu, nv) m at ``q``."""
+        return self.surrogates.casadi_function()(q)
+
+    def reduce_posture(self, posture: Any) -> Any:
+        """A standing posture of the full body in this model's layout (the same here)."""
+        return posture
+
+    def reduce_guess(self, guess: dict) -> dict:
+        """A node guess of the full model in this model's layout (the same here)."""
+        return guess
+
+    def expand_mtu(self, z: np.ndarray) -> np.ndarray:
+        """Per-MTU rows of this model -> every MTU's (the same here)."""
+        return np.asarray(z)
+
+    def expand_solution(self, sol: Solution) -> Solution:
+        """A solution of this model in the full model's layout (the same here)."""
+        return sol
+
     def passive_torques(self, q: Any, v: Any) -> ca.SX:
         """JointPassive's formula on CasADi symbols (nv,), N m (zero on the base)."""
-        return self.passive.torques(self.body, q, v, casadi_namespace())
+        return self._generalized(self.passive.torques(
+            self.body, self._full_coordinates(q), self._full_coordinates(v), casadi_namespace()))
 
     def core_function(self) -> ca.Function:
         """``(q, v, a, x, u, L, Ldot, R) -> (res, xdot, F, grf)`` (SX).
@@ -168,7 +203,7 @@ class CollocationModel:
         if self._node is None:
             q, v, a = ca.SX.sym("q", self.nq), ca.SX.sym("v", self.nv), ca.SX.sym("a", self.nv)
             x, u = ca.SX.sym("x", self.nx), ca.SX.sym("u", self.n_mtu)
-            L, R = self.surrogates.casadi_function()(q)
+            L, R = self._path_kinematics(q)
             Ld = -ca.mtimes(R, v)
             outs = self.core_function()(q, v, a, x, u, L, Ld, R)
             self._node = ca.Function("node", [q, v, a, x, u], list(outs),
@@ -178,10 +213,11 @@ class CollocationModel:
     def _skeleton_residual(self, q, v, a, R, F) -> tuple:
         """Implicit skeleton dynamics ``rnea(q, v, a) - (R^T F + J_c^T f_c + tau_passive)``
         and the summed ground reaction (fx, fy), N."""
-        fc, tau_c = self.contact.forces(q, v)
-        tau = ca.mtimes(R.T, F) + tau_c + self.passive_torques(q, v)
+        qf, vf, af = (self._full_coordinates(z) for z in (q, v, a))
+        fc, tau_c = self.contact.forces(qf, vf)
+        tau = ca.mtimes(R.T, F) + self._generalized(tau_c) + self.passive_torques(q, v)
         grf = ca.vertcat(ca.sum1(fc[:, 0]), ca.sum1(fc[:, 1]))
-        return self.sb.rnea(q, v, a) - tau, grf
+        return self._generalized(self.sb.rnea(qf, vf, af)) - tau, grf
 
     def implicit_node_function(self) -> ca.Function:
         """``(q, v, a, x, u, vm) -> (res, xdot, eq, F, grf)``: implicit fibre dynamics.
@@ -208,7 +244,7 @@ class CollocationModel:
             nq, nv, n = self.nq, self.nv, self.n_mtu
             q, v, a = ca.SX.sym("q", nq), ca.SX.sym("v", nv), ca.SX.sym("a", nv)
             x, u, vm = ca.SX.sym("x", self.nx), ca.SX.sym("u", n), ca.SX.sym("vm", n)
-            L, R = self.surrogates.casadi_function()(q)
+            L, R = self._path_kinematics(q)
             Ld = -ca.mtimes(R, v)
             states = {k: x[i * n:(i + 1) * n] for i, k in enumerate(self.layout.names)}
             p = self.params
@@ -236,7 +272,7 @@ class CollocationModel:
         m = casadi_namespace()
         q, x = ca.SX.sym("q", self.nq), ca.SX.sym("x", self.nx)
         n = self.n_mtu
-        L, _ = self.surrogates.casadi_function()(q)
+        L, _ = self._path_kinematics(q)
         states = {k: x[i * n:(i + 1) * n] for i, k in enumerate(self.layout.names)}
         s = context(m, self.params, 0.0, L, ca.SX.zeros(n), states["activation"],
                     states["fibre_length"])
@@ -249,8 +285,9 @@ class CollocationModel:
     def com_function(self) -> ca.Function:
         """``(q, v) -> (com (3,), vcom (3,))``."""
         q, v = ca.SX.sym("q", self.nq), ca.SX.sym("v", self.nv)
-        return ca.Function("com", [q, v], [self.sb.center_of_mass(q),
-                                           self.sb.center_of_mass_velocity(q, v)])
+        qf, vf = self._full_coordinates(q), self._full_coordinates(v)
+        return ca.Function("com", [q, v], [self.sb.center_of_mass(qf),
+                                           self.sb.center_of_mass_velocity(qf, vf)])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -364,6 +401,19 @@ class NLP:
         w = _stack(T0, *(guess[k] for k in _BLOCKS))
         s = self.scale_w if self.scale_w is not None else np.ones_like(w)
         return np.clip(w / s, self.lbw, self.ubw)
+
+    def derivatives(self) -> dict[str, ca.Function]:
+        """IPOPT's Hessian of the Lagrangian, constraint Jacobian and gradient from the NLP's
+        point structure (built once, seconds;
+        :func:`histmuscle.collocation.hessian.structured_derivatives`)."""
+        if "_derivatives" not in self.info:
+            from histmuscle.collocation.hessian import structured_derivatives
+
+            point, index, outer = self.info["structure"]
+            self.info["_derivatives"] = structured_derivatives(
+                point, index, outer, int(self.problem["x"].numel()),
+                int(self.problem["p"].numel()), int(self.problem["g"].numel()))
+        return self.info["_derivatives"]
 
     def outside_bounds(self, guess: dict) -> dict[str, int]:
         """Entries of a node guess that :meth:`pack` clips, per block (``T``, ``q``, ... ``vm``):
@@ -495,15 +545,51 @@ def _integral(mesh: Mesh, scheme: Any, muscle_scheme: str | None, duration: Any,
     return duration * ca.mtimes(f, ca.DM(w))
 
 
-def _dynamics_constraints(cm: CollocationModel, mesh: Mesh, h, Q, V, A, X, U, VM,
+def _point_function(cm: CollocationModel, N: int, free_time: bool,
+                    scaling: Scaling | None = None) -> tuple[ca.Function, np.ndarray]:
+    """The NLP's nonlinear functions at one point and where each point's variables are.
+
+    Returns ``point``: the (scaled) variables of a point ``[q, v, a, x, u, vm]`` -> ``[res,
+    xdot, eq, F, grf, com, vcom]`` (:meth:`CollocationModel.implicit_node_function` with the
+    group excitations, and :meth:`CollocationModel.com_function`; SI outputs), and ``index``
+    (nz, N): the positions of point k's variables in ``w`` (layout of :func:`_variables`).
+    """
+    rows = [cm.nq, cm.nv, cm.nv, cm.nx, cm.n_groups, cm.n_mtu]
+    z = ca.SX.sym("z", sum(rows))
+    cut = np.cumsum([0] + rows)
+    q, v, a, x, u, vm = (z[cut[i]:cut[i + 1]] for i in range(6))
+    if scaling is not None:
+        q, v, a, x, u, vm = (zz * ca.DM(np.asarray(getattr(scaling, k), float))
+                             for zz, k in zip((q, v, a, x, u, vm), _BLOCKS, strict=True))
+    res, xd, eq, F, grf = cm.implicit_node_function()(
+        q, v, a, x, ca.mtimes(ca.DM(cm.group_matrix), u), vm)
+    c, vc = cm.com_function()(q, v)
+    point = ca.Function("point", [z], [ca.vertcat(res, xd, eq, F, grf, c, vc)])
+    offsets = (1 if free_time else 0) + np.cumsum([0] + [r * N for r in rows])
+    index = np.concatenate([off + np.arange(r)[:, None] + r * np.arange(N)[None, :]
+                            for off, r in zip(offsets, rows, strict=False)])
+    return point, index
+
+
+def _point_outputs(cm: CollocationModel, Y: Any) -> tuple:
+    """``(RES, XD, EQ, F, GRF, C, VC)`` rows of the point function's outputs ``Y``."""
+    rows = [cm.nv, cm.nx, cm.n_mtu, cm.n_mtu, 2, 3, 3]
+    cut = np.cumsum([0] + rows)
+    return tuple(Y[cut[i]:cut[i + 1], :] for i in range(len(rows)))
+
+
+def _at_points(point: ca.Function, index: np.ndarray, w: Any) -> Any:
+    """The point function at every point of ``w`` (ny, N), inlined (SX)."""
+    return point.map(index.shape[1])(ca.reshape(w[index.ravel(order="F").tolist()],
+                                                *index.shape))
+
+
+def _dynamics_constraints(cm: CollocationModel, mesh: Mesh, h, Q, V, A, X, U, RES, XD, EQ,
                           scaling: Scaling | None = None, scheme: Any = SKELETON_SCHEME,
-                          muscle_scheme: str | None = None):
-    """Node residuals, fibre force balances, defects (``h``: interval length, s) and, on a
-    Radau mesh, the piecewise-constant excitations, scaled: (g list, F, GRF)."""
-    N = mesh.n_points
-    node = cm.implicit_node_function().map(N)
-    Umtu = ca.mtimes(ca.DM(cm.group_matrix), U)
-    RES, XD, EQ, F, GRF = node(Q, V, A, X, Umtu, VM)
+                          muscle_scheme: str | None = None) -> list:
+    """Node residuals ``RES``, fibre force balances ``EQ``, defects (``h``: interval length,
+    s; ``XD`` the muscle-state rates) and, on a Radau mesh, the piecewise-constant
+    excitations, scaled: a list of constraint blocks."""
     if scaling is None:
         rs = np.full(cm.nv, 1.0 / _RES_SCALE)
         dq = dv = dx = np.ones(0)
@@ -527,7 +613,7 @@ def _dynamics_constraints(cm: CollocationModel, mesh: Mesh, h, Q, V, A, X, U, VM
     if pairs:
         i, j = (list(z) for z in zip(*pairs, strict=True))
         g.append(ca.vec(U[:, i] - U[:, j]))
-    return g, F, GRF
+    return g
 
 
 def _flat_bounds(cm, N, b, T_bounds):
@@ -538,6 +624,7 @@ def _flat_bounds(cm, N, b, T_bounds):
 
 def standing_guess(cm: CollocationModel, posture: Any, N: int) -> dict[str, np.ndarray]:
     """Constant guess at the standing posture (q, 0, 0, activations/fibres, groups)."""
+    posture = cm.reduce_posture(posture)
     x0 = {"activation": posture.activation, "fibre_length": posture.fibre_length,
           **cm.plugin.initial_history(cm.n_mtu)}
     xs = cm.layout.pack(x0)
@@ -562,6 +649,7 @@ def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 
         from histmuscle.model.posture import standing_posture
 
         posture = standing_posture()
+    posture = cm.reduce_posture(posture)
     mesh = mesh_of(n_nodes, scheme, muscle_scheme)
     N = mesh.n_points
     h = duration_s / mesh.n_intervals
@@ -569,8 +657,11 @@ def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 
     scaling = default_scaling(cm, N, duration_s, n_intervals=mesh.n_intervals) \
         if scaled else None
     w, T, Q, V, A, X, U, VM, unpack = _variables(cm, N, False, scaling)
-    g, _, _ = _dynamics_constraints(cm, mesh, h, Q, V, A, X, U, VM, scaling, scheme,
-                                    muscle_scheme)
+    point, index = _point_function(cm, N, False, scaling)
+    Y = ca.SX.sym("Y", point.size1_out(0), N)
+    RES, XD, EQ = _point_outputs(cm, Y)[:3]
+    g = _dynamics_constraints(cm, mesh, h, Q, V, A, X, U, RES, XD, EQ, scaling, scheme,
+                              muscle_scheme)
     wg = ca.DM(np.bincount(cm.group_index, minlength=cm.n_groups).astype(float))
     J = _integral(mesh, scheme, muscle_scheme, duration_s,
                   ca.mtimes(wg.T, U ** 2) + accel_weight * ca.sum1(A ** 2)
@@ -580,11 +671,14 @@ def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 
     b["v"][0][:, 0] = b["v"][1][:, 0] = 0.0
     lbw, ubw = _flat_bounds(cm, N, b, (np.zeros(0), np.zeros(0)))
     sw = scaling.vector(N, False) if scaling is not None else np.ones_like(lbw)
-    gg = ca.vertcat(*g)
-    nlp = NLP(cm, N, {"x": w, "f": J, "g": gg}, lbw / sw, ubw / sw, np.zeros(gg.numel()),
-              np.zeros(gg.numel()), np.zeros_like(lbw), unpack, False, "standing",
-              {"duration_s": duration_s, "posture": posture, "scheme": scheme,
-               "muscle_scheme": muscle_scheme, "tau": mesh.tau}, sw, scaling)
+    p = ca.SX.sym("p", 0)
+    outer = ca.Function("outer", [w, Y, p], [J, ca.vertcat(*g)])
+    J, gg = outer(w, _at_points(point, index, w), p)
+    nlp = NLP(cm, N, {"x": w, "f": J, "g": gg, "p": p}, lbw / sw, ubw / sw,
+              np.zeros(gg.numel()), np.zeros(gg.numel()), np.zeros_like(lbw), unpack, False,
+              "standing", {"duration_s": duration_s, "posture": posture, "scheme": scheme,
+                           "muscle_scheme": muscle_scheme, "tau": mesh.tau,
+                           "structure": (point, index, outer)}, sw, scaling)
     nlp.w0 = nlp.pack(guess)
     return nlp
 
@@ -633,6 +727,7 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
         from histmuscle.model.posture import standing_posture
 
         posture = standing_posture()
+    posture = cm.reduce_posture(posture)
     mesh = mesh_of(n_nodes, scheme, muscle_scheme)
     N = mesh.n_points
     if guess is None:
@@ -644,11 +739,14 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     scaling = default_scaling(cm, N, T_guess, guess, n_intervals=mesh.n_intervals) \
         if scaled else None
     w, T, Q, V, A, X, U, VM, unpack = _variables(cm, N, True, scaling)
+    # the NLP is outer(w, Y, beta) with Y = the point function at every point (one source for
+    # the NLP and for its structured Hessian, see histmuscle.collocation.hessian)
+    point, index = _point_function(cm, N, True, scaling)
+    Y = ca.SX.sym("Y", point.size1_out(0), N)
+    RES, XD, EQ, F, GRF, C, VC = _point_outputs(cm, Y)
     h = T / mesh.n_intervals
-    g, F, GRF = _dynamics_constraints(cm, mesh, h, Q, V, A, X, U, VM, scaling, scheme,
-                                      muscle_scheme)
-    com = cm.com_function().map(N)
-    C, VC = com(Q, V)
+    g = _dynamics_constraints(cm, mesh, h, Q, V, A, X, U, RES, XD, EQ, scaling, scheme,
+                              muscle_scheme)
     y0 = float(posture.com_y_m)
     if countermovement_node is None:
         if "com_y" in guess:
@@ -665,8 +763,8 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     n_dyn = int(gl[0].numel())
     lb: list[Any] = [np.zeros(n_dyn)]
     ub: list[Any] = [np.zeros(n_dyn)]
-    tracking_cost = None
-    beta = ca.SX.sym("beta", 0)
+    tracking_cost = ca.SX(0)
+    beta = ca.SX.sym("beta", 1 if (track is not None and predictive) else 0)
     if track is not None:
         tw = {"angle_rad": 0.05, "position_m": 0.01, "grf_bw": 0.1, **(track_weights or {})}
         qref = np.asarray(track["q"], float)
@@ -678,8 +776,7 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
         tracking_cost = (ca.sumsqr(eq_) + ca.sumsqr(eg)) / N
     if predictive:
         J = -height + effort
-        if tracking_cost is not None:
-            beta = ca.SX.sym("beta")
+        if track is not None:
             J = J + beta * tracking_cost
         gl += [C[1, countermovement_node] - (y0 - countermovement_m), vy]
         lb += [[-np.inf], [0.0]]
@@ -689,7 +786,7 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
             lb.append([-np.inf])
             ub.append([float(takeoff_grf_N)])
     else:
-        if tracking_cost is None:
+        if track is None:
             raise ValueError("build_jump: predictive=False needs a tracking reference")
         J = tracking_cost + effort
     b = _state_bounds(cm, N)
@@ -708,8 +805,11 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
         b["x"][0][i * na:(i + 1) * na, 0] = b["x"][1][i * na:(i + 1) * na, 0] = val
     lbw, ubw = _flat_bounds(cm, N, b, (np.array([T_bounds[0]]), np.array([T_bounds[1]])))
     sw = scaling.vector(N, True) if scaling is not None else np.ones_like(lbw)
-    gg = ca.vertcat(*gl)
-    outs = [height, C, VC, F, GRF]
+    outer = ca.Function("outer", [w, Y, beta], [J, ca.vertcat(*gl)])
+    outputs = ca.Function("outer_outputs", [w, Y], [height, C, VC, F, GRF, tracking_cost])
+    Yw = _at_points(point, index, w)
+    J, gg = outer(w, Yw, beta)
+    outs = outputs(w, Yw)
     nlp = NLP(cm, N, {"x": w, "f": J, "g": gg, "p": beta}, lbw / sw, ubw / sw,
               np.concatenate(lb), np.concatenate(ub), np.zeros_like(lbw), unpack, True,
               "jump" if predictive else "track",
@@ -717,9 +817,10 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
                "standing_com_y_m": y0, "scheme": scheme, "muscle_scheme": muscle_scheme,
                "tau": mesh.tau,
                "n_dynamics_constraints": n_dyn,
-               "outputs": ca.Function("outputs", [w], outs),
-               "tracking_cost": (None if tracking_cost is None
-                                 else ca.Function("tracking_cost", [w], [tracking_cost]))},
+               "outputs": ca.Function("outputs", [w], outs[:5]),
+               "tracking_cost": (None if track is None
+                                 else ca.Function("tracking_cost", [w], [outs[5]])),
+               "structure": (point, index, outer)},
               sw, scaling)
     nlp.w0 = nlp.pack(guess)
     return nlp
@@ -727,8 +828,13 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
 
 def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 0,
           hessian: str = "exact", expand: bool = True, extra: dict | None = None,
-          w0: np.ndarray | None = None, p: Any = None) -> Solution:
+          w0: np.ndarray | None = None, p: Any = None, structured: bool = True
+          ) -> Solution:
     """Solve with IPOPT (MUMPS). ``hessian``: ``"exact"`` or ``"limited-memory"``;
+    ``structured``: the derivatives (exact Hessian, constraint Jacobian, gradient) assembled
+    from one point's (:mod:`histmuscle.collocation.hessian`; NLPs of :func:`build_jump`),
+    else CasADi's symbolic derivatives of the whole graph (the same matrices; minutes to
+    build at 100 nodes);
     ``w0`` overrides the NLP's (scaled) initial guess, e.g. a previous solution's
     ``stats["w_opt"]`` of the same NLP layout; ``p`` the NLP parameter (``beta`` of
     :func:`build_jump`, default 0). The solver is cached on the NLP per option set (building
@@ -744,11 +850,18 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
              "acceptable_obj_change_tol": 1e-4, "nlp_scaling_method": "gradient-based"}
     if extra:
         ipopt.update(extra)
-    opts = {"expand": expand, "print_time": False, "ipopt": ipopt}
-    key = repr(sorted((k, repr(v)) for k, v in ipopt.items())) + repr(expand)
+    opts: dict[str, Any] = {"expand": expand, "print_time": False, "ipopt": ipopt}
+    structured = structured and "structure" in nlp.info
+    key = repr(sorted((k, repr(v)) for k, v in ipopt.items())) + repr((expand, structured))
     cache = nlp.info.setdefault("_solvers", {})
     t0 = time.perf_counter()
     if key not in cache:
+        if structured:
+            d = nlp.derivatives()
+            opts.update(d if hessian == "exact" else {k: d[k] for k in ("jac_g", "grad_f")})
+            # nlpsol would still differentiate the whole graph for the final multipliers of
+            # the parameters (12 s at 100 nodes); IPOPT's own bound multipliers are kept
+            opts.update(no_nlp_grad=True, calc_lam_p=False)
         cache[key] = ca.nlpsol("colloc", "ipopt", nlp.problem, opts)
     solver = cache[key]
     t_build = time.perf_counter() - t0
@@ -813,6 +926,7 @@ def guess_from_trajectory(cm: CollocationModel, traj: Any, n_points: int,
     states sampled at ``n_points`` times (normalised ``tau``, default uniform), finite-difference
     accelerations (not consistent with the dynamics; :func:`consistent_guess` makes one that
     is)."""
+    cm_red, cm = cm, cm.full  # the trajectory has every coordinate and MTU
     t_end = float(traj.takeoff_time_s if t_end is None else t_end)
     tn = t_end * (np.linspace(0.0, 1.0, n_points) if tau is None else np.asarray(tau, float))
     ts = traj.time_s
@@ -831,9 +945,9 @@ def guess_from_trajectory(cm: CollocationModel, traj: Any, n_points: int,
         x[k] = np.zeros_like(act)
     X = np.concatenate([x[k] for k in cm.layout.names])
     U = group_excitations(cm, interp(traj.excitation))
-    return {"T": np.array([t_end]), "q": q, "v": v, "a": a, "x": X, "u": U,
-            "vm": np.clip(vm, -1.0, 1.0),
-            "com_y": interp(traj.com_m)[1]}
+    return cm_red.reduce_guess({"T": np.array([t_end]), "q": q, "v": v, "a": a, "x": X,
+                                "u": U, "vm": np.clip(vm, -1.0, 1.0),
+                                "com_y": interp(traj.com_m)[1]})
 
 
 def group_excitations(cm: CollocationModel, exc: np.ndarray) -> np.ndarray:
@@ -900,6 +1014,7 @@ def consistent_guess(cm: CollocationModel, u_groups: np.ndarray, T: float, postu
     imp = cm.implicit_node_function()
     # node 0: static fibres (vm = 0; fibre lengths from the force balance with the path
     # surrogates, starting from the posture's) and the accelerations from the node residual
+    posture = cm.reduce_posture(posture)
     act0 = np.maximum(posture.activation, MIN_EXCITATION)
     q0, v0 = np.asarray(posture.q, float), np.zeros(nv)
     al = ca.SX.sym("al", nv + n)

@@ -56,6 +56,7 @@ from histmuscle.collocation.problem import (
     solve,
     solve_continuation,
 )
+from histmuscle.collocation.symmetric import SymmetricCollocationModel
 from histmuscle.muscles import registry
 from histmuscle.muscles.base import MuscleModel
 
@@ -207,6 +208,7 @@ def reference_from_dir(track_dir: str | Path, cm: CollocationModel, n_points: in
     ``u`` (13, N) for the warm start.
     """
     d = Path(track_dir)
+    cm_red, cm = cm, cm.full  # the folder has every coordinate and MTU
     summary = json.loads((d / "summary.json").read_text())
     kin = read_csv(d / "kinematics.csv")
     grf = read_csv(d / "grf.csv")
@@ -231,6 +233,7 @@ def reference_from_dir(track_dir: str | Path, cm: CollocationModel, n_points: in
             tu = tn if control_tau is None else float(T) * np.asarray(control_tau, float)
             exc = np.vstack([np.interp(tu, mus["time_s"], mus[c]) for c in cols])
             ref["u"] = group_excitations(cm, exc)
+    ref["q"] = cm_red.reduce_guess({"q": q})["q"]
     return ref
 
 
@@ -281,7 +284,7 @@ def _is_solution(cm: CollocationModel, run_dir: str | Path | None) -> bool:
     if path is None or not path.is_file():
         return False
     with np.load(path) as z:
-        return int(np.atleast_2d(z["x"]).shape[0]) == cm.layout.size
+        return int(np.atleast_2d(z["x"]).shape[0]) == cm.full.layout.size
 
 
 def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
@@ -294,7 +297,8 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
     mesh = mesh_of(nodes, scheme)
     P = mesh.n_points
     if _is_solution(cm, warm_start_dir):  # same plugin: refine the mesh / raise the order
-        guess = interpolated_solution(Path(warm_start_dir) / SOLUTION_FILE, P, mesh.tau)
+        guess = cm.reduce_guess(interpolated_solution(Path(warm_start_dir) / SOLUTION_FILE, P,
+                                                      mesh.tau))
         guess["u"] = mesh.hold(guess["u"])  # as the NLP ties them (its muscle schemes)
         info["warm_start"] = f"solution in {warm_start_dir}, interpolated to {nodes} nodes"
         return guess, info
@@ -334,7 +338,8 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
                      continuation: tuple | None = None,
                      warm_start_dir: str | Path | None = None,
                      takeoff_grf_bw: float | None = TAKEOFF_GRF_BW,
-                     presolve: bool = True, smoothing_scale: float | None = None) -> dict:
+                     presolve: bool = True, smoothing_scale: float | None = None,
+                     symmetric: bool = True) -> dict:
     """Solve the predictive countermovement jump (or track ``track_dir``); write ``out_dir``.
 
     ``warm_start_out``: if given, the warm-start forward simulation is written there (the
@@ -375,6 +380,11 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     ``smoothing_scale``: for ``hill_fd_fe_smooth``, its widths times this (default
     :data:`SMOOTHING_SCALE`; see :func:`collocation_plugin`); the options used are in the
     summary (``muscle_options``). ``cm`` overrides the model (and so the plugin instance).
+
+    ``symmetric``: solve for the base and right-leg variables only
+    (:class:`~histmuscle.collocation.symmetric.SymmetricCollocationModel`: both legs share
+    the excitations and start alike, so the left leg's variables are copies; the outputs
+    have every coordinate and MTU). False solves for both legs' variables.
     """
     from histmuscle.model.posture import standing_posture
 
@@ -385,8 +395,10 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     posture = standing_posture(**posture_args)
     (out / "posture.json").write_text(json.dumps(posture_args, indent=1) + "\n")
     t0 = time.perf_counter()
-    cm = cm if cm is not None else CollocationModel(collocation_plugin(muscle_model,
-                                                                       smoothing_scale))
+    if cm is None:
+        cm = CollocationModel(collocation_plugin(muscle_model, smoothing_scale))
+        if symmetric:
+            cm = SymmetricCollocationModel(cm)
     t_model = time.perf_counter() - t0
     scheme = default_scheme(cm.plugin) if scheme is None else scheme
     first_order = None
@@ -437,6 +449,8 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         "muscle_options": dict(cm.plugin.options),
         "nodes": nodes,
         "points": mesh.n_points,
+        "symmetric": cm.full is not cm,
+        "nlp_variables": int(nlp.problem["x"].numel()),
         "mode": "track" if ref is not None else "predictive",
         "status": sol.status,
         "success": sol.success,
@@ -477,6 +491,10 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         summary["track_grf_rmse_bw"] = float(np.sqrt(np.mean((GRF - ref["grf"]) ** 2))
                                              / weight)
         summary["track_dir"] = str(track_dir)
+    # from here on every coordinate and MTU (the full model's layout)
+    sol, F, FE, FD = (cm.expand_solution(sol), cm.expand_mtu(F), cm.expand_mtu(FE),
+                      cm.expand_mtu(FD))
+    cm = cm.full
     if replay_solution:
         try:
             summary.update(replay(cm, sol, posture))

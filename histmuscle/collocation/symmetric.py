@@ -1,0 +1,203 @@
+"""The collocation jumper with both legs moving alike: half the variables, the same optimum.
+
+Both legs share each group's excitation, start from a symmetric standing posture and are
+mirror images (same inertias, joint placements, contact points and MTU paths and
+parameters: checked when the model is built). The dynamics then keep the left leg's
+states equal to the right leg's, so the NLP's left-leg variables are copies that its
+constraints merely force to agree. :class:`SymmetricCollocationModel` keeps the base and
+right-leg coordinates and the right-leg MTUs only::
+
+    q_full = E q          (E: the base coordinates once, the leg coordinates twice)
+    res = S rnea(E q, E v, E a) - R^T F - S (J_c^T f_c + tau_passive),   S = pinv(E)
+
+``S`` keeps the base rows and averages the two legs' rows (equal by symmetry), so ``res``
+is the full model's residual at the base and right-leg rows; ``R = R_right(E q) E`` are
+the right-leg MTUs' moment arms about the kept coordinates and the muscle and history
+equations are those of the right-leg MTUs. Contact, inertia and gravity are evaluated on
+the full body. The left leg's MTUs use the right leg's path surrogates (the exact paths
+are mirror images; the full model fits each leg's separately, so the two differ by the
+fit error, < 0.5 mm).
+
+The reduction is exact for this NLP, not an approximation: a symmetric solution of the full
+NLP is a solution of the reduced one and back (``tests/test_collocation_symmetric.py``
+checks the residuals against the full model on random states). Inputs in the full model's
+layout (postures, guesses, simulator trajectories) are reduced with :meth:`reduce_posture` /
+:meth:`reduce_guess` (ValueError if they are not symmetric), solutions expanded with
+:meth:`expand_solution`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from histmuscle.collocation.path_surrogates import PathSurrogates
+from histmuscle.collocation.problem import CollocationModel, Solution
+from histmuscle.muscles.params import MuscleParams
+from histmuscle.muscles.state import MuscleStateLayout
+
+__all__ = ["SymmetricCollocationModel", "SYMMETRY_TOL"]
+
+SYMMETRY_TOL = 1e-6
+"""Largest left-right difference (rad, m, or normalised muscle state) an input may have to be
+reduced: simulator trajectories of a symmetric jump agree to ~1e-9."""
+
+_SIDES = ("_l", "_r")
+
+
+def _mirror_index(names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """(kept, source): ``kept`` the indices of the unsided and right-side names, ``source[i]``
+    the position in ``kept`` of name i's right-side counterpart (itself if unsided)."""
+    kept = [i for i, n in enumerate(names) if not n.endswith("_l")]
+    pos = {names[i]: j for j, i in enumerate(kept)}
+    source = []
+    for n in names:
+        twin = n[:-2] + "_r" if n.endswith("_l") else n
+        if twin not in pos:
+            raise ValueError(f"symmetric model: {n!r} has no right-side counterpart {twin!r}")
+        source.append(pos[twin])
+    return np.array(kept, dtype=np.intp), np.array(source, dtype=np.intp)
+
+
+class SymmetricCollocationModel(CollocationModel):
+    """:class:`CollocationModel` on the base and right-leg coordinates and the right-leg MTUs
+    (see the module docstring); ``full`` is the model it reduces."""
+
+    def __init__(self, full: CollocationModel) -> None:  # noqa: D107 (no super().__init__:
+        # the full model's pieces are shared, the dimensions are the reduced ones)
+        if isinstance(full, SymmetricCollocationModel):
+            raise ValueError("SymmetricCollocationModel: the model is already reduced")
+        self._full = full
+        for k in ("plugin", "body", "table", "cm", "passive", "sb", "contact", "mass_kg"):
+            setattr(self, k, getattr(full, k))
+        names = tuple(full.body.coordinate_names)
+        self.coordinate_index, self._q_source = _mirror_index(names)
+        self.coordinate_names = tuple(names[i] for i in self.coordinate_index)
+        self.nq = self.nv = len(self.coordinate_index)
+        self._E = np.zeros((full.nq, self.nq))
+        self._E[np.arange(full.nq), self._q_source] = 1.0
+        self._S = np.linalg.pinv(self._E)
+        self.mtu_index, self.mtu_source = _mirror_index(tuple(full.table.names))
+        self._check_mirrored(full)
+        keep = self.mtu_index
+        p = full.params
+        self.params = MuscleParams(
+            tuple(p.names[i] for i in keep),
+            **{f.name: getattr(p, f.name)[keep] for f in dataclasses.fields(p)
+               if f.name != "names"})
+        self.n_mtu = len(keep)
+        self.layout = MuscleStateLayout.of(self.plugin, self.n_mtu)
+        self.nx = self.layout.size
+        s = full.surrogates
+        self.surrogates = PathSurrogates(
+            [s.names[i] for i in keep], s.nq, [s.polys[i] for i in keep],
+            {k: (np.asarray(v)[keep] if k in ("length_m", "moment_arm_m") else v)
+             for k, v in s.fit_errors.items()}, s.key, s.coordinate_names)
+        self.group_index = full.group_index[keep]
+        self.n_groups = full.n_groups
+        self.group_matrix = full.group_matrix[keep]
+        self._core = self._node = self._implicit = None
+        self.build_time_s = 0.0
+
+    def _check_mirrored(self, full: CollocationModel) -> None:
+        """ValueError unless each left MTU has its right twin's parameters and group."""
+        p, t = full.params, full.table
+        src = self.mtu_index[self.mtu_source]
+        for f in dataclasses.fields(p):
+            if f.name != "names":
+                a = np.asarray(getattr(p, f.name))
+                bad = np.flatnonzero(a != a[src])
+                if bad.size:
+                    raise ValueError(f"symmetric model: {f.name} of {t.names[bad[0]]!r} "
+                                     "differs from its right-side twin's")
+        groups = np.asarray(t.groups)
+        if np.any(groups != groups[src]):
+            raise ValueError("symmetric model: a left MTU is not in its twin's group")
+
+    # -- the reduction (overrides of CollocationModel's identity hooks) ------------------------
+    @property
+    def full(self) -> CollocationModel:
+        return self._full
+
+    def _full_coordinates(self, z: Any) -> Any:
+        return ca.mtimes(ca.DM(self._E), z)
+
+    def _generalized(self, f: Any) -> Any:
+        return ca.mtimes(ca.DM(self._S), f)
+
+    def _path_kinematics(self, q: Any) -> tuple[Any, Any]:
+        L, R = self.surrogates.casadi_function()(self._full_coordinates(q))
+        return L, ca.mtimes(R, ca.DM(self._E))
+
+    # -- inputs and outputs in the full model's layout ---------------------------------------
+    def _reduce(self, rows: np.ndarray, index: np.ndarray, source: np.ndarray,
+                what: str) -> np.ndarray:
+        """Rows ``index`` of ``rows`` (full layout, first axis), after checking that every
+        row equals the row of its kept twin (NaN rows: both NaN)."""
+        rows = np.asarray(rows, float)
+        twin = rows[index][source]
+        diff = np.abs(np.nan_to_num(rows - twin, nan=0.0))
+        if np.any(np.isnan(rows) != np.isnan(twin)) or np.max(diff, initial=0.0) > SYMMETRY_TOL:
+            k = int(np.unravel_index(np.argmax(diff), diff.shape)[0])
+            raise ValueError(f"symmetric model: {what} is not left-right symmetric (row {k}, "
+                             f"difference {np.max(diff):.3g} > {SYMMETRY_TOL:g})")
+        return rows[index]
+
+    def reduce_coordinates(self, z: np.ndarray, what: str = "q") -> np.ndarray:
+        """(13, ...) full-body coordinates (or rates) -> (8, ...)."""
+        return self._reduce(z, self.coordinate_index, self._q_source, what)
+
+    def reduce_mtu(self, z: np.ndarray, what: str = "MTU array") -> np.ndarray:
+        """(n_mtu_full, ...) per-MTU rows -> the right-leg MTUs'."""
+        return self._reduce(z, self.mtu_index, self.mtu_source, what)
+
+    def expand_mtu(self, z: np.ndarray) -> np.ndarray:
+        """Per-MTU rows of the kept MTUs -> every MTU's (full order)."""
+        return np.asarray(z)[self.mtu_source]
+
+    def reduce_x(self, x: np.ndarray) -> np.ndarray:
+        """Muscle states in the full layout (name-major) -> the reduced layout."""
+        n_full = self._full.n_mtu
+        x = np.asarray(x, float)
+        return np.concatenate([self.reduce_mtu(x[i * n_full:(i + 1) * n_full], f"state {k}")
+                               for i, k in enumerate(self.layout.names)])
+
+    def expand_x(self, x: np.ndarray) -> np.ndarray:
+        """Muscle states in the reduced layout -> the full layout."""
+        n = self.n_mtu
+        return np.concatenate([self.expand_mtu(np.asarray(x)[i * n:(i + 1) * n])
+                               for i in range(len(self.layout.names))])
+
+    def reduce_posture(self, posture: Any) -> Any:
+        """A standing posture of the full body -> the same posture in this model's layout
+        (already reduced: returned as is)."""
+        if np.asarray(posture.q).shape[0] == self.nq:
+            return posture
+        return dataclasses.replace(
+            posture, q=self.reduce_coordinates(posture.q, "posture q"),
+            activation=self.reduce_mtu(posture.activation, "posture activation"),
+            fibre_length=self.reduce_mtu(posture.fibre_length, "posture fibre length"))
+
+    def reduce_guess(self, guess: dict) -> dict:
+        """A node guess (``q, v, a, x, vm``, full layout) -> this model's layout; other entries
+        (``T``, group excitations ``u``, ``grf``, ``com_y``...) are kept."""
+        out = dict(guess)
+        for k in ("q", "v", "a"):
+            if k in guess:
+                out[k] = self.reduce_coordinates(guess[k], f"guess {k}")
+        if "x" in guess:
+            out["x"] = self.reduce_x(guess["x"])
+        if "vm" in guess:
+            out["vm"] = self.reduce_mtu(guess["vm"], "guess vm")
+        if "xdot" in guess:
+            out["xdot"] = self.reduce_x(guess["xdot"])
+        return out
+
+    def expand_solution(self, sol: Solution) -> Solution:
+        """A solution of this model -> the full model's layout (every coordinate and MTU)."""
+        return dataclasses.replace(
+            sol, q=sol.q @ self._E.T, v=sol.v @ self._E.T, a=sol.a @ self._E.T,
+            x=self.expand_x(sol.x.T).T, vm=self.expand_mtu(sol.vm.T).T)
