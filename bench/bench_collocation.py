@@ -2,7 +2,7 @@
 
 Run: ``OPENBLAS_NUM_THREADS=1 python bench/bench_collocation.py [--plugins hill,hill_fd_fe_smooth]
 [--nodes 50,100] [--max-iter 3000] [--out DIR] [--no-replay] [--warm-start DIR] [--refine]
-[--scheme radau2] [--legs one,both]``.
+[--scheme radau2] [--legs one,both] [--jit]``.
 
 ``--warm-start DIR``: every plugin's coarsest mesh starts from DIR (e.g. a shooting run,
 ``histmuscle collocate --warm-start``); ``--refine``: each finer mesh starts from the
@@ -18,8 +18,10 @@ jump height and, unless ``--no-replay``, the hip-height RMSE of the optimal exci
 replayed in the forward simulator. ``--legs``: ``one`` solves for the base and one leg
 (:class:`~histmuscle.collocation.symmetric.SymmetricCollocationModel`, the default of
 ``collocate``), ``both`` for both legs' variables; with both, the last table gives the ratio
-of the two runs' times. One process, one core (BLAS one thread). Each run's files go to
-``OUT/<plugin>_<nodes>_<legs>/`` (default: a temporary folder).
+of the two runs' times. ``--jit``: the point derivatives compiled to C (the first run of a
+model compiles them, ~1 min, inside its build time; later runs load them). One process, one
+core (BLAS one thread). Each run's files go to ``OUT/<plugin>_<nodes>_<legs>/`` (default: a
+temporary folder).
 """
 
 from __future__ import annotations
@@ -34,13 +36,14 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 def run_one(plugin: str, nodes: int, out: Path, max_iter: int, replay: bool,
             max_wall_s: float, warm_start: Path | None = None, scheme: str | None = None,
-            legs: str = "one") -> dict:
+            legs: str = "one", jit: bool = False) -> dict:
     from histmuscle.collocation.run import collocate_to_dir
 
     return collocate_to_dir(plugin, nodes, out / f"{plugin}_{nodes}_{legs}", max_iter=max_iter,
                             replay_solution=replay, warm_start_dir=warm_start,
                             ipopt_options={"max_wall_time": float(max_wall_s)},
-                            symmetric=legs == "one", **({"scheme": scheme} if scheme else {}))
+                            symmetric=legs == "one", jit=jit,
+                            **({"scheme": scheme} if scheme else {}))
 
 
 def _fmt(x: object, spec: str) -> str:
@@ -66,6 +69,7 @@ def main(argv: list[str] | None = None) -> None:
                     help="start each finer mesh from the previous mesh's solution")
     ap.add_argument("--legs", default="one",
                     help="one (base + one leg, the default model), both, or one,both")
+    ap.add_argument("--jit", action="store_true", help="compiled point derivatives")
     args = ap.parse_args(argv)
     legs_list = args.legs.split(",")
     if any(x not in ("one", "both") for x in legs_list):
@@ -77,7 +81,7 @@ def main(argv: list[str] | None = None) -> None:
             start, total = args.warm_start, 0.0
             for n in sorted(int(z) for z in args.nodes.split(",")):
                 s = run_one(plugin, n, out, args.max_iter, not args.no_replay,
-                            args.max_wall_s, start, args.scheme, legs)
+                            args.max_wall_s, start, args.scheme, legs, args.jit)
                 build = ((s.get("model_build_time_s") or 0.0)
                          + (s.get("nlp_build_time_s") or 0.0))
                 total = (total if args.refine else 0.0) + s["total_wall_time_s"]
@@ -89,7 +93,8 @@ def main(argv: list[str] | None = None) -> None:
                 print(rows[-1], flush=True)
                 if args.refine:
                     start = out / f"{plugin}_{n}_{legs}"
-    print(f"predictive CMJ by direct collocation (exact Hessian, MUMPS), one core; files: {out}")
+    print(f"predictive CMJ by direct collocation (exact structured derivatives"
+          f"{', compiled' if args.jit else ''}, MUMPS), one core; files: {out}")
     print(f"{'plugin':<18} {'legs':>4} {'nodes':>5} {'points':>6} {'vars':>6} "
           f"{'1st-ord s':>9} {'1st it':>6} {'build s':>8} {'iter':>5} {'solve s':>8} "
           f"{'total s':>8} {'status':<28} {'jump m':>7} {'resim cm':>8}")

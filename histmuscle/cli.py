@@ -136,7 +136,7 @@ def cmd_collocate(args: argparse.Namespace) -> int:
                                max_iter=args.max_iter, warm_start_dir=args.warm_start,
                                print_level=5 if args.verbose else 0,
                                smoothing_scale=args.smoothing_scale,
-                               symmetric=not args.both_legs,
+                               symmetric=not args.both_legs, jit=args.jit,
                                **({"scheme": args.scheme} if args.scheme else {}))
     for k, v in summary.items():
         print(f"{k:26s} {v}")
@@ -238,6 +238,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="IPOPT iterations per continuation stage")
     p.add_argument("--hessian", choices=("exact", "limited-memory"), default="exact",
                    help="IPOPT Hessian (limited-memory does not converge on the jump)")
+    p.add_argument("--jit", action="store_true",
+                   help="compile the NLP's point derivatives to C (about a minute the first "
+                        "time, kept in ~/.cache/histmuscle/jit; ~4x faster Hessians)")
     p.add_argument("--both-legs", action="store_true",
                    help="solve for both legs' variables (default: the base and one leg; the "
                         "legs share the excitations and start alike, so they move alike)")

@@ -5,7 +5,7 @@ A collocation NLP evaluates the same nonlinear function at every mesh point and 
 results with mildly nonlinear terms (linear defects scaled by the free duration, quadratic
 costs)::
 
-    Y[:, k] = point(w[index[:, k]])        k = 0..N-1     (dynamics residuals, rates, COM...)
+    Y[:, k] = point(s * w[index[:, k]])    k = 0..N-1     (dynamics residuals, rates, COM...)
     (f, g) = outer(w, Y, p)
 
 CasADi's symbolic Hessian of the inlined graph costs minutes to build at 100 nodes (it
@@ -49,15 +49,20 @@ def _point_triplets(sp: ca.Sparsity, row_map: np.ndarray, col_map: np.ndarray
 
 
 def structured_derivatives(point: ca.Function, index: np.ndarray, outer: ca.Function,
-                           n_w: int, n_p: int, n_g: int) -> dict[str, ca.Function]:
+                           n_w: int, n_p: int, n_g: int, scale: np.ndarray | None = None,
+                           jit: bool = False) -> dict[str, ca.Function]:
     """IPOPT's derivative functions for ``(f, g) = outer(w, Y, p)``,
-    ``Y[:, k] = point(w[index[:, k]])``: ``hess_lag`` (inputs ``x, p, lam_f, lam_g``; the
-    upper triangle), ``jac_g`` (``x, p`` -> ``g, jac_g_x``) and ``grad_f`` (``x, p`` -> ``f,
-    grad_f_x``), the options of the same names of CasADi's IPOPT interface.
+    ``Y[:, k] = point(scale * w[index[:, k]])``: ``hess_lag`` (inputs ``x, p, lam_f,
+    lam_g``; the upper triangle), ``jac_g`` (``x, p`` -> ``g, jac_g_x``) and ``grad_f``
+    (``x, p`` -> ``f, grad_f_x``), the options of the same names of CasADi's IPOPT interface.
 
-    ``point``: SX Function of one point's variables (nz,) -> (ny,); ``index``: (nz, N) indices
-    into ``w`` (n_w,), distinct across points and increasing down each column (so a point's
-    upper triangle is the global one's); ``outer``: SX Function ``(w, Y (ny, N), p) -> (f, g)``.
+    ``point``: SX Function of one point's variables (nz,) -> (ny,), in the units ``scale``
+    (nz,; default ones) turns ``w``'s into; ``index``: (nz, N) indices into ``w`` (n_w,),
+    distinct across points and increasing down each column (so a point's upper triangle is
+    the global one's); ``outer``: SX Function ``(w, Y (ny, N), p) -> (f, g)``. ``jit``: the
+    point's Jacobian and Hessian compiled to C (:func:`histmuscle.jit.jit_function`: ~4x
+    faster; about a minute to compile, once per model: the point function does not depend on
+    the scaling or the mesh).
     """
     nz, N = index.shape
     ny = point.size1_out(0)
@@ -85,18 +90,28 @@ def structured_derivatives(point: ca.Function, index: np.ndarray, outer: ca.Func
     y = point(z)
     Jp = ca.jacobian(y, z)
     Hp = ca.hessian(ca.dot(om, y), z)[0]
-    jac_map = ca.Function("point_jac", [z], [y, Jp]).map(N)
-    hess_map = ca.Function("point_hess", [z, om], [Hp]).map(N)
-    # global positions of the mapped nonzeros
+    jac_f = ca.Function("point_jac", [z], [y, Jp])
+    hess_f = ca.Function("point_hess", [z, om], [Hp])
+    if jit:
+        from histmuscle.jit import jit_function
+
+        jac_f, hess_f = jit_function(jac_f), jit_function(hess_f)
+    jac_map, hess_map = jac_f.map(N), hess_f.map(N)
+    # global positions of the mapped nonzeros, and the chain rule of w = scale * z
+    s = np.ones(nz) if scale is None else np.asarray(scale, float)
     y_rows = np.arange(ny)[:, None] + ny * np.arange(N)[None, :]  # vec(Y) rows, (ny, N)
     jr, jc = _point_triplets(Jp.sparsity(), y_rows, index)
     hr, hc = _point_triplets(Hp.sparsity(), index, index)
+    _, jcl = Jp.sparsity().get_triplet()
+    hrl, hcl = Hp.sparsity().get_triplet()
+    jac_factor = ca.DM(np.tile(s[np.asarray(jcl, np.intp)], N))
+    hess_factor = ca.DM(np.tile(s[np.asarray(hrl, np.intp)] * s[np.asarray(hcl, np.intp)], N))
 
     x = ca.MX.sym("x", n_w)
     pm, lfm, lgm = ca.MX.sym("p", n_p), ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g)
-    Z = ca.reshape(x[index.ravel(order="F").tolist()], nz, N)
+    Z = ca.reshape(x[index.ravel(order="F").tolist()], nz, N) * ca.repmat(ca.DM(s), 1, N)
     Ym, Jnz = jac_map(Z)
-    J = _embedded(Jnz.nz[:], jr, jc, (ny * N, n_w))
+    J = _embedded(Jnz.nz[:] * jac_factor, jr, jc, (ny * N, n_w))
     # first derivatives
     fo, go, fw, fY, Gw, GY = outer_j(x, Ym, pm)
     jac_g = ca.Function("nlp_jac_g", [x, pm], [go, Gw + ca.mtimes(GY, J)],
@@ -105,7 +120,7 @@ def structured_derivatives(point: ca.Function, index: np.ndarray, outer: ca.Func
                          ["x", "p"], ["f", "grad_f_x"])
     # second derivatives
     Hww, HwY, HYY, Om = outer_h(x, Ym, pm, lfm, lgm)
-    Hpts = _embedded(hess_map(Z, Om).nz[:], hr, hc, (n_w, n_w))
+    Hpts = _embedded(hess_map(Z, Om).nz[:] * hess_factor, hr, hc, (n_w, n_w))
     HwYJ = ca.mtimes(HwY, J)
     H = Hww + HwYJ + HwYJ.T + ca.mtimes(J.T, ca.mtimes(HYY, J)) + Hpts
     hess_lag = ca.Function("nlp_hess_l", [x, pm, lfm, lgm], [ca.triu(H)],

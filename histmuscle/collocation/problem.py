@@ -27,11 +27,17 @@ Pieces, in the order they build on each other:
   states (backward Euler after one-step skeleton schemes). On a Radau mesh the excitations
   are held over each interval (equality constraints). Variables and constraints are scaled
   (:class:`Scaling`: ``w = scale * w_tilde``; residuals / typical torque; defects /
-  ``min(h * typical rate, typical value)``); :attr:`NLP.unpack` returns SI.
+  ``min(h * typical rate, typical value)``); :attr:`NLP.unpack` returns SI. The NLP is
+  written as ``outer(w, Y, p)`` with ``Y`` the point function (:func:`_point_function`: the
+  node dynamics and COM of one point) at every point, so that :func:`solve` can hand IPOPT
+  derivatives assembled from one point's (:mod:`histmuscle.collocation.hessian`).
+  :class:`histmuscle.collocation.symmetric.SymmetricCollocationModel` (base and one leg) is
+  a drop-in :class:`CollocationModel`.
 * Warm starts: :func:`consistent_guess` integrates the NLP's own discretised equations node
   by node (KINSOL Newton per interval) for given excitations, so IPOPT starts feasible.
-* :func:`solve` (IPOPT, MUMPS, solver cached per NLP) and :func:`solve_continuation`
-  (tracking weight ``beta`` of the warm start's kinematics/GRF lowered stage by stage to 0).
+* :func:`solve` (IPOPT, MUMPS, structured derivatives, solver cached per NLP) and
+  :func:`solve_continuation` (tracking weight ``beta`` of the warm start's kinematics/GRF
+  lowered stage by stage to 0).
 
 Status (2026-12-12, 2 cores shared with another job): see ``bench/bench_collocation.py``
 and the report of issue 5; the exact Hessian with the scaled NLP, the consistent warm start
@@ -402,18 +408,19 @@ class NLP:
         s = self.scale_w if self.scale_w is not None else np.ones_like(w)
         return np.clip(w / s, self.lbw, self.ubw)
 
-    def derivatives(self) -> dict[str, ca.Function]:
+    def derivatives(self, jit: bool = False) -> dict[str, ca.Function]:
         """IPOPT's Hessian of the Lagrangian, constraint Jacobian and gradient from the NLP's
-        point structure (built once, seconds;
+        point structure (built once, seconds; ``jit``: compiled, see
         :func:`histmuscle.collocation.hessian.structured_derivatives`)."""
-        if "_derivatives" not in self.info:
+        cache = self.info.setdefault("_derivatives", {})
+        if jit not in cache:
             from histmuscle.collocation.hessian import structured_derivatives
 
-            point, index, outer = self.info["structure"]
-            self.info["_derivatives"] = structured_derivatives(
+            point, index, scale, outer = self.info["structure"]
+            cache[jit] = structured_derivatives(
                 point, index, outer, int(self.problem["x"].numel()),
-                int(self.problem["p"].numel()), int(self.problem["g"].numel()))
-        return self.info["_derivatives"]
+                int(self.problem["p"].numel()), int(self.problem["g"].numel()), scale, jit)
+        return cache[jit]
 
     def outside_bounds(self, guess: dict) -> dict[str, int]:
         """Entries of a node guess that :meth:`pack` clips, per block (``T``, ``q``, ... ``vm``):
@@ -546,21 +553,20 @@ def _integral(mesh: Mesh, scheme: Any, muscle_scheme: str | None, duration: Any,
 
 
 def _point_function(cm: CollocationModel, N: int, free_time: bool,
-                    scaling: Scaling | None = None) -> tuple[ca.Function, np.ndarray]:
+                    scaling: Scaling | None = None
+                    ) -> tuple[ca.Function, np.ndarray, np.ndarray]:
     """The NLP's nonlinear functions at one point and where each point's variables are.
 
-    Returns ``point``: the (scaled) variables of a point ``[q, v, a, x, u, vm]`` -> ``[res,
-    xdot, eq, F, grf, com, vcom]`` (:meth:`CollocationModel.implicit_node_function` with the
-    group excitations, and :meth:`CollocationModel.com_function`; SI outputs), and ``index``
-    (nz, N): the positions of point k's variables in ``w`` (layout of :func:`_variables`).
+    Returns ``point``: a point's SI variables ``[q, v, a, x, u, vm]`` -> ``[res, xdot, eq, F,
+    grf, com, vcom]`` (:meth:`CollocationModel.implicit_node_function` with the group
+    excitations, and :meth:`CollocationModel.com_function`; SI), ``index`` (nz, N): the
+    positions of point k's variables in ``w`` (layout of :func:`_variables`), and ``scale``
+    (nz,): SI = scale * w (ones without ``scaling``).
     """
     rows = [cm.nq, cm.nv, cm.nv, cm.nx, cm.n_groups, cm.n_mtu]
     z = ca.SX.sym("z", sum(rows))
     cut = np.cumsum([0] + rows)
     q, v, a, x, u, vm = (z[cut[i]:cut[i + 1]] for i in range(6))
-    if scaling is not None:
-        q, v, a, x, u, vm = (zz * ca.DM(np.asarray(getattr(scaling, k), float))
-                             for zz, k in zip((q, v, a, x, u, vm), _BLOCKS, strict=True))
     res, xd, eq, F, grf = cm.implicit_node_function()(
         q, v, a, x, ca.mtimes(ca.DM(cm.group_matrix), u), vm)
     c, vc = cm.com_function()(q, v)
@@ -568,7 +574,10 @@ def _point_function(cm: CollocationModel, N: int, free_time: bool,
     offsets = (1 if free_time else 0) + np.cumsum([0] + [r * N for r in rows])
     index = np.concatenate([off + np.arange(r)[:, None] + r * np.arange(N)[None, :]
                             for off, r in zip(offsets, rows, strict=False)])
-    return point, index
+    scale = np.ones(sum(rows)) if scaling is None else np.concatenate(
+        [np.asarray(getattr(scaling, k), float) * np.ones(r)
+         for k, r in zip(_BLOCKS, rows, strict=True)])
+    return point, index, scale
 
 
 def _point_outputs(cm: CollocationModel, Y: Any) -> tuple:
@@ -578,10 +587,10 @@ def _point_outputs(cm: CollocationModel, Y: Any) -> tuple:
     return tuple(Y[cut[i]:cut[i + 1], :] for i in range(len(rows)))
 
 
-def _at_points(point: ca.Function, index: np.ndarray, w: Any) -> Any:
+def _at_points(point: ca.Function, index: np.ndarray, scale: np.ndarray, w: Any) -> Any:
     """The point function at every point of ``w`` (ny, N), inlined (SX)."""
-    return point.map(index.shape[1])(ca.reshape(w[index.ravel(order="F").tolist()],
-                                                *index.shape))
+    Z = ca.reshape(w[index.ravel(order="F").tolist()], *index.shape)
+    return point.map(index.shape[1])(Z * ca.repmat(ca.DM(scale), 1, index.shape[1]))
 
 
 def _dynamics_constraints(cm: CollocationModel, mesh: Mesh, h, Q, V, A, X, U, RES, XD, EQ,
@@ -657,7 +666,7 @@ def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 
     scaling = default_scaling(cm, N, duration_s, n_intervals=mesh.n_intervals) \
         if scaled else None
     w, T, Q, V, A, X, U, VM, unpack = _variables(cm, N, False, scaling)
-    point, index = _point_function(cm, N, False, scaling)
+    point, index, scale = _point_function(cm, N, False, scaling)
     Y = ca.SX.sym("Y", point.size1_out(0), N)
     RES, XD, EQ = _point_outputs(cm, Y)[:3]
     g = _dynamics_constraints(cm, mesh, h, Q, V, A, X, U, RES, XD, EQ, scaling, scheme,
@@ -673,12 +682,12 @@ def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 
     sw = scaling.vector(N, False) if scaling is not None else np.ones_like(lbw)
     p = ca.SX.sym("p", 0)
     outer = ca.Function("outer", [w, Y, p], [J, ca.vertcat(*g)])
-    J, gg = outer(w, _at_points(point, index, w), p)
+    J, gg = outer(w, _at_points(point, index, scale, w), p)
     nlp = NLP(cm, N, {"x": w, "f": J, "g": gg, "p": p}, lbw / sw, ubw / sw,
               np.zeros(gg.numel()), np.zeros(gg.numel()), np.zeros_like(lbw), unpack, False,
               "standing", {"duration_s": duration_s, "posture": posture, "scheme": scheme,
                            "muscle_scheme": muscle_scheme, "tau": mesh.tau,
-                           "structure": (point, index, outer)}, sw, scaling)
+                           "structure": (point, index, scale, outer)}, sw, scaling)
     nlp.w0 = nlp.pack(guess)
     return nlp
 
@@ -741,7 +750,7 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     w, T, Q, V, A, X, U, VM, unpack = _variables(cm, N, True, scaling)
     # the NLP is outer(w, Y, beta) with Y = the point function at every point (one source for
     # the NLP and for its structured Hessian, see histmuscle.collocation.hessian)
-    point, index = _point_function(cm, N, True, scaling)
+    point, index, scale = _point_function(cm, N, True, scaling)
     Y = ca.SX.sym("Y", point.size1_out(0), N)
     RES, XD, EQ, F, GRF, C, VC = _point_outputs(cm, Y)
     h = T / mesh.n_intervals
@@ -807,7 +816,7 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     sw = scaling.vector(N, True) if scaling is not None else np.ones_like(lbw)
     outer = ca.Function("outer", [w, Y, beta], [J, ca.vertcat(*gl)])
     outputs = ca.Function("outer_outputs", [w, Y], [height, C, VC, F, GRF, tracking_cost])
-    Yw = _at_points(point, index, w)
+    Yw = _at_points(point, index, scale, w)
     J, gg = outer(w, Yw, beta)
     outs = outputs(w, Yw)
     nlp = NLP(cm, N, {"x": w, "f": J, "g": gg, "p": beta}, lbw / sw, ubw / sw,
@@ -820,7 +829,7 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
                "outputs": ca.Function("outputs", [w], outs[:5]),
                "tracking_cost": (None if track is None
                                  else ca.Function("tracking_cost", [w], [outs[5]])),
-               "structure": (point, index, outer)},
+               "structure": (point, index, scale, outer)},
               sw, scaling)
     nlp.w0 = nlp.pack(guess)
     return nlp
@@ -828,18 +837,21 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
 
 def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 0,
           hessian: str = "exact", expand: bool = True, extra: dict | None = None,
-          w0: np.ndarray | None = None, p: Any = None, structured: bool = True
-          ) -> Solution:
+          w0: np.ndarray | None = None, p: Any = None, structured: bool = True,
+          jit: bool = False) -> Solution:
     """Solve with IPOPT (MUMPS). ``hessian``: ``"exact"`` or ``"limited-memory"``;
     ``structured``: the derivatives (exact Hessian, constraint Jacobian, gradient) assembled
     from one point's (:mod:`histmuscle.collocation.hessian`; NLPs of :func:`build_jump`),
     else CasADi's symbolic derivatives of the whole graph (the same matrices; minutes to
-    build at 100 nodes);
+    build at 100 nodes); ``jit``: their point functions compiled to C (cached on disk,
+    :func:`histmuscle.jit.jit_cache_dir`; ~1 min to compile once per model, then ~4x faster
+    Hessian evaluations);
     ``w0`` overrides the NLP's (scaled) initial guess, e.g. a previous solution's
     ``stats["w_opt"]`` of the same NLP layout; ``p`` the NLP parameter (``beta`` of
     :func:`build_jump`, default 0). The solver is cached on the NLP per option set (building
-    it costs ~30 s at 50 nodes). ``stats`` gets IPOPT's final primal and dual infeasibilities
-    (``inf_pr``, ``inf_du``) and the largest unscaled constraint violation.
+    it costs ~30 s at 50 nodes with CasADi's derivatives, ~1 s structured). ``stats`` gets
+    IPOPT's final primal and dual infeasibilities (``inf_pr``, ``inf_du``) and the largest
+    unscaled constraint violation.
 
     Termination: ``tol``, or IPOPT's "acceptable" level once the objective has changed by less
     than 1e-4 (relative) for 10 iterations: on the 100-node jump the tail past that point
@@ -852,12 +864,13 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
         ipopt.update(extra)
     opts: dict[str, Any] = {"expand": expand, "print_time": False, "ipopt": ipopt}
     structured = structured and "structure" in nlp.info
-    key = repr(sorted((k, repr(v)) for k, v in ipopt.items())) + repr((expand, structured))
+    key = repr(sorted((k, repr(v)) for k, v in ipopt.items())) + repr((expand, structured,
+                                                                         jit))
     cache = nlp.info.setdefault("_solvers", {})
     t0 = time.perf_counter()
     if key not in cache:
         if structured:
-            d = nlp.derivatives()
+            d = nlp.derivatives(jit)
             opts.update(d if hessian == "exact" else {k: d[k] for k in ("jac_g", "grad_f")})
             # nlpsol would still differentiate the whole graph for the final multipliers of
             # the parameters (12 s at 100 nodes); IPOPT's own bound multipliers are kept

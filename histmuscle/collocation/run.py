@@ -339,7 +339,7 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
                      warm_start_dir: str | Path | None = None,
                      takeoff_grf_bw: float | None = TAKEOFF_GRF_BW,
                      presolve: bool = True, smoothing_scale: float | None = None,
-                     symmetric: bool = True) -> dict:
+                     symmetric: bool = True, jit: bool = False) -> dict:
     """Solve the predictive countermovement jump (or track ``track_dir``); write ``out_dir``.
 
     ``warm_start_out``: if given, the warm-start forward simulation is written there (the
@@ -384,7 +384,9 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     ``symmetric``: solve for the base and right-leg variables only
     (:class:`~histmuscle.collocation.symmetric.SymmetricCollocationModel`: both legs share
     the excitations and start alike, so the left leg's variables are copies; the outputs
-    have every coordinate and MTU). False solves for both legs' variables.
+    have every coordinate and MTU). False solves for both legs' variables. ``jit``: the
+    point derivatives compiled to C (see :func:`histmuscle.collocation.problem.solve`; the
+    first run of a model compiles for about a minute, later ones load from the cache).
     """
     from histmuscle.model.posture import standing_posture
 
@@ -409,7 +411,8 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
             replay_solution=False, hessian=hessian, max_iter=max_iter,
             print_level=print_level, tol=tol, scheme=FIRST_ORDER_SCHEME,
             ipopt_options=ipopt_options, cm=cm, continuation=continuation,
-            warm_start_dir=warm_start_dir, takeoff_grf_bw=takeoff_grf_bw, presolve=False)
+            warm_start_dir=warm_start_dir, takeoff_grf_bw=takeoff_grf_bw, presolve=False,
+            jit=jit)
         warm_start_dir, continuation = out / "first_order", None
     mesh = mesh_of(nodes, scheme)
     ref = reference_from_dir(track_dir, cm, mesh.n_points, mesh.tau, mesh.control_tau) \
@@ -434,7 +437,7 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     opts = {**IPOPT_WARM, **(IPOPT_FROM_SOLUTION if from_solution else {}),
             **(ipopt_options or {})}
     kw = {"max_iter": max_iter, "hessian": hessian, "print_level": print_level, "tol": tol,
-          "extra": opts}
+          "extra": opts, "jit": jit}
     if ref is None:
         sol, stages = solve_continuation(nlp, continuation, **kw)
         info["continuation"] = stages
@@ -471,6 +474,7 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         "inf_pr": sol.stats["inf_pr"],
         "inf_du": sol.stats["inf_du"],
         "hessian_approximation": hessian,
+        "jit": jit,
         "scheme": list(scheme) if not isinstance(scheme, str) else scheme,
         "standing_posture": posture_args or "default",
         "warm_start_height_m": float(np.array(nlp.info["outputs"](w_guess)[0]).ravel()[0]),

@@ -37,21 +37,16 @@ buffers (:class:`_Buffered`), which cost a third of a plain call from Python.
 
 from __future__ import annotations
 
-import hashlib
-import os
-import tempfile
 import time
 import warnings
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from functools import partial
-from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from histmuscle.collocation.symbolic_body import SymbolicBody
+from histmuscle.jit import jit_cached, jit_function
 from histmuscle.maths import NUMPY, casadi_namespace
 from histmuscle.model.excitations import MAX_BURSTS, ExcitationPattern
 from histmuscle.model.paths import MusclePaths
@@ -98,66 +93,6 @@ def symbolic_mtu_lengths(sb: SymbolicBody, paths: MusclePaths) -> ca.SX:
         d = world[int(b)] - world[int(a)]
         lengths[int(m)] = lengths[int(m)] + ca.norm_2(d)
     return ca.vertcat(*lengths)
-
-
-def jit_cache_dir() -> Path:
-    """Where JIT-compiled integrators are kept: ``$HISTMUSCLE_JIT_CACHE`` or
-    ``~/.cache/histmuscle/jit`` (safe to delete)."""
-    env = os.environ.get("HISTMUSCLE_JIT_CACHE")
-    return Path(env) if env else Path.home() / ".cache" / "histmuscle" / "jit"
-
-
-# cleanups off: sources, objects and libraries live in the scratch directory (_scratch_cwd),
-# removed at once (a loaded library stays mapped); CasADi would try again later, and warn
-_JIT_OPTIONS = {"jit": True, "compiler": "shell", "jit_serialize": "embed", "jit_cleanup": False,
-                "jit_options": {"flags": ["-O1"], "verbose": False, "cleanup": False}}
-
-
-@contextmanager
-def _scratch_cwd() -> Iterator[None]:
-    """CasADi's JIT writes C sources, and unpacks the shared objects of loaded functions, into
-    the working directory: let it do so in a temporary one (a process-wide chdir, restored)."""
-    old = os.getcwd()
-    with tempfile.TemporaryDirectory(prefix="histmuscle_jit_") as scratch:
-        os.chdir(scratch)
-        try:
-            yield
-        finally:
-            os.chdir(old)
-
-
-def _jit_cached(name: str, material: str, build: Callable[[dict], ca.Function]) -> ca.Function:
-    """``build(jit options)`` (CasADi compiles the generated C with gcc -O1: ~60 s for the
-    integrator, ~10-20 s for a smaller function), kept on disk with the compiled code embedded
-    and loaded from there by later processes; keyed by ``material`` (the serialised graph and
-    options) and the CasADi version."""
-    # the JIT options too: a function loaded from the cache keeps the options it was built with
-    # (e.g. where its shared object is unpacked)
-    tag = f"{material}|{_JIT_OPTIONS!r}|{ca.__version__}"
-    key = hashlib.sha256(tag.encode()).hexdigest()[:32]
-    path = (jit_cache_dir() / f"{name}_{key}.casadi").absolute()
-    with _scratch_cwd():
-        if path.exists():
-            try:
-                return ca.Function.load(str(path))
-            except RuntimeError:  # unreadable (e.g. written by another build): compile again
-                pass
-        F = build(_JIT_OPTIONS)
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-            F.save(str(tmp))
-            os.replace(tmp, path)  # atomic: a concurrent process sees the whole file or none
-        except OSError:  # read-only home: the compiled function still serves this process
-            pass
-    return F
-
-
-def _jit_function(f: ca.Function) -> ca.Function:
-    """The SX function ``f`` compiled to C (cached, see :func:`_jit_cached`)."""
-    args = f.sx_in()
-    return _jit_cached(f.name(), f.serialize(), lambda jo: ca.Function(
-        f.name(), args, f.call(args), f.name_in(), f.name_out(), jo))
 
 
 class _Buffered:
@@ -314,7 +249,7 @@ class CompiledJumper:
                              [g if g is not None else ca.SX(0, 1)], ["t", "y", "d"], ["g"])
         rhs = self.rhs
         if self.jit:
-            self._probe, switch, rhs = (_jit_function(f) for f in (self._probe, switch, rhs))
+            self._probe, switch, rhs = (jit_function(f) for f in (self._probe, switch, rhs))
         self._probe_fast = _Buffered(self._probe)
         self._switch_fast = _Buffered(switch)
         self._probe_maps = {b: _Buffered(self._probe.map(f"map{b}_jumper_probe", "serial", b,
@@ -380,7 +315,7 @@ class CompiledJumper:
                 f = ca.Function("dae", [self._dae["t"], self._dae["x"], self._dae["p"]],
                                 [self._dae["ode"]])
                 material = "|".join([f.serialize(), repr(sorted(opts.items())), repr(grid)])
-                self._integrators[key] = _jit_cached(
+                self._integrators[key] = jit_cached(
                     "jumper_cvodes", material, lambda jo: ca.integrator(
                         "jumper_cvodes", "cvodes", self._dae, 0.0, grid, {**opts, **jo}))
             else:

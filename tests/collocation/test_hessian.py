@@ -63,10 +63,7 @@ def test_toy_collocation_lagrangian() -> None:
     assert compare_derivatives(ours, ref, n_w, 1, ng) < 1e-12
 
 
-@pytest.mark.parametrize("scheme", ["first_order", "radau2"])
-def test_jump_nlp_derivatives_equal_casadis(scheme) -> None:
-    """The predictive jump NLP with its tracking term and take-off constraint (symmetric
-    model, 5 nodes): every derivative IPOPT uses equals CasADi's to rounding."""
+def _small_jump(scheme: str):
     from histmuscle.collocation.problem import (
         CollocationModel,
         build_jump,
@@ -81,12 +78,37 @@ def test_jump_nlp_derivatives_equal_casadis(scheme) -> None:
     N = mesh_of(5, scheme).n_points
     ug = np.tile(np.linspace(0.05, 0.6, N)[None, :], (13, 1))
     g = consistent_guess(cm, ug, 0.4, standing_posture(), scheme=scheme)
-    nlp = build_jump(cm, 5, guess=g, scheme=scheme, track=guess_reference(g),
-                     predictive=True, takeoff_grf_N=30.0)
+    return build_jump(cm, 5, guess=g, scheme=scheme, track=guess_reference(g),
+                      predictive=True, takeoff_grf_N=30.0)
+
+
+@pytest.mark.parametrize("scheme", ["first_order", "radau2"])
+def test_jump_nlp_derivatives_equal_casadis(scheme) -> None:
+    """The predictive jump NLP with its tracking term and take-off constraint (symmetric
+    model, 5 nodes, scaled variables): every derivative IPOPT uses equals CasADi's to
+    rounding."""
+    nlp = _small_jump(scheme)
     n_w, n_g = int(nlp.problem["x"].numel()), int(nlp.problem["g"].numel())
     worst = compare_derivatives(nlp.derivatives(), _reference(nlp.problem), n_w, 1, n_g,
                                 w0=nlp.w0)
     assert worst < 1e-12
+
+
+@pytest.mark.slow
+def test_compiled_point_derivatives_equal_the_virtual_machines(monkeypatch, tmp_path) -> None:
+    """``jit``: the point derivatives compiled to C (~2 min, into a temporary cache) give the
+    same derivatives, and the working directory stays clean."""
+    import os
+
+    monkeypatch.setenv("HISTMUSCLE_JIT_CACHE", str(tmp_path / "cache"))
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    nlp = _small_jump("radau2")
+    n_w, n_g = int(nlp.problem["x"].numel()), int(nlp.problem["g"].numel())
+    assert compare_derivatives(nlp.derivatives(jit=True), nlp.derivatives(), n_w, 1, n_g,
+                               w0=nlp.w0) < 1e-12
+    assert os.listdir(work) == []
 
 
 def test_bad_index_is_refused() -> None:
