@@ -50,3 +50,19 @@ def test_cycles_writes_the_table(tmp_path):
 def test_insitu_protocols_out_of_the_box(tmp_path):
     assert main(["insitu", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "insitu_protocols.csv").is_file()
+
+
+@pytest.mark.parametrize("legs", [[], ["--both-legs"]])
+def test_collocate_writes_both_legs_either_way(tmp_path, legs, capsys):
+    """`collocate` on a tiny mesh (two IPOPT iterations per stage: the plumbing, not the
+    optimum), with the one-leg model (default) and with both legs' variables."""
+    import json
+
+    out = tmp_path / "c"
+    assert main(["collocate", "--nodes", "4", "--scheme", "first_order", "--max-iter", "2",
+                 "--out", str(out), *legs]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["symmetric"] is (not legs) and s["nodes"] == 4
+    with open(out / "kinematics.csv") as fh:
+        head = next(csv.reader(fh))
+    assert "knee_l_rad" in head and "knee_r_rad" in head

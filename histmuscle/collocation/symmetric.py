@@ -41,9 +41,11 @@ from histmuscle.muscles.state import MuscleStateLayout
 
 __all__ = ["SymmetricCollocationModel", "SYMMETRY_TOL"]
 
-SYMMETRY_TOL = 1e-6
+SYMMETRY_TOL = 1e-3
 """Largest left-right difference (rad, m, or normalised muscle state) an input may have to be
-reduced: simulator trajectories of a symmetric jump agree to ~1e-9."""
+reduced (to the mean of the two legs): simulator trajectories of a symmetric jump agree to
+~1e-9, solutions of the two-leg NLP (whose legs have separately fitted path surrogates) to
+~1e-4; more means the input is not a symmetric motion."""
 
 _SIDES = ("_l", "_r")
 
@@ -135,16 +137,21 @@ class SymmetricCollocationModel(CollocationModel):
     # -- inputs and outputs in the full model's layout ---------------------------------------
     def _reduce(self, rows: np.ndarray, index: np.ndarray, source: np.ndarray,
                 what: str) -> np.ndarray:
-        """Rows ``index`` of ``rows`` (full layout, first axis), after checking that every
-        row equals the row of its kept twin (NaN rows: both NaN)."""
+        """The kept rows (``index``) of ``rows`` (full layout, first axis), each the mean of
+        itself and its twin, after checking that twins agree to :data:`SYMMETRY_TOL` (NaN
+        rows: both NaN)."""
         rows = np.asarray(rows, float)
         twin = rows[index][source]
         diff = np.abs(np.nan_to_num(rows - twin, nan=0.0))
         if np.any(np.isnan(rows) != np.isnan(twin)) or np.max(diff, initial=0.0) > SYMMETRY_TOL:
             k = int(np.unravel_index(np.argmax(diff), diff.shape)[0])
             raise ValueError(f"symmetric model: {what} is not left-right symmetric (row {k}, "
-                             f"difference {np.max(diff):.3g} > {SYMMETRY_TOL:g})")
-        return rows[index]
+                             f"difference {np.max(diff):.3g} > {SYMMETRY_TOL:g}); solve for "
+                             "both legs (symmetric=False, collocate --both-legs)")
+        total = np.zeros((len(index),) + rows.shape[1:])
+        np.add.at(total, source, rows)
+        return total / np.bincount(source, minlength=len(index)).reshape(
+            (-1,) + (1,) * (rows.ndim - 1))
 
     def reduce_coordinates(self, z: np.ndarray, what: str = "q") -> np.ndarray:
         """(13, ...) full-body coordinates (or rates) -> (8, ...)."""

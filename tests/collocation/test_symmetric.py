@@ -119,9 +119,14 @@ def test_asymmetric_inputs_are_refused_by_name(surrogates) -> None:
     full, sym = _models("hill", surrogates)
     post = standing_posture()
     q = post.q.copy()
-    q[full.body.coordinate_names.index("knee_l")] += 0.01
+    knee_l = full.body.coordinate_names.index("knee_l")
+    q[knee_l] += 0.01
     with pytest.raises(ValueError, match="posture q is not left-right symmetric"):
         sym.reduce_posture(dataclasses.replace(post, q=q))
+    # within the tolerance: the mean of the two legs
+    q[knee_l] = post.q[knee_l] + 2e-4
+    red = sym.reduce_posture(dataclasses.replace(post, q=q)).q
+    assert red[sym.coordinate_names.index("knee_r")] == pytest.approx(post.q[knee_l] + 1e-4)
     assert sym.reduce_posture(sym.reduce_posture(post)).q.shape == (sym.nq,)
     with pytest.raises(ValueError, match="already reduced"):
         SymmetricCollocationModel(sym)
