@@ -57,12 +57,20 @@ def test_collocate_writes_both_legs_either_way(tmp_path, legs, capsys):
     """`collocate` on a tiny mesh (two IPOPT iterations per stage: the plumbing, not the
     optimum), with the one-leg model (default) and with both legs' variables."""
     import json
+    import warnings
 
     out = tmp_path / "c"
-    assert main(["collocate", "--nodes", "4", "--scheme", "first_order", "--max-iter", "2",
-                 "--out", str(out), *legs]) == 0
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert main(["collocate", "--nodes", "4", "--scheme", "first_order", "--max-iter",
+                     "2", "--out", str(out), *legs]) == 0
     s = json.loads((out / "summary.json").read_text())
     assert s["symmetric"] is (not legs) and s["nodes"] == 4
+    # the replay cross-check is reported, and warned about when it fails (as after two
+    # iterations)
+    assert s["resim_within_tolerance"] is (s["resim_hip_height_rmse_m"] <= 0.01)
+    warned = any("does not replay" in str(w.message) for w in caught)
+    assert warned is not s["resim_within_tolerance"]
     with open(out / "kinematics.csv") as fh:
         head = next(csv.reader(fh))
     assert "knee_l_rad" in head and "knee_r_rad" in head

@@ -37,6 +37,7 @@ import csv
 import json
 import math
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -83,6 +84,11 @@ never recovered). Termination: :func:`histmuscle.collocation.problem.solve`."""
 CONTINUATION = (1.0, 0.1, 0.01, 0.001, 0.0)
 """Weights of the tracking term (of the warm start's kinematics and GRF) in the predictive
 continuation; the last stage (0) is the pure predictive problem."""
+RESIM_TOLERANCE_M = 0.01
+"""The cross-check of the two solvers (issue 5): the optimal excitations replayed in the forward
+simulator reproduce the stance-phase hip height within this RMSE, else ``collocate_to_dir``
+warns and ``summary["resim_within_tolerance"]`` is False (seen: 50 radau2 nodes, an optimum
+of 0.404 m that replays 4.1 cm off and jumps 0.152 m)."""
 TAKEOFF_GRF_BW = 0.05
 """Vertical GRF (body weights) below which the predictive stance counts as ended (without
 this constraint two optima ended the stance mid-push, at 0.8 and 1.4 BW)."""
@@ -504,6 +510,13 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
             summary.update(replay(cm, sol, posture))
         except RuntimeError as exc:  # report, do not hide
             summary["resim_error"] = str(exc)
+        rmse = summary.get("resim_hip_height_rmse_m")
+        summary["resim_within_tolerance"] = rmse is not None and rmse <= RESIM_TOLERANCE_M
+        if not summary["resim_within_tolerance"]:
+            warnings.warn(f"collocate: the optimum does not replay in the forward simulator "
+                          f"(hip-height RMSE {rmse if rmse is None else f'{rmse:.4f} m'} > "
+                          f"{RESIM_TOLERANCE_M} m): it leans on the discretisation; refine the "
+                          "mesh or start elsewhere", stacklevel=2)
     t = sol.time_s
     kin = {"time_s": t}
     for i, name in enumerate(cm.body.coordinate_names):
