@@ -140,7 +140,6 @@ class CollocationModel:
         self._implicit: ca.Function | None = None
         self.build_time_s = time.perf_counter() - t0
 
-    # -- pieces -----------------------------------------------------------------------------
     # -- coordinates: the identity here, the symmetric model's reduction in its subclass -----
     @property
     def full(self) -> CollocationModel:
@@ -175,6 +174,7 @@ class CollocationModel:
         """A solution of this model in the full model's layout (the same here)."""
         return sol
 
+    # -- pieces -----------------------------------------------------------------------------
     def passive_torques(self, q: Any, v: Any) -> ca.SX:
         """JointPassive's formula on CasADi symbols (nv,), N m (zero on the base)."""
         return self._generalized(self.passive.torques(
@@ -841,11 +841,12 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
           jit: bool = False) -> Solution:
     """Solve with IPOPT (MUMPS). ``hessian``: ``"exact"`` or ``"limited-memory"``;
     ``structured``: the derivatives (exact Hessian, constraint Jacobian, gradient) assembled
-    from one point's (:mod:`histmuscle.collocation.hessian`; NLPs of :func:`build_jump`),
+    from one point's (:mod:`histmuscle.collocation.hessian`; the NLPs of :func:`build_jump`
+    and :func:`build_standing`),
     else CasADi's symbolic derivatives of the whole graph (the same matrices; minutes to
     build at 100 nodes); ``jit``: their point functions compiled to C (cached on disk,
-    :func:`histmuscle.jit.jit_cache_dir`; ~1 min to compile once per model, then ~4x faster
-    Hessian evaluations);
+    :func:`histmuscle.jit.jit_cache_dir`; ~1 min to compile once per model, then point
+    derivatives ~4x and IPOPT iterations 1.5-2x faster);
     ``w0`` overrides the NLP's (scaled) initial guess, e.g. a previous solution's
     ``stats["w_opt"]`` of the same NLP layout; ``p`` the NLP parameter (``beta`` of
     :func:`build_jump`, default 0). The solver is cached on the NLP per option set (building

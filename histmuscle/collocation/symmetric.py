@@ -1,11 +1,12 @@
-"""The collocation jumper with both legs moving alike: half the variables, the same optimum.
+"""The collocation jumper with both legs moving alike: half the variables, the same equations.
 
 Both legs share each group's excitation, start from a symmetric standing posture and are
-mirror images (same inertias, joint placements, contact points and MTU paths and
-parameters: checked when the model is built). The dynamics then keep the left leg's
-states equal to the right leg's, so the NLP's left-leg variables are copies that its
-constraints merely force to agree. :class:`SymmetricCollocationModel` keeps the base and
-right-leg coordinates and the right-leg MTUs only::
+mirror images (same inertias, joint placements, contact points, MTU paths and parameters;
+the MTU parameters and groups are checked when the model is built, the rest by the tests).
+The dynamics then keep the left leg's states equal to the right leg's, so the NLP's left-leg
+variables are copies that its constraints merely force to agree.
+:class:`SymmetricCollocationModel` keeps the base and right-leg coordinates and the
+right-leg MTUs only::
 
     q_full = E q          (E: the base coordinates once, the leg coordinates twice)
     res = S rnea(E q, E v, E a) - R^T F - S (J_c^T f_c + tau_passive),   S = pinv(E)
@@ -19,10 +20,11 @@ are mirror images; the full model fits each leg's separately, so the two differ 
 fit error, < 0.5 mm).
 
 The reduction is exact for this NLP, not an approximation: a symmetric solution of the full
-NLP is a solution of the reduced one and back (``tests/test_collocation_symmetric.py``
+NLP is a solution of the reduced one and back (``tests/collocation/test_symmetric.py``
 checks the residuals against the full model on random states). Inputs in the full model's
 layout (postures, guesses, simulator trajectories) are reduced with :meth:`reduce_posture` /
-:meth:`reduce_guess` (ValueError if they are not symmetric), solutions expanded with
+:meth:`reduce_guess` (the mean of the two legs; ValueError if they differ by more than
+:data:`SYMMETRY_TOL`), solutions expanded with
 :meth:`expand_solution`.
 """
 
@@ -47,9 +49,6 @@ reduced (to the mean of the two legs): simulator trajectories of a symmetric jum
 ~1e-9, solutions of the two-leg NLP (whose legs have separately fitted path surrogates) to
 ~1e-4; more means the input is not a symmetric motion."""
 
-_SIDES = ("_l", "_r")
-
-
 def _mirror_index(names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
     """(kept, source): ``kept`` the indices of the unsided and right-side names, ``source[i]``
     the position in ``kept`` of name i's right-side counterpart (itself if unsided)."""
@@ -68,8 +67,8 @@ class SymmetricCollocationModel(CollocationModel):
     """:class:`CollocationModel` on the base and right-leg coordinates and the right-leg MTUs
     (see the module docstring); ``full`` is the model it reduces."""
 
-    def __init__(self, full: CollocationModel) -> None:  # noqa: D107 (no super().__init__:
-        # the full model's pieces are shared, the dimensions are the reduced ones)
+    def __init__(self, full: CollocationModel) -> None:
+        # no super().__init__: the full model's pieces are shared, the dimensions reduced
         if isinstance(full, SymmetricCollocationModel):
             raise ValueError("SymmetricCollocationModel: the model is already reduced")
         self._full = full
