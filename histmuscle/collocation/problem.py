@@ -158,6 +158,17 @@ class CollocationModel:
         """Surrogate MTU lengths (n_mtu,) m and moment arms (n_mtu, nv) m at ``q``."""
         return self.surrogates.casadi_function()(q)
 
+    @property
+    def coordinate_multiplicity(self) -> np.ndarray:
+        """(nq,) how many coordinates of the full body each of this model's stands for (ones
+        here): the weights of sums over coordinates in the objectives."""
+        return np.ones(self.nq)
+
+    @property
+    def group_mtu_counts(self) -> np.ndarray:
+        """(n_groups,) MTUs of the full body per excitation group (the effort weights)."""
+        return np.bincount(self.full.group_index, minlength=self.n_groups).astype(float)
+
     def reduce_posture(self, posture: Any) -> Any:
         """A standing posture of the full body in this model's layout (the same here)."""
         return posture
@@ -671,10 +682,10 @@ def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 
     RES, XD, EQ = _point_outputs(cm, Y)[:3]
     g = _dynamics_constraints(cm, mesh, h, Q, V, A, X, U, RES, XD, EQ, scaling, scheme,
                               muscle_scheme)
-    wg = ca.DM(np.bincount(cm.group_index, minlength=cm.n_groups).astype(float))
+    wg, wq = ca.DM(cm.group_mtu_counts), ca.DM(cm.coordinate_multiplicity)
     J = _integral(mesh, scheme, muscle_scheme, duration_s,
-                  ca.mtimes(wg.T, U ** 2) + accel_weight * ca.sum1(A ** 2)
-                  + velocity_weight * ca.sum1(V ** 2))
+                  ca.mtimes(wg.T, U ** 2) + accel_weight * ca.mtimes(wq.T, A ** 2)
+                  + velocity_weight * ca.mtimes(wq.T, V ** 2))
     b = _state_bounds(cm, N)
     b["q"][0][:, 0] = b["q"][1][:, 0] = posture.q
     b["v"][0][:, 0] = b["v"][1][:, 0] = 0.0
@@ -765,9 +776,12 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     vy = VC[1, N - 1]
     # vy^2 (not max(vy, 0)^2): v_y(T) >= 0 is a constraint of the predictive problem
     height = C[1, N - 1] + vy ** 2 / (2 * G) - y0
-    wg = ca.DM(np.bincount(cm.group_index, minlength=cm.n_groups).astype(float))
+    # sums over MTUs and coordinates count every MTU and coordinate of the full body (the
+    # symmetric model's leg coordinates twice)
+    wg, wq = ca.DM(cm.group_mtu_counts), ca.DM(cm.coordinate_multiplicity)
     effort = _integral(mesh, scheme, muscle_scheme, T,
-                       effort_weight * ca.mtimes(wg.T, U ** 2) + accel_weight * ca.sum1(A ** 2))
+                       effort_weight * ca.mtimes(wg.T, U ** 2)
+                       + accel_weight * ca.mtimes(wq.T, A ** 2))
     gl = [ca.vertcat(*g)]
     n_dyn = int(gl[0].numel())
     lb: list[Any] = [np.zeros(n_dyn)]
@@ -779,6 +793,7 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
         qref = np.asarray(track["q"], float)
         rows = [i for i in range(cm.nq) if np.all(np.isfinite(qref[i]))]
         sig = np.array([tw["position_m"] if i < 2 else tw["angle_rad"] for i in rows])
+        sig = sig / np.sqrt(cm.coordinate_multiplicity[rows])
         eq_ = (Q[rows, :] - ca.DM(qref[rows])) / ca.repmat(ca.DM(sig), 1, N)
         weight = cm.mass_kg * G
         eg = (GRF - ca.DM(np.asarray(track["grf"], float))) / (tw["grf_bw"] * weight)

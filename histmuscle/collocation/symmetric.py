@@ -123,6 +123,10 @@ class SymmetricCollocationModel(CollocationModel):
     def full(self) -> CollocationModel:
         return self._full
 
+    @property
+    def coordinate_multiplicity(self) -> np.ndarray:
+        return self._E.sum(axis=0)
+
     def _full_coordinates(self, z: Any) -> Any:
         return ca.mtimes(ca.DM(self._E), z)
 

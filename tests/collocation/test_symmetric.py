@@ -18,6 +18,7 @@ from histmuscle.collocation.problem import (  # noqa: E402
     CollocationModel,
     build_jump,
     consistent_guess,
+    guess_reference,
     mesh_of,
 )
 from histmuscle.collocation.symmetric import SymmetricCollocationModel  # noqa: E402
@@ -113,6 +114,18 @@ def test_reduced_guess_expands_to_a_feasible_point_of_the_full_nlp(surrogates) -
     gs_v = np.array(ca.Function("g", [nlp_s.problem["x"]], [nlp_s.problem["g"]])(nlp_s.w0))
     assert np.max(np.abs(gs_v.ravel()[:nlp_s.info["n_dynamics_constraints"]])) < 1e-6
     assert nlp_s.problem["x"].numel() < 0.6 * nlp.problem["x"].numel()
+    # the same objective at the same motion: every term (height, effort over all 50 MTUs,
+    # accelerations and tracked angles of both legs, GRF) counted as in the two-leg NLP
+    expanded["grf"] = gs["grf"]
+    for kw in ({}, {"track": True}):
+        nlps = []
+        for cm, g_ in ((full, expanded), (sym, gs)):
+            track = guess_reference(g_) if kw else None
+            nlps.append(build_jump(cm, n_nodes=5, guess=g_, T_bounds=(0.1, 1.0),
+                                   scheme="radau2", track=track, predictive=True))
+        f = [float(ca.Function("f", [n.problem["x"], n.problem["p"]], [n.problem["f"]])(
+            n.w0, [0.7] if kw else [])) for n in nlps]
+        assert f[1] == pytest.approx(f[0], rel=1e-9, abs=1e-12), kw
 
 
 def test_asymmetric_inputs_are_refused_by_name(surrogates) -> None:
