@@ -40,12 +40,16 @@ def _embedded(values: ca.MX, rows: np.ndarray, cols: np.ndarray, shape: tuple[in
     return ca.sparsity_cast(values[order.tolist()], sp)
 
 
-def _point_triplets(sp: ca.Sparsity, row_map: np.ndarray, col_map: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """Global (rows, cols) of every nonzero of a mapped per-point matrix (point-major, each
-    point's nonzeros in ``sp``'s order): ``row_map``/``col_map`` (local size, N)."""
-    r, c = (np.asarray(z, dtype=np.intp) for z in sp.get_triplet())
-    return row_map[r].T.ravel(), col_map[c].T.ravel()
+def _triplet(sp: ca.Sparsity) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) of a sparsity's nonzeros, in its nonzero order."""
+    r, c = sp.get_triplet()
+    return np.asarray(r, dtype=np.intp), np.asarray(c, dtype=np.intp)
+
+
+def _global(local: np.ndarray, index_map: np.ndarray) -> np.ndarray:
+    """Global indices of a mapped per-point matrix's nonzeros (point-major): ``local`` rows
+    (or columns) of one point's nonzeros, ``index_map`` (local size, N)."""
+    return index_map[local].T.ravel()
 
 
 def structured_derivatives(point: ca.Function, index: np.ndarray, outer: ca.Function,
@@ -100,12 +104,12 @@ def structured_derivatives(point: ca.Function, index: np.ndarray, outer: ca.Func
     # global positions of the mapped nonzeros, and the chain rule of w = scale * z
     s = np.ones(nz) if scale is None else np.asarray(scale, float)
     y_rows = np.arange(ny)[:, None] + ny * np.arange(N)[None, :]  # vec(Y) rows, (ny, N)
-    jr, jc = _point_triplets(Jp.sparsity(), y_rows, index)
-    hr, hc = _point_triplets(Hp.sparsity(), index, index)
-    _, jcl = Jp.sparsity().get_triplet()
-    hrl, hcl = Hp.sparsity().get_triplet()
-    jac_factor = ca.DM(np.tile(s[np.asarray(jcl, np.intp)], N))
-    hess_factor = ca.DM(np.tile(s[np.asarray(hrl, np.intp)] * s[np.asarray(hcl, np.intp)], N))
+    jrl, jcl = _triplet(Jp.sparsity())
+    hrl, hcl = _triplet(Hp.sparsity())
+    jr, jc = _global(jrl, y_rows), _global(jcl, index)
+    hr, hc = _global(hrl, index), _global(hcl, index)
+    jac_factor = ca.DM(np.tile(s[jcl], N))
+    hess_factor = ca.DM(np.tile(s[hrl] * s[hcl], N))
 
     x = ca.MX.sym("x", n_w)
     pm, lfm, lgm = ca.MX.sym("p", n_p), ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g)

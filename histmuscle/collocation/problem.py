@@ -48,6 +48,7 @@ Importing this module imports CasADi (never import OpenSim in the same process).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -169,21 +170,66 @@ class CollocationModel:
         """(n_groups,) MTUs of the full body per excitation group (the effort weights)."""
         return np.bincount(self.full.group_index, minlength=self.n_groups).astype(float)
 
-    def reduce_posture(self, posture: Any) -> Any:
-        """A standing posture of the full body in this model's layout (the same here)."""
-        return posture
+    # row maps between the full body's layout and this model's (identity here; the symmetric
+    # model overrides these four, everything below is written in terms of them)
+    def reduce_coordinates(self, z: np.ndarray, what: str = "q") -> np.ndarray:
+        """(nq_full, ...) coordinates (or rates) of the full body -> this model's rows."""
+        return np.asarray(z, float)
 
-    def reduce_guess(self, guess: dict) -> dict:
-        """A node guess of the full model in this model's layout (the same here)."""
-        return guess
+    def reduce_mtu(self, z: np.ndarray, what: str = "MTU array") -> np.ndarray:
+        """(n_mtu_full, ...) per-MTU rows -> this model's MTUs."""
+        return np.asarray(z, float)
 
-    def expand_mtu(self, z: np.ndarray) -> np.ndarray:
-        """Per-MTU rows of this model -> every MTU's (the same here)."""
+    def expand_coordinates(self, z: np.ndarray) -> np.ndarray:
+        """This model's coordinate rows -> the full body's."""
         return np.asarray(z)
 
+    def expand_mtu(self, z: np.ndarray) -> np.ndarray:
+        """This model's per-MTU rows -> every MTU's (full order)."""
+        return np.asarray(z)
+
+    def reduce_x(self, x: np.ndarray) -> np.ndarray:
+        """Muscle states in the full model's layout (name-major) -> this model's."""
+        n, x = self.full.n_mtu, np.asarray(x, float)
+        return np.concatenate([self.reduce_mtu(x[i * n:(i + 1) * n], f"state {k}")
+                               for i, k in enumerate(self.layout.names)])
+
+    def expand_x(self, x: np.ndarray) -> np.ndarray:
+        """Muscle states in this model's layout -> the full model's."""
+        n, x = self.n_mtu, np.asarray(x)
+        return np.concatenate([self.expand_mtu(x[i * n:(i + 1) * n])
+                               for i in range(len(self.layout.names))])
+
+    def reduce_posture(self, posture: Any) -> Any:
+        """A standing posture of the full body in this model's layout (one already in it is
+        returned as is)."""
+        if np.asarray(posture.q).shape[0] == self.nq:
+            return posture
+        return dataclasses.replace(
+            posture, q=self.reduce_coordinates(posture.q, "posture q"),
+            activation=self.reduce_mtu(posture.activation, "posture activation"),
+            fibre_length=self.reduce_mtu(posture.fibre_length, "posture fibre length"))
+
+    def reduce_guess(self, guess: dict) -> dict:
+        """A node guess (``q, v, a, x, vm``, ``xdot`` in the full model's layout) in this
+        model's layout; other entries (``T``, group excitations ``u``, ``grf``...) are kept."""
+        out = dict(guess)
+        for k in ("q", "v", "a"):
+            if k in guess:
+                out[k] = self.reduce_coordinates(guess[k], f"guess {k}")
+        for k in ("x", "xdot"):
+            if k in guess:
+                out[k] = self.reduce_x(guess[k])
+        if "vm" in guess:
+            out["vm"] = self.reduce_mtu(guess["vm"], "guess vm")
+        return out
+
     def expand_solution(self, sol: Solution) -> Solution:
-        """A solution of this model in the full model's layout (the same here)."""
-        return sol
+        """A solution of this model in the full model's layout (every coordinate and MTU)."""
+        return dataclasses.replace(
+            sol, q=self.expand_coordinates(sol.q.T).T, v=self.expand_coordinates(sol.v.T).T,
+            a=self.expand_coordinates(sol.a.T).T, x=self.expand_x(sol.x.T).T,
+            vm=self.expand_mtu(sol.vm.T).T)
 
     # -- pieces -----------------------------------------------------------------------------
     def passive_torques(self, q: Any, v: Any) -> ca.SX:

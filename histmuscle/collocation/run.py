@@ -239,7 +239,7 @@ def reference_from_dir(track_dir: str | Path, cm: CollocationModel, n_points: in
             tu = tn if control_tau is None else float(T) * np.asarray(control_tau, float)
             exc = np.vstack([np.interp(tu, mus["time_s"], mus[c]) for c in cols])
             ref["u"] = group_excitations(cm, exc)
-    ref["q"] = cm_red.reduce_guess({"q": q})["q"]
+    ref["q"] = cm_red.reduce_coordinates(q, "reference q")
     return ref
 
 

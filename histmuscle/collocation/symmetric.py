@@ -37,7 +37,7 @@ import casadi as ca
 import numpy as np
 
 from histmuscle.collocation.path_surrogates import PathSurrogates
-from histmuscle.collocation.problem import CollocationModel, Solution
+from histmuscle.collocation.problem import CollocationModel
 from histmuscle.muscles.params import MuscleParams
 from histmuscle.muscles.state import MuscleStateLayout
 
@@ -157,57 +157,13 @@ class SymmetricCollocationModel(CollocationModel):
             (-1,) + (1,) * (rows.ndim - 1))
 
     def reduce_coordinates(self, z: np.ndarray, what: str = "q") -> np.ndarray:
-        """(13, ...) full-body coordinates (or rates) -> (8, ...)."""
         return self._reduce(z, self.coordinate_index, self._q_source, what)
 
     def reduce_mtu(self, z: np.ndarray, what: str = "MTU array") -> np.ndarray:
-        """(n_mtu_full, ...) per-MTU rows -> the right-leg MTUs'."""
         return self._reduce(z, self.mtu_index, self.mtu_source, what)
 
+    def expand_coordinates(self, z: np.ndarray) -> np.ndarray:
+        return np.asarray(z)[self._q_source]
+
     def expand_mtu(self, z: np.ndarray) -> np.ndarray:
-        """Per-MTU rows of the kept MTUs -> every MTU's (full order)."""
         return np.asarray(z)[self.mtu_source]
-
-    def reduce_x(self, x: np.ndarray) -> np.ndarray:
-        """Muscle states in the full layout (name-major) -> the reduced layout."""
-        n_full = self._full.n_mtu
-        x = np.asarray(x, float)
-        return np.concatenate([self.reduce_mtu(x[i * n_full:(i + 1) * n_full], f"state {k}")
-                               for i, k in enumerate(self.layout.names)])
-
-    def expand_x(self, x: np.ndarray) -> np.ndarray:
-        """Muscle states in the reduced layout -> the full layout."""
-        n = self.n_mtu
-        return np.concatenate([self.expand_mtu(np.asarray(x)[i * n:(i + 1) * n])
-                               for i in range(len(self.layout.names))])
-
-    def reduce_posture(self, posture: Any) -> Any:
-        """A standing posture of the full body -> the same posture in this model's layout
-        (already reduced: returned as is)."""
-        if np.asarray(posture.q).shape[0] == self.nq:
-            return posture
-        return dataclasses.replace(
-            posture, q=self.reduce_coordinates(posture.q, "posture q"),
-            activation=self.reduce_mtu(posture.activation, "posture activation"),
-            fibre_length=self.reduce_mtu(posture.fibre_length, "posture fibre length"))
-
-    def reduce_guess(self, guess: dict) -> dict:
-        """A node guess (``q, v, a, x, vm``, full layout) -> this model's layout; other entries
-        (``T``, group excitations ``u``, ``grf``, ``com_y``...) are kept."""
-        out = dict(guess)
-        for k in ("q", "v", "a"):
-            if k in guess:
-                out[k] = self.reduce_coordinates(guess[k], f"guess {k}")
-        if "x" in guess:
-            out["x"] = self.reduce_x(guess["x"])
-        if "vm" in guess:
-            out["vm"] = self.reduce_mtu(guess["vm"], "guess vm")
-        if "xdot" in guess:
-            out["xdot"] = self.reduce_x(guess["xdot"])
-        return out
-
-    def expand_solution(self, sol: Solution) -> Solution:
-        """A solution of this model -> the full model's layout (every coordinate and MTU)."""
-        return dataclasses.replace(
-            sol, q=sol.q @ self._E.T, v=sol.v @ self._E.T, a=sol.a @ self._E.T,
-            x=self.expand_x(sol.x.T).T, vm=self.expand_mtu(sol.vm.T).T)
