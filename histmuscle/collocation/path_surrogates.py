@@ -1,8 +1,10 @@
 """Polynomial surrogates of MTU length over the joint coordinates each MTU crosses.
 
-The exact paths (:mod:`histmuscle.model.paths`: straight segments between points, some of
-them moving with the knee angle along piecewise cubic splines) are fine for the forward
-simulator but awkward in a direct-collocation NLP (Pinocchio calls, spline intervals). Here
+An alternative path model for the collocation (``CollocationModel(paths="surrogate")``; the
+default is the exact paths of :mod:`histmuscle.model.paths` written symbolically,
+:meth:`~histmuscle.collocation.symbolic_body.SymbolicBody.mtu_lengths`: their fit errors,
+0.5 % of the moment arms, grow in the unstable stance to centimetres of replay error, see
+:data:`histmuscle.collocation.problem.PATH_MODELS`). Here
 each MTU length ``L(q)`` (m) is replaced by a polynomial of total degree ``d`` in the scaled
 coordinates ``x_i = (q_i - c_i) / h_i`` in ``[-1, 1]`` of the coordinates it crosses, written
 in the tensor Chebyshev basis ``prod_i T_{e_i}(x_i)``, ``sum e_i <= d`` (well conditioned up

@@ -3,8 +3,9 @@
 Pieces, in the order they build on each other:
 
 * :class:`CollocationModel`: the symbolic model -- :class:`SymbolicBody` (inverse dynamics,
-  COM, contact with the force law of :mod:`histmuscle.model.contact`), the polynomial path
-  surrogates (lengths, ``dL/dt = -R v``, moment arms ``R``), the muscle plugin evaluated by
+  COM, contact with the force law of :mod:`histmuscle.model.contact`, the MTU path lengths of
+  :class:`~histmuscle.model.paths.MusclePaths`: ``dL/dt = -R v``, moment arms ``R = -dL/dq``;
+  or the polynomial path surrogates, ``paths="surrogate"``), the muscle plugin evaluated by
   :func:`histmuscle.muscles.base.mtu_dynamics` on CasADi symbols, and the joint passive torques
   of :class:`histmuscle.model.posture.JointPassive` (its documented formula, evaluated on
   CasADi symbols with the parameters from ``JointPassive.arrays``; the numpy version lives in
@@ -15,8 +16,8 @@ Pieces, in the order they build on each other:
       xdot = muscle state rates (name-major layout of MuscleStateLayout)
 
   :meth:`CollocationModel.core_function` takes the MTU kinematics ``L, Ldot, R`` as inputs
-  (so it can be checked against the simulator with the exact paths);
-  :meth:`CollocationModel.node_function` closes it with the surrogates.
+  (so it can be checked against the simulator's path kinematics);
+  :meth:`CollocationModel.node_function` closes it with the model's paths.
 * :func:`build_standing` / :func:`build_jump`: collocation NLPs (``q, v, a``, muscle states,
   fibre velocities and the 13 group excitations at every mesh point; both legs share a
   group's excitation as in :class:`histmuscle.model.excitations.ExcitationPattern`). The
@@ -89,22 +90,47 @@ __all__ = [
 
 G = 9.81
 MIN_EXCITATION = 0.01
+GRF_RATE_WEIGHT = 3e-5
+"""Weight (m of jump height per (body weight / s)^2 s) of the integrated squared rate of the
+ground reaction in the predictive jump's objective. Without it some optima (3 of 8 at 100
+radau2/radau3 nodes) leaned on impacts the mesh cannot resolve: the GRF rising and falling
+at 200-300 BW/s within a few points (integral 700-1600 (BW/s)^2 s, peaks up to 4.9 BW), and
+their excitations replayed in the forward simulator jumped 7-21 cm lower; resolved optima
+have integrals ~105 and peak rates ~65 BW/s (at take-off). At this weight such a spike costs
+2-5 cm of height, a resolved jump ~3 mm; with it no optimum of the 8 runs since had a spike."""
 ACTIVATION_MAX = 1.2
 _RES_SCALE = 0.01  # dynamics residuals (N, N m) are imposed as res * _RES_SCALE = 0
 
 
+PATH_MODELS = ("exact", "surrogate")
+"""MTU path kinematics of :class:`CollocationModel`: ``exact``, the forward simulator's paths
+(:meth:`SymbolicBody.mtu_lengths`; default), or ``surrogate``, polynomials fitted to them
+(:mod:`histmuscle.collocation.path_surrogates`; moment-arm errors ~0.25 mm, 0.5 %). Why
+exact: the stance is unstable, so small torque errors grow (e-folding ~0.1 s). A 90-node
+radau2 optimum with the surrogates replayed in the simulator 24 mm off (hip-height RMSE);
+its excitations on a 4x finer mesh drifted 31 mm from the simulator with the surrogates and
+3 mm with the exact paths: the surrogates, not the discretisation, set the cross-check's
+error. With the exact paths the optima replayed within 1.3-4.2 mm (100 nodes, 3 runs), at
+~1.4x the cost of a KKT solve (2-8 % more Jacobian and Hessian nonzeros)."""
+
+
 class CollocationModel:
-    """The symbolic jumper (see the module docstring). Build once (~5 s incl. surrogates)."""
+    """The symbolic jumper (see the module docstring). Build once (a few s).
+
+    ``paths``: one of :data:`PATH_MODELS`, or fitted :class:`PathSurrogates` to use."""
 
     def __init__(
         self,
         muscle_model: str | MuscleModel = "hill",
         body: Body | None = None,
         table: MuscleTable | None = None,
-        surrogates: PathSurrogates | None = None,
+        paths: str | PathSurrogates = "exact",
         contact_params: ContactParams | None = None,
         passive: JointPassive | None = None,
     ) -> None:
+        if not isinstance(paths, PathSurrogates) and paths not in PATH_MODELS:
+            raise ValueError(f"unknown path model {paths!r}; choose from {PATH_MODELS} or "
+                             "pass PathSurrogates")
         t0 = time.perf_counter()
         self.plugin = registry.get(muscle_model) if isinstance(muscle_model, str) \
             else muscle_model
@@ -126,9 +152,15 @@ class CollocationModel:
         self.passive = passive if passive is not None else JointPassive()
         self.sb = SymbolicBody(self.body)
         self.contact = self.sb.contact_functions(self.cm)
-        if surrogates is None:
-            surrogates = fit_path_surrogates(self.body, t, MusclePaths(self.body, t), seed=0)
-        self.surrogates = surrogates
+        q = self.sb.q_symbol
+        if paths == "exact":
+            self.surrogates = None
+            L = self.sb.mtu_lengths(MusclePaths(self.body, t))
+            self.path_function = ca.Function("mtu_paths", [q], [L, -ca.jacobian(L, q)])
+        else:
+            self.surrogates = paths if isinstance(paths, PathSurrogates) else \
+                fit_path_surrogates(self.body, t, MusclePaths(self.body, t), seed=0)
+            self.path_function = self.surrogates.casadi_function()
         # group excitations -> MTU excitations (both legs share a group)
         self.group_index = np.array([GROUPS.index(g) for g in t.groups], dtype=np.intp)
         self.n_groups = len(GROUPS)
@@ -156,8 +188,9 @@ class CollocationModel:
         return f
 
     def _path_kinematics(self, q: Any) -> tuple[Any, Any]:
-        """Surrogate MTU lengths (n_mtu,) m and moment arms (n_mtu, nv) m at ``q``."""
-        return self.surrogates.casadi_function()(q)
+        """MTU lengths (n_mtu,) m and moment arms (n_mtu, nv) m at ``q``
+        (:attr:`path_function`)."""
+        return self.path_function(q)
 
     @property
     def coordinate_multiplicity(self) -> np.ndarray:
@@ -262,7 +295,7 @@ class CollocationModel:
         return self._core
 
     def node_function(self) -> ca.Function:
-        """``(q, v, a, x, u) -> (res, xdot, F, grf)`` with the path surrogates (SX)."""
+        """``(q, v, a, x, u) -> (res, xdot, F, grf)`` with the model's paths (SX)."""
         if self._node is None:
             q, v, a = ca.SX.sym("q", self.nq), ca.SX.sym("v", self.nv), ca.SX.sym("a", self.nv)
             x, u = ca.SX.sym("x", self.nx), ca.SX.sym("u", self.n_mtu)
@@ -753,7 +786,8 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
                posture: Any = None, countermovement_m: float = 0.1,
                countermovement_node: int | None = None, T_bounds: tuple = (0.3, 1.2),
                effort_weight: float = 1e-2, accel_weight: float = 1e-8,
-               takeoff_grf_N: float | None = None, scheme: Any = SKELETON_SCHEME,
+               grf_rate_weight: float = GRF_RATE_WEIGHT, takeoff_grf_N: float | None = None,
+               scheme: Any = SKELETON_SCHEME,
                muscle_scheme: str | None = None, scaled: bool = True,
                track: dict | None = None, track_weights: dict | None = None,
                predictive: bool | None = None) -> NLP:
@@ -763,7 +797,9 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     vm = 0, and history states at their initial values, as the forward simulator starts),
     maximise the ballistic height ``com_y(T) + max(vy, 0)^2 / (2 g)`` at the end of stance
     (minus a small effort/acceleration regularisation: accelerations of the light foot
-    segments reach 1e4 rad/s^2 at contact, hence the tiny default weight), with the COM at
+    segments reach 1e4 rad/s^2 at contact, hence the tiny default weight; and
+    ``grf_rate_weight`` times the integrated squared rate of the ground reaction, in body
+    weights per second, see :data:`GRF_RATE_WEIGHT`), with the COM at
     ``countermovement_node`` (default: where the guess is lowest, else N/2) at least
     ``countermovement_m`` below standing, ``v_y(T) >= 0`` and, unless ``takeoff_grf_N`` is
     None, the vertical ground reaction at T at most ``takeoff_grf_N`` (take-off, the
@@ -828,6 +864,11 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     effort = _integral(mesh, scheme, muscle_scheme, T,
                        effort_weight * ca.mtimes(wg.T, U ** 2)
                        + accel_weight * ca.mtimes(wq.T, A ** 2))
+    if grf_rate_weight:
+        # integral of the squared GRF rate (BW/s)^2 dt between consecutive points
+        dgrf = (GRF[:, 1:] - GRF[:, :-1]) / (cm.mass_kg * G)
+        dtau = ca.DM(np.diff(mesh.tau)).T
+        effort = effort + grf_rate_weight * ca.sum2(ca.sum1(dgrf ** 2) / dtau) / T
     gl = [ca.vertcat(*g)]
     n_dyn = int(gl[0].numel())
     lb: list[Any] = [np.zeros(n_dyn)]

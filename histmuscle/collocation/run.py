@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from histmuscle.collocation.problem import (
+    GRF_RATE_WEIGHT,
     SKELETON_SCHEME,
     CollocationModel,
     G,
@@ -141,6 +142,18 @@ def default_scheme(plugin: MuscleModel) -> Any:
     tolerance: no gain), ~40 min for a solve, while its first-order optimum (50 nodes, 393 s)
     already replays within 4.0 mm hip-height RMSE (the criterion is 1 cm)."""
     return FIRST_ORDER_SCHEME if plugin.history_states else DEFAULT_SCHEME
+
+
+def default_paths(plugin: MuscleModel) -> str:
+    """The collocation's path model (:data:`~histmuscle.collocation.problem.PATH_MODELS`)
+    for ``plugin``: ``exact``, or ``surrogate`` for a plugin with history states. Why: with
+    the exact paths the smooth plugin's 100-node jump (first order, from the re-optimised
+    ``hill_fd_fe`` jump) fell into IPOPT's restoration phase at iteration 92 and stalled
+    there (> 10 min on iteration 95), with the surrogates it converges (session 6: 931
+    iterations, replay 8.7 mm); its first-order scheme's own error (~1 cm at 100 nodes)
+    dwarfs the surrogates' anyway, while radau2 (``hill``) needs the exact paths to replay
+    within 1 cm."""
+    return "surrogate" if plugin.history_states else "exact"
 
 
 def _write_csv(path: Path, cols: dict[str, np.ndarray]) -> None:
@@ -345,7 +358,8 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
                      warm_start_dir: str | Path | None = None,
                      takeoff_grf_bw: float | None = TAKEOFF_GRF_BW,
                      presolve: bool = True, smoothing_scale: float | None = None,
-                     symmetric: bool = True, jit: bool = False) -> dict:
+                     symmetric: bool = True, jit: bool = False,
+                     grf_rate_weight: float = GRF_RATE_WEIGHT) -> dict:
     """Solve the predictive countermovement jump (or track ``track_dir``); write ``out_dir``.
 
     ``warm_start_out``: if given, the warm-start forward simulation is written there (the
@@ -393,6 +407,8 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     have every coordinate and MTU). False solves for both legs' variables. ``jit``: the
     point derivatives compiled to C (see :func:`histmuscle.collocation.problem.solve`; the
     first run of a model compiles for about a minute, later ones load from the cache).
+    ``grf_rate_weight``: the objective's GRF-rate regularisation (see
+    :data:`~histmuscle.collocation.problem.GRF_RATE_WEIGHT`; 0 switches it off).
     """
     from histmuscle.model.posture import standing_posture
 
@@ -404,7 +420,8 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     (out / "posture.json").write_text(json.dumps(posture_args, indent=1) + "\n")
     t0 = time.perf_counter()
     if cm is None:
-        cm = CollocationModel(collocation_plugin(muscle_model, smoothing_scale))
+        plugin = collocation_plugin(muscle_model, smoothing_scale)
+        cm = CollocationModel(plugin, paths=default_paths(plugin))
         if symmetric:
             cm = SymmetricCollocationModel(cm)
     t_model = time.perf_counter() - t0
@@ -418,7 +435,7 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
             print_level=print_level, tol=tol, scheme=FIRST_ORDER_SCHEME,
             ipopt_options=ipopt_options, cm=cm, continuation=continuation,
             warm_start_dir=warm_start_dir, takeoff_grf_bw=takeoff_grf_bw, presolve=False,
-            jit=jit)
+            jit=jit, grf_rate_weight=grf_rate_weight)
         warm_start_dir, continuation = out / "first_order", None
     mesh = mesh_of(nodes, scheme)
     ref = reference_from_dir(track_dir, cm, mesh.n_points, mesh.tau, mesh.control_tau) \
@@ -434,9 +451,10 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
                      else float(takeoff_grf_bw) * cm.mass_kg * G)
         nlp = build_jump(cm, nodes, guess=guess, posture=posture, scheme=scheme,
                          track=guess_reference(guess), predictive=True,
-                         takeoff_grf_N=takeoff_N)
+                         takeoff_grf_N=takeoff_N, grf_rate_weight=grf_rate_weight)
     else:
-        nlp = build_jump(cm, nodes, guess=guess, posture=posture, scheme=scheme, track=ref)
+        nlp = build_jump(cm, nodes, guess=guess, posture=posture, scheme=scheme, track=ref,
+                         grf_rate_weight=grf_rate_weight)
     t_build = time.perf_counter() - t0
     w_guess = nlp.w0.copy()
     from_solution = _is_solution(cm, warm_start_dir)
@@ -459,6 +477,7 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         "nodes": nodes,
         "points": mesh.n_points,
         "symmetric": cm.full is not cm,
+        "paths": "exact" if cm.surrogates is None else "surrogate",
         "nlp_variables": int(nlp.problem["x"].numel()),
         "mode": "track" if ref is not None else "predictive",
         "status": sol.status,
@@ -481,6 +500,7 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         "inf_du": sol.stats["inf_du"],
         "hessian_approximation": hessian,
         "jit": jit,
+        "grf_rate_weight": grf_rate_weight,
         "scheme": list(scheme) if not isinstance(scheme, str) else scheme,
         "standing_posture": posture_args or "default",
         "warm_start_height_m": float(np.array(nlp.info["outputs"](w_guess)[0]).ravel()[0]),

@@ -23,6 +23,7 @@ Typical use::
     sb = SymbolicBody(load_body())
     tau = sb.rnea(q, v, a)                       # casadi.Function (SX inside)
     cf = sb.contact_functions(contact_model)     # positions, velocities, forces, J^T f
+    L = sb.mtu_lengths(muscle_paths)             # exact MTU lengths (SX of sb.q_symbol)
 """
 
 from __future__ import annotations
@@ -39,11 +40,27 @@ import pinocchio as pin
 from histmuscle.maths import casadi_namespace
 from histmuscle.model.body import Body
 from histmuscle.model.contact import ContactModel, element_forces
+from histmuscle.model.paths import MusclePaths
 
 __all__ = ["SymbolicBody", "SymbolicContact", "ElementaryJoint", "planar_angle"]
 
 _PLANAR_TOL = 1e-12
 _SUPPORTED = ("JointModelPX", "JointModelPY", "JointModelRZ")
+
+
+def _spline_expr(th: ca.SX, knots: np.ndarray, coef: np.ndarray) -> ca.SX:
+    """Piecewise cubic (coef (4, n_intervals): a, b, c, d) at ``th``, the first/last cubic
+    extended outside the knots, as :meth:`MusclePaths._moving_local` evaluates it."""
+    n_int = knots.size - 1
+
+    def cubic(i: int) -> ca.SX:
+        h = th - knots[i]
+        return coef[0, i] + h * (coef[1, i] + h * (coef[2, i] + h * coef[3, i]))
+
+    out = cubic(n_int - 1)
+    for i in range(n_int - 2, -1, -1):
+        out = ca.if_else(th < knots[i + 1], cubic(i), out)
+    return out
 
 
 def planar_angle(rotation: np.ndarray, what: str) -> float:
@@ -439,6 +456,41 @@ class SymbolicBody:
         k = self._kin
         x, y = _rot(k.cos[e], k.sin[e], local_point[0], local_point[1])
         return ca.vertcat(k.pos[e][0] + x, k.pos[e][1] + y, k.z[e] + local_point[2])
+
+    def mtu_lengths(self, paths: MusclePaths) -> ca.SX:
+        """MTU lengths (n_mtu,) m of ``paths`` (built on this body) as an SX expression of
+        :attr:`q_symbol`: the same local path points and, for moving points, the same cubic
+        splines of the joint angle as :class:`~histmuscle.model.paths.MusclePaths`; each
+        length the sum of its segments' lengths (exact, not a fit)."""
+        q = self.q_symbol
+        local: list[list[Any]] = [list(map(float, p)) for p in paths._local]
+        for i, k in enumerate(paths._mov_idx):
+            nk = int(paths._nk[i])
+            th = q[int(paths._mov_q[i])]
+            xy = [_spline_expr(th, paths._kn[i, :nk], paths._coef[i, ax, :, :nk - 1])
+                  for ax in range(2)]
+            p = [xy[0], xy[1], float(paths._mov_z[i])]
+            if not paths._mov_identity:
+                rot, tr = paths._mov_rot[i], paths._mov_trans[i]
+                p = [tr[r] + sum(rot[r, c] * p[c] for c in range(3)) for r in range(3)]
+            local[int(k)] = p
+        world = [self.joint_point(paths._joints[paths._pt_slot[k]], local[k])
+                 for k in range(paths.n_points)]
+        lengths = [ca.SX(0.0) for _ in range(paths.n_mtu)]
+        for a, b, m in zip(paths._seg_a, paths._seg_b, paths._seg_muscle, strict=True):
+            d = world[int(b)] - world[int(a)]
+            lengths[int(m)] = lengths[int(m)] + ca.norm_2(d)
+        L = ca.vertcat(*lengths)
+        # A length does not change when the whole body moves: with the one root joint (the
+        # universe's only child, every path point beyond it) at zero, the same values do not
+        # depend on the root's coordinates structurally either (sparser derivatives).
+        m = self.model
+        roots = [j for j in range(1, m.njoints) if m.parents[j] == 0]
+        if len(roots) == 1 and all(int(paths._joints[paths._pt_slot[k]]) != 0
+                                   for k in range(paths.n_points)):
+            jm = m.joints[roots[0]]
+            L = ca.substitute(L, q[jm.idx_q:jm.idx_q + jm.nq], ca.SX.zeros(jm.nq))
+        return L
 
     @property
     def q_symbol(self) -> ca.SX:

@@ -15,9 +15,9 @@ right-leg MTUs only::
 is the full model's residual at the base and right-leg rows; ``R = R_right(E q) E`` are
 the right-leg MTUs' moment arms about the kept coordinates and the muscle and history
 equations are those of the right-leg MTUs. Contact, inertia and gravity are evaluated on
-the full body. The left leg's MTUs use the right leg's path surrogates (the exact paths
-are mirror images; the full model fits each leg's separately, so the two differ by the
-fit error, < 0.5 mm).
+the full body; the kept MTUs' lengths and moment arms are the full model's rows (its
+:attr:`~CollocationModel.path_function`; the exact paths of the two legs are mirror
+images, fitted surrogates of the two legs differ by the fit error, < 0.5 mm).
 
 The reduction is exact for this NLP, not an approximation: a symmetric solution of the full
 NLP is a solution of the reduced one and back (``tests/collocation/test_symmetric.py``
@@ -36,7 +36,6 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from histmuscle.collocation.path_surrogates import PathSurrogates
 from histmuscle.collocation.problem import CollocationModel
 from histmuscle.muscles.params import MuscleParams
 from histmuscle.muscles.state import MuscleStateLayout
@@ -46,7 +45,7 @@ __all__ = ["SymmetricCollocationModel", "SYMMETRY_TOL"]
 SYMMETRY_TOL = 1e-3
 """Largest left-right difference (rad, m, or normalised muscle state) an input may have to be
 reduced (to the mean of the two legs): simulator trajectories of a symmetric jump agree to
-~1e-9, solutions of the two-leg NLP (whose legs have separately fitted path surrogates) to
+~1e-9, solutions of the two-leg NLP with path surrogates (fitted to each leg separately) to
 ~1e-4; more means the input is not a symmetric motion."""
 
 def _mirror_index(names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -72,7 +71,8 @@ class SymmetricCollocationModel(CollocationModel):
         if isinstance(full, SymmetricCollocationModel):
             raise ValueError("SymmetricCollocationModel: the model is already reduced")
         self._full = full
-        for k in ("plugin", "body", "table", "cm", "passive", "sb", "contact", "mass_kg"):
+        for k in ("plugin", "body", "table", "cm", "passive", "sb", "contact", "mass_kg",
+                  "surrogates"):
             setattr(self, k, getattr(full, k))
         names = tuple(full.body.coordinate_names)
         self.coordinate_index, self._q_source = _mirror_index(names)
@@ -92,11 +92,6 @@ class SymmetricCollocationModel(CollocationModel):
         self.n_mtu = len(keep)
         self.layout = MuscleStateLayout.of(self.plugin, self.n_mtu)
         self.nx = self.layout.size
-        s = full.surrogates
-        self.surrogates = PathSurrogates(
-            [s.names[i] for i in keep], s.nq, [s.polys[i] for i in keep],
-            {k: (np.asarray(v)[keep] if k in ("length_m", "moment_arm_m") else v)
-             for k, v in s.fit_errors.items()}, s.key, s.coordinate_names)
         self.group_index = full.group_index[keep]
         self.n_groups = full.n_groups
         self.group_matrix = full.group_matrix[keep]
@@ -134,8 +129,9 @@ class SymmetricCollocationModel(CollocationModel):
         return ca.mtimes(ca.DM(self._S), f)
 
     def _path_kinematics(self, q: Any) -> tuple[Any, Any]:
-        L, R = self.surrogates.casadi_function()(self._full_coordinates(q))
-        return L, ca.mtimes(R, ca.DM(self._E))
+        L, R = self._full.path_function(self._full_coordinates(q))
+        keep = self.mtu_index.tolist()
+        return L[keep], ca.mtimes(R[keep, :], ca.DM(self._E))
 
     # -- inputs and outputs in the full model's layout ---------------------------------------
     def _reduce(self, rows: np.ndarray, index: np.ndarray, source: np.ndarray,

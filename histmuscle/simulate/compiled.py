@@ -9,9 +9,9 @@ written once more *as a graph*, not as a second copy of any number or equation:
 * skeleton: :class:`~histmuscle.collocation.symbolic_body.SymbolicBody`, generated from the
   ``pin.Model`` (tested against Pinocchio to round-off); accelerations by a sparse symbolic
   solve of ``M(q) a = tau - h(q, v)``;
-* MTU paths: the exact path points of :class:`~histmuscle.model.paths.MusclePaths` (the same
-  local points and the same SIMM splines for moving points), lengths as sums of segment
-  lengths, ``dL/dt`` and ``R^T F`` by forward/reverse automatic differentiation;
+* MTU paths: :meth:`SymbolicBody.mtu_lengths` (the exact path points of
+  :class:`~histmuscle.model.paths.MusclePaths`), ``dL/dt`` and ``R^T F`` by forward/reverse
+  automatic differentiation;
 * contact: :func:`histmuscle.model.contact.element_forces` on CasADi symbols;
 * muscles: the plugin through :func:`histmuscle.muscles.base.mtu_dynamics` on CasADi symbols,
   its discrete history states as parameters (constant between events);
@@ -49,50 +49,11 @@ from histmuscle.collocation.symbolic_body import SymbolicBody
 from histmuscle.jit import jit_cached, jit_function
 from histmuscle.maths import NUMPY, casadi_namespace
 from histmuscle.model.excitations import MAX_BURSTS, ExcitationPattern
-from histmuscle.model.paths import MusclePaths
 from histmuscle.muscles.base import MuscleModel, context, mtu_dynamics
 
-__all__ = ["CompiledJumper", "CvodesStepper", "symbolic_mtu_lengths"]
+__all__ = ["CompiledJumper", "CvodesStepper"]
 
 _TWO_PI = 2.0 * np.pi
-
-
-def _spline_expr(th: ca.SX, knots: np.ndarray, coef: np.ndarray) -> ca.SX:
-    """Piecewise cubic (coef (4, n_intervals): a, b, c, d) at ``th``, the first/last cubic
-    extended outside the knots, as :meth:`MusclePaths._moving_local` evaluates it."""
-    n_int = knots.size - 1
-
-    def cubic(i: int) -> ca.SX:
-        h = th - knots[i]
-        return coef[0, i] + h * (coef[1, i] + h * (coef[2, i] + h * coef[3, i]))
-
-    out = cubic(n_int - 1)
-    for i in range(n_int - 2, -1, -1):
-        out = ca.if_else(th < knots[i + 1], cubic(i), out)
-    return out
-
-
-def symbolic_mtu_lengths(sb: SymbolicBody, paths: MusclePaths) -> ca.SX:
-    """MTU lengths (n_mtu,) m as an SX expression of ``sb.q_symbol`` (exact paths)."""
-    q = sb.q_symbol
-    local: list[list[Any]] = [list(map(float, p)) for p in paths._local]
-    for i, k in enumerate(paths._mov_idx):
-        nk = int(paths._nk[i])
-        th = q[int(paths._mov_q[i])]
-        xy = [_spline_expr(th, paths._kn[i, :nk], paths._coef[i, ax, :, :nk - 1])
-              for ax in range(2)]
-        p = [xy[0], xy[1], float(paths._mov_z[i])]
-        if not paths._mov_identity:
-            rot, tr = paths._mov_rot[i], paths._mov_trans[i]
-            p = [tr[r] + sum(rot[r, c] * p[c] for c in range(3)) for r in range(3)]
-        local[int(k)] = p
-    world = [sb.joint_point(paths._joints[paths._pt_slot[k]], local[k])
-             for k in range(paths.n_points)]
-    lengths = [ca.SX(0.0) for _ in range(paths.n_mtu)]
-    for a, b, m in zip(paths._seg_a, paths._seg_b, paths._seg_muscle):
-        d = world[int(b)] - world[int(a)]
-        lengths[int(m)] = lengths[int(m)] + ca.norm_2(d)
-    return ca.vertcat(*lengths)
 
 
 class _Buffered:
@@ -201,7 +162,7 @@ class CompiledJumper:
         u_groups = [ca.fmin(ca.fmax(ug, umin), 1.0) for ug in u_groups]
         u = ca.vertcat(*[u_groups[int(i)] for i in jumper._pattern_columns])
         # paths, muscles, forces
-        L = symbolic_mtu_lengths(sb, jumper.paths)
+        L = sb.mtu_lengths(jumper.paths)
         Ld = ca.jtimes(L, q, v)
         states = {k: x[i * n:(i + 1) * n] for i, k in enumerate(jumper.layout.names)}
         rates, out, _ = mtu_dynamics(m, jumper.plugin, jumper.params, t, u, L, Ld, states, d_sym)

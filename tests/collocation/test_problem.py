@@ -21,6 +21,7 @@ from histmuscle.model.paths import (  # noqa: E402
     MusclePaths,
     load_muscle_table,
     moment_arms,
+    mtu_lengths_and_velocities,
     path_kinematics,
 )
 from histmuscle.model.posture import standing_posture  # noqa: E402
@@ -30,11 +31,16 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 @pytest.fixture(scope="module")
-def cm(tmp_path_factory: pytest.TempPathFactory) -> CollocationModel:
+def cm() -> CollocationModel:
+    return CollocationModel("hill")  # the exact paths (default)
+
+
+@pytest.fixture(scope="module")
+def cm_surrogate(tmp_path_factory: pytest.TempPathFactory) -> CollocationModel:
     body, table = load_body(), load_muscle_table()
     sur = fit_path_surrogates(body, table, MusclePaths(body, table), seed=0,
                               cache_path=tmp_path_factory.mktemp("sur") / "paths.npz")
-    return CollocationModel("hill", body=body, table=table, surrogates=sur)
+    return CollocationModel("hill", body=body, table=table, paths=sur)
 
 
 def _random_states(cm: CollocationModel, rng: np.random.Generator):
@@ -85,8 +91,28 @@ def test_implicit_fibre_balance_matches_explicit(cm: CollocationModel) -> None:
     assert np.allclose(np.array(xd_i).ravel(), np.array(xd).ravel(), atol=1e-8)
 
 
-def test_surrogate_dynamics_close_to_simulator(cm: CollocationModel) -> None:
+def test_node_dynamics_with_exact_paths_match_simulator(cm: CollocationModel) -> None:
+    """The model's own (exact, symbolic) paths: lengths and moment arms equal the path
+    module's through Pinocchio, so at the simulator's accelerations the node residual
+    vanishes and the forces agree to round-off."""
+    rng = np.random.default_rng(11)
+    for _ in range(3):
+        q, v, act, lm, u = _random_states(cm, rng)
+        jm = Jumper("hill", lambda t, u=u: u)
+        L, R = (np.array(z) for z in cm.path_function(q))
+        L_ref, _ = mtu_lengths_and_velocities(jm.paths, jm.data, q, v)
+        assert np.allclose(L.ravel(), L_ref, atol=1e-12)
+        assert np.allclose(R, moment_arms(jm.paths, jm.data, q), atol=1e-9)
+        r = jm.evaluate(0.0, np.concatenate([q, v, act, lm]), {}, full=True)
+        res, _, F, _ = cm.node_function()(q, v, r["a"], np.r_[act, lm], u)
+        assert np.max(np.abs(np.array(res))) <= 1e-6 * np.max(np.abs(r["tau"]))
+        assert np.allclose(np.array(F).ravel(), r["outputs"].tendon_force_N, rtol=1e-9,
+                           atol=1e-6)
+
+
+def test_surrogate_dynamics_close_to_simulator(cm_surrogate: CollocationModel) -> None:
     """With the path surrogates the residual is small (length errors < 0.5 mm)."""
+    cm = cm_surrogate
     rng = np.random.default_rng(11)
     q, v, act, lm, u = _random_states(cm, rng)
     jm = Jumper("hill", lambda t: u)
@@ -95,6 +121,11 @@ def test_surrogate_dynamics_close_to_simulator(cm: CollocationModel) -> None:
     Fs = r["outputs"].tendon_force_N
     assert np.max(np.abs(np.array(res))) < 0.02 * np.max(np.abs(r["tau"])) + 5.0
     assert np.max(np.abs(np.array(F).ravel() - Fs)) < 0.1 * np.max(Fs) + 10.0
+
+
+def test_unknown_path_model_is_refused_by_name() -> None:
+    with pytest.raises(ValueError, match="unknown path model 'splines'"):
+        CollocationModel("hill", paths="splines")
 
 
 @pytest.mark.parametrize("n_nodes, duration_s", [
@@ -312,6 +343,28 @@ def test_takeoff_constraint_bounds_the_final_vertical_grf(cm: CollocationModel) 
     assert float(np.array(f(cut.w0)).ravel()[-1]) == pytest.approx(g["grf"][1, -1], rel=1e-6)
 
 
+def test_grf_rate_term_is_the_integrated_squared_grf_rate(cm: CollocationModel) -> None:
+    """The objective's GRF-rate regularisation equals the weight times the sum over the point
+    intervals of (dGRF / BW)^2 / dt, computed here from the consistent guess's own GRF (the
+    forward integration) and the mesh times, on a Radau mesh (unequal point spacing)."""
+    from histmuscle.collocation.problem import G, consistent_guess, mesh_of
+
+    post = standing_posture()
+    nodes, T, w = 5, 0.2, 3e-5
+    mesh = mesh_of(nodes, "radau2")
+    ug = np.tile(np.linspace(0.05, 0.6, mesh.n_points)[None, :], (13, 1))
+    g = consistent_guess(cm, ug, T, post, scheme="radau2")
+    f = {}
+    for weight in (0.0, w):
+        nlp = build_jump(cm, n_nodes=nodes, guess=g, T_bounds=(0.1, 1.0), scheme="radau2",
+                         grf_rate_weight=weight)
+        f[weight] = float(ca.Function("f", [nlp.problem["x"]], [nlp.problem["f"]])(nlp.w0))
+    rate = np.diff(g["grf"], axis=1) / (cm.mass_kg * G) / (T * np.diff(mesh.tau))
+    expected = w * np.sum(rate ** 2 * T * np.diff(mesh.tau))
+    assert expected > 1e-6  # the guess's GRF changes: the test can fail
+    assert f[w] - f[0.0] == pytest.approx(expected, rel=1e-6)
+
+
 def test_a_warm_start_keeps_the_standing_posture_of_its_run(tmp_path) -> None:
     """A `jump` output's best_posture.json (or a `collocate` output's posture.json) sets the
     collocation's initial posture, so both solvers start the same jump; none: the default."""
@@ -379,11 +432,14 @@ def test_default_scheme_is_radau_without_history_states() -> None:
         DEFAULT_SCHEME,
         FIRST_ORDER_SCHEME,
         collocation_plugin,
+        default_paths,
         default_scheme,
     )
 
     assert default_scheme(collocation_plugin("hill")) == DEFAULT_SCHEME
     assert default_scheme(collocation_plugin("hill_fd_fe_smooth")) == FIRST_ORDER_SCHEME
+    assert default_paths(collocation_plugin("hill")) == "exact"
+    assert default_paths(collocation_plugin("hill_fd_fe_smooth")) == "surrogate"
     from histmuscle.collocation.problem import _block_schemes
 
     assert _block_schemes("first_order", None) == _block_schemes(FIRST_ORDER_SCHEME, None)

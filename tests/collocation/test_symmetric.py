@@ -10,10 +10,6 @@ import pytest
 
 ca = pytest.importorskip("casadi")
 
-from histmuscle.collocation.path_surrogates import (  # noqa: E402
-    PathSurrogates,
-    fit_path_surrogates,
-)
 from histmuscle.collocation.problem import (  # noqa: E402
     CollocationModel,
     build_jump,
@@ -22,45 +18,21 @@ from histmuscle.collocation.problem import (  # noqa: E402
     mesh_of,
 )
 from histmuscle.collocation.symmetric import SymmetricCollocationModel  # noqa: E402
-from histmuscle.model.body import load_body  # noqa: E402
-from histmuscle.model.paths import MusclePaths, load_muscle_table  # noqa: E402
 from histmuscle.model.posture import standing_posture  # noqa: E402
 
 
-def _mirrored(sur: PathSurrogates, names: tuple[str, ...], coords: tuple[str, ...]
-              ) -> PathSurrogates:
-    """Surrogates whose left-leg MTUs are their right twins' polynomials in the left-leg
-    coordinates: the full model is then exactly left-right symmetric."""
-    polys = []
-    for name, poly in zip(names, sur.polys, strict=True):
-        if name.endswith("_l"):
-            twin = sur.polys[names.index(name[:-2] + "_r")]
-            cols = [coords.index(coords[j][:-2] + "_l") for j in twin.coordinates]
-            poly = dataclasses.replace(twin, coordinates=np.array(cols))
-        polys.append(poly)
-    return PathSurrogates(names, sur.nq, polys, sur.fit_errors, sur.key, coords)
-
-
-@pytest.fixture(scope="module")
-def surrogates(tmp_path_factory: pytest.TempPathFactory) -> PathSurrogates:
-    body, table = load_body(), load_muscle_table()
-    sur = fit_path_surrogates(body, table, MusclePaths(body, table), seed=0,
-                              cache_path=tmp_path_factory.mktemp("sur") / "paths.npz")
-    return _mirrored(sur, table.names, body.coordinate_names)
-
-
-def _models(plugin: str, surrogates: PathSurrogates
-            ) -> tuple[CollocationModel, SymmetricCollocationModel]:
-    full = CollocationModel(plugin, surrogates=surrogates)
+def _models(plugin: str) -> tuple[CollocationModel, SymmetricCollocationModel]:
+    """The two-leg model (exact paths: exactly left-right symmetric) and its reduction."""
+    full = CollocationModel(plugin)
     return full, SymmetricCollocationModel(full)
 
 
 @pytest.mark.parametrize("plugin", ["hill", "hill_fd_fe_smooth"])
-def test_reduced_node_equations_are_the_full_models_rows(plugin, surrogates) -> None:
+def test_reduced_node_equations_are_the_full_models_rows(plugin) -> None:
     """On random symmetric states the full model's left-leg rows equal its right-leg rows (the
     body, contact, passive torques and muscles are mirror images), and the reduced model's
     residuals, muscle rates, fibre balances, forces, GRF and COM are the full model's rows."""
-    full, sym = _models(plugin, surrogates)
+    full, sym = _models(plugin)
     rng = np.random.default_rng(3)
     red = sym.reduce_posture(standing_posture())
     f, r = full.implicit_node_function(), sym.implicit_node_function()
@@ -91,10 +63,10 @@ def test_reduced_node_equations_are_the_full_models_rows(plugin, surrogates) -> 
                    for a_, b_ in zip(cf, cr, strict=True))
 
 
-def test_reduced_guess_expands_to_a_feasible_point_of_the_full_nlp(surrogates) -> None:
+def test_reduced_guess_expands_to_a_feasible_point_of_the_full_nlp() -> None:
     """The NLP's discretised dynamics integrated on the reduced model, expanded to both legs,
     satisfy the full model's NLP constraints and equal the full model's own integration."""
-    full, sym = _models("hill", surrogates)
+    full, sym = _models("hill")
     post = standing_posture()
     N = mesh_of(5, "radau2").n_points
     ug = np.tile(np.linspace(0.05, 0.6, N)[None, :], (13, 1))
@@ -128,8 +100,8 @@ def test_reduced_guess_expands_to_a_feasible_point_of_the_full_nlp(surrogates) -
         assert f[1] == pytest.approx(f[0], rel=1e-9, abs=1e-12), kw
 
 
-def test_asymmetric_inputs_are_refused_by_name(surrogates) -> None:
-    full, sym = _models("hill", surrogates)
+def test_asymmetric_inputs_are_refused_by_name() -> None:
+    full, sym = _models("hill")
     post = standing_posture()
     q = post.q.copy()
     knee_l = full.body.coordinate_names.index("knee_l")
@@ -149,14 +121,13 @@ def test_asymmetric_inputs_are_refused_by_name(surrogates) -> None:
         sym.reduce_posture(dataclasses.replace(post, activation=act))
 
 
-def test_symmetric_collocation_writes_both_legs_and_warm_starts_from_them(surrogates,
-                                                                          tmp_path) -> None:
+def test_symmetric_collocation_writes_both_legs_and_warm_starts_from_them(tmp_path) -> None:
     """The pipeline on the reduced model (a few iterations: the plumbing): the outputs carry
     every coordinate and MTU, the left leg's equal the right's, and the saved solution (full
     layout) warm-starts a reduced run again."""
     from histmuscle.collocation.run import collocate_to_dir, read_csv
 
-    _, sym = _models("hill", surrogates)
+    _, sym = _models("hill")
     out = tmp_path / "a"
     s = collocate_to_dir("hill", 6, out, cm=sym, max_iter=3, replay_solution=False,
                          scheme="first_order")
