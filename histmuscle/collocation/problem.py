@@ -97,7 +97,7 @@ radau2/radau3 nodes) leaned on impacts the mesh cannot resolve: the GRF rising a
 at 200-300 BW/s within a few points (integral 700-1600 (BW/s)^2 s, peaks up to 4.9 BW), and
 their excitations replayed in the forward simulator jumped 7-21 cm lower; resolved optima
 have integrals ~105 and peak rates ~65 BW/s (at take-off). At this weight such a spike costs
-2-5 cm of height, a resolved jump ~3 mm; with it no optimum of the 8 runs since had a spike."""
+2-5 cm of height, a resolved jump ~3 mm; with it no optimum of the 11 runs since had a spike."""
 ACTIVATION_MAX = 1.2
 _RES_SCALE = 0.01  # dynamics residuals (N, N m) are imposed as res * _RES_SCALE = 0
 
@@ -110,7 +110,7 @@ exact: the stance is unstable, so small torque errors grow (e-folding ~0.1 s). A
 radau2 optimum with the surrogates replayed in the simulator 24 mm off (hip-height RMSE);
 its excitations on a 4x finer mesh drifted 31 mm from the simulator with the surrogates and
 3 mm with the exact paths: the surrogates, not the discretisation, set the cross-check's
-error. With the exact paths the optima replayed within 1.3-4.2 mm (100 nodes, 3 runs), at
+error. With the exact paths the optima replayed within 1.3-4.2 mm (90-100 nodes, 4 runs), at
 ~1.4x the cost of a KKT solve (2-8 % more Jacobian and Hessian nonzeros)."""
 
 

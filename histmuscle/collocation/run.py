@@ -149,8 +149,8 @@ def default_paths(plugin: MuscleModel) -> str:
     for ``plugin``: ``exact``, or ``surrogate`` for a plugin with history states. Why: with
     the exact paths the smooth plugin's 100-node jump (first order, from the re-optimised
     ``hill_fd_fe`` jump) fell into IPOPT's restoration phase at iteration 92 and stalled
-    there (> 10 min on iteration 95), with the surrogates it converges (session 6: 931
-    iterations, replay 8.7 mm); its first-order scheme's own error (~1 cm at 100 nodes)
+    there (> 10 min on iteration 95), with the surrogates it converges (925 iterations,
+    replay 2.0 mm; session 6: 931, 8.7 mm); its first-order scheme's own error (~1 cm at 100 nodes)
     dwarfs the surrogates' anyway, while radau2 (``hill``) needs the exact paths to replay
     within 1 cm."""
     return "surrogate" if plugin.history_states else "exact"

@@ -484,11 +484,11 @@ class SymbolicBody:
         # A length does not change when the whole body moves: with the one root joint (the
         # universe's only child, every path point beyond it) at zero, the same values do not
         # depend on the root's coordinates structurally either (sparser derivatives).
-        m = self.model
-        roots = [j for j in range(1, m.njoints) if m.parents[j] == 0]
+        model = self.model
+        roots = [j for j in range(1, model.njoints) if model.parents[j] == 0]
         if len(roots) == 1 and all(int(paths._joints[paths._pt_slot[k]]) != 0
                                    for k in range(paths.n_points)):
-            jm = m.joints[roots[0]]
+            jm = model.joints[roots[0]]
             L = ca.substitute(L, q[jm.idx_q:jm.idx_q + jm.nq], ca.SX.zeros(jm.nq))
         return L
 
