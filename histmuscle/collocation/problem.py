@@ -155,7 +155,7 @@ class CollocationModel:
         q = self.sb.q_symbol
         if paths == "exact":
             self.surrogates = None
-            L = self.sb.mtu_lengths(MusclePaths(self.body, t))
+            L = self.sb.mtu_lengths(MusclePaths(self.body, t), drop_root=True)
             self.path_function = ca.Function("mtu_paths", [q], [L, -ca.jacobian(L, q)])
         else:
             self.surrogates = paths if isinstance(paths, PathSurrogates) else \

@@ -457,11 +457,17 @@ class SymbolicBody:
         x, y = _rot(k.cos[e], k.sin[e], local_point[0], local_point[1])
         return ca.vertcat(k.pos[e][0] + x, k.pos[e][1] + y, k.z[e] + local_point[2])
 
-    def mtu_lengths(self, paths: MusclePaths) -> ca.SX:
+    def mtu_lengths(self, paths: MusclePaths, drop_root: bool = False) -> ca.SX:
         """MTU lengths (n_mtu,) m of ``paths`` (built on this body) as an SX expression of
         :attr:`q_symbol`: the same local path points and, for moving points, the same cubic
         splines of the joint angle as :class:`~histmuscle.model.paths.MusclePaths`; each
-        length the sum of its segments' lengths (exact, not a fit)."""
+        length the sum of its segments' lengths (exact, not a fit).
+
+        ``drop_root``: evaluate with the root joint's coordinates at zero (see below) so that
+        the lengths do not depend on them structurally (sparser NLP derivatives). The forward
+        simulator keeps them (False): its two legs' lengths are then computed by the same
+        operations, bit for bit, and a symmetric jump stays symmetric to ~1e-9 (with the root
+        dropped, rounding differences between the legs grew to 1e-3 rad/s by take-off)."""
         q = self.q_symbol
         local: list[list[Any]] = [list(map(float, p)) for p in paths._local]
         for i, k in enumerate(paths._mov_idx):
@@ -486,8 +492,8 @@ class SymbolicBody:
         # depend on the root's coordinates structurally either (sparser derivatives).
         model = self.model
         roots = [j for j in range(1, model.njoints) if model.parents[j] == 0]
-        if len(roots) == 1 and all(int(paths._joints[paths._pt_slot[k]]) != 0
-                                   for k in range(paths.n_points)):
+        if drop_root and len(roots) == 1 and all(int(paths._joints[paths._pt_slot[k]]) != 0
+                                                 for k in range(paths.n_points)):
             jm = model.joints[roots[0]]
             L = ca.substitute(L, q[jm.idx_q:jm.idx_q + jm.nq], ca.SX.zeros(jm.nq))
         return L
