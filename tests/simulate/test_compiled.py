@@ -152,6 +152,23 @@ def test_engines_agree_on_the_default_jump(posture, pattern):
     assert a.n_rhs > 0 and a.n_jac > 0
 
 
+def test_compiled_engine_keeps_a_symmetric_jump_symmetric(posture, pattern):
+    """Both legs share the excitations and start alike, so their coordinates stay equal: the
+    compiled graph evaluates the two legs by the same operations (a rewrite that broke this,
+    the root dropped from the path lengths, let rounding grow to 1e-3 rad/s by take-off, and
+    the one-leg collocation refused the jump as a warm start)."""
+    j = Jumper("hill", pattern)
+    y0, d0 = j.initial_state(posture.q)
+    tr = simulate(j, y0, d0, 1.0, engine="cvodes", standing_com_y_m=posture.com_y_m)
+    names = list(j.body.coordinate_names)
+    left = [i for i, n in enumerate(names) if n.endswith("_l")]
+    right = [names.index(names[i][:-2] + "_r") for i in left]
+    assert len(left) == 5
+    up = tr.time_s <= tr.takeoff_time_s
+    assert np.max(np.abs(tr.q[up][:, left] - tr.q[up][:, right])) < 1e-9
+    assert np.max(np.abs(tr.v[up][:, left] - tr.v[up][:, right])) < 1e-7
+
+
 def test_engines_agree_with_discrete_history_events(posture, pattern):
     runs = {}
     for engine in ("cvodes", "pinocchio"):
