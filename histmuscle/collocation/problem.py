@@ -814,7 +814,8 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     mean over nodes of squared, normalised errors against the reference at the nodes:
     ``track["q"]`` (nq, N; rows with finite values are tracked: the joint angles and
     ``trunk_ty``) and ``track["grf"]`` (2, N), N; ``track_weights``: ``{"angle_rad": 0.05,
-    "position_m": 0.01, "grf_bw": 0.1}`` (the error that costs 1), plus the effort term.
+    "position_m": 0.01, "grf_bw": 0.1}`` (the error that costs 1), plus the regularisation
+    (effort, accelerations, GRF rate).
     No countermovement or take-off constraint then (the reference has them).
 
     Both (``track`` given and ``predictive=True``): the predictive problem (free ``T``, its
@@ -861,14 +862,14 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     # sums over MTUs and coordinates count every MTU and coordinate of the full body (the
     # symmetric model's leg coordinates twice)
     wg, wq = ca.DM(cm.group_mtu_counts), ca.DM(cm.coordinate_multiplicity)
-    effort = _integral(mesh, scheme, muscle_scheme, T,
-                       effort_weight * ca.mtimes(wg.T, U ** 2)
-                       + accel_weight * ca.mtimes(wq.T, A ** 2))
+    regularisation = _integral(mesh, scheme, muscle_scheme, T,
+                               effort_weight * ca.mtimes(wg.T, U ** 2)
+                               + accel_weight * ca.mtimes(wq.T, A ** 2))
     if grf_rate_weight:
         # integral of the squared GRF rate (BW/s)^2 dt between consecutive points
         dgrf = (GRF[:, 1:] - GRF[:, :-1]) / (cm.mass_kg * G)
         dtau = ca.DM(np.diff(mesh.tau)).T
-        effort = effort + grf_rate_weight * ca.sum2(ca.sum1(dgrf ** 2) / dtau) / T
+        regularisation = regularisation + grf_rate_weight * ca.sum2(ca.sum1(dgrf ** 2) / dtau) / T
     gl = [ca.vertcat(*g)]
     n_dyn = int(gl[0].numel())
     lb: list[Any] = [np.zeros(n_dyn)]
@@ -886,7 +887,7 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
         eg = (GRF - ca.DM(np.asarray(track["grf"], float))) / (tw["grf_bw"] * weight)
         tracking_cost = (ca.sumsqr(eq_) + ca.sumsqr(eg)) / N
     if predictive:
-        J = -height + effort
+        J = -height + regularisation
         if track is not None:
             J = J + beta * tracking_cost
         gl += [C[1, countermovement_node] - (y0 - countermovement_m), vy]
@@ -899,7 +900,7 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     else:
         if track is None:
             raise ValueError("build_jump: predictive=False needs a tracking reference")
-        J = tracking_cost + effort
+        J = tracking_cost + regularisation
     b = _state_bounds(cm, N)
     b["q"][0][:, 0] = b["q"][1][:, 0] = posture.q
     b["v"][0][:, 0] = b["v"][1][:, 0] = 0.0
