@@ -93,6 +93,9 @@ of 0.404 m that replays 4.1 cm off and jumps 0.152 m)."""
 TAKEOFF_GRF_BW = 0.05
 """Vertical GRF (body weights) below which the predictive stance counts as ended (without
 this constraint two optima ended the stance mid-push, at 0.8 and 1.4 BW)."""
+TAKEOFF_SEARCH_STEP, TAKEOFF_SEARCH_STEPS = 0.005, 10
+"""A warm start's stance is lengthened by at most this many steps of this fraction to end at
+take-off (:func:`_warm_start`)."""
 CONTINUATION_FROM_RUN = (0.001, 0.0)
 """The continuation when warm-started from another run's excitations (a shooting optimum, a
 simulation, another plugin's solution)."""
@@ -215,10 +218,12 @@ def replay(cm: CollocationModel, sol: Solution, posture: Any) -> dict:
 
 def reference_from_dir(track_dir: str | Path, cm: CollocationModel, n_points: int,
                        tau: np.ndarray | None = None,
-                       control_tau: np.ndarray | None = None) -> dict:
+                       control_tau: np.ndarray | None = None,
+                       duration_s: float | None = None) -> dict:
     """Tracking reference from a ``histmuscle simulate`` / ``jump`` output folder.
 
-    Reads ``summary.json`` (stance = [0, ``takeoff_time_s``], else the whole record),
+    Reads ``summary.json`` (stance = [0, ``duration_s``], default [0, ``takeoff_time_s``],
+    else the whole record),
     ``kinematics.csv`` and ``grf.csv`` and samples them at ``n_points`` times (normalised
     ``tau``, default uniform; the excitations at ``control_tau``, default ``tau``, see
     :attr:`histmuscle.collocation.mesh.Mesh.control_tau`): ``q`` (nq, N) with the
@@ -231,7 +236,7 @@ def reference_from_dir(track_dir: str | Path, cm: CollocationModel, n_points: in
     summary = json.loads((d / "summary.json").read_text())
     kin = read_csv(d / "kinematics.csv")
     grf = read_csv(d / "grf.csv")
-    T = summary.get("takeoff_time_s") or float(kin["time_s"][-1])
+    T = duration_s or summary.get("takeoff_time_s") or float(kin["time_s"][-1])
     tn = float(T) * (np.linspace(0.0, 1.0, n_points) if tau is None
                      else np.asarray(tau, float))
     q = np.full((cm.nq, n_points), np.nan)
@@ -308,8 +313,12 @@ def _is_solution(cm: CollocationModel, run_dir: str | Path | None) -> bool:
 
 def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
                 ref: dict | None, warm_start_out: str | Path | None,
-                warm_start_dir: str | Path | None = None) -> tuple[dict, dict]:
-    """(consistent guess, info) -- see the module docstring."""
+                warm_start_dir: str | Path | None = None,
+                takeoff_N: float | None = None) -> tuple[dict, dict]:
+    """(consistent guess, info) -- see the module docstring. For the predictive problem
+    (``ref`` None) the stance of a run's excitations is lengthened in steps of
+    :data:`TAKEOFF_SEARCH_STEP` until the guess ends with the vertical GRF at most
+    ``takeoff_N`` (N), as the take-off constraint requires."""
     from histmuscle.simulate.jumper import simulate_jump
 
     info: dict[str, Any] = {}
@@ -321,15 +330,20 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
         guess["u"] = mesh.hold(guess["u"])  # as the NLP ties them (its muscle schemes)
         info["warm_start"] = f"solution in {warm_start_dir}, interpolated to {nodes} nodes"
         return guess, info
+    excitations: Any = None  # stance duration (s) -> group excitations at the mesh points
     if warm_start_dir is not None:  # another plugin's solution, or a simulation
         prev = reference_from_dir(warm_start_dir, cm, P, mesh.tau, mesh.control_tau)
         if "u" not in prev:
             raise ValueError(f"{warm_start_dir}: muscles.csv with every MTU's excitation "
                              "column is needed for a warm start")
-        U, T = prev["u"], prev["T"]
+        T = prev["T"]
+
+        def excitations(t_end: float) -> np.ndarray:
+            return reference_from_dir(warm_start_dir, cm, P, mesh.tau, mesh.control_tau,
+                                      duration_s=t_end)["u"]
         info["warm_start"] = f"excitations of {warm_start_dir}"
     elif ref is not None and "u" in ref:
-        U, T = ref["u"], ref["T"]
+        T = ref["T"]
         info["warm_start"] = "reference excitations"
     else:
         t0 = time.perf_counter()
@@ -339,10 +353,23 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
         if warm_start_out is not None:
             traj.write(Path(warm_start_out), plots=False)
         T = float(ref["T"]) if ref is not None else float(traj.takeoff_time_s)
-        U = guess_from_trajectory(cm, traj, P, t_end=T, tau=mesh.control_tau)["u"]
+
+        def excitations(t_end: float) -> np.ndarray:
+            return guess_from_trajectory(cm, traj, P, t_end=t_end, tau=mesh.control_tau)["u"]
         info["warm_start"] = "default excitations (hill forward simulation)"
     t0 = time.perf_counter()
-    guess = consistent_guess(cm, U, T, posture, scheme=scheme)
+    guess = consistent_guess(cm, ref["u"] if excitations is None else excitations(T), T,
+                             posture, scheme=scheme)
+    if ref is None and takeoff_N is not None:
+        # the stance must end at take-off; a run's take-off time, integrated on this mesh
+        # (or with another plugin), can end still pushing (the smooth plugin from the
+        # hill_fd_fe jump: 0.077 BW, and IPOPT spent its first ~125 iterations on that)
+        for _ in range(TAKEOFF_SEARCH_STEPS):
+            if guess["grf"][1, -1] <= takeoff_N:
+                break
+            T *= 1.0 + TAKEOFF_SEARCH_STEP
+            guess = consistent_guess(cm, excitations(T), T, posture, scheme=scheme)
+        info["warm_start_final_grf_bw"] = float(guess["grf"][1, -1] / (cm.mass_kg * G))
     info["warm_start_integration_s"] = time.perf_counter() - t0
     return guess, info
 
@@ -440,15 +467,15 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     mesh = mesh_of(nodes, scheme)
     ref = reference_from_dir(track_dir, cm, mesh.n_points, mesh.tau, mesh.control_tau) \
         if track_dir is not None else None
-    guess, info = _warm_start(cm, nodes, posture, scheme, ref, warm_start_out, warm_start_dir)
+    takeoff_N = None if takeoff_grf_bw is None else float(takeoff_grf_bw) * cm.mass_kg * G
+    guess, info = _warm_start(cm, nodes, posture, scheme, ref, warm_start_out, warm_start_dir,
+                              takeoff_N)
     if continuation is None:
         continuation = (CONTINUATION if warm_start_dir is None
                         else CONTINUATION_FROM_SOLUTION if _is_solution(cm, warm_start_dir)
                         else CONTINUATION_FROM_RUN)
     t0 = time.perf_counter()
     if ref is None:  # predictive, with the continuation from the warm start
-        takeoff_N = (None if takeoff_grf_bw is None
-                     else float(takeoff_grf_bw) * cm.mass_kg * G)
         nlp = build_jump(cm, nodes, guess=guess, posture=posture, scheme=scheme,
                          track=guess_reference(guess), predictive=True,
                          takeoff_grf_N=takeoff_N, grf_rate_weight=grf_rate_weight)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 
 import numpy as np
@@ -306,6 +307,51 @@ def test_warm_start_from_a_previous_run_is_feasible(cm: CollocationModel, tmp_pa
         (bare / name).write_bytes((run / name).read_bytes())
     with pytest.raises(ValueError, match="muscles.csv"):
         _warm_start(cm, N, post, DEFAULT_SCHEME, None, None, warm_start_dir=bare)
+
+
+def test_warm_start_is_lengthened_to_end_at_takeoff(cm: CollocationModel, tmp_path) -> None:
+    """A run whose recorded stance ends still pushing (here the take-off time moved back to
+    where the simulated vertical GRF was 0.2 BW) gives a predictive warm start lengthened in
+    :data:`TAKEOFF_SEARCH_STEP` steps until its last vertical GRF, as the NLP's own take-off
+    constraint evaluates it, is below the threshold; one step shorter it was not."""
+    from histmuscle.collocation.problem import consistent_guess, mesh_of
+    from histmuscle.collocation.run import (
+        DEFAULT_SCHEME,
+        TAKEOFF_SEARCH_STEP,
+        _warm_start,
+        read_csv,
+        reference_from_dir,
+    )
+    from histmuscle.simulate.jumper import simulate_to_dir
+
+    run = tmp_path / "run"
+    summary = simulate_to_dir("hill", None, 1.0, str(run))
+    grf = read_csv(run / "grf.csv")
+    weight = summary["body_mass_kg"] * 9.80665
+    t_off = summary["takeoff_time_s"]
+    pushing = (grf["time_s"] < t_off) & (grf["fy_N"] > 0.2 * weight)
+    t_early = float(grf["time_s"][pushing][-1])
+    summary["takeoff_time_s"] = t_early
+    (run / "summary.json").write_text(json.dumps(summary))
+    post = standing_posture()
+    N, limit = 40, 0.05 * weight
+    g, info = _warm_start(cm, N, post, DEFAULT_SCHEME, None, None, warm_start_dir=run,
+                          takeoff_N=limit)
+    T = float(g["T"][0])
+    assert T > t_early
+    k = round(np.log(T / t_early) / np.log1p(TAKEOFF_SEARCH_STEP))
+    assert T == pytest.approx(t_early * (1 + TAKEOFF_SEARCH_STEP) ** k, rel=1e-12)
+    nlp = build_jump(cm, n_nodes=N, guess=g, T_bounds=(0.1, 1.0), scheme=DEFAULT_SCHEME,
+                     posture=post, takeoff_grf_N=limit)
+    f = ca.Function("g", [nlp.problem["x"]], [nlp.problem["g"]])
+    gv = np.array(f(nlp.w0)).ravel()
+    assert gv[-1] <= limit
+    assert np.max(np.abs(gv[:nlp.info["n_dynamics_constraints"]])) < 1e-6
+    mesh = mesh_of(N, DEFAULT_SCHEME)
+    T_prev = T / (1 + TAKEOFF_SEARCH_STEP)
+    u = reference_from_dir(run, cm, mesh.n_points, mesh.tau, mesh.control_tau,
+                           duration_s=T_prev)["u"]
+    assert consistent_guess(cm, u, T_prev, post, DEFAULT_SCHEME)["grf"][1, -1] > limit
 
 
 def test_interpolated_solution_refines_the_mesh(tmp_path) -> None:
