@@ -9,7 +9,8 @@ output.
    own excitations (``muscles.csv``) and take-off time are used instead, and with
    ``warm_start_dir`` those of an earlier run. The NLP's own discretised dynamics are then
    integrated node by node for these excitations
-   (:func:`histmuscle.collocation.problem.consistent_guess`), so IPOPT starts feasible; or an
+   (:func:`histmuscle.collocation.problem.consistent_guess`), the predictive stance ending
+   where they take off on this mesh (:func:`_takeoff_time`), so IPOPT starts feasible; or an
    earlier solution of the same plugin is interpolated to the new mesh
    (:func:`interpolated_solution`);
 2. :func:`histmuscle.collocation.problem.build_jump` (predictive: maximum height; with
@@ -93,9 +94,12 @@ of 0.404 m that replays 4.1 cm off and jumps 0.152 m)."""
 TAKEOFF_GRF_BW = 0.05
 """Vertical GRF (body weights) below which the predictive stance counts as ended (without
 this constraint two optima ended the stance mid-push, at 0.8 and 1.4 BW)."""
+TAKEOFF_SEARCH_WINDOW = 0.1
+"""A warm start's excitations are integrated this fraction past the run's recorded take-off
+to find where they take off on the mesh (:func:`_takeoff_time`)."""
 TAKEOFF_SEARCH_STEP, TAKEOFF_SEARCH_STEPS = 0.005, 10
-"""A warm start's stance is lengthened by at most this many steps of this fraction to end at
-take-off (:func:`_warm_start`)."""
+"""Then the stance is lengthened by at most this many steps of this fraction until it ends
+at take-off (:func:`_warm_start`)."""
 CONTINUATION_FROM_RUN = (0.001, 0.0)
 """The continuation when warm-started from another run's excitations (a shooting optimum, a
 simulation, another plugin's solution)."""
@@ -149,13 +153,13 @@ def default_scheme(plugin: MuscleModel) -> Any:
 
 def default_paths(plugin: MuscleModel) -> str:
     """The collocation's path model (:data:`~histmuscle.collocation.problem.PATH_MODELS`)
-    for ``plugin``: ``exact``, or ``surrogate`` for a plugin with history states. Why: with
-    the exact paths the smooth plugin's 100-node jump (first order, from the re-optimised
-    ``hill_fd_fe`` jump) fell into IPOPT's restoration phase at iteration 92 and stalled
-    there (> 10 min on iteration 95), with the surrogates it converges (925 iterations,
-    replay 2.0 mm; session 6: 931, 8.7 mm); its first-order scheme's own error (~1 cm at 100 nodes)
-    dwarfs the surrogates' anyway, while radau2 (``hill``) needs the exact paths to replay
-    within 1 cm."""
+    for ``plugin``: ``exact``, or ``surrogate`` for a plugin with history states. Why: the
+    smooth plugin's 100-node jump (first order, from the re-optimised ``hill_fd_fe`` jump,
+    ``--jit``) converges with the surrogates in 453 iterations (5.5 min, replay 0.6 mm),
+    while with the exact paths IPOPT's first stage was still improving after 675 iterations
+    (~8 min; an earlier, infeasible start fell into the restoration phase); its first-order
+    scheme's own error (~1 cm at 100 nodes) dwarfs the surrogates' anyway, while radau2
+    (``hill``) needs the exact paths to replay within 1 cm."""
     return "surrogate" if plugin.history_states else "exact"
 
 
@@ -311,14 +315,40 @@ def _is_solution(cm: CollocationModel, run_dir: str | Path | None) -> bool:
         return int(np.atleast_2d(z["x"]).shape[0]) == cm.full.layout.size
 
 
+def _takeoff_time(cm: CollocationModel, excitations: Any, T: float, posture: Any,
+                  scheme: Any, mesh: Any, takeoff_N: float) -> float:
+    """The stance duration (s) at which the excitations ``excitations(t_end)`` of a run,
+    integrated on this mesh for :data:`TAKEOFF_SEARCH_WINDOW` longer than its recorded
+    take-off ``T``, first bring the vertical GRF down to ``takeoff_N`` (N) after the
+    countermovement's lowest point, or if they never do, where it is lowest (``T`` if the
+    integration fails).
+
+    Why: integrated on the mesh, or by another plugin, a run does not take off when it did:
+    the quick study's ``hill_fd_fe`` jump (take-off 0.715 s) with the smooth plugin at 100
+    nodes unloads to 0.03 BW at 0.63 s and then touches down with its toes (0.06-0.09 BW),
+    so its recorded take-off left the guess 0.22 BW and falling back, infeasible (IPOPT
+    starts from inf_pr 122); from the other ``hill_fd_fe`` jump it still pushed at 0.077 BW
+    (IPOPT spent its first ~125 iterations on that)."""
+    T_long = T * (1.0 + TAKEOFF_SEARCH_WINDOW)
+    try:
+        long = consistent_guess(cm, excitations(T_long), T_long, posture, scheme=scheme)
+    except RuntimeError:
+        return T
+    low = int(np.argmin(np.where(mesh.tau * T_long <= T, long["com_y"], np.inf)))
+    grf = long["grf"][1, low:]
+    below = np.flatnonzero(grf <= takeoff_N)
+    return float(mesh.tau[low + (below[0] if below.size else int(np.argmin(grf)))] * T_long)
+
+
 def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
                 ref: dict | None, warm_start_out: str | Path | None,
                 warm_start_dir: str | Path | None = None,
                 takeoff_N: float | None = None) -> tuple[dict, dict]:
     """(consistent guess, info) -- see the module docstring. For the predictive problem
-    (``ref`` None) the stance of a run's excitations is lengthened in steps of
-    :data:`TAKEOFF_SEARCH_STEP` until the guess ends with the vertical GRF at most
-    ``takeoff_N`` (N), as the take-off constraint requires."""
+    (``ref`` None) the stance of the excitations ends where their integration takes off
+    (:func:`_takeoff_time`), lengthened if need be in steps of :data:`TAKEOFF_SEARCH_STEP`
+    while that lowers the final vertical GRF and it is above ``takeoff_N`` (N), the
+    take-off constraint's bound."""
     from histmuscle.simulate.jumper import simulate_jump
 
     info: dict[str, Any] = {}
@@ -358,17 +388,19 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
             return guess_from_trajectory(cm, traj, P, t_end=t_end, tau=mesh.control_tau)["u"]
         info["warm_start"] = "default excitations (hill forward simulation)"
     t0 = time.perf_counter()
+    if ref is None and takeoff_N is not None:
+        T = _takeoff_time(cm, excitations, T, posture, scheme, mesh, takeoff_N)
     guess = consistent_guess(cm, ref["u"] if excitations is None else excitations(T), T,
                              posture, scheme=scheme)
     if ref is None and takeoff_N is not None:
-        # the stance must end at take-off; a run's take-off time, integrated on this mesh
-        # (or with another plugin), can end still pushing (the smooth plugin from the
-        # hill_fd_fe jump: 0.077 BW, and IPOPT spent its first ~125 iterations on that)
-        for _ in range(TAKEOFF_SEARCH_STEPS):
+        for _ in range(TAKEOFF_SEARCH_STEPS):  # the finer mesh of [0, T] can end a bit early
             if guess["grf"][1, -1] <= takeoff_N:
                 break
-            T *= 1.0 + TAKEOFF_SEARCH_STEP
-            guess = consistent_guess(cm, excitations(T), T, posture, scheme=scheme)
+            longer = consistent_guess(cm, excitations(T * (1.0 + TAKEOFF_SEARCH_STEP)),
+                                      T * (1.0 + TAKEOFF_SEARCH_STEP), posture, scheme=scheme)
+            if longer["grf"][1, -1] >= guess["grf"][1, -1]:
+                break
+            T, guess = T * (1.0 + TAKEOFF_SEARCH_STEP), longer
         info["warm_start_final_grf_bw"] = float(guess["grf"][1, -1] / (cm.mass_kg * G))
     info["warm_start_integration_s"] = time.perf_counter() - t0
     return guess, info

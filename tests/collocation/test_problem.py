@@ -309,19 +309,14 @@ def test_warm_start_from_a_previous_run_is_feasible(cm: CollocationModel, tmp_pa
         _warm_start(cm, N, post, DEFAULT_SCHEME, None, None, warm_start_dir=bare)
 
 
-def test_warm_start_is_lengthened_to_end_at_takeoff(cm: CollocationModel, tmp_path) -> None:
-    """A run whose recorded stance ends still pushing (here the take-off time moved back to
-    where the simulated vertical GRF was 0.2 BW) gives a predictive warm start lengthened in
-    :data:`TAKEOFF_SEARCH_STEP` steps until its last vertical GRF, as the NLP's own take-off
-    constraint evaluates it, is below the threshold; one step shorter it was not."""
-    from histmuscle.collocation.problem import consistent_guess, mesh_of
-    from histmuscle.collocation.run import (
-        DEFAULT_SCHEME,
-        TAKEOFF_SEARCH_STEP,
-        _warm_start,
-        read_csv,
-        reference_from_dir,
-    )
+def test_warm_start_ends_where_its_integration_takes_off(cm: CollocationModel,
+                                                        tmp_path) -> None:
+    """A run whose recorded take-off is off (moved back to where the simulated vertical GRF
+    was still 0.2 BW, or 40 ms into the flight) gives a predictive warm start whose stance
+    ends where the integrated excitations take off: its last vertical GRF, as the NLP's own
+    take-off constraint evaluates it, is below the threshold, and both stances end within a
+    mesh interval of the forward simulator's take-off."""
+    from histmuscle.collocation.run import DEFAULT_SCHEME, _warm_start, read_csv
     from histmuscle.simulate.jumper import simulate_to_dir
 
     run = tmp_path / "run"
@@ -330,28 +325,23 @@ def test_warm_start_is_lengthened_to_end_at_takeoff(cm: CollocationModel, tmp_pa
     weight = summary["body_mass_kg"] * 9.80665
     t_off = summary["takeoff_time_s"]
     pushing = (grf["time_s"] < t_off) & (grf["fy_N"] > 0.2 * weight)
-    t_early = float(grf["time_s"][pushing][-1])
-    summary["takeoff_time_s"] = t_early
-    (run / "summary.json").write_text(json.dumps(summary))
     post = standing_posture()
     N, limit = 40, 0.05 * weight
-    g, info = _warm_start(cm, N, post, DEFAULT_SCHEME, None, None, warm_start_dir=run,
-                          takeoff_N=limit)
-    T = float(g["T"][0])
-    assert T > t_early
-    k = round(np.log(T / t_early) / np.log1p(TAKEOFF_SEARCH_STEP))
-    assert T == pytest.approx(t_early * (1 + TAKEOFF_SEARCH_STEP) ** k, rel=1e-12)
-    nlp = build_jump(cm, n_nodes=N, guess=g, T_bounds=(0.1, 1.0), scheme=DEFAULT_SCHEME,
-                     posture=post, takeoff_grf_N=limit)
-    f = ca.Function("g", [nlp.problem["x"]], [nlp.problem["g"]])
-    gv = np.array(f(nlp.w0)).ravel()
-    assert gv[-1] <= limit
-    assert np.max(np.abs(gv[:nlp.info["n_dynamics_constraints"]])) < 1e-6
-    mesh = mesh_of(N, DEFAULT_SCHEME)
-    T_prev = T / (1 + TAKEOFF_SEARCH_STEP)
-    u = reference_from_dir(run, cm, mesh.n_points, mesh.tau, mesh.control_tau,
-                           duration_s=T_prev)["u"]
-    assert consistent_guess(cm, u, T_prev, post, DEFAULT_SCHEME)["grf"][1, -1] > limit
+    ends = []
+    for t_rec in (float(grf["time_s"][pushing][-1]), t_off + 0.04):
+        (run / "summary.json").write_text(json.dumps({**summary, "takeoff_time_s": t_rec}))
+        g, info = _warm_start(cm, N, post, DEFAULT_SCHEME, None, None, warm_start_dir=run,
+                              takeoff_N=limit)
+        nlp = build_jump(cm, n_nodes=N, guess=g, T_bounds=(0.1, 1.0), scheme=DEFAULT_SCHEME,
+                         posture=post, takeoff_grf_N=limit)
+        f = ca.Function("g", [nlp.problem["x"]], [nlp.problem["g"]])
+        gv = np.array(f(nlp.w0)).ravel()
+        assert gv[-1] <= limit
+        assert info["warm_start_final_grf_bw"] * weight == pytest.approx(gv[-1], rel=1e-6)
+        assert np.max(np.abs(gv[:nlp.info["n_dynamics_constraints"]])) < 1e-6
+        ends.append(float(g["T"][0]))
+    interval = t_off / (N - 1)
+    assert abs(ends[0] - t_off) < interval and abs(ends[1] - t_off) < interval
 
 
 def test_interpolated_solution_refines_the_mesh(tmp_path) -> None:
