@@ -98,8 +98,8 @@ TAKEOFF_SEARCH_WINDOW = 0.1
 """A warm start's excitations are integrated this fraction past the run's recorded take-off
 to find where they take off on the mesh (:func:`_takeoff_time`)."""
 TAKEOFF_SEARCH_STEP, TAKEOFF_SEARCH_STEPS = 0.005, 10
-"""Then the stance is lengthened by at most this many steps of this fraction until it ends
-at take-off (:func:`_warm_start`)."""
+"""Then the stance is lengthened by at most this many steps of this fraction while its final
+vertical GRF is above the take-off bound and falls (:func:`_warm_start`)."""
 CONTINUATION_FROM_RUN = (0.001, 0.0)
 """The continuation when warm-started from another run's excitations (a shooting optimum, a
 simulation, another plugin's solution)."""
