@@ -360,7 +360,7 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
         guess["u"] = mesh.hold(guess["u"])  # as the NLP ties them (its muscle schemes)
         info["warm_start"] = f"solution in {warm_start_dir}, interpolated to {nodes} nodes"
         return guess, info
-    excitations: Any = None  # stance duration (s) -> group excitations at the mesh points
+    # excitations(t_end): the group excitations at the mesh points of a stance of t_end s
     if warm_start_dir is not None:  # another plugin's solution, or a simulation
         prev = reference_from_dir(warm_start_dir, cm, P, mesh.tau, mesh.control_tau)
         if "u" not in prev:
@@ -372,8 +372,11 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
             return reference_from_dir(warm_start_dir, cm, P, mesh.tau, mesh.control_tau,
                                       duration_s=t_end)["u"]
         info["warm_start"] = f"excitations of {warm_start_dir}"
-    elif ref is not None and "u" in ref:
+    elif ref is not None and "u" in ref:  # tracking: the reference's own stance
         T = ref["T"]
+
+        def excitations(t_end: float) -> np.ndarray:
+            return ref["u"]
         info["warm_start"] = "reference excitations"
     else:
         t0 = time.perf_counter()
@@ -390,17 +393,16 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
     t0 = time.perf_counter()
     if ref is None and takeoff_N is not None:
         T = _takeoff_time(cm, excitations, T, posture, scheme, mesh, takeoff_N)
-    guess = consistent_guess(cm, ref["u"] if excitations is None else excitations(T), T,
-                             posture, scheme=scheme)
+    guess = consistent_guess(cm, excitations(T), T, posture, scheme=scheme)
     if ref is None and takeoff_N is not None:
         for _ in range(TAKEOFF_SEARCH_STEPS):  # the finer mesh of [0, T] can end a bit early
             if guess["grf"][1, -1] <= takeoff_N:
                 break
-            longer = consistent_guess(cm, excitations(T * (1.0 + TAKEOFF_SEARCH_STEP)),
-                                      T * (1.0 + TAKEOFF_SEARCH_STEP), posture, scheme=scheme)
+            T_next = T * (1.0 + TAKEOFF_SEARCH_STEP)
+            longer = consistent_guess(cm, excitations(T_next), T_next, posture, scheme=scheme)
             if longer["grf"][1, -1] >= guess["grf"][1, -1]:
                 break
-            T, guess = T * (1.0 + TAKEOFF_SEARCH_STEP), longer
+            T, guess = T_next, longer
         info["warm_start_final_grf_bw"] = float(guess["grf"][1, -1] / (cm.mass_kg * G))
     info["warm_start_integration_s"] = time.perf_counter() - t0
     return guess, info
