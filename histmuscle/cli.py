@@ -129,15 +129,22 @@ _JIT_HELP = ("compile the simulator's graph to C (gcc): ~70-90 s the first time,
 
 
 def cmd_collocate(args: argparse.Namespace) -> int:
-    from histmuscle.collocation.run import collocate_to_dir
+    from histmuscle.collocation.run import CHECKPOINT_FILE, collocate_to_dir
 
-    summary = collocate_to_dir(args.muscle_model, args.nodes, args.out, args.warm_start_out,
-                               track_dir=args.track, hessian=args.hessian,
-                               max_iter=args.max_iter, warm_start_dir=args.warm_start,
-                               print_level=5 if args.verbose else 0,
-                               smoothing_scale=args.smoothing_scale,
-                               symmetric=not args.both_legs, jit=args.jit,
-                               **({"scheme": args.scheme} if args.scheme else {}))
+    try:
+        summary = collocate_to_dir(
+            args.muscle_model, args.nodes, args.out, args.warm_start_out,
+            track_dir=args.track, hessian=args.hessian, max_iter=args.max_iter,
+            warm_start_dir=args.warm_start, print_level=5 if args.verbose else 0,
+            smoothing_scale=args.smoothing_scale, symmetric=not args.both_legs,
+            jit=args.jit, resume=args.resume,
+            **({"scheme": args.scheme} if args.scheme else {}))
+    except KeyboardInterrupt:
+        kept = [str(p) for p in (args.out / CHECKPOINT_FILE,
+                                 args.out / "first_order" / CHECKPOINT_FILE) if p.exists()]
+        print(f"histmuscle collocate: interrupted; progress kept in {', '.join(kept) or '-'}; "
+              "the same command with --resume goes on from it", file=sys.stderr)
+        return 130
     for k, v in summary.items():
         print(f"{k:26s} {v}")
     return 0
@@ -245,6 +252,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="solve for both legs' variables (default: the base and one leg; the "
                         "legs share the excitations and start alike, so they move alike)")
     p.add_argument("--verbose", action="store_true", help="print IPOPT's iterations")
+    p.add_argument("--resume", action="store_true",
+                   help="go on from OUT/checkpoint.npz (written every 10 IPOPT iterations; "
+                        "run with the same arguments)")
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=cmd_collocate)
 

@@ -50,7 +50,11 @@ Importing this module imports CasADi (never import OpenSim in the same process).
 from __future__ import annotations
 
 import dataclasses
+import signal
+import threading
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -938,10 +942,69 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     return nlp
 
 
+class _IterateSink(ca.Callback):
+    """IPOPT's iteration callback (CasADi ``iteration_callback``, called every iteration):
+    hands every ``every``-th iterate (scaled variables) and its objective to ``target(w, f)``.
+    An exception there (a KeyboardInterrupt too: Python sees the signal only when it runs)
+    stops IPOPT and is kept in ``error`` for :func:`solve` to re-raise; CasADi itself would
+    only log it and go on."""
+
+    def __init__(self, nx: int, ng: int, np_: int) -> None:
+        ca.Callback.__init__(self)
+        self.n = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "f": 1, "lam_p": np_}
+        self.target: Callable[[np.ndarray, float], None] | None = None
+        self.every, self.count = 1, 0
+        self.error: BaseException | None = None
+        self.construct("iterate_sink", {})
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_sparsity_in(self, i: int) -> Any:
+        return ca.Sparsity.dense(self.n[ca.nlpsol_out(i)], 1)
+
+    def eval(self, arg: list) -> list:
+        try:
+            if self.target is not None and self.count % self.every == 0:
+                self.target(np.array(arg[0]).ravel(), float(arg[1]))
+            self.count += 1
+        except BaseException as exc:  # noqa: BLE001 - re-raised by solve()
+            self.error = exc
+            return [1]  # non-zero: stop
+        return [0]
+
+
+@contextmanager
+def _sigint_noted() -> Iterator[list]:
+    """Ctrl-C during a CasADi solve only ends IPOPT (status NonIpopt_Exception_Thrown: CasADi
+    catches the KeyboardInterrupt): note it, so :func:`solve` can raise it afterwards."""
+    hits: list = []
+    if threading.current_thread() is not threading.main_thread():
+        yield hits
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        hits.append(signum)
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield hits
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 0,
           hessian: str = "exact", expand: bool = True, extra: dict | None = None,
           w0: np.ndarray | None = None, p: Any = None, structured: bool = True,
-          jit: bool = False) -> Solution:
+          jit: bool = False, on_iterate: Callable[[np.ndarray, float], None] | None = None,
+          on_iterate_every: int = 10) -> Solution:
     """Solve with IPOPT (MUMPS). ``hessian``: ``"exact"`` or ``"limited-memory"``;
     ``structured``: the derivatives (exact Hessian, constraint Jacobian, gradient) assembled
     from one point's (:mod:`histmuscle.collocation.hessian`; the NLPs of :func:`build_jump`
@@ -955,7 +1018,10 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
     :func:`build_jump`, default 0). The solver is cached on the NLP per option set (building
     it costs ~30 s at 50 nodes with CasADi's derivatives, ~1 s structured). ``stats`` gets
     IPOPT's final primal and dual infeasibilities (``inf_pr``, ``inf_du``) and the largest
-    unscaled constraint violation.
+    unscaled constraint violation. ``on_iterate(w, f)``: called every ``on_iterate_every``
+    IPOPT iterations with the current (scaled) iterate and objective, e.g. to checkpoint a
+    long solve; an exception it raises stops IPOPT and propagates from here, and so does
+    Ctrl-C (a KeyboardInterrupt; CasADi alone would end IPOPT's solve and go on).
 
     Termination: ``tol``, or IPOPT's "acceptable" level once the objective has changed by less
     than 1e-4 (relative) for 10 iterations: on the 100-node jump the tail past that point
@@ -968,11 +1034,17 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
         ipopt.update(extra)
     opts: dict[str, Any] = {"expand": expand, "print_time": False, "ipopt": ipopt}
     structured = structured and "structure" in nlp.info
+    watch = on_iterate is not None
     key = repr(sorted((k, repr(v)) for k, v in ipopt.items())) + repr((expand, structured,
-                                                                         jit))
+                                                                         jit, watch))
     cache = nlp.info.setdefault("_solvers", {})
     t0 = time.perf_counter()
     if key not in cache:
+        if watch:
+            sink = _IterateSink(int(nlp.problem["x"].numel()), int(nlp.problem["g"].numel()),
+                                int(nlp.problem["p"].numel()) if "p" in nlp.problem else 0)
+            nlp.info.setdefault("_sinks", {})[key] = sink
+            opts.update(iteration_callback=sink)
         if structured:
             d = nlp.derivatives(jit)
             opts.update(d if hessian == "exact" else {k: d[k] for k in ("jac_g", "grad_f")})
@@ -984,9 +1056,22 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
     t_build = time.perf_counter() - t0
     np_ = int(nlp.problem["p"].numel()) if "p" in nlp.problem else 0
     pv = np.zeros(np_) if p is None else np.atleast_1d(np.asarray(p, float))
+    sink = nlp.info.get("_sinks", {}).get(key)
+    if sink is not None:
+        sink.target, sink.every = on_iterate, int(on_iterate_every)
+        sink.count, sink.error = 0, None
     t1 = time.perf_counter()
-    r = solver(x0=nlp.w0 if w0 is None else w0, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg,
-               ubg=nlp.ubg, p=pv)
+    try:
+        with _sigint_noted() as interrupted:
+            r = solver(x0=nlp.w0 if w0 is None else w0, lbx=nlp.lbw, ubx=nlp.ubw,
+                       lbg=nlp.lbg, ubg=nlp.ubg, p=pv)
+    finally:
+        if sink is not None:
+            sink.target = None
+    if interrupted:
+        raise KeyboardInterrupt("IPOPT interrupted")
+    if sink is not None and sink.error is not None:
+        raise sink.error
     t_solve = time.perf_counter() - t1
     st = solver.stats()
     T, Q, V, A, X, U, VM = (np.array(z) for z in nlp.unpack(r["x"]))
@@ -1007,22 +1092,40 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
                     q=Q.T, v=V.T, a=A.T, x=X.T, u=U.T, vm=VM.T, stats=stats)
 
 
-def solve_continuation(nlp: NLP, betas: tuple = (1.0, 0.1, 0.01, 0.001, 0.0), **kwargs: Any
+def solve_continuation(nlp: NLP, betas: tuple = (1.0, 0.1, 0.01, 0.001, 0.0), *,
+                       resume: dict | None = None,
+                       on_progress: Callable[[dict], None] | None = None, **kwargs: Any
                        ) -> tuple[Solution, list[dict]]:
     """Solve ``nlp`` (built with ``track`` and ``predictive=True``) for each tracking weight
     ``beta`` in turn, each warm-started from the previous solution; the last one (``beta = 0``:
     the pure predictive problem) is returned with a log of the stages (``beta``, status,
-    iterations, solve time, objective). ``kwargs`` go to :func:`solve`. Iterations and solve
-    times in the returned solution are the totals over the stages."""
-    w = nlp.w0
-    log: list[dict] = []
+    iterations, solve time, objective). A ``beta`` of None solves ``nlp`` without a parameter
+    (a tracking NLP). ``kwargs`` go to :func:`solve`. Iterations and solve times in the
+    returned solution are the totals over the logged stages (a resumed stage counts from
+    its resumption).
+
+    ``on_progress(state)``: called every ``on_iterate_every`` IPOPT iterations (a ``kwargs``
+    of :func:`solve`) and after each stage with the state ``{"stage": index of the stage
+    under way, "w": its current (scaled) iterate, "objective": f(w), "log": the finished
+    stages}`` (after a stage: the next index and its start). ``resume``: such a state to go
+    on from; earlier stages are not solved again (a state past the last stage re-solves the
+    last one from its solution)."""
+    stage, w, log = (0, nlp.w0, []) if resume is None else (
+        min(int(resume["stage"]), len(betas) - 1), np.asarray(resume["w"], float),
+        list(resume["log"]))
+    log = log[:stage]
     sol = None
-    for b in betas:
-        sol = solve(nlp, w0=w, p=b, **kwargs)
-        log.append({"beta": float(b), "status": sol.status, "iterations": sol.iterations,
-                    "solve_time_s": sol.solve_time_s, "objective": sol.objective,
-                    "build_time_s": sol.stats["build_time_s"]})
+    for i in range(stage, len(betas)):
+        b = betas[i]
+        watch = None if on_progress is None else (
+            lambda wi, f, i=i: on_progress({"stage": i, "w": wi, "objective": f, "log": log}))
+        sol = solve(nlp, w0=w, p=b, on_iterate=watch, **kwargs)
+        log.append({"beta": None if b is None else float(b), "status": sol.status,
+                    "iterations": sol.iterations, "solve_time_s": sol.solve_time_s,
+                    "objective": sol.objective, "build_time_s": sol.stats["build_time_s"]})
         w = sol.stats["w_opt"]
+        if on_progress is not None:
+            on_progress({"stage": i + 1, "w": w, "objective": sol.objective, "log": log})
     assert sol is not None
     sol.iterations = int(sum(z["iterations"] for z in log))
     sol.solve_time_s = float(sum(z["solve_time_s"] for z in log))

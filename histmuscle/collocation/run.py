@@ -35,10 +35,12 @@ Imports CasADi (never import OpenSim in the same process).
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import math
 import time
 import warnings
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -56,7 +58,6 @@ from histmuscle.collocation.problem import (
     guess_from_trajectory,
     guess_reference,
     mesh_of,
-    solve,
     solve_continuation,
 )
 from histmuscle.collocation.symmetric import SymmetricCollocationModel
@@ -267,6 +268,13 @@ def reference_from_dir(track_dir: str | Path, cm: CollocationModel, n_points: in
 
 SOLUTION_FILE = "solution.npz"
 """Node arrays of a collocation solution (guess layout: rows x nodes), for warm starts."""
+CHECKPOINT_FILE = "checkpoint.npz"
+"""A running solve's progress in its output folder (every :data:`CHECKPOINT_EVERY` IPOPT
+iterations and after each continuation stage); removed when the run has written its results,
+continued by ``resume=True`` (``collocate --resume``)."""
+CHECKPOINT_EVERY = 10
+"""IPOPT iterations between checkpoints (~5 s at 100 nodes; the callback costs nothing
+measurable, `bench/README.md`, session 9)."""
 _GUESS_KEYS = ("q", "v", "a", "x", "u", "vm", "grf", "com_y")
 
 
@@ -292,6 +300,41 @@ def interpolated_solution(path: Path, n_points: int, tau: np.ndarray | None = No
 POSTURE_FILES = ("posture.json", "best_posture.json")
 """The standing posture a run started from (``standing_posture`` keyword arguments): written
 by ``collocate``, ``best_posture.json`` by ``histmuscle jump``."""
+
+
+def _fingerprint(nlp: Any, stages: tuple, cm: CollocationModel, scheme: Any) -> str:
+    """Identifies an NLP for its checkpoint: start, bounds, stages, plugin and scheme."""
+    h = hashlib.sha256()
+    for arr in (nlp.w0, nlp.lbw, nlp.ubw, nlp.lbg, nlp.ubg):
+        h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
+    h.update(repr((stages, cm.plugin.name, sorted(cm.plugin.options.items()), scheme)).encode())
+    return h.hexdigest()
+
+
+def _save_checkpoint(path: Path, fingerprint: str, state: dict) -> None:
+    """Write ``state`` (see :func:`solve_continuation`) atomically: a crash mid-write leaves
+    the previous checkpoint."""
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez(tmp, w=state["w"], stage=int(state["stage"]),
+             objective=float(state["objective"]), log=json.dumps(state["log"]),
+             fingerprint=fingerprint)
+    tmp.replace(path)
+
+
+def _load_checkpoint(path: Path, fingerprint: str) -> dict | None:
+    """The state saved in ``path``, None if there is none; ValueError if it belongs to
+    another problem."""
+    if not path.exists():
+        warnings.warn(f"collocate: nothing to resume ({path} does not exist); starting afresh",
+                      stacklevel=3)
+        return None
+    with np.load(path) as z:
+        if str(z["fingerprint"]) != fingerprint:
+            raise ValueError(f"{path} was written by another problem (node count, scheme, "
+                             "muscle model or its options, warm start or continuation "
+                             "differ); delete it or run without resume")
+        return {"w": z["w"], "stage": int(z["stage"]), "objective": float(z["objective"]),
+                "log": json.loads(str(z["log"]))}
 
 
 def _posture_args(run_dir: str | Path | None) -> dict[str, float]:
@@ -420,7 +463,7 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
                      takeoff_grf_bw: float | None = TAKEOFF_GRF_BW,
                      presolve: bool = True, smoothing_scale: float | None = None,
                      symmetric: bool = True, jit: bool = False,
-                     grf_rate_weight: float = GRF_RATE_WEIGHT) -> dict:
+                     grf_rate_weight: float = GRF_RATE_WEIGHT, resume: bool = False) -> dict:
     """Solve the predictive countermovement jump (or track ``track_dir``); write ``out_dir``.
 
     ``warm_start_out``: if given, the warm-start forward simulation is written there (the
@@ -470,6 +513,11 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     first run of a model compiles for about a minute, later ones load from the cache).
     ``grf_rate_weight``: the objective's GRF-rate regularisation (see
     :data:`~histmuscle.collocation.problem.GRF_RATE_WEIGHT`; 0 switches it off).
+
+    The solve checkpoints into ``out_dir`` (:data:`CHECKPOINT_FILE`, every
+    :data:`CHECKPOINT_EVERY` IPOPT iterations). ``resume``: go on from that checkpoint (the
+    same arguments; ValueError if it belongs to another problem); a finished first-order
+    presolve is reused. A summary of a resumed run says where it resumed (``resumed_from``).
     """
     from histmuscle.model.posture import standing_posture
 
@@ -490,14 +538,18 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     first_order = None
     if presolve and mesh_of(2, scheme).degree > 1 and not _is_solution(cm, warm_start_dir):
         # solve the first-order problem on the same nodes, then start from its solution
-        first_order = collocate_to_dir(
-            muscle_model, nodes, out / "first_order", warm_start_out, track_dir=track_dir,
-            replay_solution=False, hessian=hessian, max_iter=max_iter,
-            print_level=print_level, tol=tol, scheme=FIRST_ORDER_SCHEME,
-            ipopt_options=ipopt_options, cm=cm, continuation=continuation,
-            warm_start_dir=warm_start_dir, takeoff_grf_bw=takeoff_grf_bw, presolve=False,
-            jit=jit, grf_rate_weight=grf_rate_weight)
-        warm_start_dir, continuation = out / "first_order", None
+        fo = out / "first_order"
+        if resume and (fo / "summary.json").exists() and not (fo / CHECKPOINT_FILE).exists():
+            first_order = json.loads((fo / "summary.json").read_text())  # finished before
+        else:
+            first_order = collocate_to_dir(
+                muscle_model, nodes, fo, warm_start_out, track_dir=track_dir,
+                replay_solution=False, hessian=hessian, max_iter=max_iter,
+                print_level=print_level, tol=tol, scheme=FIRST_ORDER_SCHEME,
+                ipopt_options=ipopt_options, cm=cm, continuation=continuation,
+                warm_start_dir=warm_start_dir, takeoff_grf_bw=takeoff_grf_bw,
+                presolve=False, jit=jit, grf_rate_weight=grf_rate_weight, resume=resume)
+        warm_start_dir, continuation = fo, None
     mesh = mesh_of(nodes, scheme)
     ref = reference_from_dir(track_dir, cm, mesh.n_points, mesh.tau, mesh.control_tau) \
         if track_dir is not None else None
@@ -522,12 +574,19 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     opts = {**IPOPT_WARM, **(IPOPT_FROM_SOLUTION if from_solution else {}),
             **(ipopt_options or {})}
     kw = {"max_iter": max_iter, "hessian": hessian, "print_level": print_level, "tol": tol,
-          "extra": opts, "jit": jit}
+          "extra": opts, "jit": jit, "on_iterate_every": CHECKPOINT_EVERY}
+    stages = continuation if ref is None else (None,)  # tracking: one stage, no parameter
+    checkpoint, fingerprint = out / CHECKPOINT_FILE, _fingerprint(nlp, stages, cm, scheme)
+    state = _load_checkpoint(checkpoint, fingerprint) if resume else None
+    if state is not None:
+        info["resumed_from"] = {"stage": state["stage"], "objective": state["objective"]}
+    elif checkpoint.exists():
+        warnings.warn(f"collocate: {checkpoint} exists; starting afresh (resume=True, "
+                      "--resume, goes on from it)", stacklevel=2)
+    sol, log = solve_continuation(nlp, stages, resume=state, on_progress=partial(
+        _save_checkpoint, checkpoint, fingerprint), **kw)
     if ref is None:
-        sol, stages = solve_continuation(nlp, continuation, **kw)
-        info["continuation"] = stages
-    else:
-        sol = solve(nlp, **kw)
+        info["continuation"] = log
     height, C, VC, F, GRF = (np.array(z) for z in nlp.info["outputs"](sol.stats["w_opt"]))
     FE, FD = (np.array(z) for z in cm.history_force_function().map(mesh.n_points)(
         sol.q.T, sol.x.T))
@@ -625,4 +684,5 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     summary = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
                for k, v in summary.items()}
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    checkpoint.unlink(missing_ok=True)
     return summary

@@ -143,6 +143,23 @@ def test_standing_nlp_solves(cm: CollocationModel, n_nodes: int, duration_s: flo
     assert np.all(sol.u >= 0.01 - 1e-6) and np.all(sol.u <= 1.0 + 1e-6)
 
 
+def test_ctrl_c_during_ipopt_raises_keyboard_interrupt(cm: CollocationModel) -> None:
+    """CasADi catches a Ctrl-C inside IPOPT and returns a status; solve() raises it instead,
+    so a run stops where the user stopped it."""
+    import signal
+    import threading
+
+    nlp = build_standing(cm, n_nodes=20, duration_s=0.3)
+    solve(nlp, max_iter=1)  # build the solver first: the signal must arrive in IPOPT
+    timer = threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt, match="IPOPT interrupted"):
+            solve(nlp, max_iter=1000)  # ~178 iterations, > 30 s
+    finally:
+        timer.cancel()
+
+
 def test_jump_nlp_builds_and_evaluates(cm: CollocationModel) -> None:
     """The jump NLP assembles; at a standing guess its height is ~0 and the g are finite."""
     nlp = build_jump(cm, n_nodes=6)
@@ -443,6 +460,92 @@ def test_collocate_runs_the_first_order_presolve_then_radau(cm: CollocationModel
         with np.load(d / "solution.npz") as z:
             assert z["q"].shape[1] == (11 if d == out else 6)
     assert s["standing_posture"] == {"hip_flexion_rad": 0.15, "knee_flexion_rad": 0.25}
+
+
+def test_collocate_checkpoints_and_resumes_where_it_stopped(cm: CollocationModel, tmp_path,
+                                                           monkeypatch) -> None:
+    """An interrupted run (Ctrl-C arrives as a KeyboardInterrupt) leaves OUT/checkpoint.npz;
+    ``resume=True`` solves only the unfinished stage, from exactly the saved iterate, and
+    removes the checkpoint once the results are written; a checkpoint of another problem is
+    refused by name."""
+    from histmuscle.collocation import problem, run
+    from histmuscle.collocation.run import CHECKPOINT_FILE, CONTINUATION_FROM_RUN
+    from histmuscle.simulate.jumper import simulate_to_dir
+
+    src = tmp_path / "run"
+    simulate_to_dir("hill", None, 1.0, str(src))
+    out = tmp_path / "colloc"
+    args = dict(cm=cm, warm_start_dir=src, scheme="first_order", max_iter=8,
+                replay_solution=False)
+    monkeypatch.setattr(run, "CHECKPOINT_EVERY", 2)
+    save, saved = run._save_checkpoint, []
+
+    def save_then_interrupt(path, fingerprint, state):
+        save(path, fingerprint, state)
+        saved.append({"stage": state["stage"], "w": state["w"].copy()})
+        if [z["stage"] for z in saved].count(1) == 3:  # stage 1's iteration 2
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(run, "_save_checkpoint", save_then_interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        run.collocate_to_dir("hill", 6, out, **args)
+    assert (out / CHECKPOINT_FILE).exists() and not (out / "summary.json").exists()
+    assert len(CONTINUATION_FROM_RUN) == 2 and saved[-1]["stage"] == 1
+
+    monkeypatch.setattr(run, "_save_checkpoint", save)
+    calls = []
+    real_solve = problem.solve
+
+    def spy(nlp, w0=None, p=None, **kw):
+        calls.append((np.array(w0), p))
+        return real_solve(nlp, w0=w0, p=p, **kw)
+
+    monkeypatch.setattr(problem, "solve", spy)
+    s = run.collocate_to_dir("hill", 6, out, resume=True, **args)
+    assert len(calls) == 1  # stage 0 is not solved again
+    assert np.array_equal(calls[0][0], saved[-1]["w"]) and calls[0][1] == 0.0
+    assert s["resumed_from"]["stage"] == 1
+    assert [z["beta"] for z in s["continuation"]] == list(CONTINUATION_FROM_RUN)
+    assert (out / "summary.json").exists() and not (out / CHECKPOINT_FILE).exists()
+
+    np.savez(out / CHECKPOINT_FILE, w=calls[0][0], stage=1, objective=0.0, log="[]",
+             fingerprint="another problem")
+    with pytest.raises(ValueError, match="another problem"):
+        run.collocate_to_dir("hill", 6, out, resume=True, **args)
+
+
+def test_resume_reuses_a_finished_first_order_presolve(cm: CollocationModel, tmp_path,
+                                                       monkeypatch) -> None:
+    """Interrupted in the radau2 stage, the default pipeline resumes there: the finished
+    first-order presolve (its files and summary) is not solved again."""
+    from histmuscle.collocation import run
+    from histmuscle.collocation.run import CHECKPOINT_FILE
+    from histmuscle.simulate.jumper import simulate_to_dir
+
+    src = tmp_path / "run"
+    simulate_to_dir("hill", None, 1.0, str(src))
+    out = tmp_path / "colloc"
+    args = dict(cm=cm, warm_start_dir=src, max_iter=3, replay_solution=False)
+    save = run._save_checkpoint
+
+    def interrupt_in_radau(path, fingerprint, state):
+        save(path, fingerprint, state)
+        if path.parent == out:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(run, "_save_checkpoint", interrupt_in_radau)
+    with pytest.raises(KeyboardInterrupt):
+        run.collocate_to_dir("hill", 6, out, **args)
+    fo = out / "first_order"
+    assert (fo / "summary.json").exists() and not (fo / CHECKPOINT_FILE).exists()
+    assert (out / CHECKPOINT_FILE).exists()
+    stamp = (fo / "summary.json").stat().st_mtime_ns
+    monkeypatch.setattr(run, "_save_checkpoint", save)
+    s = run.collocate_to_dir("hill", 6, out, resume=True, **args)
+    assert s["scheme"] == "radau2" and s["resumed_from"]["stage"] == 0
+    assert s["first_order"]["scheme"] == ["trapezoidal", "backward_euler"]
+    assert (fo / "summary.json").stat().st_mtime_ns == stamp  # not solved again
+    assert not (out / CHECKPOINT_FILE).exists()
 
 
 def test_collocation_plugin_scales_the_smooth_widths_only() -> None:
