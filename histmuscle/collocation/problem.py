@@ -944,7 +944,8 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
 
 class _IterateSink(ca.Callback):
     """IPOPT's iteration callback (CasADi ``iteration_callback``, called every iteration):
-    hands every ``every``-th iterate (scaled variables) and its objective to ``target(w, f)``.
+    hands every ``every``-th iterate to ``target({"w", "objective", "lam_x", "lam_g"})`` (the
+    scaled variables, objective and multipliers).
     An exception there (a KeyboardInterrupt too: Python sees the signal only when it runs)
     stops IPOPT and is kept in ``error`` for :func:`solve` to re-raise; CasADi itself would
     only log it and go on."""
@@ -952,7 +953,7 @@ class _IterateSink(ca.Callback):
     def __init__(self, nx: int, ng: int, np_: int) -> None:
         ca.Callback.__init__(self)
         self.n = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "f": 1, "lam_p": np_}
-        self.target: Callable[[np.ndarray, float], None] | None = None
+        self.target: Callable[[dict], None] | None = None
         self.every, self.count = 1, 0
         self.error: BaseException | None = None
         self.construct("iterate_sink", {})
@@ -972,12 +973,26 @@ class _IterateSink(ca.Callback):
     def eval(self, arg: list) -> list:
         try:
             if self.target is not None and self.count % self.every == 0:
-                self.target(np.array(arg[0]).ravel(), float(arg[1]))
+                names = [ca.nlpsol_out(i) for i in range(len(arg))]
+                it = {k: np.array(v).ravel() for k, v in zip(names, arg, strict=True)
+                      if k in ("x", "lam_x", "lam_g")}
+                self.target({"w": it["x"], "objective": float(arg[names.index("f")]),
+                             "lam_x": it["lam_x"], "lam_g": it["lam_g"]})
             self.count += 1
         except BaseException as exc:  # noqa: BLE001 - re-raised by solve()
             self.error = exc
             return [1]  # non-zero: stop
         return [0]
+
+
+IPOPT_DUAL_WARM_START = {"warm_start_init_point": "yes", "mu_init": 1e-6,
+                         "warm_start_bound_push": 1e-9, "warm_start_bound_frac": 1e-9,
+                         "warm_start_slack_bound_push": 1e-9,
+                         "warm_start_slack_bound_frac": 1e-9,
+                         "warm_start_mult_bound_push": 1e-9}
+"""IPOPT options to go on from a mid-solve iterate and its multipliers (:func:`solve`'s
+``lam0``): no push off the bounds, and the barrier parameter where the runs here spend
+their last hundreds of iterations (lg(mu) = -6)."""
 
 
 @contextmanager
@@ -1003,8 +1018,9 @@ def _sigint_noted() -> Iterator[list]:
 def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 0,
           hessian: str = "exact", expand: bool = True, extra: dict | None = None,
           w0: np.ndarray | None = None, p: Any = None, structured: bool = True,
-          jit: bool = False, on_iterate: Callable[[np.ndarray, float], None] | None = None,
-          on_iterate_every: int = 10) -> Solution:
+          jit: bool = False, on_iterate: Callable[[dict], None] | None = None,
+          on_iterate_every: int = 10, lam0: tuple[np.ndarray, np.ndarray] | None = None
+          ) -> Solution:
     """Solve with IPOPT (MUMPS). ``hessian``: ``"exact"`` or ``"limited-memory"``;
     ``structured``: the derivatives (exact Hessian, constraint Jacobian, gradient) assembled
     from one point's (:mod:`histmuscle.collocation.hessian`; the NLPs of :func:`build_jump`
@@ -1018,10 +1034,13 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
     :func:`build_jump`, default 0). The solver is cached on the NLP per option set (building
     it costs ~30 s at 50 nodes with CasADi's derivatives, ~1 s structured). ``stats`` gets
     IPOPT's final primal and dual infeasibilities (``inf_pr``, ``inf_du``) and the largest
-    unscaled constraint violation. ``on_iterate(w, f)``: called every ``on_iterate_every``
-    IPOPT iterations with the current (scaled) iterate and objective, e.g. to checkpoint a
-    long solve; an exception it raises stops IPOPT and propagates from here, and so does
-    Ctrl-C (a KeyboardInterrupt; CasADi alone would end IPOPT's solve and go on).
+    unscaled constraint violation. ``on_iterate(iterate)``: called every ``on_iterate_every``
+    IPOPT iterations with the current iterate (dict: scaled ``w``, ``objective``,
+    multipliers ``lam_x``, ``lam_g``), e.g. to checkpoint a long solve; an exception it
+    raises stops IPOPT and propagates from here, and so does Ctrl-C (a KeyboardInterrupt;
+    CasADi alone would end IPOPT's solve and go on). ``lam0``: multipliers ``(lam_x, lam_g)``
+    of ``w0`` (a mid-solve iterate): IPOPT then starts from them too
+    (:data:`IPOPT_DUAL_WARM_START`), as if it had not stopped.
 
     Termination: ``tol``, or IPOPT's "acceptable" level once the objective has changed by less
     than 1e-4 (relative) for 10 iterations: on the 100-node jump the tail past that point
@@ -1032,6 +1051,8 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
              "acceptable_obj_change_tol": 1e-4, "nlp_scaling_method": "gradient-based"}
     if extra:
         ipopt.update(extra)
+    if lam0 is not None:
+        ipopt.update(IPOPT_DUAL_WARM_START)
     opts: dict[str, Any] = {"expand": expand, "print_time": False, "ipopt": ipopt}
     structured = structured and "structure" in nlp.info
     watch = on_iterate is not None
@@ -1062,9 +1083,10 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
         sink.count, sink.error = 0, None
     t1 = time.perf_counter()
     try:
+        duals = {} if lam0 is None else {"lam_x0": lam0[0], "lam_g0": lam0[1]}
         with _sigint_noted() as interrupted:
             r = solver(x0=nlp.w0 if w0 is None else w0, lbx=nlp.lbw, ubx=nlp.ubw,
-                       lbg=nlp.lbg, ubg=nlp.ubg, p=pv)
+                       lbg=nlp.lbg, ubg=nlp.ubg, p=pv, **duals)
     finally:
         if sink is not None:
             sink.target = None
@@ -1107,25 +1129,31 @@ def solve_continuation(nlp: NLP, betas: tuple = (1.0, 0.1, 0.01, 0.001, 0.0), *,
     ``on_progress(state)``: called every ``on_iterate_every`` IPOPT iterations (a ``kwargs``
     of :func:`solve`) and after each stage with the state ``{"stage": index of the stage
     under way, "w": its current (scaled) iterate, "objective": f(w), "log": the finished
-    stages}`` (after a stage: the next index and its start). ``resume``: such a state to go
-    on from; earlier stages are not solved again (a state past the last stage re-solves the
-    last one from its solution)."""
-    stage, w, log = (0, nlp.w0, []) if resume is None else (
+    stages, "lam": the iterate's multipliers (lam_x, lam_g), None at a stage's start}``
+    (after a stage: the next index and its start). ``resume``: such a state to go on from;
+    earlier stages are not solved again, and a mid-stage state resumes with its multipliers
+    (``lam0`` of :func:`solve`); a state past the last stage re-solves the last one from
+    its solution."""
+    stage, w, log, lam = (0, nlp.w0, [], None) if resume is None else (
         min(int(resume["stage"]), len(betas) - 1), np.asarray(resume["w"], float),
-        list(resume["log"]))
-    log = log[:stage]
+        list(resume["log"]), resume.get("lam"))
+    if stage < len(log):  # past the last stage: re-solve it from its solution
+        log, lam = log[:stage], None
     sol = None
     for i in range(stage, len(betas)):
         b = betas[i]
         watch = None if on_progress is None else (
-            lambda wi, f, i=i: on_progress({"stage": i, "w": wi, "objective": f, "log": log}))
-        sol = solve(nlp, w0=w, p=b, on_iterate=watch, **kwargs)
+            lambda it, i=i: on_progress({"stage": i, "w": it["w"], "objective": it["objective"],
+                                         "log": list(log), "lam": (it["lam_x"], it["lam_g"])}))
+        sol = solve(nlp, w0=w, p=b, on_iterate=watch, lam0=lam, **kwargs)
+        lam = None
         log.append({"beta": None if b is None else float(b), "status": sol.status,
                     "iterations": sol.iterations, "solve_time_s": sol.solve_time_s,
                     "objective": sol.objective, "build_time_s": sol.stats["build_time_s"]})
         w = sol.stats["w_opt"]
         if on_progress is not None:
-            on_progress({"stage": i + 1, "w": w, "objective": sol.objective, "log": log})
+            on_progress({"stage": i + 1, "w": w, "objective": sol.objective, "log": list(log),
+                         "lam": None})
     assert sol is not None
     sol.iterations = int(sum(z["iterations"] for z in log))
     sol.solve_time_s = float(sum(z["solve_time_s"] for z in log))

@@ -315,9 +315,11 @@ def _save_checkpoint(path: Path, fingerprint: str, state: dict) -> None:
     """Write ``state`` (see :func:`solve_continuation`) atomically: a crash mid-write leaves
     the previous checkpoint."""
     tmp = path.with_name(path.name + ".tmp.npz")
+    lam = {} if state.get("lam") is None else dict(zip(("lam_x", "lam_g"), state["lam"],
+                                                       strict=True))
     np.savez(tmp, w=state["w"], stage=int(state["stage"]),
              objective=float(state["objective"]), log=json.dumps(state["log"]),
-             fingerprint=fingerprint)
+             fingerprint=fingerprint, **lam)
     tmp.replace(path)
 
 
@@ -334,7 +336,8 @@ def _load_checkpoint(path: Path, fingerprint: str) -> dict | None:
                              "muscle model or its options, warm start or continuation "
                              "differ); delete it or run without resume")
         return {"w": z["w"], "stage": int(z["stage"]), "objective": float(z["objective"]),
-                "log": json.loads(str(z["log"]))}
+                "log": json.loads(str(z["log"])),
+                "lam": (z["lam_x"], z["lam_g"]) if "lam_x" in z.files else None}
 
 
 def _posture_args(run_dir: str | Path | None) -> dict[str, float]:

@@ -160,6 +160,36 @@ def test_ctrl_c_during_ipopt_raises_keyboard_interrupt(cm: CollocationModel) -> 
         timer.cancel()
 
 
+def test_a_resumed_solve_reaches_the_uninterrupted_optimum(cm: CollocationModel) -> None:
+    """Stopped mid-solve and resumed from the saved iterate and its multipliers, IPOPT ends at
+    the optimum of the same solve left alone, in about its remaining iterations. (Not an
+    exact continuation: IPOPT's filter and barrier history are gone; stopped at iteration 60
+    of this small NLP it ends 1 % off in a neighbouring optimum. Restarting from the primal
+    iterate alone took 114-208 more iterations here, and 330 where 21 remained on a 50-node
+    jump; with the multipliers 31, to the same optimum.)"""
+    from histmuscle.collocation.problem import solve_continuation
+
+    nlp = build_standing(cm, n_nodes=8, duration_s=0.15)
+    kw = dict(max_iter=500, tol=1e-4, extra={"constr_viol_tol": 1e-6}, on_iterate_every=5)
+    ref, _ = solve_continuation(nlp, (None,), **kw)
+    states: list[dict] = []
+
+    def stop_at_iteration_80(state: dict) -> None:
+        states.append(state)
+        if len(states) == 17:  # iterations 0, 5, ..., 80
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        solve_continuation(nlp, (None,), on_progress=stop_at_iteration_80, **kw)
+    assert states[-1]["lam"] is not None and 80 < ref.iterations
+    sol, log = solve_continuation(nlp, (None,), resume=states[-1], **kw)
+    print(f"\nuninterrupted {ref.iterations} iterations, f = {ref.objective:.10g}; "
+          f"resumed at 80: {sol.iterations} more, f = {sol.objective:.10g}")
+    assert sol.status == "Solve_Succeeded" and len(log) == 1
+    assert abs(sol.objective - ref.objective) <= 1e-6 * abs(ref.objective)
+    assert 80 + sol.iterations <= 1.2 * ref.iterations
+
+
 def test_jump_nlp_builds_and_evaluates(cm: CollocationModel) -> None:
     """The jump NLP assembles; at a standing guess its height is ~0 and the g are finite."""
     nlp = build_jump(cm, n_nodes=6)
@@ -496,14 +526,15 @@ def test_collocate_checkpoints_and_resumes_where_it_stopped(cm: CollocationModel
     calls = []
     real_solve = problem.solve
 
-    def spy(nlp, w0=None, p=None, **kw):
-        calls.append((np.array(w0), p))
-        return real_solve(nlp, w0=w0, p=p, **kw)
+    def spy(nlp, w0=None, p=None, lam0=None, **kw):
+        calls.append((np.array(w0), p, lam0))
+        return real_solve(nlp, w0=w0, p=p, lam0=lam0, **kw)
 
     monkeypatch.setattr(problem, "solve", spy)
     s = run.collocate_to_dir("hill", 6, out, resume=True, **args)
     assert len(calls) == 1  # stage 0 is not solved again
     assert np.array_equal(calls[0][0], saved[-1]["w"]) and calls[0][1] == 0.0
+    assert calls[0][2] is not None  # mid-stage: its multipliers too
     assert s["resumed_from"]["stage"] == 1
     assert [z["beta"] for z in s["continuation"]] == list(CONTINUATION_FROM_RUN)
     assert (out / "summary.json").exists() and not (out / CHECKPOINT_FILE).exists()
