@@ -973,11 +973,10 @@ class _IterateSink(ca.Callback):
     def eval(self, arg: list) -> list:
         try:
             if self.target is not None and self.count % self.every == 0:
-                names = [ca.nlpsol_out(i) for i in range(len(arg))]
-                it = {k: np.array(v).ravel() for k, v in zip(names, arg, strict=True)
-                      if k in ("x", "lam_x", "lam_g")}
-                self.target({"w": it["x"], "objective": float(arg[names.index("f")]),
-                             "lam_x": it["lam_x"], "lam_g": it["lam_g"]})
+                d = dict(zip(ca.nlpsol_out(), arg, strict=True))
+                self.target({"w": np.array(d["x"]).ravel(), "objective": float(d["f"]),
+                             "lam_x": np.array(d["lam_x"]).ravel(),
+                             "lam_g": np.array(d["lam_g"]).ravel()})
             self.count += 1
         except BaseException as exc:  # noqa: BLE001 - re-raised by solve()
             self.error = exc
