@@ -1277,9 +1277,14 @@ def consistent_guess(cm: CollocationModel, u_groups: np.ndarray, T: float, postu
     z = np.concatenate([q0, v0, s0[:nv], x0, np.zeros(n)])
     step = _step_residual(cm, scheme, muscle_scheme)
     # KINSOL's line-search Newton (plain Newton overshoots on the smooth history switches)
-    solvers = [ca.rootfinder("step_ls", "kinsol", step, {"abstol": 1e-9, "max_iter": 200,
-                                                         "strategy": "linesearch"}),
-               ca.rootfinder("step", "newton", step, {"abstol": 1e-9, "max_iter": 100})]
+    # trial points of a failing step may be NaN: the step is then retried (or reported), so
+    # the solvers' own per-evaluation warnings are noise (thousands of lines)
+    quiet = {"show_eval_warnings": False}
+    solvers = [ca.rootfinder("step_ls", "kinsol", step, {
+                   "abstol": 1e-9, "max_iter": 200, "strategy": "linesearch",
+                   "disable_internal_warnings": True, **quiet}),
+               ca.rootfinder("step", "newton", step, {"abstol": 1e-9, "max_iter": 100,
+                                                      **quiet})]
     def one_step(z0: np.ndarray, start: np.ndarray, u_loc: np.ndarray, hh: float
                  ) -> np.ndarray | None:
         p = np.concatenate([z0, u_loc.ravel(order="F"), [hh]])

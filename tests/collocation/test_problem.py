@@ -579,6 +579,22 @@ def test_resume_reuses_a_finished_first_order_presolve(cm: CollocationModel, tmp
     assert not (out / CHECKPOINT_FILE).exists()
 
 
+def test_tracking_runs_as_one_stage_without_parameter(cm: CollocationModel, tmp_path) -> None:
+    """``track_dir`` solves the tracking NLP (one stage, no continuation parameter; the
+    plumbing on a tiny mesh) and reports its tracking errors; no checkpoint is left."""
+    from histmuscle.collocation.run import CHECKPOINT_FILE, collocate_to_dir
+    from histmuscle.simulate.jumper import simulate_to_dir
+
+    src = tmp_path / "run"
+    simulate_to_dir("hill", None, 1.0, str(src))
+    out = tmp_path / "track"
+    s = collocate_to_dir("hill", 6, out, cm=cm, track_dir=src, scheme="first_order",
+                         max_iter=3, replay_solution=False)
+    assert s["mode"] == "track" and "continuation" not in s and s["iterations"] == 3
+    assert np.isfinite(s["track_hip_height_rmse_m"]) and s["track_dir"] == str(src)
+    assert (out / "summary.json").exists() and not (out / CHECKPOINT_FILE).exists()
+
+
 def test_collocation_plugin_scales_the_smooth_widths_only() -> None:
     """The smooth plugin's widths times the scale (default SMOOTHING_SCALE); a scale for a
     plugin without widths, or a non-positive one, is refused by name."""
