@@ -1048,6 +1048,10 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
              "linear_solver": "mumps", "hessian_approximation": hessian,
              "mu_strategy": "adaptive", "acceptable_tol": 1e-3, "acceptable_iter": 10,
              "acceptable_obj_change_tol": 1e-4, "nlp_scaling_method": "gradient-based"}
+    if on_iterate is not None and not (isinstance(on_iterate_every, (int, np.integer))
+                                       and on_iterate_every >= 1):
+        raise ValueError(f"on_iterate_every must be a positive whole number of iterations, "
+                         f"got {on_iterate_every!r}")
     if extra:
         ipopt.update(extra)
     if lam0 is not None:

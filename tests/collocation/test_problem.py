@@ -179,6 +179,8 @@ def test_a_resumed_solve_reaches_the_uninterrupted_optimum(cm: CollocationModel)
         if len(states) == 17:  # iterations 0, 5, ..., 80
             raise KeyboardInterrupt
 
+    with pytest.raises(ValueError, match="on_iterate_every"):
+        solve(nlp, on_iterate=states.append, on_iterate_every=0)
     with pytest.raises(KeyboardInterrupt):
         solve_continuation(nlp, (None,), on_progress=stop_at_iteration_80, **kw)
     assert states[-1]["lam"] is not None and 80 < ref.iterations
