@@ -20,7 +20,8 @@ output.
    kinematics and GRF with weight 1, 0.1, 0.01, 0.001, then 0 (the pure problem), each stage
    warm-started from the previous one (straight from the warm start, or ending the
    continuation at 0.01, IPOPT wandered off with huge dual infeasibility; L-BFGS did not
-   converge either);
+   converge either); the iterate and its multipliers are checkpointed into
+   ``out_dir/checkpoint.npz`` as it goes, and ``resume=True`` continues from there;
 3. ``summary.json``, ``kinematics.csv``, ``grf.csv``, ``muscles.csv`` (node values, the
    columns of ``histmuscle simulate``), ``solution.npz`` (every node array, the warm start
    of a finer mesh: ``warm_start_dir``) and, with ``replay_solution``, the optimal excitations
