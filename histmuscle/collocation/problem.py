@@ -1058,44 +1058,39 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
         ipopt.update(IPOPT_DUAL_WARM_START)
     opts: dict[str, Any] = {"expand": expand, "print_time": False, "ipopt": ipopt}
     structured = structured and "structure" in nlp.info
-    watch = on_iterate is not None
     key = repr(sorted((k, repr(v)) for k, v in ipopt.items())) + repr((expand, structured,
-                                                                         jit, watch))
+                                                                         jit))
     cache = nlp.info.setdefault("_solvers", {})
     t0 = time.perf_counter()
     if key not in cache:
-        if watch:
-            sink = _IterateSink(int(nlp.problem["x"].numel()), int(nlp.problem["g"].numel()),
-                                int(nlp.problem["p"].numel()) if "p" in nlp.problem else 0)
-            nlp.info.setdefault("_sinks", {})[key] = sink
-            opts.update(iteration_callback=sink)
+        # every solver gets the sink (idle without on_iterate): one solver per option set
+        sink = _IterateSink(int(nlp.problem["x"].numel()), int(nlp.problem["g"].numel()),
+                            int(nlp.problem["p"].numel()) if "p" in nlp.problem else 0)
+        opts.update(iteration_callback=sink)
         if structured:
             d = nlp.derivatives(jit)
             opts.update(d if hessian == "exact" else {k: d[k] for k in ("jac_g", "grad_f")})
             # nlpsol would still differentiate the whole graph for the final multipliers of
             # the parameters (12 s at 100 nodes); IPOPT's own bound multipliers are kept
             opts.update(no_nlp_grad=True, calc_lam_p=False)
-        cache[key] = ca.nlpsol("colloc", "ipopt", nlp.problem, opts)
-    solver = cache[key]
+        cache[key] = (ca.nlpsol("colloc", "ipopt", nlp.problem, opts), sink)
+    solver, sink = cache[key]
     t_build = time.perf_counter() - t0
     np_ = int(nlp.problem["p"].numel()) if "p" in nlp.problem else 0
     pv = np.zeros(np_) if p is None else np.atleast_1d(np.asarray(p, float))
-    sink = nlp.info.get("_sinks", {}).get(key)
-    if sink is not None:
-        sink.target, sink.every = on_iterate, int(on_iterate_every)
-        sink.count, sink.error = 0, None
+    sink.target, sink.every = on_iterate, int(on_iterate_every)
+    sink.count, sink.error = 0, None
+    duals = {} if lam0 is None else {"lam_x0": lam0[0], "lam_g0": lam0[1]}
     t1 = time.perf_counter()
     try:
-        duals = {} if lam0 is None else {"lam_x0": lam0[0], "lam_g0": lam0[1]}
         with _sigint_noted() as interrupted:
             r = solver(x0=nlp.w0 if w0 is None else w0, lbx=nlp.lbw, ubx=nlp.ubw,
                        lbg=nlp.lbg, ubg=nlp.ubg, p=pv, **duals)
     finally:
-        if sink is not None:
-            sink.target = None
+        sink.target = None
     if interrupted:
         raise KeyboardInterrupt("IPOPT interrupted")
-    if sink is not None and sink.error is not None:
+    if sink.error is not None:
         raise sink.error
     t_solve = time.perf_counter() - t1
     st = solver.stats()

@@ -10,7 +10,7 @@ output.
    ``warm_start_dir`` those of an earlier run. The NLP's own discretised dynamics are then
    integrated node by node for these excitations
    (:func:`histmuscle.collocation.problem.consistent_guess`), the predictive stance ending
-   where they take off on this mesh (:func:`_takeoff_time`), so IPOPT starts feasible; or an
+   where they take off on this mesh (:func:`_takeoff_stance`), so IPOPT starts feasible; or an
    earlier solution of the same plugin is interpolated to the new mesh
    (:func:`interpolated_solution`);
 2. :func:`histmuscle.collocation.problem.build_jump` (predictive: maximum height; with
@@ -98,10 +98,10 @@ TAKEOFF_GRF_BW = 0.05
 this constraint two optima ended the stance mid-push, at 0.8 and 1.4 BW)."""
 TAKEOFF_SEARCH_WINDOW = 0.1
 """A warm start's excitations are integrated this fraction past the run's recorded take-off
-to find where they take off on the mesh (:func:`_takeoff_time`)."""
+to find where they take off on the mesh (:func:`_takeoff_stance`)."""
 TAKEOFF_SEARCH_STEP, TAKEOFF_SEARCH_STEPS = 0.005, 10
 """Then the stance is lengthened by at most this many steps of this fraction while its final
-vertical GRF is above the take-off bound and falls (:func:`_warm_start`)."""
+vertical GRF is above the take-off bound and falls (:func:`_takeoff_stance`)."""
 CONTINUATION_FROM_RUN = (0.001, 0.0)
 """The continuation when warm-started from another run's excitations (a shooting optimum, a
 simulation, another plugin's solution)."""
@@ -362,13 +362,15 @@ def _is_solution(cm: CollocationModel, run_dir: str | Path | None) -> bool:
         return int(np.atleast_2d(z["x"]).shape[0]) == cm.full.layout.size
 
 
-def _takeoff_time(cm: CollocationModel, excitations: Any, T: float, posture: Any,
-                  scheme: Any, mesh: Any, takeoff_N: float) -> float:
-    """The stance duration (s) at which the excitations ``excitations(t_end)`` of a run,
-    integrated on this mesh for :data:`TAKEOFF_SEARCH_WINDOW` longer than its recorded
-    take-off ``T``, first bring the vertical GRF down to ``takeoff_N`` (N) after the
-    countermovement's lowest point, or if they never do, where it is lowest (``T`` if the
-    integration fails).
+def _takeoff_stance(cm: CollocationModel, excitations: Any, T: float, posture: Any,
+                    scheme: Any, mesh: Any, takeoff_N: float) -> tuple[float, dict]:
+    """(stance duration s, consistent guess) for a run's excitations ``excitations(t_end)``
+    whose recorded take-off is ``T``: integrated on this mesh for
+    :data:`TAKEOFF_SEARCH_WINDOW` longer, the stance ends where the vertical GRF first falls
+    to ``takeoff_N`` (N) after the countermovement's lowest point, or if it never does, where
+    it is lowest (``T`` if that integration fails); then it is lengthened in steps of
+    :data:`TAKEOFF_SEARCH_STEP` while its final vertical GRF is above ``takeoff_N`` and
+    falls (the finer mesh of [0, T] can end a bit early).
 
     Why: integrated on the mesh, or by another plugin, a run does not take off when it did:
     the quick study's ``hill_fd_fe`` jump (take-off 0.715 s) with the smooth plugin at 100
@@ -376,15 +378,28 @@ def _takeoff_time(cm: CollocationModel, excitations: Any, T: float, posture: Any
     so its recorded take-off left the guess 0.22 BW and falling back, infeasible (IPOPT
     starts from inf_pr 122); from the other ``hill_fd_fe`` jump it still pushed at 0.077 BW
     (IPOPT spent its first ~125 iterations on that)."""
+    def integrate(t_end: float) -> dict:
+        return consistent_guess(cm, excitations(t_end), t_end, posture, scheme=scheme)
+
     T_long = T * (1.0 + TAKEOFF_SEARCH_WINDOW)
     try:
-        long = consistent_guess(cm, excitations(T_long), T_long, posture, scheme=scheme)
+        long = integrate(T_long)
     except RuntimeError:
-        return T
-    low = int(np.argmin(np.where(mesh.tau * T_long <= T, long["com_y"], np.inf)))
-    grf = long["grf"][1, low:]
-    below = np.flatnonzero(grf <= takeoff_N)
-    return float(mesh.tau[low + (below[0] if below.size else int(np.argmin(grf)))] * T_long)
+        pass
+    else:
+        low = int(np.argmin(np.where(mesh.tau * T_long <= T, long["com_y"], np.inf)))
+        grf = long["grf"][1, low:]
+        below = np.flatnonzero(grf <= takeoff_N)
+        T = float(mesh.tau[low + (below[0] if below.size else int(np.argmin(grf)))] * T_long)
+    guess = integrate(T)
+    for _ in range(TAKEOFF_SEARCH_STEPS):
+        if guess["grf"][1, -1] <= takeoff_N:
+            break
+        longer = integrate(T * (1.0 + TAKEOFF_SEARCH_STEP))
+        if longer["grf"][1, -1] >= guess["grf"][1, -1]:
+            break
+        T, guess = T * (1.0 + TAKEOFF_SEARCH_STEP), longer
+    return T, guess
 
 
 def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
@@ -393,9 +408,7 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
                 takeoff_N: float | None = None) -> tuple[dict, dict]:
     """(consistent guess, info) -- see the module docstring. For the predictive problem
     (``ref`` None) the stance of the excitations ends where their integration takes off
-    (:func:`_takeoff_time`), lengthened if need be in steps of :data:`TAKEOFF_SEARCH_STEP`
-    while that lowers the final vertical GRF and it is above ``takeoff_N`` (N), the
-    take-off constraint's bound."""
+    below ``takeoff_N`` (N), the take-off constraint's bound (:func:`_takeoff_stance`)."""
     from histmuscle.simulate.jumper import simulate_jump
 
     info: dict[str, Any] = {}
@@ -439,18 +452,10 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
         info["warm_start"] = "default excitations (hill forward simulation)"
     t0 = time.perf_counter()
     if ref is None and takeoff_N is not None:
-        T = _takeoff_time(cm, excitations, T, posture, scheme, mesh, takeoff_N)
-    guess = consistent_guess(cm, excitations(T), T, posture, scheme=scheme)
-    if ref is None and takeoff_N is not None:
-        for _ in range(TAKEOFF_SEARCH_STEPS):  # the finer mesh of [0, T] can end a bit early
-            if guess["grf"][1, -1] <= takeoff_N:
-                break
-            T_next = T * (1.0 + TAKEOFF_SEARCH_STEP)
-            longer = consistent_guess(cm, excitations(T_next), T_next, posture, scheme=scheme)
-            if longer["grf"][1, -1] >= guess["grf"][1, -1]:
-                break
-            T, guess = T_next, longer
+        T, guess = _takeoff_stance(cm, excitations, T, posture, scheme, mesh, takeoff_N)
         info["warm_start_final_grf_bw"] = float(guess["grf"][1, -1] / (cm.mass_kg * G))
+    else:
+        guess = consistent_guess(cm, excitations(T), T, posture, scheme=scheme)
     info["warm_start_integration_s"] = time.perf_counter() - t0
     return guess, info
 

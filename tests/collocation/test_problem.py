@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 
 import numpy as np
 import pytest
@@ -42,6 +43,23 @@ def cm_surrogate(tmp_path_factory: pytest.TempPathFactory) -> CollocationModel:
     sur = fit_path_surrogates(body, table, MusclePaths(body, table), seed=0,
                               cache_path=tmp_path_factory.mktemp("sur") / "paths.npz")
     return CollocationModel("hill", body=body, table=table, paths=sur)
+
+
+@pytest.fixture(scope="module")
+def _default_jump_once(tmp_path_factory: pytest.TempPathFactory) -> tuple:
+    from histmuscle.simulate.jumper import simulate_to_dir
+
+    run = tmp_path_factory.mktemp("default_jump") / "run"
+    return run, simulate_to_dir("hill", None, 1.0, str(run))
+
+
+@pytest.fixture
+def default_jump(_default_jump_once: tuple, tmp_path) -> tuple:
+    """(folder, summary) of a private copy of ``histmuscle simulate``'s default jump (hill,
+    1 s; simulated once per module): a warm start or tracking reference to edit freely."""
+    src, summary = _default_jump_once
+    shutil.copytree(src, tmp_path / "run")
+    return tmp_path / "run", dict(summary)
 
 
 def _random_states(cm: CollocationModel, rng: np.random.Generator):
@@ -330,15 +348,14 @@ def test_replay_excitation_is_the_backward_euler_hold(cm: CollocationModel) -> N
     assert np.allclose(f(1.0), u[-1, cm.group_index])
 
 
-def test_warm_start_from_a_previous_run_is_feasible(cm: CollocationModel, tmp_path) -> None:
+def test_warm_start_from_a_previous_run_is_feasible(cm: CollocationModel, default_jump,
+                                                    tmp_path) -> None:
     """``warm_start_dir``: the excitations and take-off time of an earlier run's folder (here a
     forward simulation written by ``histmuscle simulate``), integrated at another node count,
     start the NLP feasible; a folder without excitations is refused by name."""
     from histmuscle.collocation.run import DEFAULT_SCHEME, _warm_start
-    from histmuscle.simulate.jumper import simulate_to_dir
 
-    run = tmp_path / "run"
-    summary = simulate_to_dir("hill", None, 1.0, str(run))
+    run, summary = default_jump
     post = standing_posture()
     N = 40  # KINSOL needs h below ~30 ms on the stiff contact
     g, info = _warm_start(cm, N, post, DEFAULT_SCHEME, None, None, warm_start_dir=run)
@@ -358,7 +375,7 @@ def test_warm_start_from_a_previous_run_is_feasible(cm: CollocationModel, tmp_pa
         _warm_start(cm, N, post, DEFAULT_SCHEME, None, None, warm_start_dir=bare)
 
 
-def test_warm_start_ends_where_its_integration_takes_off(cm: CollocationModel,
+def test_warm_start_ends_where_its_integration_takes_off(cm: CollocationModel, default_jump,
                                                         tmp_path) -> None:
     """A run whose recorded take-off is off (moved back to where the simulated vertical GRF
     was still 0.2 BW, or 40 ms into the flight) gives a predictive warm start whose stance
@@ -366,10 +383,8 @@ def test_warm_start_ends_where_its_integration_takes_off(cm: CollocationModel,
     take-off constraint evaluates it, is below the threshold, and both stances end within a
     mesh interval of the forward simulator's take-off."""
     from histmuscle.collocation.run import DEFAULT_SCHEME, _warm_start, read_csv
-    from histmuscle.simulate.jumper import simulate_to_dir
 
-    run = tmp_path / "run"
-    summary = simulate_to_dir("hill", None, 1.0, str(run))
+    run, summary = default_jump
     grf = read_csv(run / "grf.csv")
     weight = summary["body_mass_kg"] * 9.80665
     t_off = summary["takeoff_time_s"]
@@ -465,7 +480,7 @@ def test_a_warm_start_keeps_the_standing_posture_of_its_run(tmp_path) -> None:
     assert _posture_args(tmp_path) == {"knee_flexion_rad": 0.3}
 
 
-def test_collocate_runs_the_first_order_presolve_then_radau(cm: CollocationModel,
+def test_collocate_runs_the_first_order_presolve_then_radau(cm: CollocationModel, default_jump,
                                                             tmp_path) -> None:
     """The default pipeline on a tiny mesh (a few IPOPT iterations, the plumbing only): the
     first-order problem on the same nodes is solved into ``first_order/``, the radau2 problem
@@ -474,10 +489,8 @@ def test_collocate_runs_the_first_order_presolve_then_radau(cm: CollocationModel
     import json
 
     from histmuscle.collocation.run import CONTINUATION_FROM_SOLUTION, collocate_to_dir
-    from histmuscle.simulate.jumper import simulate_to_dir
 
-    run = tmp_path / "run"
-    simulate_to_dir("hill", None, 1.0, str(run))
+    run = default_jump[0]
     (run / "best_posture.json").write_text(json.dumps({"hip_flexion_rad": 0.15,
                                                        "knee_flexion_rad": 0.25}))
     out = tmp_path / "colloc"
@@ -494,18 +507,16 @@ def test_collocate_runs_the_first_order_presolve_then_radau(cm: CollocationModel
     assert s["standing_posture"] == {"hip_flexion_rad": 0.15, "knee_flexion_rad": 0.25}
 
 
-def test_collocate_checkpoints_and_resumes_where_it_stopped(cm: CollocationModel, tmp_path,
-                                                           monkeypatch) -> None:
+def test_collocate_checkpoints_and_resumes_where_it_stopped(cm: CollocationModel, default_jump,
+                                                           tmp_path, monkeypatch) -> None:
     """An interrupted run (Ctrl-C arrives as a KeyboardInterrupt) leaves OUT/checkpoint.npz;
     ``resume=True`` solves only the unfinished stage, from exactly the saved iterate, and
     removes the checkpoint once the results are written; a checkpoint of another problem is
     refused by name."""
     from histmuscle.collocation import problem, run
     from histmuscle.collocation.run import CHECKPOINT_FILE, CONTINUATION_FROM_RUN
-    from histmuscle.simulate.jumper import simulate_to_dir
 
-    src = tmp_path / "run"
-    simulate_to_dir("hill", None, 1.0, str(src))
+    src = default_jump[0]
     out = tmp_path / "colloc"
     args = dict(cm=cm, warm_start_dir=src, scheme="first_order", max_iter=8,
                 replay_solution=False)
@@ -547,16 +558,14 @@ def test_collocate_checkpoints_and_resumes_where_it_stopped(cm: CollocationModel
         run.collocate_to_dir("hill", 6, out, resume=True, **args)
 
 
-def test_resume_reuses_a_finished_first_order_presolve(cm: CollocationModel, tmp_path,
+def test_resume_reuses_a_finished_first_order_presolve(cm: CollocationModel, default_jump, tmp_path,
                                                        monkeypatch) -> None:
     """Interrupted in the radau2 stage, the default pipeline resumes there: the finished
     first-order presolve (its files and summary) is not solved again."""
     from histmuscle.collocation import run
     from histmuscle.collocation.run import CHECKPOINT_FILE
-    from histmuscle.simulate.jumper import simulate_to_dir
 
-    src = tmp_path / "run"
-    simulate_to_dir("hill", None, 1.0, str(src))
+    src = default_jump[0]
     out = tmp_path / "colloc"
     args = dict(cm=cm, warm_start_dir=src, max_iter=3, replay_solution=False)
     save = run._save_checkpoint
@@ -581,14 +590,13 @@ def test_resume_reuses_a_finished_first_order_presolve(cm: CollocationModel, tmp
     assert not (out / CHECKPOINT_FILE).exists()
 
 
-def test_tracking_runs_as_one_stage_without_parameter(cm: CollocationModel, tmp_path) -> None:
+def test_tracking_runs_as_one_stage_without_parameter(cm: CollocationModel, default_jump,
+                                                      tmp_path) -> None:
     """``track_dir`` solves the tracking NLP (one stage, no continuation parameter; the
     plumbing on a tiny mesh) and reports its tracking errors; no checkpoint is left."""
     from histmuscle.collocation.run import CHECKPOINT_FILE, collocate_to_dir
-    from histmuscle.simulate.jumper import simulate_to_dir
 
-    src = tmp_path / "run"
-    simulate_to_dir("hill", None, 1.0, str(src))
+    src = default_jump[0]
     out = tmp_path / "track"
     s = collocate_to_dir("hill", 6, out, cm=cm, track_dir=src, scheme="first_order",
                          max_iter=3, replay_solution=False)
