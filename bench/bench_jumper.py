@@ -2,8 +2,10 @@
 
 Run: ``OPENBLAS_NUM_THREADS=1 python bench/bench_jumper.py [--duration 1.0] [--profile]``.
 For the default jump on one core, per plugin and engine (``cvodes``: the compiled graph and
-SUNDIALS CVODES at its default tolerance; ``pinocchio``: ``pin.aba`` + numpy + scipy BDF at
-its default): integration wall time, real-time factor, RHS and Jacobian evaluations, steps
+SUNDIALS CVODES; ``radau``: the compiled graph and its sparse Jacobian, scipy's Radau IIA;
+``pinocchio``: ``pin.aba`` + numpy + scipy BDF; each at its default tolerance; ``+jit``: the
+graph compiled to C), the fastest of ``--repeat`` runs: integration wall time, real-time
+factor, RHS and Jacobian evaluations, steps
 (grid intervals for cvodes), discrete events (and null crossings), solver (re)starts (events
 that changed the dynamics; the others keep the solver going), the ratio to ``hill`` on the
 same engine, and the largest centre-of-mass deviation from a reference run of the same
@@ -54,13 +56,15 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=1.0)
     ap.add_argument("--profile", action="store_true")
     ap.add_argument("--plugins", default="hill,hill_fd,hill_fd_fe,hill_fd_fe_smooth")
-    ap.add_argument("--engines", default="cvodes,pinocchio")
+    ap.add_argument("--engines", default="cvodes,radau,pinocchio")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="runs per plugin and engine; the table shows the fastest")
     ap.add_argument("--ref-rtol", type=float, default=1e-9)
     ap.add_argument("--no-apex", action="store_true", help="run the full duration")
     ap.add_argument("--jit-plugins", default="hill,hill_fd_fe",
-                    help="plugins also run with the graph compiled to C (cvodes+jit; ~70-90 s "
-                         "compile each the first time, then from the disk cache; not timed); "
-                         "empty to skip")
+                    help="plugins also run with the graph compiled to C (cvodes+jit, "
+                         "radau+jit; ~70-90 s compile each the first time, then from the disk "
+                         "cache; not timed); empty to skip")
     args = ap.parse_args()
     apex = not args.no_apex
     standing_posture()  # solve (and cache) the posture outside the timings
@@ -74,14 +78,18 @@ def main() -> None:
         ref = run(plugin, args.duration, "cvodes", args.ref_rtol, 0.1 * args.ref_rtol, apex)
         engines = args.engines.split(",")
         if plugin in args.jit_plugins.split(","):
-            engines.append("cvodes+jit")
+            engines += [f"{e}+jit" for e in engines if e != "pinocchio"]
         for engine in engines:
-            jit = engine == "cvodes+jit"
+            base, jit = engine.removesuffix("+jit"), engine.endswith("+jit")
             if jit:  # compile outside the timing
                 t1 = time.perf_counter()
-                jumper(plugin).compiled(jit=True).integrator(1e-4, 1e-5)
+                c = jumper(plugin).compiled(jit=True)
+                c.integrator(1e-4, 1e-5)
+                c.jacobian_function()
                 builds.append((f"{plugin} (jit)", 0.0, time.perf_counter() - t1))
-            tr = run(plugin, args.duration, "cvodes" if jit else engine, apex=apex, jit=jit)
+            trs = [run(plugin, args.duration, base, apex=apex, jit=jit)
+                   for _ in range(args.repeat)]
+            tr = min(trs, key=lambda r: r.wall_time_s)
             n = min(len(tr.time_s), len(ref.time_s)) - 1  # common output times
             dev = float(np.max(np.linalg.norm(tr.com_m[:n] - ref.com_m[:n], axis=1)))
             rows.append((plugin, engine, float(tr.time_s[-1]), tr.wall_time_s, tr.n_rhs,
@@ -101,6 +109,15 @@ def main() -> None:
               f"{r[10]:10.2f}")
     if "cvodes" in hill and "pinocchio" in hill:
         print(f"hill: cvodes is {hill['pinocchio'] / hill['cvodes']:.1f}x faster than pinocchio")
+    for jit in ("", "+jit"):  # each plugin on its fastest engine against hill on its fastest
+        best = {}
+        for r in rows:
+            if r[1].endswith("+jit") == bool(jit) and (r[0] not in best or r[3] < best[r[0]][3]):
+                best[r[0]] = r
+        if "hill" in best and len(best) > 1:
+            print(f"fastest engine{' (compiled to C)' if jit else ''} per plugin: " + ", ".join(
+                f"{k} {r[1]} {r[3]:.3f} s ({r[3] / best['hill'][3]:.2f}x hill)"
+                for k, r in best.items()))
     print("\nbuild (once per process and plugin): graph s, graph + integrators s")
     for b in builds:
         print(f"  {b[0]:<18} {b[1]:6.2f} {b[2]:6.2f}")

@@ -38,6 +38,9 @@ class MathNamespace:
     """``where(condition, if_true, if_false)``, elementwise."""
     const: Callable[[Any], Any]
     """Turn a parameter array into something that combines elementwise with the variables."""
+    stack: Callable[[list[Any]], Any]
+    """Rows of equal length into one array: (k, n) for numpy, a column (row after row) for
+    CasADi."""
 
     def clip(self, x: Any, lo: Any, hi: Any) -> Any:
         return self.fmin(self.fmax(x, lo), hi)
@@ -68,6 +71,7 @@ NUMPY = MathNamespace(
     fmin=np.minimum,
     where=np.where,
     const=_np_const,
+    stack=lambda rows: np.vstack(np.broadcast_arrays(*rows)),
 )
 
 
@@ -96,4 +100,5 @@ def casadi_namespace() -> MathNamespace:
         fmin=ca.fmin,
         where=where,
         const=const,
+        stack=lambda rows: ca.vertcat(*rows),
     )

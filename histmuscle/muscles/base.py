@@ -139,9 +139,12 @@ class MuscleModel:
         return {}
 
     def switching_functions(
-        self, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
-    ) -> np.ndarray | None:
-        """Array (k, n) whose sign changes mark discrete events; None for no events."""
+        self, m: MathNamespace, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
+    ) -> Any:
+        """``m.stack`` of k rows over the MTUs whose sign changes mark discrete events; None
+        for no events. Written against ``m`` so that the compiled engine evaluates them in its
+        graph. A row may depend on ``d``: one that cannot change anything in the current
+        discrete state should be held at a constant sign (each crossing costs a search)."""
         return None
 
     def update_discrete(

@@ -101,9 +101,9 @@ class HillFD(MuscleModel):
         }
 
     def switching_functions(
-        self, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
-    ) -> np.ndarray | None:
-        return np.atleast_2d(s.activation - self.options["active_threshold"])
+        self, m: MathNamespace, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
+    ) -> Any:
+        return m.stack([s.activation - self.options["active_threshold"]])
 
     def update_discrete(
         self, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping

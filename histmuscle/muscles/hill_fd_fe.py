@@ -7,8 +7,9 @@ Forces are normalised by Fmax, lengths by l_opt (the paper's rest length L0):
   2009). The stretch is measured on the MTU, as the experiments report it.
 - FE_res = min(a dL^2 + b dL + c, cap(L)), with cap = inf for L > 1 (Eq. 1a), 0.03 F for
   0.85 < L <= 1 (Eq. 1b), 0.01 F below (Eq. 1c); L the normalised fibre length and F the
-  isometric Hill force a f_L. The limb changes only once L is 0.005 past a boundary
-  (hysteresis; the paper's discontinuity otherwise traps the fibre at L = 1). The min() is
+  isometric Hill force a f_L. The limb is set from L when a stretch starts, and then changes
+  only once L is 0.005 past a boundary (hysteresis; the paper's discontinuity otherwise traps
+  the fibre at L = 1). The min() is
   the paper's "FE_res grows along Eq. 1a until it reaches the 3 % or 1 % target".
 - FE_dyn = 2.0 FE_res (Eq. 2) while the active MTU lengthens.
 - FE_trans = A exp(k t) (default) or max(A (1 + k t), 0) (option ``fe_transient_form``), with
@@ -148,17 +149,27 @@ class HillFDFE(HillFD):
     ) -> tuple[Any, Any]:
         return self.enhancement(m, p, s, d), self.depression(m, s, h)
 
-    # --- discrete events (numpy) ---------------------------------------------------------
+    # --- discrete events ----------------------------------------------------------------
     def switching_functions(
-        self, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
-    ) -> np.ndarray | None:
+        self, m: MathNamespace, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
+    ) -> Any:
+        # Rows that cannot change anything are held at a constant sign: the velocity rows of
+        # an inactive muscle (it stays in phase NONE whatever it does; when it activates the
+        # activation row crosses at the same time), the shortening row and the limb rows before
+        # a stretch (the limb is set when a stretch starts). Without the holds, 2/3 of the
+        # crossings in the default jump changed nothing or only an unused limb.
         o = self.options
-        tol = o["velocity_tolerance_lopt_per_s"] * p.l_opt_m
+        tol = o["velocity_tolerance_lopt_per_s"] * m.const(p.l_opt_m)
         v, lm, hy = s.v_mtu_m_per_s, s.fibre_length, o["fe_limb_hysteresis"]
+        active = s.activation - o["active_threshold"]
+        tracked = d["fe_phase"] != NONE
         edges = (1.0 + hy, 1.0 - hy, o["fe_ascending_limit"] + hy, o["fe_ascending_limit"] - hy)
-        return np.vstack(
-            [v - tol, v + tol, s.activation - o["active_threshold"], *(lm - e for e in edges)]
-        )
+        return m.stack([
+            m.where(active >= 0.0, v - tol, -1.0),
+            m.where(tracked, v + tol, 1.0),
+            active,
+            *(m.where(tracked, lm - e, 1.0) for e in edges),
+        ])
 
     def update_discrete(
         self, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
@@ -175,8 +186,13 @@ class HillFDFE(HillFD):
             np.where(v > tol, STRETCHING, np.where(phase != NONE, AFTER_STRETCH, NONE)),
         )
         d = {k: np.array(val, dtype=float, copy=True) for k, val in d.items()}
-        d["fe_limb"] = self._limb(s.fibre_length, d["fe_limb"])
         starts = (new == STRETCHING) & (phase == NONE)
+        # The limb of Eqs. 1a-1c: at a stretch's start from the fibre length, then with the
+        # hysteresis; before a stretch it is not used (held at ASCENDING).
+        lm = np.broadcast_to(s.fibre_length, phase.shape)
+        limb = np.where(starts, self._limb(lm, d["fe_limb"], 0.0),
+                        self._limb(lm, d["fe_limb"], o["fe_limb_hysteresis"]))
+        d["fe_limb"] = np.where(new == NONE, ASCENDING, limb)
         d["fe_start_length_m"] = np.where(starts, s.l_mtu_m, d["fe_start_length_m"])
         ends = (new == AFTER_STRETCH) & (phase == STRETCHING)
         if ends.any():
@@ -203,9 +219,9 @@ class HillFDFE(HillFD):
             out[k][~after] = 0.0
         return out
 
-    def _limb(self, lm: np.ndarray, old: np.ndarray) -> np.ndarray:
-        """Limb of the force-length curve, changed only past +-hysteresis of a boundary."""
-        hy, low = self.options["fe_limb_hysteresis"], self.options["fe_ascending_limit"]
+    def _limb(self, lm: np.ndarray, old: np.ndarray, hy: float) -> np.ndarray:
+        """Limb of the force-length curve, changed only past +-``hy`` of a boundary."""
+        low = self.options["fe_ascending_limit"]
         up = np.where(lm > 1.0 + hy, DESCENDING, np.where(lm > low + hy, PLATEAU, ASCENDING))
         down = np.where(lm < low - hy, ASCENDING, np.where(lm < 1.0 - hy, PLATEAU, DESCENDING))
         return np.maximum(np.minimum(old, down), up)

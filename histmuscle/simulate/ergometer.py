@@ -201,7 +201,7 @@ def run_ergometer(
 
     def switching(t: float, y: np.ndarray, d: dict) -> np.ndarray | None:
         s, x = ctx(t, y)
-        g = model.switching_functions(params, s, x, d)
+        g = model.switching_functions(m, params, s, x, d)
         return None if g is None else g.ravel()
 
     def update(t: float, y: np.ndarray, d: dict):

@@ -79,6 +79,7 @@ def integrate_hybrid(
     skip_null_events: bool = False,
     warm_restart: bool = False,
     crossing: str = "bisection",
+    coalesce_s: float = 0.0,
 ) -> HybridSolution:
     """Integrate from ``t_eval[0]`` to ``t_eval[-1]``, returning the states at ``t_eval``.
 
@@ -90,11 +91,14 @@ def integrate_hybrid(
     output times up to it, with the state at ``t_terminal`` appended as the last row.
 
     ``method``: a scipy method name, or a factory ``method(fun, t0, y0, t_bound, discrete=d,
-    rtol=, atol=, max_step=, ...)`` returning an object with scipy ``OdeSolver``'s stepping
-    attributes (as :meth:`histmuscle.simulate.compiled.CompiledJumper.stepper` does).
+    rtol=, atol=, max_step=, ...)`` (also ``jac=`` if the system has one) returning an object
+    with scipy ``OdeSolver``'s stepping attributes (as
+    :meth:`histmuscle.simulate.compiled.CompiledJumper.stepper` does).
     ``skip_null_events`` / ``warm_restart``: see the module docstring. ``crossing``:
     ``"bisection"`` or ``"illinois"`` (regula falsi on the switching values, bracketing to the
-    same tolerance in a few evaluations instead of ~30).
+    same tolerance in a few evaluations instead of ~30). ``coalesce_s``: crossings that follow
+    the first one within this time are handled by the same update, ``coalesce_s`` after it
+    (the two legs of a symmetric jump cross within rounding of each other: one event, not two).
     """
     if crossing not in ("bisection", "illinois"):
         raise ValueError(f"unknown crossing locator {crossing!r}; 'bisection' or 'illinois'")
@@ -157,7 +161,7 @@ def integrate_hybrid(
 
             kwargs: dict[str, Any] = {"rtol": rtol, "atol": atol, "max_step": max_step}
             warm = warm_restart and h_last is not None
-            if system.jac is not None and method in ("BDF", "Radau", "LSODA"):
+            if system.jac is not None and (custom or method in ("BDF", "Radau", "LSODA")):
                 kwargs["jac"] = _jac_wrapper(system.jac, d, t_cap, last_jac,
                                              reuse_first=warm and last_jac[0] is not None)
             if warm and method != "LSODA":
@@ -187,6 +191,9 @@ def integrate_hybrid(
                 while g_lo is not None and np.any(g_new != g_lo):
                     t_hi = _first_crossing(system, dense, d, g_lo, t_lo, solver.t, regula_falsi,
                                            v_lo, v_new)
+                    if coalesce_s > 0.0:
+                        t_hi = _coalesce(system, dense, d, g_lo, t_hi,
+                                         min(t_hi + coalesce_s, solver.t))
                     y_hi = dense(t_hi)
                     y2, d2 = system.update(t_hi, y_hi, d)
                     if skip_null_events and _unchanged(y_hi, y2, d, d, null_tol):  # y kept
@@ -334,6 +341,17 @@ def _values(g: np.ndarray | None) -> np.ndarray | None:
 
 def _signs(g: np.ndarray | None) -> np.ndarray | None:
     return None if g is None else np.asarray(g).ravel() > 0.0
+
+
+def _coalesce(system: HybridSystem, dense: Callable[[float], np.ndarray], d: Discrete,
+              g_lo: np.ndarray, t_hi: float, t_join: float) -> float:
+    """``t_join`` if every switching function crossed at ``t_hi`` is still crossed there and
+    more have joined them; else ``t_hi``."""
+    if t_join <= t_hi:
+        return t_hi
+    at_hi = _signs(system.switching(t_hi, dense(t_hi), d)) != g_lo
+    at_join = _signs(system.switching(t_join, dense(t_join), d)) != g_lo
+    return t_join if at_join[at_hi].all() and at_join.sum() > at_hi.sum() else t_hi
 
 
 def _first_crossing(

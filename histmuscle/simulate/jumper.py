@@ -63,6 +63,7 @@ __all__ = [
     "DEFAULT_EXCITATIONS",
     "ENGINES",
     "JointPassive",
+    "auto_engine",
     "Jumper",
     "Trajectory",
     "build_jumper",
@@ -71,8 +72,16 @@ __all__ = [
 ]
 
 DEFAULT_EXCITATIONS = DATA_DIR / "default_excitations.json"
-ENGINES = ("cvodes", "pinocchio")
+ENGINES = ("cvodes", "radau", "pinocchio")
+# Default relative tolerances (absolute: a tenth, scaled per state by Jumper.atol): each keeps
+# the default jump's centre of mass within 0.2 mm of a CVODES run at rtol 1e-9
+# (bench/bench_jumper.py). Radau is as accurate at 1e-3, but there the FE phase switches
+# chatter on the velocity dead band in rougher jumps (2-3x the events, 10x the time).
+_DEFAULT_RTOL = {"cvodes": 1e-4, "radau": 1e-4, "pinocchio": 1e-5}
 _NQ = 13
+# Crossings this close after an event are handled with it (fast_events): the legs of a
+# symmetric jump cross within rounding of each other. Far below what the integrators resolve.
+_COALESCE_S = 1e-8
 _TAKEOFF_FORCE_N = 1.0  # total vertical GRF below which the body counts as airborne
 
 
@@ -390,7 +399,7 @@ class Jumper:
         if fast and self.compiled().has_switching:
             return self.compiled().switching(t, y, d)
         s, x = self._context(t, y, fast)
-        g = self.plugin.switching_functions(self.params, s, x, d)
+        g = self.plugin.switching_functions(NUMPY, self.params, s, x, d)
         return None if g is None else np.asarray(g).ravel()
 
     def update(self, t: float, y: np.ndarray, d: dict, fast: bool = False
@@ -515,6 +524,17 @@ def build_jumper(muscle_model: str | MuscleModel, **kwargs: Any) -> Jumper:
 from histmuscle.simulate.results import Trajectory  # noqa: E402  (after Jumper, avoids cycle)
 
 
+def auto_engine(jumper: Jumper) -> str:
+    """The engine ``"auto"`` takes: the compiled graph where it applies (an excitation pattern,
+    every force on), else pinocchio; on the graph radau for plugins with discrete history
+    states (each of their ~50 events per jump restarts CVODES cold: hill_fd_fe 0.5 s on radau,
+    1.0 s on cvodes), cvodes for the others (hill_fd 0.34 against 0.51 s;
+    ``bench/bench_jumper.py``)."""
+    if not jumper.compilable:
+        return "pinocchio"
+    return "radau" if jumper.plugin.discrete_states else "cvodes"
+
+
 def simulate(
     jumper: Jumper,
     y0: np.ndarray,
@@ -537,11 +557,14 @@ def simulate(
 
     ``engine``: ``"cvodes"`` integrates the right-hand side compiled into one CasADi graph with
     SUNDIALS CVODES (:mod:`histmuscle.simulate.compiled`; needs an :class:`ExcitationPattern`
-    and all force sources on; ``method`` is ignored); ``"pinocchio"`` evaluates it with
+    and all force sources on; ``method`` is ignored); ``"radau"``: the same graph and its
+    sparse Jacobian, integrated by scipy's Radau IIA (one-step, so an event costs no cold
+    restart; where its steps collapse the segment goes on with CVODES,
+    :class:`~histmuscle.simulate.compiled.RadauStepper`); ``"pinocchio"`` evaluates it with
     ``pin.aba`` and numpy and integrates with scipy's ``method`` (the reference); ``"auto"``
-    (default) takes cvodes where it applies, else pinocchio. Default tolerances: ``rtol`` 1e-4,
-    ``atol`` 1e-5 for cvodes (centre of mass within 0.11 mm of an rtol 1e-9 run of the default
-    jump), 1e-5 / 1e-6 for pinocchio.
+    (default): :func:`auto_engine`. Default tolerances (``_DEFAULT_RTOL``; ``atol`` a
+    tenth): 1e-4 for cvodes and radau, 1e-5 for pinocchio (centre of mass of the default jump
+    within 0.2 mm of an rtol 1e-9 run).
 
     ``fast_events``: at discrete-history events skip crossings whose update changes nothing,
     keep the solver going across updates of discrete states the dynamics ignore
@@ -560,26 +583,38 @@ def simulate(
     if engine not in (*ENGINES, "auto"):
         raise ValueError(f"unknown engine {engine!r}; choose from {(*ENGINES, 'auto')}")
     if engine == "auto":
-        engine = "cvodes" if jumper.compilable else "pinocchio"
-    compiled = engine == "cvodes"
-    rtol = (1e-4 if compiled else 1e-5) if rtol is None else float(rtol)
-    atol = (1e-5 if compiled else 1e-6) if atol is None else float(atol)
+        engine = auto_engine(jumper)
+    compiled = engine in ("cvodes", "radau")
+    if compiled and not jumper.compilable:
+        jumper.compiled()  # raises, naming what the compiled engines need
+    rtol = _DEFAULT_RTOL[engine] if rtol is None else float(rtol)
+    atol = 0.1 * rtol if atol is None else float(atol)
     n_out = int(np.floor(duration_s / output_dt_s + 1e-9))
     t_eval = np.linspace(0.0, n_out * output_dt_s, n_out + 1)
     if t_eval[-1] < duration_s - 1e-12:
         t_eval = np.append(t_eval, duration_s)
-    jac = jumper.jacobian if (use_jacobian and method in ("BDF", "Radau")) else None
-    if compiled:  # built (graph, integrator) before the clock starts; kept on the jumper
-        stepper: Any = jumper.compiled(jit).stepper(max_step_s=max_step)
-        jumper.compiled().integrator(rtol, atol)
-    if compiled:
-        system = HybridSystem(jumper.rhs, partial(jumper.switching, fast=True),
-                              partial(jumper.update, fast=True), None, jumper.same_dynamics)
-    else:
-        system = HybridSystem(jumper.rhs, jumper.switching, jumper.update, jac,
+    switching, update = jumper.switching, jumper.update
+    if compiled:  # the graph (and CVODES) built before the clock starts; kept on the jumper
+        c = jumper.compiled(jit)
+        switching, update = partial(switching, fast=True), partial(update, fast=True)
+    if engine == "cvodes":
+        method: Any = c.stepper(max_step_s=max_step)
+        c.integrator(rtol, atol)
+        system = HybridSystem(jumper.rhs, switching, update, None, jumper.same_dynamics)
+    elif engine == "radau":
+        from histmuscle.simulate.compiled import RadauStepper
+
+        method = partial(RadauStepper, compiled=c)
+        c.jacobian_function()
+        c.integrator(rtol, atol)  # the fallback
+        system = HybridSystem(c.ode_rhs, switching, update, c.ode_jacobian,
                               jumper.same_dynamics)
+    else:
+        jac = jumper.jacobian if (use_jacobian and method in ("BDF", "Radau")) else None
+        system = HybridSystem(jumper.rhs, switching, update, jac, jumper.same_dynamics)
+
     def counts() -> tuple[int, int]:
-        if compiled:  # CVODES's own right-hand-side and Jacobian evaluations
+        if compiled:  # CVODES's own right-hand-side and Jacobian evaluations, or Radau's
             st = jumper.compiled().stats
             return int(st.get("nfevals", 0)), int(st.get("n_call_jacF", 0))
         return jumper.n_rhs, jumper.n_jac
@@ -588,13 +623,13 @@ def simulate(
     wall0 = time.perf_counter()
     try:
         with np.errstate(over="raise", invalid="raise"):
-            sol = integrate_hybrid(system, y0, d0, t_eval,
-                                   method=stepper if compiled else method, rtol=rtol,
+            sol = integrate_hybrid(system, y0, d0, t_eval, method=method, rtol=rtol,
                                    atol=jumper.atol(atol), max_step=max_step,
                                    events=jumper.events(stop_at_apex, fast=compiled,
                                                         collapse_below_m=collapse_below_m),
                                    skip_null_events=fast_events, warm_restart=fast_events,
-                                   crossing="illinois" if fast_events else "bisection")
+                                   crossing="illinois" if fast_events else "bisection",
+                                   coalesce_s=_COALESCE_S if fast_events else 0.0)
     except (RuntimeError, FloatingPointError, ValueError, np.linalg.LinAlgError) as exc:
         raise RuntimeError(f"jumper integration failed ({jumper.plugin.name}): {exc}") from exc
     wall = time.perf_counter() - wall0

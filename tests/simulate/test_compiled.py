@@ -1,4 +1,5 @@
-"""The compiled (CasADi graph + CVODES) engine against the Pinocchio/numpy reference engine."""
+"""The compiled engines (CasADi graph + CVODES or Radau) against the Pinocchio/numpy reference
+engine."""
 
 from __future__ import annotations
 
@@ -38,6 +39,21 @@ def _random_state(j: Jumper, y0: np.ndarray, rng: np.random.Generator) -> np.nda
     return y
 
 
+def _random_discrete(j: Jumper, d0: dict, rng: np.random.Generator) -> dict:
+    """hill_fd_fe: every phase and limb, stretches in progress or ended; else ``d0``."""
+    d = {k: v.copy() for k, v in d0.items()}
+    if "fe_phase" in d:
+        n = j.n_mtu
+        d["fe_phase"] = rng.integers(0, 3, n).astype(float)
+        d["fe_limb"] = rng.integers(0, 3, n).astype(float)
+        d["fe_start_length_m"] = 0.9 * j.paths.table.tendon_slack_m
+        d["fe_stretch_end"] = rng.uniform(0.0, 0.2, n)
+        d["fe_end_time_s"] = np.full(n, 0.1)
+        d["fe_amp"] = rng.uniform(0.0, 0.05, n)
+        assert np.any(d["fe_phase"] == AFTER_STRETCH) and np.any(d["fe_limb"] == DESCENDING)
+    return d
+
+
 @pytest.mark.parametrize("plugin", ["hill", "hill_fd", "hill_fd_fe", "hill_fd_fe_smooth"])
 def test_compiled_rhs_equals_pinocchio_rhs(plugin, posture, pattern):
     rng = np.random.default_rng(3)
@@ -46,16 +62,7 @@ def test_compiled_rhs_equals_pinocchio_rhs(plugin, posture, pattern):
     c = j.compiled()
     for _ in range(3):
         y = _random_state(j, y0, rng)
-        d = {k: v.copy() for k, v in d0.items()}
-        if "fe_phase" in d:  # every phase and limb, a stretch in progress or ended
-            n = j.n_mtu
-            d["fe_phase"] = rng.integers(0, 3, n).astype(float)
-            d["fe_limb"] = rng.integers(0, 3, n).astype(float)
-            d["fe_start_length_m"] = 0.9 * j.paths.table.tendon_slack_m
-            d["fe_stretch_end"] = rng.uniform(0.0, 0.2, n)
-            d["fe_end_time_s"] = np.full(n, 0.1)
-            d["fe_amp"] = rng.uniform(0.0, 0.05, n)
-            assert np.any(d["fe_phase"] == AFTER_STRETCH) and np.any(d["fe_limb"] == DESCENDING)
+        d = _random_discrete(j, d0, rng)
         t = float(rng.uniform(0.0, 0.8))
         ref = j.rhs(t, y, d)
         got = np.array(c.rhs(t, y, c.parameters(d, pattern))).ravel()
@@ -94,10 +101,12 @@ def test_graph_switching_equals_numpy_switching(plugin, posture, pattern):
     ys = [_random_state(j, y0, rng) for _ in range(5)]
     ts = rng.uniform(0.0, 0.8, len(ys))
     for t, y in zip(ts, ys):
-        ref = j.switching(float(t), y, d0)
-        np.testing.assert_allclose(c.switching(float(t), y, d0), ref, rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(j.switching(float(t), y, d0, fast=True), ref, rtol=1e-10,
-                                   atol=1e-12)
+        for d in (d0, _random_discrete(j, d0, rng)):  # hill_fd_fe holds rows by phase
+            ref = j.switching(float(t), y, d)
+            np.testing.assert_allclose(c.switching(float(t), y, d), ref, rtol=1e-10,
+                                       atol=1e-12)
+            np.testing.assert_allclose(j.switching(float(t), y, d, fast=True), ref,
+                                       rtol=1e-10, atol=1e-12)
     c2 = Jumper(plugin, pattern).compiled()  # fresh caches: the block comes from prefill
     n0 = len(c2._sw_cache)
     c2.prefill(np.column_stack(ys), ts, c2.discrete_vector(d0))
@@ -137,19 +146,21 @@ def test_tree_ltdl_solve_equals_dense_solve(posture):
 def test_engines_agree_on_the_default_jump(posture, pattern):
     """Same jump (to the apex) with CVODES at its default tolerance and the reference engine."""
     runs = {}
-    for engine in ("cvodes", "pinocchio"):
+    for engine in ("cvodes", "radau", "pinocchio"):
         j = Jumper("hill", pattern)
         y0, d0 = j.initial_state(posture.q)
         runs[engine] = simulate(j, y0, d0, 1.0, engine=engine,
                                 standing_com_y_m=posture.com_y_m)
-    a, b = runs["cvodes"], runs["pinocchio"]
-    assert a.takeoff_time_s is not None and b.takeoff_time_s is not None
-    assert a.takeoff_time_s == pytest.approx(b.takeoff_time_s, abs=2e-3)
-    n = min(a.time_s.size, b.time_s.size) - 1  # the last row is the apex itself
-    np.testing.assert_array_equal(a.time_s[:n], b.time_s[:n])
-    assert np.max(np.linalg.norm(a.com_m[:n] - b.com_m[:n], axis=1)) < 1e-3
-    assert a.summary()["jump_height_m"] == pytest.approx(b.summary()["jump_height_m"], abs=1e-3)
-    assert a.n_rhs > 0 and a.n_jac > 0
+    b = runs["pinocchio"]
+    for a in (runs["cvodes"], runs["radau"]):
+        assert a.takeoff_time_s is not None and b.takeoff_time_s is not None
+        assert a.takeoff_time_s == pytest.approx(b.takeoff_time_s, abs=2e-3)
+        n = min(a.time_s.size, b.time_s.size) - 1  # the last row is the apex itself
+        np.testing.assert_array_equal(a.time_s[:n], b.time_s[:n])
+        assert np.max(np.linalg.norm(a.com_m[:n] - b.com_m[:n], axis=1)) < 1e-3
+        assert a.summary()["jump_height_m"] == pytest.approx(b.summary()["jump_height_m"],
+                                                             abs=1e-3)
+        assert a.n_rhs > 0 and a.n_jac > 0
 
 
 def test_compiled_engine_keeps_a_symmetric_jump_symmetric(posture, pattern):
@@ -171,26 +182,119 @@ def test_compiled_engine_keeps_a_symmetric_jump_symmetric(posture, pattern):
 
 def test_engines_agree_with_discrete_history_events(posture, pattern):
     runs = {}
-    for engine in ("cvodes", "pinocchio"):
+    for engine in ("cvodes", "radau", "pinocchio"):
         j = Jumper("hill_fd_fe", pattern)
         y0, d0 = j.initial_state(posture.q)
-        runs[engine] = simulate(j, y0, d0, 0.35, engine=engine, stop_at_apex=False)
-    a, b = runs["cvodes"], runs["pinocchio"]
-    assert b.n_discrete_events > 5
-    assert abs(a.n_discrete_events - b.n_discrete_events) <= 2
-    assert np.max(np.linalg.norm(a.com_m - b.com_m, axis=1)) < 1e-3
-    # FE jumps at limb switches: a sample that falls between the two engines' event times
-    # (which differ by far less than an output interval) differs by the jump; all others agree
-    off = np.abs(a.fe_N - b.fe_N) > 0.5
-    assert off.sum() <= 2 * max(a.n_discrete_events, 1) and off.mean() < 1e-3
-    assert np.median(np.abs(a.fe_N - b.fe_N)[b.fe_N > 1.0]) < 0.05
+        runs[engine] = simulate(j, y0, d0, 0.45, engine=engine, stop_at_apex=False)
+    b = runs["pinocchio"]
+    assert b.n_discrete_events > 5 and b.fe_N.max() > 10.0
+    for a in (runs["cvodes"], runs["radau"]):
+        assert abs(a.n_discrete_events - b.n_discrete_events) <= 2
+        assert np.max(np.linalg.norm(a.com_m - b.com_m, axis=1)) < 1e-3
+        # FE jumps at limb switches: a sample that falls between the two engines' event
+        # times (which differ by far less than an output interval) differs by the jump; all
+        # others agree
+        off = np.abs(a.fe_N - b.fe_N) > 0.5
+        assert off.sum() <= 2 * max(a.n_discrete_events, 1) and off.mean() < 1e-3
+        assert np.median(np.abs(a.fe_N - b.fe_N)[b.fe_N > 1.0]) < 0.05
+
+
+def test_radau_jacobian_equals_finite_differences(posture, pattern):
+    """The graph's sparse Jacobian (engine "radau") against central differences of its
+    right-hand side, column by column, at random states and discrete states."""
+    rng = np.random.default_rng(8)
+    j = Jumper("hill_fd_fe", pattern)
+    y0, d0 = j.initial_state(posture.q)
+    c = j.compiled()
+    for _ in range(2):
+        y, d = _random_state(j, y0, rng), _random_discrete(j, d0, rng)
+        y[1] -= 0.005  # feet in contact
+        t = float(rng.uniform(0.0, 0.8))
+        J = c.ode_jacobian(t, y, d).toarray()
+        fd = np.empty_like(J)
+        for k in range(y.size):
+            h = 1e-6 * max(1.0, abs(y[k]))
+            e = np.zeros_like(y)
+            e[k] = h
+            fd[:, k] = (c.ode_rhs(t, y + e, d) - c.ode_rhs(t, y - e, d)) / (2.0 * h)
+        scale = np.abs(fd).max(axis=0, keepdims=True) + 1.0
+        assert np.max(np.abs(J - fd) / scale) < 1e-4  # differencing error ~1e-5
+
+
+def test_held_switching_rows_change_nothing_but_the_crossings(posture, pattern):
+    """hill_fd_fe holds the switching rows that cannot change its state at a constant sign;
+    with every row live the default jump is the same to the integration tolerance (the
+    restarts fall on other steps), with many more crossings to locate."""
+    from histmuscle.muscles.hill_fd_fe import HillFDFE
+
+    class AllRowsLive(HillFDFE):
+        def switching_functions(self, m, p, s, h, d):
+            o = self.options
+            tol = o["velocity_tolerance_lopt_per_s"] * m.const(p.l_opt_m)
+            hy, low = o["fe_limb_hysteresis"], o["fe_ascending_limit"]
+            v, lm = s.v_mtu_m_per_s, s.fibre_length
+            return m.stack([v - tol, v + tol, s.activation - o["active_threshold"],
+                            *(lm - e for e in (1.0 + hy, 1.0 - hy, low + hy, low - hy))])
+
+    runs = {}
+    for plugin in (HillFDFE(), AllRowsLive()):
+        j = Jumper(plugin, pattern)
+        y0, d0 = j.initial_state(posture.q)
+        runs[type(plugin)] = simulate(j, y0, d0, 1.0, engine="radau",
+                                      standing_com_y_m=posture.com_y_m)
+    held, live = runs[HillFDFE], runs[AllRowsLive]
+    assert held.n_discrete_events > 20 and held.fe_N.max() > 100.0
+    assert live.n_null_events > 10 * max(held.n_null_events, 1)
+    n = min(held.time_s.size, live.time_s.size) - 1
+    assert np.max(np.abs(held.com_m[:n] - live.com_m[:n])) < 2e-5  # COM error vs tight: 1e-5
+    assert np.max(np.abs(held.fe_N[:n] - live.fe_N[:n])) < 1.0
+    assert held.summary()["jump_height_m"] == pytest.approx(live.summary()["jump_height_m"],
+                                                            abs=2e-5)
+
+
+def test_radau_engine_is_within_a_millimetre_of_a_tight_reference(posture, pattern):
+    """The default jump with hill_fd_fe: the radau engine at its default tolerance against
+    CVODES at rtol 1e-9 (centre of mass, jump height, discrete events)."""
+    runs = {}
+    for engine, rtol in (("radau", None), ("cvodes", 1e-9)):
+        j = Jumper("hill_fd_fe", pattern)
+        y0, d0 = j.initial_state(posture.q)
+        runs[engine] = simulate(j, y0, d0, 1.0, engine=engine, rtol=rtol,
+                                standing_com_y_m=posture.com_y_m)
+    a, ref = runs["radau"], runs["cvodes"]
+    assert a.engine == "radau" and a.apex_time_s is not None
+    n = min(a.time_s.size, ref.time_s.size) - 1
+    assert np.max(np.linalg.norm(a.com_m[:n] - ref.com_m[:n], axis=1)) < 1e-3
+    assert a.summary()["jump_height_m"] == pytest.approx(ref.summary()["jump_height_m"],
+                                                         abs=1e-3)
+    assert a.n_discrete_events > 20 and a.fe_N.max() > 100.0
+
+
+def test_radau_hands_a_collapsing_segment_to_cvodes(posture, pattern, monkeypatch):
+    """With a floor no Radau step can meet, every segment goes to CVODES after PATIENCE
+    steps; the state carries over, so the jump is CVODES's own to within the tolerance."""
+    from histmuscle.simulate.compiled import RadauStepper
+
+    j = Jumper("hill_fd_fe", pattern)
+    y0, d0 = j.initial_state(posture.q)
+    ref = simulate(j, y0, d0, 1.0, engine="cvodes", standing_com_y_m=posture.com_y_m)
+    monkeypatch.setattr(RadauStepper, "MIN_STEP_S", 1.0)
+    monkeypatch.setattr(RadauStepper, "PATIENCE", 3)
+    j.compiled().stats.clear()
+    tr = simulate(j, y0, d0, 1.0, engine="radau", standing_com_y_m=posture.com_y_m)
+    assert j.compiled().stats["radau_handovers"] >= 5
+    n = min(tr.time_s.size, ref.time_s.size) - 1
+    assert np.max(np.linalg.norm(tr.com_m[:n] - ref.com_m[:n], axis=1)) < 5e-4
+    assert tr.summary()["jump_height_m"] == pytest.approx(ref.summary()["jump_height_m"],
+                                                          abs=5e-4)
 
 
 def test_engine_errors(posture, pattern):
     j = Jumper("hill", lambda t: np.zeros(50))
     y0, d0 = j.initial_state(posture.q)
-    with pytest.raises(ValueError, match="ExcitationPattern"):
-        simulate(j, y0, d0, 0.01, engine="cvodes")
+    for engine in ("cvodes", "radau"):
+        with pytest.raises(ValueError, match="ExcitationPattern"):
+            simulate(j, y0, d0, 0.01, engine=engine)
     with pytest.raises(ValueError, match="unknown engine"):
         simulate(j, y0, d0, 0.01, engine="euler")
     assert not j.compilable and Jumper("hill", pattern).compilable
@@ -219,8 +323,9 @@ def test_jit_compiled_engine_equals_the_virtual_machine(posture, pattern, tmp_pa
         j = Jumper("hill_fd_fe", pattern)
         y0, d0 = j.initial_state(posture.q)
         runs[jit] = simulate(j, y0, d0, 0.3, stop_at_apex=False, jit=bool(jit))
-    assert runs[True].engine == "cvodes"
-    assert len(list(tmp_path.glob("*.casadi"))) == 4  # integrator, probe, switching, rhs
+    assert runs[True].engine == "radau"  # auto, for a plugin with discrete states
+    # probe, switching, rhs, Jacobian and the CVODES fallback
+    assert len(list(tmp_path.glob("*.casadi"))) == 5
     np.testing.assert_allclose(runs[True].com_m, runs[False].com_m, rtol=0, atol=1e-6)
     np.testing.assert_array_equal(runs["cached"].com_m, runs[True].com_m)
     assert runs[True].n_discrete_events == runs[False].n_discrete_events > 5

@@ -199,3 +199,28 @@ def test_update_invisible_to_rhs_keeps_the_solver(method: str) -> None:
         expected = [int(np.sum(t >= t_cross - 1e-9)) for t in t_eval]
         assert [d["count"] for d in sol.discrete] == expected
         assert sol.n_events == 2 and sol.n_restarts == (3 if same is None else 1)
+
+
+@pytest.mark.parametrize("gap", [1e-9, 1e-6])
+def test_coalesce_joins_crossings_within_its_window(gap: float) -> None:
+    """y = t; two switching functions cross at 0.5 and 0.5 + gap (wider than the crossing
+    locator's 1e-10 s). With ``coalesce_s`` 1e-8 s a nanosecond apart is one event, within the
+    window; a microsecond apart stays two events, each at its own time."""
+    def switching(t, y, d):
+        return np.array([y[0] - 0.5, y[0] - 0.5 - gap])
+
+    def update(t, y, d):
+        return y, {"count": int(np.sum(y[0] > 0.5 + np.array([0.0, gap])))}
+
+    system = HybridSystem(lambda t, y, d: np.ones(1), switching, update)
+    t_eval = np.linspace(0.0, 1.0, 11)
+    for coalesce in (0.0, 1e-8):
+        sol = integrate_hybrid(system, np.zeros(1), {"count": 0}, t_eval, method="RK45",
+                               rtol=1e-10, atol=1e-12, coalesce_s=coalesce)
+        joined = coalesce > 0.0 and gap < coalesce
+        assert sol.n_events == (1 if joined else 2)
+        if joined:  # handled at the end of the window
+            assert 0.5 + gap <= sol.event_times[0] <= 0.5 + coalesce + 2e-10
+        else:
+            np.testing.assert_allclose(sol.event_times, [0.5, 0.5 + gap], rtol=0, atol=2e-10)
+        assert sol.discrete[-1]["count"] == 2

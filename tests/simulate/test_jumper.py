@@ -136,8 +136,8 @@ def test_fast_events_agree_with_cold_restarts(posture):
     for fast in (True, False):
         j = Jumper("hill_fd_fe", pattern)
         y0, d0 = j.initial_state(posture.q)
-        runs[fast] = simulate(j, y0, d0, 0.2, stop_at_apex=False, fast_events=fast,
-                              engine="pinocchio")
+        runs[fast] = simulate(j, y0, d0, 0.4, stop_at_apex=False, fast_events=fast,
+                              engine="pinocchio")  # the first stretches start by 0.4 s
     fast, cold = runs[True], runs[False]
     assert fast.n_null_events > 0
     assert fast.n_discrete_events < cold.n_discrete_events
