@@ -322,7 +322,7 @@ def test_jit_compiled_engine_equals_the_virtual_machine(posture, pattern, tmp_pa
     for jit in (False, True, "cached"):
         j = Jumper("hill_fd_fe", pattern)
         y0, d0 = j.initial_state(posture.q)
-        runs[jit] = simulate(j, y0, d0, 0.3, stop_at_apex=False, jit=bool(jit))
+        runs[jit] = simulate(j, y0, d0, 0.45, stop_at_apex=False, jit=bool(jit))
     assert runs[True].engine == "radau"  # auto, for a plugin with discrete states
     # probe, switching, rhs, Jacobian and the CVODES fallback
     assert len(list(tmp_path.glob("*.casadi"))) == 5
