@@ -2,7 +2,8 @@
 
 Run: ``OPENBLAS_NUM_THREADS=1 python bench/bench_jumper.py [--duration 1.0] [--profile]``.
 For the default jump on one core, per plugin and engine (``cvodes``: the compiled graph and
-SUNDIALS CVODES; ``radau``: the compiled graph and its sparse Jacobian, scipy's Radau IIA;
+SUNDIALS CVODES through CasADi; ``sundials``: the compiled graph and its sparse Jacobian as
+callbacks of CVODES through scikit-sundae, warm across discrete events;
 ``pinocchio``: ``pin.aba`` + numpy + scipy BDF; each at its default tolerance; ``+jit``: the
 graph compiled to C), the fastest of ``--repeat`` runs: integration wall time, real-time
 factor, RHS and Jacobian evaluations, steps
@@ -56,14 +57,14 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=1.0)
     ap.add_argument("--profile", action="store_true")
     ap.add_argument("--plugins", default="hill,hill_fd,hill_fd_fe,hill_fd_fe_smooth")
-    ap.add_argument("--engines", default="cvodes,radau,pinocchio")
+    ap.add_argument("--engines", default="cvodes,sundials,pinocchio")
     ap.add_argument("--repeat", type=int, default=3,
                     help="runs per plugin and engine; the table shows the fastest")
     ap.add_argument("--ref-rtol", type=float, default=1e-9)
     ap.add_argument("--no-apex", action="store_true", help="run the full duration")
     ap.add_argument("--jit-plugins", default="hill,hill_fd_fe",
                     help="plugins also run with the graph compiled to C (cvodes+jit, "
-                         "radau+jit; ~70-90 s compile each the first time, then from the disk "
+                         "sundials+jit; ~70-90 s compile each the first time, then from the disk "
                          "cache; not timed); empty to skip")
     args = ap.parse_args()
     apex = not args.no_apex

@@ -193,11 +193,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--excitations", type=Path, default=None,
                    help="excitation JSON (default: data/default_excitations.json)")
     p.add_argument("--duration", type=float, default=1.2, help="simulated time, s")
-    p.add_argument("--engine", choices=("auto", "cvodes", "radau", "pinocchio"), default="auto",
-                   help="cvodes: compiled graph + SUNDIALS CVODES; radau: compiled graph + "
-                        "scipy Radau IIA (fastest with discrete history events); pinocchio: "
-                        "pin.aba + scipy BDF (reference); auto: radau for plugins with "
-                        "discrete history states, else cvodes")
+    p.add_argument("--engine", choices=("auto", "cvodes", "sundials", "pinocchio"),
+                   default="auto",
+                   help="cvodes: compiled graph + CVODES through CasADi; sundials: compiled "
+                        "graph + CVODES through scikit-sundae, warm across discrete history "
+                        "events; pinocchio: pin.aba + scipy BDF (reference); auto: sundials "
+                        "for plugins with discrete history states, else cvodes")
     p.add_argument("--jit", action="store_true", help=_JIT_HELP)
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=cmd_simulate)

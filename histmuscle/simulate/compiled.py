@@ -28,10 +28,9 @@ grid intervals as steps with a cubic Hermite dense output (states and their deri
 both ends). After an event the chunk restarts short and doubles, so little work past an event
 is thrown away.
 
-:class:`RadauStepper` integrates the same graph with scipy's Radau IIA and the graph's sparse
-symbolic Jacobian (engine ``"radau"``): a one-step method, so a discrete event costs it no
-cold restart (CVODES restarts at order 1 with fresh Jacobians after each); where Radau's
-steps collapse it hands the segment to a :class:`CvodesStepper`.
+The same graph's right-hand side and sparse Jacobian also serve
+:func:`histmuscle.simulate.sundials.integrate_warm` (engine ``"sundials"``), which keeps CVODES
+warm across the discrete events that leave the right-hand side continuous.
 
 The plugin's switching functions are traced into the graph too, next to the kinematics, GRF and
 COM that the watched events need: the states of a chunk's grid are probed in one mapped call,
@@ -48,7 +47,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-from scipy import integrate, sparse
+from scipy import sparse
 
 from histmuscle.collocation.symbolic_body import SymbolicBody
 from histmuscle.jit import jit_cached, jit_function
@@ -56,7 +55,7 @@ from histmuscle.maths import NUMPY, casadi_namespace
 from histmuscle.model.excitations import MAX_BURSTS, ExcitationPattern
 from histmuscle.muscles.base import context, mtu_dynamics
 
-__all__ = ["CompiledJumper", "CvodesStepper", "RadauStepper"]
+__all__ = ["CompiledJumper", "CvodesStepper"]
 
 _TWO_PI = 2.0 * np.pi
 
@@ -214,7 +213,6 @@ class CompiledJumper:
                             for b in {self.probe_block, self.K}}
         self._rhs_fast = _Buffered(rhs)
         self._jac: tuple[_Buffered, np.ndarray, np.ndarray] | None = None  # on first use
-        self._p_for: tuple[dict, np.ndarray] | None = None  # (d, parameters(d)) last used
         if self.has_switching and not self._switching_traced():
             self.has_switching = False
         self.build_time_s = time.perf_counter() - t0
@@ -237,20 +235,7 @@ class CompiledJumper:
         got = self.switching(0.1, y, d)
         return got.shape == ref.shape and bool(np.allclose(got, ref, rtol=1e-12, atol=1e-12))
 
-    # -- the right-hand side and its Jacobian for scipy's solvers (engine "radau") ----------
-    def _params(self, d: dict) -> np.ndarray:
-        """:meth:`parameters` for discrete states ``d``; the last result is kept (a solver
-        segment asks with the same ``d`` object every time)."""
-        if self._p_for is None or self._p_for[0] is not d:
-            self._p_for = (d, self.parameters(d, self.jumper.pattern))
-        return self._p_for[1]
-
-    def ode_rhs(self, t: float, y: np.ndarray, d: dict) -> np.ndarray:
-        """dy/dt at ``(t, y)`` under discrete states ``d`` (counted in :attr:`stats` as
-        ``nfevals``, like CVODES's own evaluations)."""
-        self.stats["nfevals"] = self.stats.get("nfevals", 0) + 1
-        return self._rhs_fast(t, y, self._params(d))[0]
-
+    # -- the right-hand side and its Jacobian as callbacks (engine "sundials") -------------
     def jacobian_function(self) -> tuple[_Buffered, np.ndarray, np.ndarray]:
         """d(dy/dt)/dy of :attr:`rhs` as (nonzeros function, CSC row indices, CSC column
         pointers); built, and with :attr:`jit` compiled, on first use."""
@@ -263,12 +248,22 @@ class CompiledJumper:
                          np.array(colind))
         return self._jac
 
-    def ode_jacobian(self, t: float, y: np.ndarray, d: dict) -> sparse.csc_matrix:
-        """d(dy/dt)/dy at ``(t, y)`` under ``d``, sparse (counted as ``n_call_jacF``)."""
+    def rhs_at(self, t: float, y: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """dy/dt at ``(t, y)`` for parameters ``p`` (:meth:`parameters`); counted as
+        ``nfevals``."""
+        self.stats["nfevals"] = self.stats.get("nfevals", 0) + 1
+        return self._rhs_fast(t, y, p)[0]
+
+    def jacobian_at(self, t: float, y: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """The nonzeros of d(dy/dt)/dy (CSC order of :meth:`jacobian_sparsity`); counted as
+        ``n_call_jacF``."""
         self.stats["n_call_jacF"] = self.stats.get("n_call_jacF", 0) + 1
-        fn, rows, colind = self.jacobian_function()
-        vals = fn(t, y, self._params(d))[0]
-        return sparse.csc_matrix((vals, rows, colind), shape=(self.n_y, self.n_y))
+        return self.jacobian_function()[0](t, y, p)[0]
+
+    def jacobian_sparsity(self) -> sparse.csc_matrix:
+        """The Jacobian's pattern (ones)."""
+        _, rows, colind = self.jacobian_function()
+        return sparse.csc_matrix((np.ones(rows.size), rows, colind), shape=(self.n_y, self.n_y))
 
     def discrete_vector(self, d: dict[str, np.ndarray]) -> np.ndarray:
         """The discrete states ``d`` as the graph's parameter block."""
@@ -276,16 +271,23 @@ class CompiledJumper:
             return np.zeros(0)
         return np.concatenate([np.asarray(d[k], dtype=float).ravel() for k in self._d_names])
 
-    def switching(self, t: float, y: np.ndarray, d: dict[str, np.ndarray] | np.ndarray
-                  ) -> np.ndarray:
+    def switching(self, t: float, y: np.ndarray, d: dict[str, np.ndarray] | np.ndarray,
+                  probe: bool = False) -> np.ndarray:
         """The plugin's switching functions (flat, as :meth:`Jumper.switching`) at ``(t, y)``
         under discrete states ``d`` (a dict or :meth:`discrete_vector`), from the graph
-        (:attr:`has_switching`); cached per (t, y, d)."""
+        (:attr:`has_switching`); cached per (t, y, d). ``probe``: evaluate :meth:`probe`'s
+        quantities in the same call and cache them too (for the watched events at the
+        same state)."""
         dv = d if isinstance(d, np.ndarray) else self.discrete_vector(d)
         key = _state_key(t, y, dv)
         g = self._sw_cache.get(key)
         if g is None:
-            g = self._switch_fast(t, y, dv)[0]
+            if probe:
+                L, Ld, fy, cy, vy, g = self._probe_fast(t, y, dv)
+                self._remember(self._probe_cache, np.ascontiguousarray(y, dtype=float).tobytes(),
+                               (L, Ld, float(fy[0]), float(cy[0]), float(vy[0])))
+            else:
+                g = self._switch_fast(t, y, dv)[0]
             self._remember(self._sw_cache, key, g)
         return g
 
@@ -367,51 +369,6 @@ class CompiledJumper:
         grid = float(min(grid_s, max_step_s))
         return partial(CvodesStepper, compiled=self, max_chunk_s=self.K * grid,
                        min_chunk_s=self.K * min(min_grid_s, grid))
-
-
-class RadauStepper:
-    """scipy's Radau IIA on the graph (:meth:`CompiledJumper.ode_rhs` / ``ode_jacobian``),
-    handing the rest of its segment to CVODES where its steps collapse: :attr:`PATIENCE`
-    steps in a row advancing less than :attr:`MIN_STEP_S` each on average (counted in the
-    compiled jumper's ``stats["radau_handovers"]``). An implicit Runge-Kutta step that
-    straddles a kink of the right-hand side which is no event (a fibre at its length stop,
-    the clipped shortening velocity) fails its Newton iteration or error test down to
-    ~1e-11 s (a falling body: 22 s instead of 1 s on CVODES); CVODES steps past. The
-    OdeSolver attributes :func:`integrate_hybrid` uses are those of the current solver.
-    """
-
-    MIN_STEP_S = 2e-5  # Radau's steps on the default jump: ~3 ms
-    PATIENCE = 20
-
-    def __init__(self, fun: Any, t0: float, y0: np.ndarray, t_bound: float, *,
-                 compiled: CompiledJumper, discrete: dict, rtol: float = 1e-4,
-                 atol: float | np.ndarray = 1e-5, jac: Any = None, first_step: float | None = None,
-                 max_step: float = np.inf, **_: Any) -> None:
-        self._cvodes = partial(compiled.stepper(max_step_s=max_step), None, discrete=discrete,
-                               rtol=rtol, atol=atol)
-        self._stats = compiled.stats
-        self._t_bound = t_bound
-        self.solver: Any = integrate.Radau(fun, t0, y0, t_bound, rtol=rtol, atol=atol,
-                                           jac=jac, first_step=first_step, max_step=max_step)
-        self._recent: list[float] = [float(t0)]  # times of the last PATIENCE steps
-        self.handed_over = False
-
-    def __getattr__(self, name: str) -> Any:  # t, t_old, y, status, step_size, dense_output
-        return getattr(self.solver, name)
-
-    def step(self) -> str | None:
-        recent = self._recent
-        if not self.handed_over and len(recent) > self.PATIENCE and \
-                recent[-1] - recent[0] < self.PATIENCE * self.MIN_STEP_S:
-            self.solver = self._cvodes(self.solver.t, self.solver.y, self._t_bound)
-            self.handed_over = True
-            self._stats["radau_handovers"] = self._stats.get("radau_handovers", 0) + 1
-        message = self.solver.step()
-        if not self.handed_over:
-            recent.append(self.solver.t)
-            if len(recent) > self.PATIENCE + 1:
-                recent.pop(0)
-        return message
 
 
 class CvodesStepper:

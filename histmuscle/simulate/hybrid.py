@@ -91,9 +91,8 @@ def integrate_hybrid(
     output times up to it, with the state at ``t_terminal`` appended as the last row.
 
     ``method``: a scipy method name, or a factory ``method(fun, t0, y0, t_bound, discrete=d,
-    rtol=, atol=, max_step=, ...)`` (also ``jac=`` if the system has one) returning an object
-    with scipy ``OdeSolver``'s stepping attributes (as
-    :meth:`histmuscle.simulate.compiled.CompiledJumper.stepper` does).
+    rtol=, atol=, max_step=, ...)`` returning an object with scipy ``OdeSolver``'s stepping
+    attributes (as :meth:`histmuscle.simulate.compiled.CompiledJumper.stepper` does).
     ``skip_null_events`` / ``warm_restart``: see the module docstring. ``crossing``:
     ``"bisection"`` or ``"illinois"`` (regula falsi on the switching values, bracketing to the
     same tolerance in a few evaluations instead of ~30). ``coalesce_s``: crossings that follow
@@ -161,7 +160,7 @@ def integrate_hybrid(
 
             kwargs: dict[str, Any] = {"rtol": rtol, "atol": atol, "max_step": max_step}
             warm = warm_restart and h_last is not None
-            if system.jac is not None and (custom or method in ("BDF", "Radau", "LSODA")):
+            if system.jac is not None and method in ("BDF", "Radau", "LSODA"):
                 kwargs["jac"] = _jac_wrapper(system.jac, d, t_cap, last_jac,
                                              reuse_first=warm and last_jac[0] is not None)
             if warm and method != "LSODA":
@@ -262,14 +261,19 @@ def integrate_hybrid(
                 record_now()
         if t_terminal is not None:
             break
-    if t_terminal is not None:
-        t_out = np.append(t_eval[:k_out], t_terminal)
-        out_y = np.vstack([out_y[:k_out], y])
-        out_d = [*out_d[:k_out], d]
-    else:
-        t_out = t_eval
+    t_out, out_y, out_d = _outputs(t_eval, out_y, out_d, k_out, t_terminal, y, d)
     return HybridSolution(t_out, out_y, out_d, n_rhs[0], n_steps, n_events, event_times,
                           t_events, t_terminal, n_null, n_restarts)
+
+
+def _outputs(t_eval: np.ndarray, out_y: np.ndarray, out_d: list[Discrete], k: int,
+             t_terminal: float | None, y: np.ndarray, d: Discrete
+             ) -> tuple[np.ndarray, np.ndarray, list[Discrete]]:
+    """Output times, states and discrete states: all of them, or after a terminal event at
+    ``t_terminal`` the ``k`` before it and ``(y, d)`` there as the last row."""
+    if t_terminal is None:
+        return t_eval, out_y, out_d
+    return np.append(t_eval[:k], t_terminal), np.vstack([out_y[:k], y]), [*out_d[:k], d]
 
 
 def _jac_wrapper(

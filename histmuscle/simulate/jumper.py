@@ -72,12 +72,11 @@ __all__ = [
 ]
 
 DEFAULT_EXCITATIONS = DATA_DIR / "default_excitations.json"
-ENGINES = ("cvodes", "radau", "pinocchio")
+ENGINES = ("cvodes", "sundials", "pinocchio")
 # Default relative tolerances (absolute: a tenth, scaled per state by Jumper.atol): each keeps
-# the default jump's centre of mass within 0.2 mm of a CVODES run at rtol 1e-9
-# (bench/bench_jumper.py). Radau is as accurate at 1e-3, but there the FE phase switches
-# chatter on the velocity dead band in rougher jumps (2-3x the events, 10x the time).
-_DEFAULT_RTOL = {"cvodes": 1e-4, "radau": 1e-4, "pinocchio": 1e-5}
+# the default jump's centre of mass within 0.21 mm of a CVODES run at rtol 1e-9
+# (bench/bench_jumper.py).
+_DEFAULT_RTOL = {"cvodes": 1e-4, "sundials": 1e-4, "pinocchio": 1e-5}
 _NQ = 13
 # Crossings this close after an event are handled with it (fast_events): the legs of a
 # symmetric jump cross within rounding of each other. Far below what the integrators resolve.
@@ -526,13 +525,13 @@ from histmuscle.simulate.results import Trajectory  # noqa: E402  (after Jumper,
 
 def auto_engine(jumper: Jumper) -> str:
     """The engine ``"auto"`` takes: the compiled graph where it applies (an excitation pattern,
-    every force on), else pinocchio; on the graph radau for plugins with discrete history
-    states (each of their ~50 events per jump restarts CVODES cold: hill_fd_fe 0.5 s on radau,
-    1.0 s on cvodes), cvodes for the others (hill_fd 0.34 against 0.51 s;
-    ``bench/bench_jumper.py``)."""
+    every force on), else pinocchio; on the graph sundials for plugins with discrete history
+    states (CVODES kept warm across their events: hill_fd_fe 0.57 s against 1.0 s on cvodes,
+    which restarts cold at each of its ~50 events; ``bench/bench_jumper.py``), cvodes for
+    the others."""
     if not jumper.compilable:
         return "pinocchio"
-    return "radau" if jumper.plugin.discrete_states else "cvodes"
+    return "sundials" if jumper.plugin.discrete_states else "cvodes"
 
 
 def simulate(
@@ -557,14 +556,14 @@ def simulate(
 
     ``engine``: ``"cvodes"`` integrates the right-hand side compiled into one CasADi graph with
     SUNDIALS CVODES (:mod:`histmuscle.simulate.compiled`; needs an :class:`ExcitationPattern`
-    and all force sources on; ``method`` is ignored); ``"radau"``: the same graph and its
-    sparse Jacobian, integrated by scipy's Radau IIA (one-step, so an event costs no cold
-    restart; where its steps collapse the segment goes on with CVODES,
-    :class:`~histmuscle.simulate.compiled.RadauStepper`); ``"pinocchio"`` evaluates it with
-    ``pin.aba`` and numpy and integrates with scipy's ``method`` (the reference); ``"auto"``
-    (default): :func:`auto_engine`. Default tolerances (``_DEFAULT_RTOL``; ``atol`` a
-    tenth): 1e-4 for cvodes and radau, 1e-5 for pinocchio (centre of mass of the default jump
-    within 0.2 mm of an rtol 1e-9 run).
+    and all force sources on; ``method`` is ignored); ``"sundials"``: the same graph and its
+    sparse Jacobian as callbacks of CVODES (scikit-sundae), which locates the discrete events
+    itself and steps on without a restart where an event leaves the right-hand side
+    continuous (:func:`histmuscle.simulate.sundials.integrate_warm`); ``"pinocchio"``
+    evaluates it with ``pin.aba`` and numpy and integrates with scipy's ``method`` (the
+    reference); ``"auto"`` (default): :func:`auto_engine`. Default tolerances
+    (``_DEFAULT_RTOL``; ``atol`` a tenth): 1e-4 for cvodes and sundials, 1e-5 for pinocchio
+    (centre of mass of the default jump within 0.21 mm of an rtol 1e-9 run).
 
     ``fast_events``: at discrete-history events skip crossings whose update changes nothing,
     keep the solver going across updates of discrete states the dynamics ignore
@@ -584,7 +583,7 @@ def simulate(
         raise ValueError(f"unknown engine {engine!r}; choose from {(*ENGINES, 'auto')}")
     if engine == "auto":
         engine = auto_engine(jumper)
-    compiled = engine in ("cvodes", "radau")
+    compiled = engine in ("cvodes", "sundials")
     if compiled and not jumper.compilable:
         jumper.compiled()  # raises, naming what the compiled engines need
     rtol = _DEFAULT_RTOL[engine] if rtol is None else float(rtol)
@@ -598,23 +597,19 @@ def simulate(
         c = jumper.compiled(jit)
         switching, update = partial(switching, fast=True), partial(update, fast=True)
     if engine == "cvodes":
-        method: Any = c.stepper(max_step_s=max_step)
+        method = c.stepper(max_step_s=max_step)
         c.integrator(rtol, atol)
-        system = HybridSystem(jumper.rhs, switching, update, None, jumper.same_dynamics)
-    elif engine == "radau":
-        from histmuscle.simulate.compiled import RadauStepper
-
-        method = partial(RadauStepper, compiled=c)
+    elif engine == "sundials":
         c.jacobian_function()
-        c.integrator(rtol, atol)  # the fallback
-        system = HybridSystem(c.ode_rhs, switching, update, c.ode_jacobian,
-                              jumper.same_dynamics)
-    else:
-        jac = jumper.jacobian if (use_jacobian and method in ("BDF", "Radau")) else None
-        system = HybridSystem(jumper.rhs, switching, update, jac, jumper.same_dynamics)
+        if c.has_switching:  # CVODES asks for switching and watched events at each state
+            # together: one graph call for both (0.42 instead of 0.52 s for hill_fd_fe)
+            switching = partial(c.switching, probe=True)
+    jac = jumper.jacobian if (use_jacobian and not compiled and method in ("BDF", "Radau")) \
+        else None
+    system = HybridSystem(jumper.rhs, switching, update, jac, jumper.same_dynamics)
 
     def counts() -> tuple[int, int]:
-        if compiled:  # CVODES's own right-hand-side and Jacobian evaluations, or Radau's
+        if compiled:  # CVODES's right-hand-side and Jacobian evaluations
             st = jumper.compiled().stats
             return int(st.get("nfevals", 0)), int(st.get("n_call_jacF", 0))
         return jumper.n_rhs, jumper.n_jac
@@ -623,13 +618,22 @@ def simulate(
     wall0 = time.perf_counter()
     try:
         with np.errstate(over="raise", invalid="raise"):
-            sol = integrate_hybrid(system, y0, d0, t_eval, method=method, rtol=rtol,
-                                   atol=jumper.atol(atol), max_step=max_step,
-                                   events=jumper.events(stop_at_apex, fast=compiled,
-                                                        collapse_below_m=collapse_below_m),
-                                   skip_null_events=fast_events, warm_restart=fast_events,
-                                   crossing="illinois" if fast_events else "bisection",
-                                   coalesce_s=_COALESCE_S if fast_events else 0.0)
+            events = jumper.events(stop_at_apex, fast=compiled,
+                                   collapse_below_m=collapse_below_m)
+            coalesce = _COALESCE_S if fast_events else 0.0
+            if engine == "sundials":
+                from histmuscle.simulate.sundials import integrate_warm
+
+                sol = integrate_warm(system, c.rhs_at, c.jacobian_at, c.jacobian_sparsity(),
+                                     partial(c.parameters, pattern=jumper.pattern), y0, d0,
+                                     t_eval, rtol=rtol, atol=jumper.atol(atol),
+                                     max_step=max_step, events=events, coalesce_s=coalesce)
+            else:
+                sol = integrate_hybrid(system, y0, d0, t_eval, method=method, rtol=rtol,
+                                       atol=jumper.atol(atol), max_step=max_step, events=events,
+                                       skip_null_events=fast_events, warm_restart=fast_events,
+                                       crossing="illinois" if fast_events else "bisection",
+                                       coalesce_s=coalesce)
     except (RuntimeError, FloatingPointError, ValueError, np.linalg.LinAlgError) as exc:
         raise RuntimeError(f"jumper integration failed ({jumper.plugin.name}): {exc}") from exc
     wall = time.perf_counter() - wall0

@@ -1,5 +1,5 @@
-"""The compiled engines (CasADi graph + CVODES or Radau) against the Pinocchio/numpy reference
-engine."""
+"""The compiled engines (CasADi graph + CVODES through CasADi or scikit-sundae) against the
+Pinocchio/numpy reference engine."""
 
 from __future__ import annotations
 
@@ -146,13 +146,13 @@ def test_tree_ltdl_solve_equals_dense_solve(posture):
 def test_engines_agree_on_the_default_jump(posture, pattern):
     """Same jump (to the apex) with CVODES at its default tolerance and the reference engine."""
     runs = {}
-    for engine in ("cvodes", "radau", "pinocchio"):
+    for engine in ("cvodes", "sundials", "pinocchio"):
         j = Jumper("hill", pattern)
         y0, d0 = j.initial_state(posture.q)
         runs[engine] = simulate(j, y0, d0, 1.0, engine=engine,
                                 standing_com_y_m=posture.com_y_m)
     b = runs["pinocchio"]
-    for a in (runs["cvodes"], runs["radau"]):
+    for a in (runs["cvodes"], runs["sundials"]):
         assert a.takeoff_time_s is not None and b.takeoff_time_s is not None
         assert a.takeoff_time_s == pytest.approx(b.takeoff_time_s, abs=2e-3)
         n = min(a.time_s.size, b.time_s.size) - 1  # the last row is the apex itself
@@ -182,13 +182,13 @@ def test_compiled_engine_keeps_a_symmetric_jump_symmetric(posture, pattern):
 
 def test_engines_agree_with_discrete_history_events(posture, pattern):
     runs = {}
-    for engine in ("cvodes", "radau", "pinocchio"):
+    for engine in ("cvodes", "sundials", "pinocchio"):
         j = Jumper("hill_fd_fe", pattern)
         y0, d0 = j.initial_state(posture.q)
         runs[engine] = simulate(j, y0, d0, 0.45, engine=engine, stop_at_apex=False)
     b = runs["pinocchio"]
     assert b.n_discrete_events > 5 and b.fe_N.max() > 10.0
-    for a in (runs["cvodes"], runs["radau"]):
+    for a in (runs["cvodes"], runs["sundials"]):
         assert abs(a.n_discrete_events - b.n_discrete_events) <= 2
         assert np.max(np.linalg.norm(a.com_m - b.com_m, axis=1)) < 1e-3
         # FE jumps at limb switches: a sample that falls between the two engines' event
@@ -199,24 +199,27 @@ def test_engines_agree_with_discrete_history_events(posture, pattern):
         assert np.median(np.abs(a.fe_N - b.fe_N)[b.fe_N > 1.0]) < 0.05
 
 
-def test_radau_jacobian_equals_finite_differences(posture, pattern):
-    """The graph's sparse Jacobian (engine "radau") against central differences of its
+def test_graph_jacobian_equals_finite_differences(posture, pattern):
+    """The graph's sparse Jacobian (engine "sundials") against central differences of its
     right-hand side, column by column, at random states and discrete states."""
     rng = np.random.default_rng(8)
     j = Jumper("hill_fd_fe", pattern)
     y0, d0 = j.initial_state(posture.q)
     c = j.compiled()
+    S = c.jacobian_sparsity()
     for _ in range(2):
         y, d = _random_state(j, y0, rng), _random_discrete(j, d0, rng)
         y[1] -= 0.005  # feet in contact
-        t = float(rng.uniform(0.0, 0.8))
-        J = c.ode_jacobian(t, y, d).toarray()
+        t, p = float(rng.uniform(0.0, 0.8)), c.parameters(d, pattern)
+        J = S.copy()
+        J.data = c.jacobian_at(t, y, p)
+        J = J.toarray()
         fd = np.empty_like(J)
         for k in range(y.size):
             h = 1e-6 * max(1.0, abs(y[k]))
             e = np.zeros_like(y)
             e[k] = h
-            fd[:, k] = (c.ode_rhs(t, y + e, d) - c.ode_rhs(t, y - e, d)) / (2.0 * h)
+            fd[:, k] = (c.rhs_at(t, y + e, p) - c.rhs_at(t, y - e, p)) / (2.0 * h)
         scale = np.abs(fd).max(axis=0, keepdims=True) + 1.0
         assert np.max(np.abs(J - fd) / scale) < 1e-4  # differencing error ~1e-5
 
@@ -240,7 +243,7 @@ def test_held_switching_rows_change_nothing_but_the_crossings(posture, pattern):
     for plugin in (HillFDFE(), AllRowsLive()):
         j = Jumper(plugin, pattern)
         y0, d0 = j.initial_state(posture.q)
-        runs[type(plugin)] = simulate(j, y0, d0, 1.0, engine="radau",
+        runs[type(plugin)] = simulate(j, y0, d0, 1.0, engine="cvodes",
                                       standing_com_y_m=posture.com_y_m)
     held, live = runs[HillFDFE], runs[AllRowsLive]
     assert held.n_discrete_events > 20 and held.fe_N.max() > 100.0
@@ -252,47 +255,31 @@ def test_held_switching_rows_change_nothing_but_the_crossings(posture, pattern):
                                                             abs=2e-5)
 
 
-def test_radau_engine_is_within_a_millimetre_of_a_tight_reference(posture, pattern):
-    """The default jump with hill_fd_fe: the radau engine at its default tolerance against
-    CVODES at rtol 1e-9 (centre of mass, jump height, discrete events)."""
+def test_sundials_engine_is_within_a_millimetre_of_a_tight_reference(posture, pattern):
+    """The default jump with hill_fd_fe: the sundials engine (warm across events) at its
+    default tolerance against CVODES at rtol 1e-9 (centre of mass, jump height, FE, events);
+    most events leave the right-hand side continuous and need no restart."""
     runs = {}
-    for engine, rtol in (("radau", None), ("cvodes", 1e-9)):
+    for engine, rtol in (("sundials", None), ("cvodes", 1e-9)):
         j = Jumper("hill_fd_fe", pattern)
         y0, d0 = j.initial_state(posture.q)
         runs[engine] = simulate(j, y0, d0, 1.0, engine=engine, rtol=rtol,
                                 standing_com_y_m=posture.com_y_m)
-    a, ref = runs["radau"], runs["cvodes"]
-    assert a.engine == "radau" and a.apex_time_s is not None
+    a, ref = runs["sundials"], runs["cvodes"]
+    assert a.engine == "sundials" and a.apex_time_s is not None
+    assert a.apex_time_s == pytest.approx(ref.apex_time_s, abs=1e-3)
     n = min(a.time_s.size, ref.time_s.size) - 1
     assert np.max(np.linalg.norm(a.com_m[:n] - ref.com_m[:n], axis=1)) < 1e-3
     assert a.summary()["jump_height_m"] == pytest.approx(ref.summary()["jump_height_m"],
                                                          abs=1e-3)
-    assert a.n_discrete_events > 20 and a.fe_N.max() > 100.0
-
-
-def test_radau_hands_a_collapsing_segment_to_cvodes(posture, pattern, monkeypatch):
-    """With a floor no Radau step can meet, every segment goes to CVODES after PATIENCE
-    steps; the state carries over, so the jump is CVODES's own to within the tolerance."""
-    from histmuscle.simulate.compiled import RadauStepper
-
-    j = Jumper("hill_fd_fe", pattern)
-    y0, d0 = j.initial_state(posture.q)
-    ref = simulate(j, y0, d0, 1.0, engine="cvodes", standing_com_y_m=posture.com_y_m)
-    monkeypatch.setattr(RadauStepper, "MIN_STEP_S", 1.0)
-    monkeypatch.setattr(RadauStepper, "PATIENCE", 3)
-    j.compiled().stats.clear()
-    tr = simulate(j, y0, d0, 1.0, engine="radau", standing_com_y_m=posture.com_y_m)
-    assert j.compiled().stats["radau_handovers"] >= 5
-    n = min(tr.time_s.size, ref.time_s.size) - 1
-    assert np.max(np.linalg.norm(tr.com_m[:n] - ref.com_m[:n], axis=1)) < 5e-4
-    assert tr.summary()["jump_height_m"] == pytest.approx(ref.summary()["jump_height_m"],
-                                                          abs=5e-4)
+    assert a.fe_N.max() == pytest.approx(ref.fe_N.max(), rel=0.02)
+    assert a.n_discrete_events > 20 and a.n_restarts < 0.7 * a.n_discrete_events
 
 
 def test_engine_errors(posture, pattern):
     j = Jumper("hill", lambda t: np.zeros(50))
     y0, d0 = j.initial_state(posture.q)
-    for engine in ("cvodes", "radau"):
+    for engine in ("cvodes", "sundials"):
         with pytest.raises(ValueError, match="ExcitationPattern"):
             simulate(j, y0, d0, 0.01, engine=engine)
     with pytest.raises(ValueError, match="unknown engine"):
@@ -323,9 +310,8 @@ def test_jit_compiled_engine_equals_the_virtual_machine(posture, pattern, tmp_pa
         j = Jumper("hill_fd_fe", pattern)
         y0, d0 = j.initial_state(posture.q)
         runs[jit] = simulate(j, y0, d0, 0.45, stop_at_apex=False, jit=bool(jit))
-    assert runs[True].engine == "radau"  # auto, for a plugin with discrete states
-    # probe, switching, rhs, Jacobian and the CVODES fallback
-    assert len(list(tmp_path.glob("*.casadi"))) == 5
+    assert runs[True].engine == "sundials"  # auto, for a plugin with discrete states
+    assert len(list(tmp_path.glob("*.casadi"))) == 4  # probe, switching, rhs, Jacobian
     np.testing.assert_allclose(runs[True].com_m, runs[False].com_m, rtol=0, atol=1e-6)
     np.testing.assert_array_equal(runs["cached"].com_m, runs[True].com_m)
     assert runs[True].n_discrete_events == runs[False].n_discrete_events > 5
