@@ -526,9 +526,9 @@ from histmuscle.simulate.results import Trajectory  # noqa: E402  (after Jumper,
 def auto_engine(jumper: Jumper) -> str:
     """The engine ``"auto"`` takes: the compiled graph where it applies (an excitation pattern,
     every force on), else pinocchio; on the graph sundials for plugins with discrete history
-    states (CVODES kept warm across their events: hill_fd_fe 0.57 s against 1.0 s on cvodes,
-    which restarts cold at each of its ~50 events; ``bench/bench_jumper.py``), cvodes for
-    the others."""
+    states (CVODES kept warm across their events: hill_fd_fe 0.41 s against 0.99 s on
+    cvodes, which restarts cold at each of its ~50 events; ``bench/bench_jumper.py``),
+    cvodes for the others (hill_fd: 0.35 s against 0.73 s on sundials)."""
     if not jumper.compilable:
         return "pinocchio"
     return "sundials" if jumper.plugin.discrete_states else "cvodes"
@@ -584,8 +584,6 @@ def simulate(
     if engine == "auto":
         engine = auto_engine(jumper)
     compiled = engine in ("cvodes", "sundials")
-    if compiled and not jumper.compilable:
-        jumper.compiled()  # raises, naming what the compiled engines need
     rtol = _DEFAULT_RTOL[engine] if rtol is None else float(rtol)
     atol = 0.1 * rtol if atol is None else float(atol)
     n_out = int(np.floor(duration_s / output_dt_s + 1e-9))
