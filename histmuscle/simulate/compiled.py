@@ -90,11 +90,16 @@ class _Buffered:
 def _symbolic_switching(m: Any, jumper: Any, t: ca.SX, L: ca.SX, Ld: ca.SX,
                         states: dict[str, ca.SX], d_sym: dict[str, ca.SX]) -> ca.SX | None:
     """The plugin's switching functions (flat, as :meth:`Jumper.switching` returns them) on
-    the graph's symbols; None if it has none (:meth:`CompiledJumper._switching_traced` checks
-    the result against the numpy evaluation)."""
+    the graph's symbols; None if it has none (:meth:`CompiledJumper._check_switching`
+    compares the result with the numpy evaluation)."""
     s = context(m, jumper.params, t, L, Ld, states["activation"], states["fibre_length"])
-    g = jumper.plugin.switching_functions(m, jumper.params, s, states, d_sym)
-    return None if g is None else ca.vec(ca.SX(g))
+    try:
+        g = jumper.plugin.switching_functions(m, jumper.params, s, states, d_sym)
+        return None if g is None else ca.vec(ca.SX(g))
+    except (TypeError, ValueError, NotImplementedError, RuntimeError) as exc:
+        raise TypeError(f"muscle model {jumper.plugin.name!r}: its switching_functions do not "
+                        "evaluate on CasADi symbols; write them against the namespace m "
+                        f"(m.where, m.stack, ...), not numpy: {exc}") from exc
 
 
 def _state_key(t: float, y: np.ndarray, dv: np.ndarray) -> bytes:
@@ -116,8 +121,8 @@ class CompiledJumper:
             (``hill``) and 1.7x (``hill_fd_fe``) faster. The first build compiles (~70-90 s per
             plugin set-up); the compiled functions are kept in :func:`jit_cache_dir` and later
             processes load them in a few seconds.
-        has_switching: True if the plugin's switching functions are evaluated in the graph
-            (:meth:`switching`); they are traced from its numpy code and checked against it.
+        has_switching: True if the plugin has switching functions (evaluated in the graph,
+            :meth:`switching`; checked against their numpy evaluation when built).
     """
 
     def __init__(self, jumper: Any, chunk_intervals: int = 32, jit: bool = False) -> None:
@@ -213,13 +218,13 @@ class CompiledJumper:
                             for b in {self.probe_block, self.K}}
         self._rhs_fast = _Buffered(rhs)
         self._jac: tuple[_Buffered, np.ndarray, np.ndarray] | None = None  # on first use
-        if self.has_switching and not self._switching_traced():
-            self.has_switching = False
+        if self.has_switching:
+            self._check_switching()
         self.build_time_s = time.perf_counter() - t0
 
-    def _switching_traced(self) -> bool:
-        """The graph's switching functions equal the plugin's numpy ones at a sample state (a
-        plugin whose numpy code traced into something else falls back to numpy)."""
+    def _check_switching(self) -> None:
+        """ValueError unless the graph's switching functions equal the plugin's numpy ones at
+        a sample state (code that traces into something else, e.g. a numpy-only branch)."""
         j, rng = self.jumper, np.random.default_rng(0)
         y = np.zeros(self.n_y)
         y[j.nq:j.nq + j.nv] = rng.normal(0.0, 0.5, j.nv)
@@ -233,7 +238,10 @@ class CompiledJumper:
         ref = np.asarray(j.plugin.switching_functions(NUMPY, j.params, s, x, d),
                          dtype=float).ravel()
         got = self.switching(0.1, y, d)
-        return got.shape == ref.shape and bool(np.allclose(got, ref, rtol=1e-12, atol=1e-12))
+        if got.shape != ref.shape or not np.allclose(got, ref, rtol=1e-12, atol=1e-12):
+            raise ValueError(f"muscle model {j.plugin.name!r}: its switching functions give "
+                             "other values on CasADi symbols than on numpy arrays; write them "
+                             "against the namespace m only")
 
     # -- the right-hand side and its Jacobian as callbacks (engine "sundials") -------------
     def jacobian_function(self) -> tuple[_Buffered, np.ndarray, np.ndarray]:

@@ -73,9 +73,10 @@ __all__ = [
 
 DEFAULT_EXCITATIONS = DATA_DIR / "default_excitations.json"
 ENGINES = ("cvodes", "sundials", "pinocchio")
-# Default relative tolerances (absolute: a tenth, scaled per state by Jumper.atol): each keeps
-# the default jump's centre of mass within 0.21 mm of a CVODES run at rtol 1e-9
-# (bench/bench_jumper.py).
+# Default relative tolerances (absolute: a tenth, scaled per state by Jumper.atol): the default
+# jump's centre of mass stays within 0.21 mm (cvodes, pinocchio) and 0.63 mm (sundials, which
+# applies the per-state tolerances where CasADi takes their minimum) of a CVODES run at rtol
+# 1e-9 (bench/bench_jumper.py).
 _DEFAULT_RTOL = {"cvodes": 1e-4, "sundials": 1e-4, "pinocchio": 1e-5}
 _NQ = 13
 # Crossings this close after an event are handled with it (fast_events): the legs of a
@@ -563,13 +564,14 @@ def simulate(
     evaluates it with ``pin.aba`` and numpy and integrates with scipy's ``method`` (the
     reference); ``"auto"`` (default): :func:`auto_engine`. Default tolerances
     (``_DEFAULT_RTOL``; ``atol`` a tenth): 1e-4 for cvodes and sundials, 1e-5 for pinocchio
-    (centre of mass of the default jump within 0.21 mm of an rtol 1e-9 run).
+    (centre of mass of the default jump within 0.21 / 0.63 / 0.2 mm of an rtol 1e-9 run).
 
     ``fast_events``: at discrete-history events skip crossings whose update changes nothing,
     keep the solver going across updates of discrete states the dynamics ignore
     (:meth:`Jumper.same_dynamics`), restart the solver warm (last step size and Jacobian) and
-    locate crossings by regula falsi (:func:`integrate_hybrid` options); False gives the
-    cold-restart/bisection reference.
+    locate crossings by regula falsi (:func:`integrate_hybrid` options), and handle crossings
+    within 1e-8 s of an event with it (the only one of these that applies to sundials, which
+    locates roots itself); False gives the cold-restart/bisection reference.
     ``jit`` (cvodes): compile the graph to C first (:class:`CompiledJumper`; ~70-90 s the
     first time, then loaded from a disk cache; 1.7-2.3x faster). ``collapse_below_m``: stop
     when the COM falls below this height (see :meth:`Jumper.events`; the trajectory then
@@ -604,7 +606,6 @@ def simulate(
             switching = partial(c.switching, probe=True)
     jac = jumper.jacobian if (use_jacobian and not compiled and method in ("BDF", "Radau")) \
         else None
-    system = HybridSystem(jumper.rhs, switching, update, jac, jumper.same_dynamics)
 
     def counts() -> tuple[int, int]:
         if compiled:  # CVODES's right-hand-side and Jacobian evaluations
@@ -622,11 +623,13 @@ def simulate(
             if engine == "sundials":
                 from histmuscle.simulate.sundials import integrate_warm
 
-                sol = integrate_warm(system, c.rhs_at, c.jacobian_at, c.jacobian_sparsity(),
+                sol = integrate_warm(switching, update, c.rhs_at, c.jacobian_at,
+                                     c.jacobian_sparsity(),
                                      partial(c.parameters, pattern=jumper.pattern), y0, d0,
                                      t_eval, rtol=rtol, atol=jumper.atol(atol),
                                      max_step=max_step, events=events, coalesce_s=coalesce)
             else:
+                system = HybridSystem(jumper.rhs, switching, update, jac, jumper.same_dynamics)
                 sol = integrate_hybrid(system, y0, d0, t_eval, method=method, rtol=rtol,
                                        atol=jumper.atol(atol), max_step=max_step, events=events,
                                        skip_null_events=fast_events, warm_restart=fast_events,

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from scipy import sparse
 
-from histmuscle.simulate.hybrid import Discrete, HybridSolution, HybridSystem, _outputs, _unchanged
+from histmuscle.simulate.hybrid import Discrete, HybridSolution, _outputs, _unchanged
 
 __all__ = ["integrate_warm"]
 
@@ -31,7 +31,8 @@ _ROOT_RETURN = 2  # CVODE's CV_ROOT_RETURN: the step stopped at a root of the ev
 
 
 def integrate_warm(
-    system: HybridSystem,
+    switching: Callable[[float, np.ndarray, Discrete], np.ndarray | None],
+    update: Callable[[float, np.ndarray, Discrete], tuple[np.ndarray, Discrete]],
     rhs: Callable[[float, np.ndarray, np.ndarray], np.ndarray],
     jac: Callable[[float, np.ndarray, np.ndarray], np.ndarray],
     sparsity: sparse.csc_matrix,
@@ -46,9 +47,11 @@ def integrate_warm(
     max_events: int = 100_000,
     coalesce_s: float = 0.0,
 ) -> HybridSolution:
-    """Integrate ``system`` (its ``switching`` and ``update``; the right-hand side is
-    ``rhs(t, y, params(d))`` with Jacobian nonzeros ``jac(t, y, p)`` in the CSC order of
-    ``sparsity``) from ``t_eval[0]`` to ``t_eval[-1]``; states at ``t_eval``.
+    """Integrate the hybrid system of ``switching(t, y, d)`` and ``update(t, y, d)`` (as in
+    :class:`~histmuscle.simulate.hybrid.HybridSystem`) and the right-hand side
+    ``rhs(t, y, params(d))``, its Jacobian's nonzeros ``jac(t, y, p)`` in the CSC order of
+    ``sparsity``, from ``t_eval[0]`` to ``t_eval[-1]``; states at ``t_eval``. The parameters
+    are computed once per discrete state, not per call.
 
     ``events``: watched functions ``g(t, y, d)`` as for
     :func:`~histmuscle.simulate.hybrid.integrate_hybrid` (``direction``, ``terminal``); their
@@ -61,9 +64,9 @@ def integrate_warm(
 
     t_eval = np.asarray(t_eval, dtype=float)
     t0 = float(t_eval[0])
-    y, d = system.update(t0, np.array(y0, dtype=float), d0)
+    y, d = update(t0, np.array(y0, dtype=float), d0)
     data: dict[str, Any] = {"p": params(d), "d": d}
-    g0 = system.switching(t0, y, d)
+    g0 = switching(t0, y, d)
     n_sw = 0 if g0 is None else int(np.size(g0))
     watched = list(events)
 
@@ -75,7 +78,7 @@ def integrate_warm(
 
     def eventsfn(t: float, yy: np.ndarray, ev: np.ndarray, ud: dict) -> None:
         if n_sw:
-            ev[:n_sw] = system.switching(t, yy, ud["d"])
+            ev[:n_sw] = switching(t, yy, ud["d"])
         for i, g in enumerate(watched):
             ev[n_sw + i] = g(t, yy, ud["d"])
 
@@ -131,7 +134,7 @@ def integrate_warm(
                 if not r.success:
                     raise RuntimeError(f"CVODES failed at t = {t:.6g} s: {r.message}")
                 t, y = float(np.ravel(r.t)[-1]), np.array(r.y, dtype=float).reshape(-1)
-        y2, d2 = system.update(t, y, d)
+        y2, d2 = update(t, y, d)
         if _unchanged(y, y2, d, d2, null_tol):
             n_null += 1
             continue

@@ -315,3 +315,17 @@ def test_jit_compiled_engine_equals_the_virtual_machine(posture, pattern, tmp_pa
     np.testing.assert_allclose(runs[True].com_m, runs[False].com_m, rtol=0, atol=1e-6)
     np.testing.assert_array_equal(runs["cached"].com_m, runs[True].com_m)
     assert runs[True].n_discrete_events == runs[False].n_discrete_events > 5
+
+
+def test_switching_functions_that_do_not_trace_are_refused(pattern):
+    """A plugin whose switching functions need numeric arrays (here a float conversion)
+    instead of the namespace m: a clear error naming it when the compiled graph is built,
+    not a silent fallback."""
+    from histmuscle.muscles.hill_fd_fe import HillFDFE
+
+    class NumpyOnly(HillFDFE):
+        def switching_functions(self, m, p, s, h, d):
+            return np.vstack([np.asarray(s.activation, dtype=float) - 0.05])
+
+    with pytest.raises(TypeError, match="'hill_fd_fe'.*namespace m"):
+        Jumper(NumpyOnly(), pattern).compiled()
