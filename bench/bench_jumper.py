@@ -12,7 +12,9 @@ that changed the dynamics; the others keep the solver going), the ratio to ``hil
 same engine, and the largest centre-of-mass deviation from a reference run of the same
 plugin with CVODES at ``--ref-rtol`` (default 1e-9, atol 10x smaller). The jump stops at the
 apex unless ``--no-apex``. Build times (graph, integrator) are printed apart: they are paid
-once per process and plugin.
+once per process and plugin. ``--perturbed N``: the same over N seeded variants of the
+default excitations (:func:`perturbed_patterns`), as medians: one jump's timings move with
+its solver path (a step pinned for 0.1 s here or there), and a ratio should hold beyond it.
 """
 
 from __future__ import annotations
@@ -52,6 +54,55 @@ def run(plugin: str, duration: float, engine: str, rtol: float | None = None,
                     jit=jit)
 
 
+def perturbed_patterns(n: int, seed: int) -> list[ExcitationPattern]:
+    """``n`` variants of the default excitations (seeded): every burst in use shifted by
+    N(0, 15 ms) at each end and its magnitude scaled by U(0.9, 1.1); jumps of other depths,
+    timings and heights, to see whether a speed holds beyond the one default jump."""
+    base = ExcitationPattern.from_json(DEFAULT_EXCITATIONS)
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        p = base.params.copy()
+        for gi, nb in enumerate(base.n_bursts):
+            for k in range(nb):
+                on, off, mag = p[gi, k]
+                on, off = on + rng.normal(0.0, 0.015), off + rng.normal(0.0, 0.015)
+                on = max(on, 0.0)
+                p[gi, k] = (on, max(off, on + 0.02), min(mag * rng.uniform(0.9, 1.1), 1.0))
+        out.append(ExcitationPattern(base.groups, p, base.n_bursts, base.min_excitation))
+    return out
+
+
+def perturbed_table(plugins: list[str], n: int, seed: int, engines: list[str]) -> None:
+    """Each plugin on each engine over :func:`perturbed_patterns`: median wall time, and the
+    median over the jumps of the per-jump ratio to ``hill`` on the same engine."""
+    posture = standing_posture()
+    walls: dict[tuple[str, str], list[float]] = {}
+    for pattern in perturbed_patterns(n, seed):
+        for plugin in plugins:
+            j = jumper(plugin)
+            j.set_excitation(pattern)
+            y0, d0 = j.initial_state(posture.q)
+            for engine in engines:
+                try:
+                    tr = simulate(j, y0, d0, 1.0, output_dt_s=0.002, engine=engine,
+                                  standing_com_y_m=posture.com_y_m)
+                    walls.setdefault((plugin, engine), []).append(tr.wall_time_s)
+                except RuntimeError as exc:  # a failed variant counts as missing
+                    print(f"  {plugin} {engine}: {exc}")
+                    walls.setdefault((plugin, engine), []).append(float("nan"))
+    for plugin in plugins:
+        jumper(plugin).set_excitation(ExcitationPattern.from_json(DEFAULT_EXCITATIONS))
+    print(f"\n{n} perturbed jumps (seed {seed}), to the apex, one core: median wall s, and the "
+          "median over jumps of wall / hill's wall on the same engine [10th-90th percentile]")
+    for (plugin, engine), w in walls.items():
+        w = np.asarray(w)
+        r = w / np.asarray(walls[("hill", engine)]) if ("hill", engine) in walls else w * np.nan
+        lo, med, hi = np.nanpercentile(r, [10, 50, 90])
+        print(f"  {plugin:<18} {engine:<9} {np.nanmedian(w):7.3f} s   x hill {med:5.2f} "
+              f"[{lo:.2f}-{hi:.2f}]   failed {int(np.isnan(w).sum())}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=1.0)
@@ -66,6 +117,10 @@ def main() -> None:
                     help="plugins also run with the graph compiled to C (cvodes+jit, "
                          "sundials+jit; ~70-90 s compile each the first time, then from the disk "
                          "cache; not timed); empty to skip")
+    ap.add_argument("--perturbed", type=int, default=12,
+                    help="also run this many perturbed default jumps (seeded) per plugin on "
+                         "the compiled engines: median wall time and ratio to hill; 0 to skip")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the perturbed jumps")
     args = ap.parse_args()
     apex = not args.no_apex
     standing_posture()  # solve (and cache) the posture outside the timings
@@ -122,16 +177,19 @@ def main() -> None:
     print("\nbuild (once per process and plugin): graph s, graph + integrators s")
     for b in builds:
         print(f"  {b[0]:<18} {b[1]:6.2f} {b[2]:6.2f}")
+    if args.perturbed:
+        perturbed_table(args.plugins.split(","), args.perturbed, args.seed,
+                        [e for e in args.engines.split(",") if e != "pinocchio"])
     if args.profile:
         for plugin in ("hill", "hill_fd_fe"):
             for jit in (False, True) if plugin in args.jit_plugins.split(",") else (False,):
-                jumper(plugin).compiled(jit=jit).integrator(1e-4, 1e-5)  # build outside
+                run(plugin, args.duration, "sundials", apex=apex, jit=jit)  # builds outside
                 pr = cProfile.Profile()
                 t0 = time.perf_counter()
                 pr.enable()
-                run(plugin, args.duration, "cvodes", apex=apex, jit=jit)
+                run(plugin, args.duration, "sundials", apex=apex, jit=jit)
                 pr.disable()
-                print(f"\n--- cProfile {plugin} cvodes{'+jit' if jit else ''} "
+                print(f"\n--- cProfile {plugin} sundials{'+jit' if jit else ''} "
                       f"({time.perf_counter() - t0:.2f} s)")
                 pstats.Stats(pr).sort_stats("tottime").print_stats(15)
 

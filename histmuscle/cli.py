@@ -198,7 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="cvodes: compiled graph + CVODES through CasADi; sundials: compiled "
                         "graph + CVODES through scikit-sundae, warm across discrete history "
                         "events; pinocchio: pin.aba + scipy BDF (reference); auto: sundials "
-                        "for plugins with discrete history states, else cvodes")
+                        "where the compiled graph applies, else pinocchio")
     p.add_argument("--jit", action="store_true", help=_JIT_HELP)
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=cmd_simulate)

@@ -84,6 +84,7 @@ __all__ = [
     "build_standing",
     "consistent_guess",
     "default_scaling",
+    "excitations_from_trajectory",
     "guess_from_trajectory",
     "guess_reference",
     "mesh_of",
@@ -1165,6 +1166,28 @@ def solve_continuation(nlp: NLP, betas: tuple = (1.0, 0.1, 0.01, 0.001, 0.0), *,
 # ---------------------------------------------------------------------------------------------
 
 
+def _trajectory_sampler(traj: Any, n_points: int, t_end: float | None,
+                        tau: np.ndarray | None) -> tuple[np.ndarray, Any]:
+    """(times, interp): ``n_points`` times on [0, t_end] (default: take-off; normalised
+    ``tau``, default uniform) and a function sampling a (n_t, k) trajectory array there."""
+    t_end = float(traj.takeoff_time_s if t_end is None else t_end)
+    tn = t_end * (np.linspace(0.0, 1.0, n_points) if tau is None else np.asarray(tau, float))
+    ts = traj.time_s
+
+    def interp(arr: np.ndarray) -> np.ndarray:
+        return np.stack([np.interp(tn, ts, arr[:, j]) for j in range(arr.shape[1])])
+    return tn, interp
+
+
+def excitations_from_trajectory(cm: CollocationModel, traj: Any, n_points: int,
+                                t_end: float | None = None, tau: np.ndarray | None = None
+                                ) -> np.ndarray:
+    """The (13, n_points) group excitations of a simulator :class:`Trajectory`, sampled as in
+    :func:`guess_from_trajectory` (they are the same for both legs, whatever its states do)."""
+    _, interp = _trajectory_sampler(traj, n_points, t_end, tau)
+    return group_excitations(cm.full, interp(traj.excitation))
+
+
 def guess_from_trajectory(cm: CollocationModel, traj: Any, n_points: int,
                           t_end: float | None = None, tau: np.ndarray | None = None
                           ) -> dict[str, np.ndarray]:
@@ -1174,12 +1197,7 @@ def guess_from_trajectory(cm: CollocationModel, traj: Any, n_points: int,
     is)."""
     cm_red, cm = cm, cm.full  # the trajectory has every coordinate and MTU
     t_end = float(traj.takeoff_time_s if t_end is None else t_end)
-    tn = t_end * (np.linspace(0.0, 1.0, n_points) if tau is None else np.asarray(tau, float))
-    ts = traj.time_s
-
-    def interp(arr: np.ndarray) -> np.ndarray:
-        return np.stack([np.interp(tn, ts, arr[:, j]) for j in range(arr.shape[1])])
-
+    tn, interp = _trajectory_sampler(traj, n_points, t_end, tau)
     q, v = interp(traj.q), interp(traj.v)
     a = np.stack([np.gradient(v[j], tn) for j in range(cm.nv)])
     lm = interp(traj.fibre_length_m / cm.params.l_opt_m[None, :])
@@ -1190,7 +1208,7 @@ def guess_from_trajectory(cm: CollocationModel, traj: Any, n_points: int,
     for k in cm.plugin.history_states:
         x[k] = np.zeros_like(act)
     X = np.concatenate([x[k] for k in cm.layout.names])
-    U = group_excitations(cm, interp(traj.excitation))
+    U = excitations_from_trajectory(cm_red, traj, n_points, t_end, tau)
     return cm_red.reduce_guess({"T": np.array([t_end]), "q": q, "v": v, "a": a, "x": X,
                                 "u": U, "vm": np.clip(vm, -1.0, 1.0),
                                 "com_y": interp(traj.com_m)[1]})

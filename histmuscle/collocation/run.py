@@ -55,8 +55,8 @@ from histmuscle.collocation.problem import (
     Solution,
     build_jump,
     consistent_guess,
+    excitations_from_trajectory,
     group_excitations,
-    guess_from_trajectory,
     guess_reference,
     mesh_of,
     solve_continuation,
@@ -448,7 +448,7 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
         T = float(ref["T"]) if ref is not None else float(traj.takeoff_time_s)
 
         def excitations(t_end: float) -> np.ndarray:
-            return guess_from_trajectory(cm, traj, P, t_end=t_end, tau=mesh.control_tau)["u"]
+            return excitations_from_trajectory(cm, traj, P, t_end=t_end, tau=mesh.control_tau)
         info["warm_start"] = "default excitations (hill forward simulation)"
     t0 = time.perf_counter()
     if ref is None and takeoff_N is not None:

@@ -42,6 +42,7 @@ buffers (:class:`_Buffered`), which cost a third of a plain call from Python.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from functools import partial
 from typing import Any
 
@@ -54,6 +55,7 @@ from histmuscle.jit import jit_cached, jit_function
 from histmuscle.maths import NUMPY, casadi_namespace
 from histmuscle.model.excitations import MAX_BURSTS, ExcitationPattern
 from histmuscle.muscles.base import context, mtu_dynamics
+from histmuscle.simulate.jumper import watched_event_values
 
 __all__ = ["CompiledJumper", "CvodesStepper"]
 
@@ -218,6 +220,12 @@ class CompiledJumper:
                             for b in {self.probe_block, self.K}}
         self._rhs_fast = _Buffered(rhs)
         self._jac: tuple[_Buffered, np.ndarray, np.ndarray] | None = None  # on first use
+        # every event row at once for CVODES's root finding (engine "sundials", on first use)
+        floor = ca.SX.sym("floor")
+        self._roots_expr = ([t, y, p, floor], ca.vertcat(
+            g if g is not None else ca.SX(0, 1),
+            *watched_event_values(m, ca.sum1(fc[:, 1]), com[1], ca.jtimes(com[1], q, v), floor)))
+        self._roots: _Buffered | None = None
         if self.has_switching:
             self._check_switching()
         self.build_time_s = time.perf_counter() - t0
@@ -256,6 +264,25 @@ class CompiledJumper:
                          np.array(colind))
         return self._jac
 
+    def roots_function(self, n_watched: int, collapse_below_m: float | None = None
+                       ) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
+        """``(t, y, p) -> rows``: the plugin's switching functions (as :meth:`switching`) and
+        then the first ``n_watched`` of take-off, apex and collapse below ``collapse_below_m``
+        (:func:`~histmuscle.simulate.jumper.watched_event_values`, the rows of
+        :meth:`Jumper.events`), in one graph call without caches: CVODES asks for every row at
+        each state, and rarely twice for one state. Built (and compiled) on first use."""
+        if self._roots is None:
+            args, rows = self._roots_expr
+            f = ca.Function("jumper_roots", args, [rows])
+            self._roots = _Buffered(jit_function(f) if self.jit else f)
+        n = self._roots._shape[0][0] - 3 + int(n_watched)
+        floor = -np.inf if collapse_below_m is None else float(collapse_below_m)
+        fn = self._roots
+
+        def roots(t: float, y: np.ndarray, p: np.ndarray) -> np.ndarray:
+            return fn(t, y, p, floor)[0][:n]
+        return roots
+
     def rhs_at(self, t: float, y: np.ndarray, p: np.ndarray) -> np.ndarray:
         """dy/dt at ``(t, y)`` for parameters ``p`` (:meth:`parameters`); counted as
         ``nfevals``."""
@@ -279,23 +306,16 @@ class CompiledJumper:
             return np.zeros(0)
         return np.concatenate([np.asarray(d[k], dtype=float).ravel() for k in self._d_names])
 
-    def switching(self, t: float, y: np.ndarray, d: dict[str, np.ndarray] | np.ndarray,
-                  probe: bool = False) -> np.ndarray:
+    def switching(self, t: float, y: np.ndarray, d: dict[str, np.ndarray] | np.ndarray
+                  ) -> np.ndarray:
         """The plugin's switching functions (flat, as :meth:`Jumper.switching`) at ``(t, y)``
         under discrete states ``d`` (a dict or :meth:`discrete_vector`), from the graph
-        (:attr:`has_switching`); cached per (t, y, d). ``probe``: evaluate :meth:`probe`'s
-        quantities in the same call and cache them too (for the watched events at the
-        same state)."""
+        (:attr:`has_switching`); cached per (t, y, d)."""
         dv = d if isinstance(d, np.ndarray) else self.discrete_vector(d)
         key = _state_key(t, y, dv)
         g = self._sw_cache.get(key)
         if g is None:
-            if probe:
-                L, Ld, fy, cy, vy, g = self._probe_fast(t, y, dv)
-                self._remember(self._probe_cache, np.ascontiguousarray(y, dtype=float).tobytes(),
-                               (L, Ld, float(fy[0]), float(cy[0]), float(vy[0])))
-            else:
-                g = self._switch_fast(t, y, dv)[0]
+            g = self._switch_fast(t, y, dv)[0]
             self._remember(self._sw_cache, key, g)
         return g
 

@@ -32,7 +32,7 @@ import numpy as np
 import pinocchio as pin
 from scipy import sparse
 
-from histmuscle.maths import NUMPY
+from histmuscle.maths import NUMPY, MathNamespace
 from histmuscle.model.body import Body, load_body
 from histmuscle.model.contact import (
     ContactModel,
@@ -83,6 +83,17 @@ _NQ = 13
 # symmetric jump cross within rounding of each other. Far below what the integrators resolve.
 _COALESCE_S = 1e-8
 _TAKEOFF_FORCE_N = 1.0  # total vertical GRF below which the body counts as airborne
+
+
+def watched_event_values(m: MathNamespace, grf_y_N: Any, com_y_m: Any, vcom_y_m_per_s: Any,
+                         floor_m: Any) -> list[Any]:
+    """The watched event functions at a state, for numpy (:meth:`Jumper.events`) and the
+    compiled graph (:meth:`CompiledJumper.roots_function`): take-off (the vertical GRF falls
+    to ``_TAKEOFF_FORCE_N``), apex (the airborne COM stops rising) and collapse (the COM
+    falls to ``floor_m``), each crossing zero downwards."""
+    return [grf_y_N - _TAKEOFF_FORCE_N,
+            m.where(grf_y_N >= _TAKEOFF_FORCE_N, 1.0, vcom_y_m_per_s),
+            com_y_m - floor_m]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -147,6 +158,7 @@ class Jumper:
         self.n_rhs = 0
         self.n_jac = 0
         self._grf_cache: tuple[np.ndarray, float] | None = None
+        self._com_cache: tuple[np.ndarray, tuple[np.ndarray, np.ndarray]] | None = None
 
     # -- excitations -------------------------------------------------------------------------
     def set_excitation(
@@ -434,10 +446,16 @@ class Jumper:
         return f
 
     def com(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Centre of mass (3,) m and its velocity (3,) m/s at state ``y``."""
+        """Centre of mass (3,) m and its velocity (3,) m/s at state ``y`` (the last result is
+        cached, as for :meth:`vertical_grf`)."""
+        c = self._com_cache
+        if c is not None and np.array_equal(c[0], y):
+            return c[1]
         q, v = y[:self.nq], y[self.nq:self.nq + self.nv]
-        c = pin.centerOfMass(self.model, self.data, q, v)
-        return np.array(c), np.array(self.data.vcom[0])
+        com = pin.centerOfMass(self.model, self.data, q, v)
+        out = (np.array(com), np.array(self.data.vcom[0]))
+        self._com_cache = (np.array(y, dtype=float, copy=True), out)
+        return out
 
     def events(self, stop_at_apex: bool, fast: bool = False,
                collapse_below_m: float | None = None,
@@ -464,24 +482,19 @@ class Jumper:
             def com_y(y: np.ndarray) -> float:
                 return float(self.com(y)[0][1])
 
-        def takeoff(t: float, y: np.ndarray, d: dict) -> float:
-            return grf(y) - _TAKEOFF_FORCE_N
+        floor = -np.inf if collapse_below_m is None else float(collapse_below_m)
 
-        def apex(t: float, y: np.ndarray, d: dict) -> float:
-            if grf(y) >= _TAKEOFF_FORCE_N:
-                return 1.0
-            return vcom_y(y)
+        def row(i: int) -> Callable[[float, np.ndarray, dict], float]:
+            def g(t: float, y: np.ndarray, d: dict) -> float:
+                return float(watched_event_values(NUMPY, grf(y), com_y(y), vcom_y(y), floor)[i])
+            return g
 
+        takeoff, apex, collapse = row(0), row(1), row(2)
         takeoff.direction = -1  # type: ignore[attr-defined]
         apex.direction = -1  # type: ignore[attr-defined]
         apex.terminal = stop_at_apex  # type: ignore[attr-defined]
         if collapse_below_m is None:
             return [takeoff, apex]
-        floor = float(collapse_below_m)
-
-        def collapse(t: float, y: np.ndarray, d: dict) -> float:
-            return com_y(y) - floor
-
         collapse.direction = -1  # type: ignore[attr-defined]
         collapse.terminal = True  # type: ignore[attr-defined]
         return [takeoff, apex, collapse]
@@ -525,14 +538,13 @@ from histmuscle.simulate.results import Trajectory  # noqa: E402  (after Jumper,
 
 
 def auto_engine(jumper: Jumper) -> str:
-    """The engine ``"auto"`` takes: the compiled graph where it applies (an excitation pattern,
-    every force on), else pinocchio; on the graph sundials for plugins with discrete history
-    states (CVODES kept warm across their events: hill_fd_fe 0.41 s against 0.99 s on
-    cvodes, which restarts cold at each of its ~50 events; ``bench/bench_jumper.py``),
-    cvodes for the others (hill_fd: 0.35 s against 0.73 s on sundials)."""
-    if not jumper.compilable:
-        return "pinocchio"
-    return "sundials" if jumper.plugin.discrete_states else "cvodes"
+    """The engine ``"auto"`` takes: sundials where the compiled graph applies (an excitation
+    pattern, every force on), else pinocchio. Over 12 perturbed default jumps
+    (``bench/bench_jumper.py --perturbed``) sundials took 0.48 / 0.38 / 0.67 / 0.76 s
+    (median) for hill, hill_fd, hill_fd_fe and hill_fd_fe_smooth against cvodes's
+    0.63 / 0.71 / 1.95 / 1.07 s: it is kept warm across discrete events, where CasADi's CVODES
+    restarts cold, and evaluates every event row in one graph call."""
+    return "sundials" if jumper.compilable else "pinocchio"
 
 
 def simulate(
@@ -601,9 +613,7 @@ def simulate(
         c.integrator(rtol, atol)
     elif engine == "sundials":
         c.jacobian_function()
-        if c.has_switching:  # CVODES asks for switching and watched events at each state
-            # together: one graph call for both (0.42 instead of 0.52 s for hill_fd_fe)
-            switching = partial(c.switching, probe=True)
+        c.roots_function(0)  # built before the clock, as the Jacobian
     jac = jumper.jacobian if (use_jacobian and not compiled and method in ("BDF", "Radau")) \
         else None
 
@@ -627,7 +637,8 @@ def simulate(
                                      c.jacobian_sparsity(),
                                      partial(c.parameters, pattern=jumper.pattern), y0, d0,
                                      t_eval, rtol=rtol, atol=jumper.atol(atol),
-                                     max_step=max_step, events=events, coalesce_s=coalesce)
+                                     max_step=max_step, events=events, coalesce_s=coalesce,
+                                     roots=c.roots_function(len(events), collapse_below_m))
             else:
                 system = HybridSystem(jumper.rhs, switching, update, jac, jumper.same_dynamics)
                 sol = integrate_hybrid(system, y0, d0, t_eval, method=method, rtol=rtol,

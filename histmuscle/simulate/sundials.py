@@ -13,6 +13,8 @@ go into its user data and it steps on.
 
 from __future__ import annotations
 
+import os
+import sys
 import warnings
 from collections.abc import Callable
 from typing import Any
@@ -28,6 +30,26 @@ __all__ = ["integrate_warm"]
 # relative to its largest entry (the update's own rounding is ~1e-16).
 _CONTINUITY_RTOL = 1e-9
 _ROOT_RETURN = 2  # CVODE's CV_ROOT_RETURN: the step stopped at a root of the events function
+
+
+def _sksundae() -> Any:
+    """scikit-sundae, imported with its bundled OpenMP runtime held to one thread: its SuperLU_MT
+    runs one thread as asked, but OpenMP's default team spins on every other core (1.6 cores
+    busy for one jump on this 2-core machine, and a 0.23 s jump took 1.5 s beside a second job).
+    The runtime reads OMP_NUM_THREADS once, when the library loads; the caller's value is
+    restored afterwards (other libraries load their own OpenMP copies)."""
+    if "sksundae" in sys.modules:
+        return sys.modules["sksundae"]
+    old = os.environ.get("OMP_NUM_THREADS")
+    os.environ["OMP_NUM_THREADS"] = "1"
+    try:
+        import sksundae
+    finally:
+        if old is None:
+            del os.environ["OMP_NUM_THREADS"]
+        else:
+            os.environ["OMP_NUM_THREADS"] = old
+    return sksundae
 
 
 def integrate_warm(
@@ -46,6 +68,7 @@ def integrate_warm(
     events: tuple | list = (),
     max_events: int = 100_000,
     coalesce_s: float = 0.0,
+    roots: Callable[[float, np.ndarray, np.ndarray], np.ndarray] | None = None,
 ) -> HybridSolution:
     """Integrate the hybrid system of ``switching(t, y, d)`` and ``update(t, y, d)`` (as in
     :class:`~histmuscle.simulate.hybrid.HybridSystem`) and the right-hand side
@@ -57,11 +80,12 @@ def integrate_warm(
     :func:`~histmuscle.simulate.hybrid.integrate_hybrid` (``direction``, ``terminal``); their
     roots are found by CVODES too (a terminal one stops the integration; the last row is the
     state there). ``coalesce_s``: roots within this time after a root are handled by one
-    update at its end (:func:`integrate_hybrid`'s option). ``n_restarts`` counts the
-    (re)initialisations.
+    update at its end (:func:`integrate_hybrid`'s option). ``roots``: every event row at once,
+    ``(t, y, params(d)) -> [switching rows, one row per watched event]`` (one call instead of
+    one per function; the watched functions then give only ``direction`` and ``terminal``).
+    ``n_restarts`` counts the (re)initialisations.
     """
-    import sksundae
-
+    sksundae = _sksundae()
     t_eval = np.asarray(t_eval, dtype=float)
     t0 = float(t_eval[0])
     y, d = update(t0, np.array(y0, dtype=float), d0)
@@ -77,6 +101,9 @@ def integrate_warm(
         jj[:] = jac(t, yy, ud["p"])
 
     def eventsfn(t: float, yy: np.ndarray, ev: np.ndarray, ud: dict) -> None:
+        if roots is not None:
+            ev[:] = roots(t, yy, ud["p"])
+            return
         if n_sw:
             ev[:n_sw] = switching(t, yy, ud["d"])
         for i, g in enumerate(watched):
@@ -127,7 +154,8 @@ def integrate_warm(
             break
         if not flags[:n_sw].any():
             continue
-        if coalesce_s > 0.0:  # roots right after this one are handled by the same update
+        joined = coalesce_s > 0.0
+        if joined:  # roots right after this one are handled by the same update
             t_join = t + coalesce_s
             while t < t_join:
                 r = solver.step(t_join)
@@ -150,6 +178,14 @@ def integrate_warm(
         if moved or np.max(np.abs(f_new - f_old)) > _CONTINUITY_RTOL * np.max(np.abs(f_old)):
             solver.init_step(t, y2)
             n_restarts += 1
+        elif joined:
+            # The stop at t_join left CVODES holding the event rows of the old discrete
+            # states; a zero-length step makes it take the new ones, else every row the update
+            # redefined counts as a crossing on the next step (null crossings of the default
+            # hill_fd_fe jump 24 -> 5, the same jump).
+            r = solver.step(t)
+            if not r.success:
+                raise RuntimeError(f"CVODES failed at t = {t:.6g} s: {r.message}")
         y = y2
     t_out, out_y, out_d = _outputs(t_eval, out_y, out_d, k, t_terminal, y, d)
     return HybridSolution(t_out, out_y, out_d, 0, 0, n_events, event_times, t_events,

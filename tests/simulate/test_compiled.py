@@ -224,6 +224,52 @@ def test_graph_jacobian_equals_finite_differences(posture, pattern):
         assert np.max(np.abs(J - fd) / scale) < 1e-4  # differencing error ~1e-5
 
 
+def test_event_rows_in_one_call_equal_the_event_functions(posture, pattern):
+    """The sundials engine's root function (switching rows and watched events in one graph
+    call) against the plugin's numpy switching functions on Pinocchio kinematics and the
+    numpy take-off, apex and collapse functions, at random states and discrete states."""
+    rng = np.random.default_rng(11)
+    j = Jumper("hill_fd_fe", pattern)
+    y0, d0 = j.initial_state(posture.q)
+    c = j.compiled()
+    floor = posture.com_y_m - 0.3
+    watched = j.events(True, collapse_below_m=floor)
+    roots = c.roots_function(len(watched), floor)
+    for k in range(4):
+        y, d = _random_state(j, y0, rng), _random_discrete(j, d0, rng)
+        y[1] -= 0.005 if k % 2 else -0.5  # feet in contact, or airborne (apex row live)
+        t = float(rng.uniform(0.0, 0.8))
+        want = np.concatenate([j.switching(t, y, d), [g(t, y, d) for g in watched]])
+        got = roots(t, y, c.parameters(d, pattern))
+        np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-9)
+    # standing in equilibrium: the take-off row is body weight less the 1 N threshold
+    weight = pin.computeTotalMass(j.model) * 9.81
+    assert roots(0.0, y0, c.parameters(d0, pattern))[-3] == pytest.approx(weight - 1.0, rel=0.01)
+    assert c.roots_function(2)(0.1, y0, c.parameters(d0, pattern)).size == want.size - 1
+
+
+def test_sundials_holds_its_openmp_runtime_to_one_thread():
+    """scikit-sundae's bundled OpenMP runtime, loaded through histmuscle, runs one thread
+    (its default team spun on every core), and the caller's OMP_NUM_THREADS is left as it
+    was. In a fresh interpreter, so that the library loads here."""
+    import subprocess
+    import sys
+
+    code = """
+import ctypes, os
+os.environ["OMP_NUM_THREADS"] = "2"
+from histmuscle.simulate.sundials import _sksundae
+_sksundae()
+libs = {line.split()[-1] for line in open("/proc/self/maps") if "libgomp" in line}
+mine = [p for p in libs if "sundae" in p]
+assert mine, libs
+print(ctypes.CDLL(mine[0]).omp_get_max_threads(), os.environ["OMP_NUM_THREADS"])
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["1", "2"]
+
+
 def test_held_switching_rows_change_nothing_but_the_crossings(posture, pattern):
     """hill_fd_fe holds the switching rows that cannot change its state at a constant sign;
     with every row live the default jump is the same to the integration tolerance (the
@@ -274,6 +320,8 @@ def test_sundials_engine_is_within_a_millimetre_of_a_tight_reference(posture, pa
                                                          abs=1e-3)
     assert a.fe_N.max() == pytest.approx(ref.fe_N.max(), rel=0.02)
     assert a.n_discrete_events > 20 and a.n_restarts < 0.7 * a.n_discrete_events
+    # the rows an update redefines do not cross again after a coalesced pair (24 of 53 did)
+    assert a.n_null_events < 0.25 * a.n_discrete_events
 
 
 def test_engine_errors(posture, pattern):
@@ -294,7 +342,7 @@ def test_collapse_event_stops_a_falling_body(posture):
     floor = posture.com_y_m - 0.2
     tr = simulate(j, y0, d0, 1.5, collapse_below_m=floor, standing_com_y_m=posture.com_y_m)
     t_c = tr.extra["collapse_time_s"]
-    assert 0.0 < t_c < 1.5 and tr.time_s[-1] == t_c and tr.engine == "cvodes"
+    assert 0.0 < t_c < 1.5 and tr.time_s[-1] == t_c and tr.engine == "sundials"
     assert tr.com_m[-1, 1] == pytest.approx(floor, abs=1e-6)
     assert np.all(tr.com_m[:-1, 1] > floor)
 
@@ -311,7 +359,7 @@ def test_jit_compiled_engine_equals_the_virtual_machine(posture, pattern, tmp_pa
         y0, d0 = j.initial_state(posture.q)
         runs[jit] = simulate(j, y0, d0, 0.45, stop_at_apex=False, jit=bool(jit))
     assert runs[True].engine == "sundials"  # auto, for a plugin with discrete states
-    assert len(list(tmp_path.glob("*.casadi"))) == 4  # probe, switching, rhs, Jacobian
+    assert len(list(tmp_path.glob("*.casadi"))) == 5  # probe, switching, rhs, Jacobian, roots
     np.testing.assert_allclose(runs[True].com_m, runs[False].com_m, rtol=0, atol=1e-6)
     np.testing.assert_array_equal(runs["cached"].com_m, runs[True].com_m)
     assert runs[True].n_discrete_events == runs[False].n_discrete_events > 5
