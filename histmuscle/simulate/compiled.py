@@ -225,6 +225,7 @@ class CompiledJumper:
         self._roots_expr = ([t, y, p, floor], ca.vertcat(
             g if g is not None else ca.SX(0, 1),
             *watched_event_values(m, ca.sum1(fc[:, 1]), com[1], ca.jtimes(com[1], q, v), floor)))
+        self._n_switching = 0 if g is None else int(g.numel())
         self._roots: _Buffered | None = None
         if self.has_switching:
             self._check_switching()
@@ -275,7 +276,7 @@ class CompiledJumper:
             args, rows = self._roots_expr
             f = ca.Function("jumper_roots", args, [rows])
             self._roots = _Buffered(jit_function(f) if self.jit else f)
-        n = self._roots._shape[0][0] - 3 + int(n_watched)
+        n = self._n_switching + int(n_watched)
         floor = -np.inf if collapse_below_m is None else float(collapse_below_m)
         fn = self._roots
 

@@ -633,12 +633,11 @@ def simulate(
             if engine == "sundials":
                 from histmuscle.simulate.sundials import integrate_warm
 
-                sol = integrate_warm(switching, update, c.rhs_at, c.jacobian_at,
-                                     c.jacobian_sparsity(),
+                sol = integrate_warm(c.roots_function(len(events), collapse_below_m), update,
+                                     c.rhs_at, c.jacobian_at, c.jacobian_sparsity(),
                                      partial(c.parameters, pattern=jumper.pattern), y0, d0,
                                      t_eval, rtol=rtol, atol=jumper.atol(atol),
-                                     max_step=max_step, events=events, coalesce_s=coalesce,
-                                     roots=c.roots_function(len(events), collapse_below_m))
+                                     max_step=max_step, events=events, coalesce_s=coalesce)
             else:
                 system = HybridSystem(jumper.rhs, switching, update, jac, jumper.same_dynamics)
                 sol = integrate_hybrid(system, y0, d0, t_eval, method=method, rtol=rtol,

@@ -53,7 +53,7 @@ def _sksundae() -> Any:
 
 
 def integrate_warm(
-    switching: Callable[[float, np.ndarray, Discrete], np.ndarray | None],
+    roots: Callable[[float, np.ndarray, np.ndarray], np.ndarray],
     update: Callable[[float, np.ndarray, Discrete], tuple[np.ndarray, Discrete]],
     rhs: Callable[[float, np.ndarray, np.ndarray], np.ndarray],
     jac: Callable[[float, np.ndarray, np.ndarray], np.ndarray],
@@ -68,31 +68,27 @@ def integrate_warm(
     events: tuple | list = (),
     max_events: int = 100_000,
     coalesce_s: float = 0.0,
-    roots: Callable[[float, np.ndarray, np.ndarray], np.ndarray] | None = None,
 ) -> HybridSolution:
-    """Integrate the hybrid system of ``switching(t, y, d)`` and ``update(t, y, d)`` (as in
-    :class:`~histmuscle.simulate.hybrid.HybridSystem`) and the right-hand side
-    ``rhs(t, y, params(d))``, its Jacobian's nonzeros ``jac(t, y, p)`` in the CSC order of
-    ``sparsity``, from ``t_eval[0]`` to ``t_eval[-1]``; states at ``t_eval``. The parameters
-    are computed once per discrete state, not per call.
+    """Integrate the right-hand side ``rhs(t, y, params(d))`` (its Jacobian's nonzeros
+    ``jac(t, y, p)`` in the CSC order of ``sparsity``) with the discrete update
+    ``update(t, y, d)`` (as in :class:`~histmuscle.simulate.hybrid.HybridSystem`) from
+    ``t_eval[0]`` to ``t_eval[-1]``; states at ``t_eval``. The parameters are computed once
+    per discrete state, not per call.
 
-    ``events``: watched functions ``g(t, y, d)`` as for
-    :func:`~histmuscle.simulate.hybrid.integrate_hybrid` (``direction``, ``terminal``); their
-    roots are found by CVODES too (a terminal one stops the integration; the last row is the
-    state there). ``coalesce_s``: roots within this time after a root are handled by one
-    update at its end (:func:`integrate_hybrid`'s option). ``roots``: every event row at once,
-    ``(t, y, params(d)) -> [switching rows, one row per watched event]`` (one call instead of
-    one per function; the watched functions then give only ``direction`` and ``terminal``).
-    ``n_restarts`` counts the (re)initialisations.
+    ``roots(t, y, params(d))``: every event row at once, the switching functions (an update
+    at each sign change) and then one row per watched event of ``events`` (functions as for
+    :func:`~histmuscle.simulate.hybrid.integrate_hybrid`, here giving only ``direction`` and
+    ``terminal``; a terminal one stops the integration, the last row is the state there).
+    ``coalesce_s``: roots within this time after a root are handled by one update at its end
+    (:func:`integrate_hybrid`'s option). ``n_restarts`` counts the (re)initialisations.
     """
     sksundae = _sksundae()
     t_eval = np.asarray(t_eval, dtype=float)
     t0 = float(t_eval[0])
     y, d = update(t0, np.array(y0, dtype=float), d0)
-    data: dict[str, Any] = {"p": params(d), "d": d}
-    g0 = switching(t0, y, d)
-    n_sw = 0 if g0 is None else int(np.size(g0))
+    data: dict[str, Any] = {"p": params(d)}
     watched = list(events)
+    n_sw = int(np.size(roots(t0, y, data["p"]))) - len(watched)
 
     def rhsfn(t: float, yy: np.ndarray, yp: np.ndarray, ud: dict) -> None:
         yp[:] = rhs(t, yy, ud["p"])
@@ -101,13 +97,7 @@ def integrate_warm(
         jj[:] = jac(t, yy, ud["p"])
 
     def eventsfn(t: float, yy: np.ndarray, ev: np.ndarray, ud: dict) -> None:
-        if roots is not None:
-            ev[:] = roots(t, yy, ud["p"])
-            return
-        if n_sw:
-            ev[:n_sw] = switching(t, yy, ud["d"])
-        for i, g in enumerate(watched):
-            ev[n_sw + i] = g(t, yy, ud["d"])
+        ev[:] = roots(t, yy, ud["p"])
 
     n_ev = n_sw + len(watched)
     eventsfn.terminal = [True] * n_ev  # type: ignore[attr-defined]  # stop at every root
@@ -172,7 +162,7 @@ def integrate_warm(
             raise RuntimeError(f"more than {max_events} discrete events: chattering?")
         p2 = params(d2)
         f_old, f_new = rhs(t, y, data["p"]), rhs(t, y2, p2)
-        data["p"], data["d"] = p2, d2
+        data["p"] = p2
         d = d2
         moved = np.any(np.abs(y2 - y) > null_tol)
         if moved or np.max(np.abs(f_new - f_old)) > _CONTINUITY_RTOL * np.max(np.abs(f_old)):
