@@ -188,11 +188,14 @@ def integrate_hybrid(
                 event: tuple[float, np.ndarray, Discrete] | None = None
                 hit = None
                 while g_lo is not None and np.any(g_new != g_lo):
-                    t_hi = _first_crossing(system, dense, d, g_lo, t_lo, solver.t, regula_falsi,
-                                           v_lo, v_new)
+                    def values(tt: float, _d: Discrete = d, _dense: Callable = dense
+                               ) -> np.ndarray:
+                        return _values(system.switching(tt, _dense(tt), _d))
+
+                    t_hi, _ = _first_crossing(values, g_lo, t_lo, solver.t, regula_falsi, v_lo,
+                                              v_new)
                     if coalesce_s > 0.0:
-                        t_hi = _coalesce(system, dense, d, g_lo, t_hi,
-                                         min(t_hi + coalesce_s, solver.t))
+                        t_hi = _coalesce(values, g_lo, t_hi, min(t_hi + coalesce_s, solver.t))
                     y_hi = dense(t_hi)
                     y2, d2 = system.update(t_hi, y_hi, d)
                     if skip_null_events and _unchanged(y_hi, y2, d, d, null_tol):  # y kept
@@ -347,49 +350,51 @@ def _signs(g: np.ndarray | None) -> np.ndarray | None:
     return None if g is None else np.asarray(g).ravel() > 0.0
 
 
-def _coalesce(system: HybridSystem, dense: Callable[[float], np.ndarray], d: Discrete,
-              g_lo: np.ndarray, t_hi: float, t_join: float) -> float:
-    """``t_join`` if every switching function crossed at ``t_hi`` is still crossed there and
-    more have joined them; else ``t_hi``."""
+def _coalesce(values: Callable[[float], np.ndarray], g_lo: np.ndarray, t_hi: float,
+              t_join: float) -> float:
+    """``t_join`` if every switching function (``values(t)``) crossed at ``t_hi`` is still
+    crossed there and more have joined them; else ``t_hi``."""
     if t_join <= t_hi:
         return t_hi
-    at_hi = _signs(system.switching(t_hi, dense(t_hi), d)) != g_lo
-    at_join = _signs(system.switching(t_join, dense(t_join), d)) != g_lo
+    at_hi = (values(t_hi) > 0.0) != g_lo
+    at_join = (values(t_join) > 0.0) != g_lo
     return t_join if at_join[at_hi].all() and at_join.sum() > at_hi.sum() else t_hi
 
 
 def _first_crossing(
-    system: HybridSystem,
-    dense: Callable[[float], np.ndarray],
-    d: Discrete,
+    values: Callable[[float], np.ndarray],
     g_prev: np.ndarray,
     t_lo: float,
     t_hi: float,
     regula_falsi: bool = False,
     v_lo: np.ndarray | None = None,
     v_hi: np.ndarray | None = None,
-) -> float:
-    """Earliest time in (t_lo, t_hi] at which any switching function has changed sign.
+    mask: np.ndarray | bool = True,
+) -> tuple[float, np.ndarray | None]:
+    """Earliest time in (t_lo, t_hi] at which any switching function (``values(t)``) has
+    changed sign, and the values there (None if not evaluated).
 
     The upper end of a bracket narrower than the tolerance whose lower end has the signs
     ``g_prev``. Trial points bisect the bracket, or with ``regula_falsi`` come from the
     Illinois variant of regula falsi on the earliest crossing component, with a bisection
-    whenever a trial does not at least halve the bracket. ``v_lo`` / ``v_hi``: the switching
-    values at the ends if already known (saves two evaluations).
+    whenever a trial does not at least halve the bracket. ``v_lo`` / ``v_hi``: the values at
+    the ends if already known (saves two evaluations). ``mask``: the rows whose crossings
+    count (e.g. of a watched event, only those in its direction).
     """
     tol = 1e-10 * max(1.0, abs(t_hi))
     if regula_falsi:
-        g_lo = v_lo if v_lo is not None else _values(system.switching(t_lo, dense(t_lo), d))
-        g_hi = v_hi if v_hi is not None else _values(system.switching(t_hi, dense(t_hi), d))
-    else:
-        g_lo = g_hi = np.zeros(0)  # only regula falsi needs the values at the ends
+        g_lo = v_lo if v_lo is not None else values(t_lo)
+        g_hi = v_hi if v_hi is not None else values(t_hi)
+    else:  # only regula falsi needs the values at the ends
+        g_lo = g_hi = np.zeros(0)
+    at_hi = v_hi  # the values at t_hi (g_hi is halved by Illinois)
     side = 0  # end kept twice in a row: -1 lower, +1 upper (Illinois halving)
     width_prev = t_hi - t_lo
     bisect = not regula_falsi
     while t_hi - t_lo > tol:
         mid = 0.5 * (t_lo + t_hi)
         if not bisect:
-            changed = (g_hi > 0.0) != g_prev
+            changed = ((g_hi > 0.0) != g_prev) & mask
             den = g_lo[changed] - g_hi[changed]
             with np.errstate(divide="ignore", invalid="ignore"):
                 frac = np.where(den != 0.0, g_lo[changed] / den, 0.5)
@@ -398,9 +403,9 @@ def _first_crossing(
             # stay strictly inside, at least a fraction of the tolerance from the ends
             eps = 0.25 * tol
             mid = min(max(mid, t_lo + eps), t_hi - eps)
-        g_mid = np.asarray(system.switching(mid, dense(mid), d), dtype=float).ravel()
-        if np.any((g_mid > 0.0) != g_prev):
-            t_hi, g_hi = mid, g_mid
+        g_mid = values(mid)
+        if np.any(((g_mid > 0.0) != g_prev) & mask):
+            t_hi, g_hi, at_hi = mid, g_mid, g_mid
             if side == 1:
                 g_lo = 0.5 * g_lo
             side = 1
@@ -413,4 +418,4 @@ def _first_crossing(
         if regula_falsi:
             bisect = (not bisect) and width > 0.5 * width_prev
         width_prev = width
-    return t_hi
+    return t_hi, at_hi

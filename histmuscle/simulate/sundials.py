@@ -5,10 +5,11 @@ restarts BDF at order 1 with fresh Jacobians (~54 times per ``hill_fd_fe`` jump)
 events leave the right-hand side continuous (a stretch starts with FE_dyn(0) = 0; at its end
 FE_dyn = FE_res + FE_trans(0)): BDF's history stays valid across them and only the
 parameters need to change. Here CVODES (through scikit-sundae, with the compiled graph's
-right-hand side and sparse Jacobian as callbacks) finds the switching functions' roots itself,
-the discrete update is applied at the root, and the solver is re-initialised only if the
-update moved a state or changed the right-hand side there; otherwise the new discrete states
-go into its user data and it steps on.
+right-hand side and sparse Jacobian as callbacks) takes one internal step at a time; the
+switching functions' crossings in each step are located on its interpolant, the discrete
+update is applied there, and the solver is re-initialised only if the update moved a state or
+changed the right-hand side there; otherwise the new discrete states go into its user data and
+it steps on.
 """
 
 from __future__ import annotations
@@ -22,14 +23,19 @@ from typing import Any
 import numpy as np
 from scipy import sparse
 
-from histmuscle.simulate.hybrid import Discrete, HybridSolution, _outputs, _unchanged
+from histmuscle.simulate.hybrid import (
+    Discrete,
+    HybridSolution,
+    _first_crossing,
+    _outputs,
+    _unchanged,
+)
 
 __all__ = ["integrate_warm"]
 
 # A right-hand side counts as continuous across an update when it changes by less than this,
 # relative to its largest entry (the update's own rounding is ~1e-16).
 _CONTINUITY_RTOL = 1e-9
-_ROOT_RETURN = 2  # CVODE's CV_ROOT_RETURN: the step stopped at a root of the events function
 
 
 def _sksundae() -> Any:
@@ -81,14 +87,31 @@ def integrate_warm(
     ``terminal``; a terminal one stops the integration, the last row is the state there).
     ``coalesce_s``: roots within this time after a root are handled by one update at its end
     (:func:`integrate_hybrid`'s option). ``n_restarts`` counts the (re)initialisations.
+
+    CVODES steps one internal step at a time; the rows are evaluated once per step and their
+    crossings located on its interpolant by :func:`integrate_hybrid`'s locator (Illinois, to
+    1e-10 s). CVODES's own root finding evaluated every row at every output time too and
+    located each root to ~1e-14 s (~12 evaluations): 2226 against ~1300 evaluations per
+    default ``hill_fd_fe`` jump, at 72 us each.
     """
     sksundae = _sksundae()
     t_eval = np.asarray(t_eval, dtype=float)
-    t0 = float(t_eval[0])
+    t0, t_end = float(t_eval[0]), float(t_eval[-1])
     y, d = update(t0, np.array(y0, dtype=float), d0)
     data: dict[str, Any] = {"p": params(d)}
     watched = list(events)
-    n_sw = int(np.size(roots(t0, y, data["p"]))) - len(watched)
+    v_lo = roots(t0, y, data["p"])
+    n_sw = v_lo.size - len(watched)
+    falling = np.zeros(v_lo.size, dtype=bool)
+    rising = np.zeros(v_lo.size, dtype=bool)
+    for i, g in enumerate(watched):
+        falling[n_sw + i] = getattr(g, "direction", 0) < 0
+        rising[n_sw + i] = getattr(g, "direction", 0) > 0
+    terminal = [bool(getattr(g, "terminal", False)) for g in watched]
+
+    def counts(v: np.ndarray) -> np.ndarray:
+        """Rows whose crossing from ``v`` counts (a watched event's only in its direction)."""
+        return ~((falling & (v <= 0.0)) | (rising & (v > 0.0)))
 
     def rhsfn(t: float, yy: np.ndarray, yp: np.ndarray, ud: dict) -> None:
         yp[:] = rhs(t, yy, ud["p"])
@@ -96,87 +119,112 @@ def integrate_warm(
     def jacfn(t: float, yy: np.ndarray, yp: np.ndarray, jj: np.ndarray, ud: dict) -> None:
         jj[:] = jac(t, yy, ud["p"])
 
-    def eventsfn(t: float, yy: np.ndarray, ev: np.ndarray, ud: dict) -> None:
-        ev[:] = roots(t, yy, ud["p"])
-
-    n_ev = n_sw + len(watched)
-    eventsfn.terminal = [True] * n_ev  # type: ignore[attr-defined]  # stop at every root
-    eventsfn.direction = [0] * n_sw + [int(getattr(g, "direction", 0))  # type: ignore[attr-defined]
-                                       for g in watched]
     options: dict[str, Any] = {
         "userdata": data, "rtol": rtol, "atol": atol, "linsolver": "sparse",
         "sparsity": sparsity, "jacfn": jacfn, "max_num_steps": 1_000_000,
         "max_step": 0.0 if not np.isfinite(max_step) else float(max_step),
     }
-    if n_ev:
-        options.update(eventsfn=eventsfn, num_events=n_ev)
     with warnings.catch_warnings():  # "custom sparse Jacobian ... ignored": jacfn is given
         warnings.filterwarnings("ignore", message="Custom sparse Jacobian", category=UserWarning)
         solver = sksundae.cvode.CVODE(rhsfn, **options)
     solver.init_step(t0, y)
+    t_n, y_n = t0, y
+
+    def dense(tt: float) -> np.ndarray:
+        """The state at ``tt`` in the last step, from CVODES's interpolant."""
+        if tt == t_n:
+            return y_n
+        return np.array(solver.step(tt, method="normal").y, dtype=float).reshape(-1)
+
+    def values(tt: float) -> np.ndarray:
+        return roots(tt, dense(tt), data["p"])
+
     out_y = np.empty((t_eval.size, y.size))
     out_d: list[Discrete] = [d] * t_eval.size
     out_y[0] = y
     k = 1
-    n_events = n_null = 0
+
+    def record(t_hi: float, inclusive: bool) -> None:
+        nonlocal k
+        while k < t_eval.size and (t_eval[k] < t_hi or (inclusive and t_eval[k] == t_hi)):
+            out_y[k], out_d[k] = dense(float(t_eval[k])), d
+            k += 1
+
+    n_events = n_null = n_steps = 0
     n_restarts = 1
     event_times: list[float] = []
     t_events: list[list[float]] = [[] for _ in watched]
     t_terminal: float | None = None
     null_tol = 1e-3 * np.asarray(atol, dtype=float)
-    while k < t_eval.size:
-        r = solver.step(float(t_eval[k]))
-        if not r.success:
-            raise RuntimeError(f"CVODES failed at t = {float(np.ravel(r.t)[-1]):.6g} s: "
-                               f"{r.message}")
-        t, y = float(np.ravel(r.t)[-1]), np.array(r.y, dtype=float).reshape(-1)
-        if r.status != _ROOT_RETURN:  # reached the output time
-            out_y[k], out_d[k] = y, d
-            k += 1
-            continue
-        flags = np.asarray(r.i_events).reshape(-1, n_ev)[-1]
-        for i, g in enumerate(watched):
-            if flags[n_sw + i]:
-                t_events[i].append(t)
-                if getattr(g, "terminal", False) and t_terminal is None:
-                    t_terminal = t
-        if t_terminal is not None:
-            break
-        if not flags[:n_sw].any():
-            continue
-        joined = coalesce_s > 0.0
-        if joined:  # roots right after this one are handled by the same update
-            t_join = t + coalesce_s
-            while t < t_join:
-                r = solver.step(t_join)
-                if not r.success:
-                    raise RuntimeError(f"CVODES failed at t = {t:.6g} s: {r.message}")
-                t, y = float(np.ravel(r.t)[-1]), np.array(r.y, dtype=float).reshape(-1)
-        y2, d2 = update(t, y, d)
-        if _unchanged(y, y2, d, d2, null_tol):
-            n_null += 1
-            continue
-        n_events += 1
-        event_times.append(t)
-        if n_events > max_events:
-            raise RuntimeError(f"more than {max_events} discrete events: chattering?")
-        p2 = params(d2)
-        f_old, f_new = rhs(t, y, data["p"]), rhs(t, y2, p2)
-        data["p"] = p2
-        d = d2
-        moved = np.any(np.abs(y2 - y) > null_tol)
-        if moved or np.max(np.abs(f_new - f_old)) > _CONTINUITY_RTOL * np.max(np.abs(f_old)):
-            solver.init_step(t, y2)
-            n_restarts += 1
-        elif joined:
-            # The stop at t_join left CVODES holding the event rows of the old discrete
-            # states; a zero-length step makes it take the new ones, else every row the update
-            # redefined counts as a crossing on the next step (null crossings of the default
-            # hill_fd_fe jump 24 -> 5, the same jump).
-            r = solver.step(t)
+    t_lo = t0
+    while t_terminal is None and t_n < t_end:
+        t_prev = t_n
+        # CVODES first returns a step end left for interpolation; the next output time is its
+        # scale for a first step (t_end there: twice the right-hand sides)
+        t_next = float(t_eval[min(k, t_eval.size - 1)])
+        t_next = t_next if t_next - t_n > 1e-9 else t_end
+        while t_n == t_prev:
+            r = solver.step(t_next, method="onestep", tstop=t_end)
             if not r.success:
-                raise RuntimeError(f"CVODES failed at t = {t:.6g} s: {r.message}")
-        y = y2
+                raise RuntimeError(f"CVODES failed at t = {float(np.ravel(r.t)[-1]):.6g} s: "
+                                   f"{r.message}")
+            t_n, y_n = float(np.ravel(r.t)[-1]), np.array(r.y, dtype=float).reshape(-1)
+        n_steps += 1
+        v_n = roots(t_n, y_n, data["p"])
+        restarted = False
+        while True:  # the crossings in (t_lo, t_n], in time order
+            mask = counts(v_lo)
+            g_lo = v_lo > 0.0
+            if not np.any(((v_n > 0.0) != g_lo) & mask):
+                break
+            t_hi, v_hi = _first_crossing(values, g_lo, t_lo, t_n, True, v_lo, v_n, mask)
+            v_hi = values(t_hi) if v_hi is None else v_hi
+            hit = ((v_hi > 0.0) != g_lo) & mask
+            for i in np.flatnonzero(hit[n_sw:]):
+                t_events[i].append(t_hi)
+                if terminal[i]:
+                    t_terminal = t_hi
+            if t_terminal is not None:
+                record(t_hi, inclusive=False)
+                y = dense(t_hi)
+                break
+            if not hit[:n_sw].any():  # a watched event only
+                t_lo, v_lo = t_hi, v_hi
+                continue
+            if coalesce_s > 0.0:  # roots right after this one are handled by the same update
+                t_hi, v_hi = min(t_hi + coalesce_s, t_n), None
+            y_hi = dense(t_hi)
+            y2, d2 = update(t_hi, y_hi, d)
+            if _unchanged(y_hi, y2, d, d2, null_tol):
+                n_null += 1
+                t_lo, v_lo = t_hi, values(t_hi) if v_hi is None else v_hi
+                continue
+            n_events += 1
+            event_times.append(t_hi)
+            if n_events > max_events:
+                raise RuntimeError(f"more than {max_events} discrete events: chattering?")
+            record(t_hi, inclusive=False)
+            p2 = params(d2)
+            f_old, f_new = rhs(t_hi, y_hi, data["p"]), rhs(t_hi, y2, p2)
+            data["p"], d = p2, d2
+            moved = np.any(np.abs(y2 - y_hi) > null_tol)
+            if moved or np.max(np.abs(f_new - f_old)) > _CONTINUITY_RTOL * np.max(np.abs(f_old)):
+                solver.init_step(t_hi, y2)
+                n_restarts += 1
+                t_n = t_lo = t_hi
+                y_n = y2
+                v_lo = roots(t_hi, y2, p2)
+                record(t_hi, inclusive=True)
+                restarted = True
+                break
+            # continuous across the update: BDF steps on with the new parameters; the rows it
+            # redefines are evaluated afresh at both ends
+            t_lo, v_lo = t_hi, roots(t_hi, y_hi, p2)
+            v_n = roots(t_n, y_n, p2)
+        if t_terminal is not None or restarted:
+            continue
+        record(t_n, inclusive=True)
+        t_lo, v_lo = t_n, v_n
     t_out, out_y, out_d = _outputs(t_eval, out_y, out_d, k, t_terminal, y, d)
-    return HybridSolution(t_out, out_y, out_d, 0, 0, n_events, event_times, t_events,
+    return HybridSolution(t_out, out_y, out_d, 0, n_steps, n_events, event_times, t_events,
                           t_terminal, n_null, n_restarts)

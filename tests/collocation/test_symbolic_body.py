@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -223,3 +224,44 @@ def test_unsupported_joint_raises() -> None:
     model.addJoint(0, pin.JointModelRZ(), pin.SE3(pin.utils.rotate("x", 0.1), np.zeros(3)), "z")
     with pytest.raises(ValueError, match="not about z"):
         SymbolicBody(Body(model, ("z",)))
+
+
+def test_mtu_lengths_and_velocities_match_the_path_module(body: Body, sb: SymbolicBody) -> None:
+    """The symbolic MTU lengths (knee splines in the truncated-power basis) and their forward
+    derivative equal the path module's piecewise evaluation: random states, and both knees
+    swept over their range and through the three knots 0-0.35 mrad apart (the largest jumps
+    of the third derivative, ~8e3 m/rad^3)."""
+    from histmuscle.model.paths import MusclePaths, load_muscle_table, mtu_lengths_and_velocities
+
+    paths = MusclePaths(body, load_muscle_table())
+    q, v = sb.q_symbol, sb.v_symbol
+    L = sb.mtu_lengths(paths)
+    f = ca.Function("L", [q, v], [L, ca.jtimes(L, q, v)])
+    data = body.new_data()
+    knees = sorted({int(i) for i in paths._mov_q})
+    states = [(qq, vv) for qq, vv, _ in random_states(body, 7)]
+    for th in np.r_[np.linspace(-2.2, 0.3, 41), np.linspace(-2e-4, 6e-4, 17)]:
+        qq, vv = states[0][0].copy(), np.full(body.nv, 2.0)
+        qq[knees] = th
+        states.append((qq, vv))
+    worst_l = worst_v = 0.0
+    for qq, vv in states:
+        ref_l, ref_v = mtu_lengths_and_velocities(paths, data, qq, vv)
+        got_l, got_v = (np.asarray(x).ravel() for x in f(qq, vv))
+        worst_l = max(worst_l, float(np.max(np.abs(got_l - ref_l))))
+        worst_v = max(worst_v, float(np.max(np.abs(got_v - ref_v))))
+    assert worst_l < 1e-12 and worst_v < 1e-11, (worst_l, worst_v)
+
+
+def test_a_spline_that_is_not_c2_is_refused() -> None:
+    """The truncated-power basis is exact only for twice continuously differentiable splines."""
+    from histmuscle.collocation.symbolic_body import _spline_expr, _truncated_powers
+
+    th = ca.SX.sym("th")
+    knots = np.array([0.0, 1.0, 2.0])
+    c2 = np.array([[0.0, 1.0], [1.0, 1.0], [0.0, 0.0], [0.0, 0.0]])  # a straight line
+    _spline_expr(_truncated_powers(th, knots), knots, c2)
+    kink = c2.copy()
+    kink[1, 1] = 2.0  # the slope jumps at the middle knot
+    with pytest.raises(ValueError, match="twice continuously"):
+        _spline_expr(_truncated_powers(th, knots), knots, kink)
