@@ -9,12 +9,14 @@ graph compiled to C), the fastest of ``--repeat`` runs: integration wall time, r
 factor, RHS and Jacobian evaluations, steps
 (grid intervals for cvodes), discrete events (and null crossings), solver (re)starts (events
 that changed the dynamics; the others keep the solver going), the ratio to ``hill`` on the
-same engine, and the largest centre-of-mass deviation from a reference run of the same
+same engine (of wall time, and of wall time per simulated second, "rt": the plugins stop at
+their own apex), and the largest centre-of-mass deviation from a reference run of the same
 plugin with CVODES at ``--ref-rtol`` (default 1e-9, atol 10x smaller). The jump stops at the
 apex unless ``--no-apex``. Build times (graph, integrator) are printed apart: they are paid
-once per process and plugin. ``--perturbed N``: the same over N seeded variants of the
-default excitations (:func:`perturbed_patterns`), as medians: one jump's timings move with
-its solver path (a step pinned for 0.1 s here or there), and a ratio should hold beyond it.
+once per process and plugin. ``--jitter N``: the default jump over N rounding-level variants
+of its excitations (the same jump on other solver paths: one run's step count is a lottery of
+rounding), and ``--perturbed N``: N variants that move other bodies
+(:func:`perturbed_patterns`), each as medians and percentiles.
 """
 
 from __future__ import annotations
@@ -54,10 +56,18 @@ def run(plugin: str, duration: float, engine: str, rtol: float | None = None,
                     jit=jit)
 
 
-def perturbed_patterns(n: int, seed: int) -> list[ExcitationPattern]:
+def perturbed_patterns(n: int, seed: int, shift_sd_s: float = 0.005, gain_spread: float = 0.03
+                       ) -> list[ExcitationPattern]:
     """``n`` variants of the default excitations (seeded): every burst in use shifted by
-    N(0, 15 ms) at each end and its magnitude scaled by U(0.9, 1.1); jumps of other depths,
-    timings and heights, to see whether a speed holds beyond the one default jump."""
+    N(0, ``shift_sd_s``) at each end and its magnitude scaled by U(1 -+ ``gain_spread``).
+    Standing bursts (onset < 0, peak at t = 0) are kept: they hold the posture's equilibrium
+    (session 11's variants clamped their onsets to 0, and every body collapsed from standing).
+    The defaults make other jumps (``hill`` 0.19-0.22 m; ``hill_fd_fe``'s default jump,
+    0.098 m, is near failing, and a few of its variants do not take off: counted), to see
+    whether a speed holds beyond the one default jump; with
+    ``shift_sd_s=0, gain_spread=1e-12`` the same jump (heights within 1e-5 m) on other solver
+    paths: its step count is a lottery of rounding (a 1e-15 change of the knee splines took
+    ``hill`` from 1521 to 2183 right-hand sides)."""
     base = ExcitationPattern.from_json(DEFAULT_EXCITATIONS)
     rng = np.random.default_rng(seed)
     out = []
@@ -66,19 +76,26 @@ def perturbed_patterns(n: int, seed: int) -> list[ExcitationPattern]:
         for gi, nb in enumerate(base.n_bursts):
             for k in range(nb):
                 on, off, mag = p[gi, k]
-                on, off = on + rng.normal(0.0, 0.015), off + rng.normal(0.0, 0.015)
-                on = max(on, 0.0)
-                p[gi, k] = (on, max(off, on + 0.02), min(mag * rng.uniform(0.9, 1.1), 1.0))
+                if on < 0.0:  # a standing burst (peak at t = 0): the posture's equilibrium
+                    continue
+                on = max(on + rng.normal(0.0, shift_sd_s), 0.0) if shift_sd_s else on
+                off = max(off + rng.normal(0.0, shift_sd_s), on + 0.02) if shift_sd_s else off
+                gain = rng.uniform(1.0 - gain_spread, 1.0 + gain_spread)
+                p[gi, k] = (on, off, min(mag * gain, 1.0))
         out.append(ExcitationPattern(base.groups, p, base.n_bursts, base.min_excitation))
     return out
 
 
-def perturbed_table(plugins: list[str], n: int, seed: int, engines: list[str]) -> None:
-    """Each plugin on each engine over :func:`perturbed_patterns`: median wall time, and the
-    median over the jumps of the per-jump ratio to ``hill`` on the same engine."""
+def perturbed_table(plugins: list[str], n: int, seed: int, engines: list[str],
+                    jitter: bool = False) -> None:
+    """Each plugin on each engine over :func:`perturbed_patterns` (``jitter``: the default jump
+    on rounding-level variants): median wall time, right-hand sides and jump height, and the
+    median over the jumps of the per-jump ratio to ``hill`` on the same engine, of wall time
+    per simulated second (variants stop at their apex, or at 1 s without a take-off)."""
     posture = standing_posture()
-    walls: dict[tuple[str, str], list[float]] = {}
-    for pattern in perturbed_patterns(n, seed):
+    runs: dict[tuple[str, str], list[tuple[float, float, float, float]]] = {}
+    kw = {"shift_sd_s": 0.0, "gain_spread": 1e-12} if jitter else {}
+    for pattern in perturbed_patterns(n, seed, **kw):
         for plugin in plugins:
             j = jumper(plugin)
             j.set_excitation(pattern)
@@ -87,20 +104,31 @@ def perturbed_table(plugins: list[str], n: int, seed: int, engines: list[str]) -
                 try:
                     tr = simulate(j, y0, d0, 1.0, output_dt_s=0.002, engine=engine,
                                   standing_com_y_m=posture.com_y_m)
-                    walls.setdefault((plugin, engine), []).append(tr.wall_time_s)
+                    height = tr.summary()["jump_height_m"]  # None: no take-off
+                    row = (tr.wall_time_s, float(tr.time_s[-1]), tr.n_rhs,
+                           np.nan if height is None else height)
                 except RuntimeError as exc:  # a failed variant counts as missing
                     print(f"  {plugin} {engine}: {exc}")
-                    walls.setdefault((plugin, engine), []).append(float("nan"))
+                    row = (np.nan, np.nan, np.nan, np.nan)
+                runs.setdefault((plugin, engine), []).append(row)
     for plugin in plugins:
         jumper(plugin).set_excitation(ExcitationPattern.from_json(DEFAULT_EXCITATIONS))
-    print(f"\n{n} perturbed jumps (seed {seed}), to the apex, one core: median wall s, and the "
-          "median over jumps of wall / hill's wall on the same engine [10th-90th percentile]")
-    for (plugin, engine), w in walls.items():
-        w = np.asarray(w)
-        r = w / np.asarray(walls[("hill", engine)]) if ("hill", engine) in walls else w * np.nan
+    what = "jittered default jumps (burst magnitudes x 1 +- 1e-12)" if jitter else \
+        "perturbed jumps"
+    print(f"\n{n} {what} (seed {seed}), to the apex, one core: median wall s, RHS and jump "
+          "height [10th-90th percentile], and the median over jumps of (wall / simulated s) / "
+          "hill's on the same engine [10th-90th percentile]")
+    for (plugin, engine), rs in runs.items():
+        w, sim, rhs, h = np.asarray(rs).T
+        hill = np.asarray(runs.get(("hill", engine), np.full((len(rs), 4), np.nan))).T
+        r = (w / sim) / (hill[0] / hill[1])
         lo, med, hi = np.nanpercentile(r, [10, 50, 90])
-        print(f"  {plugin:<18} {engine:<9} {np.nanmedian(w):7.3f} s   x hill {med:5.2f} "
-              f"[{lo:.2f}-{hi:.2f}]   failed {int(np.isnan(w).sum())}")
+        wlo, whi = np.nanpercentile(w, [10, 90])
+        print(f"  {plugin:<18} {engine:<9} {np.nanmedian(w):7.3f} s [{wlo:.3f}-{whi:.3f}]  "
+              f"RHS {np.nanmedian(rhs):6.0f}  height "
+              f"{np.nanmedian(h):7.4f} m [{np.nanmin(h):.4f}, {np.nanmax(h):.4f}]  "
+              f"x hill {med:5.2f} [{lo:.2f}-{hi:.2f}]   failed {int(np.isnan(w).sum())}  "
+              f"no take-off {int(np.isnan(h).sum() - np.isnan(w).sum())}")
 
 
 def main() -> None:
@@ -120,6 +148,10 @@ def main() -> None:
     ap.add_argument("--perturbed", type=int, default=12,
                     help="also run this many perturbed default jumps (seeded) per plugin on "
                          "the compiled engines: median wall time and ratio to hill; 0 to skip")
+    ap.add_argument("--jitter", type=int, default=12,
+                    help="also run this many rounding-level variants of the default jump "
+                         "(burst magnitudes x 1 +- 1e-12, seeded): the same jump on other "
+                         "solver paths; 0 to skip")
     ap.add_argument("--seed", type=int, default=0, help="seed of the perturbed jumps")
     args = ap.parse_args()
     apex = not args.no_apex
@@ -155,16 +187,20 @@ def main() -> None:
     print(f"\ndefault jump, up to {args.duration} s{' (to the apex)' if apex else ''}, one core; "
           f"reference: cvodes rtol {args.ref_rtol}")
     print(f"{'plugin':<18} {'engine':<10} {'sim s':>6} {'wall s':>7} {'x real':>7} "
-          f"{'/hill':>6} {'RHS':>6} {'Jac':>5} {'steps':>6} {'events':>6} {'null':>5} "
-          f"{'restarts':>8} {'COM dev mm':>10} {'ref wall s':>10}")
-    hill = {r[1]: r[3] for r in rows if r[0] == "hill"}
+          f"{'/hill':>6} {'/hill rt':>8} {'RHS':>6} {'Jac':>5} {'steps':>6} {'events':>6} "
+          f"{'null':>5} {'restarts':>8} {'COM dev mm':>10} {'ref wall s':>10}")
+    hill = {r[1]: r for r in rows if r[0] == "hill"}
     for r in rows:
-        ratio = r[3] / hill[r[1]] if r[1] in hill else float("nan")
+        h = hill.get(r[1])
+        ratio = r[3] / h[3] if h else float("nan")
+        ratio_rt = (r[3] / r[2]) / (h[3] / h[2]) if h else float("nan")
         print(f"{r[0]:<18} {r[1]:<10} {r[2]:6.3f} {r[3]:7.3f} {r[2] / r[3]:7.2f} {ratio:6.2f} "
+              f"{ratio_rt:8.2f} "
               f"{r[4]:6d} {r[5]:5d} {r[6]:6d} {r[7]:6d} {r[8]:5d} {r[11]:8d} {r[9] * 1e3:10.3f} "
               f"{r[10]:10.2f}")
     if "cvodes" in hill and "pinocchio" in hill:
-        print(f"hill: cvodes is {hill['pinocchio'] / hill['cvodes']:.1f}x faster than pinocchio")
+        print(f"hill: cvodes is {hill['pinocchio'][3] / hill['cvodes'][3]:.1f}x faster than "
+              "pinocchio")
     for jit in ("", "+jit"):  # each plugin on its fastest engine against hill on its fastest
         best = {}
         for r in rows:
@@ -177,9 +213,11 @@ def main() -> None:
     print("\nbuild (once per process and plugin): graph s, graph + integrators s")
     for b in builds:
         print(f"  {b[0]:<18} {b[1]:6.2f} {b[2]:6.2f}")
+    compiled = [e for e in args.engines.split(",") if e != "pinocchio"]
+    if args.jitter:
+        perturbed_table(args.plugins.split(","), args.jitter, args.seed, compiled, jitter=True)
     if args.perturbed:
-        perturbed_table(args.plugins.split(","), args.perturbed, args.seed,
-                        [e for e in args.engines.split(",") if e != "pinocchio"])
+        perturbed_table(args.plugins.split(","), args.perturbed, args.seed, compiled)
     if args.profile:
         for plugin in ("hill", "hill_fd_fe"):
             for jit in (False, True) if plugin in args.jit_plugins.split(",") else (False,):

@@ -540,10 +540,10 @@ from histmuscle.simulate.results import Trajectory  # noqa: E402  (after Jumper,
 def auto_engine(jumper: Jumper) -> str:
     """The engine ``"auto"`` takes: sundials where the compiled graph applies (an excitation
     pattern, every force on), else pinocchio. Over 12 perturbed default jumps
-    (``bench/bench_jumper.py --perturbed``) sundials took 0.48 / 0.38 / 0.67 / 0.76 s
+    (``bench/bench_jumper.py --perturbed``) sundials took 0.33 / 0.28 / 0.52 / 0.77 s
     (median) for hill, hill_fd, hill_fd_fe and hill_fd_fe_smooth against cvodes's
-    0.63 / 0.71 / 1.95 / 1.07 s: it is kept warm across discrete events, where CasADi's CVODES
-    restarts cold, and evaluates every event row in one graph call."""
+    0.45 / 0.51 / 1.82 / 0.99 s: it is kept warm across most discrete events, where CasADi's
+    CVODES restarts cold, and evaluates every event row once per step in one graph call."""
     return "sundials" if jumper.compilable else "pinocchio"
 
 
@@ -570,9 +570,10 @@ def simulate(
     ``engine``: ``"cvodes"`` integrates the right-hand side compiled into one CasADi graph with
     SUNDIALS CVODES (:mod:`histmuscle.simulate.compiled`; needs an :class:`ExcitationPattern`
     and all force sources on; ``method`` is ignored); ``"sundials"``: the same graph and its
-    sparse Jacobian as callbacks of CVODES (scikit-sundae), which locates the discrete events
-    itself and steps on without a restart where an event leaves the right-hand side
-    continuous (:func:`histmuscle.simulate.sundials.integrate_warm`); ``"pinocchio"``
+    sparse Jacobian as callbacks of CVODES (scikit-sundae) stepped one internal step at a time,
+    the discrete events located on its interpolant, and stepping on without a restart where
+    an event leaves the right-hand side continuous
+    (:func:`histmuscle.simulate.sundials.integrate_warm`; BDF order <= 3); ``"pinocchio"``
     evaluates it with ``pin.aba`` and numpy and integrates with scipy's ``method`` (the
     reference); ``"auto"`` (default): :func:`auto_engine`. Default tolerances
     (``_DEFAULT_RTOL``; ``atol`` a tenth): 1e-4 for cvodes and sundials, 1e-5 for pinocchio
@@ -582,8 +583,9 @@ def simulate(
     keep the solver going across updates of discrete states the dynamics ignore
     (:meth:`Jumper.same_dynamics`), restart the solver warm (last step size and Jacobian) and
     locate crossings by regula falsi (:func:`integrate_hybrid` options), and handle crossings
-    within 1e-8 s of an event with it (the only one of these that applies to sundials, which
-    locates roots itself); False gives the cold-restart/bisection reference.
+    within 1e-8 s of an event with it (the only one of these that applies to sundials, whose
+    own loop skips null updates and restarts only where needed); False gives the
+    cold-restart/bisection reference.
     ``jit`` (cvodes): compile the graph to C first (:class:`CompiledJumper`; ~70-90 s the
     first time, then loaded from a disk cache; 1.7-2.3x faster). ``collapse_below_m``: stop
     when the COM falls below this height (see :meth:`Jumper.events`; the trajectory then

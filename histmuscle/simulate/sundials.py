@@ -8,8 +8,8 @@ parameters need to change. Here CVODES (through scikit-sundae, with the compiled
 right-hand side and sparse Jacobian as callbacks) takes one internal step at a time; the
 switching functions' crossings in each step are located on its interpolant, the discrete
 update is applied there, and the solver is re-initialised only if the update moved a state or
-changed the right-hand side there; otherwise the new discrete states go into its user data and
-it steps on.
+changed the right-hand side by more than its error test absorbs (``_JUMP_WRMS``); otherwise
+the new discrete states go into its user data and it steps on.
 """
 
 from __future__ import annotations
@@ -33,9 +33,13 @@ from histmuscle.simulate.hybrid import (
 
 __all__ = ["integrate_warm"]
 
-# A right-hand side counts as continuous across an update when it changes by less than this,
-# relative to its largest entry (the update's own rounding is ~1e-16).
-_CONTINUITY_RTOL = 1e-9
+# BDF steps on across an update that changes the right-hand side by df when h df, h the last
+# step, is this small in the error norm (the weighted RMS that CVODES's error test bounds by 1):
+# its corrector and error test absorb such a jump, where a restart costs ~5 steps at order 1.
+# Default hill_fd_fe jump, restarts / right-hand sides / COM error vs rtol 1e-9 at 0 (restart
+# at any change), 0.1, 0.3, 1: 22 / 1265 / 0.629 mm, 14 / 1140 / 0.638, 12 / 1108 / 0.627,
+# 4 / 1108 / 0.732 (MTU force error 21 N at each).
+_JUMP_WRMS = 0.3
 
 
 def _sksundae() -> Any:
@@ -74,6 +78,7 @@ def integrate_warm(
     events: tuple | list = (),
     max_events: int = 100_000,
     coalesce_s: float = 0.0,
+    max_order: int = 3,
 ) -> HybridSolution:
     """Integrate the right-hand side ``rhs(t, y, params(d))`` (its Jacobian's nonzeros
     ``jac(t, y, p)`` in the CSC order of ``sparsity``) with the discrete update
@@ -87,6 +92,10 @@ def integrate_warm(
     ``terminal``; a terminal one stops the integration, the last row is the state there).
     ``coalesce_s``: roots within this time after a root are handled by one update at its end
     (:func:`integrate_hybrid`'s option). ``n_restarts`` counts the (re)initialisations.
+    ``max_order``: BDF's highest order. 3 by default: orders 4-5 are unstable for lightly damped
+    modes far off the real axis, and the jumper's light foot segments ring in flight (arch and
+    toe modes near -120 + 950j and -11 + 180j per s); on the default ``hill`` jump order 3
+    takes 1375 right-hand sides instead of 1914, at the same accuracy.
 
     CVODES steps one internal step at a time; the rows are evaluated once per step and their
     crossings located on its interpolant by :func:`integrate_hybrid`'s locator (Illinois, to
@@ -122,6 +131,7 @@ def integrate_warm(
     options: dict[str, Any] = {
         "userdata": data, "rtol": rtol, "atol": atol, "linsolver": "sparse",
         "sparsity": sparsity, "jacfn": jacfn, "max_num_steps": 1_000_000,
+        "max_order": int(max_order),
         "max_step": 0.0 if not np.isfinite(max_step) else float(max_step),
     }
     with warnings.catch_warnings():  # "custom sparse Jacobian ... ignored": jacfn is given
@@ -208,7 +218,8 @@ def integrate_warm(
             f_old, f_new = rhs(t_hi, y_hi, data["p"]), rhs(t_hi, y2, p2)
             data["p"], d = p2, d2
             moved = np.any(np.abs(y2 - y_hi) > null_tol)
-            if moved or np.max(np.abs(f_new - f_old)) > _CONTINUITY_RTOL * np.max(np.abs(f_old)):
+            jump = (t_n - t_prev) * (f_new - f_old) / (rtol * np.abs(y_hi) + atol)
+            if moved or np.sqrt(np.mean(jump * jump)) > _JUMP_WRMS:
                 solver.init_step(t_hi, y2)
                 n_restarts += 1
                 t_n = t_lo = t_hi
@@ -217,8 +228,8 @@ def integrate_warm(
                 record(t_hi, inclusive=True)
                 restarted = True
                 break
-            # continuous across the update: BDF steps on with the new parameters; the rows it
-            # redefines are evaluated afresh at both ends
+            # continuous, or a jump its error test absorbs: BDF steps on with the new parameters;
+            # the rows the update redefines are evaluated afresh at both ends
             t_lo, v_lo = t_hi, roots(t_hi, y_hi, p2)
             v_n = roots(t_n, y_n, p2)
         if t_terminal is not None or restarted:
