@@ -220,7 +220,7 @@ class CompiledJumper:
                             for b in {self.probe_block, self.K}}
         self._rhs_fast = _Buffered(rhs)
         self._jac: tuple[_Buffered, np.ndarray, np.ndarray] | None = None  # on first use
-        # every event row at once for CVODES's root finding (engine "sundials", on first use)
+        # every event row at once, evaluated once per step by the sundials engine (on first use)
         floor = ca.SX.sym("floor")
         self._roots_expr = ([t, y, p, floor], ca.vertcat(
             g if g is not None else ca.SX(0, 1),
@@ -270,8 +270,9 @@ class CompiledJumper:
         """``(t, y, p) -> rows``: the plugin's switching functions (as :meth:`switching`) and
         then the first ``n_watched`` of take-off, apex and collapse below ``collapse_below_m``
         (:func:`~histmuscle.simulate.jumper.watched_event_values`, the rows of
-        :meth:`Jumper.events`), in one graph call without caches: CVODES asks for every row at
-        each state, and rarely twice for one state. Built (and compiled) on first use."""
+        :meth:`Jumper.events`), in one graph call without caches: the sundials engine needs
+        every row at each step end and crossing iterate, and rarely twice for one state.
+        Built (and compiled) on first use."""
         if self._roots is None:
             args, rows = self._roots_expr
             f = ca.Function("jumper_roots", args, [rows])
