@@ -738,13 +738,20 @@ def ground_reaction(
     if pos is None:
         return GroundReaction(total, float("nan"), np.full(3, np.nan))
     ps = pos if select is None else pos[select]
-    mz = float(np.sum(ps[:, 0] * f[:, 1] - ps[:, 1] * f[:, 0]))
-    mx = float(np.sum(ps[:, 1] * f[:, 2] - ps[:, 2] * f[:, 1]))
     yg = cm.params.ground_height_m
-    if total[1] > 0:
-        cop = np.array(
-            [(mz + yg * total[0]) / total[1], yg, (yg * total[2] - mx) / total[1]]
-        )
-    else:
-        cop = np.full(3, np.nan)
-    return GroundReaction(total, mz, cop)
+    with np.errstate(divide="ignore", invalid="ignore"):  # F_y <= 0: no centre (NaN below)
+        mz, (cop_x, cop_z) = pressure_moment_and_centre(np.sum, f.T, ps.T, total, yg)
+    cop = np.array([cop_x, yg, cop_z]) if total[1] > 0 else np.full(3, np.nan)
+    return GroundReaction(total, float(mz), cop)
+
+
+def pressure_moment_and_centre(total_of: Any, f: Any, pos: Any, total: Any, ground_y_m: float
+                               ) -> tuple[Any, tuple[Any, Any]]:
+    """The moment about world z through the origin of element forces ``f`` at ``pos`` (rows
+    x, y, z; ``total``: their sums, ``total_of`` sums a row) and the centre of pressure on
+    the ground plane y = ``ground_y_m``: ``x_cop = (M_z + y_g F_x) / F_y``, ``z_cop =
+    (y_g F_z - M_x) / F_y`` (undefined where F_y <= 0). numpy (np.sum) or CasADi (sum2)."""
+    mz = total_of(pos[0] * f[1] - pos[1] * f[0])
+    mx = total_of(pos[1] * f[2] - pos[2] * f[1])
+    return mz, ((mz + ground_y_m * total[0]) / total[1],
+                (ground_y_m * total[2] - mx) / total[1])

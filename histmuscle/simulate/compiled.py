@@ -53,6 +53,7 @@ from scipy import sparse
 from histmuscle.collocation.symbolic_body import SymbolicBody
 from histmuscle.jit import jit_cached, jit_function
 from histmuscle.maths import NUMPY, casadi_namespace
+from histmuscle.model.contact import pressure_moment_and_centre
 from histmuscle.model.excitations import MAX_BURSTS, ExcitationPattern
 from histmuscle.muscles.base import context, mtu_dynamics
 from histmuscle.simulate.jumper import watched_event_values
@@ -167,7 +168,8 @@ class CompiledJumper:
         L = sb.mtu_lengths(jumper.paths)
         Ld = ca.jtimes(L, q, v)
         states = {k: x[i * n:(i + 1) * n] for i, k in enumerate(jumper.layout.names)}
-        rates, out, _ = mtu_dynamics(m, jumper.plugin, jumper.params, t, u, L, Ld, states, d_sym)
+        rates, out, ctx = mtu_dynamics(m, jumper.plugin, jumper.params, t, u, L, Ld, states,
+                                       d_sym)
         F = out.tendon_force_N
         tau = -ca.jtimes(L, q, F, True)  # R^T F with R = -dL/dq
         cf = sb.contact_functions(jumper.cm)
@@ -227,6 +229,27 @@ class CompiledJumper:
             *watched_event_values(m, ca.sum1(fc[:, 1]), com[1], ca.jtimes(com[1], q, v), floor)))
         self._n_switching = 0 if g is None else int(g.numel())
         self._roots: _Buffered | None = None
+        # what Trajectory.from_solution records at each output time, in one graph call
+        # (0.14 ms per state against 0.77 ms for the numpy/Pinocchio pass; built on first use)
+        pos, _ = cf.points(q, v)
+        feet, cops = [], []
+        yg = jumper.cm.params.ground_height_m
+        for side in ("_r", "_l"):
+            sel = jumper.cm.indices(side).tolist()
+            f = [fc[sel, k] for k in range(3)]
+            total = [ca.sum1(c) for c in f]
+            _, (cop_x, cop_z) = pressure_moment_and_centre(
+                ca.sum1, f, [pos[sel, k] for k in range(3)], total, yg)
+            loaded = total[1] > 0
+            feet += total
+            cops += [ca.if_else(loaded, c, 0.0) for c in (cop_x, yg, cop_z)]
+        vcom = ca.jtimes(com, q, v)
+        acom = ca.jtimes(vcom, q, v) + ca.jtimes(vcom, v, acc)
+        self._outputs_expr = ([t, y, p], [
+            out.tendon_force_N, out.fe_N, out.fd_N, ctx.activation, u,
+            ctx.fibre_length * ca.DM(jumper.params.l_opt_m), ca.sum1(fc[:, :2]).T,
+            ca.vertcat(*feet), ca.vertcat(*cops), com[:2], vcom[:2], acom[:2]])
+        self._outputs: _Buffered | None = None
         if self.has_switching:
             self._check_switching()
         self.build_time_s = time.perf_counter() - t0
@@ -284,6 +307,19 @@ class CompiledJumper:
         def roots(t: float, y: np.ndarray, p: np.ndarray) -> np.ndarray:
             return fn(t, y, p, floor)[0][:n]
         return roots
+
+    def outputs_at(self, t: float, y: np.ndarray, p: np.ndarray) -> dict[str, np.ndarray]:
+        """What :meth:`Trajectory.from_solution` records at ``(t, y)`` under parameters ``p``:
+        tendon force, FE and FD (N), activation, excitation and fibre length (m) per MTU;
+        summed GRF (x, y), each foot's force (r, l: x, y, z) and centre of pressure (0
+        where the foot carries no load), COM position, velocity and acceleration (x, y)."""
+        if self._outputs is None:
+            args, outs = self._outputs_expr
+            self._outputs = _Buffered(ca.Function("jumper_outputs", args, outs))
+        keys = ("force_N", "fe_N", "fd_N", "activation", "excitation", "fibre_length_m",
+                "grf_N", "grf_feet_N", "cop_feet_m", "com_m", "com_velocity_m_per_s",
+                "com_acceleration_m_per_s2")  # Trajectory's fields
+        return dict(zip(keys, self._outputs(t, y, p), strict=True))
 
     def rhs_at(self, t: float, y: np.ndarray, p: np.ndarray) -> np.ndarray:
         """dy/dt at ``(t, y)`` for parameters ``p`` (:meth:`parameters`); counted as

@@ -650,7 +650,8 @@ def simulate(
     except (RuntimeError, FloatingPointError, ValueError, np.linalg.LinAlgError) as exc:
         raise RuntimeError(f"jumper integration failed ({jumper.plugin.name}): {exc}") from exc
     wall = time.perf_counter() - wall0
-    traj = Trajectory.from_solution(jumper, sol, standing_com_y_m=standing_com_y_m)
+    traj = Trajectory.from_solution(jumper, sol, standing_com_y_m=standing_com_y_m,
+                                    compiled=c if compiled else None)
     traj.wall_time_s = wall
     n_rhs1, n_jac1 = counts()
     traj.n_rhs, traj.n_jac = n_rhs1 - n_rhs0, n_jac1 - n_jac0

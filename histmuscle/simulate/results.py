@@ -6,16 +6,46 @@ import csv
 import json
 import math
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
+    from histmuscle.simulate.compiled import CompiledJumper
     from histmuscle.simulate.hybrid import HybridSolution
     from histmuscle.simulate.jumper import Jumper
 
 G = 9.81  # m/s^2, as the body's gravity
+
+
+def _numpy_outputs(jumper: Jumper, sides: list[np.ndarray], t: float, y: np.ndarray,
+                   d: dict) -> dict[str, Any]:
+    """What :meth:`Trajectory.from_solution` records at ``(t, y)`` (keyed by its fields, as
+    :meth:`CompiledJumper.outputs_at`), from :meth:`Jumper.evaluate` and Pinocchio."""
+    import pinocchio as pin
+
+    from histmuscle.model.contact import ground_reaction
+
+    r = jumper.evaluate(t, y, d, full=True)
+    out, ctx = r["outputs"], r["ctx"]
+    feet, cops = np.zeros((2, 3)), np.zeros((2, 3))
+    grf = np.zeros(2)
+    if r["contact"] is not None:
+        cs = r["contact"]
+        grf = cs.forces[:, :2].sum(axis=0)
+        for k, sel in enumerate(sides):
+            gr = ground_reaction(jumper.cm, cs.forces, cs.positions, select=sel)
+            feet[k] = gr.force
+            cops[k] = np.nan_to_num(gr.cop) if gr.force[1] > 0 else 0.0
+    com = pin.centerOfMass(jumper.model, jumper.data, r["q"], r["v"], r["a"])
+    return {"force_N": out.tendon_force_N, "fe_N": out.fe_N, "fd_N": out.fd_N,
+            "activation": ctx.activation, "excitation": r["excitation"],
+            "fibre_length_m": ctx.fibre_length * jumper.params.l_opt_m, "grf_N": grf,
+            "grf_feet_N": feet, "cop_feet_m": cops, "com_m": np.asarray(com)[:2],
+            "com_velocity_m_per_s": np.asarray(jumper.data.vcom[0])[:2],
+            "com_acceleration_m_per_s2": np.asarray(jumper.data.acom[0])[:2]}
 
 
 @dataclass
@@ -65,47 +95,32 @@ class Trajectory:
     # -- construction --------------------------------------------------------------------------
     @classmethod
     def from_solution(
-        cls, jumper: Jumper, sol: HybridSolution, standing_com_y_m: float | None = None
+        cls, jumper: Jumper, sol: HybridSolution, standing_com_y_m: float | None = None,
+        compiled: CompiledJumper | None = None,
     ) -> Trajectory:
-        """Evaluate forces, GRF and COM at every output sample of ``sol``."""
-        import pinocchio as pin
-
-        n_t, n = sol.t.size, jumper.n_mtu
-        arrs = {k: np.empty((n_t, n)) for k in ("force", "fe", "fd", "act", "u", "lm")}
-        grf = np.empty((n_t, 2))
-        feet = np.zeros((n_t, 2, 3))
-        cops = np.zeros((n_t, 2, 3))
-        from histmuscle.model.contact import ground_reaction
-
-        sides = [jumper.cm.indices(f"_{side}") for side in ("r", "l")]
-        com = np.empty((n_t, 2))
-        vcom = np.empty((n_t, 2))
-        acom = np.empty((n_t, 2))
-        nq, nv = jumper.nq, jumper.nv
-        l_opt = jumper.params.l_opt_m
+        """Evaluate forces, GRF and COM at every output sample of ``sol``: with Pinocchio and
+        numpy (:meth:`Jumper.evaluate`), or with ``compiled``'s graph
+        (:meth:`CompiledJumper.outputs_at`, the same quantities, ~5x faster per sample)."""
+        n_t, n, nq, nv = sol.t.size, jumper.n_mtu, jumper.nq, jumper.nv
+        shapes = {"force_N": (n,), "fe_N": (n,), "fd_N": (n,), "activation": (n,),
+                  "excitation": (n,), "fibre_length_m": (n,), "grf_N": (2,),
+                  "grf_feet_N": (2, 3), "cop_feet_m": (2, 3), "com_m": (2,),
+                  "com_velocity_m_per_s": (2,), "com_acceleration_m_per_s2": (2,)}
+        arrs = {k: np.empty((n_t, *shape)) for k, shape in shapes.items()}
         counters = (jumper.n_rhs, jumper.n_jac)
+        if compiled is None:
+            sample = partial(_numpy_outputs, jumper,
+                             [jumper.cm.indices(f"_{side}") for side in ("r", "l")])
+        else:
+            params: dict[int, np.ndarray] = {}  # per discrete state (shared between samples)
+
+            def sample(t: float, y: np.ndarray, d: dict) -> dict[str, np.ndarray]:
+                if id(d) not in params:
+                    params[id(d)] = compiled.parameters(d, jumper.pattern)
+                return compiled.outputs_at(t, y, params[id(d)])
         for i, (t, y, d) in enumerate(zip(sol.t, sol.y, sol.discrete, strict=True)):
-            r = jumper.evaluate(float(t), y, d, full=True)
-            out, ctx = r["outputs"], r["ctx"]
-            arrs["force"][i] = out.tendon_force_N
-            arrs["fe"][i] = out.fe_N
-            arrs["fd"][i] = out.fd_N
-            arrs["act"][i] = ctx.activation
-            arrs["u"][i] = r["excitation"]
-            arrs["lm"][i] = ctx.fibre_length * l_opt
-            if r["contact"] is not None:
-                cs = r["contact"]
-                grf[i] = cs.forces[:, :2].sum(axis=0)
-                for k, sel in enumerate(sides):
-                    gr = ground_reaction(jumper.cm, cs.forces, cs.positions, select=sel)
-                    feet[i, k] = gr.force
-                    cops[i, k] = np.nan_to_num(gr.cop) if gr.force[1] > 0 else 0.0
-            else:
-                grf[i] = 0.0
-            c = pin.centerOfMass(jumper.model, jumper.data, r["q"], r["v"], r["a"])
-            com[i] = np.asarray(c)[:2]
-            vcom[i] = np.asarray(jumper.data.vcom[0])[:2]
-            acom[i] = np.asarray(jumper.data.acom[0])[:2]
+            for k, val in sample(float(t), y, d).items():
+                arrs[k][i] = np.reshape(val, shapes[k])
         jumper.n_rhs, jumper.n_jac = counters
         takeoff = sol.t_events[0][0] if sol.t_events and sol.t_events[0] else None
         apex = None
@@ -118,20 +133,10 @@ class Trajectory:
             q=sol.y[:, :nq].copy(),
             v=sol.y[:, nq:nq + nv].copy(),
             mtu_names=jumper.table.names,
-            force_N=arrs["force"],
-            fe_N=arrs["fe"],
-            fd_N=arrs["fd"],
-            activation=arrs["act"],
-            excitation=arrs["u"],
-            fibre_length_m=arrs["lm"],
-            grf_N=grf,
-            grf_feet_N=feet,
-            cop_feet_m=cops,
-            com_m=com,
-            com_velocity_m_per_s=vcom,
-            com_acceleration_m_per_s2=acom,
+            **arrs,
             body_mass_kg=jumper.mass_kg,
-            standing_com_y_m=float(com[0, 1] if standing_com_y_m is None else standing_com_y_m),
+            standing_com_y_m=float(arrs["com_m"][0, 1] if standing_com_y_m is None
+                                   else standing_com_y_m),
             takeoff_time_s=takeoff,
             apex_time_s=apex,
             n_discrete_events=sol.n_events,

@@ -13,6 +13,7 @@ from histmuscle.model.paths import path_kinematics
 from histmuscle.model.posture import standing_posture
 from histmuscle.muscles.hill_fd_fe import AFTER_STRETCH, DESCENDING
 from histmuscle.simulate.jumper import DEFAULT_EXCITATIONS, Jumper, simulate
+from histmuscle.simulate.results import _numpy_outputs
 
 
 @pytest.fixture(scope="module")
@@ -67,6 +68,31 @@ def test_compiled_rhs_equals_pinocchio_rhs(plugin, posture, pattern):
         ref = j.rhs(t, y, d)
         got = np.array(c.rhs(t, y, c.parameters(d, pattern))).ravel()
         np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+
+
+@pytest.mark.parametrize("plugin", ["hill", "hill_fd_fe"])
+def test_recorded_outputs_from_the_graph_equal_the_pinocchio_pass(plugin, posture, pattern):
+    """What a Trajectory records per sample (forces, FE, FD, GRF per foot and its centre of
+    pressure, COM and its velocity and acceleration) from the graph equals the numpy /
+    Pinocchio evaluation at the standing state and at random ones."""
+    rng = np.random.default_rng(5)
+    j = Jumper(plugin, pattern)
+    y0, d0 = j.initial_state(posture.q)
+    c = j.compiled()
+    sides = [j.cm.indices(f"_{side}") for side in ("r", "l")]
+    states = [(0.0, y0, d0)] + [(float(rng.uniform(0.0, 0.8)), _random_state(j, y0, rng),
+                                 _random_discrete(j, d0, rng)) for _ in range(3)]
+    standing = _numpy_outputs(j, sides, *states[0])
+    assert np.all(standing["grf_feet_N"][:, 1] > 100.0)  # both feet loaded: centres of pressure
+    for t, y, d in states:
+        ref = _numpy_outputs(j, sides, t, y, d)
+        got = c.outputs_at(t, y, c.parameters(d, pattern))
+        assert got.keys() == ref.keys()
+        for k in ref:
+            r = np.asarray(ref[k], dtype=float)
+            g = np.reshape(got[k], r.shape)
+            np.testing.assert_allclose(g, r, rtol=1e-9, atol=1e-9 * max(np.abs(r).max(), 1.0),
+                                       err_msg=k)
 
 
 def test_probe_equals_pinocchio_kinematics(posture, pattern):
