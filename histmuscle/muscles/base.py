@@ -32,6 +32,8 @@ from histmuscle.muscles.params import MuscleParams
 _MIN_ACTIVE_FORCE = 1e-3
 # Fibres with zero pennation still need a lower length bound (REFERENCE section 7 pitfalls).
 _MIN_FIBRE_LENGTH = 0.2
+# Time constant, s, in which a fibre below that bound (an integrator's overshoot) returns to it.
+_FLOOR_RETURN_S = 1e-3
 # |f_V| beyond which the inverse force-velocity curve is evaluated no further (v >> vmax there).
 _FV_BOUND = 10.0
 
@@ -224,8 +226,12 @@ def mtu_dynamics(
     # when a * f_L collapses (deactivation under load) instead of overflowing sinh().
     v_norm = m.clip(curves.force_velocity_inverse(m, m.clip(fv, -_FV_BOUND, _FV_BOUND)), -1.0, 1.0)
     v_lopt = v_norm * vmax
-    # A fibre at its lower length bound may lengthen but not shorten further.
-    v_lopt = m.where(lm <= _MIN_FIBRE_LENGTH, m.fmax(v_lopt, 0.0), v_lopt)
+    # A fibre at its lower length bound may lengthen but not shorten further, and one below it
+    # returns: with a zero rate there a BDF step that overshoots the bound only extrapolates
+    # the past shortening, and the error test (predictor and corrector both extrapolate)
+    # passes it (a falling optimiser candidate took a hamstring fibre to -0.97 l_opt).
+    v_lopt = m.where(lm <= _MIN_FIBRE_LENGTH,
+                     m.fmax(v_lopt, (_MIN_FIBRE_LENGTH - lm) / _FLOOR_RETURN_S), v_lopt)
     s.fibre_velocity = v_lopt
     rates = {
         "activation": activation_rate(m, p, excitation, a),
