@@ -77,7 +77,10 @@ ENGINES = ("cvodes", "sundials", "pinocchio")
 # jump's centre of mass stays within 0.21 mm (cvodes, pinocchio) and 0.63 mm (sundials, which
 # applies the per-state tolerances where CasADi takes their minimum) of a CVODES run at rtol
 # 1e-9 (bench/bench_jumper.py).
-_DEFAULT_RTOL = {"cvodes": 1e-4, "sundials": 1e-4, "pinocchio": 1e-5}
+# sundials at 3e-5: at 1e-4 (order <= 3) 2 of 12 perturbed optimiser candidates (falling
+# bodies, fibres at vmax and at their length bound) were 23 and 53 mm of COM off rtol 1e-7;
+# at 3e-5 the worst was 0.91 mm, in less time over the 12 (7.5 against 8.6 s).
+_DEFAULT_RTOL = {"cvodes": 1e-4, "sundials": 3e-5, "pinocchio": 1e-5}
 _NQ = 13
 # Crossings this close after an event are handled with it (fast_events): the legs of a
 # symmetric jump cross within rounding of each other. Far below what the integrators resolve.
@@ -576,7 +579,7 @@ def simulate(
     (:func:`histmuscle.simulate.sundials.integrate_warm`; BDF order <= 3); ``"pinocchio"``
     evaluates it with ``pin.aba`` and numpy and integrates with scipy's ``method`` (the
     reference); ``"auto"`` (default): :func:`auto_engine`. Default tolerances
-    (``_DEFAULT_RTOL``; ``atol`` a tenth): 1e-4 for cvodes and sundials, 1e-5 for pinocchio
+    (``_DEFAULT_RTOL``; ``atol`` a tenth): 1e-4 for cvodes, 3e-5 for sundials, 1e-5 for pinocchio
     (centre of mass of the default jump within 0.21 / 0.63 / 0.2 mm of an rtol 1e-9 run).
 
     ``fast_events``: at discrete-history events skip crossings whose update changes nothing,
