@@ -750,7 +750,7 @@ def pressure_moment_and_centre(total_of: Any, f: Any, pos: Any, total: Any, grou
     """The moment about world z through the origin of element forces ``f`` at ``pos`` (rows
     x, y, z; ``total``: their sums, ``total_of`` sums a row) and the centre of pressure on
     the ground plane y = ``ground_y_m``: ``x_cop = (M_z + y_g F_x) / F_y``, ``z_cop =
-    (y_g F_z - M_x) / F_y`` (undefined where F_y <= 0). numpy (np.sum) or CasADi (sum2)."""
+    (y_g F_z - M_x) / F_y`` (undefined where F_y <= 0). numpy (np.sum) or CasADi (ca.sum1)."""
     mz = total_of(pos[0] * f[1] - pos[1] * f[0])
     mx = total_of(pos[1] * f[2] - pos[2] * f[1])
     return mz, ((mz + ground_y_m * total[0]) / total[1],

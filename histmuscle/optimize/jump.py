@@ -180,7 +180,7 @@ class JumpProblem:
     duration_s: float = 1.2
     countermovement_depth_m: float = 0.15
     target: TrackingTarget | None = None
-    rtol: float | None = None  # the engine's default (COM within 0.2 mm; see simulate)
+    rtol: float | None = None  # the engine's default (see simulate)
     # A candidate that falls or lands can make the integration crawl (stiff knee limits and
     # impacts); past this wall time it counts as failed.
     max_wall_s: float = 8.0

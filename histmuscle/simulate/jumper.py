@@ -74,9 +74,9 @@ __all__ = [
 DEFAULT_EXCITATIONS = DATA_DIR / "default_excitations.json"
 ENGINES = ("cvodes", "sundials", "pinocchio")
 # Default relative tolerances (absolute: a tenth, scaled per state by Jumper.atol): the default
-# jump's centre of mass stays within 0.21 mm (cvodes, pinocchio) and 0.63 mm (sundials, which
-# applies the per-state tolerances where CasADi takes their minimum) of a CVODES run at rtol
-# 1e-9 (bench/bench_jumper.py).
+# jump's centre of mass stays within 0.24 mm (cvodes), 0.2 mm (pinocchio) and 0.72 mm
+# (sundials, which applies the per-state tolerances where CasADi takes their minimum) of a
+# CVODES run at rtol 1e-9 (bench/bench_jumper.py).
 # sundials at 3e-5: at 1e-4 (order <= 3) 2 of 12 perturbed optimiser candidates (falling
 # bodies, fibres at vmax and at their length bound) were 23 and 53 mm of COM off rtol 1e-7;
 # at 3e-5 the worst was 0.91 mm, in less time over the 12 (7.5 against 8.6 s).
@@ -543,9 +543,9 @@ from histmuscle.simulate.results import Trajectory  # noqa: E402  (after Jumper,
 def auto_engine(jumper: Jumper) -> str:
     """The engine ``"auto"`` takes: sundials where the compiled graph applies (an excitation
     pattern, every force on), else pinocchio. Over 12 perturbed default jumps
-    (``bench/bench_jumper.py --perturbed``) sundials took 0.33 / 0.28 / 0.52 / 0.77 s
+    (``bench/bench_jumper.py --perturbed``) sundials took 0.41 / 0.39 / 0.68 / 0.73 s
     (median) for hill, hill_fd, hill_fd_fe and hill_fd_fe_smooth against cvodes's
-    0.45 / 0.51 / 1.82 / 0.99 s: it is kept warm across most discrete events, where CasADi's
+    0.47 / 0.54 / 1.91 / 1.02 s: it is kept warm across most discrete events, where CasADi's
     CVODES restarts cold, and evaluates every event row once per step in one graph call."""
     return "sundials" if jumper.compilable else "pinocchio"
 
@@ -580,7 +580,7 @@ def simulate(
     evaluates it with ``pin.aba`` and numpy and integrates with scipy's ``method`` (the
     reference); ``"auto"`` (default): :func:`auto_engine`. Default tolerances
     (``_DEFAULT_RTOL``; ``atol`` a tenth): 1e-4 for cvodes, 3e-5 for sundials, 1e-5 for pinocchio
-    (centre of mass of the default jump within 0.21 / 0.63 / 0.2 mm of an rtol 1e-9 run).
+    (centre of mass of the default jump within 0.24 / 0.72 / 0.2 mm of an rtol 1e-9 run).
 
     ``fast_events``: at discrete-history events skip crossings whose update changes nothing,
     keep the solver going across updates of discrete states the dynamics ignore
