@@ -79,7 +79,8 @@ ENGINES = ("cvodes", "sundials", "pinocchio")
 # CVODES run at rtol 1e-9 (bench/bench_jumper.py).
 # sundials at 3e-5: at 1e-4 (order <= 3) 2 of 12 perturbed optimiser candidates (falling
 # bodies, fibres at vmax and at their length bound) were 23 and 53 mm of COM off rtol 1e-7;
-# at 3e-5 the worst was 0.91 mm, in less time over the 12 (7.5 against 8.6 s).
+# at 3e-5 the worst was 0.91 mm (7.5 against 8.6 s over the 12; the quick study's CMA-ES
+# took 114 s against 92 s).
 _DEFAULT_RTOL = {"cvodes": 1e-4, "sundials": 3e-5, "pinocchio": 1e-5}
 _NQ = 13
 # Crossings this close after an event are handled with it (fast_events): the legs of a
