@@ -39,3 +39,33 @@ def test_a_jump_the_error_test_absorbs_steps_on_and_a_large_one_restarts(dc, res
     assert sol.n_restarts == restarts
     err = np.abs(sol.y[:, 0] - exact)
     assert err.max() < 2e-5, f"largest error {err.max():.2e}"
+
+
+def test_a_falling_optimiser_candidate_is_within_a_millimetre_of_a_tight_run():
+    """A CMA-ES-like candidate around the embedded control jump (seed 4; it stumbles, with
+    fibres at vmax and at their length bound) on sundials at its default tolerance against
+    cvodes at rtol 1e-7: within 1 mm of COM (at rtol 1e-4 it was 23 mm off)."""
+    import json
+
+    from histmuscle.model.excitations import ExcitationPattern
+    from histmuscle.model.posture import standing_posture
+    from histmuscle.optimize.jump import BOUNDS, COLLAPSE_DROP_M, decode, encode
+    from histmuscle.simulate.jumper import DATA_DIR, Jumper, simulate
+
+    control = DATA_DIR / "cmj_control"
+    x0 = encode(json.loads((control / "best_posture.json").read_text()),
+                ExcitationPattern.from_json(control / "best_excitations.json"))
+    lo, hi = BOUNDS
+    x = np.clip(x0 + 0.1 * (hi - lo) * np.random.default_rng(4).normal(size=x0.size), lo, hi)
+    posture_kw, pattern = decode(x)
+    posture = standing_posture(**posture_kw)
+    j = Jumper("hill", pattern)
+    y0, d0 = j.initial_state(posture.q)
+    kw = {"standing_com_y_m": posture.com_y_m,
+          "collapse_below_m": posture.com_y_m - COLLAPSE_DROP_M}
+    ref = simulate(j, y0, d0, 1.2, engine="cvodes", rtol=1e-7, **kw)
+    got = simulate(j, y0, d0, 1.2, engine="sundials", **kw)
+    n = min(len(ref.time_s), len(got.time_s))
+    dev = np.max(np.linalg.norm(got.com_m[:n] - ref.com_m[:n], axis=1))
+    assert dev < 1e-3, f"COM {dev * 1e3:.2f} mm off"
+    assert (got.fibre_length_m / j.params.l_opt_m).min() > 0.19  # no fibre through its bound
