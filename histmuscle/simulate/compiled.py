@@ -187,14 +187,15 @@ class CompiledJumper:
         # GRF, COM and (if the plugin's switching functions trace to CasADi) the switching
         # functions in one graph, evaluated per state or mapped over a block of grid states.
         com = sb.center_of_mass(q)
+        vcom = ca.jtimes(com, q, v)
+        grf = ca.sum1(fc[:, :2]).T  # (x, y) summed over the elements
         d_vec = ca.vertcat(*[d_sym[k] for k in self._d_names])
         self.n_d = int(d_vec.numel())
         g = _symbolic_switching(m, jumper, t, L, Ld, states, d_sym)
         self.has_switching = g is not None
         self._probe = ca.Function(
             "jumper_probe", [t, y, d_vec],
-            [L, Ld, ca.sum1(fc[:, 1]), com[1], ca.jtimes(com[1], q, v),
-             g if g is not None else ca.SX(0, 1)],
+            [L, Ld, grf[1], com[1], vcom[1], g if g is not None else ca.SX(0, 1)],
             ["t", "y", "d"], ["L", "Ldot", "grf_y", "com_y", "vcom_y", "g"])
         # time-scaled dynamics for chunks: s in [0, 1], t = t0 + s * h
         s_, t_start, h_len = ca.SX.sym("s"), ca.SX.sym("t0"), ca.SX.sym("h")
@@ -226,13 +227,13 @@ class CompiledJumper:
         floor = ca.SX.sym("floor")
         self._roots_expr = ([t, y, p, floor], ca.vertcat(
             g if g is not None else ca.SX(0, 1),
-            *watched_event_values(m, ca.sum1(fc[:, 1]), com[1], ca.jtimes(com[1], q, v), floor)))
+            *watched_event_values(m, grf[1], com[1], vcom[1], floor)))
         self._n_switching = 0 if g is None else int(g.numel())
         self._roots: _Buffered | None = None
         # what Trajectory.from_solution records at each output time, in one graph call
         # (0.14 ms per state against 0.77 ms for the numpy/Pinocchio pass; built on first use)
         pos, _ = cf.points(q, v)
-        feet, cops = [], []
+        feet, cops = [], []  # rows r, l; columns x, y, z
         yg = jumper.cm.params.ground_height_m
         for side in ("_r", "_l"):
             sel = jumper.cm.indices(side).tolist()
@@ -240,15 +241,17 @@ class CompiledJumper:
             total = [ca.sum1(c) for c in f]
             _, (cop_x, cop_z) = pressure_moment_and_centre(
                 ca.sum1, f, [pos[sel, k] for k in range(3)], total, yg)
-            loaded = total[1] > 0
-            feet += total
-            cops += [ca.if_else(loaded, c, 0.0) for c in (cop_x, yg, cop_z)]
-        vcom = ca.jtimes(com, q, v)
+            feet.append(ca.horzcat(*total))
+            cops.append(ca.horzcat(*[ca.if_else(total[1] > 0, c, 0.0) for c in (cop_x, yg, cop_z)]))
         acom = ca.jtimes(vcom, q, v) + ca.jtimes(vcom, v, acc)
-        self._outputs_expr = ([t, y, p], [
-            out.tendon_force_N, out.fe_N, out.fd_N, ctx.activation, u,
-            ctx.fibre_length * ca.DM(jumper.params.l_opt_m), ca.sum1(fc[:, :2]).T,
-            ca.vertcat(*feet), ca.vertcat(*cops), com[:2], vcom[:2], acom[:2]])
+        # keyed by the Trajectory's fields
+        self._outputs_expr = ([t, y, p], {
+            "force_N": out.tendon_force_N, "fe_N": out.fe_N, "fd_N": out.fd_N,
+            "activation": ctx.activation, "excitation": u,
+            "fibre_length_m": ctx.fibre_length * ca.DM(jumper.params.l_opt_m), "grf_N": grf,
+            "grf_feet_N": ca.vertcat(*feet), "cop_feet_m": ca.vertcat(*cops),
+            "com_m": com[:2], "com_velocity_m_per_s": vcom[:2],
+            "com_acceleration_m_per_s2": acom[:2]})
         self._outputs: _Buffered | None = None
         if self.has_switching:
             self._check_switching()
@@ -313,13 +316,10 @@ class CompiledJumper:
         tendon force, FE and FD (N), activation, excitation and fibre length (m) per MTU;
         summed GRF (x, y), each foot's force (r, l: x, y, z) and centre of pressure (0
         where the foot carries no load), COM position, velocity and acceleration (x, y)."""
+        args, outs = self._outputs_expr
         if self._outputs is None:
-            args, outs = self._outputs_expr
-            self._outputs = _Buffered(ca.Function("jumper_outputs", args, outs))
-        keys = ("force_N", "fe_N", "fd_N", "activation", "excitation", "fibre_length_m",
-                "grf_N", "grf_feet_N", "cop_feet_m", "com_m", "com_velocity_m_per_s",
-                "com_acceleration_m_per_s2")  # Trajectory's fields
-        return dict(zip(keys, self._outputs(t, y, p), strict=True))
+            self._outputs = _Buffered(ca.Function("jumper_outputs", args, list(outs.values())))
+        return dict(zip(outs, self._outputs(t, y, p), strict=True))
 
     def rhs_at(self, t: float, y: np.ndarray, p: np.ndarray) -> np.ndarray:
         """dy/dt at ``(t, y)`` for parameters ``p`` (:meth:`parameters`); counted as

@@ -101,26 +101,20 @@ class Trajectory:
         """Evaluate forces, GRF and COM at every output sample of ``sol``: with Pinocchio and
         numpy (:meth:`Jumper.evaluate`), or with ``compiled``'s graph
         (:meth:`CompiledJumper.outputs_at`, the same quantities, ~5x faster per sample)."""
-        n_t, n, nq, nv = sol.t.size, jumper.n_mtu, jumper.nq, jumper.nv
-        shapes = {"force_N": (n,), "fe_N": (n,), "fd_N": (n,), "activation": (n,),
-                  "excitation": (n,), "fibre_length_m": (n,), "grf_N": (2,),
-                  "grf_feet_N": (2, 3), "cop_feet_m": (2, 3), "com_m": (2,),
-                  "com_velocity_m_per_s": (2,), "com_acceleration_m_per_s2": (2,)}
-        arrs = {k: np.empty((n_t, *shape)) for k, shape in shapes.items()}
+        n_t, nq, nv = sol.t.size, jumper.nq, jumper.nv
         counters = (jumper.n_rhs, jumper.n_jac)
         if compiled is None:
             sample = partial(_numpy_outputs, jumper,
                              [jumper.cm.indices(f"_{side}") for side in ("r", "l")])
         else:
-            params: dict[int, np.ndarray] = {}  # per discrete state (shared between samples)
-
             def sample(t: float, y: np.ndarray, d: dict) -> dict[str, np.ndarray]:
-                if id(d) not in params:
-                    params[id(d)] = compiled.parameters(d, jumper.pattern)
-                return compiled.outputs_at(t, y, params[id(d)])
+                return compiled.outputs_at(t, y, compiled.parameters(d, jumper.pattern))
+        arrs: dict[str, np.ndarray] = {}  # the Trajectory's fields, shaped by the first sample
         for i, (t, y, d) in enumerate(zip(sol.t, sol.y, sol.discrete, strict=True)):
             for k, val in sample(float(t), y, d).items():
-                arrs[k][i] = np.reshape(val, shapes[k])
+                if i == 0:
+                    arrs[k] = np.empty((n_t, *np.shape(val)))
+                arrs[k][i] = val
         jumper.n_rhs, jumper.n_jac = counters
         takeoff = sol.t_events[0][0] if sol.t_events and sol.t_events[0] else None
         apex = None

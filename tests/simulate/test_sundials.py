@@ -1,11 +1,18 @@
-"""The warm hybrid integrator of the sundials engine on a system with a known solution."""
+"""The sundials engine: its warm hybrid integrator on a system with a known solution, and the
+engine on a falling optimiser candidate against a tight run."""
 
 from __future__ import annotations
+
+import json
 
 import numpy as np
 import pytest
 from scipy import sparse
 
+from histmuscle.model.excitations import ExcitationPattern
+from histmuscle.model.posture import standing_posture
+from histmuscle.optimize.jump import BOUNDS, COLLAPSE_DROP_M, decode, encode
+from histmuscle.simulate.jumper import DATA_DIR, Jumper, simulate
 from histmuscle.simulate.sundials import integrate_warm
 
 T_CROSS = np.log(2.0)  # y = exp(-t) reaches 0.5
@@ -45,13 +52,6 @@ def test_a_falling_optimiser_candidate_is_within_a_millimetre_of_a_tight_run():
     """A CMA-ES-like candidate around the embedded control jump (seed 4; it stumbles, with
     fibres at vmax and at their length bound) on sundials at its default tolerance against
     cvodes at rtol 1e-7: within 1 mm of COM (at rtol 1e-4 it was 23 mm off)."""
-    import json
-
-    from histmuscle.model.excitations import ExcitationPattern
-    from histmuscle.model.posture import standing_posture
-    from histmuscle.optimize.jump import BOUNDS, COLLAPSE_DROP_M, decode, encode
-    from histmuscle.simulate.jumper import DATA_DIR, Jumper, simulate
-
     control = DATA_DIR / "cmj_control"
     x0 = encode(json.loads((control / "best_posture.json").read_text()),
                 ExcitationPattern.from_json(control / "best_excitations.json"))
