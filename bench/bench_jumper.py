@@ -16,7 +16,8 @@ apex unless ``--no-apex``. Build times (graph, integrator) are printed apart: th
 once per process and plugin. ``--jitter N``: the default jump over N rounding-level variants
 of its excitations (the same jump on other solver paths: one run's step count is a lottery of
 rounding), and ``--perturbed N``: N variants that move other bodies
-(:func:`perturbed_patterns`), each as medians and percentiles.
+(:func:`perturbed_patterns`), each as medians and percentiles (``--jit-plugins`` on the
+compiled engines too).
 """
 
 from __future__ import annotations
@@ -87,11 +88,12 @@ def perturbed_patterns(n: int, seed: int, shift_sd_s: float = 0.005, gain_spread
 
 
 def perturbed_table(plugins: list[str], n: int, seed: int, engines: list[str],
-                    jitter: bool = False) -> None:
+                    jitter: bool = False, jit_plugins: tuple[str, ...] = ()) -> None:
     """Each plugin on each engine over :func:`perturbed_patterns` (``jitter``: the default jump
     on rounding-level variants): median wall time, right-hand sides and jump height, and the
     median over the jumps of the per-jump ratio to ``hill`` on the same engine, of wall time
-    per simulated second (variants stop at their apex, or at 1 s without a take-off)."""
+    per simulated second (variants stop at their apex, or at 1 s without a take-off). The
+    plugins of ``jit_plugins`` also run on each engine compiled to C (``+jit``)."""
     posture = standing_posture()
     runs: dict[tuple[str, str], list[tuple[float, float, float, float]]] = {}
     kw = {"shift_sd_s": 0.0, "gain_spread": 1e-12} if jitter else {}
@@ -100,10 +102,11 @@ def perturbed_table(plugins: list[str], n: int, seed: int, engines: list[str],
             j = jumper(plugin)
             j.set_excitation(pattern)
             y0, d0 = j.initial_state(posture.q)
-            for engine in engines:
+            for engine in engines + [f"{e}+jit" for e in engines if plugin in jit_plugins]:
                 try:
-                    tr = simulate(j, y0, d0, 1.0, output_dt_s=0.002, engine=engine,
-                                  standing_com_y_m=posture.com_y_m)
+                    tr = simulate(j, y0, d0, 1.0, output_dt_s=0.002,
+                                  engine=engine.removesuffix("+jit"),
+                                  jit=engine.endswith("+jit"), standing_com_y_m=posture.com_y_m)
                     height = tr.summary()["jump_height_m"]  # None: no take-off
                     row = (tr.wall_time_s, float(tr.time_s[-1]), tr.n_rhs,
                            np.nan if height is None else height)
@@ -124,7 +127,7 @@ def perturbed_table(plugins: list[str], n: int, seed: int, engines: list[str],
         r = (w / sim) / (hill[0] / hill[1])
         lo, med, hi = np.nanpercentile(r, [10, 50, 90])
         wlo, whi = np.nanpercentile(w, [10, 90])
-        print(f"  {plugin:<18} {engine:<9} {np.nanmedian(w):7.3f} s [{wlo:.3f}-{whi:.3f}]  "
+        print(f"  {plugin:<18} {engine:<12} {np.nanmedian(w):7.3f} s [{wlo:.3f}-{whi:.3f}]  "
               f"RHS {np.nanmedian(rhs):6.0f}  height "
               f"{np.nanmedian(h):7.4f} m [{np.nanmin(h):.4f}, {np.nanmax(h):.4f}]  "
               f"x hill {med:5.2f} [{lo:.2f}-{hi:.2f}]   failed {int(np.isnan(w).sum())}  "
@@ -214,10 +217,13 @@ def main() -> None:
     for b in builds:
         print(f"  {b[0]:<18} {b[1]:6.2f} {b[2]:6.2f}")
     compiled = [e for e in args.engines.split(",") if e != "pinocchio"]
+    jit_plugins = tuple(args.jit_plugins.split(","))
     if args.jitter:
-        perturbed_table(args.plugins.split(","), args.jitter, args.seed, compiled, jitter=True)
+        perturbed_table(args.plugins.split(","), args.jitter, args.seed, compiled, jitter=True,
+                        jit_plugins=jit_plugins)
     if args.perturbed:
-        perturbed_table(args.plugins.split(","), args.perturbed, args.seed, compiled)
+        perturbed_table(args.plugins.split(","), args.perturbed, args.seed, compiled,
+                        jit_plugins=jit_plugins)
     if args.profile:
         for plugin in ("hill", "hill_fd_fe"):
             for jit in (False, True) if plugin in args.jit_plugins.split(",") else (False,):

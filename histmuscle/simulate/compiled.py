@@ -64,30 +64,33 @@ _TWO_PI = 2.0 * np.pi
 
 
 class _Buffered:
-    """A CasADi Function evaluated through its buffer on numpy arrays: a third of the ~50 us
-    that a plain call spends converting arguments and results (measured on the probe and
-    switching functions). Outputs are new arrays, shaped as the function's (column-major)."""
+    """A CasADi Function evaluated through its buffer on numpy arrays. The buffer points at
+    arrays kept here, and a call copies the arguments into them and the results out: ~3 us
+    around the evaluation, against ~20 us for binding new arrays at each call and ~35 us for
+    a plain call (measured on the compiled right-hand side, whose evaluation takes ~15 us).
+    Outputs are new arrays, shaped as the function's (column-major). Not thread-safe."""
 
     def __init__(self, f: ca.Function) -> None:
         if not all(f.sparsity_out(i).is_dense() for i in range(f.n_out())):
             raise ValueError(f"{f.name()}: only dense outputs are buffered")
         self._buf, self._eval = f.buffer()
-        self._n_in = [f.nnz_in(i) for i in range(f.n_in())]
+        self._in = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
         self._shape = [f.size_out(i) for i in range(f.n_out())]
+        self._out = [np.zeros(r * c) for r, c in self._shape]
+        for i, a in enumerate(self._in):
+            self._buf.set_arg(i, memoryview(a))
+        for i, o in enumerate(self._out):
+            self._buf.set_res(i, memoryview(o))
 
     def __call__(self, *args: Any) -> list[np.ndarray]:
-        keep = []  # the buffer holds raw pointers: keep the arrays alive until the call ends
-        for i, a in enumerate(args):
-            arr = np.ascontiguousarray(np.asarray(a, dtype=float).T).ravel()
-            if arr.size != self._n_in[i]:
-                raise ValueError(f"argument {i}: {arr.size} values, {self._n_in[i]} expected")
-            keep.append(arr)
-            self._buf.set_arg(i, memoryview(arr))
-        outs = [np.empty(r * c) for r, c in self._shape]
-        for i, o in enumerate(outs):
-            self._buf.set_res(i, memoryview(o))
+        for i, (buf, a) in enumerate(zip(self._in, args, strict=True)):
+            a = np.asarray(a, dtype=float)
+            if a.size != buf.size:
+                raise ValueError(f"argument {i}: {a.size} values, {buf.size} expected")
+            buf[:] = a.ravel(order="F")
         self._eval()
-        return [o.reshape(c, r).T if c > 1 else o for o, (r, c) in zip(outs, self._shape)]
+        return [o.reshape(c, r).T.copy() if c > 1 else o.copy()
+                for o, (r, c) in zip(self._out, self._shape)]
 
 
 def _symbolic_switching(m: Any, jumper: Any, t: ca.SX, L: ca.SX, Ld: ca.SX,
@@ -118,10 +121,11 @@ class CompiledJumper:
     Attributes:
         rhs: ``(t, y, p) -> ydot``; ``p`` = :meth:`parameters` (discrete states, bursts).
         build_time_s: wall time of the graph construction.
-        jit: compile CVODES's right-hand side and Jacobian, and the probe, switching and
-            right-hand-side functions, to C with the system compiler (``gcc -O1`` through
-            CasADi's "shell" JIT) instead of CasADi's virtual machine: the default jump 2.3x
-            (``hill``) and 1.7x (``hill_fd_fe``) faster. The first build compiles (~70-90 s per
+        jit: compile every function here (CVODES's right-hand side and Jacobian, the probe,
+            switching, event-row and recorded-output functions) to C with the system compiler
+            (``gcc -O1`` through CasADi's "shell" JIT; -O2 was no faster) instead of CasADi's
+            virtual machine: the default jump's integration ~1.8x (``hill``) and ~1.7x
+            (``hill_fd_fe``) faster on sundials. The first build compiles (~70-90 s per
             plugin set-up); the compiled functions are kept in :func:`jit_cache_dir` and later
             processes load them in a few seconds.
         has_switching: True if the plugin has switching functions (evaluated in the graph,
@@ -318,7 +322,8 @@ class CompiledJumper:
         where the foot carries no load), COM position, velocity and acceleration (x, y)."""
         args, outs = self._outputs_expr
         if self._outputs is None:
-            self._outputs = _Buffered(ca.Function("jumper_outputs", args, list(outs.values())))
+            f = ca.Function("jumper_outputs", args, list(outs.values()))
+            self._outputs = _Buffered(jit_function(f) if self.jit else f)
         return dict(zip(outs, self._outputs(t, y, p), strict=True))
 
     def rhs_at(self, t: float, y: np.ndarray, p: np.ndarray) -> np.ndarray:
