@@ -65,10 +65,10 @@ _TWO_PI = 2.0 * np.pi
 
 class _Buffered:
     """A CasADi Function evaluated through its buffer on numpy arrays. The buffer points at
-    arrays kept here, and a call copies the arguments into them and the results out: ~3 us
-    around the evaluation, against ~20 us for binding new arrays at each call and ~35 us for
-    a plain call (measured on the compiled right-hand side, whose evaluation takes ~15 us).
-    Outputs are new arrays, shaped as the function's (column-major). Not thread-safe."""
+    arrays kept here, and a call copies the arguments into them and the results out: ~4 us
+    around the evaluation, against ~20 us when new arrays were bound at each call (measured
+    on the compiled right-hand side, whose evaluation takes ~15 us). Outputs are new arrays,
+    shaped as the function's (column-major). Not thread-safe (one buffer)."""
 
     def __init__(self, f: ca.Function) -> None:
         if not all(f.sparsity_out(i).is_dense() for i in range(f.n_out())):
@@ -123,9 +123,9 @@ class CompiledJumper:
         build_time_s: wall time of the graph construction.
         jit: compile every function here (CVODES's right-hand side and Jacobian, the probe,
             switching, event-row and recorded-output functions) to C with the system compiler
-            (``gcc -O1`` through CasADi's "shell" JIT; -O2 was no faster) instead of CasADi's
-            virtual machine: the default jump's integration ~1.8x (``hill``) and ~1.7x
-            (``hill_fd_fe``) faster on sundials. The first build compiles (~70-90 s per
+            (``gcc -O1`` through CasADi's "shell" JIT; -O2 and -Os were no faster) instead of
+            CasADi's virtual machine: the default jump's integration ~1.8x (``hill``) and
+            ~1.7x (``hill_fd_fe``) faster on sundials. The first build compiles (~70-90 s per
             plugin set-up); the compiled functions are kept in :func:`jit_cache_dir` and later
             processes load them in a few seconds.
         has_switching: True if the plugin has switching functions (evaluated in the graph,
