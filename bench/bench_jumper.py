@@ -158,6 +158,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="seed of the perturbed jumps")
     args = ap.parse_args()
     apex = not args.no_apex
+    jit_plugins = tuple(args.jit_plugins.split(","))
     standing_posture()  # solve (and cache) the posture outside the timings
     rows, builds = [], []
     for plugin in args.plugins.split(","):
@@ -168,7 +169,7 @@ def main() -> None:
         builds.append((plugin, c.build_time_s, time.perf_counter() - t0))
         ref = run(plugin, args.duration, "cvodes", args.ref_rtol, 0.1 * args.ref_rtol, apex)
         engines = args.engines.split(",")
-        if plugin in args.jit_plugins.split(","):
+        if plugin in jit_plugins:
             engines += [f"{e}+jit" for e in engines if e != "pinocchio"]
         for engine in engines:
             base, jit = engine.removesuffix("+jit"), engine.endswith("+jit")
@@ -217,7 +218,6 @@ def main() -> None:
     for b in builds:
         print(f"  {b[0]:<18} {b[1]:6.2f} {b[2]:6.2f}")
     compiled = [e for e in args.engines.split(",") if e != "pinocchio"]
-    jit_plugins = tuple(args.jit_plugins.split(","))
     if args.jitter:
         perturbed_table(args.plugins.split(","), args.jitter, args.seed, compiled, jitter=True,
                         jit_plugins=jit_plugins)
@@ -226,7 +226,7 @@ def main() -> None:
                         jit_plugins=jit_plugins)
     if args.profile:
         for plugin in ("hill", "hill_fd_fe"):
-            for jit in (False, True) if plugin in args.jit_plugins.split(",") else (False,):
+            for jit in (False, True) if plugin in jit_plugins else (False,):
                 run(plugin, args.duration, "sundials", apex=apex, jit=jit)  # builds outside
                 pr = cProfile.Profile()
                 t0 = time.perf_counter()

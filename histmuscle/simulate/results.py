@@ -107,8 +107,12 @@ class Trajectory:
             sample = partial(_numpy_outputs, jumper,
                              [jumper.cm.indices(f"_{side}") for side in ("r", "l")])
         else:
+            last: list[Any] = [None, None]  # samples share a discrete state between events
+
             def sample(t: float, y: np.ndarray, d: dict) -> dict[str, np.ndarray]:
-                return compiled.outputs_at(t, y, compiled.parameters(d, jumper.pattern))
+                if d is not last[0]:
+                    last[:] = [d, compiled.parameters(d, jumper.pattern)]
+                return compiled.outputs_at(t, y, last[1])
         arrs: dict[str, np.ndarray] = {}  # the Trajectory's fields, shaped by the first sample
         for i, (t, y, d) in enumerate(zip(sol.t, sol.y, sol.discrete, strict=True)):
             for k, val in sample(float(t), y, d).items():
