@@ -9,10 +9,11 @@ graph compiled to C), the fastest of ``--repeat`` runs: integration wall time, r
 factor, RHS and Jacobian evaluations, steps
 (grid intervals for cvodes), discrete events (and null crossings), solver (re)starts (events
 that changed the dynamics; the others keep the solver going), the ratio to ``hill`` on the
-same engine (of wall time, and of wall time per simulated second, "rt": the plugins stop at
-their own apex), and the largest centre-of-mass deviation from a reference run of the same
-plugin with CVODES at ``--ref-rtol`` (default 1e-9, atol 10x smaller). The jump stops at the
-apex unless ``--no-apex``. Build times (graph, integrator) are printed apart: they are paid
+same engine (of wall time, and of wall time per simulated second, "rt": with ``--apex`` the
+plugins stop at their own apex), and the largest centre-of-mass deviation from a reference
+run of the same plugin with CVODES at ``--ref-rtol`` (default 1e-9, atol 10x smaller), over
+the whole ``--duration`` (1 s: push-off, flight and, for the history plugins, the landing),
+or to the apex with ``--apex``. Build times (graph, integrator) are printed apart: they are paid
 once per process and plugin. ``--jitter N``: the default jump over N rounding-level variants
 of its excitations (the same jump on other solver paths: one run's step count is a lottery of
 rounding), and ``--perturbed N``: N variants that move other bodies
@@ -88,11 +89,12 @@ def perturbed_patterns(n: int, seed: int, shift_sd_s: float = 0.005, gain_spread
 
 
 def perturbed_table(plugins: list[str], n: int, seed: int, engines: list[str],
-                    jitter: bool = False, jit_plugins: tuple[str, ...] = ()) -> None:
+                    jitter: bool = False, jit_plugins: tuple[str, ...] = (),
+                    duration: float = 1.0, apex: bool = False) -> None:
     """Each plugin on each engine over :func:`perturbed_patterns` (``jitter``: the default jump
     on rounding-level variants): median wall time, right-hand sides and jump height, and the
     median over the jumps of the per-jump ratio to ``hill`` on the same engine, of wall time
-    per simulated second (variants stop at their apex, or at 1 s without a take-off). The
+    per simulated second (over ``duration``, or to the apex with ``apex``). The
     plugins of ``jit_plugins`` also run on each engine compiled to C (``+jit``)."""
     posture = standing_posture()
     runs: dict[tuple[str, str], list[tuple[float, float, float, float]]] = {}
@@ -104,7 +106,7 @@ def perturbed_table(plugins: list[str], n: int, seed: int, engines: list[str],
             y0, d0 = j.initial_state(posture.q)
             for engine in engines + [f"{e}+jit" for e in engines if plugin in jit_plugins]:
                 try:
-                    tr = simulate(j, y0, d0, 1.0, output_dt_s=0.002,
+                    tr = simulate(j, y0, d0, duration, output_dt_s=0.002, stop_at_apex=apex,
                                   engine=engine.removesuffix("+jit"),
                                   jit=engine.endswith("+jit"), standing_com_y_m=posture.com_y_m)
                     height = tr.summary()["jump_height_m"]  # None: no take-off
@@ -118,7 +120,8 @@ def perturbed_table(plugins: list[str], n: int, seed: int, engines: list[str],
         jumper(plugin).set_excitation(ExcitationPattern.from_json(DEFAULT_EXCITATIONS))
     what = "jittered default jumps (burst magnitudes x 1 +- 1e-12)" if jitter else \
         "perturbed jumps"
-    print(f"\n{n} {what} (seed {seed}), to the apex, one core: median wall s, RHS and jump "
+    span = "to the apex" if apex else f"{duration} s"
+    print(f"\n{n} {what} (seed {seed}), {span}, one core: median wall s, RHS and jump "
           "height [10th-90th percentile], and the median over jumps of (wall / simulated s) / "
           "hill's on the same engine [10th-90th percentile]")
     for (plugin, engine), rs in runs.items():
@@ -143,7 +146,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3,
                     help="runs per plugin and engine; the table shows the fastest")
     ap.add_argument("--ref-rtol", type=float, default=1e-9)
-    ap.add_argument("--no-apex", action="store_true", help="run the full duration")
+    ap.add_argument("--apex", action="store_true",
+                    help="stop at the apex (default: the whole --duration)")
     ap.add_argument("--jit-plugins", default="hill,hill_fd_fe",
                     help="plugins also run with the graph compiled to C (cvodes+jit, "
                          "sundials+jit; ~70-90 s compile each the first time, then from the disk "
@@ -157,7 +161,7 @@ def main() -> None:
                          "solver paths; 0 to skip")
     ap.add_argument("--seed", type=int, default=0, help="seed of the perturbed jumps")
     args = ap.parse_args()
-    apex = not args.no_apex
+    apex = args.apex
     jit_plugins = tuple(args.jit_plugins.split(","))
     standing_posture()  # solve (and cache) the posture outside the timings
     rows, builds = [], []
@@ -220,10 +224,10 @@ def main() -> None:
     compiled = [e for e in args.engines.split(",") if e != "pinocchio"]
     if args.jitter:
         perturbed_table(args.plugins.split(","), args.jitter, args.seed, compiled, jitter=True,
-                        jit_plugins=jit_plugins)
+                        jit_plugins=jit_plugins, duration=args.duration, apex=apex)
     if args.perturbed:
         perturbed_table(args.plugins.split(","), args.perturbed, args.seed, compiled,
-                        jit_plugins=jit_plugins)
+                        jit_plugins=jit_plugins, duration=args.duration, apex=apex)
     if args.profile:
         for plugin in ("hill", "hill_fd_fe"):
             for jit in (False, True) if plugin in jit_plugins else (False,):

@@ -370,7 +370,7 @@ def _takeoff_stance(cm: CollocationModel, excitations: Any, T: float, posture: A
     to ``takeoff_N`` (N) after the countermovement's lowest point, or if it never does, where
     it is lowest (``T`` if that integration fails); then it is lengthened in steps of
     :data:`TAKEOFF_SEARCH_STEP` while its final vertical GRF is above ``takeoff_N`` and
-    falls (the finer mesh of [0, T] can end a bit early).
+    falls (the finer mesh of [0, T] can end a bit early) and the longer stance integrates.
 
     Why: integrated on the mesh, or by another plugin, a run does not take off when it did:
     the quick study's ``hill_fd_fe`` jump (take-off 0.715 s) with the smooth plugin at 100
@@ -395,7 +395,10 @@ def _takeoff_stance(cm: CollocationModel, excitations: Any, T: float, posture: A
     for _ in range(TAKEOFF_SEARCH_STEPS):
         if guess["grf"][1, -1] <= takeoff_N:
             break
-        longer = integrate(T * (1.0 + TAKEOFF_SEARCH_STEP))
+        try:
+            longer = integrate(T * (1.0 + TAKEOFF_SEARCH_STEP))
+        except RuntimeError:  # Newton fails on the longer mesh intervals: keep this stance
+            break
         if longer["grf"][1, -1] >= guess["grf"][1, -1]:
             break
         T, guess = T * (1.0 + TAKEOFF_SEARCH_STEP), longer

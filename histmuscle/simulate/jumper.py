@@ -73,15 +73,17 @@ __all__ = [
 
 DEFAULT_EXCITATIONS = DATA_DIR / "default_excitations.json"
 ENGINES = ("cvodes", "sundials", "pinocchio")
-# Default relative tolerances (absolute: a tenth, scaled per state by Jumper.atol): the default
-# jump's centre of mass stays within 0.24 mm (cvodes), 0.2 mm (pinocchio) and 0.72 mm
-# (sundials, which applies the per-state tolerances where CasADi takes their minimum) of a
-# CVODES run at rtol 1e-9 (bench/bench_jumper.py).
-# sundials at 3e-5: at 1e-4 (order <= 3) 2 of 12 perturbed optimiser candidates (falling
-# bodies, fibres at vmax and at their length bound) were 23 and 53 mm of COM off rtol 1e-7;
-# at 3e-5 the worst was 0.91 mm (7.5 against 8.6 s over the 12; the quick study's CMA-ES
-# took 114 s against 92 s).
-_DEFAULT_RTOL = {"cvodes": 1e-4, "sundials": 3e-5, "pinocchio": 1e-5}
+# Default relative tolerances; absolute: a tenth, the same for every state (CasADi's CVODES
+# takes one value anyway). sundials at 1e-5: over the 3 default jumps' full second (push-off,
+# flight, landing impact) and 12 seeded optimiser-like candidates (the embedded control
+# + N(0, 0.1 x range); most stumble or fall, fibres at vmax and their length bound), COM
+# against CVODES at rtol 1e-9, order <= 3 (bench/README.md, session 16):
+#   rtol 3e-5, velocities' atol 10x: worst 8.5 mm (hill_fd's landing), 5 of 15 > 1 mm,
+#                                   71k right-hand sides in all;
+#   rtol 3e-5, uniform atol:        worst 6.8 mm (a candidate), 3 > 1 mm, 85k;
+#   rtol 1e-5, uniform atol:        worst 0.38 mm, median 0.016 mm, none > 1 mm, 134k.
+# (At 1e-4 two of the candidates were 23 and 53 mm off; BDF order 2 at 3e-5: worst 2.3 mm.)
+_DEFAULT_RTOL = {"cvodes": 1e-4, "sundials": 1e-5, "pinocchio": 1e-5}
 _NQ = 13
 # Crossings this close after an event are handled with it (fast_events): the legs of a
 # symmetric jump cross within rounding of each other. Far below what the integrators resolve.
@@ -517,12 +519,6 @@ class Jumper:
         y0 = np.concatenate([q0, v0, self.layout.pack(x)])
         return y0, self.plugin.initial_discrete(self.n_mtu)
 
-    def atol(self, base: float) -> np.ndarray:
-        """Absolute tolerances per state: ``base`` for q (m, rad), 10x for v, muscles."""
-        tol = np.full(self.n_y, base)
-        tol[self.nq:self.nq + self.nv] = 10 * base
-        return tol
-
 
 @cache
 def _default_body() -> Body:
@@ -580,8 +576,9 @@ def simulate(
     (:func:`histmuscle.simulate.sundials.integrate_warm`; BDF order <= 3); ``"pinocchio"``
     evaluates it with ``pin.aba`` and numpy and integrates with scipy's ``method`` (the
     reference); ``"auto"`` (default): :func:`auto_engine`. Default tolerances
-    (``_DEFAULT_RTOL``; ``atol`` a tenth): 1e-4 for cvodes, 3e-5 for sundials, 1e-5 for pinocchio
-    (centre of mass of the default jump within 0.24 / 0.72 / 0.2 mm of an rtol 1e-9 run).
+    (``_DEFAULT_RTOL``; ``atol`` a tenth): 1e-4 for cvodes, 1e-5 for sundials and pinocchio
+    (centre of mass of the default jumps within 1 mm of an rtol 1e-9 run over their whole
+    second; bench/README.md has the numbers).
 
     ``fast_events``: at discrete-history events skip crossings whose update changes nothing,
     keep the solver going across updates of discrete states the dynamics ignore
@@ -642,12 +639,12 @@ def simulate(
                 sol = integrate_warm(c.roots_function(len(events), collapse_below_m), update,
                                      c.rhs_at, c.jacobian_at, c.jacobian_sparsity(),
                                      partial(c.parameters, pattern=jumper.pattern), y0, d0,
-                                     t_eval, rtol=rtol, atol=jumper.atol(atol),
+                                     t_eval, rtol=rtol, atol=atol,
                                      max_step=max_step, events=events, coalesce_s=coalesce)
             else:
                 system = HybridSystem(jumper.rhs, switching, update, jac, jumper.same_dynamics)
                 sol = integrate_hybrid(system, y0, d0, t_eval, method=method, rtol=rtol,
-                                       atol=jumper.atol(atol), max_step=max_step, events=events,
+                                       atol=atol, max_step=max_step, events=events,
                                        skip_null_events=fast_events, warm_restart=fast_events,
                                        crossing="illinois" if fast_events else "bisection",
                                        coalesce_s=coalesce)

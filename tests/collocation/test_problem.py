@@ -29,8 +29,6 @@ from histmuscle.model.paths import (  # noqa: E402
 from histmuscle.model.posture import standing_posture  # noqa: E402
 from histmuscle.simulate.jumper import Jumper  # noqa: E402
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
 
 @pytest.fixture(scope="module")
 def cm() -> CollocationModel:
@@ -179,38 +177,53 @@ def test_ctrl_c_during_ipopt_raises_keyboard_interrupt(cm: CollocationModel) -> 
 
 
 def test_a_resumed_solve_reaches_the_uninterrupted_optimum(cm: CollocationModel) -> None:
-    """Stopped mid-solve and resumed from the saved iterate and its multipliers, IPOPT ends at
-    the optimum of the same solve left alone, in about its remaining iterations. (Not an
-    exact continuation: IPOPT's filter and barrier history are gone, and where it lands
-    depends on rounding. With the knee splines in the truncated-power basis (paths 1e-13 m
-    from the piecewise form) the 164-iteration solve stopped at iteration 40 / 60 / 80 / 100
-    ended 1.6 / 4.1 / 0.05 / 0.18 % off in neighbouring optima (80: at the acceptable level),
-    stopped at 120 it reached the same optimum in 66 more; with the piecewise form, stopped at
-    80 it did in 31. Restarting from the primal iterate alone took 114-208 more iterations,
-    and 330 where 21 remained on a 50-node jump.)"""
+    """Stopped halfway and resumed from the saved iterate and its multipliers, IPOPT starts
+    exactly there (not pushed off the bounds, its multipliers not re-estimated: the
+    constraints' as saved, the bounds' to IPOPT's 1e-9 push) and ends
+    converged within 0.5 % of the optimum of the same solve left alone, in about its
+    remaining iterations.
+
+    Not an exact continuation: IPOPT's filter and barrier history are gone, and both the
+    uninterrupted path and where a resume lands depend on rounding, so on the BLAS's thread
+    count and kernels. Measured: with 1 OpenBLAS thread the solve took 123 iterations here
+    (239 on another machine) and resumes from 35 / 60 / 85 / 110 converged in 61 / 64 / 33 /
+    18 more, 0.05 / 0.05 / 0.03 / 0 % off; with 2 threads 93 iterations (to an optimum 15 %
+    lower: this NLP has many) and from 25 / 45 / 65 / 80 in 111 / 30 / 32 (acceptable
+    level) / 11, 0.07 / 0 / 0 / 0 % off. Restarting from the primal iterate alone moves its
+    first iterate 1e-2 (scaled) and the objective by ~100 %, and took 71-229 more
+    iterations, landing up to 5 % off."""
     from histmuscle.collocation.problem import solve_continuation
 
     nlp = build_standing(cm, n_nodes=8, duration_s=0.15)
     kw = dict(max_iter=500, tol=1e-4, extra={"constr_viol_tol": 1e-6}, on_iterate_every=5)
     ref, _ = solve_continuation(nlp, (None,), **kw)
+    stop = 5 * (ref.iterations // 10)  # about halfway, on the reporting grid
     states: list[dict] = []
 
-    def stop_at_iteration_120(state: dict) -> None:
+    def stop_halfway(state: dict) -> None:
         states.append(state)
-        if len(states) == 25:  # iterations 0, 5, ..., 120
+        if 5 * (len(states) - 1) == stop:  # iterations 0, 5, ..., stop
             raise KeyboardInterrupt
 
     with pytest.raises(ValueError, match="on_iterate_every"):
         solve(nlp, on_iterate=states.append, on_iterate_every=0)
     with pytest.raises(KeyboardInterrupt):
-        solve_continuation(nlp, (None,), on_progress=stop_at_iteration_120, **kw)
-    assert states[-1]["lam"] is not None and 120 < ref.iterations
-    sol, log = solve_continuation(nlp, (None,), resume=states[-1], **kw)
+        solve_continuation(nlp, (None,), on_progress=stop_halfway, **kw)
+    saved = states[-1]
+    assert saved["lam"] is not None and stop > 0
+    resumed: list[dict] = []
+    sol, log = solve_continuation(nlp, (None,), resume=saved, on_progress=resumed.append, **kw)
     print(f"\nuninterrupted {ref.iterations} iterations, f = {ref.objective:.10g}; "
-          f"resumed at 120: {sol.iterations} more, f = {sol.objective:.10g}")
-    assert sol.status == "Solve_Succeeded" and len(log) == 1
-    assert abs(sol.objective - ref.objective) <= 1e-6 * abs(ref.objective)
-    assert 120 + sol.iterations <= 1.2 * ref.iterations
+          f"resumed at {stop}: {sol.iterations} more, f = {sol.objective:.10g}")
+    first = resumed[0]
+    np.testing.assert_array_equal(first["w"], saved["w"])
+    (lam_x, lam_g), (saved_x, saved_g) = first["lam"], saved["lam"]
+    np.testing.assert_allclose(lam_g, saved_g, rtol=0, atol=1e-9 * np.abs(saved_g).max())
+    # warm_start_mult_bound_push (1e-9) moves only the smallest bound multipliers
+    np.testing.assert_allclose(lam_x, saved_x, rtol=0, atol=2e-9)
+    assert sol.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level") and len(log) == 1
+    assert abs(sol.objective - ref.objective) <= 5e-3 * abs(ref.objective)
+    assert stop + sol.iterations <= 1.5 * ref.iterations
 
 
 def test_jump_nlp_builds_and_evaluates(cm: CollocationModel) -> None:
