@@ -577,8 +577,9 @@ def simulate(
     evaluates it with ``pin.aba`` and numpy and integrates with scipy's ``method`` (the
     reference); ``"auto"`` (default): :func:`auto_engine`. Default tolerances
     (``_DEFAULT_RTOL``; ``atol`` a tenth): 1e-4 for cvodes, 1e-5 for sundials and pinocchio
-    (centre of mass of the default jumps within 1 mm of an rtol 1e-9 run over their whole
-    second; bench/README.md has the numbers).
+    (centre of mass of the default jumps over their whole second, from an rtol 1e-9 run:
+    sundials 0.01-0.37 mm, pinocchio 0.06-0.61 mm, cvodes 0.42-0.48 mm and 1.3 mm after
+    ``hill_fd_fe``'s landing; bench/README.md).
 
     ``fast_events``: at discrete-history events skip crossings whose update changes nothing,
     keep the solver going across updates of discrete states the dynamics ignore
