@@ -48,7 +48,7 @@ def jumper(plugin: str) -> Jumper:
 
 
 def run(plugin: str, duration: float, engine: str, rtol: float | None = None,
-        atol: float | None = None, apex: bool = True, jit: bool = False):
+        atol: float | None = None, apex: bool = False, jit: bool = False):
     """One simulation of the default jump; returns the Trajectory."""
     posture = standing_posture()
     j = jumper(plugin)
@@ -161,7 +161,6 @@ def main() -> None:
                          "solver paths; 0 to skip")
     ap.add_argument("--seed", type=int, default=0, help="seed of the perturbed jumps")
     args = ap.parse_args()
-    apex = args.apex
     jit_plugins = tuple(args.jit_plugins.split(","))
     standing_posture()  # solve (and cache) the posture outside the timings
     rows, builds = [], []
@@ -171,7 +170,7 @@ def main() -> None:
         c.integrator(args.ref_rtol, 0.1 * args.ref_rtol)
         c.integrator(1e-4, 1e-5)
         builds.append((plugin, c.build_time_s, time.perf_counter() - t0))
-        ref = run(plugin, args.duration, "cvodes", args.ref_rtol, 0.1 * args.ref_rtol, apex)
+        ref = run(plugin, args.duration, "cvodes", args.ref_rtol, 0.1 * args.ref_rtol, args.apex)
         engines = args.engines.split(",")
         if plugin in jit_plugins:
             engines += [f"{e}+jit" for e in engines if e != "pinocchio"]
@@ -183,7 +182,7 @@ def main() -> None:
                 c.integrator(1e-4, 1e-5)
                 c.jacobian_function()
                 builds.append((f"{plugin} (jit)", 0.0, time.perf_counter() - t1))
-            trs = [run(plugin, args.duration, base, apex=apex, jit=jit)
+            trs = [run(plugin, args.duration, base, apex=args.apex, jit=jit)
                    for _ in range(args.repeat)]
             tr = min(trs, key=lambda r: r.wall_time_s)
             n = min(len(tr.time_s), len(ref.time_s)) - 1  # common output times
@@ -192,7 +191,8 @@ def main() -> None:
                          tr.n_jac, tr.n_steps, tr.n_discrete_events, tr.n_null_events, dev,
                          ref.wall_time_s, tr.n_restarts))
             print(rows[-1], flush=True)
-    print(f"\ndefault jump, up to {args.duration} s{' (to the apex)' if apex else ''}, one core; "
+    span = " (to the apex)" if args.apex else ""
+    print(f"\ndefault jump, up to {args.duration} s{span}, one core; "
           f"reference: cvodes rtol {args.ref_rtol}")
     print(f"{'plugin':<18} {'engine':<10} {'sim s':>6} {'wall s':>7} {'x real':>7} "
           f"{'/hill':>6} {'/hill rt':>8} {'RHS':>6} {'Jac':>5} {'steps':>6} {'events':>6} "
@@ -224,18 +224,18 @@ def main() -> None:
     compiled = [e for e in args.engines.split(",") if e != "pinocchio"]
     if args.jitter:
         perturbed_table(args.plugins.split(","), args.jitter, args.seed, compiled, jitter=True,
-                        jit_plugins=jit_plugins, duration=args.duration, apex=apex)
+                        jit_plugins=jit_plugins, duration=args.duration, apex=args.apex)
     if args.perturbed:
         perturbed_table(args.plugins.split(","), args.perturbed, args.seed, compiled,
-                        jit_plugins=jit_plugins, duration=args.duration, apex=apex)
+                        jit_plugins=jit_plugins, duration=args.duration, apex=args.apex)
     if args.profile:
         for plugin in ("hill", "hill_fd_fe"):
             for jit in (False, True) if plugin in jit_plugins else (False,):
-                run(plugin, args.duration, "sundials", apex=apex, jit=jit)  # builds outside
+                run(plugin, args.duration, "sundials", apex=args.apex, jit=jit)  # builds outside
                 pr = cProfile.Profile()
                 t0 = time.perf_counter()
                 pr.enable()
-                run(plugin, args.duration, "sundials", apex=apex, jit=jit)
+                run(plugin, args.duration, "sundials", apex=args.apex, jit=jit)
                 pr.disable()
                 print(f"\n--- cProfile {plugin} sundials{'+jit' if jit else ''} "
                       f"({time.perf_counter() - t0:.2f} s)")

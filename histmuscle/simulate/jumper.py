@@ -77,7 +77,7 @@ ENGINES = ("cvodes", "sundials", "pinocchio")
 # takes one value anyway). sundials at 1e-5: over the 3 default jumps' full second (push-off,
 # flight, landing impact) and 12 seeded optimiser-like candidates (the embedded control
 # + N(0, 0.1 x range); most stumble or fall, fibres at vmax and their length bound), COM
-# against CVODES at rtol 1e-9, order <= 3 (bench/README.md, session 16):
+# against CVODES at rtol 1e-9, order <= 3 (bench/README.md):
 #   rtol 3e-5, velocities' atol 10x: worst 8.5 mm (hill_fd's landing), 5 of 15 > 1 mm,
 #                                   71k right-hand sides in all;
 #   rtol 3e-5, uniform atol:        worst 6.8 mm (a candidate), 3 > 1 mm, 85k;

@@ -195,14 +195,15 @@ def test_a_resumed_solve_reaches_the_uninterrupted_optimum(cm: CollocationModel)
     from histmuscle.collocation.problem import solve_continuation
 
     nlp = build_standing(cm, n_nodes=8, duration_s=0.15)
-    kw = dict(max_iter=500, tol=1e-4, extra={"constr_viol_tol": 1e-6}, on_iterate_every=5)
+    every = 5  # IPOPT iterations between reported states
+    kw = dict(max_iter=500, tol=1e-4, extra={"constr_viol_tol": 1e-6}, on_iterate_every=every)
     ref, _ = solve_continuation(nlp, (None,), **kw)
-    stop = 5 * (ref.iterations // 10)  # about halfway, on the reporting grid
+    stop = every * (ref.iterations // (2 * every))  # about halfway, on the reporting grid
     states: list[dict] = []
 
     def stop_halfway(state: dict) -> None:
         states.append(state)
-        if 5 * (len(states) - 1) == stop:  # iterations 0, 5, ..., stop
+        if every * (len(states) - 1) == stop:  # iterations 0, every, ..., stop
             raise KeyboardInterrupt
 
     with pytest.raises(ValueError, match="on_iterate_every"):
