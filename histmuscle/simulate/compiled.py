@@ -300,8 +300,9 @@ class CompiledJumper:
         """``(t, y, p) -> rows``: the plugin's switching functions (as :meth:`switching`) and
         then the first ``n_watched`` of take-off, apex and collapse below ``collapse_below_m``
         (:func:`~histmuscle.simulate.jumper.watched_event_values`, the rows of
-        :meth:`Jumper.events`), in one graph call without caches: the sundials engine needs
-        every row at each step end and crossing iterate, and rarely twice for one state.
+        :meth:`Jumper.events`), in one graph call without caches: the sundials engine's
+        CVODES evaluates every row at each step end and root-finding iterate, rarely twice
+        for one state.
         Built (and compiled) on first use."""
         if self._roots is None:
             args, rows = self._roots_expr

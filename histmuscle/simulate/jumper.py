@@ -540,10 +540,11 @@ from histmuscle.simulate.results import Trajectory  # noqa: E402  (after Jumper,
 def auto_engine(jumper: Jumper) -> str:
     """The engine ``"auto"`` takes: sundials where the compiled graph applies (an excitation
     pattern, every force on), else pinocchio. Over 12 perturbed default jumps
-    (``bench/bench_jumper.py --perturbed``) sundials took 0.41 / 0.39 / 0.68 / 0.73 s
-    (median) for hill, hill_fd, hill_fd_fe and hill_fd_fe_smooth against cvodes's
-    0.47 / 0.54 / 1.91 / 1.02 s: it is kept warm across most discrete events, where CasADi's
-    CVODES restarts cold, and evaluates every event row once per step in one graph call."""
+    (``bench/bench_jumper.py --perturbed``, 1 s each) sundials took 0.73 / 1.20 / 2.01 s
+    (median) for hill, hill_fd and hill_fd_fe against cvodes's 0.72 / 1.32 / 3.30 s: it is
+    kept warm across most discrete events, where CasADi's CVODES restarts cold, and is
+    accurate at its default tolerance over the whole second (cvodes's default misses 1 mm
+    after hill_fd_fe's landing)."""
     return "sundials" if jumper.compilable else "pinocchio"
 
 
@@ -570,15 +571,15 @@ def simulate(
     ``engine``: ``"cvodes"`` integrates the right-hand side compiled into one CasADi graph with
     SUNDIALS CVODES (:mod:`histmuscle.simulate.compiled`; needs an :class:`ExcitationPattern`
     and all force sources on; ``method`` is ignored); ``"sundials"``: the same graph and its
-    sparse Jacobian as callbacks of CVODES (scikit-sundae) stepped one internal step at a time,
-    the discrete events located on its interpolant, and stepping on without a restart where
-    an event leaves the right-hand side continuous
+    sparse Jacobian as callbacks of CVODES (scikit-sundae), whose own root finding stops at
+    the discrete events, going on without a restart where an event leaves the right-hand side
+    continuous
     (:func:`histmuscle.simulate.sundials.integrate_warm`; BDF order <= 3); ``"pinocchio"``
     evaluates it with ``pin.aba`` and numpy and integrates with scipy's ``method`` (the
     reference); ``"auto"`` (default): :func:`auto_engine`. Default tolerances
     (``_DEFAULT_RTOL``; ``atol`` a tenth): 1e-4 for cvodes, 1e-5 for sundials and pinocchio
     (centre of mass of the default jumps over their whole second, from an rtol 1e-9 run:
-    sundials 0.01-0.37 mm, pinocchio 0.06-0.61 mm, cvodes 0.42-0.48 mm and 1.3 mm after
+    sundials 0.01-0.36 mm, pinocchio 0.06-0.61 mm, cvodes 0.42-0.48 mm and 1.3 mm after
     ``hill_fd_fe``'s landing; bench/README.md).
 
     ``fast_events``: at discrete-history events skip crossings whose update changes nothing,

@@ -5,11 +5,12 @@ restarts BDF at order 1 with fresh Jacobians (~54 times per ``hill_fd_fe`` jump)
 events leave the right-hand side continuous (a stretch starts with FE_dyn(0) = 0; at its end
 FE_dyn = FE_res + FE_trans(0)): BDF's history stays valid across them and only the
 parameters need to change. Here CVODES (through scikit-sundae, with the compiled graph's
-right-hand side and sparse Jacobian as callbacks) takes one internal step at a time; the
-switching functions' crossings in each step are located on its interpolant, the discrete
-update is applied there, and the solver is re-initialised only if the update moved a state or
-changed the right-hand side by more than its error test absorbs (``_JUMP_WRMS``); otherwise
-the new discrete states go into its user data and it steps on.
+right-hand side, sparse Jacobian and event rows as callbacks) integrates from output time to
+output time and stops at each root of the switching functions, which its own root finding
+locates on its interpolant; the discrete update is applied there, and the solver is
+re-initialised only if the update moved a state or changed the right-hand side by more than
+its error test absorbs (``_JUMP_WRMS``); otherwise the new discrete states go into its user
+data and it goes on.
 """
 
 from __future__ import annotations
@@ -23,13 +24,7 @@ from typing import Any
 import numpy as np
 from scipy import sparse
 
-from histmuscle.simulate.hybrid import (
-    Discrete,
-    HybridSolution,
-    _first_crossing,
-    _outputs,
-    _unchanged,
-)
+from histmuscle.simulate.hybrid import Discrete, HybridSolution, _outputs, _unchanged
 
 __all__ = ["integrate_warm"]
 
@@ -40,6 +35,7 @@ __all__ = ["integrate_warm"]
 # at any change), 0.1, 0.3, 1: 22 / 1265 / 0.629 mm, 14 / 1140 / 0.638, 12 / 1108 / 0.627,
 # 4 / 1108 / 0.732 (MTU force error 21 N at each).
 _JUMP_WRMS = 0.3
+_ROOT_RETURN = 2  # CVODES's CV_ROOT_RETURN: CVode stopped at a root of the event rows
 
 
 def _sksundae() -> Any:
@@ -91,151 +87,132 @@ def integrate_warm(
     :func:`~histmuscle.simulate.hybrid.integrate_hybrid`, here giving only ``direction`` and
     ``terminal``; a terminal one stops the integration, the last row is the state there).
     ``coalesce_s``: roots within this time after a root are handled by one update at its end
-    (:func:`integrate_hybrid`'s option). ``n_restarts`` counts the (re)initialisations.
+    (:func:`integrate_hybrid`'s option). ``n_restarts`` counts the (re)initialisations,
+    ``n_steps`` the times the right-hand side was first called at a later time (steps tried).
     ``max_order``: BDF's highest order. 3 by default: orders 4-5 are unstable for lightly damped
     modes far off the real axis, and the jumper's light foot segments ring in flight (arch and
     toe modes near -120 + 950j and -11 + 180j per s); on the default ``hill`` jump order 3
     takes 1375 right-hand sides instead of 1914, at the same accuracy.
 
-    CVODES steps one internal step at a time; the rows are evaluated once per step and their
-    crossings located on its interpolant by :func:`integrate_hybrid`'s locator (Illinois, to
-    1e-10 s). CVODES's own root finding evaluated every row at every output time too and
-    located each root to ~1e-14 s (~12 evaluations): 2226 against ~1300 evaluations per
-    default ``hill_fd_fe`` jump, at 72 us each.
+    CVODES checks the rows at every internal step end and locates a sign change on its
+    interpolant (to ~1e-14 s); the Python side runs only at output times and roots. Until
+    2026-12-19 this loop took one internal step per call and located the crossings itself:
+    default jumps over 1 s, the same step paths, side by side, fastest of 6 (compiled graph):
+    ``hill`` 0.38 -> 0.29 s, ``hill_fd`` 0.62 -> 0.49 s, ``hill_fd_fe`` 0.94 -> 0.84 s
+    (bench/README.md).
     """
     sksundae = _sksundae()
     t_eval = np.asarray(t_eval, dtype=float)
     t0, t_end = float(t_eval[0]), float(t_eval[-1])
     y, d = update(t0, np.array(y0, dtype=float), d0)
-    data: dict[str, Any] = {"p": params(d)}
+    # t_a, t_b: the last two distinct times the right-hand side was called at (the last step)
+    data: dict[str, Any] = {"p": params(d), "t_a": t0, "t_b": t0, "n_steps": 0}
     watched = list(events)
-    v_lo = roots(t0, y, data["p"])
-    n_sw = v_lo.size - len(watched)
-    falling = np.zeros(v_lo.size, dtype=bool)
-    rising = np.zeros(v_lo.size, dtype=bool)
-    for i, g in enumerate(watched):
-        falling[n_sw + i] = getattr(g, "direction", 0) < 0
-        rising[n_sw + i] = getattr(g, "direction", 0) > 0
+    n_rows = roots(t0, y, data["p"]).size
+    n_sw = n_rows - len(watched)
     terminal = [bool(getattr(g, "terminal", False)) for g in watched]
 
-    def counts(v: np.ndarray) -> np.ndarray:
-        """Rows whose crossing from ``v`` counts (a watched event's only in its direction)."""
-        return ~((falling & (v <= 0.0)) | (rising & (v > 0.0)))
-
     def rhsfn(t: float, yy: np.ndarray, yp: np.ndarray, ud: dict) -> None:
+        if t != ud["t_b"]:
+            ud["n_steps"] += t > ud["t_b"]
+            ud["t_a"], ud["t_b"] = ud["t_b"], t
         yp[:] = rhs(t, yy, ud["p"])
 
     def jacfn(t: float, yy: np.ndarray, yp: np.ndarray, jj: np.ndarray, ud: dict) -> None:
         jj[:] = jac(t, yy, ud["p"])
 
+    def rowsfn(t: float, yy: np.ndarray, ee: np.ndarray, ud: dict) -> None:
+        ee[:] = roots(t, yy, ud["p"])
+
+    rowsfn.terminal = [False] * n_rows  # type: ignore[attr-defined]  # stops are ours
+    rowsfn.direction = [0] * n_sw + [  # type: ignore[attr-defined]
+        int(np.sign(getattr(g, "direction", 0))) for g in watched]
     options: dict[str, Any] = {
         "userdata": data, "rtol": rtol, "atol": atol, "linsolver": "sparse",
         "sparsity": sparsity, "jacfn": jacfn, "max_num_steps": 1_000_000,
         "max_order": int(max_order),
         "max_step": 0.0 if not np.isfinite(max_step) else float(max_step),
     }
+    if n_rows:
+        options.update(eventsfn=rowsfn, num_events=n_rows)
     with warnings.catch_warnings():  # "custom sparse Jacobian ... ignored": jacfn is given
         warnings.filterwarnings("ignore", message="Custom sparse Jacobian", category=UserWarning)
         solver = sksundae.cvode.CVODE(rhsfn, **options)
     solver.init_step(t0, y)
-    t_n, y_n = t0, y
 
-    def dense(tt: float) -> np.ndarray:
-        """The state at ``tt`` in the last step, from CVODES's interpolant."""
-        if tt == t_n:
-            return y_n
-        return np.array(solver.step(tt, method="normal").y, dtype=float).reshape(-1)
-
-    def values(tt: float) -> np.ndarray:
-        return roots(tt, dense(tt), data["p"])
+    def advance(tt: float) -> tuple[float, np.ndarray, np.ndarray | None]:
+        """(t, y, rows hit): to ``tt``, or to the first root before it (hit: a mask)."""
+        r = solver.step(tt, method="normal", tstop=t_end)
+        if not r.success:
+            raise RuntimeError(f"CVODES failed at t = {float(np.ravel(r.t)[-1]):.6g} s: "
+                               f"{r.message}")
+        hit = np.asarray(r.i_events[-1]) != 0 if r.status == _ROOT_RETURN else None
+        for name in ("_i", "_t", "_y"):  # scikit-sundae keeps every root; copied at each call
+            getattr(rowsfn, name, []).clear()
+        return float(np.ravel(r.t)[-1]), np.array(r.y, dtype=float).reshape(-1), hit
 
     out_y = np.empty((t_eval.size, y.size))
     out_d: list[Discrete] = [d] * t_eval.size
     out_y[0] = y
     k = 1
-
-    def record(t_hi: float, inclusive: bool) -> None:
-        nonlocal k
-        while k < t_eval.size and (t_eval[k] < t_hi or (inclusive and t_eval[k] == t_hi)):
-            out_y[k], out_d[k] = dense(float(t_eval[k])), d
-            k += 1
-
-    n_events = n_null = n_steps = 0
+    n_events = n_null = 0
     n_restarts = 1
     event_times: list[float] = []
     t_events: list[list[float]] = [[] for _ in watched]
     t_terminal: float | None = None
     null_tol = 1e-3 * np.asarray(atol, dtype=float)
-    t_lo = t0
-    while t_terminal is None and t_n < t_end:
-        t_prev = t_n
-        # CVODES first returns a step end left for interpolation; the next output time is its
-        # scale for a first step (t_end there: twice the right-hand sides)
-        t_next = float(t_eval[min(k, t_eval.size - 1)])
-        t_next = t_next if t_next - t_n > 1e-9 else t_end
-        while t_n == t_prev:
-            r = solver.step(t_next, method="onestep", tstop=t_end)
-            if not r.success:
-                raise RuntimeError(f"CVODES failed at t = {float(np.ravel(r.t)[-1]):.6g} s: "
-                                   f"{r.message}")
-            t_n, y_n = float(np.ravel(r.t)[-1]), np.array(r.y, dtype=float).reshape(-1)
-        n_steps += 1
-        v_n = roots(t_n, y_n, data["p"])
-        restarted = False
-        while True:  # the crossings in (t_lo, t_n], in time order
-            mask = counts(v_lo)
-            g_lo = v_lo > 0.0
-            if not np.any(((v_n > 0.0) != g_lo) & mask):
-                break
-            t_hi, v_hi = _first_crossing(values, g_lo, t_lo, t_n, True, v_lo, v_n, mask)
-            v_hi = values(t_hi) if v_hi is None else v_hi
-            hit = ((v_hi > 0.0) != g_lo) & mask
-            for i in np.flatnonzero(hit[n_sw:]):
-                t_events[i].append(t_hi)
-                if terminal[i]:
-                    t_terminal = t_hi
-            if t_terminal is not None:
-                record(t_hi, inclusive=False)
-                y = dense(t_hi)
-                break
-            if not hit[:n_sw].any():  # a watched event only
-                t_lo, v_lo = t_hi, v_hi
-                continue
+
+    def watch(t: float, hit: np.ndarray) -> bool:
+        """Record the watched rows hit at ``t``; True if one of them is terminal."""
+        nonlocal t_terminal
+        for i in np.flatnonzero(hit[n_sw:]):
+            t_events[i].append(t)
+            if terminal[i] and t_terminal is None:
+                t_terminal = t
+        return t_terminal is not None
+
+    while k < t_eval.size:
+        t_out = float(t_eval[k])
+        t, y, hit = advance(t_out)
+        if hit is not None and not watch(t, hit) and hit[:n_sw].any():
             if coalesce_s > 0.0:  # roots right after this one are handled by the same update
-                t_hi, v_hi = min(t_hi + coalesce_s, t_n), None
-            y_hi = dense(t_hi)
-            y2, d2 = update(t_hi, y_hi, d)
-            if _unchanged(y_hi, y2, d, d2, null_tol):
-                n_null += 1
-                t_lo, v_lo = t_hi, values(t_hi) if v_hi is None else v_hi
-                continue
-            n_events += 1
-            event_times.append(t_hi)
-            if n_events > max_events:
-                raise RuntimeError(f"more than {max_events} discrete events: chattering?")
-            record(t_hi, inclusive=False)
-            p2 = params(d2)
-            f_old, f_new = rhs(t_hi, y_hi, data["p"]), rhs(t_hi, y2, p2)
-            data["p"], d = p2, d2
-            moved = np.any(np.abs(y2 - y_hi) > null_tol)
-            jump = (t_n - t_prev) * (f_new - f_old) / (rtol * np.abs(y_hi) + atol)
-            if moved or np.sqrt(np.mean(jump * jump)) > _JUMP_WRMS:
-                solver.init_step(t_hi, y2)
-                n_restarts += 1
-                t_n = t_lo = t_hi
-                y_n = y2
-                v_lo = roots(t_hi, y2, p2)
-                record(t_hi, inclusive=True)
-                restarted = True
-                break
-            # continuous, or a jump its error test absorbs: BDF steps on with the new parameters;
-            # the rows the update redefines are evaluated afresh at both ends
-            t_lo, v_lo = t_hi, roots(t_hi, y_hi, p2)
-            v_n = roots(t_n, y_n, p2)
-        if t_terminal is not None or restarted:
-            continue
-        record(t_n, inclusive=True)
-        t_lo, v_lo = t_n, v_n
-    t_out, out_y, out_d = _outputs(t_eval, out_y, out_d, k, t_terminal, y, d)
-    return HybridSolution(t_out, out_y, out_d, 0, n_steps, n_events, event_times, t_events,
-                          t_terminal, n_null, n_restarts)
+                t_c = min(t + coalesce_s, t_out)
+                while t < t_c and t_terminal is None:
+                    t, y, more = advance(t_c)
+                    if more is not None:
+                        watch(t, more)
+            if t_terminal is None:
+                y2, d2 = update(t, y, d)
+                if _unchanged(y, y2, d, d2, null_tol):
+                    n_null += 1
+                else:
+                    n_events += 1
+                    event_times.append(t)
+                    if n_events > max_events:
+                        raise RuntimeError(f"more than {max_events} discrete events: "
+                                           "chattering?")
+                    p2 = params(d2)
+                    f_old, f_new = rhs(t, y, data["p"]), rhs(t, y2, p2)
+                    h = abs(data["t_b"] - data["t_a"])
+                    jump = h * (f_new - f_old) / (rtol * np.abs(y) + atol)
+                    data["p"], d = p2, d2
+                    if (np.any(np.abs(y2 - y) > null_tol)
+                            or np.sqrt(np.mean(jump * jump)) > _JUMP_WRMS):
+                        solver.init_step(t, y2)
+                        data["t_a"] = data["t_b"] = t
+                        n_restarts += 1
+                    elif coalesce_s > 0.0:
+                        # CVODES compares the rows' next values with their last ones, here
+                        # from before the update (t is no root return, after which it would
+                        # re-evaluate them): a second call at t evaluates them under the new
+                        # parameters (a root it reports is a row the update redefined)
+                        advance(t)
+                    y = y2
+        if t_terminal is not None:
+            break
+        if t == t_out:
+            out_y[k], out_d[k] = y, d
+            k += 1
+    t_out_, out_y, out_d = _outputs(t_eval, out_y, out_d, k, t_terminal, y, d)
+    return HybridSolution(t_out_, out_y, out_d, 0, data["n_steps"], n_events, event_times,
+                          t_events, t_terminal, n_null, n_restarts)

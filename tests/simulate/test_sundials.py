@@ -48,6 +48,38 @@ def test_a_jump_the_error_test_absorbs_steps_on_and_a_large_one_restarts(dc, res
     assert err.max() < 2e-5, f"largest error {err.max():.2e}"
 
 
+def _decay(roots, events=()):
+    """y' = -y from y = 1 on [0, 2] with no discrete state, event rows ``roots``."""
+    return integrate_warm(
+        roots=roots, update=lambda tt, y, d: (y, d), rhs=lambda tt, y, p: -y,
+        jac=lambda tt, y, p: np.array([-1.0]), sparsity=sparse.csc_matrix(np.ones((1, 1))),
+        params=lambda d: np.zeros(1), y0=np.array([1.0]), d0={},
+        t_eval=np.linspace(0.0, 2.0, 201), rtol=1e-8, atol=1e-10, events=events)
+
+
+class _Falling:
+    """A watched event: the row's falling crossings, stopping at the first."""
+    direction, terminal = -1, True
+
+
+def test_a_terminal_watched_event_stops_at_its_root_and_no_rows_run_to_the_end():
+    """Watched rows only in their direction (y - 0.7 rising never fires, y - 0.5 falling
+    stops the run at ln 2 with the state there as the last row); without any row the run goes
+    to the end. Both on the exact exponential."""
+    sol = _decay(lambda tt, y, p: np.array([y[0] - 0.5, 0.7 - y[0]]),
+                 events=[_Falling(), _Falling()])
+    err = np.max(np.abs(sol.y[:, 0] - np.exp(-sol.t)))
+    assert err < 1e-6
+    # the numerical solution's root: off ln 2 by at most its own error over |y'| = 0.5
+    assert abs(sol.t_terminal - T_CROSS) <= 2.0 * err + 1e-12
+    assert abs(sol.y[-1, 0] - 0.5) < 1e-10
+    assert sol.t_events[0] == [sol.t_terminal] and sol.t_events[1] == []
+    assert sol.t[-1] == sol.t_terminal and sol.t[-2] < T_CROSS
+    free = _decay(lambda tt, y, p: np.zeros(0))
+    assert free.t[-1] == 2.0 and free.t_terminal is None
+    assert np.max(np.abs(free.y[:, 0] - np.exp(-free.t))) < 1e-6
+
+
 def test_a_falling_optimiser_candidate_is_within_a_millimetre_of_a_tight_run():
     """A CMA-ES-like candidate around the embedded control jump (seed 4; it stumbles, with
     fibres at vmax and at their length bound) on sundials at its default tolerance against
