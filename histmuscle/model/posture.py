@@ -14,7 +14,10 @@ contact model together with the muscle activations that hold it:
   the minimal-activation solution otherwise prefers), with every fibre in static
   equilibrium at its activation (:func:`histmuscle.muscles.base.static_fibre_length`);
 - objective: minimal sum of squared MTU activations (SLSQP), then a minimum-norm Newton
-  polish on the free variables so that the residual is at round-off level.
+  polish on the free variables so that the residual is at round-off level; both with the
+  residual's Jacobian by finite differences, over the activations through the muscle torques
+  only and all groups at once (:func:`_residual_jacobian`: 0.55 s per posture instead of
+  1.2 s, the same posture to 1e-12 rad and 1e-9 in activation).
 """
 
 from __future__ import annotations
@@ -187,12 +190,15 @@ class _Statics:
 
     def forces(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         q = self.q_of(z)
-        a = z[_NP:][self.gidx]
-        L = mtu_lengths(self.paths, self.data, q)
+        F, lm = self.tendon_forces(mtu_lengths(self.paths, self.data, q), z[_NP:][self.gidx])
+        return q, F, lm
+
+    def tendon_forces(self, L: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Tendon force (N) and normalised fibre length of each MTU in static equilibrium at
+        MTU lengths ``L`` (m) and activations ``a``."""
         lm = static_fibre_length(self.params, L, a)
         s = context(NUMPY, self.params, 0.0, L, 0.0, a, lm)
-        F = s.fibre_force * s.cos_pennation * self.params.fmax_N
-        return q, F, lm
+        return s.fibre_force * s.cos_pennation * self.params.fmax_N, lm
 
     def residual_full(self, z: np.ndarray) -> np.ndarray:
         q, F, _ = self.forces(z)
@@ -213,12 +219,15 @@ class _Statics:
         return np.append(r, (self.com_offset(z) - self.com_forward) * 100.0)
 
 
-def _jac(f, z: np.ndarray, h: float = 1e-7, central: bool = True) -> np.ndarray:
+def _jac(f, z: np.ndarray, h: float = 1e-7, central: bool = True,
+         columns: int | None = None) -> np.ndarray:
     """Finite-difference Jacobian (central, or forward: half the cost, enough for SLSQP's
-    search; the Newton polish uses central differences)."""
+    search; the Newton polish uses central differences), of the first ``columns``
+    variables (default all)."""
     f0 = f(z)
-    J = np.empty((f0.size, z.size))
-    for j in range(z.size):
+    n = z.size if columns is None else columns
+    J = np.empty((f0.size, n))
+    for j in range(n):
         zp, zm = z.copy(), z.copy()
         zp[j] += h
         if central:
@@ -227,6 +236,27 @@ def _jac(f, z: np.ndarray, h: float = 1e-7, central: bool = True) -> np.ndarray:
         else:
             J[:, j] = (f(zp) - f0) / h
     return J
+
+
+def _residual_jacobian(st: _Statics, z: np.ndarray, h: float = 1e-7,
+                       central: bool = True) -> np.ndarray:
+    """d residual / dz: finite differences of the whole residual over the posture unknowns,
+    and over the activations through the muscle torques R^T F alone, all groups perturbed at
+    once (each MTU is in one group, and an activation moves only its own MTUs' forces; the
+    COM offset, contact, passive and gravity terms do not depend on it): 2 equilibrium solves
+    of the 50 fibres instead of 26 (central) per Jacobian."""
+    Jq = _jac(st.residual, z, h, central, columns=_NP)
+    q = st.q_of(z)
+    L = mtu_lengths(st.paths, st.data, q)
+    a = z[_NP:][st.gidx]
+    F_plus, _ = st.tendon_forces(L, a + h)
+    F_minus, _ = st.tendon_forces(L, a - h) if central else st.tendon_forces(L, a)
+    dF = (F_plus - F_minus) / (2.0 * h if central else h)  # per MTU, N per unit activation
+    R = moment_arms(st.paths, st.data, q)  # (n_mtu, nv)
+    by_group = np.zeros((st.gidx.size, st.gcount.size))
+    by_group[np.arange(st.gidx.size), st.gidx] = dF
+    Ja = np.vstack([(R.T @ by_group)[st.eq] / 100.0, np.zeros((1, st.gcount.size))])
+    return np.hstack([Jq, Ja])
 
 
 @lru_cache(maxsize=8)
@@ -252,7 +282,7 @@ def _solve(hip: float, knee: float, com_forward: float,
         lambda z: float(np.sum(w * z[_NP:] ** 2)), z0,
         jac=lambda z: np.r_[np.zeros(_NP), 2 * w * z[_NP:]],
         constraints=[{"type": "eq", "fun": st.residual,
-                      "jac": lambda z: _jac(st.residual, z, central=False)}],
+                      "jac": lambda z: _residual_jacobian(st, z, central=False)}],
         bounds=list(zip(lb, ub, strict=True)), method="SLSQP",
         options={"maxiter": 300, "ftol": 1e-12})
     z = np.clip(res.x, lb, ub)
@@ -262,7 +292,7 @@ def _solve(hip: float, knee: float, com_forward: float,
         r = st.residual(z)
         if np.max(np.abs(r)) < 1e-12:
             break
-        J = _jac(st.residual, z)[:, free]
+        J = _residual_jacobian(st, z)[:, free]
         z[free] -= np.linalg.lstsq(J, r, rcond=None)[0]
     r_full = st.residual_full(z)
     resid = float(np.max(np.abs(np.delete(r_full, body.coordinate_index("trunk_tx")))))

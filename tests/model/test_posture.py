@@ -1,0 +1,25 @@
+"""The standing posture's solver: its structured Jacobian against plain finite differences."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from histmuscle.model.body import load_body
+from histmuscle.model.posture import _NP, JointPassive, _jac, _residual_jacobian, _Statics
+
+
+@pytest.mark.parametrize("central", [True, False])
+def test_the_structured_jacobian_equals_finite_differences_of_the_whole_residual(central):
+    """Off equilibrium (activations spread over their range, a made-up posture): the
+    activation columns from one perturbation of all groups through R^T F equal column-by-
+    column differences of the whole residual (COM row included, whose activation columns
+    are zero)."""
+    st = _Statics(0.15, -0.2, 0.04, load_body(), JointPassive(), None)
+    rng = np.random.default_rng(3)
+    z = np.r_[0.93, 0.05, 0.02, -0.03, 0.01, rng.uniform(0.02, 0.9, 13)]
+    got = _residual_jacobian(st, z, central=central)
+    ref = _jac(st.residual, z, central=central)
+    assert got.shape == ref.shape
+    assert np.abs(ref[:, _NP:]).max() > 1.0  # the activation columns are not trivially zero
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-7 * np.abs(ref).max())
