@@ -172,11 +172,11 @@ def integrate_warm(
         return t_terminal is not None
 
     while k < t_eval.size:
-        t_out = float(t_eval[k])
-        t, y, hit = advance(t_out)
+        t_next = float(t_eval[k])
+        t, y, hit = advance(t_next)
         if hit is not None and not watch(t, hit) and hit[:n_sw].any():
             if coalesce_s > 0.0:  # roots right after this one are handled by the same update
-                t_c = min(t + coalesce_s, t_out)
+                t_c = min(t + coalesce_s, t_next)
                 while t < t_c and t_terminal is None:
                     t, y, more = advance(t_c)
                     if more is not None:
@@ -210,9 +210,9 @@ def integrate_warm(
                     y = y2
         if t_terminal is not None:
             break
-        if t == t_out:
+        if t == t_next:
             out_y[k], out_d[k] = y, d
             k += 1
-    t_out_, out_y, out_d = _outputs(t_eval, out_y, out_d, k, t_terminal, y, d)
-    return HybridSolution(t_out_, out_y, out_d, 0, data["n_steps"], n_events, event_times,
+    t_out, out_y, out_d = _outputs(t_eval, out_y, out_d, k, t_terminal, y, d)
+    return HybridSolution(t_out, out_y, out_d, 0, data["n_steps"], n_events, event_times,
                           t_events, t_terminal, n_null, n_restarts)
