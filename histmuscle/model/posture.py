@@ -16,8 +16,9 @@ contact model together with the muscle activations that hold it:
 - objective: minimal sum of squared MTU activations (SLSQP), then a minimum-norm Newton
   polish on the free variables so that the residual is at round-off level; both with the
   residual's Jacobian by finite differences, over the activations through the muscle torques
-  only and all groups at once (:func:`_residual_jacobian`: 0.55 s per posture instead of
-  1.2 s, the same posture to 1e-12 rad and 1e-9 in activation).
+  only and all groups at once, every perturbed state's fibre equilibria in one batched
+  bisection (:func:`_residual_jacobian`: 0.18-0.24 s per posture instead of 0.8-1.3 s, the
+  same posture to 1e-12 rad and 1e-9 in activation).
 """
 
 from __future__ import annotations
@@ -202,59 +203,65 @@ class _Statics:
 
     def residual_full(self, z: np.ndarray) -> np.ndarray:
         q, F, _ = self.forces(z)
+        return self.torque_imbalance(q, F)
+
+    def torque_imbalance(self, q: np.ndarray, F: np.ndarray) -> np.ndarray:
+        """Generalised forces at rest in posture ``q`` with tendon forces ``F`` (N): muscles,
+        contact and passive joints minus gravity (RNEA at zero velocity)."""
         v = np.zeros(self.body.nv)
         tau = moment_arms(self.paths, self.data, q).T @ F
         tau += contact_dynamics(self.cm, self.model, self.data, q, v).generalized
         tau += self.passive.torques(self.body, q, v, arrays=self._pj)
         return tau - pin.rnea(self.model, self.data, q, v, v)
 
-    def com_offset(self, z: np.ndarray) -> float:
+    def com_offset(self, q: np.ndarray) -> float:
         """COM x minus right ankle x, m."""
-        q = self.q_of(z)
         com = pin.centerOfMass(self.model, self.data, q)
         return float(com[0] - self.data.oMi[self.ankle].translation[0])
 
+    def residual_at(self, q: np.ndarray, F: np.ndarray) -> np.ndarray:
+        """The scaled equations: the equilibrium rows (per 100 N or N m) and the COM offset
+        from its target (per cm)."""
+        r = self.torque_imbalance(q, F)[self.eq] / 100.0
+        return np.append(r, (self.com_offset(q) - self.com_forward) * 100.0)
+
     def residual(self, z: np.ndarray) -> np.ndarray:
-        r = self.residual_full(z)[self.eq] / 100.0
-        return np.append(r, (self.com_offset(z) - self.com_forward) * 100.0)
-
-
-def _jac(f, z: np.ndarray, h: float = 1e-7, central: bool = True,
-         columns: int | None = None) -> np.ndarray:
-    """Finite-difference Jacobian (central, or forward: half the cost, enough for SLSQP's
-    search; the Newton polish uses central differences), of the first ``columns``
-    variables (default all)."""
-    f0 = f(z)
-    n = z.size if columns is None else columns
-    J = np.empty((f0.size, n))
-    for j in range(n):
-        zp, zm = z.copy(), z.copy()
-        zp[j] += h
-        if central:
-            zm[j] -= h
-            J[:, j] = (f(zp) - f(zm)) / (2 * h)
-        else:
-            J[:, j] = (f(zp) - f0) / h
-    return J
+        q, F, _ = self.forces(z)
+        return self.residual_at(q, F)
 
 
 def _residual_jacobian(st: _Statics, z: np.ndarray, h: float = 1e-7,
                        central: bool = True) -> np.ndarray:
-    """d residual / dz: finite differences of the whole residual over the posture unknowns,
-    and over the activations through the muscle torques R^T F alone, all groups perturbed at
-    once (each MTU is in one group, and an activation moves only its own MTUs' forces; the
-    COM offset, contact, passive and gravity terms do not depend on it): 2 equilibrium solves
-    of the 50 fibres instead of 26 (central) per Jacobian."""
-    Jq = _jac(st.residual, z, h, central, columns=_NP)
-    q = st.q_of(z)
-    L = mtu_lengths(st.paths, st.data, q)
+    """d residual / dz by finite differences (central, or forward: half the cost, enough for
+    SLSQP's search; the Newton polish uses central differences). Over the posture unknowns,
+    of the whole residual; over the activations, through the muscle torques R^T F alone, all
+    groups perturbed at once (each MTU is in one group, and an activation moves only its own
+    MTUs' forces; the COM offset, contact, passive and gravity terms do not depend on it).
+    Every perturbed state's fibre equilibria are solved in one batched bisection."""
     a = z[_NP:][st.gidx]
-    F_plus, _ = st.tendon_forces(L, a + h)
-    F_minus, _ = st.tendon_forces(L, a - h) if central else st.tendon_forces(L, a)
-    dF = (F_plus - F_minus) / (2.0 * h if central else h)  # per MTU, N per unit activation
-    R = moment_arms(st.paths, st.data, q)  # (n_mtu, nv)
+    steps = [(j, s * h) for j in range(_NP) for s in ((1.0, -1.0) if central else (1.0,))]
+    qs = []
+    for j, dz in steps:
+        zz = z.copy()
+        zz[j] += dz
+        qs.append(st.q_of(zz))
+    q0 = st.q_of(z)
+    if not central:
+        qs.append(q0)
+    L = np.array([mtu_lengths(st.paths, st.data, q) for q in qs])
+    L0 = mtu_lengths(st.paths, st.data, q0)
+    da = (h, -h) if central else (h, 0.0)
+    F, _ = st.tendon_forces(np.vstack([L, L0, L0]),
+                            np.vstack([np.broadcast_to(a, L.shape), a + da[0], a + da[1]]))
+    r = [st.residual_at(q, f) for q, f in zip(qs, F[:len(qs)], strict=True)]
+    if central:
+        Jq = np.column_stack([(r[2 * j] - r[2 * j + 1]) / (2.0 * h) for j in range(_NP)])
+    else:
+        Jq = np.column_stack([(r[j] - r[-1]) / h for j in range(_NP)])
+    dF = (F[-2] - F[-1]) / (da[0] - da[1])  # per MTU, N per unit activation
     by_group = np.zeros((st.gidx.size, st.gcount.size))
     by_group[np.arange(st.gidx.size), st.gidx] = dF
+    R = moment_arms(st.paths, st.data, q0)  # (n_mtu, nv)
     Ja = np.vstack([(R.T @ by_group)[st.eq] / 100.0, np.zeros((1, st.gcount.size))])
     return np.hstack([Jq, Ja])
 
@@ -270,7 +277,8 @@ def _solve(hip: float, knee: float, com_forward: float,
     z0 = np.concatenate([np.zeros(_NP), np.full(ng, 0.05)])
     from scipy.optimize import brentq
 
-    z0[1] = brentq(lambda rz: st.com_offset(np.r_[0.0, rz, z0[2:]]) - com_forward, -0.6, 0.6)
+    z0[1] = brentq(lambda rz: st.com_offset(st.q_of(np.r_[0.0, rz, z0[2:]])) - com_forward,
+                   -0.6, 0.6)
     q = st.q_of(z0)
     pos, _ = contact_points_state(st.cm, st.model, st.data, q, np.zeros(body.nv))
     z0[0] = -pos[:, 1].min() - 0.003

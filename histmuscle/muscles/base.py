@@ -269,13 +269,17 @@ def static_fibre_length(
     """Normalised fibre length in static equilibrium (fibre velocity 0), by vectorised bisection.
 
     Solves f_T(l_T) = (a f_L + f_P) cos(alpha) for each MTU; used for initial states and as an
-    independent check of the simulated isometric steady state.
+    independent check of the simulated isometric steady state. ``l_mtu_m`` and ``activation``
+    may carry leading batch axes (shape ``(..., n)``): one bisection solves them all (its
+    cost is numpy's per-call overhead, nearly independent of the size).
     """
     m = NUMPY
-    l_mtu = np.broadcast_to(np.asarray(l_mtu_m, float), (p.n,))
-    a = np.broadcast_to(np.asarray(activation, float), (p.n,))
-    lo = np.maximum(_MIN_FIBRE_LENGTH, p.fibre_width_m / p.l_opt_m + 1e-9)
-    hi = np.full(p.n, 2.0)
+    shape = np.broadcast_shapes(np.shape(l_mtu_m), np.shape(activation), (p.n,))
+    l_mtu = np.broadcast_to(np.asarray(l_mtu_m, float), shape)
+    a = np.broadcast_to(np.asarray(activation, float), shape)
+    lo = np.broadcast_to(np.maximum(_MIN_FIBRE_LENGTH, p.fibre_width_m / p.l_opt_m + 1e-9),
+                         shape)
+    hi = np.full(shape, 2.0)
 
     def residual(lm: np.ndarray) -> np.ndarray:
         s = context(m, p, 0.0, l_mtu, 0.0, a, lm)

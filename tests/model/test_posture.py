@@ -6,7 +6,18 @@ import numpy as np
 import pytest
 
 from histmuscle.model.body import load_body
-from histmuscle.model.posture import _NP, JointPassive, _jac, _residual_jacobian, _Statics
+from histmuscle.model.posture import _NP, JointPassive, _residual_jacobian, _Statics
+
+
+def _column_differences(f, z: np.ndarray, h: float, central: bool) -> np.ndarray:
+    f0 = f(z)
+    J = np.empty((f0.size, z.size))
+    for j in range(z.size):
+        zp, zm = z.copy(), z.copy()
+        zp[j] += h
+        zm[j] -= h
+        J[:, j] = (f(zp) - f(zm)) / (2 * h) if central else (f(zp) - f0) / h
+    return J
 
 
 @pytest.mark.parametrize("central", [True, False])
@@ -19,7 +30,7 @@ def test_the_structured_jacobian_equals_finite_differences_of_the_whole_residual
     rng = np.random.default_rng(3)
     z = np.r_[0.93, 0.05, 0.02, -0.03, 0.01, rng.uniform(0.02, 0.9, 13)]
     got = _residual_jacobian(st, z, central=central)
-    ref = _jac(st.residual, z, central=central)
+    ref = _column_differences(st.residual, z, 1e-7, central)
     assert got.shape == ref.shape
     assert np.abs(ref[:, _NP:]).max() > 1.0  # the activation columns are not trivially zero
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-7 * np.abs(ref).max())

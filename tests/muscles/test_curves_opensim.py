@@ -161,6 +161,12 @@ def test_static_fibre_length_matches_brentq(pennation: float) -> None:
     for i in range(p.n):
         root = brentq(_equilibrium_residual, lo, 2.0, args=(p, i, l_mtu[i], a[i]), xtol=1e-14)
         assert lm[i] == pytest.approx(root, abs=1e-9), names[i]
+    # batched (leading axes): each row as solved alone, to the bit
+    rows = np.stack([l_mtu, l_mtu * 1.01, l_mtu * 0.99])
+    batched = static_fibre_length(p, rows, a)
+    assert batched.shape == rows.shape
+    for k in range(3):
+        np.testing.assert_array_equal(batched[k], static_fibre_length(p, rows[k], a))
     # The dynamics at that fibre length: zero fibre velocity (f_V = 1) for the Hill plugin,
     # and the tendon force equals the fibre-side force computed by hand.
     states = {"activation": a, "fibre_length": lm}
