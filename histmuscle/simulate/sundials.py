@@ -36,6 +36,7 @@ __all__ = ["integrate_warm"]
 # 4 / 1108 / 0.732 (MTU force error 21 N at each).
 _JUMP_WRMS = 0.3
 _ROOT_RETURN = 2  # CVODES's CV_ROOT_RETURN: CVode stopped at a root of the event rows
+_ILL_INPUT = -22  # CV_ILL_INPUT (here: "root found at and very near t")
 
 
 def _sksundae() -> Any:
@@ -140,13 +141,25 @@ def integrate_warm(
         solver = sksundae.cvode.CVODE(rhsfn, **options)
     solver.init_step(t0, y)
 
+    after_root = False
+
     def advance(tt: float) -> tuple[float, np.ndarray, np.ndarray | None]:
-        """(t, y, rows hit): to ``tt``, or to the first root before it (hit: a mask)."""
+        """(t, y, rows hit): to ``tt``, or to the first root before it (hit: a mask), from the
+        last state returned (``t``, ``y``, as updated)."""
+        nonlocal after_root, n_restarts
         r = solver.step(tt, method="normal", tstop=t_end)
+        if r.status == _ILL_INPUT and after_root:
+            # "root found at and very near t": a row exactly zero at the last root is still
+            # zero ~1e-14 (|t| + |h|) s later (early in a run that is below its rounding);
+            # restarted there, CVODES sets such rows aside until they move
+            solver.init_step(t, y)
+            data["t_a"] = data["t_b"] = t
+            n_restarts += 1
+            r = solver.step(tt, method="normal", tstop=t_end)
         if not r.success:
-            raise RuntimeError(f"CVODES failed at t = {float(np.ravel(r.t)[-1]):.6g} s: "
-                               f"{r.message}")
-        hit = np.asarray(r.i_events[-1]) != 0 if r.status == _ROOT_RETURN else None
+            raise RuntimeError(f"CVODES failed after t = {t:.6g} s: {r.message}")
+        after_root = r.status == _ROOT_RETURN
+        hit = np.asarray(r.i_events[-1]) != 0 if after_root else None
         for name in ("_i", "_t", "_y"):  # scikit-sundae keeps every root; copied at each call
             getattr(rowsfn, name, []).clear()
         return float(np.ravel(r.t)[-1]), np.array(r.y, dtype=float).reshape(-1), hit
@@ -155,6 +168,7 @@ def integrate_warm(
     out_d: list[Discrete] = [d] * t_eval.size
     out_y[0] = y
     k = 1
+    t = t0
     n_events = n_null = 0
     n_restarts = 1
     event_times: list[float] = []
@@ -196,9 +210,10 @@ def integrate_warm(
                     h = abs(data["t_b"] - data["t_a"])
                     jump = h * (f_new - f_old) / (rtol * np.abs(y) + atol)
                     data["p"], d = p2, d2
-                    if (np.any(np.abs(y2 - y) > null_tol)
-                            or np.sqrt(np.mean(jump * jump)) > _JUMP_WRMS):
-                        solver.init_step(t, y2)
+                    moved = np.any(np.abs(y2 - y) > null_tol)
+                    y = y2
+                    if moved or np.sqrt(np.mean(jump * jump)) > _JUMP_WRMS:
+                        solver.init_step(t, y)
                         data["t_a"] = data["t_b"] = t
                         n_restarts += 1
                     elif coalesce_s > 0.0:
@@ -207,7 +222,6 @@ def integrate_warm(
                         # re-evaluate them): a second call at t evaluates them under the new
                         # parameters (a root it reports is a row the update redefined)
                         advance(t)
-                    y = y2
         if t_terminal is not None:
             break
         if t == t_next:

@@ -80,6 +80,22 @@ def test_a_terminal_watched_event_stops_at_its_root_and_no_rows_run_to_the_end()
     assert np.max(np.abs(free.y[:, 0] - np.exp(-free.t))) < 1e-6
 
 
+def test_a_row_that_stays_exactly_zero_after_its_root_restarts_instead_of_failing():
+    """y' = -1 from 1 with the row max(y - 0.5, 0): it reaches zero and stays there, so right
+    after that root CVODES finds it zero again a rounding step later ("root found at and very
+    near t", CV_ILL_INPUT; seen once in the quick study's optimiser). The engine restarts
+    there and goes on: the exact line to the end, one root (a null event), one restart."""
+    sol = integrate_warm(
+        roots=lambda tt, y, p: np.array([max(y[0] - 0.5, 0.0)]),
+        update=lambda tt, y, d: (y, d), rhs=lambda tt, y, p: np.array([-1.0]),
+        jac=lambda tt, y, p: np.array([0.0]), sparsity=sparse.csc_matrix(np.ones((1, 1))),
+        params=lambda d: np.zeros(1), y0=np.array([1.0]), d0={},
+        t_eval=np.linspace(0.0, 1.0, 11), rtol=1e-8, atol=1e-10)
+    assert sol.t[-1] == 1.0
+    np.testing.assert_allclose(sol.y[:, 0], 1.0 - sol.t, atol=1e-12)
+    assert sol.n_null_events == 1 and sol.n_restarts == 2
+
+
 def test_a_falling_optimiser_candidate_is_within_a_millimetre_of_a_tight_run():
     """A CMA-ES-like candidate around the embedded control jump (seed 4; it stumbles, with
     fibres at vmax and at their length bound) on sundials at its default tolerance against
