@@ -239,29 +239,31 @@ def _residual_jacobian(st: _Statics, z: np.ndarray, h: float = 1e-7,
     MTUs' forces; the COM offset, contact, passive and gravity terms do not depend on it).
     Every perturbed state's fibre equilibria are solved in one batched bisection."""
     a = z[_NP:][st.gidx]
-    steps = [(j, s * h) for j in range(_NP) for s in ((1.0, -1.0) if central else (1.0,))]
+    signs = (1.0, -1.0) if central else (1.0,)
     qs = []
-    for j, dz in steps:
-        zz = z.copy()
-        zz[j] += dz
-        qs.append(st.q_of(zz))
-    q0 = st.q_of(z)
-    if not central:
-        qs.append(q0)
+    for j in range(_NP):
+        for sign in signs:
+            zz = z.copy()
+            zz[j] += sign * h
+            qs.append(st.q_of(zz))
+    qs.append(st.q_of(z))  # last: the point itself
     L = np.array([mtu_lengths(st.paths, st.data, q) for q in qs])
-    L0 = mtu_lengths(st.paths, st.data, q0)
-    da = (h, -h) if central else (h, 0.0)
-    F, _ = st.tendon_forces(np.vstack([L, L0, L0]),
-                            np.vstack([np.broadcast_to(a, L.shape), a + da[0], a + da[1]]))
-    r = [st.residual_at(q, f) for q, f in zip(qs, F[:len(qs)], strict=True)]
+    # rows: every posture at a; then the point at a + s h for each sign
+    F, _ = st.tendon_forces(np.vstack([L, np.repeat(L[-1:], len(signs), axis=0)]),
+                            np.vstack([np.broadcast_to(a, L.shape)]
+                                      + [a + sign * h for sign in signs]))
+    n = len(qs)
     if central:
+        r = [st.residual_at(q, f) for q, f in zip(qs[:-1], F, strict=False)]
         Jq = np.column_stack([(r[2 * j] - r[2 * j + 1]) / (2.0 * h) for j in range(_NP)])
+        dF = (F[n] - F[n + 1]) / (2.0 * h)  # per MTU, N per unit activation
     else:
+        r = [st.residual_at(q, f) for q, f in zip(qs, F, strict=False)]
         Jq = np.column_stack([(r[j] - r[-1]) / h for j in range(_NP)])
-    dF = (F[-2] - F[-1]) / (da[0] - da[1])  # per MTU, N per unit activation
+        dF = (F[n] - F[n - 1]) / h
     by_group = np.zeros((st.gidx.size, st.gcount.size))
     by_group[np.arange(st.gidx.size), st.gidx] = dF
-    R = moment_arms(st.paths, st.data, q0)  # (n_mtu, nv)
+    R = moment_arms(st.paths, st.data, qs[-1])  # (n_mtu, nv)
     Ja = np.vstack([(R.T @ by_group)[st.eq] / 100.0, np.zeros((1, st.gcount.size))])
     return np.hstack([Jq, Ja])
 
