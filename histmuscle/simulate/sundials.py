@@ -36,6 +36,12 @@ __all__ = ["integrate_warm"]
 # 4 / 1108 / 0.732 (MTU force error 21 N at each).
 _JUMP_WRMS = 0.3
 _ROOT_RETURN = 2  # CVODES's CV_ROOT_RETURN: CVode stopped at a root of the event rows
+# Updates are applied at least this long after CVODES's root (located to ~1e-14 (|t| + |h|)
+# s): there a row can be exactly zero (the states resolve only a few ulps across the final
+# bracket) and the update, reading the state, may see the side not yet crossed; then the
+# event was lost (default hill_fd_fe jump with updates at the root: 15.5 mm of COM off; at
+# 1e-12 / 1e-10 / 1e-9 / 1e-8 s past it: 0.11 / 0.07 / 0.09 / 0.07 mm).
+_PAST_ROOT_S = 1e-10
 _ILL_INPUT = -22  # CV_ILL_INPUT (here: "root found at and very near t")
 
 
@@ -88,8 +94,9 @@ def integrate_warm(
     :func:`~histmuscle.simulate.hybrid.integrate_hybrid`, here giving only ``direction`` and
     ``terminal``; a terminal one stops the integration, the last row is the state there).
     ``coalesce_s``: roots within this time after a root are handled by one update at its end
-    (:func:`integrate_hybrid`'s option). ``n_restarts`` counts the (re)initialisations,
-    ``n_steps`` the times the right-hand side was first called at a later time (steps tried).
+    (:func:`integrate_hybrid`'s option; at least ``_PAST_ROOT_S`` here). ``n_restarts`` counts
+    the (re)initialisations, ``n_steps`` the times the right-hand side was first called at a
+    later time (steps tried).
     ``max_order``: BDF's highest order. 3 by default: orders 4-5 are unstable for lightly damped
     modes far off the real axis, and the jumper's light foot segments ring in flight (arch and
     toe modes near -120 + 950j and -11 + 180j per s); on the default ``hill`` jump order 3
@@ -143,18 +150,28 @@ def integrate_warm(
 
     after_root = False
 
+    def restart() -> None:
+        """Re-initialise CVODES at the current ``(t, y)`` (BDF from order 1)."""
+        nonlocal n_restarts
+        solver.init_step(t, y)
+        data["t_a"] = data["t_b"] = t
+        n_restarts += 1
+
     def advance(tt: float) -> tuple[float, np.ndarray, np.ndarray | None]:
         """(t, y, rows hit): to ``tt``, or to the first root before it (hit: a mask), from the
         last state returned (``t``, ``y``, as updated)."""
-        nonlocal after_root, n_restarts
+        nonlocal after_root
+        if 0.0 < abs(tt - t) < 2.0 * np.finfo(float).eps * max(abs(t), abs(tt)):
+            # a rounding step away (an output time at a root): y is the state there; CVODES,
+            # if just restarted, would refuse ("tout too close to t0")
+            after_root = False
+            return tt, y.copy(), None
         r = solver.step(tt, method="normal", tstop=t_end)
         if r.status == _ILL_INPUT and after_root:
             # "root found at and very near t": a row exactly zero at the last root is still
             # zero ~1e-14 (|t| + |h|) s later (early in a run that is below its rounding);
             # restarted there, CVODES sets such rows aside until they move
-            solver.init_step(t, y)
-            data["t_a"] = data["t_b"] = t
-            n_restarts += 1
+            restart()
             r = solver.step(tt, method="normal", tstop=t_end)
         if not r.success:
             raise RuntimeError(f"CVODES failed after t = {t:.6g} s: {r.message}")
@@ -189,12 +206,17 @@ def integrate_warm(
         t_next = float(t_eval[k])
         t, y, hit = advance(t_next)
         if hit is not None and not watch(t, hit) and hit[:n_sw].any():
-            if coalesce_s > 0.0:  # roots right after this one are handled by the same update
-                t_c = min(t + coalesce_s, t_next)
-                while t < t_c and t_terminal is None:
-                    t, y, more = advance(t_c)
-                    if more is not None:
-                        watch(t, more)
+            # the update is applied a little past the root, and handles the roots up to there;
+            # an output time on the way is recorded before it
+            t_c = min(t + max(coalesce_s, _PAST_ROOT_S), t_end)
+            while t < t_c and t_terminal is None:
+                if t == t_next:
+                    out_y[k], out_d[k] = y, d
+                    k += 1
+                    t_next = float(t_eval[k])
+                t, y, more = advance(min(t_c, t_next))
+                if more is not None:
+                    watch(t, more)
             if t_terminal is None:
                 y2, d2 = update(t, y, d)
                 if _unchanged(y, y2, d, d2, null_tol):
@@ -213,14 +235,12 @@ def integrate_warm(
                     moved = np.any(np.abs(y2 - y) > null_tol)
                     y = y2
                     if moved or np.sqrt(np.mean(jump * jump)) > _JUMP_WRMS:
-                        solver.init_step(t, y)
-                        data["t_a"] = data["t_b"] = t
-                        n_restarts += 1
-                    elif coalesce_s > 0.0:
+                        restart()
+                    elif not after_root:
                         # CVODES compares the rows' next values with their last ones, here
-                        # from before the update (t is no root return, after which it would
-                        # re-evaluate them): a second call at t evaluates them under the new
-                        # parameters (a root it reports is a row the update redefined)
+                        # from before the update (after a root return, not this coalesced
+                        # time, it re-evaluates them): a second call at t evaluates them under
+                        # the new parameters (a root it reports is a row the update redefined)
                         advance(t)
         if t_terminal is not None:
             break

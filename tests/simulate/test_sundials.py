@@ -96,6 +96,26 @@ def test_a_row_that_stays_exactly_zero_after_its_root_restarts_instead_of_failin
     assert sol.n_null_events == 1 and sol.n_restarts == 2
 
 
+def test_an_update_that_reads_the_state_sees_the_crossed_side():
+    """y' = -1 from 1, a row that reaches exactly zero at y = 0.5 (y rounded to 1e-12, as a
+    state resolves only a few ulps across CVODES's final root bracket) and an update that
+    latches when y < 0.5 strictly, then drives y' = -2. Applied at CVODES's root, where the
+    row is exactly zero, the update saw nothing to do and the event was lost (the default
+    hill_fd_fe jump with updates at the root was 15 mm off); applied just past it, it
+    happens."""
+    t = np.linspace(0.0, 1.0, 101)
+    sol = integrate_warm(
+        roots=lambda tt, y, p: np.array([round(y[0], 12) - 0.5]),
+        update=lambda tt, y, d: (y, {"on": np.array([1.0 if (y[0] < 0.5 or d["on"][0])
+                                                     else 0.0])}),
+        rhs=lambda tt, y, p: np.array([-1.0 - p[0]]), jac=lambda tt, y, p: np.array([0.0]),
+        sparsity=sparse.csc_matrix(np.ones((1, 1))), params=lambda d: d["on"].copy(),
+        y0=np.array([1.0]), d0={"on": np.array([0.0])}, t_eval=t, rtol=1e-8, atol=1e-10)
+    assert sol.n_events == 1 and abs(sol.event_times[0] - 0.5) < 1e-9
+    exact = np.where(t <= 0.5, 1.0 - t, 0.5 - 2.0 * (t - 0.5))
+    np.testing.assert_allclose(sol.y[:, 0], exact, atol=1e-8)
+
+
 def test_a_falling_optimiser_candidate_is_within_a_millimetre_of_a_tight_run():
     """A CMA-ES-like candidate around the embedded control jump (seed 4; it stumbles, with
     fibres at vmax and at their length bound) on sundials at its default tolerance against
