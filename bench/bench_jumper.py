@@ -137,6 +137,47 @@ def perturbed_table(plugins: list[str], n: int, seed: int, engines: list[str],
               f"no take-off {int(np.isnan(h).sum() - np.isnan(w).sum())}")
 
 
+def per_call_table(plugins: list[str], jit_plugins: tuple[str, ...], calls: int = 2000,
+                   rounds: int = 5) -> None:
+    """Cost of one compiled call per plugin (sundials engine: the right-hand side, its
+    Jacobian and every event row, at the standing state; fastest of ``rounds`` rounds of
+    ``calls`` calls, the plugins interleaved), and the ratio to ``hill``: a run's wall time is
+    about its call counts times these."""
+    posture = standing_posture()
+    cases = []
+    for plugin in plugins:
+        for jit in (False, True) if plugin in jit_plugins else (False,):
+            j = jumper(plugin)
+            c = j.compiled(jit=jit)
+            y0, d0 = j.initial_state(posture.q)
+            p = c.parameters(d0, j.pattern)
+            roots = c.roots_function(2)
+            fns = {"RHS": lambda c=c, y=y0, p=p: c.rhs_at(0.1, y, p),
+                   "Jacobian": lambda c=c, y=y0, p=p: c.jacobian_at(0.1, y, p),
+                   "event rows": lambda r=roots, y=y0, p=p: r(0.1, y, p)}
+            cases.append((plugin + (" +jit" if jit else ""), roots(0.1, y0, p).size, fns))
+    best: dict[tuple[str, str], float] = {}
+    for _ in range(rounds):
+        for name, _, fns in cases:
+            for what, f in fns.items():
+                n = calls // 10 if what == "Jacobian" else calls
+                t0 = time.perf_counter()
+                for _ in range(n):
+                    f()
+                us = (time.perf_counter() - t0) / n * 1e6
+                best[(name, what)] = min(best.get((name, what), np.inf), us)
+    print("\nper compiled call, us (fastest of rounds; ratio to hill on the same graph)")
+    print(f"{'plugin':<22} {'rows':>5} " + " ".join(f"{w:>16}" for w in cases[0][2]))
+    for name, n_rows, fns in cases:
+        ref = "hill +jit" if name.endswith("+jit") else "hill"
+        cells = []
+        for what in fns:
+            us = best[(name, what)]
+            h = best.get((ref, what))
+            cells.append(f"{us:8.1f} ({us / h:4.2f}x)" if h else f"{us:8.1f}        ")
+        print(f"{name:<22} {n_rows:5d} " + " ".join(f"{c:>16}" for c in cells))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=1.0)
@@ -221,6 +262,7 @@ def main() -> None:
     print("\nbuild (once per process and plugin): graph s, graph + integrators s")
     for b in builds:
         print(f"  {b[0]:<18} {b[1]:6.2f} {b[2]:6.2f}")
+    per_call_table(args.plugins.split(","), jit_plugins)
     compiled = [e for e in args.engines.split(",") if e != "pinocchio"]
     if args.jitter:
         perturbed_table(args.plugins.split(","), args.jitter, args.seed, compiled, jitter=True,

@@ -92,6 +92,29 @@ class _Buffered:
         return [o.reshape(c, r).T.copy() if c > 1 else o.copy()
                 for o, (r, c) in zip(self._out, self._shape)]
 
+    def state_function(self) -> Callable[..., np.ndarray]:
+        """The hot path of a ``(t, y, p, *rest)`` function with one vector output: a callable
+        ``(t, y, p, *rest) -> out`` (a new 1-D array) that writes the arguments straight into
+        the buffer: a scalar ``t`` and 1-D ``y``, ``p``, ``rest`` of the buffer's sizes (numpy
+        refuses other lengths, but broadcasts one value). ~1 us around the evaluation where
+        :meth:`__call__`'s checks and reshapes take ~20 us: the sundials engine makes ~5000
+        right-hand-side and ~5000 event-row calls per simulated second."""
+        t_buf, y_buf, p_buf, *rest_bufs = self._in
+        if self._shape[0][1] != 1:
+            raise ValueError("state_function: the first output must be a column vector")
+        out, evaluate = self._out[0], self._eval
+
+        def call(t: float, y: np.ndarray, p: np.ndarray, *rest: Any) -> np.ndarray:
+            t_buf[0] = t
+            y_buf[:] = y
+            p_buf[:] = p
+            for buf, a in zip(rest_bufs, rest, strict=True):
+                buf[:] = a
+            evaluate()
+            return out.copy()
+        call.owner = self  # type: ignore[attr-defined]  # the buffer must outlive the callable
+        return call
+
 
 def _symbolic_switching(m: Any, jumper: Any, t: ca.SX, L: ca.SX, Ld: ca.SX,
                         states: dict[str, ca.SX], d_sym: dict[str, ca.SX]) -> ca.SX | None:
@@ -226,7 +249,9 @@ class CompiledJumper:
                                                          [2], []))
                             for b in {self.probe_block, self.K}}
         self._rhs_fast = _Buffered(rhs)
+        self._rhs_call = self._rhs_fast.state_function()
         self._jac: tuple[_Buffered, np.ndarray, np.ndarray] | None = None  # on first use
+        self._jac_call: Callable[..., np.ndarray] | None = None
         # every event row at once, evaluated once per step by the sundials engine (on first use)
         floor = ca.SX.sym("floor")
         self._roots_expr = ([t, y, p, floor], ca.vertcat(
@@ -310,10 +335,10 @@ class CompiledJumper:
             self._roots = _Buffered(jit_function(f) if self.jit else f)
         n = self._n_switching + int(n_watched)
         floor = -np.inf if collapse_below_m is None else float(collapse_below_m)
-        fn = self._roots
+        fn = self._roots.state_function()
 
         def roots(t: float, y: np.ndarray, p: np.ndarray) -> np.ndarray:
-            return fn(t, y, p, floor)[0][:n]
+            return fn(t, y, p, floor)[:n]
         return roots
 
     def outputs_at(self, t: float, y: np.ndarray, p: np.ndarray) -> dict[str, np.ndarray]:
@@ -331,13 +356,15 @@ class CompiledJumper:
         """dy/dt at ``(t, y)`` for parameters ``p`` (:meth:`parameters`); counted as
         ``nfevals``."""
         self.stats["nfevals"] = self.stats.get("nfevals", 0) + 1
-        return self._rhs_fast(t, y, p)[0]
+        return self._rhs_call(t, y, p)
 
     def jacobian_at(self, t: float, y: np.ndarray, p: np.ndarray) -> np.ndarray:
         """The nonzeros of d(dy/dt)/dy (CSC order of :meth:`jacobian_sparsity`); counted as
         ``n_call_jacF``."""
         self.stats["n_call_jacF"] = self.stats.get("n_call_jacF", 0) + 1
-        return self.jacobian_function()[0](t, y, p)[0]
+        if self._jac_call is None:
+            self._jac_call = self.jacobian_function()[0].state_function()
+        return self._jac_call(t, y, p)
 
     def jacobian_sparsity(self) -> sparse.csc_matrix:
         """The Jacobian's pattern (ones)."""
@@ -510,7 +537,7 @@ class CvodesStepper:
         return None
 
     def _derivative(self, t: float, y: np.ndarray) -> np.ndarray:
-        return self.c._rhs_fast(t, y, self._p)[0]
+        return self.c._rhs_call(t, y, self._p)
 
     def dense_output(self):
         """Cubic Hermite interpolant on the last step (values and derivatives at the ends;

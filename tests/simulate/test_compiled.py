@@ -3,6 +3,7 @@ Pinocchio/numpy reference engine."""
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -12,6 +13,7 @@ from histmuscle.model.excitations import ExcitationPattern
 from histmuscle.model.paths import path_kinematics
 from histmuscle.model.posture import standing_posture
 from histmuscle.muscles.hill_fd_fe import AFTER_STRETCH, DESCENDING
+from histmuscle.simulate.compiled import _Buffered
 from histmuscle.simulate.jumper import DEFAULT_EXCITATIONS, Jumper, simulate
 from histmuscle.simulate.results import _numpy_outputs
 
@@ -24,6 +26,21 @@ def posture():
 @pytest.fixture(scope="module")
 def pattern():
     return ExcitationPattern.from_json(DEFAULT_EXCITATIONS)
+
+
+def test_state_function_equals_the_function_and_returns_new_arrays():
+    t, y, p, c = ca.SX.sym("t"), ca.SX.sym("y", 3), ca.SX.sym("p", 2), ca.SX.sym("c")
+    f = ca.Function("f", [t, y, p, c], [ca.vertcat(t * y, ca.dot(p, p) + c)])
+    call = _Buffered(f).state_function()
+    rng = np.random.default_rng(1)
+    args = [(float(rng.normal()), rng.normal(size=3), rng.normal(size=2), float(rng.normal()))
+            for _ in range(2)]
+    first = call(*args[0])
+    second = call(*args[1])
+    for a, got in zip(args, (first, second), strict=True):  # the first result not overwritten
+        np.testing.assert_array_equal(got, np.array(f(*a)).ravel())
+    with pytest.raises(ValueError):
+        call(0.0, np.zeros(4), np.zeros(2), 0.0)  # a state of the wrong size
 
 
 def _random_state(j: Jumper, y0: np.ndarray, rng: np.random.Generator) -> np.ndarray:
