@@ -51,6 +51,8 @@ def cmd_plugins(args: argparse.Namespace) -> int:
 def cmd_insitu(args: argparse.Namespace) -> int:
     from histmuscle.experiments import insitu
 
+    if args.manifest is not None and args.traces is None:
+        raise ValueError("--manifest lists the measured trials: it needs --traces DIR")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     muscle = insitu.InSituMuscle.from_json(args.muscle)

@@ -35,6 +35,15 @@ def test_missing_traces_folder_is_a_clean_error(tmp_path, capsys):
     assert "not found" in capsys.readouterr().err
 
 
+def test_manifest_without_traces_is_refused(tmp_path, capsys):
+    manifest = tmp_path / "manifest.csv"
+    manifest.write_text("file,trial\n")
+    code = main(["insitu", "--manifest", str(manifest), "--out", str(tmp_path / "out")])
+    assert code == 2
+    assert "--manifest lists the measured trials: it needs --traces DIR" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
 def test_cycles_writes_the_table(tmp_path):
     assert main(["cycles", "--out", str(tmp_path), "--plugins", "hill_fd_fe"]) == 0
     with open(tmp_path / "cycles.csv") as fh:

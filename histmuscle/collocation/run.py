@@ -533,6 +533,10 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     """
     from histmuscle.model.posture import standing_posture
 
+    for option, folder in (("warm_start_dir", warm_start_dir), ("track_dir", track_dir)):
+        if folder is not None and not Path(folder).is_dir():
+            raise FileNotFoundError(f"{option} {folder}: no such folder (give a `histmuscle "
+                                    "simulate`, `jump` or `collocate` output folder)")
     t_all = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from histmuscle.io.jsonfile import read_json
 from histmuscle.io.traces import Trace, Trial, read_manifest, read_trace
 from histmuscle.muscles import registry
 from histmuscle.muscles.params import MuscleParams
@@ -58,7 +59,7 @@ class InSituMuscle:
         and passive trials by ``studies/fit_cat_soleus.py``); ``data/cat_soleus.json`` holds
         the paper's own values."""
         path = Path(path) if path else data_file("cat_soleus_fitted.json")
-        cfg = json.loads(path.read_text())
+        cfg = read_json(path, "muscle file")
         required = ("fmax_N", "l_opt_m", "tendon_slack_m")
         missing = [k for k in required if k not in cfg]
         if missing:

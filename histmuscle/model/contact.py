@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from histmuscle.io.jsonfile import read_json
 from histmuscle.maths import NUMPY, MathNamespace
 
 __all__ = [
@@ -284,8 +285,7 @@ class ContactParams:
     @classmethod
     def from_json(cls, path: str | Path) -> ContactParams:
         """Read a JSON object of field values (extra ``_``-prefixed keys are ignored)."""
-        with open(path, encoding="utf-8") as fh:
-            values = json.load(fh)
+        values = read_json(path, "contact parameter file")
         if not isinstance(values, dict):
             raise ValueError(f"{path}: expected a JSON object of ContactParams fields")
         return cls.from_dict(values)

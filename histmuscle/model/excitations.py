@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from histmuscle.io.jsonfile import read_json
+
 __all__ = [
     "GROUPS",
     "SIDES",
@@ -241,9 +243,8 @@ class ExcitationPattern:
         min_excitation: float | None = None,
     ) -> ExcitationPattern:
         """Read a JSON file (see :meth:`from_dict`)."""
-        with open(path, encoding="utf-8") as fh:
-            spec = json.load(fh)
-        return cls.from_dict(spec, groups, require_all, min_excitation)
+        return cls.from_dict(read_json(path, "excitation file"), groups, require_all,
+                             min_excitation)
 
     @classmethod
     def from_vector(

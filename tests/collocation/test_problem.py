@@ -656,3 +656,12 @@ def test_default_scheme_is_radau_without_history_states() -> None:
     from histmuscle.collocation.problem import _block_schemes
 
     assert _block_schemes("first_order", None) == _block_schemes(FIRST_ORDER_SCHEME, None)
+
+
+@pytest.mark.parametrize("option", ["warm_start_dir", "track_dir"])
+def test_collocate_names_a_missing_run_folder(tmp_path, option):
+    from histmuscle.collocation.run import collocate_to_dir
+
+    with pytest.raises(FileNotFoundError, match=f"{option} .*missing: no such folder"):
+        collocate_to_dir("hill", 6, tmp_path / "out", **{option: tmp_path / "missing"})
+    assert not (tmp_path / "out").exists()  # refused before writing anything
