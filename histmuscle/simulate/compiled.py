@@ -97,8 +97,8 @@ class _Buffered:
         ``(t, y, p, *rest) -> out`` (a new 1-D array) that writes the arguments straight into
         the buffer: a scalar ``t`` and 1-D ``y``, ``p``, ``rest`` of the buffer's sizes (numpy
         refuses other lengths, but broadcasts one value). ~1 us around the evaluation where
-        :meth:`__call__`'s checks and reshapes take ~20 us: the sundials engine makes ~5000
-        right-hand-side and ~5000 event-row calls per simulated second."""
+        :meth:`__call__`'s checks and reshapes take 8-20 us: the sundials engine makes
+        3000-5000 right-hand-side and as many event-row calls per simulated second."""
         t_buf, y_buf, p_buf, *rest_bufs = self._in
         if self._shape[0][1] != 1:
             raise ValueError("state_function: the first output must be a column vector")

@@ -15,6 +15,8 @@ data and it goes on.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import sys
 import warnings
@@ -63,6 +65,15 @@ def _sksundae() -> Any:
         else:
             os.environ["OMP_NUM_THREADS"] = old
     return sksundae
+
+
+def _step(solver: Any, tt: float, t_end: float) -> tuple[Any, str]:
+    """CVODES to ``tt`` (or its next root); scikit-sundae prints SUNDIALS's error messages:
+    they are returned instead, for the caller to show unless it handles the error."""
+    said = io.StringIO()
+    with contextlib.redirect_stdout(said):
+        r = solver.step(tt, method="normal", tstop=t_end)
+    return r, said.getvalue()
 
 
 def integrate_warm(
@@ -166,13 +177,16 @@ def integrate_warm(
             # if just restarted, would refuse ("tout too close to t0")
             after_root = False
             return tt, y.copy(), None
-        r = solver.step(tt, method="normal", tstop=t_end)
+        r, said = _step(solver, tt, t_end)
         if r.status == _ILL_INPUT and after_root:
             # "root found at and very near t": a row exactly zero at the last root is still
             # zero ~1e-14 (|t| + |h|) s later (early in a run that is below its rounding);
-            # restarted there, CVODES sets such rows aside until they move
+            # restarted there, CVODES sets such rows aside until they move (its message is
+            # dropped: handled)
             restart()
-            r = solver.step(tt, method="normal", tstop=t_end)
+            r, said = _step(solver, tt, t_end)
+        if said:
+            sys.stdout.write(said)
         if not r.success:
             raise RuntimeError(f"CVODES failed after t = {t:.6g} s: {r.message}")
         after_root = r.status == _ROOT_RETURN

@@ -80,11 +80,12 @@ def test_a_terminal_watched_event_stops_at_its_root_and_no_rows_run_to_the_end()
     assert np.max(np.abs(free.y[:, 0] - np.exp(-free.t))) < 1e-6
 
 
-def test_a_row_that_stays_exactly_zero_after_its_root_restarts_instead_of_failing():
+def test_a_row_that_stays_exactly_zero_after_its_root_restarts_instead_of_failing(capsys):
     """y' = -1 from 1 with the row max(y - 0.5, 0): it reaches zero and stays there, so right
     after that root CVODES finds it zero again a rounding step later ("root found at and very
     near t", CV_ILL_INPUT; seen once in the quick study's optimiser). The engine restarts
-    there and goes on: the exact line to the end, one root (a null event), one restart."""
+    there and goes on: the exact line to the end, one root (a null event), one restart, and
+    SUNDIALS's message of the handled error is not printed."""
     sol = integrate_warm(
         roots=lambda tt, y, p: np.array([max(y[0] - 0.5, 0.0)]),
         update=lambda tt, y, d: (y, d), rhs=lambda tt, y, p: np.array([-1.0]),
@@ -94,6 +95,7 @@ def test_a_row_that_stays_exactly_zero_after_its_root_restarts_instead_of_failin
     assert sol.t[-1] == 1.0
     np.testing.assert_allclose(sol.y[:, 0], 1.0 - sol.t, atol=1e-12)
     assert sol.n_null_events == 1 and sol.n_restarts == 2
+    assert "very near" not in capsys.readouterr().out
 
 
 def test_an_update_that_reads_the_state_sees_the_crossed_side():
