@@ -19,6 +19,7 @@ import contextlib
 import io
 import os
 import sys
+import threading
 import warnings
 from collections.abc import Callable
 from typing import Any
@@ -69,7 +70,11 @@ def _sksundae() -> Any:
 
 def _step(solver: Any, tt: float, t_end: float) -> tuple[Any, str]:
     """CVODES to ``tt`` (or its next root); scikit-sundae prints SUNDIALS's error messages:
-    they are returned instead, for the caller to show unless it handles the error."""
+    they are returned instead, for the caller to show unless it handles the error. Only in
+    the main thread: the redirection swaps ``sys.stdout`` for the whole process, and two
+    threads' overlapping swaps could leave it swapped (e.g. a dask worker's task threads)."""
+    if threading.current_thread() is not threading.main_thread():
+        return solver.step(tt, method="normal", tstop=t_end), ""
     said = io.StringIO()
     with contextlib.redirect_stdout(said):
         r = solver.step(tt, method="normal", tstop=t_end)

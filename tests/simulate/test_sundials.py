@@ -98,6 +98,29 @@ def test_a_row_that_stays_exactly_zero_after_its_root_restarts_instead_of_failin
     assert "very near" not in capsys.readouterr().out
 
 
+def test_threads_integrate_alike_and_leave_stdout_alone():
+    """The same run in four threads at once (as in a dask worker's task threads): the same
+    solutions, and ``sys.stdout`` is what it was (the message redirection is main-thread
+    only; overlapping swaps of it could leave it swapped)."""
+    import sys
+    from concurrent.futures import ThreadPoolExecutor
+
+    def one(_):
+        return integrate_warm(
+            roots=lambda tt, y, p: np.array([max(y[0] - 0.5, 0.0)]),
+            update=lambda tt, y, d: (y, d), rhs=lambda tt, y, p: np.array([-1.0]),
+            jac=lambda tt, y, p: np.array([0.0]), sparsity=sparse.csc_matrix(np.ones((1, 1))),
+            params=lambda d: np.zeros(1), y0=np.array([1.0]), d0={},
+            t_eval=np.linspace(0.0, 1.0, 11), rtol=1e-8, atol=1e-10)
+
+    before = sys.stdout
+    with ThreadPoolExecutor(4) as pool:
+        sols = list(pool.map(one, range(4)))
+    assert sys.stdout is before
+    for sol in sols:
+        np.testing.assert_allclose(sol.y[:, 0], 1.0 - sol.t, atol=1e-12)
+
+
 def test_an_update_that_reads_the_state_sees_the_crossed_side():
     """y' = -1 from 1, a row that reaches exactly zero at y = 0.5 (y rounded to 1e-12, as a
     state resolves only a few ulps across CVODES's final root bracket) and an update that
