@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+from histmuscle.optimize.executors import available_cores
 from histmuscle.resources import data_file
 
 # One BLAS thread per simulation process (set before numpy loads): with default threading and
@@ -215,7 +216,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--body-mass", type=float, default=71.2, help="subject mass for --track, kg")
     p.add_argument("--target-run", type=Path, help="a previous run's --out folder to track")
     p.add_argument("--start", type=Path, help="a previous run's --out folder to start from")
-    p.add_argument("--workers", type=int, default=1, help="parallel simulations")
+    p.add_argument("--workers", type=int, default=available_cores(),
+                   help="parallel simulations (default: every core, %(default)s here; the "
+                        "result does not depend on it)")
     p.add_argument("--dask-scheduler", help="evaluate on a Dask cluster at this address")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.json")
     p.add_argument("--jit", action="store_true", help=_JIT_HELP)

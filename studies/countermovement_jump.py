@@ -1,6 +1,6 @@
 """Paper section "Countermovement jumping" (Figs. 5-6): jumps with and without history effects.
 
-    python studies/countermovement_jump.py [--quick] [--budget N] [--workers 2] [--out DIR]
+    python studies/countermovement_jump.py [--quick] [--budget N] [--workers N] [--out DIR]
 
 1. control: ``hill``, predictive optimisation of the countermovement jump;
 2. replay: the control excitations unchanged with ``hill_fd_fe`` (what history does alone);
@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import trapezoid
 
+from histmuscle.optimize.executors import available_cores
 from histmuscle.optimize.jump import TrackingTarget, run_jump
 from histmuscle.resources import DATA_DIR
 from histmuscle.simulate.jumper import simulate_jump
@@ -46,7 +47,8 @@ def main() -> None:
                          "with --quick: the optimised control jump in data/cmj_control/)")
     ap.add_argument("--quick", action="store_true", help="60 simulations per optimisation")
     ap.add_argument("--optimizer", default="cmaes", choices=("cmaes", "sa"))
-    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--workers", type=int, default=available_cores(),
+                    help="parallel simulations (default: every core; the same result)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--resume", action="store_true")
     args = ap.parse_args()

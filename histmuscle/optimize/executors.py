@@ -13,6 +13,15 @@ def _single_thread_blas() -> None:
     os.environ["OMP_NUM_THREADS"] = "1"
 
 
+def available_cores() -> int:
+    """CPU cores this process may run on (its affinity mask where the OS has one): the default
+    number of parallel simulations (CMA-ES evaluates a generation at once, and the result is
+    the same for any number of workers)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return max(1, os.cpu_count() or 1)
+
+
 def make_executor(workers: int = 1, dask_scheduler: str | None = None) -> Executor | None:
     """None for serial; a process pool for ``workers > 1``; Dask when a scheduler is given."""
     if dask_scheduler:
