@@ -35,6 +35,17 @@ def test_missing_traces_folder_is_a_clean_error(tmp_path, capsys):
     assert "not found" in capsys.readouterr().err
 
 
+def test_the_command_line_sets_one_blas_thread_before_numpy_loads():
+    """cli.py sets OPENBLAS_NUM_THREADS before numpy is imported (OpenBLAS reads it once):
+    importing the CLI module must not import numpy (a top-level import of the optimiser
+    package once did)."""
+    code = ("import os, sys; os.environ.pop('OPENBLAS_NUM_THREADS', None); import histmuscle.cli; "
+            "print('numpy' in sys.modules, os.environ.get('OPENBLAS_NUM_THREADS'))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    assert proc.stdout.split() == ["False", "1"]
+
+
 def test_manifest_without_traces_is_refused(tmp_path, capsys):
     manifest = tmp_path / "manifest.csv"
     manifest.write_text("file,trial\n")
