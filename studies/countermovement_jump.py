@@ -16,16 +16,23 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import time
 from pathlib import Path
 
-import numpy as np
-from scipy.integrate import trapezoid
+# One BLAS thread per simulation process, set before numpy loads (OpenBLAS reads it once; the
+# workers inherit it), as the CLI does: REFERENCE section 7 saw one simulation 15x slower with
+# default threading and a second busy process (the quick study here, 2 workers: CMA-ES
+# 53 / 70 s with it, 56 / 76 s without).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from histmuscle.optimize.executors import available_cores
-from histmuscle.optimize.jump import TrackingTarget, run_jump
-from histmuscle.resources import DATA_DIR
-from histmuscle.simulate.jumper import simulate_jump
+import numpy as np  # noqa: E402
+from scipy.integrate import trapezoid  # noqa: E402
+
+from histmuscle.optimize.executors import available_cores  # noqa: E402
+from histmuscle.optimize.jump import TrackingTarget, run_jump  # noqa: E402
+from histmuscle.resources import DATA_DIR  # noqa: E402
+from histmuscle.simulate.jumper import simulate_jump  # noqa: E402
 
 # McGowan et al. 2013, Results: modified vs control RMSE and peak FE / FD (N) per muscle.
 PAPER = {"grf_rmse_bw": 0.053, "angles_rmse_deg": 2.4, "hip_height_rmse_m": 0.005,
