@@ -104,7 +104,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_jump(args: argparse.Namespace) -> int:
-    from histmuscle.optimize.executors import available_cores
     from histmuscle.optimize.jump import TrackingTarget, run_jump
 
     if args.track and args.target_run:
@@ -117,9 +116,8 @@ def cmd_jump(args: argparse.Namespace) -> int:
             raise ValueError("--track FILE.mot needs --track-grf GRF.mot (experimental GRF)")
         target = TrackingTarget.from_opensim(args.track, args.track_grf, args.body_mass)
     budget = QUICK_BUDGET if args.quick else args.budget
-    workers = available_cores() if args.workers is None else args.workers
     summary = run_jump(args.out, args.muscle_model, args.optimizer, budget, args.seed, target,
-                       args.start, workers, args.dask_scheduler, args.resume, jit=args.jit)
+                       args.start, args.workers, args.dask_scheduler, args.resume, jit=args.jit)
     for k in ("mode", "muscle_model", "optimizer", "evaluations", "best_cost", "jump_height_m",
               "peak_vertical_grf_bw", "com_lowering_m", "optimization_wall_time_s"):
         print(f"{k:26s} {summary.get(k)}")
@@ -217,8 +215,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--target-run", type=Path, help="a previous run's --out folder to track")
     p.add_argument("--start", type=Path, help="a previous run's --out folder to start from")
     p.add_argument("--workers", type=int, default=None,
-                   help="parallel simulations (default: every core; the result does not "
-                        "depend on it)")
+                   help="parallel simulations (default: every core for cmaes, whose result "
+                        "does not depend on it; 1 for sa, one chain per worker)")
     p.add_argument("--dask-scheduler", help="evaluate on a Dask cluster at this address")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.json")
     p.add_argument("--jit", action="store_true", help=_JIT_HELP)

@@ -29,7 +29,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 from scipy.integrate import trapezoid  # noqa: E402
 
-from histmuscle.optimize.executors import available_cores  # noqa: E402
 from histmuscle.optimize.jump import TrackingTarget, run_jump  # noqa: E402
 from histmuscle.resources import DATA_DIR  # noqa: E402
 from histmuscle.simulate.jumper import simulate_jump  # noqa: E402
@@ -54,8 +53,9 @@ def main() -> None:
                          "with --quick: the optimised control jump in data/cmj_control/)")
     ap.add_argument("--quick", action="store_true", help="60 simulations per optimisation")
     ap.add_argument("--optimizer", default="cmaes", choices=("cmaes", "sa"))
-    ap.add_argument("--workers", type=int, default=available_cores(),
-                    help="parallel simulations (default: every core; the same result)")
+    ap.add_argument("--workers", type=int, default=None,
+                    help="parallel simulations (default: every core for cmaes, whose result "
+                         "does not depend on it; 1 for sa, one chain per worker)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--resume", action="store_true")
     args = ap.parse_args()

@@ -313,7 +313,7 @@ def run_jump(
     seed: int = 0,
     target: TrackingTarget | None = None,
     start: str | Path | None = None,
-    workers: int = 1,
+    workers: int | None = None,
     dask_scheduler: str | None = None,
     resume: bool = False,
     duration_s: float = 1.2,
@@ -331,12 +331,14 @@ def run_jump(
     that works, larger steps mostly sample falls). ``start``: a folder
     with a previous run's best_excitations.json/best_posture.json to start from (default:
     ``data/default_excitations.json`` at the default posture). ``jit``: simulate with the
-    compiled graph (:attr:`JumpProblem.jit`).
+    compiled graph (:attr:`JumpProblem.jit`). ``workers``: parallel simulations; default
+    every core for ``cmaes`` (it evaluates a generation at once: the same result for any
+    number) and 1 for ``sa`` (its chains are its workers, so the count changes the result).
     """
     import json
     import time
 
-    from histmuscle.optimize.executors import make_executor
+    from histmuscle.optimize.executors import available_cores, make_executor
     from histmuscle.optimize.optimizers import minimize
     from histmuscle.resources import data_file
 
@@ -351,6 +353,8 @@ def run_jump(
         posture = {"hip_flexion_rad": 0.15, "knee_flexion_rad": 0.2}
     problem = JumpProblem(muscle_model, duration_s, target=target, jit=jit)
     x0 = encode(posture, pattern)
+    if workers is None:
+        workers = available_cores() if optimizer == "cmaes" else 1
     executor = make_executor(workers, dask_scheduler)
     t0 = time.perf_counter()
     try:
