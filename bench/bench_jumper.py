@@ -18,7 +18,10 @@ once per process and plugin. ``--jitter N``: the default jump over N rounding-le
 of its excitations (the same jump on other solver paths: one run's step count is a lottery of
 rounding), and ``--perturbed N``: N variants that move other bodies
 (:func:`perturbed_patterns`), each as medians and percentiles (``--jit-plugins`` on the
-compiled engines too).
+compiled engines too). ``--same-motion`` (default on with ``hill_fd_fe``): also
+``hill_fd_fe x1e-9``, every history force scaled by 1e-9, which jumps as ``hill`` does (to
+~1e-5 m) with ``hill_fd_fe``'s states, events and graph: its ratio to ``hill`` is what the
+history machinery costs on the same motion, apart from what history effects do to the motion.
 """
 
 from __future__ import annotations
@@ -35,15 +38,26 @@ import numpy as np  # noqa: E402
 
 from histmuscle.model.excitations import ExcitationPattern  # noqa: E402
 from histmuscle.model.posture import standing_posture  # noqa: E402
+from histmuscle.muscles.base import MuscleModel  # noqa: E402
+from histmuscle.muscles.registry import get  # noqa: E402
 from histmuscle.simulate.jumper import DEFAULT_EXCITATIONS, Jumper, simulate  # noqa: E402
 
 _JUMPERS: dict[str, Jumper] = {}
+# hill_fd_fe with every history force scaled by 1e-9: its states, events and graph, on hill's
+# motion (the same jump to ~1e-5 m), so its cost over hill's is the history machinery alone.
+SAME_MOTION = "hill_fd_fe x1e-9"
+_SCALED_OPTIONS = ("fd_work_coefficient", "fd_transient_coefficient", "fe_force_ratio",
+                   "fe_plateau_fraction", "fe_ascending_fraction")
 
 
 def jumper(plugin: str) -> Jumper:
     """One Jumper per plugin (its compiled graph is built on first use and kept)."""
     if plugin not in _JUMPERS:
-        _JUMPERS[plugin] = Jumper(plugin, ExcitationPattern.from_json(DEFAULT_EXCITATIONS))
+        model: str | MuscleModel = plugin
+        if plugin == SAME_MOTION:
+            options = get("hill_fd_fe").options
+            model = get("hill_fd_fe", **{k: 1e-9 * options[k] for k in _SCALED_OPTIONS})
+        _JUMPERS[plugin] = Jumper(model, ExcitationPattern.from_json(DEFAULT_EXCITATIONS))
     return _JUMPERS[plugin]
 
 
@@ -201,11 +215,19 @@ def main() -> None:
                          "(burst magnitudes x 1 +- 1e-12, seeded): the same jump on other "
                          "solver paths; 0 to skip")
     ap.add_argument("--seed", type=int, default=0, help="seed of the perturbed jumps")
+    ap.add_argument("--same-motion", action=argparse.BooleanOptionalAction, default=True,
+                    help=f"also run {SAME_MOTION!r} (history forces x 1e-9: hill's jump with "
+                         "hill_fd_fe's states, events and graph; with hill_fd_fe)")
     args = ap.parse_args()
+    plugins = args.plugins.split(",")
     jit_plugins = tuple(args.jit_plugins.split(","))
+    if args.same_motion and "hill_fd_fe" in plugins:
+        plugins.append(SAME_MOTION)
+        if "hill_fd_fe" in jit_plugins:
+            jit_plugins += (SAME_MOTION,)
     standing_posture()  # solve (and cache) the posture outside the timings
     rows, builds = [], []
-    for plugin in args.plugins.split(","):
+    for plugin in plugins:
         t0 = time.perf_counter()
         c = jumper(plugin).compiled()
         c.integrator(args.ref_rtol, 0.1 * args.ref_rtol)
@@ -262,13 +284,13 @@ def main() -> None:
     print("\nbuild (once per process and plugin): graph s, graph + integrators s")
     for b in builds:
         print(f"  {b[0]:<18} {b[1]:6.2f} {b[2]:6.2f}")
-    per_call_table(args.plugins.split(","), jit_plugins)
+    per_call_table(plugins, jit_plugins)
     compiled = [e for e in args.engines.split(",") if e != "pinocchio"]
     if args.jitter:
-        perturbed_table(args.plugins.split(","), args.jitter, args.seed, compiled, jitter=True,
+        perturbed_table(plugins, args.jitter, args.seed, compiled, jitter=True,
                         jit_plugins=jit_plugins, duration=args.duration, apex=args.apex)
     if args.perturbed:
-        perturbed_table(args.plugins.split(","), args.perturbed, args.seed, compiled,
+        perturbed_table(plugins, args.perturbed, args.seed, compiled,
                         jit_plugins=jit_plugins, duration=args.duration, apex=args.apex)
     if args.profile:
         for plugin in ("hill", "hill_fd_fe"):
