@@ -39,13 +39,11 @@ import numpy as np  # noqa: E402
 from histmuscle.model.excitations import ExcitationPattern  # noqa: E402
 from histmuscle.model.posture import standing_posture  # noqa: E402
 from histmuscle.muscles.base import MuscleModel  # noqa: E402
-from histmuscle.muscles.registry import get  # noqa: E402
+from histmuscle.muscles.registry import get, get_class  # noqa: E402
 from histmuscle.simulate.jumper import DEFAULT_EXCITATIONS, Jumper, simulate  # noqa: E402
 
 _JUMPERS: dict[str, Jumper] = {}
-# hill_fd_fe with every history force scaled by 1e-9: its states, events and graph, on hill's
-# motion (the same jump to ~1e-5 m), so its cost over hill's is the history machinery alone.
-SAME_MOTION = "hill_fd_fe x1e-9"
+SAME_MOTION = "hill_fd_fe x1e-9"  # the module docstring's --same-motion variant
 _SCALED_OPTIONS = ("fd_work_coefficient", "fd_transient_coefficient", "fe_force_ratio",
                    "fe_plateau_fraction", "fe_ascending_fraction")
 
@@ -55,8 +53,8 @@ def jumper(plugin: str) -> Jumper:
     if plugin not in _JUMPERS:
         model: str | MuscleModel = plugin
         if plugin == SAME_MOTION:
-            options = get("hill_fd_fe").options
-            model = get("hill_fd_fe", **{k: 1e-9 * options[k] for k in _SCALED_OPTIONS})
+            defaults = get_class("hill_fd_fe").option_defaults
+            model = get("hill_fd_fe", **{k: 1e-9 * defaults[k] for k in _SCALED_OPTIONS})
         _JUMPERS[plugin] = Jumper(model, ExcitationPattern.from_json(DEFAULT_EXCITATIONS))
     return _JUMPERS[plugin]
 
