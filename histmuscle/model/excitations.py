@@ -6,17 +6,19 @@ A burst with onset ``t_on`` (s), offset ``t_off`` (s) and magnitude ``M`` (0..1)
 
 (REFERENCE section 5; the shape is inferred, the Rankin et al. 2011 definition was not found).
 Its peak is ``M`` at the burst centre and its integral ``M (t_off - t_on) / 2``. A group's
-excitation is the sum of its bursts clipped to ``[min_excitation, 1]``; ``min_excitation``
-is 0 by default (the paper's clip to [0, 1]); :data:`DEFAULT_MIN_EXCITATION` = 0.01 is the
-usual floor when a strictly positive excitation is wanted (e.g. to keep activation dynamics
-away from zero).
+excitation is the sum of its bursts clipped to ``[min_excitation, max_excitation]``;
+``min_excitation`` is 0 and ``max_excitation`` 1 by default (the paper's clip to [0, 1]);
+:data:`DEFAULT_MIN_EXCITATION` = 0.01 is the usual floor when a strictly positive excitation
+is wanted (e.g. to keep activation dynamics away from zero). A ``max_excitation`` below 1
+caps every group (a submaximal control: activation, which follows the excitation with first-
+order dynamics, then stays at or below the cap too).
 
 Groups are the 13 of McGowan et al. (2013): :data:`GROUPS`. Both legs share a group's
 pattern; a side-specific override is a group named ``"<GROUP>_r"`` or ``"<GROUP>_l"``
 (:meth:`ExcitationPattern.columns` picks the right column for a side).
 
 JSON: ``{"VAS": [{"onset_s": 0.1, "offset_s": 0.4, "magnitude": 0.8}, ...], ...}``; keys
-starting with ``_`` are comments, except ``"_min_excitation"``.
+starting with ``_`` are comments, except ``"_min_excitation"`` and ``"_max_excitation"``.
 
 Decision vector (optimiser, :meth:`ExcitationPattern.to_vector`): group-major in the
 pattern's group order, then burst 1..4, then ``(onset_s, offset_s, magnitude)``; entry
@@ -104,12 +106,14 @@ class ExcitationPattern:
             s, s, dimensionless. Unused slots are zeros.
         n_bursts: bursts in use per group (0..4); only these are written to JSON.
         min_excitation: lower clip of the summed excitation (0 <= min < 1).
+        max_excitation: upper clip of the summed excitation (min < max <= 1).
     """
 
     groups: tuple[str, ...]
     params: np.ndarray
     n_bursts: tuple[int, ...] = field(default=None)  # type: ignore[assignment]
     min_excitation: float = 0.0
+    max_excitation: float = 1.0
 
     def __post_init__(self) -> None:
         groups = tuple(self.groups)
@@ -136,11 +140,18 @@ class ExcitationPattern:
             math.isfinite(float(umin)) and 0.0 <= float(umin) < 1.0
         ):
             raise ValueError(f"min_excitation must be a number in [0, 1), got {umin!r}")
+        umax = self.max_excitation
+        if isinstance(umax, bool) or not isinstance(umax, (int, float, np.floating)) or not (
+            math.isfinite(float(umax)) and float(umin) < float(umax) <= 1.0
+        ):
+            raise ValueError(f"max_excitation must be a number in (min_excitation={umin}, 1], "
+                             f"got {umax!r}")
         p.setflags(write=False)
         object.__setattr__(self, "groups", groups)
         object.__setattr__(self, "params", p)
         object.__setattr__(self, "n_bursts", nb)
         object.__setattr__(self, "min_excitation", float(umin))
+        object.__setattr__(self, "max_excitation", float(umax))
         # flat arrays for the evaluator (n_groups * 4 bursts)
         flat = p.reshape(-1, 3)
         dur = flat[:, 1] - flat[:, 0]
@@ -167,6 +178,7 @@ class ExcitationPattern:
             self.groups == other.groups
             and self.n_bursts == other.n_bursts
             and self.min_excitation == other.min_excitation
+            and self.max_excitation == other.max_excitation
             and bool(np.array_equal(self.params, other.params))
         )
 
@@ -183,12 +195,14 @@ class ExcitationPattern:
         groups: Sequence[str] | None = None,
         require_all: bool = False,
         min_excitation: float | None = None,
+        max_excitation: float | None = None,
     ) -> ExcitationPattern:
         """From ``{group: [{"onset_s", "offset_s", "magnitude"}, ...]}``.
 
         ``groups`` defaults to :data:`GROUPS` followed by any side overrides in ``spec`` (in
         :data:`GROUPS` order). Missing groups get zero excitation, or raise ``ValueError``
-        with ``require_all``. ``min_excitation`` overrides a ``"_min_excitation"`` entry.
+        with ``require_all``. ``min_excitation`` / ``max_excitation`` override the
+        ``"_min_excitation"`` / ``"_max_excitation"`` entries.
         """
         if not isinstance(spec, Mapping):
             raise ValueError(f"excitation spec must be a JSON object, got {type(spec).__name__}")
@@ -232,7 +246,10 @@ class ExcitationPattern:
             nb[gi] = len(bursts)
         if min_excitation is None:
             min_excitation = spec.get("_min_excitation", 0.0)  # type: ignore[assignment]
-        return cls(groups, params, tuple(nb), min_excitation)  # type: ignore[arg-type]
+        if max_excitation is None:
+            max_excitation = spec.get("_max_excitation", 1.0)  # type: ignore[assignment]
+        return cls(groups, params, tuple(nb), min_excitation,  # type: ignore[arg-type]
+                   max_excitation)  # type: ignore[arg-type]
 
     @classmethod
     def from_json(
@@ -241,10 +258,11 @@ class ExcitationPattern:
         groups: Sequence[str] | None = None,
         require_all: bool = False,
         min_excitation: float | None = None,
+        max_excitation: float | None = None,
     ) -> ExcitationPattern:
         """Read a JSON file (see :meth:`from_dict`)."""
         return cls.from_dict(read_json(path, "excitation file"), groups, require_all,
-                             min_excitation)
+                             min_excitation, max_excitation)
 
     @classmethod
     def from_vector(
@@ -252,6 +270,7 @@ class ExcitationPattern:
         x: Sequence[float] | np.ndarray,
         groups: Sequence[str] = GROUPS,
         min_excitation: float = 0.0,
+        max_excitation: float = 1.0,
     ) -> ExcitationPattern:
         """From the optimiser's decision vector (ordering in the module docstring).
 
@@ -271,7 +290,8 @@ class ExcitationPattern:
                 except ValueError as exc:
                     i0 = (gi * MAX_BURSTS + k) * 3
                     raise ValueError(f"{exc} (vector entries {i0}..{i0 + 2})") from None
-        return cls(groups, params, (MAX_BURSTS,) * len(groups), min_excitation)
+        return cls(groups, params, (MAX_BURSTS,) * len(groups), min_excitation,
+                   max_excitation)
 
     @classmethod
     def zeros(cls, groups: Sequence[str] = GROUPS) -> ExcitationPattern:
@@ -284,7 +304,8 @@ class ExcitationPattern:
     # ---------------------------------------------------------------------------------------
 
     def to_dict(self) -> dict[str, object]:
-        """JSON-ready mapping (bursts in use only; ``_min_excitation`` when non-zero)."""
+        """JSON-ready mapping (bursts in use only; ``_min_excitation`` / ``_max_excitation``
+        when not 0 / 1)."""
         out: dict[str, object] = {}
         for gi, g in enumerate(self.groups):
             out[g] = [
@@ -293,6 +314,8 @@ class ExcitationPattern:
             ]
         if self.min_excitation:
             out["_min_excitation"] = self.min_excitation
+        if self.max_excitation != 1.0:
+            out["_max_excitation"] = self.max_excitation
         return out
 
     def to_json(self, path: str | Path) -> None:
@@ -329,7 +352,7 @@ class ExcitationPattern:
         """Excitation of every group at time ``t`` (s).
 
         Scalar ``t`` -> (n_groups,); a 1-D time array (n_t,) -> (n_t, n_groups). Values lie in
-        ``[min_excitation, 1]``.
+        ``[min_excitation, max_excitation]``.
         """
         # clipping the phase to [0, 2 pi] makes 1 - cos(phase) vanish outside the burst
         if isinstance(t, float) or np.ndim(t) == 0:
@@ -345,7 +368,7 @@ class ExcitationPattern:
         _cos(ph, out=ph)
         u = self._half_sum - ph @ self._sel_T  # type: ignore[attr-defined]
         _maximum(u, self.min_excitation, out=u)
-        _minimum(u, 1.0, out=u)
+        _minimum(u, self.max_excitation, out=u)
         return u
 
     __call__ = evaluate

@@ -14,19 +14,24 @@ Decision vector (documented bounds in :data:`BOUNDS`):
 
 Costs (smaller is better):
 
-- ``predictive``: -(jump height, m) + 3 x (countermovement shortfall below
-  ``countermovement_depth_m``, m) + 0.05 if no take-off + 2 x (trunk pitch beyond +-0.6 rad
-  from standing) + 0.2 x (peak vertical GRF above 3.5 BW); a failed simulation costs 1e3.
-  Without a take-off the "height" is the best ballistic height the COM reached,
-  max(com_y + max(v_y, 0)^2 / 2g) - standing (Pandy et al. 1990's measure), which equals the
-  apex rise at take-off: the cost is continuous across the take-off boundary instead of a
-  cliff (with a -1 m / +1 penalty for no take-off, CMA-ES found nothing better than its
-  start in 330 evaluations). The GRF term stops the optimiser from "jumping" by crashing
-  (a quick run found a 11 BW hop whose apex was below standing).
-- ``tracking``: the paper's tracking cost against a target (another run's ``kinematics.csv``
-  and ``grf.csv``, or experimental data): RMSE of hip/knee/ankle angles (deg) / 5 deg + hip
-  height (m; the trunk/pelvis origin) / 0.02 m + vertical and horizontal GRF (BW) / 0.05 BW,
-  from the start to the target's take-off.
+- ``predictive``: -(jump height, m, by the force-plate convention: take-off velocity^2 / 2g)
+  + 3 x (countermovement shortfall below ``countermovement_depth_m``, m) + 0.05 if no
+  take-off + 2 x (trunk pitch beyond +-0.6 rad from standing) + 0.2 x (peak vertical GRF
+  above 3.5 BW); a failed simulation costs 1e3. Without a take-off the "height" is the
+  largest v_y^2 / 2g the COM reached, which at take-off is the jump height (the cost is
+  continuous up to the COM's slowing in the last milliseconds of stance, less than the
+  0.05 m penalty): with a -1 m / +1 penalty for no take-off, CMA-ES found nothing better
+  than its start in 330 evaluations. The GRF term stops the optimiser from "jumping" by
+  crashing (a quick run found a 11 BW hop whose apex was below standing).
+- ``tracking`` a run (:class:`TrackingTarget`): the paper's tracking cost against a target
+  (another run's ``kinematics.csv`` and ``grf.csv``, or experimental data): RMSE of
+  hip/knee/ankle angles (deg) / 5 deg + hip height (m; the trunk/pelvis origin) / 0.02 m +
+  vertical and horizontal GRF (BW) / 0.05 BW, from the start to the target's take-off.
+
+With ``max_excitation`` < 1 every group's excitation is capped (a submaximal jump).
+:func:`grf_tracking_errors` compares a run with a force-plate target (a measured person's
+vertical GRF and the COM height it implies), as the tracking control of
+``studies/countermovement_jump.py`` does.
 """
 
 from __future__ import annotations
@@ -41,6 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
+from histmuscle.io.force_plate import GrfTarget, flight_height_m, movement_onset_index
 from histmuscle.model.excitations import GROUPS, MAX_BURSTS, ExcitationPattern
 
 STANDING_BURST = (-0.3, 0.3)  # s
@@ -68,8 +74,10 @@ def _bounds() -> tuple[np.ndarray, np.ndarray]:
 BOUNDS = _bounds()
 
 
-def decode(x: np.ndarray) -> tuple[dict[str, float], ExcitationPattern]:
-    """(posture keyword arguments, excitation pattern) of a decision vector."""
+def decode(x: np.ndarray, max_excitation: float = 1.0
+           ) -> tuple[dict[str, float], ExcitationPattern]:
+    """(posture keyword arguments, excitation pattern) of a decision vector; every group's
+    excitation capped at ``max_excitation``."""
     from histmuscle.model.posture import standing_posture
 
     x = np.asarray(x, dtype=float)
@@ -88,7 +96,8 @@ def decode(x: np.ndarray) -> tuple[dict[str, float], ExcitationPattern]:
         onset, duration, magnitude = bursts[g].T
         params[g, 1:] = np.stack([onset, onset + duration, magnitude], axis=1)
     return posture, ExcitationPattern.from_vector(params.reshape(-1), GROUPS,
-                                                  min_excitation=MIN_EXCITATION)
+                                                  min_excitation=MIN_EXCITATION,
+                                                  max_excitation=max_excitation)
 
 
 def encode(posture: dict[str, float], pattern: ExcitationPattern) -> np.ndarray:
@@ -174,7 +183,12 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
 
 @dataclass(frozen=True)
 class JumpProblem:
-    """A picklable cost function of the decision vector (for process pools and Dask)."""
+    """A picklable cost function of the decision vector (for process pools and Dask).
+
+    ``target``: None (predictive) or a run to track (:class:`TrackingTarget`); see the module
+    docstring. ``max_excitation``: cap of every group's excitation. ``muscle_options``: the
+    plugin's options as (name, value) pairs.
+    """
 
     muscle_model: str = "hill"
     duration_s: float = 1.2
@@ -187,15 +201,20 @@ class JumpProblem:
     # compile the jumper's graph to C (see histmuscle.simulate.jumper.simulate): the first
     # process compiles (~70-90 s), every later one loads it from the disk cache
     jit: bool = False
+    max_excitation: float = 1.0
+    muscle_options: tuple[tuple[str, float | str], ...] = ()
+
+    def decode(self, x: np.ndarray) -> tuple[dict[str, float], ExcitationPattern]:
+        return decode(x, self.max_excitation)
 
     def simulate(self, x: np.ndarray):
         """The jump of decision vector ``x`` (a Trajectory), on this process's jumper."""
         from histmuscle.model.posture import standing_posture
         from histmuscle.simulate.jumper import simulate
 
-        posture_kw, pattern = decode(x)
+        posture_kw, pattern = self.decode(x)
         posture = standing_posture(**posture_kw)
-        jumper = _jumper(self.muscle_model)
+        jumper = _jumper(self.muscle_model, self.muscle_options)
         jumper.set_excitation(pattern)
         y0, d0 = jumper.initial_state(posture.q)
         return simulate(jumper, y0, d0, self.duration_s, rtol=self.rtol,
@@ -204,15 +223,14 @@ class JumpProblem:
 
     def terms(self, traj) -> dict[str, float]:
         """The cost's terms for a trajectory (see module docstring)."""
-        s = traj.summary()
         if self.target is not None:
             return tracking_errors(traj, self.target)
-        height = s["jump_height_m"]
-        if height is None or s["takeoff_time_s"] is None:
-            vy = np.maximum(traj.com_velocity_m_per_s[:, 1], 0.0)
-            height = float(np.max(traj.com_m[:, 1] + vy * vy / (2 * G))
-                           - traj.standing_com_y_m)
+        s = traj.summary()
         rz = traj.q[:, traj.coordinate_names.index("trunk_rz")]
+        height = s["jump_height_m"]
+        if s["takeoff_time_s"] is None:
+            vy = np.maximum(traj.com_velocity_m_per_s[:, 1], 0.0)
+            height = flight_height_m(float(np.max(vy)))
         return {
             "jump_height_m": height,
             "depth_shortfall_m": max(0.0, self.countermovement_depth_m - s["com_lowering_m"]),
@@ -240,17 +258,20 @@ class JumpProblem:
         return c if math.isfinite(c) else FAILED_COST
 
 
-_JUMPERS: dict[str, object] = {}
+_JUMPERS: dict[tuple, object] = {}
 
 
-def _jumper(muscle_model: str):
-    """One Jumper per process and plugin, reused by every evaluation: its compiled graph
-    and CVODES integrator are built once (~1 s) and the bursts are graph parameters."""
+def _jumper(muscle_model: str, options: tuple = ()):
+    """One Jumper per process, plugin and options, reused by every evaluation: its compiled
+    graph and CVODES integrator are built once (~1 s) and the bursts are graph parameters."""
+    from histmuscle.muscles import registry
     from histmuscle.simulate.jumper import Jumper
 
-    if muscle_model not in _JUMPERS:
-        _JUMPERS[muscle_model] = Jumper(muscle_model, ExcitationPattern.zeros())
-    return _JUMPERS[muscle_model]
+    key = (muscle_model, options)
+    if key not in _JUMPERS:
+        _JUMPERS[key] = Jumper(registry.get(muscle_model, **dict(options)),
+                               ExcitationPattern.zeros())
+    return _JUMPERS[key]
 
 
 @contextmanager
@@ -305,6 +326,33 @@ def tracking_errors(traj, target: TrackingTarget) -> dict[str, float]:
     }
 
 
+def grf_tracking_errors(traj, target: GrfTarget, onset_s: float | None = None
+                        ) -> dict[str, float]:
+    """Vertical GRF (BW) and COM height (m, above standing) RMSE of a run against a
+    force-plate target over the target's contact phase (onset to take-off), the target's
+    movement onset placed at ``onset_s`` on the run's clock; None: at the run's own onset,
+    found by the target's rule (:func:`~histmuscle.io.force_plate.movement_onset_index`;
+    the start if none). Returns also ``onset_time_s``, the placement used."""
+    f_bw = traj.grf_N[:, 1] / (traj.body_mass_kg * G)
+    if onset_s is None:
+        end = None
+        if traj.takeoff_time_s is not None:
+            end = int(np.searchsorted(traj.time_s, traj.takeoff_time_s))
+        onset = movement_onset_index(traj.time_s, f_bw, end)
+        t0 = float(traj.time_s[onset]) if onset is not None else float(traj.time_s[0])
+    else:
+        t0 = float(onset_s)
+    contact = (target.time_s >= 0.0) & (target.time_s <= target.takeoff_s)
+    tau = target.time_s[contact]
+    # after the simulation ends (e.g. at its apex) hold the last value
+    grf = np.interp(t0 + tau, traj.time_s, f_bw)
+    com = np.interp(t0 + tau, traj.time_s, traj.com_m[:, 1]) - traj.standing_com_y_m
+    rms = lambda e: float(np.sqrt(np.mean(np.square(e))))  # noqa: E731
+    return {"grf_rmse_bw": rms(grf - target.grf_bw[contact]),
+            "com_height_rmse_m": rms(com - target.com_height_m[contact]),
+            "onset_time_s": t0}
+
+
 def run_jump(
     out_dir: str | Path,
     muscle_model: str = "hill",
@@ -320,6 +368,8 @@ def run_jump(
     checkpoint_every: int = 20,
     sigma0: float = 0.05,
     jit: bool = False,
+    max_excitation: float = 1.0,
+    muscle_options: dict[str, float | str] | None = None,
 ) -> dict:
     """Optimise a jump and write the best run into ``out_dir``.
 
@@ -331,7 +381,8 @@ def run_jump(
     that works, larger steps mostly sample falls). ``start``: a folder
     with a previous run's best_excitations.json/best_posture.json to start from (default:
     ``data/default_excitations.json`` at the default posture). ``jit``: simulate with the
-    compiled graph (:attr:`JumpProblem.jit`). ``workers``: parallel simulations; default
+    compiled graph (:attr:`JumpProblem.jit`). ``max_excitation``, ``muscle_options``: see
+    :class:`JumpProblem`. ``workers``: parallel simulations; default
     every core for ``cmaes`` (it evaluates a generation at once: the same result for any
     number) and 1 for ``sa`` (its chains are its workers, so the count changes the result).
     """
@@ -351,7 +402,9 @@ def run_jump(
     else:
         pattern = ExcitationPattern.from_json(data_file("default_excitations.json"))
         posture = {"hip_flexion_rad": 0.15, "knee_flexion_rad": 0.2}
-    problem = JumpProblem(muscle_model, duration_s, target=target, jit=jit)
+    problem = JumpProblem(muscle_model, duration_s, target=target, jit=jit,
+                          max_excitation=max_excitation,
+                          muscle_options=tuple(sorted((muscle_options or {}).items())))
     x0 = encode(posture, pattern)
     if workers is None:
         workers = available_cores() if optimizer == "cmaes" else 1
@@ -365,7 +418,7 @@ def run_jump(
     finally:
         if executor is not None and hasattr(executor, "shutdown"):
             executor.shutdown()
-    best_posture, best_pattern = decode(result.x)
+    best_posture, best_pattern = problem.decode(result.x)
     traj = problem.simulate(result.x)
     traj.write(out)
     best_pattern.to_json(out / "best_excitations.json")
@@ -379,6 +432,8 @@ def run_jump(
         "optimizer": optimizer, "budget": budget, "seed": seed,
         "evaluations": result.n_evaluations, "best_cost": result.cost,
         "cost_terms": problem.terms(traj), "mode": "tracking" if target else "predictive",
+        "max_excitation": max_excitation,
+        "muscle_options": dict(problem.muscle_options),
         "optimization_wall_time_s": time.perf_counter() - t0, "workers": workers,
         "sigma0": sigma0,
     })

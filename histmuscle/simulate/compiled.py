@@ -181,15 +181,15 @@ class CompiledJumper:
         onset = ca.SX.sym("onset", self._n_slots)
         omega = ca.SX.sym("omega", self._n_slots)
         half = ca.SX.sym("half", self._n_slots)
-        umin = ca.SX.sym("umin")
-        p = ca.vertcat(*[d_sym[k] for k in self._d_names], onset, omega, half, umin)
+        umin, umax = ca.SX.sym("umin"), ca.SX.sym("umax")
+        p = ca.vertcat(*[d_sym[k] for k in self._d_names], onset, omega, half, umin, umax)
         self.n_p = int(p.numel())
         # excitations (ExcitationPattern.evaluate's formula)
         ph = ca.fmin(ca.fmax((t - onset) * omega, 0.0), _TWO_PI)
         contrib = half * (1.0 - ca.cos(ph))
         u_groups = [ca.sum1(contrib[g * MAX_BURSTS:(g + 1) * MAX_BURSTS])
                     for g in range(self._n_groups)]
-        u_groups = [ca.fmin(ca.fmax(ug, umin), 1.0) for ug in u_groups]
+        u_groups = [ca.fmin(ca.fmax(ug, umin), umax) for ug in u_groups]
         u = ca.vertcat(*[u_groups[int(i)] for i in jumper._pattern_columns])
         # paths, muscles, forces
         L = sb.mtu_lengths(jumper.paths)
@@ -457,7 +457,8 @@ class CompiledJumper:
             raise ValueError(f"pattern has {len(pattern.groups)} groups; this compiled "
                              f"jumper was built for {self._n_groups}")
         parts = [self.discrete_vector(d), pattern._onset, pattern._omega,  # type: ignore[attr-defined]
-                  0.5 * pattern.params.reshape(-1, 3)[:, 2], [pattern.min_excitation]]
+                  0.5 * pattern.params.reshape(-1, 3)[:, 2],
+                  [pattern.min_excitation, pattern.max_excitation]]
         return np.concatenate(parts)
 
     def stepper(self, max_step_s: float = np.inf, grid_s: float = 0.002,

@@ -12,6 +12,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from histmuscle.io.force_plate import flight_height_m
+
 if TYPE_CHECKING:  # pragma: no cover
     from histmuscle.simulate.compiled import CompiledJumper
     from histmuscle.simulate.hybrid import HybridSolution
@@ -141,11 +143,13 @@ class Trajectory:
         )
 
     # -- scalar outcomes -------------------------------------------------------------------------
-    def jump_height(self) -> tuple[float, str]:
+    def com_apex_rise(self) -> tuple[float | None, str]:
         """(COM rise above standing at the apex, m; how it was obtained).
 
         ``apex``: simulated apex; ``ballistic``: airborne at the end, apex extrapolated from
-        the last COM height and vertical velocity; ``none``: no take-off (NaN).
+        the last COM height and vertical velocity; ``none``: no take-off (None). It counts the
+        push-off extension before take-off too (about 9 cm for this jumper); the jump height
+        people report is :meth:`flight_height`.
         """
         if self.apex_time_s is not None:
             k = int(np.argmin(np.abs(self.time_s - self.apex_time_s)))
@@ -153,23 +157,37 @@ class Trajectory:
         if self.takeoff_time_s is not None:
             y, vy = self.com_m[-1, 1], self.com_velocity_m_per_s[-1, 1]
             return float(y + max(vy, 0.0) ** 2 / (2 * G) - self.standing_com_y_m), "ballistic"
-        return float("nan"), "none"
+        return None, "none"
+
+    def takeoff_velocity(self) -> float | None:
+        """Vertical COM velocity at take-off, m/s (None: no take-off)."""
+        if self.takeoff_time_s is None:
+            return None
+        return float(np.interp(self.takeoff_time_s, self.time_s,
+                               self.com_velocity_m_per_s[:, 1]))
+
+    def flight_height(self) -> float:
+        """Jump height as a force plate measures it: the COM rise after take-off,
+        v_takeoff^2 / 2g, m; 0 for a run that never leaves the ground."""
+        return flight_height_m(self.takeoff_velocity())
 
     def summary(self) -> dict[str, Any]:
         """Scalar outcomes (JSON-ready; NaN -> None)."""
-        h, how = self.jump_height()
+        rise, how = self.com_apex_rise()
         weight = self.body_mass_kg * G
         k_to = None
         if self.takeoff_time_s is not None:
             k_to = int(np.argmin(np.abs(self.time_s - self.takeoff_time_s)))
         s = {
             "muscle_model": self.muscle_model,
-            "jump_height_m": h,
-            "jump_height_method": how,
+            "jump_height_m": self.flight_height(),
+            "jump_height_method": ("takeoff_velocity" if self.takeoff_time_s is not None
+                                   else "no_takeoff"),
+            "com_apex_rise_m": rise,
+            "com_apex_rise_method": how,
             "takeoff_time_s": self.takeoff_time_s,
             "apex_time_s": self.apex_time_s,
-            "takeoff_com_velocity_m_per_s": (
-                float(self.com_velocity_m_per_s[k_to, 1]) if k_to is not None else None),
+            "takeoff_com_velocity_m_per_s": self.takeoff_velocity(),
             "peak_vertical_grf_bw": float(np.max(self.grf_N[:, 1]) / weight),
             "min_vertical_grf_bw": float(np.min(self.grf_N[: (k_to or len(self.time_s)), 1])
                                          / weight),

@@ -86,16 +86,16 @@ def test_predictive_terms_see_the_missing_countermovement(short_run):
     assert terms["no_takeoff"] == 1.0
     assert terms["depth_shortfall_m"] > 0
     assert problem.cost_of(terms) > 0
-    # without take-off the height is the best ballistic height the COM reached (computed
-    # here from the trajectory's own COM and velocity, independently of terms())
+    # without take-off the height is the largest rise after a take-off the COM's upward
+    # velocity would have given (from the trajectory's own COM velocity, not from terms())
     vy = np.maximum(traj.com_velocity_m_per_s[:, 1], 0.0)
-    best = np.max(traj.com_m[:, 1] + vy ** 2 / (2 * 9.81)) - traj.standing_com_y_m
-    assert terms["jump_height_m"] == pytest.approx(best, abs=1e-12)
+    assert terms["jump_height_m"] == pytest.approx(np.max(vy) ** 2 / (2 * 9.81), abs=1e-12)
 
 
-def test_ballistic_height_is_continuous_at_take_off():
-    """A run that takes off scores its apex rise; cut at take-off (no take-off recorded), its
-    ballistic height is the same to the integration and sampling accuracy."""
+def test_the_height_without_take_off_joins_the_jump_height_at_take_off():
+    """A run that takes off scores v_takeoff^2 / 2g; cut just before take-off (none
+    recorded), the largest v_y^2 / 2g it reached: at least that, and above it only by the
+    COM's slowing in the last milliseconds of stance, less than the no-take-off penalty."""
     problem = JumpProblem("hill", duration_s=1.2)
     x = encode(POSTURE, ExcitationPattern.from_json(data_file("default_excitations.json")))
     full = problem.simulate(x)
@@ -105,7 +105,7 @@ def test_ballistic_height_is_continuous_at_take_off():
     h_full = problem.terms(full)["jump_height_m"]
     h_cut = problem.terms(cut)["jump_height_m"]
     assert h_full > 0.05
-    assert h_cut == pytest.approx(h_full, abs=0.01)
+    assert h_full - 1e-3 <= h_cut < h_full + 0.05
 
 
 def test_a_simulation_past_its_wall_time_counts_as_failed():
