@@ -257,3 +257,21 @@ def test_output_always_within_bounds(bursts, times, umin):
     assert np.all(np.isfinite(u))
     assert np.all(u >= umin) and np.all(u <= 1.0)
     np.testing.assert_allclose(p.evaluate(times[0]), u[0], rtol=0, atol=1e-14)
+
+
+def test_max_excitation_caps_the_sum_and_survives_json(tmp_path):
+    """The summed bursts are clipped to [min_excitation, max_excitation] (against the slow
+    reference burst); the cap is written to and read from JSON; bad caps are refused."""
+    spec = {"VAS": [{"onset_s": 0.0, "offset_s": 0.4, "magnitude": 0.8},
+                    {"onset_s": 0.1, "offset_s": 0.3, "magnitude": 0.6}]}
+    p = ExcitationPattern.from_dict(spec, max_excitation=0.9, min_excitation=0.01)
+    t = np.linspace(-0.1, 0.5, 301)
+    ref = hann_burst(t, 0.0, 0.4, 0.8) + hann_burst(t, 0.1, 0.3, 0.6)
+    col = p.group_index["VAS"]
+    np.testing.assert_allclose(p.evaluate(t)[:, col], np.clip(ref, 0.01, 0.9), atol=1e-12)
+    assert ref.max() > 0.9
+    p.to_json(tmp_path / "capped.json")
+    assert ExcitationPattern.from_json(tmp_path / "capped.json") == p
+    for bad in (0.0, 1.5, float("nan"), 0.01):
+        with pytest.raises(ValueError, match="max_excitation"):
+            ExcitationPattern.from_dict(spec, max_excitation=bad, min_excitation=0.01)

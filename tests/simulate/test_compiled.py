@@ -420,3 +420,21 @@ def test_switching_functions_that_do_not_trace_are_refused(pattern):
 
     with pytest.raises(TypeError, match="'hill_fd_fe'.*namespace m"):
         Jumper(NumpyOnly(), pattern).compiled()
+
+
+def test_an_excitation_cap_is_the_same_in_the_graph(posture, pattern):
+    """A pattern's ``max_excitation`` caps the graph's excitations as numpy's evaluate does:
+    the recorded excitations agree at times where the default pattern exceeds the cap."""
+    capped = ExcitationPattern(pattern.groups, pattern.params, pattern.n_bursts,
+                               pattern.min_excitation, max_excitation=0.3)
+    j = Jumper("hill", capped)
+    y0, d0 = j.initial_state(posture.q)
+    c = j.compiled()
+    times = np.linspace(0.0, 0.8, 41)
+    full = pattern.evaluate(times)
+    assert full.max() > 0.3  # the cap binds somewhere
+    for t in times:
+        got = np.asarray(c.outputs_at(float(t), y0, c.parameters(d0, capped))["excitation"])
+        np.testing.assert_allclose(got, capped.evaluate(float(t))[j._pattern_columns],
+                                   atol=1e-12)
+        assert got.max() <= 0.3 + 1e-12
