@@ -131,11 +131,22 @@ _JIT_HELP = ("compile the simulator's graph to C (gcc): ~70-90 s the first time,
 
 def cmd_collocate(args: argparse.Namespace) -> int:
     from histmuscle.collocation.run import CHECKPOINT_FILE, collocate_to_dir
+    from histmuscle.io.force_plate import GrfTarget
 
+    if args.track and args.track_grf:
+        raise ValueError("give either --track or --track-grf, not both")
+    if args.target_scale is not None and not args.track_grf:
+        raise ValueError("--target-scale applies to --track-grf")
+    target = None
+    if args.track_grf:  # read and checked before anything is written
+        target = GrfTarget.from_force_record(args.track_grf)
+        if args.target_scale is not None:
+            target = target.scaled(args.target_scale)
     try:
         summary = collocate_to_dir(
             args.muscle_model, args.nodes, args.out, args.warm_start_out,
-            track_dir=args.track, hessian=args.hessian, max_iter=args.max_iter,
+            track_dir=args.track, track_target=target, max_excitation=args.max_excitation,
+            objective=args.objective, hessian=args.hessian, max_iter=args.max_iter,
             warm_start_dir=args.warm_start, print_level=5 if args.verbose else 0,
             smoothing_scale=args.smoothing_scale, symmetric=not args.both_legs,
             jit=args.jit, resume=args.resume, hessian_shift=args.hessian_shift,
@@ -247,6 +258,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--track", type=Path, default=None,
                    help="a `histmuscle simulate`/`jump` output folder to track instead of "
                         "maximising the jump")
+    p.add_argument("--track-grf", type=Path, default=None,
+                   help="a measured countermovement jump to track instead (CSV of time_s and "
+                        "vertical force fz_N, or an OpenSim GRF .mot): its vertical GRF in "
+                        "body weights and the COM height it implies, aligned at movement onset")
+    p.add_argument("--target-scale", type=float, default=None,
+                   help="with --track-grf: scale its deviation from body weight, "
+                        "F* = 1 + k (F - 1), k in (0, 1]")
+    p.add_argument("--max-excitation", type=float, default=1.0,
+                   help="upper bound of every excitation (a submaximal jump)")
+    p.add_argument("--objective", choices=("com_apex_rise", "flight_height"),
+                   default="flight_height",
+                   help="what the predictive jump maximises: the COM's rise above standing "
+                        "at the apex, or the rise after take-off (v^2 / 2g, as a force plate "
+                        "measures jump height)")
     p.add_argument("--max-iter", type=int, default=3000,
                    help="IPOPT iterations per continuation stage")
     p.add_argument("--hessian", choices=("exact", "limited-memory"), default="exact",

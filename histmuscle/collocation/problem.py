@@ -799,13 +799,15 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
                scheme: Any = SKELETON_SCHEME,
                muscle_scheme: str | None = None, scaled: bool = True,
                track: dict | None = None, track_weights: dict | None = None,
-               predictive: bool | None = None) -> NLP:
+               predictive: bool | None = None, max_excitation: float = 1.0,
+               trunk_pitch_bounds_rad: tuple[float, float] | None = None,
+               objective: str = "flight_height") -> NLP:
     """Stance phase of a countermovement jump with free final time.
 
     From quiet standing (q fixed, v = 0 and the posture's activations at t = 0; fibres static,
     vm = 0, and history states at their initial values, as the forward simulator starts),
-    maximise the ballistic height ``com_y(T) + max(vy, 0)^2 / (2 g)`` at the end of stance
-    (minus a small effort/acceleration regularisation: accelerations of the light foot
+    maximise the jump height (``objective``, by default the force-plate convention
+    ``vy(T)^2 / (2 g)``, the COM's rise after take-off) (minus a small effort/acceleration regularisation: accelerations of the light foot
     segments reach 1e4 rad/s^2 at contact, hence the tiny default weight; and
     ``grf_rate_weight`` times the integrated squared rate of the ground reaction, in body
     weights per second, see :data:`GRF_RATE_WEIGHT`), with the COM at
@@ -822,10 +824,25 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     Tracking mode (``track`` given): ``T`` is fixed to ``track["T"]`` and the objective is the
     mean over nodes of squared, normalised errors against the reference at the nodes:
     ``track["q"]`` (nq, N; rows with finite values are tracked: the joint angles and
-    ``trunk_ty``) and ``track["grf"]`` (2, N), N; ``track_weights``: ``{"angle_rad": 0.05,
-    "position_m": 0.01, "grf_bw": 0.1}`` (the error that costs 1), plus the regularisation
-    (effort, accelerations, GRF rate).
-    No countermovement or take-off constraint then (the reference has them).
+    ``trunk_ty``) and ``track["grf"]`` (2, N), N (rows with finite values are tracked), and
+    optionally ``track["com_rise_m"]`` and ``track["com_velocity_m_per_s"]`` (N,), the
+    COM height above standing and vertical velocity (a force-plate target's,
+    :class:`~histmuscle.io.force_plate.GrfTarget`); ``track_weights``: ``{"angle_rad": 0.05,
+    "position_m": 0.01, "grf_bw": 0.1, "com_m": 0.02, "com_velocity_m_per_s": 0.05}`` (the
+    error that costs 1), plus the regularisation (effort, accelerations, GRF rate). No
+    countermovement constraint then (the reference has one); with ``takeoff_grf_N`` the
+    stance ends at take-off as in the predictive problem (``v_y(T) >= 0``, vertical GRF at T
+    at most it).
+
+    ``max_excitation``: upper bound of every group's excitation (a submaximal control).
+    ``objective`` of the predictive problem: ``flight_height`` (``v_y(T)^2 / 2g``, the jump
+    height a force plate measures: the rise after take-off only) or ``com_apex_rise`` (the
+    ballistic height above standing, ``com_y(T) + v_y(T)^2 / 2g - com_y(0)``: it counts the
+    rise before take-off as much as the take-off speed, so its optima end the stance rising
+    slowly on the toes: 0.13-0.18 m of flight with full activation against 0.25 m for
+    ``flight_height``, 50 radau2 nodes).
+    ``trunk_pitch_bounds_rad``: (lower, upper) bounds of the trunk's pitch (``trunk_rz``,
+    negative = leaning forward) relative to standing (None: free).
 
     Both (``track`` given and ``predictive=True``): the predictive problem (free ``T``, its
     constraints) with ``beta * tracking cost`` added, ``beta`` the NLP parameter ``p``
@@ -886,17 +903,31 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     tracking_cost = ca.SX(0)
     beta = ca.SX.sym("beta", 1 if (track is not None and predictive) else 0)
     if track is not None:
-        tw = {"angle_rad": 0.05, "position_m": 0.01, "grf_bw": 0.1, **(track_weights or {})}
+        tw = {"angle_rad": 0.05, "position_m": 0.01, "grf_bw": 0.1, "com_m": 0.02,
+              "com_velocity_m_per_s": 0.05, **(track_weights or {})}
         qref = np.asarray(track["q"], float)
         rows = [i for i in range(cm.nq) if np.all(np.isfinite(qref[i]))]
         sig = np.array([tw["position_m"] if i < 2 else tw["angle_rad"] for i in rows])
         sig = sig / np.sqrt(cm.coordinate_multiplicity[rows])
         eq_ = (Q[rows, :] - ca.DM(qref[rows])) / ca.repmat(ca.DM(sig), 1, N)
         weight = cm.mass_kg * G
-        eg = (GRF - ca.DM(np.asarray(track["grf"], float))) / (tw["grf_bw"] * weight)
-        tracking_cost = (ca.sumsqr(eq_) + ca.sumsqr(eg)) / N
+        gref = np.asarray(track["grf"], float)
+        grows = [i for i in range(2) if np.all(np.isfinite(gref[i]))]
+        eg = (GRF[grows, :] - ca.DM(gref[grows])) / (tw["grf_bw"] * weight)
+        tracking_cost = ca.sumsqr(eq_) + ca.sumsqr(eg)
+        if "com_rise_m" in track:
+            com_ref = y0 + np.asarray(track["com_rise_m"], float).reshape(1, N)
+            tracking_cost = tracking_cost + ca.sumsqr((C[1, :] - ca.DM(com_ref)) / tw["com_m"])
+        if "com_velocity_m_per_s" in track:
+            vref = np.asarray(track["com_velocity_m_per_s"], float).reshape(1, N)
+            tracking_cost = tracking_cost + ca.sumsqr((VC[1, :] - ca.DM(vref))
+                                                      / tw["com_velocity_m_per_s"])
+        tracking_cost = tracking_cost / N
+    if objective not in ("com_apex_rise", "flight_height"):
+        raise ValueError(f"objective must be 'com_apex_rise' or 'flight_height', got "
+                         f"{objective!r}")
     if predictive:
-        J = -height + regularisation
+        J = (-height if objective == "com_apex_rise" else -vy ** 2 / (2 * G)) + regularisation
         if track is not None:
             J = J + beta * tracking_cost
         gl += [C[1, countermovement_node] - (y0 - countermovement_m), vy]
@@ -910,7 +941,19 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
         if track is None:
             raise ValueError("build_jump: predictive=False needs a tracking reference")
         J = tracking_cost + regularisation
+        if takeoff_grf_N is not None:
+            gl += [vy, GRF[1, N - 1]]
+            lb += [[0.0], [-np.inf]]
+            ub += [[np.inf], [float(takeoff_grf_N)]]
     b = _state_bounds(cm, N)
+    if not MIN_EXCITATION < max_excitation <= 1.0:
+        raise ValueError(f"max_excitation must be in ({MIN_EXCITATION}, 1], "
+                         f"got {max_excitation}")
+    b["u"][1][:] = max_excitation
+    if trunk_pitch_bounds_rad is not None:
+        rz = cm.body.coordinate_names.index("trunk_rz")
+        b["q"][0][rz] = posture.q[rz] + trunk_pitch_bounds_rad[0]
+        b["q"][1][rz] = posture.q[rz] + trunk_pitch_bounds_rad[1]
     b["q"][0][:, 0] = b["q"][1][:, 0] = posture.q
     b["v"][0][:, 0] = b["v"][1][:, 0] = 0.0
     na = cm.n_mtu

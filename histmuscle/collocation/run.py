@@ -63,6 +63,7 @@ from histmuscle.collocation.problem import (
     solve_continuation,
 )
 from histmuscle.collocation.symmetric import SymmetricCollocationModel
+from histmuscle.io.force_plate import GrfTarget, flight_height_m
 from histmuscle.muscles import registry
 from histmuscle.muscles.base import MuscleModel
 
@@ -121,6 +122,12 @@ re-optimised ``hill_fd_fe`` jump) converged at 3x (329 iterations, 393 s) and no
 against ``hill_fd_fe`` on the nine Herzog & Leonard (2002) ramps and a stretch-shorten
 cycle: at most 0.22 N at 3x against 0.15 N at 1x (peaks 25-39 N). The replay simulates the
 same scaled plugin."""
+TARGET_TRUNK_PITCH_BOUNDS_RAD = (-0.8, 0.1)
+"""How far the trunk may pitch from standing (negative: forward) when tracking a force-plate
+target, which says nothing of the posture. People bend forward at the hips and knees in a
+countermovement; with the vertical GRF and COM alone, the tracking found a straight-legged
+hinge with the trunk ~90 deg forward, or a deep knee bend with the trunk 34 deg backward and
+the hip extensors nearly idle. The model's own maximal jump leans forward to 0.72 rad."""
 IPOPT_FROM_SOLUTION = {"acceptable_tol": 1e-2, "acceptable_constr_viol_tol": 1e-6}
 """IPOPT's acceptable level when warm-started from a solution (mesh refinement, the Radau
 stage after the first-order pre-solve): near the optimum the dual infeasibility stalls at
@@ -211,44 +218,88 @@ def read_csv(path: str | Path) -> dict[str, np.ndarray]:
     return {k: body[:, i] for i, k in enumerate(head)}
 
 
-def _mtu_excitation(cm: CollocationModel, sol: Solution):
-    """Per-MTU excitation callable u(t): on (t_k, t_k+1] the value at node k+1, the control the
-    NLP's activation dynamics imply (backward Euler; on a Radau mesh the excitation is held
-    over each interval, whose last point this is). Linear interpolation between the nodes
-    would shift the activation by ~h/2 and, at 50 backward-Euler nodes, the replayed hip
-    height by ~2 cm."""
-    t, ug = sol.time_s, sol.u
+def held_excitation(time_s: np.ndarray, u_groups: np.ndarray, group_index: np.ndarray):
+    """Per-MTU excitation callable u(t) of node excitations ``u_groups`` (N, n_groups) at
+    ``time_s`` (N,), MTU i driven by group ``group_index[i]``: on (t_k, t_k+1] the value at
+    node k+1, the control the NLP's activation dynamics imply (backward Euler; on a Radau
+    mesh the excitation is held over each interval, whose last point this is); after the
+    last node its value. Linear interpolation between the nodes would shift the activation by
+    ~h/2 and, at 50 backward-Euler nodes, the replayed hip height by ~2 cm."""
+    t = np.asarray(time_s, float)
+    ug = np.asarray(u_groups, float)[:, np.asarray(group_index, np.intp)]
     last = len(t) - 1
 
     def u(tt: float) -> np.ndarray:
-        k = int(np.clip(np.searchsorted(t, tt - 1e-12, side="left"), 0, last))
-        return ug[k, cm.group_index]
+        return ug[int(np.clip(np.searchsorted(t, tt - 1e-12, side="left"), 0, last))]
 
     return u
 
 
-def replay(cm: CollocationModel, sol: Solution, posture: Any) -> dict:
-    """Forward-simulate the optimal excitations over [0, T] with the NLP's own plugin instance
-    (its options included): hip-height RMSE at the nodes and the jump height of the replay's
-    state at T (as the NLP measures it)."""
+def _mtu_excitation(cm: CollocationModel, sol: Solution):
+    """:func:`held_excitation` of a solution."""
+    return held_excitation(sol.time_s, sol.u, cm.group_index)
+
+
+def _simulate_held(plugin: str | MuscleModel, time_s: np.ndarray, u_groups: np.ndarray,
+                   posture: Any, after_s: float) -> Any:
+    """The forward simulation of node excitations (:func:`held_excitation`) from ``posture``
+    over the stance ``[0, time_s[-1]]`` and ``after_s`` on to take-off and apex (the last
+    excitations held), sampled at a 200th of the stance."""
+    from histmuscle.model.excitations import GROUPS
     from histmuscle.simulate.jumper import Jumper, simulate
 
-    jumper = Jumper(cm.plugin, _mtu_excitation(cm, sol))
+    jumper = Jumper(plugin)
+    group_index = np.array([GROUPS.index(g) for g in jumper.table.groups], dtype=np.intp)
+    jumper.set_excitation(held_excitation(time_s, u_groups, group_index))
     y0, d0 = jumper.initial_state(posture.q, activation=np.maximum(posture.activation, 0.01))
-    T = float(sol.time_s[-1])
-    traj = simulate(jumper, y0, d0, T, output_dt_s=T / 200, stop_at_apex=False,
+    T = float(time_s[-1])
+    return simulate(jumper, y0, d0, T + after_s, output_dt_s=T / 200, stop_at_apex=True,
                     standing_com_y_m=posture.com_y_m)
+
+
+def replay_to_dir(solution_dir: str | Path, muscle_model: str | MuscleModel,
+                  out_dir: str | Path, after_s: float = 0.5) -> Any:
+    """Forward-simulate a ``collocate`` output's excitations (its :data:`SOLUTION_FILE`, from
+    its standing posture) with any plugin: over the stance and ``after_s`` on (the last
+    excitations held) to take-off and apex. Writes ``out_dir`` as ``histmuscle simulate``
+    does, with the posture (``posture.json``); returns the Trajectory."""
+    from histmuscle.model.posture import standing_posture
+
+    src = Path(solution_dir)
+    if not (src / SOLUTION_FILE).is_file():
+        raise FileNotFoundError(f"{src}: no {SOLUTION_FILE} (give a `collocate` output folder)")
+    with np.load(src / SOLUTION_FILE) as z:
+        T, tau, u = float(z["T"]), np.asarray(z["tau"], float), np.atleast_2d(z["u"]).T
+    posture_args = _posture_args(src)
+    traj = _simulate_held(muscle_model, T * tau, u, standing_posture(**posture_args), after_s)
+    out = Path(out_dir)
+    traj.write(out)
+    (out / "posture.json").write_text(json.dumps(posture_args, indent=1) + "\n")
+    return traj
+
+
+def replay(cm: CollocationModel, sol: Solution, posture: Any, after_s: float = 0.5
+           ) -> tuple[dict, Any]:
+    """Forward-simulate the optimal excitations with the NLP's own plugin instance (its
+    options included) over [0, T] and on for ``after_s`` (the last excitations held) to its
+    take-off and apex. Returns (metrics, the replay's Trajectory): hip-height RMSE at the
+    nodes and the NLP's height measure on the replay's state at T."""
+    traj = _simulate_held(cm.plugin, sol.time_s, sol.u, posture, after_s)
+    T = float(sol.time_s[-1])
     iy = 1  # trunk_ty
     sim = np.interp(sol.time_s, traj.time_s, traj.q[:, iy])
     rmse = float(np.sqrt(np.mean((sim - sol.q[:, iy]) ** 2)))
-    # the NLP's height measure on the replay's final state (COM height + v_y^2 / 2g)
-    c, vc = (np.array(z).ravel() for z in cm.com_function()(traj.q[-1], traj.v[-1]))
+    # the NLP's height measure on the replay's state at T (COM height + v_y^2 / 2g)
+    k = min(200, traj.time_s.size - 1)  # the sample at T
+    c, vc = (np.array(z).ravel() for z in cm.com_function()(traj.q[k], traj.v[k]))
     height = float(c[1] + max(float(vc[1]), 0.0) ** 2 / (2 * G) - posture.com_y_m)
-    return {"resim_hip_height_rmse_m": rmse, "resim_jump_height_m": height,
+    stance = traj.time_s <= T + 1e-12
+    return {"resim_hip_height_rmse_m": rmse, "resim_com_apex_rise_m": height,
             "resim_wall_time_s": traj.wall_time_s,
             "resim_takeoff_time_s": traj.takeoff_time_s,
-            "resim_peak_vertical_grf_bw": float(np.max(traj.grf_N[:, 1])
-                                                / (cm.mass_kg * G))}
+            "resim_jump_height_m": traj.flight_height(),
+            "resim_peak_vertical_grf_bw": float(np.max(traj.grf_N[stance, 1])
+                                                / (cm.mass_kg * G))}, traj
 
 
 def reference_from_dir(track_dir: str | Path, cm: CollocationModel, n_points: int,
@@ -282,6 +333,7 @@ def reference_from_dir(track_dir: str | Path, cm: CollocationModel, n_points: in
         q[i] = np.interp(tn, kin["time_s"], kin[col])
     ref: dict[str, Any] = {
         "T": float(T), "time_s": tn, "q": q,
+        "ends_at_takeoff": duration_s is None and summary.get("takeoff_time_s") is not None,
         "grf": np.vstack([np.interp(tn, grf["time_s"], grf["fx_N"]),
                           np.interp(tn, grf["time_s"], grf["fy_N"])])}
     mpath = d / "muscles.csv"
@@ -294,6 +346,29 @@ def reference_from_dir(track_dir: str | Path, cm: CollocationModel, n_points: in
             ref["u"] = group_excitations(cm, exc)
     ref["q"] = cm_red.reduce_coordinates(q, "reference q")
     return ref
+
+
+def reference_from_target(target: GrfTarget, cm: CollocationModel, n_points: int,
+                          onset_s: float, tau: np.ndarray | None = None) -> dict:
+    """Tracking reference from a force-plate target: the stance [0, T] with the target's
+    movement onset at ``onset_s`` (s after the start of the simulation) and T its take-off
+    (``onset_s + target.takeoff_s``); its vertical GRF (N, this model's body weight) and COM
+    rise above standing (m) and vertical velocity (m/s) at ``n_points`` times (normalised
+    ``tau``, default uniform). The joint angles and the horizontal GRF are not tracked
+    (NaN)."""
+    if not 0.0 <= onset_s <= -float(target.time_s[0]):
+        raise ValueError(f"onset_s must be in [0, {-target.time_s[0]:.3g}] s (the target "
+                         f"starts {-target.time_s[0]:.3g} s before its onset), got {onset_s}")
+    T = float(onset_s + target.takeoff_s)
+    tn = T * (np.linspace(0.0, 1.0, n_points) if tau is None else np.asarray(tau, float))
+    ts = tn - onset_s
+    weight = cm.mass_kg * G
+    grf = np.vstack([np.full(n_points, np.nan),
+                     np.interp(ts, target.time_s, target.grf_bw) * weight])
+    return {"T": T, "time_s": tn, "q": np.full((cm.nq, n_points), np.nan), "grf": grf,
+            "com_rise_m": np.interp(ts, target.time_s, target.com_height_m),
+            "com_velocity_m_per_s": np.interp(ts, target.time_s, target.com_velocity_m_per_s),
+            "ends_at_takeoff": True}
 
 
 SOLUTION_FILE = "solution.npz"
@@ -458,7 +533,7 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
         if "u" not in prev:
             raise ValueError(f"{warm_start_dir}: muscles.csv with every MTU's excitation "
                              "column is needed for a warm start")
-        T = prev["T"]
+        T = prev["T"] if ref is None else ref["T"]  # tracking: the reference's stance
 
         def excitations(t_end: float) -> np.ndarray:
             return reference_from_dir(warm_start_dir, cm, P, mesh.tau, mesh.control_tau,
@@ -505,15 +580,21 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
                      presolve: bool = True, smoothing_scale: float | None = None,
                      symmetric: bool = True, jit: bool = False,
                      grf_rate_weight: float = GRF_RATE_WEIGHT, resume: bool = False,
-                     hessian_shift: float | None = None) -> dict:
+                     hessian_shift: float | None = None,
+                     track_target: GrfTarget | None = None, target_onset_s: float = 0.1,
+                     max_excitation: float = 1.0, effort_weight: float | None = None,
+                     trunk_pitch_bounds_rad: tuple[float, float] | None = None,
+                     objective: str = "flight_height") -> dict:
     """Solve the predictive countermovement jump (or track ``track_dir``); write ``out_dir``.
 
     ``warm_start_out``: if given, the warm-start forward simulation is written there (the
     simulator's own files). ``track_dir``: a ``histmuscle simulate`` / ``jump`` output folder
     to track (kinematics and GRF, see :func:`reference_from_dir`) instead of maximising the
     height. Returns the summary dict (also ``out_dir/summary.json``): ``status``,
-    ``iterations``, ``solve_time_s``, ``jump_height_m`` (COM height at the end of stance plus
-    ``v_y^2 / 2g`` above standing), ``takeoff_time_s``, ``resim_hip_height_rmse_m`` (replay),
+    ``iterations``, ``solve_time_s``, ``jump_height_m`` (``v_y^2 / 2g`` at the end of stance,
+    the force-plate convention), ``com_apex_rise_m`` (COM height at the end of stance plus
+    ``v_y^2 / 2g`` above standing),
+    ``takeoff_time_s``, ``resim_hip_height_rmse_m`` (replay),
     ``muscle_model``, ``nodes``, timings; with tracking also the tracking RMSEs; for the
     predictive problem ``continuation`` (status, iterations, time of each stage; the
     top-level ``iterations`` and ``solve_time_s`` are their sums and ``status`` is the last
@@ -558,6 +639,21 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     ``hessian_shift``: added to the exact Hessian's diagonal (see
     :func:`histmuscle.collocation.problem.solve`); default :func:`default_hessian_shift`.
 
+    ``track_target``: track a force-plate jump instead (vertical GRF and COM height, see
+    :func:`reference_from_target`; its movement onset at ``target_onset_s``), the stance
+    ending at take-off. A tracking reference that ends at its take-off (``track_dir`` of a
+    run that took off, or ``track_target``) gets the take-off constraint of the predictive
+    problem (``takeoff_grf_bw``). ``max_excitation``: upper bound of the excitations;
+    ``effort_weight``: of the integrated squared excitation (default that of
+    :func:`~histmuscle.collocation.problem.build_jump`); ``trunk_pitch_bounds_rad``: see
+    there (default: :data:`TARGET_TRUNK_PITCH_BOUNDS_RAD` with ``track_target``, else free).
+    ``objective``: of the predictive problem, ``com_apex_rise`` or ``flight_height`` (see
+    :func:`~histmuscle.collocation.problem.build_jump`).
+
+    With ``replay_solution`` the forward replay is also written as a run folder,
+    ``out_dir/replay`` (the files of ``histmuscle simulate``), integrated past the stance to
+    its take-off and apex with the last excitations held.
+
     The solve checkpoints into ``out_dir`` (:data:`CHECKPOINT_FILE`, every
     :data:`CHECKPOINT_EVERY` IPOPT iterations). ``resume``: go on from that checkpoint (the
     same arguments; ValueError if it belongs to another problem); a finished first-order
@@ -569,6 +665,10 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         hessian_shift = checked_hessian_shift(hessian_shift)  # refused before any output
     if hessian_shift and hessian != "exact":
         raise ValueError(f"hessian_shift applies to the exact Hessian, not {hessian!r}")
+    if track_dir is not None and track_target is not None:
+        raise ValueError("give track_dir or track_target, not both")
+    if not 0.01 < max_excitation <= 1.0:
+        raise ValueError(f"max_excitation must be in (0.01, 1], got {max_excitation}")
     for option, folder in (("warm_start_dir", warm_start_dir), ("track_dir", track_dir)):
         if folder is not None and not Path(folder).is_dir():
             raise FileNotFoundError(f"{option} {folder}: no such folder (give a `histmuscle "
@@ -603,11 +703,18 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
                 ipopt_options=ipopt_options, cm=cm, continuation=continuation,
                 warm_start_dir=warm_start_dir, takeoff_grf_bw=takeoff_grf_bw,
                 presolve=False, jit=jit, grf_rate_weight=grf_rate_weight, resume=resume,
-                hessian_shift=hessian_shift)
+                hessian_shift=hessian_shift, track_target=track_target,
+                target_onset_s=target_onset_s, max_excitation=max_excitation,
+                effort_weight=effort_weight, trunk_pitch_bounds_rad=trunk_pitch_bounds_rad,
+                objective=objective)
         warm_start_dir, continuation = fo, None
     mesh = mesh_of(nodes, scheme)
-    ref = reference_from_dir(track_dir, cm, mesh.n_points, mesh.tau, mesh.control_tau) \
-        if track_dir is not None else None
+    if track_target is not None:
+        ref = reference_from_target(track_target, cm, mesh.n_points, target_onset_s, mesh.tau)
+    elif track_dir is not None:
+        ref = reference_from_dir(track_dir, cm, mesh.n_points, mesh.tau, mesh.control_tau)
+    else:
+        ref = None
     takeoff_N = None if takeoff_grf_bw is None else float(takeoff_grf_bw) * cm.mass_kg * G
     guess, info = _warm_start(cm, nodes, posture, scheme, ref, warm_start_out, warm_start_dir,
                               takeoff_N)
@@ -616,13 +723,20 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
                         else CONTINUATION_FROM_SOLUTION if _is_solution(cm, warm_start_dir)
                         else CONTINUATION_FROM_RUN)
     t0 = time.perf_counter()
+    weights: dict[str, Any] = {} if effort_weight is None else {"effort_weight": effort_weight}
+    if trunk_pitch_bounds_rad is None and track_target is not None:
+        trunk_pitch_bounds_rad = TARGET_TRUNK_PITCH_BOUNDS_RAD
+    weights["trunk_pitch_bounds_rad"] = trunk_pitch_bounds_rad
     if ref is None:  # predictive, with the continuation from the warm start
         nlp = build_jump(cm, nodes, guess=guess, posture=posture, scheme=scheme,
                          track=guess_reference(guess), predictive=True,
-                         takeoff_grf_N=takeoff_N, grf_rate_weight=grf_rate_weight)
+                         takeoff_grf_N=takeoff_N, grf_rate_weight=grf_rate_weight,
+                         max_excitation=max_excitation, objective=objective, **weights)
     else:
         nlp = build_jump(cm, nodes, guess=guess, posture=posture, scheme=scheme, track=ref,
-                         grf_rate_weight=grf_rate_weight)
+                         grf_rate_weight=grf_rate_weight, max_excitation=max_excitation,
+                         takeoff_grf_N=takeoff_N if ref["ends_at_takeoff"] else None,
+                         **weights)
     t_build = time.perf_counter() - t0
     w_guess = nlp.w0.copy()
     from_solution = _is_solution(cm, warm_start_dir)
@@ -663,7 +777,8 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         "nlp_build_time_s": t_build + sol.stats["build_time_s"],
         "model_build_time_s": t_model,
         "objective": sol.objective,
-        "jump_height_m": float(height.ravel()[0]),
+        "jump_height_m": flight_height_m(float(VC[1, -1])),
+        "com_apex_rise_m": float(height.ravel()[0]),
         "takeoff_time_s": float(sol.time_s[-1]),
         "takeoff_com_velocity_m_per_s": float(VC[1, -1]),
         "com_lowering_m": float(posture.com_y_m - C[1].min()),
@@ -691,22 +806,39 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     if ref is not None:
         rows = [i for i in range(cm.nq) if np.all(np.isfinite(ref["q"][i]))]
         ang = [i for i in rows if i >= 2]
-        summary["track_joint_angle_rmse_deg"] = float(np.degrees(np.sqrt(np.mean(
-            (sol.q[:, ang].T - ref["q"][ang]) ** 2))))
-        summary["track_hip_height_rmse_m"] = float(np.sqrt(np.mean(
-            (sol.q[:, 1] - ref["q"][1]) ** 2)))
-        summary["track_grf_rmse_bw"] = float(np.sqrt(np.mean((GRF - ref["grf"]) ** 2))
-                                             / weight)
-        summary["track_dir"] = str(track_dir)
+        rms = lambda e: float(np.sqrt(np.mean(np.square(e))))  # noqa: E731
+        if ang:
+            summary["track_joint_angle_rmse_deg"] = float(np.degrees(rms(
+                sol.q[:, ang].T - ref["q"][ang])))
+        if 1 in rows:
+            summary["track_hip_height_rmse_m"] = rms(sol.q[:, 1] - ref["q"][1])
+        grows = [i for i in range(2) if np.all(np.isfinite(ref["grf"][i]))]
+        summary["track_grf_rmse_bw"] = rms(GRF[grows] - ref["grf"][grows]) / weight
+        if "com_rise_m" in ref:
+            summary["track_com_height_rmse_m"] = rms(C[1] - posture.com_y_m - ref["com_rise_m"])
+        summary["track_dir"] = None if track_dir is None else str(track_dir)
+        if track_target is not None:
+            summary["track_target"] = {"source": track_target.source,
+                                       "scale": track_target.scale,
+                                       "onset_s": target_onset_s}
+    summary["max_excitation"] = max_excitation
+    summary["objective_kind"] = objective if ref is None else "tracking"
+    summary["trunk_pitch_bounds_rad"] = trunk_pitch_bounds_rad
+    summary["effort_weight"] = effort_weight
     # from here on every coordinate and MTU (the full model's layout)
     sol, F, FE, FD = (cm.expand_solution(sol), cm.expand_mtu(F), cm.expand_mtu(FE),
                       cm.expand_mtu(FD))
     cm = cm.full
     if replay_solution:
         try:
-            summary.update(replay(cm, sol, posture))
+            metrics, traj = replay(cm, sol, posture)
         except RuntimeError as exc:  # report, do not hide
             summary["resim_error"] = str(exc)
+        else:
+            summary.update(metrics)
+            traj.write(out / "replay")
+            (out / "replay" / "posture.json").write_text(json.dumps(posture_args, indent=1)
+                                                        + "\n")
         rmse = summary.get("resim_hip_height_rmse_m")
         summary["resim_within_tolerance"] = rmse is not None and rmse <= RESIM_TOLERANCE_M
         if not summary["resim_within_tolerance"]:

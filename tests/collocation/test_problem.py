@@ -342,13 +342,13 @@ def test_radau_discretisation_converges_to_the_forward_simulation(cm: Collocatio
         g = consistent_guess(cm, u, T, post, scheme=scheme)
         sol = Solution("guess", True, 0, 0.0, 0.0, T * tau, g["q"].T, g["v"].T, g["a"].T,
                        g["x"].T, g["u"].T, g["vm"].T)
-        r = replay(cm, sol, post)
+        r, _ = replay(cm, sol, post)
         rmse[str(scheme)] = r["resim_hip_height_rmse_m"]
         c, vc = (np.array(z).ravel() for z in cm.com_function()(g["q"][:, -1], g["v"][:, -1]))
         height = c[1] + max(vc[1], 0.0) ** 2 / (2 * 9.81) - post.com_y_m
         if scheme == "radau2":  # the jump height the NLP would report, replayed (13 mm:
             # the take-off transient of the contact inside the last 20 ms interval)
-            assert r["resim_jump_height_m"] == pytest.approx(height, abs=0.02)
+            assert r["resim_com_apex_rise_m"] == pytest.approx(height, abs=0.02)
     assert rmse["radau2"] < 0.005, rmse
     assert rmse["radau2"] < rmse[str(FIRST_ORDER_SCHEME)] / 3, rmse
 
@@ -695,3 +695,105 @@ def test_solve_refuses_a_shift_without_the_structured_exact_hessian(cm: Collocat
     nlp = build_standing(cm, n_nodes=4, duration_s=0.1)
     with pytest.raises(ValueError, match="structured exact Hessian only"):
         solve(nlp, max_iter=1, hessian="limited-memory", hessian_shift=0.01)
+
+
+# -- force-plate targets, bounds, objectives ---------------------------------------------------
+
+def test_excitation_cap_and_trunk_pitch_bound_the_variables(cm: CollocationModel) -> None:
+    """``max_excitation`` is every excitation's upper bound; ``trunk_pitch_bounds_rad`` bounds
+    the trunk's pitch relative to standing at every node but the fixed first one."""
+    post = standing_posture()
+    nlp = build_jump(cm, n_nodes=6, max_excitation=0.9, trunk_pitch_bounds_rad=(-0.8, 0.1))
+    _, Qlo, *_ = (np.array(z) for z in nlp.unpack(nlp.lbw))
+    _, Qhi, _, _, _, Uhi, _ = (np.array(z) for z in nlp.unpack(nlp.ubw))
+    assert np.allclose(Uhi, 0.9)
+    rz = cm.body.coordinate_names.index("trunk_rz")
+    assert np.allclose(Qlo[rz, 1:], post.q[rz] - 0.8) and np.allclose(Qhi[rz, 1:], post.q[rz] + 0.1)
+    free = build_jump(cm, n_nodes=6)
+    assert np.allclose(np.array(free.unpack(free.ubw)[5]), 1.0)
+    with pytest.raises(ValueError, match="max_excitation"):
+        build_jump(cm, n_nodes=6, max_excitation=0.0)
+
+
+def test_flight_height_objective_leaves_out_the_rise_before_take_off(cm: CollocationModel
+                                                                     ) -> None:
+    """The two predictive objectives differ by the COM's height above standing at T; the
+    default is the flight height."""
+    from histmuscle.collocation.problem import consistent_guess
+
+    post = standing_posture()
+    g = consistent_guess(cm, np.full((13, 8), 0.3), 0.25, post)
+    apex = build_jump(cm, n_nodes=8, guess=g, posture=post, objective="com_apex_rise")
+    flight = build_jump(cm, n_nodes=8, guess=g, posture=post)  # the default
+    f = [float(ca.Function("f", [n.problem["x"]], [n.problem["f"]])(n.w0)) for n in (apex, flight)]
+    height, C, VC, *_ = (np.array(z) for z in apex.info["outputs"](apex.w0))
+    assert f[1] - f[0] == pytest.approx(float(C[1, -1]) - post.com_y_m, abs=1e-9)
+    assert abs(float(C[1, -1]) - post.com_y_m) > 1e-4  # the two differ here
+    with pytest.raises(ValueError, match="objective"):
+        build_jump(cm, n_nodes=8, guess=g, posture=post, objective="apex")
+
+
+def _force_record(run: "Path", quiet_s: float = 0.5) -> "Path":
+    """A run's vertical GRF written as a force plate records it (quiet standing first)."""
+    from histmuscle.collocation.run import read_csv
+
+    grf = read_csv(run / "grf.csv")
+    t0 = np.arange(0.0, quiet_s, 0.002)
+    t = np.concatenate([t0, quiet_s + grf["time_s"]])
+    f = np.concatenate([np.full(t0.size, grf["fy_N"][0]), grf["fy_N"]])
+    path = run / "force_record.csv"
+    np.savetxt(path, np.column_stack([t, f]), delimiter=",", header="time_s,fz_N", comments="")
+    return path
+
+
+def test_a_force_plate_target_of_a_run_gives_its_grf_and_com_back(cm: CollocationModel,
+                                                                  default_jump) -> None:
+    """The reference of a run's own force record, its onset placed where the run's is, is the
+    run's vertical GRF and COM height (the COM from the GRF by impulse-momentum)."""
+    from histmuscle.collocation.run import read_csv, reference_from_target
+    from histmuscle.io.force_plate import GrfTarget, movement_onset_index
+
+    run, summary = default_jump
+    target = GrfTarget.from_force_record(_force_record(run))
+    grf, kin = read_csv(run / "grf.csv"), read_csv(run / "kinematics.csv")
+    weight = cm.mass_kg * 9.81
+    onset = grf["time_s"][movement_onset_index(grf["time_s"], grf["fy_N"] / weight)]
+    ref = reference_from_target(target, cm, 40, float(onset))
+    assert ref["T"] == pytest.approx(summary["takeoff_time_s"], abs=0.003)
+    inside = ref["time_s"] < ref["T"] - 0.01
+    sim = np.interp(ref["time_s"], grf["time_s"], grf["fy_N"])
+    assert np.max(np.abs(ref["grf"][1] - sim)[inside]) / weight < 0.02
+    com = np.interp(ref["time_s"], kin["time_s"], kin["com_y_m"]) - kin["com_y_m"][0]
+    assert np.max(np.abs(ref["com_rise_m"] - com)[inside]) < 2e-3
+    assert np.all(np.isnan(ref["q"])) and np.all(np.isnan(ref["grf"][0]))
+    with pytest.raises(ValueError, match="onset_s"):
+        reference_from_target(target, cm, 40, 0.5)
+
+
+def test_collocate_tracks_a_force_plate_target_and_replays_it(cm: CollocationModel,
+                                                              default_jump, tmp_path) -> None:
+    """``track_target``: one tracking stage over [0, onset + take-off] with the take-off
+    constraint, reporting GRF and COM errors (no joint angles); ``replay_to_dir`` then drives
+    any plugin with the solution's excitations, held as the NLP sees them."""
+    from histmuscle.collocation.run import collocate_to_dir, read_csv, replay_to_dir
+    from histmuscle.io.force_plate import GrfTarget
+
+    run, _ = default_jump
+    target = GrfTarget.from_force_record(_force_record(run)).scaled(0.8)
+    out = tmp_path / "track"
+    s = collocate_to_dir("hill", 6, out, cm=cm, track_target=target, target_onset_s=0.05,
+                         warm_start_dir=run, scheme="first_order", max_iter=3,
+                         replay_solution=False, max_excitation=0.9)
+    assert s["mode"] == "track" and s["takeoff_time_s"] == pytest.approx(0.05 + target.takeoff_s)
+    assert np.isfinite(s["track_grf_rmse_bw"]) and np.isfinite(s["track_com_height_rmse_m"])
+    assert "track_joint_angle_rmse_deg" not in s and s["track_target"]["scale"] == 0.8
+    mus = read_csv(out / "muscles.csv")
+    assert mus["vas_lat_r_excitation"].max() <= 0.9 + 1e-9
+    traj = replay_to_dir(out, "hill_fd", tmp_path / "replay")
+    assert traj.muscle_model == "hill_fd" and (tmp_path / "replay" / "summary.json").is_file()
+    replayed = read_csv(tmp_path / "replay" / "muscles.csv")
+    # at the nodes (after the first) the replay's excitation is the solution's
+    u = np.interp(mus["time_s"][1:] - 1e-9, replayed["time_s"], replayed["vas_lat_r_excitation"])
+    assert np.allclose(u, mus["vas_lat_r_excitation"][1:], atol=0.02)
+    with pytest.raises(ValueError, match="not both"):
+        collocate_to_dir("hill", 6, tmp_path / "x", cm=cm, track_target=target, track_dir=run)
