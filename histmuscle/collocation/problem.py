@@ -807,7 +807,8 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     From quiet standing (q fixed, v = 0 and the posture's activations at t = 0; fibres static,
     vm = 0, and history states at their initial values, as the forward simulator starts),
     maximise the jump height (``objective``, by default the force-plate convention
-    ``vy(T)^2 / (2 g)``, the COM's rise after take-off) (minus a small effort/acceleration regularisation: accelerations of the light foot
+    ``vy(T)^2 / (2 g)``, the COM's rise after take-off) (minus a small effort/acceleration
+    regularisation: accelerations of the light foot
     segments reach 1e4 rad/s^2 at contact, hence the tiny default weight; and
     ``grf_rate_weight`` times the integrated squared rate of the ground reaction, in body
     weights per second, see :data:`GRF_RATE_WEIGHT`), with the COM at

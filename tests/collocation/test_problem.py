@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -733,7 +734,7 @@ def test_flight_height_objective_leaves_out_the_rise_before_take_off(cm: Colloca
         build_jump(cm, n_nodes=8, guess=g, posture=post, objective="apex")
 
 
-def _force_record(run: "Path", quiet_s: float = 0.5) -> "Path":
+def _force_record(run: Path, quiet_s: float = 0.5) -> Path:
     """A run's vertical GRF written as a force plate records it (quiet standing first)."""
     from histmuscle.collocation.run import read_csv
 
