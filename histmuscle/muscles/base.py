@@ -230,8 +230,9 @@ def mtu_dynamics(
     # returns: with a zero rate there a BDF step that overshoots the bound only extrapolates
     # the past shortening, and the error test (predictor and corrector both extrapolate)
     # passes it (a falling optimiser candidate took a hamstring fibre to -0.97 l_opt).
-    v_lopt = m.where(lm <= _MIN_FIBRE_LENGTH,
-                     m.fmax(v_lopt, (_MIN_FIBRE_LENGTH - lm) / _FLOOR_RETURN_S), v_lopt)
+    v_lopt = m.where(
+        lm <= _MIN_FIBRE_LENGTH, m.fmax(v_lopt, (_MIN_FIBRE_LENGTH - lm) / _FLOOR_RETURN_S), v_lopt
+    )
     s.fibre_velocity = v_lopt
     rates = {
         "activation": activation_rate(m, p, excitation, a),
@@ -251,8 +252,13 @@ def mtu_dynamics(
 
 
 def fibre_equilibrium_residual(
-    m: MathNamespace, model: MuscleModel, p: MuscleParams, s: MuscleContext,
-    states: Mapping[str, Any], discrete: Mapping[str, Any], v_norm: Any,
+    m: MathNamespace,
+    model: MuscleModel,
+    p: MuscleParams,
+    s: MuscleContext,
+    states: Mapping[str, Any],
+    discrete: Mapping[str, Any],
+    v_norm: Any,
 ) -> Any:
     """Implicit form of the fibre force balance that :func:`mtu_dynamics` solves explicitly:
     a f_L f_V(v) + FE - FD - (f_T / cos(alpha) - f_P), normalised by Fmax; zero at the fibre
@@ -277,8 +283,7 @@ def static_fibre_length(
     shape = np.broadcast_shapes(np.shape(l_mtu_m), np.shape(activation), (p.n,))
     l_mtu = np.broadcast_to(np.asarray(l_mtu_m, float), shape)
     a = np.broadcast_to(np.asarray(activation, float), shape)
-    lo = np.broadcast_to(np.maximum(_MIN_FIBRE_LENGTH, p.fibre_width_m / p.l_opt_m + 1e-9),
-                         shape)
+    lo = np.broadcast_to(np.maximum(_MIN_FIBRE_LENGTH, p.fibre_width_m / p.l_opt_m + 1e-9), shape)
     hi = np.full(shape, 2.0)
 
     def residual(lm: np.ndarray) -> np.ndarray:

@@ -164,12 +164,14 @@ class HillFDFE(HillFD):
         active = s.activation - o["active_threshold"]
         tracked = d["fe_phase"] != NONE
         edges = (1.0 + hy, 1.0 - hy, o["fe_ascending_limit"] + hy, o["fe_ascending_limit"] - hy)
-        return m.stack([
-            m.where(active >= 0.0, v - tol, -1.0),
-            m.where(tracked, v + tol, 1.0),
-            active,
-            *(m.where(tracked, lm - e, 1.0) for e in edges),
-        ])
+        return m.stack(
+            [
+                m.where(active >= 0.0, v - tol, -1.0),
+                m.where(tracked, v + tol, 1.0),
+                active,
+                *(m.where(tracked, lm - e, 1.0) for e in edges),
+            ]
+        )
 
     def update_discrete(
         self, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
@@ -190,8 +192,11 @@ class HillFDFE(HillFD):
         # The limb of Eqs. 1a-1c: at a stretch's start from the fibre length, then with the
         # hysteresis; before a stretch it is not used (held at ASCENDING).
         lm = np.broadcast_to(s.fibre_length, phase.shape)
-        limb = np.where(starts, self._limb(lm, d["fe_limb"], 0.0),
-                        self._limb(lm, d["fe_limb"], o["fe_limb_hysteresis"]))
+        limb = np.where(
+            starts,
+            self._limb(lm, d["fe_limb"], 0.0),
+            self._limb(lm, d["fe_limb"], o["fe_limb_hysteresis"]),
+        )
         d["fe_limb"] = np.where(new == NONE, ASCENDING, limb)
         d["fe_start_length_m"] = np.where(starts, s.l_mtu_m, d["fe_start_length_m"])
         ends = (new == AFTER_STRETCH) & (phase == STRETCHING)

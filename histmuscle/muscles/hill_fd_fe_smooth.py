@@ -162,8 +162,9 @@ class HillFDFESmooth(HillFDFE):
         moving = v * v / (v * v + wv * wv)
         return {
             "v": v,
-            "active": m.smooth_step(s.activation - o["active_threshold"],
-                                    o["smooth_activation_width"]),
+            "active": m.smooth_step(
+                s.activation - o["active_threshold"], o["smooth_activation_width"]
+            ),
             "lengthening": moving * m.smooth_step(v - tol, wv),
             "shortening": moving * m.smooth_step(-v - tol, wv),
         }
@@ -213,8 +214,10 @@ class HillFDFESmooth(HillFDFE):
         wv, tau = o["smooth_velocity_width_lopt_per_s"], o["smooth_reset_time_constant_s"]
         # FD (hill_fd's law), shortening power gated smoothly by the activation switch.
         active_force = s.fibre_force - s.passive
-        power = act * positive_part(m, active_force, o["smooth_force_width"]) * positive_part(
-            m, -s.fibre_velocity, wv
+        power = (
+            act
+            * positive_part(m, active_force, o["smooth_force_width"])
+            * positive_part(m, -s.fibre_velocity, wv)
         )
         fd_reset = (1.0 - act) / tau
         # FE history: stretch length and transient factor.

@@ -144,8 +144,16 @@ class ErgometerResult:
     n_rhs: int = 0
     n_events: int = 0
 
-    COLUMNS = ("time_s", "l_mtu_m", "l_fibre_m", "force_N", "fe_N", "fd_N", "activation",
-               "fibre_velocity_m_per_s")
+    COLUMNS = (
+        "time_s",
+        "l_mtu_m",
+        "l_fibre_m",
+        "force_N",
+        "fe_N",
+        "fd_N",
+        "activation",
+        "fibre_velocity_m_per_s",
+    )
 
     def to_csv(self, path: str | Path) -> None:
         with open(path, "w", newline="") as fh:
@@ -187,16 +195,24 @@ def run_ergometer(
 
     def dynamics(t: float, y: np.ndarray, d: dict):
         u = stimulation.excitation(t)
-        return mtu_dynamics(m, model, params, t, u, protocol.length(t), protocol.velocity(t),
-                            layout.unpack(y), d)
+        return mtu_dynamics(
+            m, model, params, t, u, protocol.length(t), protocol.velocity(t), layout.unpack(y), d
+        )
 
     def rhs(t: float, y: np.ndarray, d: dict) -> np.ndarray:
         return layout.pack(dynamics(t, y, d)[0])
 
     def ctx(t: float, y: np.ndarray) -> tuple:
         x = layout.unpack(y)
-        s = context(m, params, t, protocol.length(t), protocol.velocity(t), x["activation"],
-                    x["fibre_length"])
+        s = context(
+            m,
+            params,
+            t,
+            protocol.length(t),
+            protocol.velocity(t),
+            x["activation"],
+            x["fibre_length"],
+        )
         return s, x
 
     def switching(t: float, y: np.ndarray, d: dict) -> np.ndarray | None:
@@ -211,12 +227,22 @@ def run_ergometer(
 
     a0 = np.array([stimulation.baseline])
     l0 = protocol.length(t_start_s)
-    x0 = {"activation": a0, "fibre_length": static_fibre_length(params, l0, a0),
-          **model.initial_history(1)}
+    x0 = {
+        "activation": a0,
+        "fibre_length": static_fibre_length(params, l0, a0),
+        **model.initial_history(1),
+    }
     tstops = [*protocol.corner_times_s, stimulation.on_s, stimulation.off_s]
-    sol = integrate_hybrid(HybridSystem(rhs, switching, update), layout.pack(x0),
-                           model.initial_discrete(1), t_eval, tstops, method=method,
-                           rtol=rtol, atol=atol)
+    sol = integrate_hybrid(
+        HybridSystem(rhs, switching, update),
+        layout.pack(x0),
+        model.initial_discrete(1),
+        t_eval,
+        tstops,
+        method=method,
+        rtol=rtol,
+        atol=atol,
+    )
     cols = {k: np.empty(t_eval.size) for k in ErgometerResult.COLUMNS[1:]}
     for i, (t, y, d) in enumerate(zip(sol.t, sol.y, sol.discrete)):
         rates, out, s = dynamics(t, y, d)

@@ -42,8 +42,14 @@ def _stretch_run(cat_soleus: MuscleParams, form: str = "exponential") -> Ergomet
 
 @pytest.fixture(scope="module")
 def stretch_runs() -> dict[str, ErgometerResult]:
-    p = MuscleParams(("soleus",), fmax_N=FMAX, l_opt_m=L_OPT, tendon_slack_m=SLACK,
-                     vmax_lopt_per_s=3.3, pennation_rad=0.0)
+    p = MuscleParams(
+        ("soleus",),
+        fmax_N=FMAX,
+        l_opt_m=L_OPT,
+        tendon_slack_m=SLACK,
+        vmax_lopt_per_s=3.3,
+        pennation_rad=0.0,
+    )
     return {form: _stretch_run(p, form) for form in ("exponential", "linear")}
 
 
@@ -79,8 +85,9 @@ def test_transient_forms_differ_only_after_the_stretch(stretch_runs: dict) -> No
     exp_run, lin_run = stretch_runs["exponential"], stretch_runs["linear"]
     before = exp_run.time_s <= STRETCH_OFF
     for col in ErgometerResult.COLUMNS:
-        np.testing.assert_array_equal(getattr(exp_run, col)[before],
-                                      getattr(lin_run, col)[before], err_msg=col)
+        np.testing.assert_array_equal(
+            getattr(exp_run, col)[before], getattr(lin_run, col)[before], err_msg=col
+        )
     i = np.searchsorted(exp_run.time_s, STRETCH_OFF + 0.5)
     # A exp(k t) - A (1 + k t) at t = 0.5 s: 0.19 N at 28.6 N Fmax.
     gap = FMAX * FE_AMP * (math.exp(0.5 * K) - (1.0 + 0.5 * K))
@@ -154,8 +161,9 @@ def _isometric_equilibrium_brentq(l_mtu: float, a: float) -> float:
 @pytest.mark.parametrize("extra_m", [-0.004, 0.0, 0.005])
 def test_isometric_steady_state(cat_soleus: MuscleParams, extra_m: float) -> None:
     l_mtu = L_REST + extra_m
-    r = run_ergometer("hill", cat_soleus, LengthProtocol.ramps(l_mtu, []), Stimulation(0.1, 2.0),
-                      1.5)
+    r = run_ergometer(
+        "hill", cat_soleus, LengthProtocol.ramps(l_mtu, []), Stimulation(0.1, 2.0), 1.5
+    )
     a = r.activation[-1]
     lm = static_fibre_length(cat_soleus, np.array([l_mtu]), np.array([a]))[0]
     f_static = FMAX * float(curves.tendon_force(NUMPY, (l_mtu - lm * L_OPT) / SLACK))

@@ -20,8 +20,14 @@ ca = pytest.importorskip("casadi")
 
 N = 27  # all 9 (phase, limb) pairs of hill_fd_fe, three times each
 T = 0.7  # s
-OUTPUT_FIELDS = ("tendon_force_N", "fe_N", "fd_N", "fibre_velocity_lopt_per_s",
-                 "active_fibre_force_N", "passive_fibre_force_N")
+OUTPUT_FIELDS = (
+    "tendon_force_N",
+    "fe_N",
+    "fd_N",
+    "fibre_velocity_lopt_per_s",
+    "active_fibre_force_N",
+    "passive_fibre_force_N",
+)
 
 
 def _random_case(seed: int = 7):
@@ -44,8 +50,9 @@ def _random_case(seed: int = 7):
     cos_pen = np.sqrt(1.0 - (np.sin(p.pennation_rad) / lm) ** 2)
     # Tendon lengths giving force-velocity multipliers between 0.05 and 1.7 (near-physiological
     # fibre velocities), plus a slack tendon and a fibre below its lower length bound.
-    f_fibre = (a * curves.active_force_length(NUMPY, lm) * rng.uniform(0.05, 1.7, N)
-               + curves.passive_force_length(NUMPY, lm, p.passive_strain))
+    f_fibre = a * curves.active_force_length(NUMPY, lm) * rng.uniform(
+        0.05, 1.7, N
+    ) + curves.passive_force_length(NUMPY, lm, p.passive_strain)
     lt = curves.tendon_length_at_force(NUMPY, f_fibre * cos_pen, p.tendon_strain)
     lt[1] = 0.99
     l_mtu = lm * p.l_opt_m * cos_pen + lt * p.tendon_slack_m
@@ -74,16 +81,24 @@ def _random_case(seed: int = 7):
 
 def _numpy_eval(model, p, x, d):
     states = {k: x[k] for k in ("activation", "fibre_length", *model.history_states)}
-    rates, out, _ = mtu_dynamics(NUMPY, model, p, x["t"], x["excitation"], x["l_mtu"],
-                                 x["v_mtu"], states, {k: d[k] for k in model.discrete_states})
+    rates, out, _ = mtu_dynamics(
+        NUMPY,
+        model,
+        p,
+        x["t"],
+        x["excitation"],
+        x["l_mtu"],
+        x["v_mtu"],
+        states,
+        {k: d[k] for k in model.discrete_states},
+    )
     return rates, out
 
 
 def _casadi_eval(model, p, x, d, discrete_symbolic: bool):
     """The same equations on SX symbols, wrapped in a Function and evaluated on the numbers."""
     m = casadi_namespace()
-    names = ["excitation", "l_mtu", "v_mtu", "activation", "fibre_length",
-             *model.history_states]
+    names = ["excitation", "l_mtu", "v_mtu", "activation", "fibre_length", *model.history_states]
     sym = {k: ca.SX.sym(k, N) for k in names}
     t = ca.SX.sym("t")
     if discrete_symbolic:
@@ -91,8 +106,9 @@ def _casadi_eval(model, p, x, d, discrete_symbolic: bool):
     else:  # discrete states as constants (how a collocation phase would fix them)
         dsym = {k: d[k] for k in model.discrete_states}
     states = {k: sym[k] for k in ("activation", "fibre_length", *model.history_states)}
-    rates, out, _ = mtu_dynamics(m, model, p, t, sym["excitation"], sym["l_mtu"], sym["v_mtu"],
-                                 states, dsym)
+    rates, out, _ = mtu_dynamics(
+        m, model, p, t, sym["excitation"], sym["l_mtu"], sym["v_mtu"], states, dsym
+    )
     rate_names = list(rates)
     inputs = [t, *(sym[k] for k in names)]
     values = [x["t"], *(x[k] for k in names)]
@@ -104,7 +120,7 @@ def _casadi_eval(model, p, x, d, discrete_symbolic: bool):
     f = ca.Function("mtu", inputs, outs)
     res = [np.broadcast_to(np.array(r).ravel(), (N,)) for r in f(*values)]
     rates_ca = dict(zip(rate_names, res[: len(rate_names)], strict=True))
-    out_ca = MuscleOutputs(**dict(zip(OUTPUT_FIELDS, res[len(rate_names):], strict=True)))
+    out_ca = MuscleOutputs(**dict(zip(OUTPUT_FIELDS, res[len(rate_names) :], strict=True)))
     return rates_ca, out_ca
 
 
@@ -112,14 +128,19 @@ def _agree(a, b, what: str) -> None:
     a = np.broadcast_to(np.asarray(a, float), (N,))
     assert np.all(np.isfinite(a)), what
     scale = max(1.0, float(np.max(np.abs(a))))
-    np.testing.assert_allclose(np.asarray(b, float), a, rtol=1e-12, atol=1e-12 * scale,
-                               err_msg=what)
+    np.testing.assert_allclose(
+        np.asarray(b, float), a, rtol=1e-12, atol=1e-12 * scale, err_msg=what
+    )
 
 
 @pytest.mark.parametrize(
     ("plugin", "options"),
-    [("hill", {}), ("hill_fd", {}), ("hill_fd_fe", {}),
-     ("hill_fd_fe", {"fe_transient_form": "linear"})],
+    [
+        ("hill", {}),
+        ("hill_fd", {}),
+        ("hill_fd_fe", {}),
+        ("hill_fd_fe", {"fe_transient_form": "linear"}),
+    ],
     ids=["hill", "hill_fd", "hill_fd_fe-exp", "hill_fd_fe-linear"],
 )
 @pytest.mark.parametrize("discrete_symbolic", [True, False], ids=["d-sym", "d-const"])
@@ -128,8 +149,7 @@ def test_numpy_and_casadi_agree(plugin: str, options: dict, discrete_symbolic: b
     p, x, d = _random_case()
     rates_np, out_np = _numpy_eval(model, p, x, d)
     rates_ca, out_ca = _casadi_eval(model, p, x, d, discrete_symbolic)
-    assert set(rates_np) == set(rates_ca) == {"activation", "fibre_length",
-                                              *model.history_states}
+    assert set(rates_np) == set(rates_ca) == {"activation", "fibre_length", *model.history_states}
     for k in rates_np:
         _agree(rates_np[k], rates_ca[k], f"rate {k}")
     for k in OUTPUT_FIELDS:
@@ -177,8 +197,9 @@ def test_where_and_clip_on_casadi() -> None:
     m = casadi_namespace()
     x = ca.SX.sym("x", 3)
     cond_const = np.array([True, False, True])
-    f = ca.Function("f", [x], [m.where(x > 0.5, x, -x), m.clip(x, 0.0, 1.0),
-                               m.where(cond_const, x, 2.0 * x)])
+    f = ca.Function(
+        "f", [x], [m.where(x > 0.5, x, -x), m.clip(x, 0.0, 1.0), m.where(cond_const, x, 2.0 * x)]
+    )
     v = np.array([0.2, 0.7, 1.5])
     w, c, wc = (np.array(r).ravel() for r in f(v))
     np.testing.assert_array_equal(w, NUMPY.where(v > 0.5, v, -v))

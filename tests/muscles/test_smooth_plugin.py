@@ -52,13 +52,15 @@ def _insitu_cases() -> list[tuple[str, LengthProtocol, Stimulation, float]]:
     for r in rows:
         speed, stretch = float(r["speed_mm_per_s"]), float(r["stretch_mm"])
         end, off = float(r["ramp_end_s"]), float(r["stim_off_s"])
-        ramp = LengthProtocol(np.array([end - stretch / speed, end]),
-                              np.array([9.0 - stretch, 9.0]) * 1e-3)
+        ramp = LengthProtocol(
+            np.array([end - stretch / speed, end]), np.array([9.0 - stretch, 9.0]) * 1e-3
+        )
         # Past stimulation off, so the deactivation reset is compared too.
         cases.append((f"{speed:g}mm/s-{stretch:g}mm", ramp, Stimulation(1.0, off), off + 0.3))
     assert len(cases) == 9
-    cases.append(("stretch_shorten-4mm", cycle_protocol("stretch_shorten", 4),
-                  Stimulation(0.5, 6.0), 6.5))
+    cases.append(
+        ("stretch_shorten-4mm", cycle_protocol("stretch_shorten", 4), Stimulation(0.5, 6.0), 6.5)
+    )
     return cases
 
 
@@ -77,8 +79,9 @@ def convergence_table() -> dict[str, list[float]]:
 
 
 def test_smooth_approaches_hill_fd_fe_as_width_shrinks(convergence_table: dict) -> None:
-    report = "\n".join(f"{k}: " + ", ".join(f"{e:.4f}" for e in v)
-                       for k, v in convergence_table.items())
+    report = "\n".join(
+        f"{k}: " + ", ".join(f"{e:.4f}" for e in v) for k, v in convergence_table.items()
+    )
     for name, errs in convergence_table.items():
         assert errs[0] > errs[1] > errs[2], f"{name} not monotone in the width:\n{report}"
         assert errs[2] < 0.2, f"{name}: RMSE {errs[2]:.3f} N at the default width\n{report}"
@@ -95,8 +98,10 @@ def test_sharp_limit_is_hill_fd_fe_without_limb_hysteresis() -> None:
     muscle = InSituMuscle.from_json()
     protocol, stim = cycle_protocol("shorten_stretch", 4), Stimulation(0.5, 6.0)  # crosses L=1
     ref = simulate_trial("hill_fd_fe", muscle, protocol, stim, 6.5, fe_limb_hysteresis=2e-4)
-    errs = [rmse(simulate_trial(PLUGIN, muscle, protocol, stim, 6.5, **_widths(f)).force_N,
-                 ref.force_N) for f in (1.0, 0.5, 0.25)]
+    errs = [
+        rmse(simulate_trial(PLUGIN, muscle, protocol, stim, 6.5, **_widths(f)).force_N, ref.force_N)
+        for f in (1.0, 0.5, 0.25)
+    ]
     assert errs[0] > 1.5 * errs[1] > 2.25 * errs[2], errs
     assert errs[2] < 0.01, errs
 
@@ -112,8 +117,9 @@ def switch_runs() -> dict[tuple[str, float, float], ErgometerResult]:
     for name, factor in (("hill_fd_fe", 0.0), (PLUGIN, 1.0), (PLUGIN, 2.0)):
         opts = {**muscle.plugin_options(name), **(_widths(factor) if factor else {})}
         for dt in (1e-3, 5e-4):
-            runs[(name, factor, dt)] = run_ergometer(get(name, **opts), muscle.params, protocol,
-                                                     Stimulation(0.5, 6.0), 2.65, dt_out_s=dt)
+            runs[(name, factor, dt)] = run_ergometer(
+                get(name, **opts), muscle.params, protocol, Stimulation(0.5, 6.0), 2.65, dt_out_s=dt
+            )
     return runs
 
 
@@ -126,8 +132,10 @@ def _max_step(r: ErgometerResult, column: str, scale: float = 1.0) -> float:
 def test_fe_and_fibre_velocity_continuous_across_the_switch(switch_runs: dict) -> None:
     tau = SMOOTHING_DEFAULTS["smooth_reset_time_constant_s"]
     sharp_fe = [_max_step(switch_runs[("hill_fd_fe", 0.0, dt)], "fe_N") for dt in (1e-3, 5e-4)]
-    sharp_v = [_max_step(switch_runs[("hill_fd_fe", 0.0, dt)], "fibre_velocity_m_per_s", 1e3)
-               for dt in (1e-3, 5e-4)]
+    sharp_v = [
+        _max_step(switch_runs[("hill_fd_fe", 0.0, dt)], "fibre_velocity_m_per_s", 1e3)
+        for dt in (1e-3, 5e-4)
+    ]
     fe_before = switch_runs[("hill_fd_fe", 0.0, 5e-4)].fe_N
     t = switch_runs[("hill_fd_fe", 0.0, 5e-4)].time_s
     # hill_fd_fe: FE falls from FE_dyn to 0 in one sample, whatever the sampling (a jump), and
@@ -137,9 +145,13 @@ def test_fe_and_fibre_velocity_continuous_across_the_switch(switch_runs: dict) -
     assert sharp_fe[1] > 0.95 * fe_before[(t > 2.45) & (t < 2.5)].max()
     assert sharp_v[1] > 0.9 * sharp_v[0] and sharp_v[1] > 1.5  # mm/s
     for factor in (1.0, 2.0):
-        steps = {dt: (_max_step(switch_runs[(PLUGIN, factor, dt)], "fe_N"),
-                      _max_step(switch_runs[(PLUGIN, factor, dt)], "fibre_velocity_m_per_s",
-                                1e3)) for dt in (1e-3, 5e-4)}
+        steps = {
+            dt: (
+                _max_step(switch_runs[(PLUGIN, factor, dt)], "fe_N"),
+                _max_step(switch_runs[(PLUGIN, factor, dt)], "fibre_velocity_m_per_s", 1e3),
+            )
+            for dt in (1e-3, 5e-4)
+        }
         # Continuous: halving the sampling interval halves the largest step (Lipschitz) ...
         for k in (0, 1):
             assert 0.4 < steps[5e-4][k] / steps[1e-3][k] < 0.65, (factor, steps)
@@ -227,7 +239,7 @@ def test_numpy_and_casadi_agree(form: str) -> None:
     for a, b in ((r_np, r_ca.ravel()), (o_np, o_ca.ravel())):
         assert np.all(np.isfinite(a))
         np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(a).max()))
-    fe = o_np[p.n: 2 * p.n]
+    fe = o_np[p.n : 2 * p.n]
     assert fe.min() >= 0.0 and fe.max() > 0.0
 
 
@@ -257,21 +269,30 @@ def test_jacobian_finite_on_switch_grid() -> None:
     model = get(PLUGIN)
     o = model.options
     tol, thr = o["velocity_tolerance_lopt_per_s"], o["active_threshold"]
-    grid = np.array(np.meshgrid(
-        [-0.2, -tol, 0.0, tol, 0.2],  # MTU velocity, l_opt/s
-        [0.0, thr, 1.0],  # activation
-        [0.5, 0.85, 1.0, 1.3],  # fibre length
-        [0.0, 0.25],  # fe_stretch: none, exactly at the cap
-        [0.0, 1.0],  # fe_transient_factor
-        [0.0, 1.0],  # excitation
-        indexing="ij",
-    )).reshape(6, -1)
+    grid = np.array(
+        np.meshgrid(
+            [-0.2, -tol, 0.0, tol, 0.2],  # MTU velocity, l_opt/s
+            [0.0, thr, 1.0],  # activation
+            [0.5, 0.85, 1.0, 1.3],  # fibre length
+            [0.0, 0.25],  # fe_stretch: none, exactly at the cap
+            [0.0, 1.0],  # fe_transient_factor
+            [0.0, 1.0],  # excitation
+            indexing="ij",
+        )
+    ).reshape(6, -1)
     n = grid.shape[1]
-    p = MuscleParams(tuple(f"g{i}" for i in range(n)), fmax_N=1000.0, l_opt_m=0.05,
-                     tendon_slack_m=0.2, pennation_rad=0.1, vmax_lopt_per_s=10.0)
+    p = MuscleParams(
+        tuple(f"g{i}" for i in range(n)),
+        fmax_N=1000.0,
+        l_opt_m=0.05,
+        tendon_slack_m=0.2,
+        pennation_rad=0.1,
+        vmax_lopt_per_s=10.0,
+    )
     v, a, lm, dl, y, u = grid
-    z = np.concatenate([u, _l_mtu(p, lm, np.full(n, 1.02)), v * 0.05, a, lm,
-                        np.zeros(n), np.zeros(n), dl, y])
+    z = np.concatenate(
+        [u, _l_mtu(p, lm, np.full(n, 1.02)), v * 0.05, a, lm, np.zeros(n), np.zeros(n), dl, y]
+    )
     for form in ("exponential", "linear"):
         jac = _casadi_function(get(PLUGIN, fe_transient_form=form), p)(0.4, z)[2]
         values = np.array(jac.nonzeros())
@@ -284,7 +305,7 @@ def test_jacobian_matches_finite_differences() -> None:
     model = get(PLUGIN)
     p = _params(12, rng)
     z = _random_inputs(p, rng, model)
-    z[p.n * 2: p.n * 3] = rng.uniform(-0.3, 0.3, p.n) * p.l_opt_m  # generic, off the switches
+    z[p.n * 2 : p.n * 3] = rng.uniform(-0.3, 0.3, p.n) * p.l_opt_m  # generic, off the switches
     jac = np.array(_casadi_function(model, p)(0.4, z)[2].full())
     h = 1e-7 * np.maximum(np.abs(z), 1e-3)
     fd = np.empty_like(jac)
@@ -351,7 +372,8 @@ def test_history_nonnegative_on_stretch_shorten_and_shorten_stretch() -> None:
 
 def test_options_validated() -> None:
     assert set(get("hill_fd_fe").option_defaults) - {"fe_limb_hysteresis"} < set(
-        get(PLUGIN).option_defaults)
+        get(PLUGIN).option_defaults
+    )
     for key in SMOOTHING_DEFAULTS:
         with pytest.raises(ValueError, match=key):
             get(PLUGIN, **{key: 0.0})
@@ -363,10 +385,13 @@ def test_options_validated() -> None:
         get(PLUGIN, fe_transient_form="cubic")
     model = get(PLUGIN)
     assert model.discrete_states == () and model.initial_discrete(3) == {}
-    assert model.scaled(2.0).options["smooth_length_width"] == 2.0 * model.options[
-        "smooth_length_width"]
+    assert (
+        model.scaled(2.0).options["smooth_length_width"]
+        == 2.0 * model.options["smooth_length_width"]
+    )
     # The smooth FE_res is Eq. 1a on the descending limb (same constants as hill_fd_fe).
     dl = np.linspace(0.0, 0.25, 11)
     s = type("S", (), {"fibre_length": np.full(11, 1.3), "active_fl": np.full(11, 0.8)})()
-    np.testing.assert_allclose(model.smooth_residual(NUMPY, s, dl), -2.0 * dl**2 + 1.1 * dl,
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        model.smooth_residual(NUMPY, s, dl), -2.0 * dl**2 + 1.1 * dl, atol=1e-12
+    )
