@@ -131,8 +131,18 @@ class MuscleModel:
     def history_forces(
         self, m: MathNamespace, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
     ) -> tuple[Any, Any]:
-        """Force enhancement and force depression, normalised by Fmax (both >= 0)."""
+        """Force enhancement and force depression added to / subtracted from the contractile
+        force, normalised by Fmax (both >= 0)."""
         return 0.0 * s.activation, 0.0 * s.activation
+
+    def crossbridge_factor(
+        self, m: MathNamespace, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
+    ) -> Any:
+        """Factor on the cross-bridge force a f_L f_V (in (0, 1]; a history effect that scales
+        the active force instead of adding to it, e.g. force depression as a f_L f_V (1 - d)).
+        The plain float 1.0 (default) means none, and :func:`mtu_dynamics` then evaluates
+        exactly the equations without the factor."""
+        return 1.0
 
     def history_rates(
         self, m: MathNamespace, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
@@ -213,14 +223,20 @@ def mtu_dynamics(
     """State rates and forces of elastic-tendon MTUs (explicit DeGroote-Fregly formulation).
 
     The tendon force sets the fibre force; the force-velocity curve is inverted for the fibre
-    velocity: f_T / cos(alpha) = a f_L f_V + FE - FD + f_P (Eq. 6 of McGowan et al. 2013
-    applied to the contractile force). Returns (rates keyed by state name, outputs, context).
+    velocity: f_T / cos(alpha) = a f_L f_V c + FE - FD + f_P (Eq. 6 of McGowan et al. 2013
+    applied to the contractile force; c the plugin's :meth:`~MuscleModel.crossbridge_factor`,
+    1 unless a history effect scales the cross-bridge force). Returns (rates keyed by state
+    name, outputs, context). The output ``fd_N`` is the whole depression: FD plus
+    a f_L f_V (1 - c) at the fibre velocity found.
     """
     a, lm = states["activation"], states["fibre_length"]
     s = context(m, p, t, l_mtu_m, v_mtu_m_per_s, a, lm)
     fe, fd = model.history_forces(m, p, s, states, discrete)
+    factor = model.crossbridge_factor(m, p, s, states, discrete)
+    scaled = not _is_one(factor)
     active = s.fibre_force - s.passive
-    fv = (active - fe + fd) / m.fmax(a * s.active_fl, _MIN_ACTIVE_FORCE)
+    crossbridge = a * s.active_fl * factor if scaled else a * s.active_fl
+    fv = (active - fe + fd) / m.fmax(crossbridge, _MIN_ACTIVE_FORCE)
     vmax = m.const(p.vmax_lopt_per_s)
     # The fibre moves at most at vmax either way: bounds the explicit formulation's velocity
     # when a * f_L collapses (deactivation under load) instead of overflowing sinh().
@@ -240,6 +256,8 @@ def mtu_dynamics(
         **model.history_rates(m, p, s, states, discrete),
     }
     fmax = m.const(p.fmax_N)
+    if scaled:  # the depression of the cross-bridge force, at the fibre velocity found
+        fd = _whole_depression(m, s, fd, factor, v_lopt / vmax)
     out = MuscleOutputs(
         tendon_force_N=s.fibre_force * s.cos_pennation * fmax,
         fe_N=fe * fmax,
@@ -261,12 +279,43 @@ def fibre_equilibrium_residual(
     v_norm: Any,
 ) -> Any:
     """Implicit form of the fibre force balance that :func:`mtu_dynamics` solves explicitly:
-    a f_L f_V(v) + FE - FD - (f_T / cos(alpha) - f_P), normalised by Fmax; zero at the fibre
-    velocity ``v_norm`` (in vmax l_opt / s). For direct collocation, where ``v_norm`` is a
-    decision variable and this residual a constraint."""
+    a f_L f_V(v) c + FE - FD - (f_T / cos(alpha) - f_P), normalised by Fmax (c the plugin's
+    cross-bridge factor); zero at the fibre velocity ``v_norm`` (in vmax l_opt / s). For direct
+    collocation, where ``v_norm`` is a decision variable and this residual a constraint."""
     fe, fd = model.history_forces(m, p, s, states, discrete)
-    contractile = s.activation * s.active_fl * curves.force_velocity(m, v_norm) + fe - fd
+    factor = model.crossbridge_factor(m, p, s, states, discrete)
+    crossbridge = s.activation * s.active_fl * curves.force_velocity(m, v_norm)
+    if not _is_one(factor):
+        crossbridge = crossbridge * factor
+    contractile = crossbridge + fe - fd
     return contractile - (s.fibre_force - s.passive)
+
+
+def depression_force(
+    m: MathNamespace,
+    model: MuscleModel,
+    p: MuscleParams,
+    s: MuscleContext,
+    states: Mapping[str, Any],
+    discrete: Mapping[str, Any],
+    v_norm: Any,
+) -> Any:
+    """The whole force depression, normalised by Fmax, at the fibre velocity ``v_norm`` (in
+    vmax l_opt / s): the plugin's subtracted FD plus a f_L f_V(v) (1 - c), c its cross-bridge
+    factor (what :func:`mtu_dynamics` reports as ``fd_N``; for the implicit formulation, where
+    the velocity is a variable)."""
+    _, fd = model.history_forces(m, p, s, states, discrete)
+    factor = model.crossbridge_factor(m, p, s, states, discrete)
+    return fd if _is_one(factor) else _whole_depression(m, s, fd, factor, v_norm)
+
+
+def _whole_depression(m: MathNamespace, s: MuscleContext, fd: Any, factor: Any, v_norm: Any) -> Any:
+    return fd + s.activation * s.active_fl * curves.force_velocity(m, v_norm) * (1.0 - factor)
+
+
+def _is_one(factor: Any) -> bool:
+    """True for the plain number 1 (a plugin without a cross-bridge factor)."""
+    return isinstance(factor, (int, float)) and factor == 1.0
 
 
 def static_fibre_length(
