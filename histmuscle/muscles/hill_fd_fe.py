@@ -81,8 +81,6 @@ class HillFDFE(HillFD):
             # Stretch beyond 25 % of L0 adds no FE (Hisey et al. 2009).
             "fe_max_stretch": 0.25,
             "fe_transient_form": "exponential",
-            # Dead band of "isometric" MTU velocity, l_opt per s (ours).
-            "velocity_tolerance_lopt_per_s": 0.01,
             # Hysteresis of the limb (Eq. 1a/1b/1c) switch, in l_opt (ours): without it the
             # FE jump at L = 1 holds the fibre in a sliding mode there and stalls the solver.
             "fe_limb_hysteresis": 0.005,
@@ -95,10 +93,11 @@ class HillFDFE(HillFD):
         "fe_dyn_factor",
         "fe_force_ratio",
         "fe_max_stretch",
-        "velocity_tolerance_lopt_per_s",
         "fe_limb_hysteresis",
     )
-    option_choices = MappingProxyType({"fe_transient_form": ("exponential", "linear")})
+    option_choices = MappingProxyType(
+        {**HillFD.option_choices, "fe_transient_form": ("exponential", "linear")}
+    )
 
     # --- the equations (numpy or CasADi) -------------------------------------------------
     def stretch(self, m: MathNamespace, p: MuscleParams, s: MuscleContext, d: Mapping) -> Any:
@@ -147,7 +146,7 @@ class HillFDFE(HillFD):
     def history_forces(
         self, m: MathNamespace, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
     ) -> tuple[Any, Any]:
-        return self.enhancement(m, p, s, d), self.depression(m, s, h)
+        return self.enhancement(m, p, s, d), self.depression(m, p, s, h, d)
 
     # --- discrete events ----------------------------------------------------------------
     def switching_functions(
@@ -170,6 +169,7 @@ class HillFDFE(HillFD):
                 m.where(tracked, v + tol, 1.0),
                 active,
                 *(m.where(tracked, lm - e, 1.0) for e in edges),
+                *self.fd_gate_rows(m, p, s),
             ]
         )
 

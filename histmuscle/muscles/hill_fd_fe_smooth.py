@@ -11,11 +11,16 @@ it as an ordinary (stiff) ODE.
 
 Units: lengths normalised by l_opt, velocities in l_opt/s, forces normalised by Fmax, time s.
 
-History states (all >= 0 by construction; zero before any activity):
+History states (all >= 0 by construction, but z with the ``net_work`` drive; zero before any
+activity):
 
-- ``fd_work`` W and ``fd_transient`` z: as in :mod:`hill_fd`, dW/dt = P, dz/dt =
-  c_trans P - z / tau_trans, with the shortening power P = f_act^+ v_sh^+ gated smoothly by the
-  activation switch instead of ``where(a >= threshold)``.
+- ``fd_work`` W and ``fd_transient`` z: as in :mod:`hill_fd` (the same rate and depression
+  functions, :meth:`HillFD.fd_rates` and :meth:`HillFD.depression_level`, and the same FD form
+  options), dW/dt = P, dz/dt = c_trans P_z - z / tau_trans, with the shortening power
+  P = f_act^+ v_sh^+ gated smoothly by the activation switch instead of
+  ``where(a >= threshold)`` (and P_z = P, or P minus the lengthening power f_act^+ v_len^+ for
+  ``net_work``, whose max(z, 0) is the smooth positive part below). The ``after_shortening``
+  gate is 1 - S_sh (the smooth MTU-shortening switch below) instead of a discrete state.
 - ``fe_stretch`` dL (l_opt): MTU length gained during the current active stretch,
   d dL/dt = S_act S_len v^+ - R dL. It grows with the lengthening velocity while the muscle is
   active and lengthening, is held while isometric, and decays toward 0 with the fast time
@@ -135,6 +140,8 @@ class HillFDFESmooth(HillFDFE):
         k for k in HillFDFE.nonnegative_options if k not in _DROPPED
     ) + tuple(SMOOTHING_DEFAULTS)
 
+    fd_gate_is_discrete = False  # the after-shortening gate is transient_gate's smooth switch
+
     def __init__(self, **options: Any) -> None:
         super().__init__(**options)
         zero = [k for k in SMOOTHING_DEFAULTS if self.options[k] <= 0]
@@ -168,6 +175,16 @@ class HillFDFESmooth(HillFDFE):
             "lengthening": moving * m.smooth_step(v - tol, wv),
             "shortening": moving * m.smooth_step(-v - tol, wv),
         }
+
+    def transient_gate(
+        self, m: MathNamespace, p: MuscleParams, s: MuscleContext, d: Mapping
+    ) -> Any:
+        """1 - S_sh: the smooth "MTU not shortening" of the after-shortening FD timing."""
+        return 1.0 - self.switches(m, p, s)["shortening"]
+
+    def fd_positive(self, m: MathNamespace, x: Any) -> Any:
+        """The smooth positive part (width ``smooth_force_width``) for the net-work max(z, 0)."""
+        return positive_part(m, x, self.options["smooth_force_width"])
 
     def capped_stretch(self, m: MathNamespace, h: Mapping) -> Any:
         """dL_eff = smin(dL, fe_max_stretch) (l_opt)."""
@@ -203,7 +220,7 @@ class HillFDFESmooth(HillFDFE):
     def history_forces(
         self, m: MathNamespace, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
     ) -> tuple[Any, Any]:
-        return self.enhancement_smooth(m, s, h), self.depression(m, s, h)
+        return self.enhancement_smooth(m, s, h), self.depression(m, p, s, h, d)
 
     def history_rates(
         self, m: MathNamespace, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
@@ -214,11 +231,12 @@ class HillFDFESmooth(HillFDFE):
         wv, tau = o["smooth_velocity_width_lopt_per_s"], o["smooth_reset_time_constant_s"]
         # FD (hill_fd's law), shortening power gated smoothly by the activation switch.
         active_force = s.fibre_force - s.passive
-        power = (
-            act
-            * positive_part(m, active_force, o["smooth_force_width"])
-            * positive_part(m, -s.fibre_velocity, wv)
-        )
+        force = positive_part(m, active_force, o["smooth_force_width"])
+        power = act * force * positive_part(m, -s.fibre_velocity, wv)
+        drive = power
+        if o["fd_transient_drive"] == "net_work":
+            drive = power - act * force * positive_part(m, s.fibre_velocity, wv)
+        fd = self.fd_rates(power, drive, h["fd_transient"])
         fd_reset = (1.0 - act) / tau
         # FE history: stretch length and transient factor.
         stretching = act * sw["lengthening"]
@@ -232,10 +250,8 @@ class HillFDFESmooth(HillFDFE):
             wy = o["smooth_transient_width"]
             decay = k * y / m.sqrt(y * y + wy * wy)
         return {
-            "fd_work": power - fd_reset * h["fd_work"],
-            "fd_transient": o["fd_transient_coefficient"] * power
-            - h["fd_transient"] / o["fd_transient_time_constant_s"]
-            - fd_reset * h["fd_transient"],
+            "fd_work": fd["fd_work"] - fd_reset * h["fd_work"],
+            "fd_transient": fd["fd_transient"] - fd_reset * h["fd_transient"],
             "fe_stretch": stretching * positive_part(m, sw["v"], wv) - fe_reset * h["fe_stretch"],
             "fe_transient_factor": stretching * (1.0 - y) / o["smooth_phase_time_constant_s"]
             + isometric * decay

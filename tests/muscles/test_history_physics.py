@@ -175,9 +175,16 @@ def test_isometric_steady_state(cat_soleus: MuscleParams, extra_m: float) -> Non
 
 
 def test_fd_work_state_is_the_shortening_work(cat_soleus: MuscleParams) -> None:
-    # With no transient part FD = a * c_w * W, so the output FD gives the work state W.
+    # With no transient part FD = a * c_w * W (the subtractive form, no saturation), so the
+    # output FD gives the work state W.
     c_w = 1.0
-    model = get("hill_fd", fd_work_coefficient=c_w, fd_transient_coefficient=0.0)
+    model = get(
+        "hill_fd",
+        fd_work_coefficient=c_w,
+        fd_transient_coefficient=0.0,
+        fd_action="subtractive",
+        fd_saturation=0.0,
+    )
     protocol = LengthProtocol.ramps(L_REST + 0.004, [(0.4, 0.8, -0.004)])
     r = run_ergometer(model, cat_soleus, protocol, Stimulation(0.1, 2.0), 1.0, dt_out_s=2.5e-4)
     w_state = r.fd_N[-1] / (r.activation[-1] * FMAX * c_w)

@@ -75,6 +75,7 @@ def _random_case(seed: int = 7):
         "fe_stretch_end": rng.uniform(0.0, 0.25, N),
         "fe_end_time_s": rng.uniform(0.0, 1.0, N),  # some "in the future": t - t_end < 0
         "fe_amp": rng.uniform(0.0, 0.3, N),
+        "fd_shortening": rng.integers(0, 2, N) * 1.0,  # the after-shortening FD gate
     }
     return p, x, d
 
@@ -133,20 +134,43 @@ def _agree(a, b, what: str) -> None:
     )
 
 
-@pytest.mark.parametrize(
-    ("plugin", "options"),
-    [
-        ("hill", {}),
-        ("hill_fd", {}),
-        ("hill_fd_fe", {}),
-        ("hill_fd_fe", {"fe_transient_form": "linear"}),
-    ],
-    ids=["hill", "hill_fd", "hill_fd_fe-exp", "hill_fd_fe-linear"],
-)
+# FD forms of hill_fd (and so hill_fd_fe): where FD acts, when the transient acts, what drives
+# it, a saturation; c_s = 4 takes the multiplicative 1 - d to its floor in some MTUs.
+FD_FORMS = {
+    "fd-original": {
+        "fd_action": "subtractive",
+        "fd_transient_timing": "during_shortening",
+        "fd_transient_drive": "shortening_work",
+        "fd_saturation": 0.0,
+    },
+    "fd-mult": {"fd_action": "multiplicative", "fd_work_coefficient": 4.0},
+    "fd-after": {"fd_transient_timing": "after_shortening"},
+    "fd-net-sat": {"fd_transient_drive": "net_work", "fd_saturation": 2.0},
+    "fd-mult-after-sat": {
+        "fd_action": "multiplicative",
+        "fd_transient_timing": "after_shortening",
+        "fd_saturation": 0.5,
+    },
+}
+_CASES = [
+    ("hill", {}, "hill"),
+    ("hill_fd", {}, "hill_fd"),
+    ("hill_fd_fe", {}, "hill_fd_fe-exp"),
+    ("hill_fd_fe", {"fe_transient_form": "linear"}, "hill_fd_fe-linear"),
+] + [
+    (plugin, form, f"{plugin}-{name}")
+    for plugin in ("hill_fd", "hill_fd_fe")
+    for name, form in FD_FORMS.items()
+]
+
+
+@pytest.mark.parametrize(("plugin", "options"), [c[:2] for c in _CASES], ids=[c[2] for c in _CASES])
 @pytest.mark.parametrize("discrete_symbolic", [True, False], ids=["d-sym", "d-const"])
 def test_numpy_and_casadi_agree(plugin: str, options: dict, discrete_symbolic: bool) -> None:
     model = get(plugin, **options)
     p, x, d = _random_case()
+    if options.get("fd_transient_drive") == "net_work":  # z < 0 after lengthening work
+        x["fd_transient"] = x["fd_transient"] - 0.05
     rates_np, out_np = _numpy_eval(model, p, x, d)
     rates_ca, out_ca = _casadi_eval(model, p, x, d, discrete_symbolic)
     assert set(rates_np) == set(rates_ca) == {"activation", "fibre_length", *model.history_states}

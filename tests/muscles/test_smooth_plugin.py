@@ -243,6 +243,36 @@ def test_numpy_and_casadi_agree(form: str) -> None:
     assert fe.min() >= 0.0 and fe.max() > 0.0
 
 
+@pytest.mark.parametrize(
+    "fd",
+    [
+        {"fd_action": "multiplicative", "fd_work_coefficient": 4.0},
+        {"fd_transient_timing": "after_shortening"},
+        {"fd_transient_drive": "net_work", "fd_saturation": 2.0},
+        {
+            "fd_action": "multiplicative",
+            "fd_transient_timing": "after_shortening",
+            "fd_saturation": 0.5,
+        },
+    ],
+    ids=["mult", "after", "net-sat", "mult-after-sat"],
+)
+def test_numpy_and_casadi_agree_fd_forms(fd: dict) -> None:
+    """hill_fd's FD forms in the smooth plugin (its smooth gate and positive part)."""
+    rng = np.random.default_rng(13)
+    model = get(PLUGIN, **fd)
+    p = _params(40, rng)
+    z = _random_inputs(p, rng, model).reshape(-1, p.n)
+    z[6] -= 0.03  # fd_transient: some < 0 (net work; the others' equations take it as well)
+    z = z.ravel()
+    r_np, o_np = _numpy_rates(model, p, z)
+    r_ca, o_ca, jac = (np.array(v) for v in _casadi_function(model, p)(0.4, z))
+    for a, b in ((r_np, r_ca.ravel()), (o_np, o_ca.ravel())):
+        assert np.all(np.isfinite(a))
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(a).max()))
+    assert np.all(np.isfinite(jac))
+
+
 @pytest.mark.parametrize("form", ["exponential", "linear"])
 def test_history_rates_keep_states_in_range(form: str) -> None:
     """Invariance: at W = z = dL = y = 0 every history rate is >= 0, and at y = 1 y's rate is
