@@ -3,13 +3,16 @@
 Replays the classic isolated-muscle experiments (Herzog & Leonard 1997, 2000, 2002): the
 MTU length follows a protocol (piecewise-linear ramps, or a hold-ramp-hold fitted to a
 measured length trace), the stimulation is on between two times, and the plugin's force,
-fibre length and FE/FD components are returned over time.
+fibre length and FE/FD components are returned over time. :func:`run_ergometer_group` runs
+several protocols on copies of the same muscle as one vectorised system (for fits that
+simulate many trials per evaluation).
 """
 
 from __future__ import annotations
 
 import csv
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -254,3 +257,156 @@ def run_ergometer(
         cols["activation"][i] = s.activation[0]
         cols["fibre_velocity_m_per_s"][i] = out.fibre_velocity_lopt_per_s[0] * params.l_opt_m[0]
     return ErgometerResult(model.name, sol.t, n_rhs=sol.n_rhs, n_events=sol.n_events, **cols)
+
+
+def run_ergometer_group(
+    model: MuscleModel | str,
+    params: MuscleParams,
+    protocols: Sequence[LengthProtocol],
+    stimulation: Stimulation,
+    t_end_s: float,
+    dt_out_s: float = 0.01,
+    rtol: float = 1e-7,
+    atol: float = 1e-9,
+) -> list[ErgometerResult]:
+    """:func:`run_ergometer` of one muscle (``params.n == 1``) under each of ``protocols``, as
+    one system of ``len(protocols)`` independent MTUs: one integration (LSODA, with a Jacobian
+    by finite differences that perturbs each state of all MTUs at once, exact for independent
+    MTUs) instead of one per protocol, ~3x faster for five protocols. The same equations; the
+    results differ from separate runs only by the integration error (a shared step size and
+    the restarts of every protocol's corners and events). Starts at t = 0."""
+    if isinstance(model, str):
+        model = registry.get(model)
+    if params.n != 1:
+        raise ValueError(f"the ergometer drives one MTU; got {params.n}")
+    n = len(protocols)
+    if n < 1:
+        raise ValueError("run_ergometer_group needs at least one protocol")
+    if any(np.any(q.corner_lengths_m <= 0) for q in protocols):
+        raise ValueError("the ergometer needs positive MTU lengths (m) in the protocol")
+    if not (np.isfinite(t_end_s) and t_end_s > 0.0):
+        raise ValueError(f"t_end_s ({t_end_s}) must be finite and > 0")
+    p = MuscleParams(
+        tuple(f"{params.names[0]}_{i}" for i in range(n)),
+        **{
+            f.name: np.repeat(getattr(params, f.name), n)
+            for f in fields(params)
+            if f.name != "names"
+        },
+    )
+    m = NUMPY
+    layout = MuscleStateLayout.of(model, n)
+    t_eval = np.arange(0.0, t_end_s + 0.5 * dt_out_s, dt_out_s)
+    t_eval[-1] = min(t_eval[-1], t_end_s)
+
+    # The protocols' corners padded to the longest (the last corner held): lengths and
+    # velocities of all protocols at once, as LengthProtocol.length / .velocity give them.
+    k_max = max(q.corner_times_s.size for q in protocols)
+    corners_t = np.full((n, k_max), np.inf)
+    corners_l = np.empty((n, k_max))
+    for i, q in enumerate(protocols):
+        corners_t[i, : q.corner_times_s.size] = q.corner_times_s
+        corners_l[i] = q.corner_lengths_m[-1]
+        corners_l[i, : q.corner_lengths_m.size] = q.corner_lengths_m
+    slopes = np.zeros((n, k_max))
+    with np.errstate(invalid="ignore"):  # inf - inf of the padding: slope 0 there
+        seg = np.diff(corners_l, axis=1) / np.diff(corners_t, axis=1)
+    slopes[:, :-1] = np.where(np.isfinite(seg), seg, 0.0)
+    rows_n = np.arange(n)
+
+    def kinematics(t: float) -> tuple[np.ndarray, np.ndarray]:
+        i = (t >= corners_t).sum(axis=1) - 1
+        before = i < 0
+        i = np.maximum(i, 0)
+        slope = np.where(before, 0.0, slopes[rows_n, i])
+        ell = np.where(
+            before, corners_l[:, 0], corners_l[rows_n, i] + slope * (t - corners_t[rows_n, i])
+        )
+        return ell, slope
+
+    def rhs(t: float, y: np.ndarray, d: dict) -> np.ndarray:
+        ell, v = kinematics(t)
+        u = stimulation.excitation(t)
+        return layout.pack(mtu_dynamics(m, model, p, t, u, ell, v, layout.unpack(y), d)[0])
+
+    k, rows = len(layout.names), np.arange(n)
+
+    def jac(t: float, y: np.ndarray, d: dict) -> np.ndarray:
+        f0 = rhs(t, y, d)
+        out = np.zeros((y.size, y.size))
+        for j in range(k):
+            cols = slice(j * n, (j + 1) * n)
+            step = 1e-7 * np.maximum(np.abs(y[cols]), 1e-2)
+            y2 = y.copy()
+            y2[cols] += step
+            df = (rhs(t, y2, d) - f0).reshape(k, n) / step
+            for i in range(k):
+                out[i * n + rows, j * n + rows] = df[i]
+        return out
+
+    def ctx(t: float, y: np.ndarray) -> tuple:
+        x = layout.unpack(y)
+        ell, v = kinematics(t)
+        return context(m, p, t, ell, v, x["activation"], x["fibre_length"]), x
+
+    def switching(t: float, y: np.ndarray, d: dict) -> np.ndarray | None:
+        s, x = ctx(t, y)
+        g = model.switching_functions(m, p, s, x, d)
+        return None if g is None else np.asarray(g).ravel()
+
+    def update(t: float, y: np.ndarray, d: dict):
+        s, x = ctx(t, y)
+        h, d = model.update_discrete(p, s, {kk: vv.copy() for kk, vv in x.items()}, d)
+        return layout.pack(h), d
+
+    a0 = np.full(n, stimulation.baseline)
+    l0 = kinematics(0.0)[0]
+    x0 = {
+        "activation": a0,
+        "fibre_length": static_fibre_length(p, l0, a0),
+        **model.initial_history(n),
+    }
+    tstops = sorted(
+        {float(c) for q in protocols for c in q.corner_times_s}
+        | {stimulation.on_s, stimulation.off_s}
+    )
+    sol = integrate_hybrid(
+        HybridSystem(rhs, switching, update, jac=jac),
+        layout.pack(x0),
+        model.initial_discrete(n),
+        t_eval,
+        tstops,
+        method="LSODA",
+        rtol=rtol,
+        atol=atol,
+    )
+    # Outputs at all output times in one call: every equation is elementwise, so states of
+    # shape (times, n) broadcast against the parameters of shape (n,).
+    t_col = sol.t[:, None]
+    ell = np.array([kinematics(t)[0] for t in sol.t])
+    vel = np.array([kinematics(t)[1] for t in sol.t])
+    u = np.array([stimulation.excitation(t) for t in sol.t])[:, None]
+    x = {name: sol.y[:, i * n : (i + 1) * n] for i, name in enumerate(layout.names)}
+    d = {key: np.array([dd[key] for dd in sol.discrete]) for key in model.discrete_states}
+    _, out, s = mtu_dynamics(m, model, p, t_col, u, ell, vel, x, d)
+    shape = (sol.t.size, n)
+    cols = {
+        "l_mtu_m": ell,
+        "l_fibre_m": x["fibre_length"] * p.l_opt_m,
+        "force_N": out.tendon_force_N,
+        "fe_N": out.fe_N,
+        "fd_N": out.fd_N,
+        "activation": x["activation"],
+        "fibre_velocity_m_per_s": out.fibre_velocity_lopt_per_s * p.l_opt_m,
+    }
+    cols = {key: np.broadcast_to(val, shape) for key, val in cols.items()}
+    return [
+        ErgometerResult(
+            model.name,
+            sol.t,
+            n_rhs=sol.n_rhs,
+            n_events=sol.n_events,
+            **{key: np.array(val[:, i]) for key, val in cols.items()},
+        )
+        for i in range(n)
+    ]
