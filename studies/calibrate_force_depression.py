@@ -17,6 +17,7 @@ FD forms (:data:`FORMS`; ``hill_fd``'s options ``fd_action``, ``fd_transient_tim
 ``fd_saturation``): ``sub`` is the original law (FD = a (c_s W + z) subtracted from the
 contractile force, transient acting during the shortening); ``mult`` depresses the cross-bridge
 force, a f_L f_V (1 - d); ``after`` applies the transient only once the MTU stops shortening;
+``partial`` a fitted fraction of it while shortening and all of it after;
 ``sat`` fits a saturation d / (1 + s d); ``net`` drives the transient by the net work
 (shortening minus lengthening work).
 
@@ -77,16 +78,18 @@ _SUB, _MULT, _DURING, _AFTER = (
     "after_shortening",
 )
 _FORM_TABLE = {
-    "sub": (_SUB, _DURING, "shortening_work", False),
-    "sub_sat": (_SUB, _DURING, "shortening_work", True),
-    "sub_after": (_SUB, _AFTER, "shortening_work", False),
-    "sub_after_sat": (_SUB, _AFTER, "shortening_work", True),
-    "sub_net": (_SUB, _DURING, "net_work", False),
-    "mult": (_MULT, _DURING, "shortening_work", False),
-    "mult_sat": (_MULT, _DURING, "shortening_work", True),
-    "mult_after": (_MULT, _AFTER, "shortening_work", False),
-    "mult_after_sat": (_MULT, _AFTER, "shortening_work", True),
-    "mult_net": (_MULT, _DURING, "net_work", False),
+    "sub": (_SUB, _DURING, "shortening_work", False, False),
+    "sub_sat": (_SUB, _DURING, "shortening_work", True, False),
+    "sub_after": (_SUB, _AFTER, "shortening_work", False, False),
+    "sub_after_sat": (_SUB, _AFTER, "shortening_work", True, False),
+    "sub_partial": (_SUB, _AFTER, "shortening_work", False, True),
+    "sub_net": (_SUB, _DURING, "net_work", False, False),
+    "mult": (_MULT, _DURING, "shortening_work", False, False),
+    "mult_sat": (_MULT, _DURING, "shortening_work", True, False),
+    "mult_after": (_MULT, _AFTER, "shortening_work", False, False),
+    "mult_after_sat": (_MULT, _AFTER, "shortening_work", True, False),
+    "mult_partial": (_MULT, _AFTER, "shortening_work", False, True),
+    "mult_net": (_MULT, _DURING, "net_work", False, False),
 }
 FORMS = {
     name: {
@@ -94,11 +97,13 @@ FORMS = {
         "fd_transient_timing": timing,
         "fd_transient_drive": drive,
         "fit_saturation": sat,
+        "fit_fraction": fraction,
     }
-    for name, (action, timing, drive, sat) in _FORM_TABLE.items()
+    for name, (action, timing, drive, sat, fraction) in _FORM_TABLE.items()
 }
-"""The FD forms compared: hill_fd's form options, and whether ``fd_saturation`` is fitted
-(else 0)."""
+"""The FD forms compared: hill_fd's form options, and whether ``fd_saturation`` and
+``fd_transient_shortening_fraction`` (the ``partial`` forms: that fraction of the transient
+acts while the MTU shortens, all of it after) are fitted (else 0)."""
 
 # Fitted parameter: (start, lower bound, upper bound, scale). The same start for every form
 # and split (Fmax near the measured forces, FD constants of the uncalibrated first guess).
@@ -108,6 +113,7 @@ PARAMETERS = {
     "fd_transient_coefficient": (0.5, 0.0, 50.0, 0.2),
     "fd_transient_time_constant_s": (0.3, 0.02, 5.0, 0.2),
     "fd_saturation": (0.5, 0.0, 100.0, 1.0),
+    "fd_transient_shortening_fraction": (0.5, 0.0, 1.0, 0.2),
 }
 # Relative tolerances of the least-squares fit (cost and step; the digitised forces are good to
 # ~0.1 N in ~35 N, so 1e-6 is far below what the data resolve).
@@ -122,8 +128,12 @@ def form_options(form: str) -> dict[str, object]:
 
 
 def parameter_names(form: str) -> tuple[str, ...]:
-    names = tuple(k for k in PARAMETERS if k != "fd_saturation")
-    return names + (("fd_saturation",) if FORMS[form]["fit_saturation"] else ())
+    optional = {
+        "fd_saturation": "fit_saturation",
+        "fd_transient_shortening_fraction": "fit_fraction",
+    }
+    names = tuple(k for k in PARAMETERS if k not in optional)
+    return names + tuple(k for k, flag in optional.items() if FORMS[form][flag])
 
 
 def load(data_dir: Path) -> dict[str, tuple[LengthProtocol, np.ndarray]]:
@@ -228,10 +238,7 @@ def fit(curves: dict, form: str, names: tuple[str, ...]) -> dict:
         ftol=FIT_TOL,
         xtol=FIT_TOL,
     )
-    constants = {
-        **dict(zip(keys[1:], map(float, sol.x[1:]))),
-        "fd_saturation": float(sol.x[-1]) if "fd_saturation" in keys else 0.0,
-    }
+    constants = {"fd_saturation": 0.0, **dict(zip(keys[1:], map(float, sol.x[1:])))}
     return {
         "fmax_N": float(sol.x[0]),
         "constants": constants,

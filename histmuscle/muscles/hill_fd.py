@@ -24,11 +24,13 @@ Where FD acts (option ``fd_action``):
 When the transient acts (option ``fd_transient_timing``): ``during_shortening`` (g = 1: z
 depresses the force as soon as it builds), or ``after_shortening`` (g = 1 while the MTU is not
 shortening, 0 while it shortens faster than ``velocity_tolerance_lopt_per_s``: z builds with the
-work during the shortening and depresses the force only once the shortening has ended; the MTU
-velocity is an input, so the gate is a discrete state ``fd_shortening`` switched at located
-events, as the phases of ``hill_fd_fe``). What drives it (option ``fd_transient_drive``):
-``shortening_work`` (P_z = dW/dt), or ``net_work`` (P_z = shortening minus lengthening power,
-f_active * (-v_fibre); z may then go negative and enters d as max(z, 0)).
+work during the shortening and depresses the force only once the shortening has ended; with
+``fd_transient_shortening_fraction`` f > 0, f of it acts while shortening, g = f + (1 - f) x
+"not shortening"). The MTU velocity is an input, so the gate is a discrete state
+``fd_shortening`` switched at located events, as the phases of ``hill_fd_fe``. What drives
+it (option ``fd_transient_drive``): ``shortening_work`` (P_z = dW/dt), or ``net_work``
+(P_z = shortening minus lengthening power, f_active * (-v_fibre); z may then go negative and
+enters d as max(z, 0)).
 
 W and z are reset to zero when the activation falls below ``active_threshold`` (deactivation).
 Scaling by the activation ``a`` makes FD act on the active (cross-bridge) force; at full
@@ -67,6 +69,7 @@ FD_CONSTANT_KEYS = (
     "fd_transient_coefficient",
     "fd_transient_time_constant_s",
     "fd_saturation",
+    "fd_transient_shortening_fraction",
 )
 # The original form; used for whatever the calibration file does not state.
 _ORIGINAL_FORM = {k: v[0] for k, v in FD_FORM_CHOICES.items()}
@@ -77,6 +80,7 @@ _UNCALIBRATED = {
     "fd_transient_coefficient": 0.5,
     "fd_transient_time_constant_s": 0.3,
     "fd_saturation": 0.0,
+    "fd_transient_shortening_fraction": 0.0,
 }
 MIN_CROSSBRIDGE_FACTOR = 0.05
 """Lower bound on 1 - d_eff of the multiplicative form (FD removes at most 95 % of the
@@ -114,6 +118,7 @@ class HillFD(MuscleModel):
         "fd_transient_coefficient",
         "fd_transient_time_constant_s",
         "fd_saturation",
+        "fd_transient_shortening_fraction",
         "active_threshold",
         "velocity_tolerance_lopt_per_s",
     )
@@ -127,6 +132,11 @@ class HillFD(MuscleModel):
         if self.options["fd_transient_time_constant_s"] <= 0:
             raise ValueError(
                 f"muscle model {self.name!r}: option fd_transient_time_constant_s must be > 0"
+            )
+        if self.options["fd_transient_shortening_fraction"] > 1.0:
+            raise ValueError(
+                f"muscle model {self.name!r}: option fd_transient_shortening_fraction must be "
+                f"in [0, 1], got {self.options['fd_transient_shortening_fraction']}"
             )
         if self.fd_gate_is_discrete and self.fd_gated:
             self.discrete_states = (*type(self).discrete_states, "fd_shortening")
@@ -156,7 +166,8 @@ class HillFD(MuscleModel):
         if o["fd_transient_drive"] == "net_work":
             z = self.fd_positive(m, z)
         if self.fd_gated:
-            z = self.transient_gate(m, p, s, d) * z
+            f = o["fd_transient_shortening_fraction"]
+            z = (f + (1.0 - f) * self.transient_gate(m, p, s, d)) * z
         level = o["fd_work_coefficient"] * h["fd_work"] + z
         if o["fd_saturation"] > 0.0:
             level = level / (1.0 + o["fd_saturation"] * level)

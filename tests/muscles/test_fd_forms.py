@@ -354,6 +354,39 @@ def test_after_shortening_transient_acts_only_once_shortening_ends(
     )
 
 
+def test_a_fraction_of_the_transient_acts_while_shortening(cat_soleus: MuscleParams) -> None:
+    """``fd_transient_shortening_fraction`` f: while the MTU shortens, f of the transient's
+    depression acts (during the ramp the FD is f times that of the during-shortening timing
+    with the same history, the transient alone); after it, all of it, as at f = 0."""
+    protocol = LengthProtocol.ramps(L_REST + 0.004, [(0.6, 1.0, -0.004)])
+    opts = {**ORIGINAL, "fd_work_coefficient": 0.0, "fd_action": "multiplicative"}
+    stim = Stimulation(0.1, 3.0)
+    runs = {
+        f: run_ergometer(
+            get(
+                "hill_fd",
+                **opts,
+                fd_transient_timing="after_shortening",
+                fd_transient_shortening_fraction=f,
+            ),
+            cat_soleus,
+            protocol,
+            stim,
+            3.0,
+            dt_out_s=2e-3,
+        )
+        for f in (0.0, 0.4, 1.0)
+    }
+    during = run_ergometer(get("hill_fd", **opts), cat_soleus, protocol, stim, 3.0, dt_out_s=2e-3)
+    t = during.time_s
+    ramp = (t > 0.605) & (t < 0.995)
+    np.testing.assert_allclose(runs[1.0].fd_N, during.fd_N, rtol=1e-6, atol=1e-6)
+    assert np.all(runs[0.0].fd_N[ramp] == 0.0)
+    part = runs[0.4].fd_N[ramp]
+    assert 0.25 * during.fd_N[ramp].max() < part.max() < 0.55 * during.fd_N[ramp].max()
+    assert runs[0.4].fd_N[t > 1.0][0] > 1.0
+
+
 def test_after_shortening_gate_in_the_jumper_rows_and_update() -> None:
     """The gate row crosses at MTU velocity -tol while active, is held while inactive, and the
     update sets the gate from the MTU velocity."""
@@ -393,6 +426,7 @@ def test_after_shortening_gate_in_the_jumper_rows_and_update() -> None:
         ("fd_transient_timing", "before"),
         ("fd_transient_drive", "power"),
         ("fd_saturation", -0.5),
+        ("fd_transient_shortening_fraction", 1.5),
         ("velocity_tolerance_lopt_per_s", -1.0),
     ],
 )
