@@ -366,22 +366,26 @@ class CollocationModel:
         return self._implicit
 
     def history_force_function(self) -> ca.Function:
-        """``(q, x) -> (fe_N, fd_N)``: the plugin's FE and FD forces (N, per MTU; zero for
-        plugins without history), as :func:`mtu_dynamics` reports them."""
-        from histmuscle.muscles.base import context
+        """``(q, v, x, vm) -> (fe_N, fd_N)``: the plugin's FE and its whole FD (N, per MTU;
+        zero for plugins without history) at the fibre velocities ``vm`` (vmax l_opt / s), as
+        :func:`mtu_dynamics` reports them."""
+        from histmuscle.muscles.base import context, depression_force
 
         m = casadi_namespace()
-        q, x = ca.SX.sym("q", self.nq), ca.SX.sym("x", self.nx)
         n = self.n_mtu
-        L, _ = self._path_kinematics(q)
+        q, v = ca.SX.sym("q", self.nq), ca.SX.sym("v", self.nv)
+        x, vm = ca.SX.sym("x", self.nx), ca.SX.sym("vm", n)
+        L, R = self._path_kinematics(q)
         states = {k: x[i * n:(i + 1) * n] for i, k in enumerate(self.layout.names)}
-        s = context(m, self.params, 0.0, L, ca.SX.zeros(n), states["activation"],
+        s = context(m, self.params, 0.0, L, -ca.mtimes(R, v), states["activation"],
                     states["fibre_length"])
-        fe, fd = self.plugin.history_forces(m, self.params, s, states, {})
+        s.fibre_velocity = vm * m.const(self.params.vmax_lopt_per_s)
+        fe, _ = self.plugin.history_forces(m, self.params, s, states, {})
+        fd = depression_force(m, self.plugin, self.params, s, states, {}, vm)
         fmax = m.const(self.params.fmax_N)
-        return ca.Function("history_forces", [q, x],
+        return ca.Function("history_forces", [q, v, x, vm],
                            [ca.SX(fe) * fmax * ca.SX.ones(n), ca.SX(fd) * fmax * ca.SX.ones(n)],
-                           ["q", "x"], ["fe_N", "fd_N"])
+                           ["q", "v", "x", "vm"], ["fe_N", "fd_N"])
 
     def com_function(self) -> ca.Function:
         """``(q, v) -> (com (3,), vcom (3,))``."""

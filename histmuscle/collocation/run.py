@@ -136,11 +136,13 @@ still hold to 1e-6 (on the 50-node radau2 jump this stop came after 286 iteratio
 a crawl past 300 in the first stage alone)."""
 
 
-def collocation_plugin(muscle_model: str, smoothing_scale: float | None = None) -> MuscleModel:
-    """The plugin ``muscle_model`` as the collocation uses it: a smooth plugin (one with
-    :meth:`scaled` widths) at ``smoothing_scale`` (default :data:`SMOOTHING_SCALE`) times its
-    default widths; ValueError if a scale other than 1 is asked of a plugin without widths."""
-    plugin = registry.get(muscle_model)
+def collocation_plugin(muscle_model: str, smoothing_scale: float | None = None,
+                       options: dict[str, Any] | None = None) -> MuscleModel:
+    """The plugin ``muscle_model`` (with ``options``) as the collocation uses it: a smooth
+    plugin (one with :meth:`scaled` widths) at ``smoothing_scale`` (default
+    :data:`SMOOTHING_SCALE`) times its default widths; ValueError if a scale other than 1 is
+    asked of a plugin without widths."""
+    plugin = registry.get(muscle_model, **(options or {}))
     if not hasattr(plugin, "scaled"):
         if smoothing_scale not in (None, 1.0):
             raise ValueError(f"smoothing_scale: muscle model {muscle_model!r} has no "
@@ -383,14 +385,15 @@ measurable, `bench/README.md`, session 9)."""
 _GUESS_KEYS = ("q", "v", "a", "x", "u", "vm", "grf", "com_y")
 
 
-def interpolated_solution(path: Path, n_points: int, tau: np.ndarray | None = None
-                          ) -> dict[str, Any]:
+def interpolated_solution(path: Path, n_points: int, tau: np.ndarray | None = None,
+                          rows: int | None = None) -> dict[str, Any]:
     """A guess at ``n_points`` times (normalised ``tau``, default uniform) from a saved
     solution (:data:`SOLUTION_FILE`): every node array linearly interpolated in normalised
     time, the same stance duration ``T``. Not feasible on the new mesh, but close to its
-    optimum (mesh refinement)."""
+    optimum (mesh refinement). ``rows``: keep only the first rows of the muscle states."""
     with np.load(path) as z:
         arrays = {k: np.atleast_2d(z[k]) for k in _GUESS_KEYS}
+        arrays["x"] = arrays["x"][:rows]
         T = float(z["T"])
         n_old = arrays["q"].shape[1]
         s_old = z["tau"] if "tau" in z else np.linspace(0.0, 1.0, n_old)
@@ -457,13 +460,36 @@ def _posture_args(run_dir: str | Path | None) -> dict[str, float]:
     return {}
 
 
-def _is_solution(cm: CollocationModel, run_dir: str | Path | None) -> bool:
-    """True if ``run_dir`` holds a collocation solution of this plugin's state layout."""
+def _solution_rows(run_dir: str | Path | None) -> int | None:
+    """Muscle-state rows of the collocation solution in ``run_dir`` (None: there is none)."""
     path = None if run_dir is None else Path(run_dir) / SOLUTION_FILE
     if path is None or not path.is_file():
-        return False
+        return None
     with np.load(path) as z:
-        return int(np.atleast_2d(z["x"]).shape[0]) == cm.full.layout.size
+        return int(np.atleast_2d(z["x"]).shape[0])
+
+
+def _is_solution(cm: CollocationModel, run_dir: str | Path | None) -> bool:
+    """True if ``run_dir`` holds a collocation solution of this plugin's state layout."""
+    return _solution_rows(run_dir) == cm.full.layout.size
+
+
+def _kinematic_guess(cm: CollocationModel, path: Path, n_points: int, tau: np.ndarray,
+                     T: float) -> dict[str, Any]:
+    """A guess from another plugin's solution (e.g. ``hill`` for ``hill_fd_fe_smooth``): its
+    motion, GRF, excitations, activations and fibre lengths and velocities interpolated to
+    this mesh over a stance of ``T`` s, the history states at their initial values. Its
+    fibre force balances do not hold (no history force in the solution); its kinematics are
+    the solution's, which a guess integrated from the excitations with history effects
+    loses (the quick control's excitations with ``hill_fd_fe_smooth`` do not jump)."""
+    guess = interpolated_solution(path, n_points, tau, rows=2 * cm.full.n_mtu)
+    n = cm.full.n_mtu
+    x = np.zeros((cm.full.layout.size, n_points))
+    x[:2 * n] = guess["x"]  # activation, fibre length: every layout starts with them
+    for i, name in enumerate(cm.full.layout.names[2:], start=2):
+        x[i * n:(i + 1) * n] = cm.plugin.initial_history(n)[name][:, None]
+    guess["x"], guess["T"] = x, np.array([T])
+    return guess
 
 
 def _takeoff_stance(cm: CollocationModel, excitations: Any, T: float, posture: Any,
@@ -527,6 +553,13 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
         guess["u"] = mesh.hold(guess["u"])  # as the NLP ties them (its muscle schemes)
         info["warm_start"] = f"solution in {warm_start_dir}, interpolated to {nodes} nodes"
         return guess, info
+    if ref is not None and _solution_rows(warm_start_dir) is not None:
+        # tracking from another plugin's solution: its motion, not its excitations' replay
+        guess = cm.reduce_guess(_kinematic_guess(cm, Path(warm_start_dir) / SOLUTION_FILE, P,
+                                                 mesh.tau, ref["T"]))
+        guess["u"] = mesh.hold(guess["u"])
+        info["warm_start"] = f"motion of the solution in {warm_start_dir}"
+        return guess, info
     # excitations(t_end): the group excitations at the mesh points of a stance of t_end s
     if warm_start_dir is not None:  # another plugin's solution, or a simulation
         prev = reference_from_dir(warm_start_dir, cm, P, mesh.tau, mesh.control_tau)
@@ -584,7 +617,8 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
                      track_target: GrfTarget | None = None, target_onset_s: float = 0.1,
                      max_excitation: float = 1.0, effort_weight: float | None = None,
                      trunk_pitch_bounds_rad: tuple[float, float] | None = None,
-                     objective: str = "flight_height") -> dict:
+                     objective: str = "flight_height",
+                     muscle_options: dict[str, Any] | None = None) -> dict:
     """Solve the predictive countermovement jump (or track ``track_dir``); write ``out_dir``.
 
     ``warm_start_out``: if given, the warm-start forward simulation is written there (the
@@ -648,7 +682,8 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     :func:`~histmuscle.collocation.problem.build_jump`); ``trunk_pitch_bounds_rad``: see
     there (default: :data:`TARGET_TRUNK_PITCH_BOUNDS_RAD` with ``track_target``, else free).
     ``objective``: of the predictive problem, ``com_apex_rise`` or ``flight_height`` (see
-    :func:`~histmuscle.collocation.problem.build_jump`).
+    :func:`~histmuscle.collocation.problem.build_jump`). ``muscle_options``: the plugin's
+    options (e.g. a scaled force depression).
 
     With ``replay_solution`` the forward replay is also written as a run folder,
     ``out_dir/replay`` (the files of ``histmuscle simulate``), integrated past the stance to
@@ -681,7 +716,7 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     (out / "posture.json").write_text(json.dumps(posture_args, indent=1) + "\n")
     t0 = time.perf_counter()
     if cm is None:
-        plugin = collocation_plugin(muscle_model, smoothing_scale)
+        plugin = collocation_plugin(muscle_model, smoothing_scale, muscle_options)
         cm = CollocationModel(plugin, paths=default_paths(plugin))
         if symmetric:
             cm = SymmetricCollocationModel(cm)
@@ -706,7 +741,7 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
                 hessian_shift=hessian_shift, track_target=track_target,
                 target_onset_s=target_onset_s, max_excitation=max_excitation,
                 effort_weight=effort_weight, trunk_pitch_bounds_rad=trunk_pitch_bounds_rad,
-                objective=objective)
+                objective=objective, muscle_options=muscle_options)
         warm_start_dir, continuation = fo, None
     mesh = mesh_of(nodes, scheme)
     if track_target is not None:
@@ -759,7 +794,7 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         info["continuation"] = log
     height, C, VC, F, GRF = (np.array(z) for z in nlp.info["outputs"](sol.stats["w_opt"]))
     FE, FD = (np.array(z) for z in cm.history_force_function().map(mesh.n_points)(
-        sol.q.T, sol.x.T))
+        sol.q.T, sol.v.T, sol.x.T, sol.vm.T))
     weight = cm.mass_kg * G
     summary: dict[str, Any] = {
         "muscle_model": muscle_model,

@@ -145,7 +145,7 @@ def test_a_falling_optimiser_candidate_is_within_a_millimetre_of_a_tight_run():
     """A CMA-ES-like candidate around the embedded control jump (seed 4; it stumbles, with
     fibres at vmax and at their length bound) on sundials at its default tolerance against
     cvodes at rtol 1e-7: within 1 mm of COM (at rtol 1e-4 it was 23 mm off)."""
-    control = DATA_DIR / "cmj_control"
+    control = DATA_DIR / "cmj_max_height"
     x0 = encode(json.loads((control / "best_posture.json").read_text()),
                 ExcitationPattern.from_json(control / "best_excitations.json"))
     lo, hi = BOUNDS
