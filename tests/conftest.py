@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
-import pytest
-from hypothesis import settings
+import os
 
-from histmuscle.muscles.params import MuscleParams
+# One BLAS thread, as the CLI and the studies use, set before numpy loads: with several
+# threads the summation order of a product changes with the split and results differ in the
+# last bits (a symmetric jump's legs then drift apart by 1e-9 rad).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import pytest  # noqa: E402
+from hypothesis import settings  # noqa: E402
+
+from histmuscle.muscles.params import MuscleParams  # noqa: E402
 
 # Property-based tests draw the same examples on every run (reproducible CI; a fresh clone
 # has no example database to replay a past failure from).
