@@ -40,6 +40,7 @@ from histmuscle.model.excitations import ExcitationPattern  # noqa: E402
 from histmuscle.model.posture import standing_posture  # noqa: E402
 from histmuscle.muscles.base import MuscleModel  # noqa: E402
 from histmuscle.muscles.registry import get, get_class  # noqa: E402
+from histmuscle.simulate.compiled import compiled_jumper  # noqa: E402
 from histmuscle.simulate.jumper import DEFAULT_EXCITATIONS, Jumper, simulate  # noqa: E402
 
 _JUMPERS: dict[str, Jumper] = {}
@@ -160,7 +161,7 @@ def per_call_table(plugins: list[str], jit_plugins: tuple[str, ...], calls: int 
     for plugin in plugins:
         for jit in (False, True) if plugin in jit_plugins else (False,):
             j = jumper(plugin)
-            c = j.compiled(jit=jit)
+            c = compiled_jumper(j, jit=jit)
             y0, d0 = j.initial_state(posture.q)
             p = c.parameters(d0, j.pattern)
             roots = c.roots_function(2)
@@ -227,7 +228,7 @@ def main() -> None:
     rows, builds = [], []
     for plugin in plugins:
         t0 = time.perf_counter()
-        c = jumper(plugin).compiled()
+        c = compiled_jumper(jumper(plugin))
         c.integrator(args.ref_rtol, 0.1 * args.ref_rtol)
         c.integrator(1e-4, 1e-5)
         builds.append((plugin, c.build_time_s, time.perf_counter() - t0))
@@ -239,7 +240,7 @@ def main() -> None:
             base, jit = engine.removesuffix("+jit"), engine.endswith("+jit")
             if jit:  # compile outside the timing
                 t1 = time.perf_counter()
-                c = jumper(plugin).compiled(jit=True)
+                c = compiled_jumper(jumper(plugin), jit=True)
                 c.integrator(1e-4, 1e-5)
                 c.jacobian_function()
                 builds.append((f"{plugin} (jit)", 0.0, time.perf_counter() - t1))

@@ -163,7 +163,7 @@ def cmd_collocate(args: argparse.Namespace) -> int:
 
 
 def cmd_moment_arms(args: argparse.Namespace) -> int:
-    from histmuscle.model.moment_arm_curves import moment_arms_to_dir
+    from histmuscle.peers.moment_arm_report import moment_arms_to_dir
 
     summary = moment_arms_to_dir(args.out, args.osim)
     for k, v in summary.items():

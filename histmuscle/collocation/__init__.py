@@ -1,8 +1,8 @@
 """Direct-collocation building blocks (CasADi) on the very same model as the forward simulator.
 
-* :mod:`histmuscle.collocation.symbolic_body`: a symbolic planar multibody generated from the
-  ``pin.Model`` (kinematics, centre of mass, inverse dynamics, mass matrix, contact, the
-  exact MTU path lengths).
+The symbolic body it builds on (CasADi dynamics generated from the ``pin.Model``) is
+:mod:`histmuscle.model.symbolic_body`, shared with the compiled forward engine.
+
 * :mod:`histmuscle.collocation.path_surrogates`: polynomial MTU-length surrogates with
   analytic moment arms (an optional, less accurate path model), evaluated with numpy or
   CasADi through the math namespace.
@@ -13,4 +13,4 @@ the submodules import it when they are used.
 
 from __future__ import annotations
 
-__all__ = ["symbolic_body", "path_surrogates"]
+__all__ = ["path_surrogates"]

@@ -2,7 +2,7 @@
 
 An alternative path model for the collocation (``CollocationModel(paths="surrogate")``; the
 default is the exact paths of :mod:`histmuscle.model.paths` written symbolically,
-:meth:`~histmuscle.collocation.symbolic_body.SymbolicBody.mtu_lengths`: their fit errors,
+:meth:`~histmuscle.model.symbolic_body.SymbolicBody.mtu_lengths`: their fit errors,
 0.5 % of the moment arms, grow in the unstable stance to centimetres of replay error, see
 :data:`histmuscle.collocation.problem.PATH_MODELS`). Here
 each MTU length ``L(q)`` (m) is replaced by a polynomial of total degree ``d`` in the scaled

@@ -63,13 +63,13 @@ import numpy as np
 
 from histmuscle.collocation.mesh import Mesh, local_scheme, scheme_degree
 from histmuscle.collocation.path_surrogates import PathSurrogates, fit_path_surrogates
-from histmuscle.collocation.symbolic_body import SymbolicBody
 from histmuscle.maths import casadi_namespace
 from histmuscle.model.body import Body, load_body
 from histmuscle.model.contact import ContactModel, ContactParams, ContactPointTable
 from histmuscle.model.excitations import GROUPS
 from histmuscle.model.paths import MusclePaths, MuscleTable, load_muscle_table
 from histmuscle.model.posture import JointPassive
+from histmuscle.model.symbolic_body import SymbolicBody
 from histmuscle.muscles import registry
 from histmuscle.muscles.base import MuscleModel, mtu_dynamics
 from histmuscle.muscles.params import MuscleParams

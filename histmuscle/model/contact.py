@@ -22,7 +22,7 @@ x-y). For an element at world position ``p`` moving with velocity ``v``:
 The per-element law (ramps, damping, friction) is :func:`element_forces` (with
 :func:`normal_force`, :func:`friction_force`, :func:`smooth_ramp_m`), written against the
 math namespace ``m`` of :mod:`histmuscle.maths`: the numpy code below calls it with ``NUMPY``
-and the direct-collocation model (:mod:`histmuscle.collocation.symbolic_body`) with
+and the direct-collocation model (:mod:`histmuscle.model.symbolic_body`) with
 ``casadi_namespace()``, so both solvers share one source of truth.
 
 Usage inside an ODE right-hand side (set-up once, everything vectorised over the elements,

@@ -1,4 +1,4 @@
-"""Moment-arm curves of the jumper's muscle groups, and their comparison with OpenSim.
+"""Moment-arm curves of the jumper's muscle groups, and their RMS difference from OpenSim's.
 
 For every muscle group and every joint of one leg that the group crosses (hip, knee, ankle,
 midfoot, toe), :func:`moment_arm_curves` sweeps that joint over its range (the URDF limits
@@ -10,18 +10,16 @@ Signs follow gait2392 (and :func:`histmuscle.model.paths.moment_arms`): r > 0 me
 drives the coordinate in its positive direction, i.e. hip flexor (r_hip > 0), knee extensor
 (r_knee > 0, because knee flexion is negative), ankle dorsiflexor (r_ankle > 0).
 
-:func:`moment_arms_to_dir` writes the curves (CSV + figure) and, given gait2392's ``.osim``,
-OpenSim's curves for the same MTUs/angles (scaled by the jumper's length ratio, see
-:mod:`histmuscle.io.opensim_moment_arms`) and their RMS differences.
+:mod:`histmuscle.peers.opensim_moment_arms` computes OpenSim's curves for the same
+MTUs/angles; :mod:`histmuscle.peers.moment_arm_report` writes both (CSV + figure) and their
+RMS differences.
 """
 
 from __future__ import annotations
 
-import csv
 from collections import defaultdict
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import asdict, dataclass
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -30,27 +28,17 @@ from histmuscle.model.paths import MusclePaths, moment_arms
 
 __all__ = [
     "JOINTS",
-    "CSV_COLUMNS",
-    "RMS_COLUMNS",
     "MEAN",
     "MomentArmRow",
     "RmsRow",
+    "curves_by_key",
     "moment_arm_curves",
-    "opensim_curves",
-    "write_moment_arm_csv",
-    "read_moment_arm_csv",
-    "write_rms_csv",
-    "plot_moment_arms",
     "rms_differences",
-    "moment_arms_to_dir",
 ]
 
 JOINTS = ("hip", "knee", "ankle", "midfoot", "toe")
 """Joints of a leg (coordinate = joint + ``_r``/``_l``), proximal to distal."""
 
-CSV_COLUMNS = ("group", "mtu", "coordinate", "angle_rad", "moment_arm_m", "source")
-RMS_COLUMNS = ("group", "mtu", "coordinate", "n_points", "rms_diff_m", "peak_abs_opensim_m",
-               "rms_diff_rel_peak")
 MEAN = "mean"
 """``mtu`` label of a group-mean row."""
 
@@ -167,8 +155,8 @@ def moment_arm_curves(
     return rows
 
 
-def _curves(rows: Iterable[MomentArmRow]) -> dict[tuple[str, str, str, str],
-                                                   tuple[np.ndarray, np.ndarray]]:
+def curves_by_key(rows: Iterable[MomentArmRow]
+                  ) -> dict[tuple[str, str, str, str], tuple[np.ndarray, np.ndarray]]:
     """(source, group, mtu, coordinate) -> (angles, moment arms), sorted by angle."""
     acc: dict[tuple[str, str, str, str], list[tuple[float, float]]] = defaultdict(list)
     for r in rows:
@@ -180,112 +168,13 @@ def _curves(rows: Iterable[MomentArmRow]) -> dict[tuple[str, str, str, str],
     return out
 
 
-def opensim_curves(
-    rows: Sequence[MomentArmRow],
-    osim_path: str | Path,
-    table_file: str | Path | None = None,
-    length_scale: float | None = None,
-) -> list[MomentArmRow]:
-    """OpenSim's curves for the histmuscle MTU curves in ``rows`` (same angles), plus means.
-
-    MTU -> gait2392 muscle from the muscle table's ``source`` column (see
-    :func:`histmuscle.io.opensim_moment_arms.opensim_muscle_name`); coordinates without a
-    gait2392 counterpart (midfoot) are skipped. OpenSim moment arms are multiplied by
-    ``length_scale`` (default: the ``lengths x`` header of ``table_file``, the jumper's 0.9),
-    m. Group means are over the same MTUs as the histmuscle means.
-    """
-    from histmuscle.io.opensim_moment_arms import (
-        OpenSimRequest,
-        length_scale_from_table_file,
-        opensim_coordinate_name,
-        opensim_moment_arms,
-        opensim_muscle_name,
-    )
-    from histmuscle.model.paths import load_muscle_table
-
-    table = load_muscle_table(table_file) if table_file is not None else load_muscle_table()
-    if length_scale is None:
-        length_scale = length_scale_from_table_file(table_file)
-    source_of = dict(zip(table.names, table.sources or [""] * table.n))
-    reqs = []
-    for (src, g, mtu, coord), (angles, _) in _curves(rows).items():
-        osim_coord = opensim_coordinate_name(coord)
-        if src != "histmuscle" or mtu == MEAN or osim_coord is None:
-            continue
-        reqs.append(OpenSimRequest(opensim_muscle_name(mtu, source_of.get(mtu, "")),
-                                   osim_coord, tuple(angles.tolist()), g, mtu, coord))
-    out = opensim_moment_arms(osim_path, reqs, length_scale=length_scale)
-    per_mtu = _curves(out)
-    means: dict[tuple[str, str], list[np.ndarray]] = defaultdict(list)
-    angles_of: dict[tuple[str, str], np.ndarray] = {}
-    for (_, g, _, coord), (angles, r) in per_mtu.items():
-        means[(g, coord)].append(r)
-        angles_of[(g, coord)] = angles
-    for (g, coord), curves in means.items():
-        mean = np.mean(curves, axis=0)
-        out.extend(MomentArmRow(g, MEAN, coord, float(a), float(v), "opensim")
-                   for a, v in zip(angles_of[(g, coord)], mean))
-    return out
-
-
-# ------------------------------------------------------------------------------------------
-# Files
-# ------------------------------------------------------------------------------------------
-
-
-def write_moment_arm_csv(rows: Iterable[MomentArmRow], path: str | Path) -> Path:
-    """Write ``rows`` with columns :data:`CSV_COLUMNS` (angle rad, moment arm m)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(CSV_COLUMNS)
-        for r in rows:
-            w.writerow([r.group, r.mtu, r.coordinate, f"{r.angle_rad:.10g}",
-                        f"{r.moment_arm_m:.10g}", r.source])
-    return path
-
-
-def read_moment_arm_csv(path: str | Path) -> list[MomentArmRow]:
-    """Rows written by :func:`write_moment_arm_csv`."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"moment-arm CSV not found: {path}")
-    with path.open(newline="") as fh:
-        reader = csv.DictReader(fh)
-        if tuple(reader.fieldnames or ()) != CSV_COLUMNS:
-            raise ValueError(f"{path}: expected columns {CSV_COLUMNS}, got {reader.fieldnames}")
-        return [MomentArmRow(d["group"], d["mtu"], d["coordinate"], float(d["angle_rad"]),
-                             float(d["moment_arm_m"]), d["source"]) for d in reader]
-
-
-def write_rms_csv(rows: Iterable[RmsRow], path: str | Path) -> Path:
-    """Write :func:`rms_differences` rows with columns :data:`RMS_COLUMNS`."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=RMS_COLUMNS)
-        w.writeheader()
-        for r in rows:
-            d = asdict(r)
-            for k in ("rms_diff_m", "peak_abs_opensim_m", "rms_diff_rel_peak"):
-                d[k] = f"{d[k]:.6g}"
-            w.writerow(d)
-    return path
-
-
-# ------------------------------------------------------------------------------------------
-# Comparison and figure
-# ------------------------------------------------------------------------------------------
-
-
 def rms_differences(rows: Iterable[MomentArmRow]) -> list[RmsRow]:
     """RMS difference histmuscle - OpenSim of every curve present in both sources.
 
     Points are paired by angle (to 1e-9 rad); ``rms_diff_rel_peak`` = RMS / max |OpenSim|
     (NaN if that peak is 0). Order: that of the histmuscle curves.
     """
-    curves = _curves(rows)
+    curves = curves_by_key(rows)
     out: list[RmsRow] = []
     for (src, g, mtu, coord), (a_h, r_h) in curves.items():
         if src != "histmuscle" or ("opensim", g, mtu, coord) not in curves:
@@ -301,87 +190,3 @@ def rms_differences(rows: Iterable[MomentArmRow]) -> list[RmsRow]:
         out.append(RmsRow(g, mtu, coord, int(ok.sum()), rms, peak,
                           rms / peak if peak > 0 else float("nan")))
     return out
-
-
-def plot_moment_arms(rows: Sequence[MomentArmRow], path: str | Path, ncols: int = 6) -> Path:
-    """Grid of panels, one per (group, coordinate): moment arm (cm) vs angle (deg).
-
-    One colour per MTU, the group mean in black; histmuscle solid, OpenSim dashed.
-    Saved to ``path`` (format from the suffix, e.g. .png).
-    """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    curves = _curves(rows)
-    panels = list(dict.fromkeys((g, c) for (_, g, _, c) in curves))
-    if not panels:
-        raise ValueError("no moment-arm rows to plot")
-    ncols = max(1, min(ncols, len(panels)))
-    nrows = -(-len(panels) // ncols)
-    fig = Figure(figsize=(2.8 * ncols, 2.3 * nrows), constrained_layout=True)
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(nrows, ncols, squeeze=False)
-    colours = [f"C{k}" for k in range(10)]
-    for ax, (g, c) in zip(axes.flat, panels):
-        mtus = list(dict.fromkeys(m for (_, gg, m, cc) in curves if gg == g and cc == c))
-        for k, m in enumerate(mtus):
-            col, lw = ("k", 1.8) if m == MEAN else (colours[k % 10], 1.0)
-            for src, ls in (("histmuscle", "-"), ("opensim", "--")):
-                key = (src, g, m, c)
-                if key in curves:
-                    a, r = curves[key]
-                    label = m if src == "histmuscle" else None
-                    ax.plot(np.degrees(a), 100.0 * r, ls, color=col, lw=lw, label=label)
-        ax.axhline(0.0, color="0.7", lw=0.5)
-        ax.set_title(f"{g}: {c}", fontsize=9)
-        ax.set_xlabel("angle (deg)", fontsize=8)
-        ax.set_ylabel("moment arm (cm)", fontsize=8)
-        ax.tick_params(labelsize=7)
-        ax.legend(fontsize=6, frameon=False)
-    for ax in list(axes.flat)[len(panels):]:
-        ax.set_visible(False)
-    fig.suptitle("Moment arms r = -dL/dq (solid: histmuscle, dashed: OpenSim gait2392 x "
-                 "length scale)", fontsize=10)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    return path
-
-
-def moment_arms_to_dir(out_dir: str | Path, osim_path: str | Path | None = None,
-                       n_points: int = 41) -> dict:
-    """Write ``moment_arms.csv`` and ``moment_arms.png`` to ``out_dir`` (right leg), and with
-    an ``.osim`` file also OpenSim's curves (in the same CSV) and ``moment_arms_rms.csv``.
-
-    Returns a summary: ``files`` (name -> path), ``n_rows``, ``curves`` (list of
-    group/coordinate), and with OpenSim ``rms_mean_m`` (group/coordinate -> RMS of the group
-    mean curve, m) and ``max_rms_mean_m``. A missing/non-.osim file raises before anything is
-    computed.
-    """
-    from histmuscle.model.body import load_body
-    from histmuscle.model.paths import load_muscle_table
-
-    if osim_path is not None:
-        from histmuscle.io.opensim_moment_arms import check_osim_file
-
-        check_osim_file(osim_path)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    body = load_body()
-    paths = MusclePaths(body, load_muscle_table())
-    rows = moment_arm_curves(body, paths, n_points=n_points)
-    summary: dict = {"files": {}, "curves": sorted({f"{r.group}/{r.coordinate}" for r in rows})}
-    rms: list[RmsRow] = []
-    if osim_path is not None:
-        rows = rows + opensim_curves(rows, osim_path)
-        rms = rms_differences(rows)
-        summary["files"]["moment_arms_rms.csv"] = str(write_rms_csv(
-            rms, out / "moment_arms_rms.csv"))
-        means = {f"{r.group}/{r.coordinate}": r.rms_diff_m for r in rms if r.mtu == MEAN}
-        summary["rms_mean_m"] = means
-        summary["max_rms_mean_m"] = max(means.values()) if means else float("nan")
-    summary["files"]["moment_arms.csv"] = str(write_moment_arm_csv(rows, out / "moment_arms.csv"))
-    summary["files"]["moment_arms.png"] = str(plot_moment_arms(rows, out / "moment_arms.png"))
-    summary["n_rows"] = len(rows)
-    summary["osim"] = None if osim_path is None else str(osim_path)
-    return summary

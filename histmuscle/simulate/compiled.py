@@ -1,12 +1,12 @@
 """The jumper's right-hand side compiled into one CasADi graph, integrated by SUNDIALS CVODES.
 
-Why: the Pinocchio/numpy right-hand side of :class:`~histmuscle.simulate.jumper.Jumper` costs
+Why: the Pinocchio/numpy right-hand side of :class:`~histmuscle.simulate.reference.Jumper` costs
 ~0.35 ms per call in Python overhead and scipy's BDF adds its own per-step overhead, which
 caps the jumper at ~0.3x real time (REFERENCE section 7: "an implicit integrator in compiled
 code with an analytic sparse Jacobian is the route past ~4x"). Here the same model is
 written once more *as a graph*, not as a second copy of any number or equation:
 
-* skeleton: :class:`~histmuscle.collocation.symbolic_body.SymbolicBody`, generated from the
+* skeleton: :class:`~histmuscle.model.symbolic_body.SymbolicBody`, generated from the
   ``pin.Model`` (tested against Pinocchio to round-off); accelerations by a sparse symbolic
   solve of ``M(q) a = tau - h(q, v)``;
 * MTU paths: :meth:`SymbolicBody.mtu_lengths` (the exact path points of
@@ -50,15 +50,15 @@ import casadi as ca
 import numpy as np
 from scipy import sparse
 
-from histmuscle.collocation.symbolic_body import SymbolicBody
 from histmuscle.jit import jit_cached, jit_function
 from histmuscle.maths import NUMPY, casadi_namespace
 from histmuscle.model.contact import pressure_moment_and_centre
 from histmuscle.model.excitations import MAX_BURSTS, ExcitationPattern
+from histmuscle.model.symbolic_body import SymbolicBody
 from histmuscle.muscles.base import context, mtu_dynamics
-from histmuscle.simulate.jumper import watched_event_values
+from histmuscle.simulate.reference import Jumper, watched_event_values
 
-__all__ = ["CompiledJumper", "CvodesStepper"]
+__all__ = ["CompiledJumper", "CvodesStepper", "compiled_jumper"]
 
 _TWO_PI = 2.0 * np.pi
 
@@ -155,7 +155,7 @@ class CompiledJumper:
             :meth:`switching`; checked against their numpy evaluation when built).
     """
 
-    def __init__(self, jumper: Any, chunk_intervals: int = 32, jit: bool = False) -> None:
+    def __init__(self, jumper: Jumper, chunk_intervals: int = 32, jit: bool = False) -> None:
         if not jumper.compilable:
             raise ValueError("the compiled engine needs an ExcitationPattern (burst "
                              "parameters, not an excitation callable) and the full jumper "
@@ -190,7 +190,7 @@ class CompiledJumper:
         u_groups = [ca.sum1(contrib[g * MAX_BURSTS:(g + 1) * MAX_BURSTS])
                     for g in range(self._n_groups)]
         u_groups = [ca.fmin(ca.fmax(ug, umin), umax) for ug in u_groups]
-        u = ca.vertcat(*[u_groups[int(i)] for i in jumper._pattern_columns])
+        u = ca.vertcat(*[u_groups[int(i)] for i in jumper.pattern_columns])
         # paths, muscles, forces
         L = sb.mtu_lengths(jumper.paths)
         Ld = ca.jtimes(L, q, v)
@@ -228,7 +228,7 @@ class CompiledJumper:
         s_, t_start, h_len = ca.SX.sym("s"), ca.SX.sym("t0"), ca.SX.sym("h")
         self._dae = {"t": s_, "x": y, "p": ca.vertcat(t_start, h_len, p),
                      "ode": h_len * ca.substitute(ydot, t, t_start + s_ * h_len)}
-        self._n_groups_layout = (self._n_groups, tuple(int(i) for i in jumper._pattern_columns))
+        self._n_groups_layout = (self._n_groups, tuple(int(i) for i in jumper.pattern_columns))
         self.K = int(chunk_intervals)
         self._integrators: dict[tuple[float, float], ca.Function] = {}
         self.stats: dict[str, float] = {}  # SUNDIALS counters summed over chunks
@@ -324,7 +324,7 @@ class CompiledJumper:
                        ) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
         """``(t, y, p) -> rows``: the plugin's switching functions (as :meth:`switching`) and
         then the first ``n_watched`` of take-off, apex and collapse below ``collapse_below_m``
-        (:func:`~histmuscle.simulate.jumper.watched_event_values`, the rows of
+        (:func:`~histmuscle.simulate.reference.watched_event_values`, the rows of
         :meth:`Jumper.events`), in one graph call without caches: the sundials engine's
         CVODES evaluates every row at each step end and root-finding iterate, rarely twice
         for one state.
@@ -389,6 +389,15 @@ class CompiledJumper:
             g = self._switch_fast(t, y, dv)[0]
             self._remember(self._sw_cache, key, g)
         return g
+
+    def discrete_switching(self, t: float, y: np.ndarray, d: dict[str, np.ndarray]
+                           ) -> np.ndarray | None:
+        """:meth:`Jumper.switching` on this graph: from the graph where it has the switching
+        functions (:meth:`switching`), else the plugin's numpy code on the graph's MTU
+        kinematics (:meth:`probe`)."""
+        if self.has_switching:
+            return self.switching(t, y, d)
+        return self.jumper.switching(t, y, d, probe=self.probe)
 
     def _remember(self, cache: dict, key: bytes, value: Any) -> None:
         """Bounded caches: the event logic revisits the states of the current chunk only."""
@@ -469,6 +478,18 @@ class CompiledJumper:
         grid = float(min(grid_s, max_step_s))
         return partial(CvodesStepper, compiled=self, max_chunk_s=self.K * grid,
                        min_chunk_s=self.K * min(min_grid_s, grid))
+
+
+def compiled_jumper(jumper: Jumper, jit: bool | None = None) -> CompiledJumper:
+    """The :class:`CompiledJumper` of ``jumper``, built on first use and kept in
+    ``jumper.engines``; rebuilt when ``jumper``'s excitation pattern has another group layout
+    than the graph's, or when ``jit`` True/False differs from how it was built."""
+    c = jumper.engines.get("compiled")
+    if not isinstance(c, CompiledJumper) or (jit is not None and c.jit != jit) or (
+            jumper.pattern is not None
+            and not c.accepts_layout(len(jumper.pattern.groups), jumper.pattern_columns)):
+        c = jumper.engines["compiled"] = CompiledJumper(jumper, jit=bool(jit))
+    return c
 
 
 class CvodesStepper:

@@ -17,7 +17,7 @@ from histmuscle.io.force_plate import flight_height_m
 if TYPE_CHECKING:  # pragma: no cover
     from histmuscle.simulate.compiled import CompiledJumper
     from histmuscle.simulate.hybrid import HybridSolution
-    from histmuscle.simulate.jumper import Jumper
+    from histmuscle.simulate.reference import Jumper
 
 G = 9.81  # m/s^2, as the body's gravity
 

@@ -1,4 +1,5 @@
-"""Tests of histmuscle.model.moment_arm_curves and histmuscle.io.opensim_moment_arms.
+"""Tests of histmuscle.model.moment_arm_curves and histmuscle.peers (OpenSim's moment arms,
+the moment-arm files).
 
 (a) the curves equal central finite differences of ``mtu_lengths`` along the sweep;
 (b) anatomical signs (r = -dL/dq; knee flexion negative, so a knee extensor has r > 0);
@@ -14,27 +15,29 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from histmuscle.io import opensim_moment_arms as osma
-from histmuscle.io.opensim_moment_arms import (
+from histmuscle.model.body import load_body
+from histmuscle.model.moment_arm_curves import (
+    MEAN,
+    curves_by_key,
+    moment_arm_curves,
+    rms_differences,
+)
+from histmuscle.model.paths import MusclePaths, load_muscle_table, mtu_lengths
+from histmuscle.peers import opensim_moment_arms as osma
+from histmuscle.peers.moment_arm_report import (
+    CSV_COLUMNS,
+    moment_arms_to_dir,
+    read_moment_arm_csv,
+    write_moment_arm_csv,
+)
+from histmuscle.peers.opensim_moment_arms import (
     OpenSimUnavailableError,
     length_scale_from_table_file,
     opensim_coordinate_name,
+    opensim_curves,
     opensim_moment_arms,
     opensim_muscle_name,
 )
-from histmuscle.model.body import load_body
-from histmuscle.model.moment_arm_curves import (
-    CSV_COLUMNS,
-    MEAN,
-    _curves,
-    moment_arm_curves,
-    moment_arms_to_dir,
-    opensim_curves,
-    read_moment_arm_csv,
-    rms_differences,
-    write_moment_arm_csv,
-)
-from histmuscle.model.paths import MusclePaths, load_muscle_table, mtu_lengths
 from histmuscle.resources import ROOT
 
 OSIM = ROOT.parent / "shared" / "opensim-models" / "gait2392_thelen2003muscle.osim"
@@ -50,7 +53,7 @@ def setup():
 
 
 def _curve(rows, group, mtu, coord, source="histmuscle"):
-    return _curves(rows)[(source, group, mtu, coord)]
+    return curves_by_key(rows)[(source, group, mtu, coord)]
 
 
 # ------------------------------------------------------------------ (a) consistency -------
@@ -59,7 +62,7 @@ def test_curves_match_finite_differences_of_lengths(setup):
     of every curve; the group mean is the mean of its members."""
     body, table, paths, rows = setup
     data = body.new_data()
-    curves = _curves(rows)
+    curves = curves_by_key(rows)
     h = 1e-6
     worst = 0.0
     for (_, g, mtu, coord), (angles, r) in curves.items():
@@ -124,7 +127,7 @@ def test_anatomical_signs(setup):
         ("RF", "hip_r", +1, (-30, 100)),    # hip flexor
     ]
     for g, coord, sign, (lo, hi) in cases:
-        for (_src, gg, mtu, cc), (a, r) in _curves(rows).items():
+        for (_src, gg, mtu, cc), (a, r) in curves_by_key(rows).items():
             if gg != g or cc != coord or mtu == "add_mag_r":
                 continue  # adductor magnus: hip flexor beyond 40 deg extension (gait2392 too)
             assert _fraction(r, sign) >= 0.7, (g, mtu, coord, _fraction(r, sign))

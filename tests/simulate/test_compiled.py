@@ -13,7 +13,7 @@ from histmuscle.model.excitations import ExcitationPattern
 from histmuscle.model.paths import path_kinematics
 from histmuscle.model.posture import standing_posture
 from histmuscle.muscles.hill_fd_fe import AFTER_STRETCH, DESCENDING
-from histmuscle.simulate.compiled import _Buffered
+from histmuscle.simulate.compiled import _Buffered, compiled_jumper
 from histmuscle.simulate.jumper import DEFAULT_EXCITATIONS, Jumper, simulate
 from histmuscle.simulate.results import _numpy_outputs
 
@@ -77,7 +77,7 @@ def test_compiled_rhs_equals_pinocchio_rhs(plugin, posture, pattern):
     rng = np.random.default_rng(3)
     j = Jumper(plugin, pattern)
     y0, d0 = j.initial_state(posture.q)
-    c = j.compiled()
+    c = compiled_jumper(j)
     for _ in range(3):
         y = _random_state(j, y0, rng)
         d = _random_discrete(j, d0, rng)
@@ -95,7 +95,7 @@ def test_recorded_outputs_from_the_graph_equal_the_pinocchio_pass(plugin, postur
     rng = np.random.default_rng(5)
     j = Jumper(plugin, pattern)
     y0, d0 = j.initial_state(posture.q)
-    c = j.compiled()
+    c = compiled_jumper(j)
     sides = [j.cm.indices(f"_{side}") for side in ("r", "l")]
     states = [(0.0, y0, d0)] + [(float(rng.uniform(0.0, 0.8)), _random_state(j, y0, rng),
                                  _random_discrete(j, d0, rng)) for _ in range(3)]
@@ -119,7 +119,7 @@ def test_probe_equals_pinocchio_kinematics(posture, pattern):
     y = _random_state(j, y0, rng)
     y[1] -= 0.01  # press the feet into the ground: contact forces on
     q, v = y[:j.nq], y[j.nq:j.nq + j.nv]
-    L, Ld, fy, com_y, vcom_y = j.compiled().probe(y)
+    L, Ld, fy, com_y, vcom_y = compiled_jumper(j).probe(y)
     pin.computeJointJacobians(j.model, j.data, q)
     kin = path_kinematics(j.paths, j.data, q, v)
     np.testing.assert_allclose(L, kin.L, rtol=0, atol=1e-12)
@@ -139,7 +139,7 @@ def test_graph_switching_equals_numpy_switching(plugin, posture, pattern):
     rng = np.random.default_rng(6)
     j = Jumper(plugin, pattern)
     y0, d0 = j.initial_state(posture.q)
-    c = j.compiled()
+    c = compiled_jumper(j)
     assert c.has_switching
     ys = [_random_state(j, y0, rng) for _ in range(5)]
     ts = rng.uniform(0.0, 0.8, len(ys))
@@ -148,9 +148,9 @@ def test_graph_switching_equals_numpy_switching(plugin, posture, pattern):
             ref = j.switching(float(t), y, d)
             np.testing.assert_allclose(c.switching(float(t), y, d), ref, rtol=1e-10,
                                        atol=1e-12)
-            np.testing.assert_allclose(j.switching(float(t), y, d, fast=True), ref,
+            np.testing.assert_allclose(c.discrete_switching(float(t), y, d), ref,
                                        rtol=1e-10, atol=1e-12)
-    c2 = Jumper(plugin, pattern).compiled()  # fresh caches: the block comes from prefill
+    c2 = compiled_jumper(Jumper(plugin, pattern))  # fresh caches: the block comes from prefill
     n0 = len(c2._sw_cache)
     c2.prefill(np.column_stack(ys), ts, c2.discrete_vector(d0))
     assert len(c2._sw_cache) == n0 + len(ys)
@@ -163,13 +163,13 @@ def test_graph_switching_equals_numpy_switching(plugin, posture, pattern):
 
 @pytest.mark.parametrize("plugin", ["hill", "hill_fd_fe_smooth"])
 def test_plugins_without_events_have_no_graph_switching(plugin, pattern):
-    assert not Jumper(plugin, pattern).compiled().has_switching
+    assert not compiled_jumper(Jumper(plugin, pattern)).has_switching
 
 
 def test_tree_ltdl_solve_equals_dense_solve(posture):
     import casadi as ca
 
-    from histmuscle.collocation.symbolic_body import SymbolicBody
+    from histmuscle.model.symbolic_body import SymbolicBody
 
     j = Jumper("hill", None)
     sb = SymbolicBody(j.body)
@@ -248,7 +248,7 @@ def test_graph_jacobian_equals_finite_differences(posture, pattern):
     rng = np.random.default_rng(8)
     j = Jumper("hill_fd_fe", pattern)
     y0, d0 = j.initial_state(posture.q)
-    c = j.compiled()
+    c = compiled_jumper(j)
     S = c.jacobian_sparsity()
     for _ in range(2):
         y, d = _random_state(j, y0, rng), _random_discrete(j, d0, rng)
@@ -274,7 +274,7 @@ def test_event_rows_in_one_call_equal_the_event_functions(posture, pattern):
     rng = np.random.default_rng(11)
     j = Jumper("hill_fd_fe", pattern)
     y0, d0 = j.initial_state(posture.q)
-    c = j.compiled()
+    c = compiled_jumper(j)
     floor = posture.com_y_m - 0.3
     watched = j.events(True, collapse_below_m=floor)
     roots = c.roots_function(len(watched), floor)
@@ -419,7 +419,7 @@ def test_switching_functions_that_do_not_trace_are_refused(pattern):
             return np.vstack([np.asarray(s.activation, dtype=float) - 0.05])
 
     with pytest.raises(TypeError, match="'hill_fd_fe'.*namespace m"):
-        Jumper(NumpyOnly(), pattern).compiled()
+        compiled_jumper(Jumper(NumpyOnly(), pattern))
 
 
 def test_an_excitation_cap_is_the_same_in_the_graph(posture, pattern):
@@ -429,12 +429,12 @@ def test_an_excitation_cap_is_the_same_in_the_graph(posture, pattern):
                                pattern.min_excitation, max_excitation=0.3)
     j = Jumper("hill", capped)
     y0, d0 = j.initial_state(posture.q)
-    c = j.compiled()
+    c = compiled_jumper(j)
     times = np.linspace(0.0, 0.8, 41)
     full = pattern.evaluate(times)
     assert full.max() > 0.3  # the cap binds somewhere
     for t in times:
         got = np.asarray(c.outputs_at(float(t), y0, c.parameters(d0, capped))["excitation"])
-        np.testing.assert_allclose(got, capped.evaluate(float(t))[j._pattern_columns],
+        np.testing.assert_allclose(got, capped.evaluate(float(t))[j.pattern_columns],
                                    atol=1e-12)
         assert got.max() <= 0.3 + 1e-12

@@ -7,7 +7,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from histmuscle.collocation.symbolic_body import SymbolicBody
 from histmuscle.model.body import Body, load_body
 from histmuscle.model.contact import (
     ContactModel,
@@ -16,6 +15,7 @@ from histmuscle.model.contact import (
     contact_dynamics,
     contact_points_state,
 )
+from histmuscle.model.symbolic_body import SymbolicBody
 from histmuscle.resources import DATA_DIR
 
 N_STATES = 20
@@ -255,7 +255,7 @@ def test_mtu_lengths_and_velocities_match_the_path_module(body: Body, sb: Symbol
 
 def test_a_spline_that_is_not_c2_is_refused() -> None:
     """The truncated-power basis is exact only for twice continuously differentiable splines."""
-    from histmuscle.collocation.symbolic_body import _spline_expr, _truncated_powers
+    from histmuscle.model.symbolic_body import _spline_expr, _truncated_powers
 
     th = ca.SX.sym("th")
     knots = np.array([0.0, 1.0, 2.0])

@@ -30,10 +30,16 @@ import json
 import re
 import subprocess
 import sys
+from collections import defaultdict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
+from histmuscle.model.moment_arm_curves import MEAN, MomentArmRow, curves_by_key
+from histmuscle.model.paths import load_muscle_table
+from histmuscle.peers.runner import run_python_json
 from histmuscle.resources import data_file
 
 __all__ = [
@@ -46,6 +52,7 @@ __all__ = [
     "length_scale_from_table_file",
     "opensim_coordinate_name",
     "opensim_muscle_name",
+    "opensim_curves",
     "opensim_moment_arms",
 ]
 
@@ -194,8 +201,6 @@ print("JSON" + json.dumps({"moment_arms": out, "version": osim.GetVersion()}))
 
 
 def _run(payload: dict, timeout_s: float) -> dict:
-    from histmuscle.peers.runner import run_python_json
-
     try:
         result = run_python_json(_SCRIPT, stdin=json.dumps(payload), timeout_s=timeout_s)
     except subprocess.TimeoutExpired as exc:
@@ -213,7 +218,7 @@ def opensim_moment_arms(
     requests: Iterable[OpenSimRequest | tuple[str, str, Sequence[float]]],
     length_scale: float = 1.0,
     timeout_s: float = 300.0,
-) -> list:
+) -> list[MomentArmRow]:
     """OpenSim moment arms, as rows of :class:`~histmuscle.model.moment_arm_curves.MomentArmRow`.
 
     ``requests``: :class:`OpenSimRequest` or plain ``(muscle, coordinate, angles_rad)``
@@ -223,8 +228,6 @@ def opensim_moment_arms(
     file, :class:`OpenSimUnavailableError` if opensim cannot be imported, KeyError for a
     muscle or coordinate absent from the model, RuntimeError if OpenSim fails.
     """
-    from histmuscle.model.moment_arm_curves import MomentArmRow
-
     path = check_osim_file(osim_path)
     reqs = [r if isinstance(r, OpenSimRequest)
             else OpenSimRequest(r[0], r[1], tuple(float(a) for a in r[2])) for r in requests]
@@ -241,3 +244,42 @@ def opensim_moment_arms(
                                      r.label or r.coordinate, float(a),
                                      float(v) * length_scale, "opensim"))
     return rows
+
+
+def opensim_curves(
+    rows: Sequence[MomentArmRow],
+    osim_path: str | Path,
+    table_file: str | Path | None = None,
+    length_scale: float | None = None,
+) -> list[MomentArmRow]:
+    """OpenSim's curves for the histmuscle MTU curves in ``rows`` (same angles), plus means.
+
+    MTU -> gait2392 muscle from the muscle table's ``source`` column (see
+    :func:`opensim_muscle_name`); coordinates without a
+    gait2392 counterpart (midfoot) are skipped. OpenSim moment arms are multiplied by
+    ``length_scale`` (default: the ``lengths x`` header of ``table_file``, the jumper's 0.9),
+    m. Group means are over the same MTUs as the histmuscle means.
+    """
+    table = load_muscle_table(table_file) if table_file is not None else load_muscle_table()
+    if length_scale is None:
+        length_scale = length_scale_from_table_file(table_file)
+    source_of = dict(zip(table.names, table.sources or [""] * table.n))
+    reqs = []
+    for (src, g, mtu, coord), (angles, _) in curves_by_key(rows).items():
+        osim_coord = opensim_coordinate_name(coord)
+        if src != "histmuscle" or mtu == MEAN or osim_coord is None:
+            continue
+        reqs.append(OpenSimRequest(opensim_muscle_name(mtu, source_of.get(mtu, "")),
+                                   osim_coord, tuple(angles.tolist()), g, mtu, coord))
+    out = opensim_moment_arms(osim_path, reqs, length_scale=length_scale)
+    per_mtu = curves_by_key(out)
+    means: dict[tuple[str, str], list[np.ndarray]] = defaultdict(list)
+    angles_of: dict[tuple[str, str], np.ndarray] = {}
+    for (_, g, _, coord), (angles, r) in per_mtu.items():
+        means[(g, coord)].append(r)
+        angles_of[(g, coord)] = angles
+    for (g, coord), curves in means.items():
+        mean = np.mean(curves, axis=0)
+        out.extend(MomentArmRow(g, MEAN, coord, float(a), float(v), "opensim")
+                   for a, v in zip(angles_of[(g, coord)], mean))
+    return out
