@@ -28,6 +28,7 @@ class MathNamespace:
     exp: Callable[[Any], Any]
     log: Callable[[Any], Any]
     sqrt: Callable[[Any], Any]
+    cos: Callable[[Any], Any]
     sinh: Callable[[Any], Any]
     asinh: Callable[[Any], Any]
     tanh: Callable[[Any], Any]
@@ -63,6 +64,7 @@ NUMPY = MathNamespace(
     exp=np.exp,
     log=np.log,
     sqrt=np.sqrt,
+    cos=np.cos,
     sinh=np.sinh,
     asinh=np.arcsinh,
     tanh=np.tanh,
@@ -92,6 +94,7 @@ def casadi_namespace() -> MathNamespace:
         exp=ca.exp,
         log=ca.log,
         sqrt=ca.sqrt,
+        cos=ca.cos,
         sinh=ca.sinh,
         asinh=ca.asinh,
         tanh=ca.tanh,

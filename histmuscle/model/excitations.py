@@ -33,10 +33,12 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from histmuscle.io.jsonfile import read_json
+from histmuscle.maths import NUMPY, MathNamespace
 
 __all__ = [
     "GROUPS",
@@ -45,7 +47,8 @@ __all__ = [
     "BURST_FIELDS",
     "DEFAULT_MIN_EXCITATION",
     "ExcitationPattern",
-    "hann_burst",
+    "burst_phase",
+    "hann_bursts",
 ]
 
 GROUPS: tuple[str, ...] = (
@@ -56,17 +59,27 @@ MAX_BURSTS = 4
 BURST_FIELDS: tuple[str, ...] = ("onset_s", "offset_s", "magnitude")
 DEFAULT_MIN_EXCITATION = 0.01
 _TWO_PI = 2.0 * math.pi
-_maximum, _minimum, _cos = np.maximum, np.minimum, np.cos
+_maximum, _minimum = np.maximum, np.minimum
 
 
-def hann_burst(t: np.ndarray | float, onset_s: float, offset_s: float, magnitude: float):
-    """One burst evaluated at ``t`` (s), straight from the definition (reference, slow)."""
-    t = np.asarray(t, dtype=float)
-    if offset_s <= onset_s:
-        return np.zeros_like(t)
-    inside = (t >= onset_s) & (t <= offset_s)
-    shape = 0.5 * magnitude * (1.0 - np.cos(_TWO_PI * (t - onset_s) / (offset_s - onset_s)))
-    return np.where(inside, shape, 0.0)
+def burst_phase(m: MathNamespace, t: Any, onset_s: Any, omega_rad_per_s: Any) -> Any:
+    """The phase of each burst at time ``t`` (s), elementwise: ``omega (t - t_on)`` clipped
+    to [0, 2 pi], so that ``1 - cos(phase)`` is 0 outside [t_on, t_off].
+
+    ``omega_rad_per_s`` = 2 pi / (t_off - t_on), 0 for an empty slot (:class:`ExcitationPattern`
+    holds it per burst slot, ``slot_omega_rad_per_s``). ``m``: :data:`~histmuscle.maths.NUMPY`
+    or :func:`~histmuscle.maths.casadi_namespace`.
+    """
+    return m.clip((t - onset_s) * omega_rad_per_s, 0.0, _TWO_PI)
+
+
+def hann_bursts(m: MathNamespace, t: Any, onset_s: Any, omega_rad_per_s: Any,
+                half_magnitude: Any) -> Any:
+    """Each burst at time ``t`` (s), elementwise: ``M/2 (1 - cos(phase))`` (phase:
+    :func:`burst_phase`; ``half_magnitude`` = M/2). :meth:`ExcitationPattern.evaluate` sums
+    the same bursts of a group as ``sum(M/2) - sum(M/2 cos(phase))``, one matrix product for
+    all groups."""
+    return half_magnitude * (1.0 - m.cos(burst_phase(m, t, onset_s, omega_rad_per_s)))
 
 
 def _valid_group_names() -> set[str]:
@@ -152,19 +165,20 @@ class ExcitationPattern:
         object.__setattr__(self, "n_bursts", nb)
         object.__setattr__(self, "min_excitation", float(umin))
         object.__setattr__(self, "max_excitation", float(umax))
-        # flat arrays for the evaluator (n_groups * 4 bursts)
+        # :func:`hann_bursts`'s arguments per burst slot (n_groups * 4, group-major)
         flat = p.reshape(-1, 3)
         dur = flat[:, 1] - flat[:, 0]
         # bursts shorter than 1 ns contribute nothing (and would overflow 2 pi / duration)
         real = dur > 1e-9
-        omega = np.where(real, _TWO_PI / np.where(real, dur, 1.0), 0.0)
+        object.__setattr__(self, "slot_onset_s", flat[:, 0].copy())
+        object.__setattr__(self, "slot_omega_rad_per_s",
+                           np.where(real, _TWO_PI / np.where(real, dur, 1.0), 0.0))
         half = 0.5 * flat[:, 2]
+        object.__setattr__(self, "slot_half_magnitude", half)
         sel = np.zeros((len(groups), flat.shape[0]))  # (n_groups, n_slots) block of M/2
         for gi in range(len(groups)):
             block = slice(gi * MAX_BURSTS, (gi + 1) * MAX_BURSTS)
             sel[gi, block] = half[block]
-        object.__setattr__(self, "_onset", flat[:, 0].copy())
-        object.__setattr__(self, "_omega", omega)
         object.__setattr__(self, "_half_sum", sel.sum(axis=1))
         object.__setattr__(self, "_sel_T", np.ascontiguousarray(sel.T))
         object.__setattr__(
@@ -354,19 +368,16 @@ class ExcitationPattern:
         Scalar ``t`` -> (n_groups,); a 1-D time array (n_t,) -> (n_t, n_groups). Values lie in
         ``[min_excitation, max_excitation]``.
         """
-        # clipping the phase to [0, 2 pi] makes 1 - cos(phase) vanish outside the burst
         if isinstance(t, float) or np.ndim(t) == 0:
-            ph = float(t) - self._onset  # type: ignore[attr-defined, operator]
+            tt: float | np.ndarray = float(t)
         else:
             tt = np.asarray(t, dtype=float)
             if tt.ndim != 1:
                 raise ValueError(f"t must be a scalar or a 1-D array, got shape {tt.shape}")
-            ph = tt[:, None] - self._onset  # type: ignore[attr-defined]
-        ph *= self._omega  # type: ignore[attr-defined]
-        _maximum(ph, 0.0, out=ph)
-        _minimum(ph, _TWO_PI, out=ph)
-        _cos(ph, out=ph)
-        u = self._half_sum - ph @ self._sel_T  # type: ignore[attr-defined]
+            tt = tt[:, None]
+        phase = burst_phase(NUMPY, tt, self.slot_onset_s,  # type: ignore[attr-defined]
+                            self.slot_omega_rad_per_s)  # type: ignore[attr-defined]
+        u = self._half_sum - NUMPY.cos(phase) @ self._sel_T  # type: ignore[attr-defined]
         _maximum(u, self.min_excitation, out=u)
         _minimum(u, self.max_excitation, out=u)
         return u

@@ -15,8 +15,8 @@ written once more *as a graph*, not as a second copy of any number or equation:
 * contact: :func:`histmuscle.model.contact.element_forces` on CasADi symbols;
 * muscles: the plugin through :func:`histmuscle.muscles.base.mtu_dynamics` on CasADi symbols,
   its discrete history states as parameters (constant between events);
-* excitations: the Hann-burst formula of :class:`~histmuscle.model.excitations.ExcitationPattern`
-  with the burst parameters as graph parameters (one graph serves every pattern);
+* excitations: :func:`histmuscle.model.excitations.hann_bursts` on CasADi symbols, with the
+  burst parameters as graph parameters (one graph serves every pattern);
 * passive joint torques: :meth:`JointPassive.joint_torques`.
 
 :class:`CvodesStepper` wraps CVODES (BDF, Newton with CasADi's sparse symbolic Jacobian and a
@@ -53,14 +53,12 @@ from scipy import sparse
 from histmuscle.jit import jit_cached, jit_function
 from histmuscle.maths import NUMPY, casadi_namespace
 from histmuscle.model.contact import pressure_moment_and_centre
-from histmuscle.model.excitations import MAX_BURSTS, ExcitationPattern
+from histmuscle.model.excitations import MAX_BURSTS, ExcitationPattern, hann_bursts
 from histmuscle.model.symbolic_body import SymbolicBody
 from histmuscle.muscles.base import context, mtu_dynamics
 from histmuscle.simulate.reference import Jumper, watched_event_values
 
 __all__ = ["CompiledJumper", "CvodesStepper", "compiled_jumper"]
-
-_TWO_PI = 2.0 * np.pi
 
 
 class _Buffered:
@@ -184,9 +182,7 @@ class CompiledJumper:
         umin, umax = ca.SX.sym("umin"), ca.SX.sym("umax")
         p = ca.vertcat(*[d_sym[k] for k in self._d_names], onset, omega, half, umin, umax)
         self.n_p = int(p.numel())
-        # excitations (ExcitationPattern.evaluate's formula)
-        ph = ca.fmin(ca.fmax((t - onset) * omega, 0.0), _TWO_PI)
-        contrib = half * (1.0 - ca.cos(ph))
+        contrib = hann_bursts(m, t, onset, omega, half)
         u_groups = [ca.sum1(contrib[g * MAX_BURSTS:(g + 1) * MAX_BURSTS])
                     for g in range(self._n_groups)]
         u_groups = [ca.fmin(ca.fmax(ug, umin), umax) for ug in u_groups]
@@ -465,9 +461,10 @@ class CompiledJumper:
         if len(pattern.groups) != self._n_groups:
             raise ValueError(f"pattern has {len(pattern.groups)} groups; this compiled "
                              f"jumper was built for {self._n_groups}")
-        parts = [self.discrete_vector(d), pattern._onset, pattern._omega,  # type: ignore[attr-defined]
-                  0.5 * pattern.params.reshape(-1, 3)[:, 2],
-                  [pattern.min_excitation, pattern.max_excitation]]
+        parts = [self.discrete_vector(d), pattern.slot_onset_s,  # type: ignore[attr-defined]
+                 pattern.slot_omega_rad_per_s,  # type: ignore[attr-defined]
+                 pattern.slot_half_magnitude,  # type: ignore[attr-defined]
+                 [pattern.min_excitation, pattern.max_excitation]]
         return np.concatenate(parts)
 
     def stepper(self, max_step_s: float = np.inf, grid_s: float = 0.002,

@@ -11,13 +11,24 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import quad
 
+from histmuscle.maths import NUMPY, casadi_namespace
 from histmuscle.model.excitations import (
     DEFAULT_MIN_EXCITATION,
     GROUPS,
     MAX_BURSTS,
     ExcitationPattern,
-    hann_burst,
+    hann_bursts,
 )
+
+
+def hann_burst(t, onset_s: float, offset_s: float, magnitude: float) -> np.ndarray:
+    """One burst at ``t`` (s), straight from the definition in the module docstring."""
+    t = np.asarray(t, dtype=float)
+    if offset_s <= onset_s:
+        return np.zeros_like(t)
+    inside = (t >= onset_s) & (t <= offset_s)
+    shape = 0.5 * magnitude * (1.0 - np.cos(2.0 * np.pi * (t - onset_s) / (offset_s - onset_s)))
+    return np.where(inside, shape, 0.0)
 
 
 def single(group="VAS", onset=0.1, offset=0.5, magnitude=0.8, **kw) -> ExcitationPattern:
@@ -72,6 +83,34 @@ def test_matches_reference_formula():
     np.testing.assert_allclose(p.evaluate(t), expected, atol=1e-14)
     for i in (0, 100, 500):
         np.testing.assert_allclose(p.evaluate(t[i]), expected[i], atol=1e-14)
+
+
+def test_numpy_and_casadi_bursts_agree():
+    """:func:`hann_bursts` on numpy arrays and on CasADi symbols (the compiled engine's graph)
+    give the same values, inside, at the edges of and outside the bursts; a group's sum of
+    them is :meth:`ExcitationPattern.evaluate`."""
+    import casadi as ca
+
+    rng = np.random.default_rng(3)
+    x = np.zeros((13, 4, 3))
+    x[..., 0] = rng.uniform(0, 0.5, (13, 4))
+    x[..., 1] = x[..., 0] + rng.uniform(0.05, 0.3, (13, 4))
+    x[..., 2] = rng.uniform(0, 1.0, (13, 4))
+    x[2, 3] = 0.0  # an empty slot
+    p = ExcitationPattern.from_vector(x.reshape(-1))
+    args = (p.slot_onset_s, p.slot_omega_rad_per_s, p.slot_half_magnitude)
+    n = args[0].size
+    t, onset, omega, half = (ca.SX.sym(k, s) for k, s in (("t", 1), ("on", n), ("om", n),
+                                                           ("half", n)))
+    f = ca.Function("bursts", [t, onset, omega, half],
+                    [hann_bursts(casadi_namespace(), t, onset, omega, half)])
+    times = np.concatenate([np.linspace(-0.1, 1.0, 301), x[..., 0].ravel(), x[..., 1].ravel()])
+    for tk in times:
+        bursts = hann_bursts(NUMPY, tk, *args)
+        np.testing.assert_allclose(np.asarray(f(tk, *args)).ravel(), bursts, rtol=0,
+                                   atol=1e-12)
+        np.testing.assert_allclose(np.clip(bursts.reshape(13, MAX_BURSTS).sum(axis=1), 0, 1),
+                                   p.evaluate(float(tk)), rtol=0, atol=1e-14)
 
 
 def test_burst_integral():
