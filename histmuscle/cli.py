@@ -29,6 +29,13 @@ def _plugins(text: str) -> tuple[str, ...]:
     return names
 
 
+def _collocation_models() -> list[str]:
+    """The registered plugins that declare :attr:`MuscleModel.collocation`."""
+    from histmuscle.muscles import registry
+
+    return [n for n in registry.available() if registry.get_class(n).collocation]
+
+
 def _print_table(rows: list[dict], columns: tuple[str, ...]) -> None:
     def fmt(v: object) -> str:
         return f"{v:.3f}" if isinstance(v, float) else str(v)
@@ -237,7 +244,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_jump)
 
     p = sub.add_parser("collocate", help="direct collocation of the jump (CasADi + IPOPT)")
-    p.add_argument("--muscle-model", choices=("hill", "hill_fd_fe_smooth"), default="hill")
+    p.add_argument("--muscle-model", choices=_collocation_models(), default="hill")
     p.add_argument("--smoothing-scale", type=float, default=None,
                    help="hill_fd_fe_smooth: its smoothing widths times this factor (default "
                         "3: converges where 1 did not; see collocation.run.SMOOTHING_SCALE)")

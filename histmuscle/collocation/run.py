@@ -115,7 +115,7 @@ barrier restart cost 1.3 cm of height that the second did not win back)."""
 SMOOTHING_SCALE = 3.0
 """The collocation's ``hill_fd_fe_smooth``: every smoothing width and fast time constant
 (:data:`histmuscle.muscles.hill_fd_fe_smooth.SMOOTHING_DEFAULTS`) times this factor
-(:meth:`HillFDFESmooth.scaled`). The predictive jump (first order, 50 nodes, from the
+(:meth:`MuscleModel.scaled`). The predictive jump (first order, 50 nodes, from the
 re-optimised ``hill_fd_fe`` jump) converged at 3x (329 iterations, 393 s) and not at 1x
 (662 iterations, 900 s wall limit, then restoration); the sharper switches (curvature
 ~1 / width) left IPOPT's KKT system ill-conditioned. The cost in fidelity, force RMSE
@@ -139,11 +139,12 @@ a crawl past 300 in the first stage alone)."""
 def collocation_plugin(muscle_model: str, smoothing_scale: float | None = None,
                        options: dict[str, Any] | None = None) -> MuscleModel:
     """The plugin ``muscle_model`` (with ``options``) as the collocation uses it: a smooth
-    plugin (one with :meth:`scaled` widths) at ``smoothing_scale`` (default
-    :data:`SMOOTHING_SCALE`) times its default widths; ValueError if a scale other than 1 is
-    asked of a plugin without widths."""
+    plugin (one with :attr:`~histmuscle.muscles.base.MuscleModel.smoothing_widths`) at
+    ``smoothing_scale`` (default :data:`SMOOTHING_SCALE`) times its default widths
+    (:meth:`~histmuscle.muscles.base.MuscleModel.scaled`); ValueError if a scale other than 1
+    is asked of a plugin without widths."""
     plugin = registry.get(muscle_model, **(options or {}))
-    if not hasattr(plugin, "scaled"):
+    if not plugin.smoothing_widths:
         if smoothing_scale not in (None, 1.0):
             raise ValueError(f"smoothing_scale: muscle model {muscle_model!r} has no "
                              "smoothing widths to scale")

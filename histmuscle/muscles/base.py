@@ -83,6 +83,11 @@ class MuscleModel:
     # Options that must be >= 0 (others need only be finite); string options list their choices.
     nonnegative_options: ClassVar[tuple[str, ...]] = ()
     option_choices: ClassVar[Mapping[str, tuple[str, ...]]] = MappingProxyType({})
+    # True if the direct collocation (histmuscle.collocation) takes the plugin: its equations
+    # are smooth and it has no discrete states. The CLI's `collocate` offers these plugins.
+    collocation: ClassVar[bool] = False
+    # Options that :meth:`scaled` multiplies (smoothing widths, fast time constants).
+    smoothing_widths: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, **options: Any) -> None:
         unknown = sorted(set(options) - set(self.option_defaults))
@@ -113,6 +118,13 @@ class MuscleModel:
                 )
             merged[key] = v
         self.options: Mapping[str, Any] = MappingProxyType(merged)
+
+    def scaled(self, factor: float) -> MuscleModel:
+        """The same model with every option in :attr:`smoothing_widths` times ``factor``."""
+        opts = dict(self.options)
+        for k in self.smoothing_widths:
+            opts[k] = opts[k] * factor
+        return type(self)(**opts)
 
     def __repr__(self) -> str:
         changed = {k: v for k, v in self.options.items() if v != self.option_defaults[k]}

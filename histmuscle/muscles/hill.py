@@ -7,3 +7,5 @@ from histmuscle.muscles.registry import register
 @register("hill")
 class Hill(MuscleModel):
     """Hill-type MTU (DeGroote-Fregly 2016 curves, elastic tendon), no history effects."""
+
+    collocation = True

@@ -141,6 +141,8 @@ class HillFDFESmooth(HillFDFE):
     ) + tuple(SMOOTHING_DEFAULTS)
 
     fd_gate_is_discrete = False  # the after-shortening gate is transient_gate's smooth switch
+    collocation = True
+    smoothing_widths = tuple(SMOOTHING_DEFAULTS)
 
     def __init__(self, **options: Any) -> None:
         super().__init__(**options)
@@ -150,13 +152,6 @@ class HillFDFESmooth(HillFDFE):
                 f"muscle model {self.name!r}: option(s) {zero} must be > 0 "
                 "(use hill_fd_fe for the sharp model)"
             )
-
-    def scaled(self, factor: float) -> HillFDFESmooth:
-        """The same model with every width and fast time constant multiplied by ``factor``."""
-        opts = dict(self.options)
-        for k in SMOOTHING_DEFAULTS:
-            opts[k] = opts[k] * factor
-        return type(self)(**opts)
 
     # --- smooth switches -----------------------------------------------------------------
     def switches(self, m: MathNamespace, p: MuscleParams, s: MuscleContext) -> dict[str, Any]:

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from histmuscle.maths import NUMPY, casadi_namespace
-from histmuscle.muscles import curves, get, mtu_dynamics
+from histmuscle.muscles import available, curves, get, mtu_dynamics
 from histmuscle.muscles.base import MuscleOutputs
 from histmuscle.muscles.hill_fd_fe import AFTER_STRETCH, DESCENDING, NONE, STRETCHING
 from histmuscle.muscles.params import MuscleParams
@@ -152,10 +152,7 @@ FD_FORMS = {
         "fd_saturation": 0.5,
     },
 }
-_CASES = [
-    ("hill", {}, "hill"),
-    ("hill_fd", {}, "hill_fd"),
-    ("hill_fd_fe", {}, "hill_fd_fe-exp"),
+_CASES = [(plugin, {}, plugin) for plugin in available()] + [
     ("hill_fd_fe", {"fe_transient_form": "linear"}, "hill_fd_fe-linear"),
 ] + [
     (plugin, form, f"{plugin}-{name}")
@@ -169,6 +166,11 @@ _CASES = [
 def test_numpy_and_casadi_agree(plugin: str, options: dict, discrete_symbolic: bool) -> None:
     model = get(plugin, **options)
     p, x, d = _random_case()
+    rng = np.random.default_rng(11)  # states the case does not name (another plugin's)
+    for k in model.history_states:
+        x.setdefault(k, rng.uniform(0.0, 0.2, N))
+    for k in model.discrete_states:
+        d.setdefault(k, np.zeros(N))
     if options.get("fd_transient_drive") == "net_work":  # z < 0 after lengthening work
         x["fd_transient"] = x["fd_transient"] - 0.05
     rates_np, out_np = _numpy_eval(model, p, x, d)

@@ -152,3 +152,27 @@ def test_valid_options_accepted() -> None:
     # Options not given keep their defaults; negative values are fine where allowed (Eq. 4 k_b).
     assert model.options["fe_k_b"] == HillFDFE.option_defaults["fe_k_b"] < 0
     assert "fe_res_a=-1.5" in repr(model)
+
+
+def test_a_plugin_of_one_class_appears_everywhere(private_registry: dict, capsys) -> None:
+    """A plugin added by one registered class (and nothing else) shows in
+    ``muscles.available()``, in ``histmuscle plugins`` and, as it declares ``collocation``,
+    among ``collocate --muscle-model``'s choices; a plugin that does not declare it is
+    refused there."""
+    from histmuscle.cli import build_parser, main
+
+    @registry.register("throwaway_hill")
+    class Throwaway(MuscleModel):
+        """Throwaway Hill plugin of this test."""
+
+        collocation = True
+
+    assert "throwaway_hill" in muscles.available()
+    assert main(["plugins"]) == 0
+    assert "Throwaway Hill plugin of this test." in capsys.readouterr().out
+    args = build_parser().parse_args(
+        ["collocate", "--muscle-model", "throwaway_hill", "--out", "unused"])
+    assert args.muscle_model == "throwaway_hill"
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["collocate", "--muscle-model", "hill_fd_fe", "--out", "x"])
+    assert "invalid choice" in capsys.readouterr().err
