@@ -24,6 +24,7 @@ Forces are normalised by Fmax, lengths by l_opt (the paper's rest length L0):
 The phase (none / stretching / after a stretch) and the quantities frozen at its changes are
 discrete states, updated by the integrator at the sign changes of :meth:`switching_functions`.
 FE scales with the activation like FD (see :mod:`hill_fd`); at full activation it is Eqs. 1-6.
+The equations shared with :mod:`hill_fd_fe_smooth` are in :mod:`history_laws`.
 """
 
 from __future__ import annotations
@@ -37,6 +38,14 @@ import numpy as np
 from histmuscle.maths import NUMPY, MathNamespace
 from histmuscle.muscles.base import MuscleContext
 from histmuscle.muscles.hill_fd import HillFD
+from histmuscle.muscles.history_laws import (
+    FE_NONNEGATIVE_OPTIONS,
+    FE_OPTION_CHOICES,
+    FE_OPTION_DEFAULTS,
+    residual_caps,
+    residual_polynomial,
+    transient_rate,
+)
 from histmuscle.muscles.params import MuscleParams
 from histmuscle.muscles.registry import register
 
@@ -57,47 +66,9 @@ class HillFDFE(HillFD):
         "fe_end_time_s",
         "fe_amp",
     )
-    option_defaults = MappingProxyType(
-        {
-            **HillFD.option_defaults,
-            # Eq. 1a, mean of the 3, 9 and 27 mm/s fits (McGowan et al. 2013).
-            "fe_res_a": -2.00,
-            "fe_res_b": 1.10,
-            "fe_res_c": 0.00,
-            # Eqs. 1b, 1c: fractions of the Hill force on the plateau / ascending limb and the
-            # limb boundary (Lee et al. 2001; Hisey et al. 2009).
-            "fe_plateau_fraction": 0.03,
-            "fe_ascending_fraction": 0.01,
-            "fe_ascending_limit": 0.85,
-            # Eq. 2.
-            "fe_dyn_factor": 2.0,
-            # Force that Eq. 1a's FE is normalised by, as a multiple of this muscle's Fmax
-            # (1 = its own Fmax; the in situ fit uses the paper's 28.6 N / fitted Fmax).
-            "fe_force_ratio": 1.0,
-            # Eq. 4, per s.
-            "fe_k_a": 9.61,
-            "fe_k_b": -5.44,
-            "fe_k_c": 0.0,
-            # Stretch beyond 25 % of L0 adds no FE (Hisey et al. 2009).
-            "fe_max_stretch": 0.25,
-            "fe_transient_form": "exponential",
-            # Hysteresis of the limb (Eq. 1a/1b/1c) switch, in l_opt (ours): without it the
-            # FE jump at L = 1 holds the fibre in a sliding mode there and stalls the solver.
-            "fe_limb_hysteresis": 0.005,
-        }
-    )
-    nonnegative_options = HillFD.nonnegative_options + (
-        "fe_plateau_fraction",
-        "fe_ascending_fraction",
-        "fe_ascending_limit",
-        "fe_dyn_factor",
-        "fe_force_ratio",
-        "fe_max_stretch",
-        "fe_limb_hysteresis",
-    )
-    option_choices = MappingProxyType(
-        {**HillFD.option_choices, "fe_transient_form": ("exponential", "linear")}
-    )
+    option_defaults = MappingProxyType({**HillFD.option_defaults, **FE_OPTION_DEFAULTS})
+    nonnegative_options = HillFD.nonnegative_options + FE_NONNEGATIVE_OPTIONS
+    option_choices = MappingProxyType({**HillFD.option_choices, **FE_OPTION_CHOICES})
 
     # --- the equations (numpy or CasADi) -------------------------------------------------
     def stretch(self, m: MathNamespace, p: MuscleParams, s: MuscleContext, d: Mapping) -> Any:
@@ -108,25 +79,15 @@ class HillFDFE(HillFD):
 
     def residual(self, m: MathNamespace, s: MuscleContext, d: Mapping, dl: Any) -> Any:
         """FE_res per unit activation, Eqs. 1a-1c (the limb is the discrete state fe_limb)."""
-        o = self.options
-        poly = o["fe_force_ratio"] * (o["fe_res_a"] * dl * dl + o["fe_res_b"] * dl + o["fe_res_c"])
-        limb, fl = d["fe_limb"], s.active_fl
-        cap = m.where(
-            limb == DESCENDING,
-            _NO_CAP,
-            m.where(
-                limb == PLATEAU,
-                o["fe_plateau_fraction"] * fl,
-                o["fe_ascending_fraction"] * fl,
-            ),
-        )
-        return m.fmax(m.fmin(poly, cap), 0.0)
+        plateau, ascending = residual_caps(self.options, s.active_fl)
+        limb = d["fe_limb"]
+        cap = m.where(limb == DESCENDING, _NO_CAP, m.where(limb == PLATEAU, plateau, ascending))
+        return m.fmax(m.fmin(residual_polynomial(self.options, dl), cap), 0.0)
 
     def transient(self, m: MathNamespace, s: MuscleContext, d: Mapping) -> Any:
         """FE_trans per unit activation (Eqs. 3-4)."""
         o = self.options
-        dl = d["fe_stretch_end"]
-        k = o["fe_k_a"] * dl * dl + o["fe_k_b"] * dl + o["fe_k_c"]
+        k = transient_rate(o, d["fe_stretch_end"])
         t = m.fmax(s.t - d["fe_end_time_s"], 0.0)
         if o["fe_transient_form"] == "exponential":
             return d["fe_amp"] * m.exp(k * t)
@@ -213,8 +174,6 @@ class HillFDFE(HillFD):
         # What enhancement() reads per phase: nothing but the phase before a stretch (FE = 0),
         # limb and start length while stretching, limb and the frozen end values after it.
         # Limb changes of a muscle that is not enhanced then need no solver restart.
-        if "fe_phase" not in d:  # a subclass without the discrete states
-            return dict(d)
         phase = np.asarray(d["fe_phase"])
         out = {k: np.array(v, dtype=float, copy=True) for k, v in d.items()}
         out["fe_limb"][phase == NONE] = 0.0

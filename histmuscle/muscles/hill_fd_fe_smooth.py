@@ -1,10 +1,10 @@
 """``hill_fd_fe_smooth``: a differentiable ``hill_fd_fe`` for direct collocation.
 
 The equations are those of :mod:`hill_fd_fe` (McGowan, Neptune & Herzog 2013, Eqs. 1-6) and
-:mod:`hill_fd` (work-based force depression), with the same option constants (inherited
-``option_defaults``; Eq. 1a through :meth:`HillFDFE.residual`, FD through
-:meth:`HillFD.depression`). What changes is how the history is carried: there are no discrete
-states and no events (``discrete_states = ()``, :meth:`switching_functions` returns None);
+:mod:`hill_fd` (work-based force depression), with the same option constants and
+the same laws (Eqs. 1a-1c and 4 from :mod:`history_laws`, FD through :meth:`HillFD.depression`).
+What changes is how the history is carried: there are no discrete states and no events
+(:meth:`switching_functions` returns None);
 every switch of Eq. 5 is a smooth function with a width option, and the history is four ODE
 states. So CasADi + IPOPT can differentiate the whole model, and the forward simulator runs
 it as an ordinary (stiff) ODE.
@@ -94,7 +94,15 @@ from typing import Any
 
 from histmuscle.maths import MathNamespace
 from histmuscle.muscles.base import MuscleContext, MuscleModel
-from histmuscle.muscles.hill_fd_fe import DESCENDING, HillFDFE
+from histmuscle.muscles.hill_fd import HillFD
+from histmuscle.muscles.history_laws import (
+    FE_NONNEGATIVE_OPTIONS,
+    FE_OPTION_CHOICES,
+    FE_OPTION_DEFAULTS,
+    residual_caps,
+    residual_polynomial,
+    transient_rate,
+)
 from histmuscle.muscles.params import MuscleParams
 from histmuscle.muscles.registry import register
 
@@ -125,20 +133,23 @@ def smooth_min(m: MathNamespace, x: Any, cap: Any, width: Any) -> Any:
 
 
 @register("hill_fd_fe_smooth")
-class HillFDFESmooth(HillFDFE):
+class HillFDFESmooth(HillFD):
     """Smooth hill_fd_fe for direct collocation: FE/FD history as ODE states, no events."""
 
     history_states = ("fd_work", "fd_transient", "fe_stretch", "fe_transient_factor")
-    discrete_states = ()
     option_defaults = MappingProxyType(
         {
-            **{k: v for k, v in HillFDFE.option_defaults.items() if k not in _DROPPED},
+            **HillFD.option_defaults,
+            **{k: v for k, v in FE_OPTION_DEFAULTS.items() if k not in _DROPPED},
             **SMOOTHING_DEFAULTS,
         }
     )
-    nonnegative_options = tuple(
-        k for k in HillFDFE.nonnegative_options if k not in _DROPPED
-    ) + tuple(SMOOTHING_DEFAULTS)
+    nonnegative_options = (
+        HillFD.nonnegative_options
+        + tuple(k for k in FE_NONNEGATIVE_OPTIONS if k not in _DROPPED)
+        + tuple(SMOOTHING_DEFAULTS)
+    )
+    option_choices = MappingProxyType({**HillFD.option_choices, **FE_OPTION_CHOICES})
 
     fd_gate_is_discrete = False  # the after-shortening gate is transient_gate's smooth switch
     collocation = True
@@ -189,21 +200,15 @@ class HillFDFESmooth(HillFDFE):
     def smooth_residual(self, m: MathNamespace, s: MuscleContext, dl: Any) -> Any:
         """FE_res per unit activation (Eqs. 1a-1c) with smooth limb weights and smooth mins."""
         o = self.options
-        # Eq. 1a (fe_force_ratio * polynomial) from hill_fd_fe itself: on the descending limb
-        # its cap is "none"; its max(., 0) is inactive since the polynomial is >= 0 on [0, .25].
-        poly = self.residual(m, s, {"fe_limb": DESCENDING}, dl)
+        # Eq. 1a, >= 0 as on hill_fd_fe's descending limb.
+        poly = m.fmax(residual_polynomial(o, dl), 0.0)
         wl, wf = o["smooth_length_width"], o["smooth_force_width"]
-        fl = s.active_fl
-        plateau = smooth_min(m, poly, o["fe_plateau_fraction"] * fl, wf)
-        ascending = smooth_min(m, poly, o["fe_ascending_fraction"] * fl, wf)
+        plateau_cap, ascending_cap = residual_caps(o, s.active_fl)
+        plateau = smooth_min(m, poly, plateau_cap, wf)
+        ascending = smooth_min(m, poly, ascending_cap, wf)
         s_desc = m.smooth_step(s.fibre_length - 1.0, wl)
         s_plat = m.smooth_step(s.fibre_length - o["fe_ascending_limit"], wl)
         return s_desc * poly + (1.0 - s_desc) * (s_plat * plateau + (1.0 - s_plat) * ascending)
-
-    def transient_rate(self, dl: Any) -> Any:
-        """k of Eq. 4, per s, from the same option constants as hill_fd_fe."""
-        o = self.options
-        return o["fe_k_a"] * dl * dl + o["fe_k_b"] * dl + o["fe_k_c"]
 
     # --- plugin interface ----------------------------------------------------------------
     def enhancement_smooth(self, m: MathNamespace, s: MuscleContext, h: Mapping) -> Any:
@@ -238,7 +243,7 @@ class HillFDFESmooth(HillFDFE):
         isometric = act * (1.0 - sw["lengthening"] - sw["shortening"])  # >= 0
         fe_reset = (1.0 - act * (1.0 - sw["shortening"])) / tau
         y = h["fe_transient_factor"]
-        k = self.transient_rate(self.capped_stretch(m, h))
+        k = transient_rate(o, self.capped_stretch(m, h))
         if o["fe_transient_form"] == "exponential":
             decay = k * y
         else:
@@ -253,6 +258,6 @@ class HillFDFESmooth(HillFDFE):
             - fe_reset * y,
         }
 
-    # No discrete states: the base class's "no events, no updates".
+    # No discrete states: the deactivation reset is the smooth relaxation in history_rates.
     switching_functions = MuscleModel.switching_functions
     update_discrete = MuscleModel.update_discrete
