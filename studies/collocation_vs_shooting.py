@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import os
 from pathlib import Path
 
@@ -28,23 +27,18 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
+from histmuscle.io import run_dir as run_folder  # noqa: E402
+
 MUSCLES = {"SOL": "soleus_r", "VAS": "vas_lat_r", "GMAX": "glut_max_r"}
 G = 9.81
-
-
-def _read_csv(path: Path) -> dict[str, np.ndarray]:
-    with path.open(newline="") as fh:
-        rows = list(csv.reader(fh))
-    body = np.array(rows[1:], dtype=float)
-    return {k: body[:, i] for i, k in enumerate(rows[0])}
 
 
 def outcomes(run_dir: str | Path) -> dict[str, float]:
     """Scalar outcomes of one output folder (either solver), up to take-off if known."""
     d = Path(run_dir)
-    s = json.loads((d / "summary.json").read_text())
-    grf = _read_csv(d / "grf.csv")
-    mus = _read_csv(d / "muscles.csv")
+    s = run_folder.read_summary(d)
+    grf = run_folder.read_columns(d / run_folder.GRF)
+    mus = run_folder.read_columns(d / run_folder.MUSCLES)
     mass = s.get("body_mass_kg")
     if mass is None:
         from histmuscle.model.body import load_body
@@ -93,7 +87,7 @@ def main(argv: list[str] | None = None) -> None:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    cs = json.loads((Path(colloc) / "summary.json").read_text())
+    cs = run_folder.read_summary(colloc)
     print(f"shooting: {args.shooting}   collocation: {colloc} ({cs.get('muscle_model')}, "
           f"{cs.get('nodes')} nodes, {cs.get('status')})\n")
     print("| quantity | shooting | collocation | difference |")

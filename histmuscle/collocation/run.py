@@ -35,7 +35,6 @@ Imports CasADi (never import OpenSim in the same process).
 
 from __future__ import annotations
 
-import csv
 import hashlib
 import json
 import math
@@ -63,11 +62,12 @@ from histmuscle.collocation.problem import (
     solve_continuation,
 )
 from histmuscle.collocation.symmetric import SymmetricCollocationModel
+from histmuscle.io import run_dir
 from histmuscle.io.force_plate import GrfTarget, flight_height_m
 from histmuscle.muscles import registry
 from histmuscle.muscles.base import MuscleModel
 
-__all__ = ["collocate_to_dir", "read_csv", "reference_from_dir", "replay"]
+__all__ = ["collocate_to_dir", "reference_from_dir", "replay"]
 
 DEFAULT_SCHEME = "radau2"
 """Discretisation of every state (:mod:`histmuscle.collocation.mesh`): Radau IIA with two
@@ -204,23 +204,6 @@ def default_paths(plugin: MuscleModel) -> str:
     return "surrogate" if plugin.history_states else "exact"
 
 
-def _write_csv(path: Path, cols: dict[str, np.ndarray]) -> None:
-    keys = list(cols)
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(keys)
-        for row in zip(*(np.asarray(cols[k]).ravel() for k in keys), strict=True):
-            w.writerow([f"{float(x):.9g}" for x in row])
-
-
-def read_csv(path: str | Path) -> dict[str, np.ndarray]:
-    """Columns of a CSV written by the simulator or this module (header row, floats)."""
-    with Path(path).open(newline="") as fh:
-        rows = list(csv.reader(fh))
-    head, body = rows[0], np.array(rows[1:], dtype=float)
-    return {k: body[:, i] for i, k in enumerate(head)}
-
-
 def held_excitation(time_s: np.ndarray, u_groups: np.ndarray, group_index: np.ndarray):
     """Per-MTU excitation callable u(t) of node excitations ``u_groups`` (N, n_groups) at
     ``time_s`` (N,), MTU i driven by group ``group_index[i]``: on (t_k, t_k+1] the value at
@@ -322,9 +305,9 @@ def reference_from_dir(track_dir: str | Path, cm: CollocationModel, n_points: in
     """
     d = Path(track_dir)
     cm_red, cm = cm, cm.full  # the folder has every coordinate and MTU
-    summary = json.loads((d / "summary.json").read_text())
-    kin = read_csv(d / "kinematics.csv")
-    grf = read_csv(d / "grf.csv")
+    summary = run_dir.read_summary(d)
+    kin = run_dir.read_columns(d / run_dir.KINEMATICS)
+    grf = run_dir.read_columns(d / run_dir.GRF)
     T = duration_s or summary.get("takeoff_time_s") or float(kin["time_s"][-1])
     tn = float(T) * (np.linspace(0.0, 1.0, n_points) if tau is None
                      else np.asarray(tau, float))
@@ -339,9 +322,9 @@ def reference_from_dir(track_dir: str | Path, cm: CollocationModel, n_points: in
         "ends_at_takeoff": duration_s is None and summary.get("takeoff_time_s") is not None,
         "grf": np.vstack([np.interp(tn, grf["time_s"], grf["fx_N"]),
                           np.interp(tn, grf["time_s"], grf["fy_N"])])}
-    mpath = d / "muscles.csv"
+    mpath = d / run_dir.MUSCLES
     if mpath.is_file():
-        mus = read_csv(mpath)
+        mus = run_dir.read_columns(mpath)
         cols = [f"{name}_excitation" for name in cm.table.names]
         if all(c in mus for c in cols):
             tu = tn if control_tau is None else float(T) * np.asarray(control_tau, float)
@@ -729,8 +712,8 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     if presolve and mesh_of(2, scheme).degree > 1 and not _is_solution(cm, warm_start_dir):
         # solve the first-order problem on the same nodes, then start from its solution
         fo = out / "first_order"
-        if resume and (fo / "summary.json").exists() and not (fo / CHECKPOINT_FILE).exists():
-            first_order = json.loads((fo / "summary.json").read_text())  # finished before
+        if resume and (fo / run_dir.SUMMARY).exists() and not (fo / CHECKPOINT_FILE).exists():
+            first_order = run_dir.read_summary(fo)  # finished before
         else:
             first_order = collocate_to_dir(
                 muscle_model, nodes, fo, warm_start_out, track_dir=track_dir,
@@ -887,8 +870,8 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     for i, name in enumerate(cm.body.coordinate_names):
         kin[f"{name}_{'m' if name in ('trunk_tx', 'trunk_ty') else 'rad'}"] = sol.q[:, i]
     kin["com_x_m"], kin["com_y_m"] = C[0], C[1]
-    _write_csv(out / "kinematics.csv", kin)
-    _write_csv(out / "grf.csv", {"time_s": t, "fx_N": GRF[0], "fy_N": GRF[1]})
+    run_dir.write_columns(out / run_dir.KINEMATICS, kin)
+    run_dir.write_columns(out / run_dir.GRF, {"time_s": t, "fx_N": GRF[0], "fy_N": GRF[1]})
     n = cm.n_mtu
     ia = cm.layout.names.index("activation")
     il = cm.layout.names.index("fibre_length")
@@ -901,13 +884,13 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         mus[f"{name}_activation"] = sol.x[:, ia * n + k]
         mus[f"{name}_excitation"] = u_mtu[:, k]
         mus[f"{name}_fibre_length_m"] = sol.x[:, il * n + k] * cm.params.l_opt_m[k]
-    _write_csv(out / "muscles.csv", mus)
+    run_dir.write_columns(out / run_dir.MUSCLES, mus)
     np.savez(out / SOLUTION_FILE, T=float(sol.time_s[-1]), tau=sol.time_s / sol.time_s[-1],
              q=sol.q.T, v=sol.v.T, a=sol.a.T,
              x=sol.x.T, u=sol.u.T, vm=sol.vm.T, grf=GRF, com_y=C[1])
     summary["total_wall_time_s"] = time.perf_counter() - t_all
     summary = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
                for k, v in summary.items()}
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    run_dir.write_summary(out, summary, indent=1, final_newline=False)
     checkpoint.unlink(missing_ok=True)
     return summary

@@ -46,6 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
+from histmuscle.io import run_dir as run_folder
 from histmuscle.io.force_plate import GrfTarget, flight_height_m, movement_onset_index
 from histmuscle.model.excitations import GROUPS, MAX_BURSTS, ExcitationPattern
 
@@ -130,14 +131,13 @@ class TrackingTarget:
     def from_run(cls, run_dir: str | Path) -> TrackingTarget:
         """From a ``histmuscle simulate``/``jump`` output folder (kinematics.csv, grf.csv,
         summary.json)."""
-        import json
-
         run_dir = Path(run_dir)
-        for name in ("kinematics.csv", "grf.csv", "summary.json"):
+        for name in (run_folder.KINEMATICS, run_folder.GRF, run_folder.SUMMARY):
             if not (run_dir / name).is_file():
                 raise FileNotFoundError(f"target run {run_dir} has no {name}")
-        kin, grf = _read_csv(run_dir / "kinematics.csv"), _read_csv(run_dir / "grf.csv")
-        summary = json.loads((run_dir / "summary.json").read_text())
+        kin = run_folder.read_columns(run_dir / run_folder.KINEMATICS)
+        grf = run_folder.read_columns(run_dir / run_folder.GRF)
+        summary = run_folder.read_summary(run_dir)
         weight = summary["body_mass_kg"] * G
         angles = {k: kin[f"{k}_r_rad"] for k in ("hip", "knee", "ankle")}
         end = summary.get("takeoff_time_s") or float(kin["time_s"][-1])
@@ -173,12 +173,6 @@ class TrackingTarget:
                    kin[names[3]], {"fy": np.interp(t, grf["time"], sum(fy)) / weight,
                                    "fx": np.interp(t, grf["time"], sum(fx)) / weight},
                    float(t[-1]))
-
-
-def _read_csv(path: Path) -> dict[str, np.ndarray]:
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
-    return {h: np.array([float(r[i]) for r in rows[1:]]) for i, h in enumerate(rows[0])}
 
 
 @dataclass(frozen=True)
@@ -427,7 +421,7 @@ def run_jump(
         w = csv.writer(fh)
         w.writerow(("evaluation", "cost", "best_cost"))
         w.writerows(result.history)
-    summary = json.loads((out / "summary.json").read_text())
+    summary = run_folder.read_summary(out)
     summary.update({
         "optimizer": optimizer, "budget": budget, "seed": seed,
         "evaluations": result.n_evaluations, "best_cost": result.cost,
@@ -437,5 +431,5 @@ def run_jump(
         "optimization_wall_time_s": time.perf_counter() - t0, "workers": workers,
         "sigma0": sigma0,
     })
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    run_folder.write_summary(out, summary, default=float)
     return summary

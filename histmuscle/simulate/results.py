@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import csv
-import json
 import math
 from dataclasses import dataclass, field
 from functools import partial
@@ -12,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from histmuscle.io import run_dir
 from histmuscle.io.force_plate import flight_height_m
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -237,12 +236,10 @@ class Trajectory:
         """Write summary.json, grf.csv, kinematics.csv, muscles.csv (+ PNG plots)."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        _write_csv(out / "grf.csv", self.grf_columns())
-        _write_csv(out / "kinematics.csv", self.kinematics_columns())
-        _write_csv(out / "muscles.csv", self.muscle_columns())
-        with open(out / "summary.json", "w", encoding="utf-8") as fh:
-            json.dump(self.summary(), fh, indent=2)
-            fh.write("\n")
+        run_dir.write_columns(out / run_dir.GRF, self.grf_columns())
+        run_dir.write_columns(out / run_dir.KINEMATICS, self.kinematics_columns())
+        run_dir.write_columns(out / run_dir.MUSCLES, self.muscle_columns())
+        run_dir.write_summary(out, self.summary())
         self.write_opensim(out)
         if plots:
             self.plot(out)
@@ -328,12 +325,3 @@ class Trajectory:
         save(fig, "muscles.png")
         return files
 
-
-def _write_csv(path: Path, cols: dict[str, np.ndarray]) -> None:
-    names = list(cols)
-    data = np.column_stack([np.asarray(cols[k], dtype=float) for k in names])
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(names)
-        for row in data:
-            w.writerow([f"{x:.9g}" for x in row])

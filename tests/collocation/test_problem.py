@@ -406,7 +406,8 @@ def test_warm_start_ends_where_its_integration_takes_off(cm: CollocationModel, d
     ends where the integrated excitations take off: its last vertical GRF, as the NLP's own
     take-off constraint evaluates it, is below the threshold, and both stances end within a
     mesh interval of the forward simulator's take-off."""
-    from histmuscle.collocation.run import DEFAULT_SCHEME, _warm_start, read_csv
+    from histmuscle.collocation.run import DEFAULT_SCHEME, _warm_start
+    from histmuscle.io.run_dir import read_columns as read_csv
 
     run, summary = default_jump
     grf = read_csv(run / "grf.csv")
@@ -736,7 +737,7 @@ def test_flight_height_objective_leaves_out_the_rise_before_take_off(cm: Colloca
 
 def _force_record(run: Path, quiet_s: float = 0.5) -> Path:
     """A run's vertical GRF written as a force plate records it (quiet standing first)."""
-    from histmuscle.collocation.run import read_csv
+    from histmuscle.io.run_dir import read_columns as read_csv
 
     grf = read_csv(run / "grf.csv")
     t0 = np.arange(0.0, quiet_s, 0.002)
@@ -751,8 +752,9 @@ def test_a_force_plate_target_of_a_run_gives_its_grf_and_com_back(cm: Collocatio
                                                                   default_jump) -> None:
     """The reference of a run's own force record, its onset placed where the run's is, is the
     run's vertical GRF and COM height (the COM from the GRF by impulse-momentum)."""
-    from histmuscle.collocation.run import read_csv, reference_from_target
+    from histmuscle.collocation.run import reference_from_target
     from histmuscle.io.force_plate import GrfTarget, movement_onset_index
+    from histmuscle.io.run_dir import read_columns as read_csv
 
     run, summary = default_jump
     target = GrfTarget.from_force_record(_force_record(run))
@@ -776,8 +778,9 @@ def test_collocate_tracks_a_force_plate_target_and_replays_it(cm: CollocationMod
     """``track_target``: one tracking stage over [0, onset + take-off] with the take-off
     constraint, reporting GRF and COM errors (no joint angles); ``replay_to_dir`` then drives
     any plugin with the solution's excitations, held as the NLP sees them."""
-    from histmuscle.collocation.run import collocate_to_dir, read_csv, replay_to_dir
+    from histmuscle.collocation.run import collocate_to_dir, replay_to_dir
     from histmuscle.io.force_plate import GrfTarget
+    from histmuscle.io.run_dir import read_columns as read_csv
 
     run, _ = default_jump
     target = GrfTarget.from_force_record(_force_record(run)).scaled(0.8)

@@ -125,7 +125,8 @@ def test_symmetric_collocation_writes_both_legs_and_warm_starts_from_them(tmp_pa
     """The pipeline on the reduced model (a few iterations: the plumbing): the outputs carry
     every coordinate and MTU, the left leg's equal the right's, and the saved solution (full
     layout) warm-starts a reduced run again."""
-    from histmuscle.collocation.run import collocate_to_dir, read_csv
+    from histmuscle.collocation.run import collocate_to_dir
+    from histmuscle.io.run_dir import read_columns as read_csv
 
     _, sym = _models("hill")
     out = tmp_path / "a"
