@@ -62,7 +62,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import re
 import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -73,6 +72,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from histmuscle.io.osim import OsimMuscleTable, read_osim_muscles  # noqa: E402
 from histmuscle.model.paths import fmm_spline  # noqa: E402
 
 SOURCE_HEIGHT_M = 1.80
@@ -204,42 +204,22 @@ class Gait2392:
             }
 
 
-def read_thelen_parameters(path: Path) -> dict[str, dict[str, float]]:
-    """Fmax, l_opt, tendon slack of every Thelen2003Muscle in an .osim file. A regular-expression
-    scan, because DynamicJumperModel.osim has element names (``HuntCrossleyForce::...``) that
-    are not well-formed XML."""
-    text = path.read_text(errors="replace")
-    out = {}
-    for m in re.finditer(r'<Thelen2003Muscle name="([^"]+)">(.*?)</Thelen2003Muscle>', text, re.S):
-        name, body = m.groups()
-        vals = {}
-        for key, tag in (("fmax", "max_isometric_force"), ("lopt", "optimal_fiber_length"),
-                         ("lts", "tendon_slack_length")):
-            hit = re.search(rf"<{tag}>\s*([^<\s]+)\s*</{tag}>", body)
-            if hit is None:
-                raise ValueError(f"{path}: muscle {name} has no <{tag}>")
-            vals[key] = float(hit.group(1))
-        out[name] = vals
-    if not out:
-        raise ValueError(f"{path}: no Thelen2003Muscle found")
-    return out
-
-
-def jumping_strength(osim: Gait2392, jumping: dict[str, dict[str, float]], name: str,
+def jumping_strength(osim: Gait2392, jumping: OsimMuscleTable, name: str,
                      side: str) -> tuple[float, float, str] | None:
     """(Fmax factor, l_opt factor, note) for jumper MTU ``name`` from the jumping model, or None
     if it keeps gait2392's values (see the module docstring)."""
     if name not in JUMPING_SOURCES:
         return None
     actuator, lumped = JUMPING_SOURCES[name]
-    src = jumping.get(f"{actuator}_{side}")
-    if src is None:
+    if f"{actuator}_{side}" not in jumping:
         raise ValueError(f"jumping model has no actuator {actuator}_{side}")
+    src = jumping[f"{actuator}_{side}"]
     gait_act = osim.muscles[f"{actuator}_{side}"]
-    if abs(src["lopt"] + src["lts"] - gait_act["lopt"] - gait_act["lts"]) > 1e-3:
+    lopt, lts = src.optimal_fiber_length, src.tendon_slack_length
+    if abs(lopt + lts - gait_act["lopt"] - gait_act["lts"]) > 1e-3:
         raise ValueError(f"{actuator}_{side}: l_opt + tendon slack differs from gait2392's")
-    f_factor = src["fmax"] / sum(osim.muscles[f"{m}_{side}"]["fmax"] for m in lumped)
-    l_factor = src["lopt"] / gait_act["lopt"]
+    f_factor = src.max_isometric_force / sum(osim.muscles[f"{m}_{side}"]["fmax"] for m in lumped)
+    l_factor = lopt / gait_act["lopt"]
     return f_factor, l_factor, (f"Fmax x {f_factor:.4f}, l_opt x {l_factor:.4f} from "
                                 f"{actuator}_{side} of DynamicJumperModel.osim "
                                 "(Anderson & Pandy 1999)")
@@ -276,7 +256,7 @@ def z0(p: np.ndarray) -> np.ndarray:
 
 def build(osim_path: Path, out_root: Path, strength_path: Path | None = None) -> dict:
     osim = Gait2392(osim_path)
-    jumping = read_thelen_parameters(strength_path) if strength_path is not None else None
+    jumping = read_osim_muscles(strength_path) if strength_path is not None else None
     s_len = SUBJECT_HEIGHT_M / SOURCE_HEIGHT_M
     m_src = sum(b[0] for b in osim.bodies.values())
     s_mass = SUBJECT_MASS_KG / m_src
