@@ -50,6 +50,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from histmuscle.io.force_plate import GrfTarget, embedded_human_target  # noqa: E402
+from histmuscle.io.run_dir import read_columns, read_summary  # noqa: E402
 from histmuscle.resources import DATA_DIR  # noqa: E402
 
 # McGowan et al. 2013, Results: modified vs control RMSE and peak FE / FD (N) per muscle.
@@ -289,8 +290,8 @@ class RunRecord:
     """A run folder's files as a trajectory (what the tracking errors and the table read)."""
 
     def __init__(self, run_dir: Path) -> None:
-        self.summary = json.loads((run_dir / "summary.json").read_text())
-        self.kin, self.grf, self.mus = (_read_csv(run_dir / f) for f in
+        self.summary = read_summary(run_dir)
+        self.kin, self.grf, self.mus = (read_columns(run_dir / f) for f in
                                         ("kinematics.csv", "grf.csv", "muscles.csv"))
         self.time_s = self.kin["time_s"]
         skip = ("time_s", "com_x_m", "com_y_m")
@@ -305,13 +306,6 @@ class RunRecord:
 
 def load_run(run_dir: Path) -> RunRecord:
     return RunRecord(run_dir)
-
-
-def _read_csv(path: Path) -> dict[str, np.ndarray]:
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
-    body = np.array(rows[1:], dtype=float)
-    return {h: body[:, i] for i, h in enumerate(rows[0])}
 
 
 def _fmax() -> dict[str, float]:
