@@ -1,6 +1,6 @@
 """Run every benchmark of the project and print its table (ratios measured in this run).
 
-    OPENBLAS_NUM_THREADS=1 python -m bench [--skip jumper,optimizers]
+OPENBLAS_NUM_THREADS=1 python -m bench [--skip jumper,optimizers]
 """
 
 from __future__ import annotations
@@ -17,8 +17,9 @@ SUITES = ("insitu", "opensim_insitu", "optimizers", "opensim_jumper", "jumper", 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--skip", default="",
-                    help="comma-separated suites to skip: " + ",".join(SUITES))
+    ap.add_argument(
+        "--skip", default="", help="comma-separated suites to skip: " + ",".join(SUITES)
+    )
     args = ap.parse_args()
     skip = set(filter(None, args.skip.split(",")))
     for name in SUITES:

@@ -34,16 +34,34 @@ from pathlib import Path
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
-def run_one(plugin: str, nodes: int, out: Path, max_iter: int, replay: bool,
-            max_wall_s: float, warm_start: Path | None = None, scheme: str | None = None,
-            legs: str = "one", jit: bool = False, hessian_shift: float | None = None) -> dict:
+def run_one(
+    plugin: str,
+    nodes: int,
+    out: Path,
+    max_iter: int,
+    replay: bool,
+    max_wall_s: float,
+    warm_start: Path | None = None,
+    scheme: str | None = None,
+    legs: str = "one",
+    jit: bool = False,
+    hessian_shift: float | None = None,
+) -> dict:
     from histmuscle.collocation.run import collocate_to_dir
 
-    return collocate_to_dir(plugin, nodes, out / f"{plugin}_{nodes}_{legs}", max_iter=max_iter,
-                            replay_solution=replay, warm_start_dir=warm_start,
-                            ipopt_options={"max_wall_time": float(max_wall_s)},
-                            symmetric=legs == "one", jit=jit, hessian_shift=hessian_shift,
-                            **({"scheme": scheme} if scheme else {}))
+    return collocate_to_dir(
+        plugin,
+        nodes,
+        out / f"{plugin}_{nodes}_{legs}",
+        max_iter=max_iter,
+        replay_solution=replay,
+        warm_start_dir=warm_start,
+        ipopt_options={"max_wall_time": float(max_wall_s)},
+        symmetric=legs == "one",
+        jit=jit,
+        hessian_shift=hessian_shift,
+        **({"scheme": scheme} if scheme else {}),
+    )
 
 
 def _fmt(x: object, spec: str) -> str:
@@ -57,22 +75,41 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--max-iter", type=int, default=3000, help="per continuation stage")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--no-replay", action="store_true")
-    ap.add_argument("--max-wall-s", type=float, default=600.0,
-                    help="IPOPT wall-time limit per continuation stage (the targets are "
-                         "5 min for hill and 10 min for the smooth plugin at 100 nodes)")
-    ap.add_argument("--warm-start", type=Path, default=None,
-                    help="start every plugin's coarsest mesh from this run folder")
-    ap.add_argument("--scheme", default=None,
-                    help="collocation scheme (radau2, radau3, backward_euler, ...; default: "
-                         "the library's, radau2)")
-    ap.add_argument("--refine", action="store_true",
-                    help="start each finer mesh from the previous mesh's solution")
-    ap.add_argument("--legs", default="one",
-                    help="one (base + one leg, the default model), both, or one,both")
+    ap.add_argument(
+        "--max-wall-s",
+        type=float,
+        default=600.0,
+        help="IPOPT wall-time limit per continuation stage (the targets are "
+        "5 min for hill and 10 min for the smooth plugin at 100 nodes)",
+    )
+    ap.add_argument(
+        "--warm-start",
+        type=Path,
+        default=None,
+        help="start every plugin's coarsest mesh from this run folder",
+    )
+    ap.add_argument(
+        "--scheme",
+        default=None,
+        help="collocation scheme (radau2, radau3, backward_euler, ...; default: "
+        "the library's, radau2)",
+    )
+    ap.add_argument(
+        "--refine",
+        action="store_true",
+        help="start each finer mesh from the previous mesh's solution",
+    )
+    ap.add_argument(
+        "--legs", default="one", help="one (base + one leg, the default model), both, or one,both"
+    )
     ap.add_argument("--jit", action="store_true", help="compiled point derivatives")
-    ap.add_argument("--hessian-shift", type=float, default=None,
-                    help="added to the exact Hessian's diagonal (default: the library's, "
-                         "0.01 for plugins with history states, 0 for hill)")
+    ap.add_argument(
+        "--hessian-shift",
+        type=float,
+        default=None,
+        help="added to the exact Hessian's diagonal (default: the library's, "
+        "0.01 for plugins with history states, 0 for hill)",
+    )
     args = ap.parse_args(argv)
     legs_list = args.legs.split(",")
     if any(x not in ("one", "both") for x in legs_list):
@@ -83,30 +120,59 @@ def main(argv: list[str] | None = None) -> None:
         for legs in legs_list:
             start, total = args.warm_start, 0.0
             for n in sorted(int(z) for z in args.nodes.split(",")):
-                s = run_one(plugin, n, out, args.max_iter, not args.no_replay,
-                            args.max_wall_s, start, args.scheme, legs, args.jit,
-                            args.hessian_shift)
-                build = ((s.get("model_build_time_s") or 0.0)
-                         + (s.get("nlp_build_time_s") or 0.0))
+                s = run_one(
+                    plugin,
+                    n,
+                    out,
+                    args.max_iter,
+                    not args.no_replay,
+                    args.max_wall_s,
+                    start,
+                    args.scheme,
+                    legs,
+                    args.jit,
+                    args.hessian_shift,
+                )
+                build = (s.get("model_build_time_s") or 0.0) + (s.get("nlp_build_time_s") or 0.0)
                 total = (total if args.refine else 0.0) + s["total_wall_time_s"]
                 pre = s.get("first_order") or {}
-                rows.append((plugin, n, s.get("points", n), pre.get("total_wall_time_s"),
-                             build, s["iterations"], s["solve_time_s"], total, s["status"],
-                             s["jump_height_m"], s.get("resim_hip_height_rmse_m"), legs,
-                             s.get("nlp_variables"), pre.get("iterations")))
+                rows.append(
+                    (
+                        plugin,
+                        n,
+                        s.get("points", n),
+                        pre.get("total_wall_time_s"),
+                        build,
+                        s["iterations"],
+                        s["solve_time_s"],
+                        total,
+                        s["status"],
+                        s["jump_height_m"],
+                        s.get("resim_hip_height_rmse_m"),
+                        legs,
+                        s.get("nlp_variables"),
+                        pre.get("iterations"),
+                    )
+                )
                 print(rows[-1], flush=True)
                 if args.refine:
                     start = out / f"{plugin}_{n}_{legs}"
-    print(f"predictive CMJ by direct collocation (exact structured derivatives"
-          f"{', compiled' if args.jit else ''}, MUMPS), one core; files: {out}")
-    print(f"{'plugin':<18} {'legs':>4} {'nodes':>5} {'points':>6} {'vars':>6} "
-          f"{'1st-ord s':>9} {'1st it':>6} {'build s':>8} {'iter':>5} {'solve s':>8} "
-          f"{'total s':>8} {'status':<28} {'jump m':>7} {'resim cm':>8}")
+    print(
+        f"predictive CMJ by direct collocation (exact structured derivatives"
+        f"{', compiled' if args.jit else ''}, MUMPS), one core; files: {out}"
+    )
+    print(
+        f"{'plugin':<18} {'legs':>4} {'nodes':>5} {'points':>6} {'vars':>6} "
+        f"{'1st-ord s':>9} {'1st it':>6} {'build s':>8} {'iter':>5} {'solve s':>8} "
+        f"{'total s':>8} {'status':<28} {'jump m':>7} {'resim cm':>8}"
+    )
     for r in rows:
-        print(f"{r[0]:<18} {r[11]:>4} {r[1]:5d} {r[2]:6d} {_fmt(r[12], '6d')} "
-              f"{_fmt(r[3], '9.1f')} {_fmt(r[13], '6d')} {r[4]:8.1f} {r[5]:5d} "
-              f"{r[6]:8.1f} {r[7]:8.1f} {r[8]:<28} {_fmt(r[9], '7.3f')} "
-              f"{_fmt(None if r[10] is None else 100 * r[10], '8.2f')}")
+        print(
+            f"{r[0]:<18} {r[11]:>4} {r[1]:5d} {r[2]:6d} {_fmt(r[12], '6d')} "
+            f"{_fmt(r[3], '9.1f')} {_fmt(r[13], '6d')} {r[4]:8.1f} {r[5]:5d} "
+            f"{r[6]:8.1f} {r[7]:8.1f} {r[8]:<28} {_fmt(r[9], '7.3f')} "
+            f"{_fmt(None if r[10] is None else 100 * r[10], '8.2f')}"
+        )
     one = {(r[0], r[1]): r for r in rows if r[11] == "one"}
     pairs = [(one[(r[0], r[1])], r) for r in rows if r[11] == "both" and (r[0], r[1]) in one]
     if pairs:
@@ -114,8 +180,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{'plugin':<18} {'nodes':>5} {'vars':>6} {'total s':>8} {'solve s/iter':>12}")
         for a, b in pairs:
             per = (b[6] / max(b[5], 1)) / max(a[6] / max(a[5], 1), 1e-12)
-            print(f"{a[0]:<18} {a[1]:5d} {b[12] / a[12]:6.2f} {b[7] / a[7]:8.2f} "
-                  f"{per:12.2f}")
+            print(f"{a[0]:<18} {a[1]:5d} {b[12] / a[12]:6.2f} {b[7] / a[7]:8.2f} {per:12.2f}")
 
 
 if __name__ == "__main__":

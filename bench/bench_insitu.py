@@ -35,10 +35,14 @@ def main() -> None:
             best = min(best, time.perf_counter() - t0)
         rows.append((plugin, best, r.n_rhs, r.n_events))
     base = dict((p, t) for p, t, _, _ in rows)["hill"]
-    print(f"in situ trial, 9.3 s simulated; {platform.processor() or platform.machine()}, "
-          f"python {platform.python_version()}, best of {args.repeats}")
-    print(f"{'plugin':20s} {'wall_s':>8s} {'x_realtime':>10s} {'rhs_evals':>9s} "
-          f"{'events':>6s} {'ratio_to_hill':>13s}")
+    print(
+        f"in situ trial, 9.3 s simulated; {platform.processor() or platform.machine()}, "
+        f"python {platform.python_version()}, best of {args.repeats}"
+    )
+    print(
+        f"{'plugin':20s} {'wall_s':>8s} {'x_realtime':>10s} {'rhs_evals':>9s} "
+        f"{'events':>6s} {'ratio_to_hill':>13s}"
+    )
     for plugin, t, n_rhs, n_ev in rows:
         print(f"{plugin:20s} {t:8.3f} {9.3 / t:10.1f} {n_rhs:9d} {n_ev:6d} {t / base:13.2f}")
 

@@ -73,12 +73,17 @@ def _exists(path: Path) -> Path | None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     shared = Path(__file__).resolve().parents[2] / "shared" / "opensim-models"
-    ap.add_argument("--opensim-jumper", type=Path,
-                    default=_exists(shared / "DynamicJumperModel.osim"))
-    ap.add_argument("--controls", type=Path,
-                    default=_exists(shared / "sky_high" / "OptimalJump_DefaultControls.xml"))
-    ap.add_argument("--states", type=Path,
-                    default=_exists(shared / "sky_high" / "OptimalJump_IntialStates.sto"))
+    ap.add_argument(
+        "--opensim-jumper", type=Path, default=_exists(shared / "DynamicJumperModel.osim")
+    )
+    ap.add_argument(
+        "--controls",
+        type=Path,
+        default=_exists(shared / "sky_high" / "OptimalJump_DefaultControls.xml"),
+    )
+    ap.add_argument(
+        "--states", type=Path, default=_exists(shared / "sky_high" / "OptimalJump_IntialStates.sto")
+    )
     ap.add_argument("--duration", type=float, default=1.0)
     ap.add_argument("--plugins", default="hill,hill_fd_fe")
     args = ap.parse_args()
@@ -87,25 +92,43 @@ def main() -> None:
         for p in (args.opensim_jumper, args.controls, args.states):
             if not p.is_file():
                 raise SystemExit(f"not found: {p}")
-        proc = subprocess.run([sys.executable, "-c", _SCRIPT, str(args.opensim_jumper),
-                               str(args.controls), str(args.states), str(args.duration)],
-                              capture_output=True, text=True, timeout=1800)
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "-c",
+                _SCRIPT,
+                str(args.opensim_jumper),
+                str(args.controls),
+                str(args.states),
+                str(args.duration),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=1800,
+        )
         if proc.returncode != 0:
             raise SystemExit(f"OpenSim failed: {proc.stderr[-800:]}")
         r = json.loads(proc.stdout.strip().splitlines()[-1])
-        rows.append((f"OpenSim DynamicJumper ({r['n_muscles']} Thelen muscles, "
-                     f"{r['n_coordinates']} coords)", r["simulated_s"], r["wall_time_s"]))
+        rows.append(
+            (
+                f"OpenSim DynamicJumper ({r['n_muscles']} Thelen muscles, "
+                f"{r['n_coordinates']} coords)",
+                r["simulated_s"],
+                r["wall_time_s"],
+            )
+        )
     for plugin in args.plugins.split(","):
         t0 = time.perf_counter()
         traj = simulate_jump(plugin, None, args.duration)
         wall = time.perf_counter() - t0
         rows.append((f"histmuscle jumper, {plugin} (to apex)", float(traj.time_s[-1]), wall))
     base = rows[0][2] / rows[0][1]
-    print(f"{'simulation':58s} {'simulated_s':>11s} {'wall_s':>8s} {'x_realtime':>10s} "
-          f"{'speed_vs_first':>14s}")
+    print(
+        f"{'simulation':58s} {'simulated_s':>11s} {'wall_s':>8s} {'x_realtime':>10s} "
+        f"{'speed_vs_first':>14s}"
+    )
     for name, sim, wall in rows:
-        print(f"{name:58s} {sim:11.3f} {wall:8.2f} {sim / wall:10.3f} "
-              f"{base / (wall / sim):14.2f}")
+        print(f"{name:58s} {sim:11.3f} {wall:8.2f} {sim / wall:10.3f} {base / (wall / sim):14.2f}")
 
 
 if __name__ == "__main__":

@@ -33,8 +33,18 @@ def main() -> None:
         for workers in (1, 2):
             executor = make_executor(workers)
             t0 = time.perf_counter()
-            r = minimize(problem, x0, *BOUNDS, method=method, budget=args.evals, seed=0,
-                         executor=executor, workers=workers, popsize=8, progress=None)
+            r = minimize(
+                problem,
+                x0,
+                *BOUNDS,
+                method=method,
+                budget=args.evals,
+                seed=0,
+                executor=executor,
+                workers=workers,
+                popsize=8,
+                progress=None,
+            )
             wall = time.perf_counter() - t0
             if executor is not None:
                 executor.shutdown()
@@ -42,8 +52,10 @@ def main() -> None:
             base = base or rate
             rows.append((method, workers, r.n_evaluations, wall, rate, rate / base))
     print(f"jumper evaluations of {args.duration} s each")
-    print(f"{'optimizer':10s} {'workers':>7s} {'evals':>6s} {'wall_s':>8s} {'evals_per_s':>11s} "
-          f"{'ratio_to_1':>10s}")
+    print(
+        f"{'optimizer':10s} {'workers':>7s} {'evals':>6s} {'wall_s':>8s} {'evals_per_s':>11s} "
+        f"{'ratio_to_1':>10s}"
+    )
     for m, w, n, wall, rate, ratio in rows:
         print(f"{m:10s} {w:7d} {n:6d} {wall:8.1f} {rate:11.2f} {ratio:10.2f}")
 

@@ -66,17 +66,23 @@ def cmd_insitu(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     if args.traces is None:
         rows = insitu.run_protocols(args.plugins, muscle)
-        cols = ("plugin", "speed_mm_per_s", "stretch_mm", "quantity", "simulated_N",
-                "published_N")
+        cols = ("plugin", "speed_mm_per_s", "stretch_mm", "quantity", "simulated_N", "published_N")
         insitu.write_csv(out / "insitu_protocols.csv", rows, cols)
         insitu.plot_protocols(rows, out / "insitu_protocols.png")
         _print_table(rows, cols)
-        print(f"\nwrote {out / 'insitu_protocols.csv'} ({time.perf_counter() - t0:.1f} s); "
-              "give --traces DIR to compare with the measured traces")
+        print(
+            f"\nwrote {out / 'insitu_protocols.csv'} ({time.perf_counter() - t0:.1f} s); "
+            "give --traces DIR to compare with the measured traces"
+        )
         return 0
     manifest = args.manifest or data_file("herzog_leonard_2002_manifest.csv")
-    results = insitu.run_manifest(manifest, args.traces, args.plugins,
-                                  scale_to_reference=args.scale_to_reference, muscle=muscle)
+    results = insitu.run_manifest(
+        manifest,
+        args.traces,
+        args.plugins,
+        scale_to_reference=args.scale_to_reference,
+        muscle=muscle,
+    )
     rows = insitu.write_rmse_table(results, out / "insitu_rmse.csv")
     insitu.plot_trials(results, out)
     _print_table(rows, ("plugin", "trial", "window", "rmse_N"))
@@ -103,8 +109,14 @@ def cmd_cycles(args: argparse.Namespace) -> int:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from histmuscle.simulate.jumper import simulate_to_dir
 
-    summary = simulate_to_dir(args.muscle_model, args.excitations, args.duration, args.out,
-                              engine=args.engine, jit=args.jit)
+    summary = simulate_to_dir(
+        args.muscle_model,
+        args.excitations,
+        args.duration,
+        args.out,
+        engine=args.engine,
+        jit=args.jit,
+    )
     for k, v in summary.items():
         print(f"{k:24s} {v}")
     return 0
@@ -123,17 +135,39 @@ def cmd_jump(args: argparse.Namespace) -> int:
             raise ValueError("--track FILE.mot needs --track-grf GRF.mot (experimental GRF)")
         target = TrackingTarget.from_opensim(args.track, args.track_grf, args.body_mass)
     budget = QUICK_BUDGET if args.quick else args.budget
-    summary = run_jump(args.out, args.muscle_model, args.optimizer, budget, args.seed, target,
-                       args.start, args.workers, args.dask_scheduler, args.resume, jit=args.jit)
-    for k in ("mode", "muscle_model", "optimizer", "evaluations", "best_cost", "jump_height_m",
-              "peak_vertical_grf_bw", "com_lowering_m", "optimization_wall_time_s"):
+    summary = run_jump(
+        args.out,
+        args.muscle_model,
+        args.optimizer,
+        budget,
+        args.seed,
+        target,
+        args.start,
+        args.workers,
+        args.dask_scheduler,
+        args.resume,
+        jit=args.jit,
+    )
+    for k in (
+        "mode",
+        "muscle_model",
+        "optimizer",
+        "evaluations",
+        "best_cost",
+        "jump_height_m",
+        "peak_vertical_grf_bw",
+        "com_lowering_m",
+        "optimization_wall_time_s",
+    ):
         print(f"{k:26s} {summary.get(k)}")
     return 0
 
 
 QUICK_BUDGET = 60
-_JIT_HELP = ("compile the simulator's graph to C (gcc): ~70-90 s the first time, then loaded "
-             "from ~/.cache/histmuscle/jit; 1.7-2.3x faster simulations")
+_JIT_HELP = (
+    "compile the simulator's graph to C (gcc): ~70-90 s the first time, then loaded "
+    "from ~/.cache/histmuscle/jit; 1.7-2.3x faster simulations"
+)
 
 
 def cmd_collocate(args: argparse.Namespace) -> int:
@@ -151,18 +185,36 @@ def cmd_collocate(args: argparse.Namespace) -> int:
             target = target.scaled(args.target_scale)
     try:
         summary = collocate_to_dir(
-            args.muscle_model, args.nodes, args.out, args.warm_start_out,
-            track_dir=args.track, track_target=target, max_excitation=args.max_excitation,
-            objective=args.objective, hessian=args.hessian, max_iter=args.max_iter,
-            warm_start_dir=args.warm_start, print_level=5 if args.verbose else 0,
-            smoothing_scale=args.smoothing_scale, symmetric=not args.both_legs,
-            jit=args.jit, resume=args.resume, hessian_shift=args.hessian_shift,
-            **({"scheme": args.scheme} if args.scheme else {}))
+            args.muscle_model,
+            args.nodes,
+            args.out,
+            args.warm_start_out,
+            track_dir=args.track,
+            track_target=target,
+            max_excitation=args.max_excitation,
+            objective=args.objective,
+            hessian=args.hessian,
+            max_iter=args.max_iter,
+            warm_start_dir=args.warm_start,
+            print_level=5 if args.verbose else 0,
+            smoothing_scale=args.smoothing_scale,
+            symmetric=not args.both_legs,
+            jit=args.jit,
+            resume=args.resume,
+            hessian_shift=args.hessian_shift,
+            **({"scheme": args.scheme} if args.scheme else {}),
+        )
     except KeyboardInterrupt:
-        kept = [str(p) for p in (args.out / CHECKPOINT_FILE,
-                                 args.out / "first_order" / CHECKPOINT_FILE) if p.exists()]
-        print(f"histmuscle collocate: interrupted; progress kept in {', '.join(kept) or '-'}; "
-              "the same command with --resume goes on from it", file=sys.stderr)
+        kept = [
+            str(p)
+            for p in (args.out / CHECKPOINT_FILE, args.out / "first_order" / CHECKPOINT_FILE)
+            if p.exists()
+        ]
+        print(
+            f"histmuscle collocate: interrupted; progress kept in {', '.join(kept) or '-'}; "
+            "the same command with --resume goes on from it",
+            file=sys.stderr,
+        )
         return 130
     for k, v in summary.items():
         print(f"{k:26s} {v}")
@@ -188,16 +240,25 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plugins", help="list the registered muscle models")
     p.set_defaults(func=cmd_plugins)
 
-    muscle_help = ("muscle JSON (default: data/cat_soleus_fitted.json; the paper's parameters "
-                   "are data/cat_soleus.json)")
+    muscle_help = (
+        "muscle JSON (default: data/cat_soleus_fitted.json; the paper's parameters "
+        "are data/cat_soleus.json)"
+    )
     p = sub.add_parser("insitu", help="in situ stretches of Herzog & Leonard 2002 (paper Fig. 2)")
     p.add_argument("--manifest", type=Path, help="trial manifest CSV (default: the shipped one)")
-    p.add_argument("--traces", type=Path, help="folder of the measured traces; without it the "
-                   "nine stretches run as protocols against the published summary values")
+    p.add_argument(
+        "--traces",
+        type=Path,
+        help="folder of the measured traces; without it the "
+        "nine stretches run as protocols against the published summary values",
+    )
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--plugins", type=_plugins, default=("hill", "hill_fd", "hill_fd_fe"))
-    p.add_argument("--scale-to-reference", action="store_true",
-                   help="scale Fmax so the simulated reference trial matches the measured one")
+    p.add_argument(
+        "--scale-to-reference",
+        action="store_true",
+        help="scale Fmax so the simulated reference trial matches the measured one",
+    )
     p.add_argument("--muscle", type=Path, default=None, help=muscle_help)
     p.set_defaults(func=cmd_insitu)
 
@@ -209,15 +270,22 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="forward simulation of the planar jumper")
     p.add_argument("--muscle-model", type=lambda s: _plugins(s)[0], default="hill")
-    p.add_argument("--excitations", type=Path, default=None,
-                   help="excitation JSON (default: data/default_excitations.json)")
+    p.add_argument(
+        "--excitations",
+        type=Path,
+        default=None,
+        help="excitation JSON (default: data/default_excitations.json)",
+    )
     p.add_argument("--duration", type=float, default=1.2, help="simulated time, s")
-    p.add_argument("--engine", choices=("auto", "cvodes", "sundials", "pinocchio"),
-                   default="auto",
-                   help="cvodes: compiled graph + CVODES through CasADi; sundials: compiled "
-                        "graph + CVODES through scikit-sundae, warm across discrete history "
-                        "events; pinocchio: pin.aba + scipy BDF (reference); auto: sundials "
-                        "where the compiled graph applies, else pinocchio")
+    p.add_argument(
+        "--engine",
+        choices=("auto", "cvodes", "sundials", "pinocchio"),
+        default="auto",
+        help="cvodes: compiled graph + CVODES through CasADi; sundials: compiled "
+        "graph + CVODES through scikit-sundae, warm across discrete history "
+        "events; pinocchio: pin.aba + scipy BDF (reference); auto: sundials "
+        "where the compiled graph applies, else pinocchio",
+    )
     p.add_argument("--jit", action="store_true", help=_JIT_HELP)
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=cmd_simulate)
@@ -232,78 +300,142 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--body-mass", type=float, default=71.2, help="subject mass for --track, kg")
     p.add_argument("--target-run", type=Path, help="a previous run's --out folder to track")
     p.add_argument("--start", type=Path, help="a previous run's --out folder to start from")
-    p.add_argument("--workers", type=int, default=None,
-                   help="parallel simulations (default: every core for cmaes, whose result "
-                        "does not depend on it; 1 for sa, one chain per worker)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="parallel simulations (default: every core for cmaes, whose result "
+        "does not depend on it; 1 for sa, one chain per worker)",
+    )
     p.add_argument("--dask-scheduler", help="evaluate on a Dask cluster at this address")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.json")
     p.add_argument("--jit", action="store_true", help=_JIT_HELP)
-    p.add_argument("--quick", action="store_true",
-                   help=f"a {QUICK_BUDGET}-simulation demo (a few minutes)")
+    p.add_argument(
+        "--quick", action="store_true", help=f"a {QUICK_BUDGET}-simulation demo (a few minutes)"
+    )
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=cmd_jump)
 
     p = sub.add_parser("collocate", help="direct collocation of the jump (CasADi + IPOPT)")
     p.add_argument("--muscle-model", choices=_collocation_models(), default="hill")
-    p.add_argument("--smoothing-scale", type=float, default=None,
-                   help="hill_fd_fe_smooth: its smoothing widths times this factor (default "
-                        "3: converges where 1 did not; see collocation.run.SMOOTHING_SCALE)")
-    p.add_argument("--nodes", type=int, default=50,
-                   help="mesh nodes (interval boundaries); a Radau scheme adds its "
-                        "collocation points between them (radau2: 2 * nodes - 1 points)")
-    p.add_argument("--scheme", default=None,
-                   help="collocation scheme: radau2 (default for hill), radau3 (Radau IIA, "
-                        "every state; solved from a first-order solution on the same nodes), "
-                        "first_order (trapezoidal q, backward-Euler v and muscles; default "
-                        "for hill_fd_fe_smooth), or backward_euler / trapezoidal (skeleton; "
-                        "muscles backward Euler)")
-    p.add_argument("--warm-start", type=Path, default=None,
-                   help="start from an earlier solution's folder (a `collocate` output at any "
-                        "node count, or a `simulate`/`jump` output) instead of the default jump")
-    p.add_argument("--warm-start-out", type=Path, default=None,
-                   help="folder to also write the warm-start forward simulation into")
-    p.add_argument("--track", type=Path, default=None,
-                   help="a `histmuscle simulate`/`jump` output folder to track instead of "
-                        "maximising the jump")
-    p.add_argument("--track-grf", type=Path, default=None,
-                   help="a measured countermovement jump to track instead (CSV of time_s and "
-                        "vertical force fz_N, or an OpenSim GRF .mot): its vertical GRF in "
-                        "body weights and the COM height it implies, aligned at movement onset")
-    p.add_argument("--target-scale", type=float, default=None,
-                   help="with --track-grf: scale its deviation from body weight, "
-                        "F* = 1 + k (F - 1), k in (0, 1]")
-    p.add_argument("--max-excitation", type=float, default=1.0,
-                   help="upper bound of every excitation (a submaximal jump)")
-    p.add_argument("--objective", choices=("com_apex_rise", "flight_height"),
-                   default="flight_height",
-                   help="what the predictive jump maximises: the COM's rise above standing "
-                        "at the apex, or the rise after take-off (v^2 / 2g, as a force plate "
-                        "measures jump height)")
-    p.add_argument("--max-iter", type=int, default=3000,
-                   help="IPOPT iterations per continuation stage")
-    p.add_argument("--hessian", choices=("exact", "limited-memory"), default="exact",
-                   help="IPOPT Hessian (limited-memory does not converge on the jump)")
-    p.add_argument("--hessian-shift", type=float, default=None,
-                   help="constant added to the exact Hessian's diagonal (scaled variables; "
-                        "default 0.01 for plugins with history states, 0 for hill; saves "
-                        "IPOPT's failed factorisations where it regularises every iteration)")
-    p.add_argument("--jit", action="store_true",
-                   help="compile the NLP's point derivatives to C (about a minute the first "
-                        "time, kept in ~/.cache/histmuscle/jit; ~4x faster Hessians)")
-    p.add_argument("--both-legs", action="store_true",
-                   help="solve for both legs' variables (default: the base and one leg; the "
-                        "legs share the excitations and start alike, so they move alike)")
+    p.add_argument(
+        "--smoothing-scale",
+        type=float,
+        default=None,
+        help="hill_fd_fe_smooth: its smoothing widths times this factor (default "
+        "3: converges where 1 did not; see collocation.run.SMOOTHING_SCALE)",
+    )
+    p.add_argument(
+        "--nodes",
+        type=int,
+        default=50,
+        help="mesh nodes (interval boundaries); a Radau scheme adds its "
+        "collocation points between them (radau2: 2 * nodes - 1 points)",
+    )
+    p.add_argument(
+        "--scheme",
+        default=None,
+        help="collocation scheme: radau2 (default for hill), radau3 (Radau IIA, "
+        "every state; solved from a first-order solution on the same nodes), "
+        "first_order (trapezoidal q, backward-Euler v and muscles; default "
+        "for hill_fd_fe_smooth), or backward_euler / trapezoidal (skeleton; "
+        "muscles backward Euler)",
+    )
+    p.add_argument(
+        "--warm-start",
+        type=Path,
+        default=None,
+        help="start from an earlier solution's folder (a `collocate` output at any "
+        "node count, or a `simulate`/`jump` output) instead of the default jump",
+    )
+    p.add_argument(
+        "--warm-start-out",
+        type=Path,
+        default=None,
+        help="folder to also write the warm-start forward simulation into",
+    )
+    p.add_argument(
+        "--track",
+        type=Path,
+        default=None,
+        help="a `histmuscle simulate`/`jump` output folder to track instead of maximising the jump",
+    )
+    p.add_argument(
+        "--track-grf",
+        type=Path,
+        default=None,
+        help="a measured countermovement jump to track instead (CSV of time_s and "
+        "vertical force fz_N, or an OpenSim GRF .mot): its vertical GRF in "
+        "body weights and the COM height it implies, aligned at movement onset",
+    )
+    p.add_argument(
+        "--target-scale",
+        type=float,
+        default=None,
+        help="with --track-grf: scale its deviation from body weight, "
+        "F* = 1 + k (F - 1), k in (0, 1]",
+    )
+    p.add_argument(
+        "--max-excitation",
+        type=float,
+        default=1.0,
+        help="upper bound of every excitation (a submaximal jump)",
+    )
+    p.add_argument(
+        "--objective",
+        choices=("com_apex_rise", "flight_height"),
+        default="flight_height",
+        help="what the predictive jump maximises: the COM's rise above standing "
+        "at the apex, or the rise after take-off (v^2 / 2g, as a force plate "
+        "measures jump height)",
+    )
+    p.add_argument(
+        "--max-iter", type=int, default=3000, help="IPOPT iterations per continuation stage"
+    )
+    p.add_argument(
+        "--hessian",
+        choices=("exact", "limited-memory"),
+        default="exact",
+        help="IPOPT Hessian (limited-memory does not converge on the jump)",
+    )
+    p.add_argument(
+        "--hessian-shift",
+        type=float,
+        default=None,
+        help="constant added to the exact Hessian's diagonal (scaled variables; "
+        "default 0.01 for plugins with history states, 0 for hill; saves "
+        "IPOPT's failed factorisations where it regularises every iteration)",
+    )
+    p.add_argument(
+        "--jit",
+        action="store_true",
+        help="compile the NLP's point derivatives to C (about a minute the first "
+        "time, kept in ~/.cache/histmuscle/jit; ~4x faster Hessians)",
+    )
+    p.add_argument(
+        "--both-legs",
+        action="store_true",
+        help="solve for both legs' variables (default: the base and one leg; the "
+        "legs share the excitations and start alike, so they move alike)",
+    )
     p.add_argument("--verbose", action="store_true", help="print IPOPT's iterations")
-    p.add_argument("--resume", action="store_true",
-                   help="go on from OUT/checkpoint.npz (written every 10 IPOPT iterations; "
-                        "run with the same arguments)")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="go on from OUT/checkpoint.npz (written every 10 IPOPT iterations; "
+        "run with the same arguments)",
+    )
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=cmd_collocate)
 
     p = sub.add_parser("moment-arms", help="moment arm of each muscle group over its joints")
     p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--osim", type=Path, default=None,
-                   help="gait2392 .osim model: draw OpenSim 4.6's curves beside ours")
+    p.add_argument(
+        "--osim",
+        type=Path,
+        default=None,
+        help="gait2392 .osim model: draw OpenSim 4.6's curves beside ours",
+    )
     p.set_defaults(func=cmd_moment_arms)
     return ap
 

@@ -30,8 +30,13 @@ def jit_cache_dir() -> Path:
 
 # cleanups off: sources, objects and libraries live in the scratch directory (_scratch_cwd),
 # removed at once (a loaded library stays mapped); CasADi would try again later, and warn
-_JIT_OPTIONS = {"jit": True, "compiler": "shell", "jit_serialize": "embed", "jit_cleanup": False,
-                "jit_options": {"flags": ["-O1"], "verbose": False, "cleanup": False}}
+_JIT_OPTIONS = {
+    "jit": True,
+    "compiler": "shell",
+    "jit_serialize": "embed",
+    "jit_cleanup": False,
+    "jit_options": {"flags": ["-O1"], "verbose": False, "cleanup": False},
+}
 
 
 @contextmanager
@@ -77,5 +82,8 @@ def jit_cached(name: str, material: str, build: Callable[[dict], ca.Function]) -
 def jit_function(f: ca.Function) -> ca.Function:
     """The SX function ``f`` compiled to C (cached, see :func:`jit_cached`)."""
     args = f.sx_in()
-    return jit_cached(f.name(), f.serialize(), lambda jo: ca.Function(
-        f.name(), args, f.call(args), f.name_in(), f.name_out(), jo))
+    return jit_cached(
+        f.name(),
+        f.serialize(),
+        lambda jo: ca.Function(f.name(), args, f.call(args), f.name_in(), f.name_out(), jo),
+    )

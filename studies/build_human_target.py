@@ -34,10 +34,12 @@ def main() -> None:
     target = GrfTarget.from_force_record(args.force_record)
     args.out.mkdir(parents=True, exist_ok=True)
     target.to_csv(args.out / EMBEDDED_TARGET, citation=CITATION)
-    print(f"{args.out / EMBEDDED_TARGET}: body mass {target.body_mass_kg:.1f} kg, take-off "
-          f"{target.takeoff_s:.3f} s after onset at {target.takeoff_velocity_m_per_s:.3f} m/s "
-          f"(flight height {target.flight_height_m:.3f} m), COM lowering "
-          f"{target.com_lowering_m:.3f} m")
+    print(
+        f"{args.out / EMBEDDED_TARGET}: body mass {target.body_mass_kg:.1f} kg, take-off "
+        f"{target.takeoff_s:.3f} s after onset at {target.takeoff_velocity_m_per_s:.3f} m/s "
+        f"(flight height {target.flight_height_m:.3f} m), COM lowering "
+        f"{target.com_lowering_m:.3f} m"
+    )
 
 
 if __name__ == "__main__":

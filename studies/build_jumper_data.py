@@ -125,8 +125,7 @@ JUMPING_SOURCES: dict[str, tuple[str, tuple[str, ...]]] = {
 }
 
 # gait2392 coordinate -> jumper joint (same sign conventions)
-COORD_MAP = {"knee_angle": "knee", "hip_flexion": "hip", "ankle_angle": "ankle",
-             "mtp_angle": "toe"}
+COORD_MAP = {"knee_angle": "knee", "hip_flexion": "hip", "ankle_angle": "ankle", "mtp_angle": "toe"}
 
 
 def vec(text: str | None) -> np.ndarray:
@@ -158,13 +157,20 @@ class Gait2392:
             raise ValueError(f"{path}: no <Model> element")
         self.bodies = {}
         for b in model.iter("Body"):
-            self.bodies[b.get("name")] = (float(b.findtext("mass")), vec(b.findtext(
-                "mass_center")), inertia_matrix(vec(b.findtext("inertia"))))
+            self.bodies[b.get("name")] = (
+                float(b.findtext("mass")),
+                vec(b.findtext("mass_center")),
+                inertia_matrix(vec(b.findtext("inertia"))),
+            )
         self.joints = {}
         for j in model.find("JointSet").find("objects"):
-            frames = {f.get("name"): (f.findtext("socket_parent").split("/")[-1],
-                                      vec(f.findtext("translation")))
-                      for f in j.find("frames")}
+            frames = {
+                f.get("name"): (
+                    f.findtext("socket_parent").split("/")[-1],
+                    vec(f.findtext("translation")),
+                )
+                for f in j.find("frames")
+            }
             coords = {c.get("name"): vec(c.findtext("range")) for c in j.find("coordinates")}
             splines = {}
             for ta in j.find("SpatialTransform"):
@@ -172,8 +178,11 @@ class Gait2392:
                 if fn.tag == "SimmSpline":
                     splines[ta.get("name")] = (vec(fn.findtext("x")), vec(fn.findtext("y")))
             parent = frames[j.findtext("socket_parent_frame")]
-            self.joints[j.get("name")] = {"parent_offset": parent[1], "coords": coords,
-                                          "splines": splines}
+            self.joints[j.get("name")] = {
+                "parent_offset": parent[1],
+                "coords": coords,
+                "splines": splines,
+            }
         self.muscles = {}
         for mu in model.iter("Thelen2003Muscle"):
             pts = []
@@ -185,9 +194,12 @@ class Gait2392:
                     xs = pp.find("x_location")[0]
                     ys = pp.find("y_location")[0]
                     zs = pp.find("z_location")[0]
-                    entry.update(coord=coord, x=(vec(xs.findtext("x")), vec(xs.findtext("y"))),
-                                 y=(vec(ys.findtext("x")), vec(ys.findtext("y"))),
-                                 z=float(np.mean(vec(zs.findtext("y")))))
+                    entry.update(
+                        coord=coord,
+                        x=(vec(xs.findtext("x")), vec(xs.findtext("y"))),
+                        y=(vec(ys.findtext("x")), vec(ys.findtext("y"))),
+                        z=float(np.mean(vec(zs.findtext("y")))),
+                    )
                 else:
                     entry["loc"] = vec(pp.findtext("location"))
                 if pp.tag == "ConditionalPathPoint":
@@ -204,8 +216,9 @@ class Gait2392:
             }
 
 
-def jumping_strength(osim: Gait2392, jumping: OsimMuscleTable, name: str,
-                     side: str) -> tuple[float, float, str] | None:
+def jumping_strength(
+    osim: Gait2392, jumping: OsimMuscleTable, name: str, side: str
+) -> tuple[float, float, str] | None:
     """(Fmax factor, l_opt factor, note) for jumper MTU ``name`` from the jumping model, or None
     if it keeps gait2392's values (see the module docstring)."""
     if name not in JUMPING_SOURCES:
@@ -220,9 +233,15 @@ def jumping_strength(osim: Gait2392, jumping: OsimMuscleTable, name: str,
         raise ValueError(f"{actuator}_{side}: l_opt + tendon slack differs from gait2392's")
     f_factor = src.max_isometric_force / sum(osim.muscles[f"{m}_{side}"]["fmax"] for m in lumped)
     l_factor = lopt / gait_act["lopt"]
-    return f_factor, l_factor, (f"Fmax x {f_factor:.4f}, l_opt x {l_factor:.4f} from "
-                                f"{actuator}_{side} of DynamicJumperModel.osim "
-                                "(Anderson & Pandy 1999)")
+    return (
+        f_factor,
+        l_factor,
+        (
+            f"Fmax x {f_factor:.4f}, l_opt x {l_factor:.4f} from "
+            f"{actuator}_{side} of DynamicJumperModel.osim "
+            "(Anderson & Pandy 1999)"
+        ),
+    )
 
 
 def fit_knee_centre(osim: Gait2392, side: str) -> tuple[np.ndarray, np.ndarray, float]:
@@ -267,10 +286,22 @@ def build(osim_path: Path, out_root: Path, strength_path: Path | None = None) ->
     body_map: dict[str, tuple[str, np.ndarray]] = {}  # gait body -> (segment, offset) ; calcn
     pelvis, torso = osim.bodies["pelvis"], osim.bodies["torso"]
     back = osim.joints["back"]["parent_offset"]
-    m, com, inertia = combine([(pelvis[0], pelvis[1], pelvis[2]),
-                               (torso[0], torso[1] + back, torso[2])])
-    segments.append(dict(name="trunk", parent=None, joint=None, xyz=None, lim=None,
-                         mass=m, com=com, inertia=inertia, src="pelvis + torso (HAT)"))
+    m, com, inertia = combine(
+        [(pelvis[0], pelvis[1], pelvis[2]), (torso[0], torso[1] + back, torso[2])]
+    )
+    segments.append(
+        dict(
+            name="trunk",
+            parent=None,
+            joint=None,
+            xyz=None,
+            lim=None,
+            mass=m,
+            com=com,
+            inertia=inertia,
+            src="pelvis + torso (HAT)",
+        )
+    )
     body_map["pelvis"] = ("trunk", np.zeros(3))
     body_map["torso"] = ("trunk", back)
     knee_info = {}
@@ -303,33 +334,81 @@ def build(osim_path: Path, out_root: Path, strength_path: Path | None = None) ->
         ih, im = np.diag(wh * resid), np.diag((1.0 - wh) * resid)
         # hindfoot frame = talus frame (origin at the ankle centre); calcn origin at `subtalar`
         hm, hcom, hin = combine([(tal[0], tal[1], tal[2]), (mh, ch + subtalar, ih)])
-        jl = {k: osim.joints[f"{j}_{side}"]["coords"][f"{k}_{side}"] for j, k in
-              (("hip", "hip_flexion"), ("knee", "knee_angle"), ("ankle", "ankle_angle"),
-               ("mtp", "mtp_angle"))}
+        jl = {
+            k: osim.joints[f"{j}_{side}"]["coords"][f"{k}_{side}"]
+            for j, k in (
+                ("hip", "hip_flexion"),
+                ("knee", "knee_angle"),
+                ("ankle", "ankle_angle"),
+                ("mtp", "mtp_angle"),
+            )
+        }
         segments += [
-            dict(name=f"thigh_{side}", parent="trunk", joint=f"hip_{side}",
-                 xyz=hip["parent_offset"], lim=jl["hip_flexion"], mass=fem[0], com=fem[1],
-                 inertia=fem[2], src=f"femur_{side}"),
-            dict(name=f"shank_{side}", parent=f"thigh_{side}", joint=f"knee_{side}", xyz=c_f3,
-                 lim=jl["knee_angle"], mass=tib[0], com=tib[1] - c_t3, inertia=tib[2],
-                 src=f"tibia_{side} (origin moved to the fitted knee centre)"),
-            dict(name=f"hindfoot_{side}", parent=f"shank_{side}", joint=f"ankle_{side}",
-                 xyz=ankle_in_tibia - c_t3, lim=jl["ankle_angle"], mass=hm, com=hcom,
-                 inertia=hin, src=f"talus_{side} + rear {MIDFOOT_FRACTION:.0%} of calcn_{side}"),
-            dict(name=f"midfoot_{side}", parent=f"hindfoot_{side}", joint=f"midfoot_{side}",
-                 xyz=subtalar + mid, lim=np.array(MIDFOOT_RANGE_RAD), mass=mm, com=cm - mid,
-                 inertia=im, src=f"front of calcn_{side}"),
-            dict(name=f"toes_{side}", parent=f"midfoot_{side}", joint=f"toe_{side}",
-                 xyz=mtp - mid, lim=jl["mtp_angle"], mass=toe[0], com=toe[1],
-                 inertia=toe[2], src=f"toes_{side}"),
+            dict(
+                name=f"thigh_{side}",
+                parent="trunk",
+                joint=f"hip_{side}",
+                xyz=hip["parent_offset"],
+                lim=jl["hip_flexion"],
+                mass=fem[0],
+                com=fem[1],
+                inertia=fem[2],
+                src=f"femur_{side}",
+            ),
+            dict(
+                name=f"shank_{side}",
+                parent=f"thigh_{side}",
+                joint=f"knee_{side}",
+                xyz=c_f3,
+                lim=jl["knee_angle"],
+                mass=tib[0],
+                com=tib[1] - c_t3,
+                inertia=tib[2],
+                src=f"tibia_{side} (origin moved to the fitted knee centre)",
+            ),
+            dict(
+                name=f"hindfoot_{side}",
+                parent=f"shank_{side}",
+                joint=f"ankle_{side}",
+                xyz=ankle_in_tibia - c_t3,
+                lim=jl["ankle_angle"],
+                mass=hm,
+                com=hcom,
+                inertia=hin,
+                src=f"talus_{side} + rear {MIDFOOT_FRACTION:.0%} of calcn_{side}",
+            ),
+            dict(
+                name=f"midfoot_{side}",
+                parent=f"hindfoot_{side}",
+                joint=f"midfoot_{side}",
+                xyz=subtalar + mid,
+                lim=np.array(MIDFOOT_RANGE_RAD),
+                mass=mm,
+                com=cm - mid,
+                inertia=im,
+                src=f"front of calcn_{side}",
+            ),
+            dict(
+                name=f"toes_{side}",
+                parent=f"midfoot_{side}",
+                joint=f"toe_{side}",
+                xyz=mtp - mid,
+                lim=jl["mtp_angle"],
+                mass=toe[0],
+                com=toe[1],
+                inertia=toe[2],
+                src=f"toes_{side}",
+            ),
         ]
         body_map[f"femur_{side}"] = (f"thigh_{side}", np.zeros(3))
         body_map[f"tibia_{side}"] = (f"shank_{side}", -c_t3)
         body_map[f"talus_{side}"] = (f"hindfoot_{side}", np.zeros(3))
         body_map[f"calcn_{side}"] = ("calcn", np.zeros(3))  # resolved per point below
         body_map[f"toes_{side}"] = (f"toes_{side}", np.zeros(3))
-        body_map[f"_calcn_split_{side}"] = ("", np.r_[mid[0], subtalar[0], subtalar[1],
-                                                      mid[1], subtalar[2], mid[2]])
+        body_map[f"_calcn_split_{side}"] = (
+            "",
+            np.r_[mid[0], subtalar[0], subtalar[1], mid[1], subtalar[2], mid[2]],
+        )
 
     def map_point(body: str, loc: np.ndarray) -> tuple[str, np.ndarray]:
         """gait2392 (body, location) -> (jumper segment, location), unscaled, z dropped."""
@@ -347,21 +426,30 @@ def build(osim_path: Path, out_root: Path, strength_path: Path | None = None) ->
     for side in ("r", "l"):
         for name, group, rep, extra in ACTUATORS:
             src = osim.muscles[f"{rep}_{side}"]
-            fmax = src["fmax"] + sum(share * osim.muscles[f"{o}_{side}"]["fmax"]
-                                     for o, share in extra)
+            fmax = src["fmax"] + sum(
+                share * osim.muscles[f"{o}_{side}"]["fmax"] for o, share in extra
+            )
             note = f"{rep}_{side}" + "".join(f" + {share:g} {o}_{side} Fmax" for o, share in extra)
             jname = f"{name}_{side}"
             lopt, lts = src["lopt"], src["lts"]
-            strength = (jumping_strength(osim, jumping, name, side)
-                        if jumping is not None else None)
+            strength = jumping_strength(osim, jumping, name, side) if jumping is not None else None
             if strength is not None:
                 f_factor, l_factor, how = strength
                 fmax, lopt, lts = fmax * f_factor, lopt * l_factor, lopt + lts - lopt * l_factor
                 note = f"{note}; {how}"
-            muscles.append(dict(name=jname, group=group, side=side, fmax_N=fmax * s_force,
-                                l_opt_m=lopt * s_len, tendon_slack_m=lts * s_len,
-                                pennation_rad=src["penn"], vmax_lopt_per_s=src["vmax"],
-                                source=f"{note}; {CITE}; scaled"))
+            muscles.append(
+                dict(
+                    name=jname,
+                    group=group,
+                    side=side,
+                    fmax_N=fmax * s_force,
+                    l_opt_m=lopt * s_len,
+                    tendon_slack_m=lts * s_len,
+                    pennation_rad=src["penn"],
+                    vmax_lopt_per_s=src["vmax"],
+                    source=f"{note}; {CITE}; scaled",
+                )
+            )
             order = 0
             for p in src["points"]:
                 if p["kind"] == "ConditionalPathPoint":
@@ -381,87 +469,148 @@ def build(osim_path: Path, out_root: Path, strength_path: Path | None = None) ->
                     x0 = float(fmm_spline(kn, xv_s)(0.0))
                     y0 = float(fmm_spline(kn, yv_s)(0.0))
                     zv = p["z"] + off[2] if KEEP_Z else 0.0
-                    points.append(dict(muscle=jname, order=order, segment=seg, x_m=x0, y_m=y0,
-                                       z_m=zv * s_len, moving_coordinate=joint))
+                    points.append(
+                        dict(
+                            muscle=jname,
+                            order=order,
+                            segment=seg,
+                            x_m=x0,
+                            y_m=y0,
+                            z_m=zv * s_len,
+                            moving_coordinate=joint,
+                        )
+                    )
                     for k, xvi, yvi in zip(kn, xv_s, yv_s, strict=True):
-                        moving.append(dict(muscle=jname, order=order, axis="x",
-                                           knot_rad=k, value_m=xvi))
-                        moving.append(dict(muscle=jname, order=order, axis="y",
-                                           knot_rad=k, value_m=yvi))
+                        moving.append(
+                            dict(muscle=jname, order=order, axis="x", knot_rad=k, value_m=xvi)
+                        )
+                        moving.append(
+                            dict(muscle=jname, order=order, axis="y", knot_rad=k, value_m=yvi)
+                        )
                 else:
                     seg, loc = map_point(p["body"], p["loc"])
-                    points.append(dict(muscle=jname, order=order, segment=seg,
-                                       x_m=loc[0] * s_len, y_m=loc[1] * s_len,
-                                       z_m=loc[2] * s_len, moving_coordinate=""))
+                    points.append(
+                        dict(
+                            muscle=jname,
+                            order=order,
+                            segment=seg,
+                            x_m=loc[0] * s_len,
+                            y_m=loc[1] * s_len,
+                            z_m=loc[2] * s_len,
+                            moving_coordinate="",
+                        )
+                    )
                 order += 1
 
     # ---------------- write ----------------
     (out_root / "data").mkdir(parents=True, exist_ok=True)
     (out_root / "urdf").mkdir(parents=True, exist_ok=True)
-    scaling = (f"lengths x {s_len:.6f} (= {SUBJECT_HEIGHT_M} m / {SOURCE_HEIGHT_M} m); masses x "
-               f"{s_mass:.6f} (= {SUBJECT_MASS_KG} kg / {m_src:.4f} kg); inertias x "
-               f"{s_inertia:.6f} (mass ratio x length ratio^2)")
+    scaling = (
+        f"lengths x {s_len:.6f} (= {SUBJECT_HEIGHT_M} m / {SOURCE_HEIGHT_M} m); masses x "
+        f"{s_mass:.6f} (= {SUBJECT_MASS_KG} kg / {m_src:.4f} kg); inertias x "
+        f"{s_inertia:.6f} (mass ratio x length ratio^2)"
+    )
     header_common = [
         "Generated by studies/build_jumper_data.py from " + CITE + ".",
         "Subject: female, 1.62 m, 71.2 kg (McGowan, Neptune & Herzog 2013).",
         "Scaling: " + scaling + ".",
-        ("Planar: all joints about +z; z (mediolateral) of points kept from gait2392, so it is "
-         "constant and MTU lengths are 3-D." if KEEP_Z else
-         "Planar: 3-D points projected on the sagittal x-y plane by dropping z."),
+        (
+            "Planar: all joints about +z; z (mediolateral) of points kept from gait2392, so it is "
+            "constant and MTU lengths are 3-D."
+            if KEEP_Z
+            else "Planar: 3-D points projected on the sagittal x-y plane by dropping z."
+        ),
     ]
     seg_rows = []
     for sgm in segments:
         xyz = sgm["xyz"] if sgm["xyz"] is not None else np.zeros(3)
         lim = sgm["lim"] if sgm["lim"] is not None else (np.nan, np.nan)
         inertia = sgm["inertia"] * s_inertia
-        seg_rows.append(dict(
-            segment=sgm["name"], parent=sgm["parent"] or "", joint=sgm["joint"] or "root_joint",
-            joint_x_m=xyz[0] * s_len, joint_y_m=xyz[1] * s_len,
-            joint_z_m=(xyz[2] if KEEP_Z else 0.0) * s_len, lower_rad=lim[0],
-            upper_rad=lim[1], mass_kg=sgm["mass"] * s_mass, com_x_m=sgm["com"][0] * s_len,
-            com_y_m=sgm["com"][1] * s_len,
-            com_z_m=(sgm["com"][2] if KEEP_Z else 0.0) * s_len, ixx_kg_m2=inertia[0, 0],
-            iyy_kg_m2=inertia[1, 1],
-            izz_kg_m2=inertia[2, 2], ixy_kg_m2=inertia[0, 1], source=sgm["src"] + "; " + CITE))
+        seg_rows.append(
+            dict(
+                segment=sgm["name"],
+                parent=sgm["parent"] or "",
+                joint=sgm["joint"] or "root_joint",
+                joint_x_m=xyz[0] * s_len,
+                joint_y_m=xyz[1] * s_len,
+                joint_z_m=(xyz[2] if KEEP_Z else 0.0) * s_len,
+                lower_rad=lim[0],
+                upper_rad=lim[1],
+                mass_kg=sgm["mass"] * s_mass,
+                com_x_m=sgm["com"][0] * s_len,
+                com_y_m=sgm["com"][1] * s_len,
+                com_z_m=(sgm["com"][2] if KEEP_Z else 0.0) * s_len,
+                ixx_kg_m2=inertia[0, 0],
+                iyy_kg_m2=inertia[1, 1],
+                izz_kg_m2=inertia[2, 2],
+                ixy_kg_m2=inertia[0, 1],
+                source=sgm["src"] + "; " + CITE,
+            )
+        )
     c_f, c_t, rms = knee_info["r"]
-    write_csv(out_root / "data" / "jumper_anthropometry.csv", seg_rows, header_common + [
-        "Joint position in the parent segment frame; COM in the segment frame; inertia about the",
-        "COM in segment axes. Joint limits from gait2392 coordinate ranges (midfoot assumed",
-        f"{MIDFOOT_RANGE_RAD} rad). Knee: revolute at the least-squares centre of gait2392's",
-        f"knee motion over {KNEE_FIT_RANGE_RAD} rad: femur ({c_f[0]:.5f}, {c_f[1]:.5f}) m,",
-        f"tibia ({c_t[0]:.5f}, {c_t[1]:.5f}) m (unscaled), rms residual {rms * 1000:.2f} mm.",
-        f"Midfoot joint at {MIDFOOT_FRACTION:.0%} of the heel-MTP distance of calcn, "
-        f"{MIDFOOT_Y_CALCN_M} m above the calcn origin (unscaled); calcn mass split by length.",
-        "Lumbar and subtalar joints locked at 0; trunk = pelvis + torso (head-arms-trunk).",
-    ])
-    write_csv(out_root / "data" / "jumper_muscles.csv", muscles, header_common + [
-        "25 MTUs per leg in the 13 excitation groups of McGowan et al. 2013:",
-        "IL: iliacus, psoas | GMAX: glut_max (glut_max2 path, Fmax of glut_max1-3),",
-        "add_mag (add_mag3 path, Fmax of add_mag1-3) | GMED: glut_med_ant (glut_med1 + half",
-        "glut_med2 Fmax), glut_med_post (glut_med3 + half glut_med2 Fmax) | VAS: vas_med,",
-        "vas_int, vas_lat | RF: rect_fem | HAM: med_ham (semimem path, Fmax of semimem +",
-        "semiten), bifemlh | BFsh: bifemsh | GAS: med_gas, lat_gas | SOL: soleus, tib_post |",
-        "TA: tib_ant, per_tert | PR: per_long, per_brev | FLXDG: flex_dig, flex_hal |",
-        "EXTDG: ext_dig, ext_hal. Lumped MTUs keep the l_opt/tendon slack of the path part.",
-        f"l_opt, tendon slack x {s_len:.6f}; Fmax x {s_force:.6f} (mass ratio^(2/3));",
-        "pennation and vmax (10 l_opt/s, gait2392 Thelen default) unchanged.",
-    ] + ([
-        "Jumping strength: VAS, GAS, soleus and HAM take Fmax and l_opt (tendon slack shortened,",
-        "l_opt + slack kept) from Anderson & Pandy's (1999) jumping model DynamicJumperModel.osim",
-        "(factors in each row's source; studies/build_jumper_data.py --strength-from).",
-    ] if jumping is not None else []))
-    write_csv(out_root / "data" / "jumper_muscle_paths.csv", points, header_common + [
-        "Path points in the jumper segment frames (see jumper_anthropometry.csv), metres.",
-        "No wrapping surfaces (gait2392 has none). Conditional via points active in upright",
-        "standing (all coordinates 0) are kept always active; the others (deep-flexion",
-        "quadriceps points) are dropped. moving_coordinate: a joint whose angle moves the",
-        "point (knots in jumper_moving_points.csv); x_m, y_m then give the position at 0.",
-    ])
-    write_csv(out_root / "data" / "jumper_moving_points.csv", moving, header_common + [
-        "Knee-angle splines of the quadriceps insertion (patella) points in the shank frame,",
-        "from gait2392 MovingPathPoint SimmSplines (evaluate with Forsythe-Malcolm-Moler end",
-        "conditions, histmuscle.model.paths.fmm_spline). knot_rad: knee angle (flexion < 0).",
-    ])
+    write_csv(
+        out_root / "data" / "jumper_anthropometry.csv",
+        seg_rows,
+        header_common
+        + [
+            "Joint position in the parent segment frame; COM in the segment frame; inertia about the",  # noqa: E501
+            "COM in segment axes. Joint limits from gait2392 coordinate ranges (midfoot assumed",
+            f"{MIDFOOT_RANGE_RAD} rad). Knee: revolute at the least-squares centre of gait2392's",
+            f"knee motion over {KNEE_FIT_RANGE_RAD} rad: femur ({c_f[0]:.5f}, {c_f[1]:.5f}) m,",
+            f"tibia ({c_t[0]:.5f}, {c_t[1]:.5f}) m (unscaled), rms residual {rms * 1000:.2f} mm.",
+            f"Midfoot joint at {MIDFOOT_FRACTION:.0%} of the heel-MTP distance of calcn, "
+            f"{MIDFOOT_Y_CALCN_M} m above the calcn origin (unscaled); calcn mass split by length.",
+            "Lumbar and subtalar joints locked at 0; trunk = pelvis + torso (head-arms-trunk).",
+        ],
+    )
+    write_csv(
+        out_root / "data" / "jumper_muscles.csv",
+        muscles,
+        header_common
+        + [
+            "25 MTUs per leg in the 13 excitation groups of McGowan et al. 2013:",
+            "IL: iliacus, psoas | GMAX: glut_max (glut_max2 path, Fmax of glut_max1-3),",
+            "add_mag (add_mag3 path, Fmax of add_mag1-3) | GMED: glut_med_ant (glut_med1 + half",
+            "glut_med2 Fmax), glut_med_post (glut_med3 + half glut_med2 Fmax) | VAS: vas_med,",
+            "vas_int, vas_lat | RF: rect_fem | HAM: med_ham (semimem path, Fmax of semimem +",
+            "semiten), bifemlh | BFsh: bifemsh | GAS: med_gas, lat_gas | SOL: soleus, tib_post |",
+            "TA: tib_ant, per_tert | PR: per_long, per_brev | FLXDG: flex_dig, flex_hal |",
+            "EXTDG: ext_dig, ext_hal. Lumped MTUs keep the l_opt/tendon slack of the path part.",
+            f"l_opt, tendon slack x {s_len:.6f}; Fmax x {s_force:.6f} (mass ratio^(2/3));",
+            "pennation and vmax (10 l_opt/s, gait2392 Thelen default) unchanged.",
+        ]
+        + (
+            [
+                "Jumping strength: VAS, GAS, soleus and HAM take Fmax and l_opt (tendon slack shortened,",  # noqa: E501
+                "l_opt + slack kept) from Anderson & Pandy's (1999) jumping model DynamicJumperModel.osim",  # noqa: E501
+                "(factors in each row's source; studies/build_jumper_data.py --strength-from).",
+            ]
+            if jumping is not None
+            else []
+        ),
+    )
+    write_csv(
+        out_root / "data" / "jumper_muscle_paths.csv",
+        points,
+        header_common
+        + [
+            "Path points in the jumper segment frames (see jumper_anthropometry.csv), metres.",
+            "No wrapping surfaces (gait2392 has none). Conditional via points active in upright",
+            "standing (all coordinates 0) are kept always active; the others (deep-flexion",
+            "quadriceps points) are dropped. moving_coordinate: a joint whose angle moves the",
+            "point (knots in jumper_moving_points.csv); x_m, y_m then give the position at 0.",
+        ],
+    )
+    write_csv(
+        out_root / "data" / "jumper_moving_points.csv",
+        moving,
+        header_common
+        + [
+            "Knee-angle splines of the quadriceps insertion (patella) points in the shank frame,",
+            "from gait2392 MovingPathPoint SimmSplines (evaluate with Forsythe-Malcolm-Moler end",
+            "conditions, histmuscle.model.paths.fmm_spline). knot_rad: knee angle (flexion < 0).",
+        ],
+    )
     write_urdf(out_root / "urdf" / "jumper.urdf", seg_rows, header_common)
     return dict(segments=seg_rows, muscles=muscles, knee=knee_info)
 
@@ -477,31 +626,42 @@ def write_csv(path: Path, rows: list[dict], header: list[str]) -> None:
 
 
 def write_urdf(path: Path, seg_rows: list[dict], header: list[str]) -> None:
-    lines = ['<?xml version="1.0"?>', "<!--"] + [f"  {h}" for h in header] + [
-        "  Planar jumper: all joints revolute about +z; the floating base (PX, PY, RZ) is added",
-        "  by histmuscle.model.body.load_body. Segment data: data/jumper_anthropometry.csv.",
-        "-->", '<robot name="jumper">']
+    lines = (
+        ['<?xml version="1.0"?>', "<!--"]
+        + [f"  {h}" for h in header]
+        + [
+            "  Planar jumper: all joints revolute about +z; the floating base (PX, PY, RZ) is added",  # noqa: E501
+            "  by histmuscle.model.body.load_body. Segment data: data/jumper_anthropometry.csv.",
+            "-->",
+            '<robot name="jumper">',
+        ]
+    )
     for r in seg_rows:
         lines += [
-            f'  <link name="{r["segment"]}">', "    <inertial>",
+            f'  <link name="{r["segment"]}">',
+            "    <inertial>",
             f'      <origin xyz="{r["com_x_m"]:.8g} {r["com_y_m"]:.8g} {r["com_z_m"]:.8g}" '
             'rpy="0 0 0"/>',
             f'      <mass value="{r["mass_kg"]:.8g}"/>',
             f'      <inertia ixx="{r["ixx_kg_m2"]:.8g}" ixy="{r["ixy_kg_m2"]:.8g}" ixz="0" '
             f'iyy="{r["iyy_kg_m2"]:.8g}" iyz="0" izz="{r["izz_kg_m2"]:.8g}"/>',
-            "    </inertial>", "  </link>"]
+            "    </inertial>",
+            "  </link>",
+        ]
     for r in seg_rows:
         if not r["parent"]:
             continue
         lines += [
             f'  <joint name="{r["joint"]}" type="revolute">',
-            f'    <parent link="{r["parent"]}"/>', f'    <child link="{r["segment"]}"/>',
+            f'    <parent link="{r["parent"]}"/>',
+            f'    <child link="{r["segment"]}"/>',
             f'    <origin xyz="{r["joint_x_m"]:.8g} {r["joint_y_m"]:.8g} {r["joint_z_m"]:.8g}" '
             'rpy="0 0 0"/>',
             '    <axis xyz="0 0 1"/>',
             f'    <limit lower="{r["lower_rad"]:.8g}" upper="{r["upper_rad"]:.8g}" '
             'effort="1000" velocity="50"/>',
-            "  </joint>"]
+            "  </joint>",
+        ]
     lines.append("</robot>")
     path.write_text("\n".join(lines) + "\n")
 
@@ -510,11 +670,18 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("osim", type=Path, help="path to gait2392_thelen2003muscle.osim")
     ap.add_argument("--out-root", type=Path, default=ROOT, help="root for data/ and urdf/")
-    ap.add_argument("--strength-from", type=Path, default=None,
-                    help="DynamicJumperModel.osim: take the jumping model's strength for VAS, "
-                         "GAS, soleus and HAM (see the module docstring)")
-    ap.add_argument("--drop-z", action="store_true",
-                    help="project every point onto z = 0 (pure sagittal projection)")
+    ap.add_argument(
+        "--strength-from",
+        type=Path,
+        default=None,
+        help="DynamicJumperModel.osim: take the jumping model's strength for VAS, "
+        "GAS, soleus and HAM (see the module docstring)",
+    )
+    ap.add_argument(
+        "--drop-z",
+        action="store_true",
+        help="project every point onto z = 0 (pure sagittal projection)",
+    )
     args = ap.parse_args(argv)
     global KEEP_Z
     KEEP_Z = not args.drop_z
@@ -525,8 +692,10 @@ def main(argv: list[str] | None = None) -> int:
     info = build(args.osim, args.out_root, args.strength_from)
     tot = sum(r["mass_kg"] for r in info["segments"])
     c_f, c_t, rms = info["knee"]["r"]
-    print(f"segments: {len(info['segments'])}, total mass {tot:.4f} kg, "
-          f"MTUs: {len(info['muscles'])}; knee centre fit rms {rms * 1000:.2f} mm")
+    print(
+        f"segments: {len(info['segments'])}, total mass {tot:.4f} kg, "
+        f"MTUs: {len(info['muscles'])}; knee centre fit rms {rms * 1000:.2f} mm"
+    )
     return 0
 
 

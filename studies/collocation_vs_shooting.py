@@ -45,7 +45,8 @@ def outcomes(run_dir: str | Path) -> dict[str, float]:
 
         mass = float(sum(i.mass for i in load_body().model.inertias))
     out: dict[str, float] = {
-        "jump_height_m": float(s["jump_height_m"]) if s.get("jump_height_m") is not None
+        "jump_height_m": float(s["jump_height_m"])
+        if s.get("jump_height_m") is not None
         else float("nan"),
         "peak_vertical_grf_bw": float(np.max(grf["fy_N"]) / (mass * G)),
         "takeoff_time_s": float(s.get("takeoff_time_s") or np.nan),
@@ -53,16 +54,22 @@ def outcomes(run_dir: str | Path) -> dict[str, float]:
     for key, name in MUSCLES.items():
         for what in ("fe", "fd"):
             col = f"{name}_{what}_N"
-            out[f"{key}_peak_{what}_N"] = float(np.max(mus[col])) if col in mus else float(
-                "nan")
+            out[f"{key}_peak_{what}_N"] = float(np.max(mus[col])) if col in mus else float("nan")
     return out
 
 
 def compare(shooting: str | Path, collocation: str | Path) -> list[dict]:
     """Rows (quantity, shooting, collocation, difference)."""
     a, b = outcomes(shooting), outcomes(collocation)
-    return [{"quantity": k, "shooting": a[k], "collocation": b[k],
-             "collocation_minus_shooting": b[k] - a[k]} for k in a]
+    return [
+        {
+            "quantity": k,
+            "shooting": a[k],
+            "collocation": b[k],
+            "collocation_minus_shooting": b[k] - a[k],
+        }
+        for k in a
+    ]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -88,13 +95,17 @@ def main(argv: list[str] | None = None) -> None:
         w.writeheader()
         w.writerows(rows)
     cs = run_folder.read_summary(colloc)
-    print(f"shooting: {args.shooting}   collocation: {colloc} ({cs.get('muscle_model')}, "
-          f"{cs.get('nodes')} nodes, {cs.get('status')})\n")
+    print(
+        f"shooting: {args.shooting}   collocation: {colloc} ({cs.get('muscle_model')}, "
+        f"{cs.get('nodes')} nodes, {cs.get('status')})\n"
+    )
     print("| quantity | shooting | collocation | difference |")
     print("|---|---|---|---|")
     for r in rows:
-        print(f"| {r['quantity']} | {r['shooting']:.4g} | {r['collocation']:.4g} | "
-              f"{r['collocation_minus_shooting']:+.4g} |")
+        print(
+            f"| {r['quantity']} | {r['shooting']:.4g} | {r['collocation']:.4g} | "
+            f"{r['collocation_minus_shooting']:+.4g} |"
+        )
     print(f"\nwritten: {path}")
 
 

@@ -54,9 +54,15 @@ from histmuscle.io.run_dir import read_columns, read_summary  # noqa: E402
 from histmuscle.resources import DATA_DIR  # noqa: E402
 
 # McGowan et al. 2013, Results: modified vs control RMSE and peak FE / FD (N) per muscle.
-PAPER = {"grf_rmse_bw": 0.053, "angles_rmse_deg": 2.4, "hip_height_rmse_m": 0.005,
-         "control_vs_subject_grf_rmse_bw": 0.066,
-         "SOL": (761, 245), "VAS": (536, 596), "GMAX": (676, 449)}
+PAPER = {
+    "grf_rmse_bw": 0.053,
+    "angles_rmse_deg": 2.4,
+    "hip_height_rmse_m": 0.005,
+    "control_vs_subject_grf_rmse_bw": 0.066,
+    "SOL": (761, 245),
+    "VAS": (536, 596),
+    "GMAX": (676, 449),
+}
 # Fmax (N) of those muscles in Delp et al. (1990)'s muscle set (gait2392_thelen2003muscle.osim:
 # soleus_r, vas_lat_r, glut_max1-3_r), on which the paper's model is built; its own values are
 # not given, so the paper's forces as fractions of Fmax are inferred with these.
@@ -74,34 +80,64 @@ RUNS = ("control", "replay", "modified")
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
-                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
+    )
     ap.add_argument("--out", type=Path, default=Path("out/studies/cmj"), help="output folder")
-    ap.add_argument("--objective", choices=("track", "max-height"), default="track",
-                    help="the paper's tracking experiment, or the maximal jump")
-    ap.add_argument("--quick", action="store_true",
-                    help="start from the optimised results in data/ with short solves")
-    ap.add_argument("--target-grf", type=Path, default=None,
-                    help="measured CMJ: CSV of time_s and vertical force (fz_N), or an OpenSim "
-                         "GRF .mot (default: data/human_cmj_target.csv)")
-    ap.add_argument("--target-scale", type=float, default=None,
-                    help="k of F* = 1 + k (F - 1) (default: the largest of the ladder the "
-                         "control reproduces; with --quick, the shipped control's)")
+    ap.add_argument(
+        "--objective",
+        choices=("track", "max-height"),
+        default="track",
+        help="the paper's tracking experiment, or the maximal jump",
+    )
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help="start from the optimised results in data/ with short solves",
+    )
+    ap.add_argument(
+        "--target-grf",
+        type=Path,
+        default=None,
+        help="measured CMJ: CSV of time_s and vertical force (fz_N), or an OpenSim "
+        "GRF .mot (default: data/human_cmj_target.csv)",
+    )
+    ap.add_argument(
+        "--target-scale",
+        type=float,
+        default=None,
+        help="k of F* = 1 + k (F - 1) (default: the largest of the ladder the "
+        "control reproduces; with --quick, the shipped control's)",
+    )
     ap.add_argument("--nodes", type=int, default=50, help="collocation mesh nodes")
-    ap.add_argument("--jit", action=argparse.BooleanOptionalAction, default=None,
-                    help="compile the collocation derivatives to C (a minute per model the "
-                         "first time, then cached; default: on, off with --quick)")
-    ap.add_argument("--save-start", type=Path, default=None,
-                    help="also write the control and modified solutions there as the quick "
-                         "form's start (DIR/cmj_control, DIR/cmj_modified; e.g. data)")
-    ap.add_argument("--max-excitation", type=float, default=None,
-                    help="cap of every excitation (default: 0.9 for the tracking control, "
-                         "1 for max-height)")
+    ap.add_argument(
+        "--jit",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="compile the collocation derivatives to C (a minute per model the "
+        "first time, then cached; default: on, off with --quick)",
+    )
+    ap.add_argument(
+        "--save-start",
+        type=Path,
+        default=None,
+        help="also write the control and modified solutions there as the quick "
+        "form's start (DIR/cmj_control, DIR/cmj_modified; e.g. data)",
+    )
+    ap.add_argument(
+        "--max-excitation",
+        type=float,
+        default=None,
+        help="cap of every excitation (default: 0.9 for the tracking control, 1 for max-height)",
+    )
     ap.add_argument("--resume", action="store_true", help="keep the stages already written")
     args = ap.parse_args()
     # every input checked before anything is written
-    target = (GrfTarget.from_force_record(args.target_grf) if args.target_grf is not None
-              else embedded_human_target())
+    target = (
+        GrfTarget.from_force_record(args.target_grf)
+        if args.target_grf is not None
+        else embedded_human_target()
+    )
     if args.target_scale is not None and not 0.0 < args.target_scale <= 1.0:
         ap.error(f"--target-scale must be in (0, 1], got {args.target_scale}")
     if args.nodes < 10:
@@ -146,32 +182,58 @@ def track(args: argparse.Namespace, target: GrfTarget) -> None:
         start = DATA_DIR / "cmj_control" if args.quick else predictive_start(out, cap, jit)
         trials = []
         for k in ladder:
-            print(f"control: hill tracking the human target scaled by k = {k:g} "
-                  f"(excitations <= {cap:g})", flush=True)
+            print(
+                f"control: hill tracking the human target scaled by k = {k:g} "
+                f"(excitations <= {cap:g})",
+                flush=True,
+            )
             col = out / "control_collocation" / f"k{k:g}"
-            s = collocate_to_dir("hill", args.nodes, col, warm_start_dir=start,
-                                 track_target=target.scaled(k),
-                                 target_onset_s=TARGET_ONSET_S, max_excitation=cap,
-                                 replay_solution=False, jit=jit, **quick)
+            s = collocate_to_dir(
+                "hill",
+                args.nodes,
+                col,
+                warm_start_dir=start,
+                track_target=target.scaled(k),
+                target_onset_s=TARGET_ONSET_S,
+                max_excitation=cap,
+                replay_solution=False,
+                jit=jit,
+                **quick,
+            )
             traj = replay_to_dir(col, "hill", col / "run")
             err = grf_errors(traj, target.scaled(k), TARGET_ONSET_S)
             ok = reaches(traj, target.scaled(k), err)
-            trials.append({"k": k, "grf_rmse_bw": err["grf_rmse_bw"],
-                           "takeoff_velocity_m_per_s": traj.takeoff_velocity(),
-                           "target_takeoff_velocity_m_per_s":
-                               target.scaled(k).takeoff_velocity_m_per_s,
-                           "reaches": ok, "collocation_status": s["status"]})
-            print(f"  GRF RMSE {err['grf_rmse_bw']:.3f} BW, take-off "
-                  f"{traj.takeoff_velocity() or 0.0:.2f} m/s (target "
-                  f"{target.scaled(k).takeoff_velocity_m_per_s:.2f}): "
-                  f"{'reproduced' if ok else 'not reproduced'}", flush=True)
+            trials.append(
+                {
+                    "k": k,
+                    "grf_rmse_bw": err["grf_rmse_bw"],
+                    "takeoff_velocity_m_per_s": traj.takeoff_velocity(),
+                    "target_takeoff_velocity_m_per_s": target.scaled(k).takeoff_velocity_m_per_s,
+                    "reaches": ok,
+                    "collocation_status": s["status"],
+                }
+            )
+            print(
+                f"  GRF RMSE {err['grf_rmse_bw']:.3f} BW, take-off "
+                f"{traj.takeoff_velocity() or 0.0:.2f} m/s (target "
+                f"{target.scaled(k).takeoff_velocity_m_per_s:.2f}): "
+                f"{'reproduced' if ok else 'not reproduced'}",
+                flush=True,
+            )
             if ok or k == ladder[-1]:
                 break
         _replace(col / "run", out / "control")
         control = json.loads((out / "control" / "summary.json").read_text())
-        control.update({"human_target_scale": k, "human_target_source": target.source,
-                        "target_onset_s": TARGET_ONSET_S, "max_excitation": cap,
-                        "scale_trials": trials, "collocation": str(col)})
+        control.update(
+            {
+                "human_target_scale": k,
+                "human_target_source": target.source,
+                "target_onset_s": TARGET_ONSET_S,
+                "max_excitation": cap,
+                "scale_trials": trials,
+                "collocation": str(col),
+            }
+        )
         (out / "control" / "summary.json").write_text(json.dumps(control, indent=2) + "\n")
     times["control"] = time.perf_counter() - t0
     control = json.loads((out / "control" / "summary.json").read_text())
@@ -186,14 +248,25 @@ def track(args: argparse.Namespace, target: GrfTarget) -> None:
     # 3. modified: hill_fd_fe_smooth tracks the control; replayed with hill_fd_fe
     t0 = time.perf_counter()
     if stage("modified"):
-        print("modified: hill_fd_fe_smooth tracking the control (excitations <= 1), replayed "
-              "with hill_fd_fe", flush=True)
+        print(
+            "modified: hill_fd_fe_smooth tracking the control (excitations <= 1), replayed "
+            "with hill_fd_fe",
+            flush=True,
+        )
         mcol = out / "modified_collocation"
         # the full form starts from the control's excitations integrated with the history
         # model (a start from the control's motion with zero history diverged)
         start = DATA_DIR / "cmj_modified" if args.quick else out / "control"
-        collocate_to_dir("hill_fd_fe_smooth", args.nodes, mcol, warm_start_dir=start,
-                         track_dir=out / "control", replay_solution=False, jit=jit, **quick)
+        collocate_to_dir(
+            "hill_fd_fe_smooth",
+            args.nodes,
+            mcol,
+            warm_start_dir=start,
+            track_dir=out / "control",
+            replay_solution=False,
+            jit=jit,
+            **quick,
+        )
         replay_to_dir(mcol, "hill_fd_fe", out / "modified")
     times["modified"] = time.perf_counter() - t0
 
@@ -206,8 +279,10 @@ def track(args: argparse.Namespace, target: GrfTarget) -> None:
     plot_fig5(runs, scaled, TARGET_ONSET_S, out / "fig5_kinematics_grf")
     plot_fig6(runs, out / "fig6_muscles")
     print_table(rows, ("quantity", *RUNS, "human_target", "paper"))
-    print(f"results in {out}: cmj_table.csv, fig5_kinematics_grf.png/.pdf, "
-          f"fig6_muscles.png/.pdf, control/, replay/, modified/")
+    print(
+        f"results in {out}: cmj_table.csv, fig5_kinematics_grf.png/.pdf, "
+        f"fig6_muscles.png/.pdf, control/, replay/, modified/"
+    )
 
 
 def predictive_start(out: Path, cap: float, jit: bool) -> Path:
@@ -225,15 +300,27 @@ def predictive_start(out: Path, cap: float, jit: bool) -> Path:
     pred = out / "start" / "predictive"
     if not (pred / "solution.npz").is_file():
         shooting = simulate_shooting_start(out / "start" / "max_height_shooting")
-        print(f"start: hill's maximal flight-height jump by collocation (excitations <= "
-              f"{cap:g}), from the shooting jump in {shooting}", flush=True)
-        collocate_to_dir("hill", 50, pred, warm_start_dir=shooting, max_excitation=cap,
-                         objective="flight_height", replay_solution=False, jit=jit)
+        print(
+            f"start: hill's maximal flight-height jump by collocation (excitations <= "
+            f"{cap:g}), from the shooting jump in {shooting}",
+            flush=True,
+        )
+        collocate_to_dir(
+            "hill",
+            50,
+            pred,
+            warm_start_dir=shooting,
+            max_excitation=cap,
+            objective="flight_height",
+            replay_solution=False,
+            jit=jit,
+        )
     return pred
 
 
-def simulate_shooting_start(run_dir: Path, muscle_model: str = "hill",
-                            options: dict | None = None) -> Path:
+def simulate_shooting_start(
+    run_dir: Path, muscle_model: str = "hill", options: dict | None = None
+) -> Path:
     """``data/cmj_max_height`` (the shooting optimiser's maximal jump) simulated into
     ``run_dir``, a collocation's warm start."""
     from histmuscle.muscles.registry import get
@@ -241,23 +328,28 @@ def simulate_shooting_start(run_dir: Path, muscle_model: str = "hill",
 
     src = DATA_DIR / "cmj_max_height"
     posture = json.loads((src / "best_posture.json").read_text())
-    traj = simulate_jump(get(muscle_model, **(options or {})), src / "best_excitations.json",
-                         1.2, **posture)
+    traj = simulate_jump(
+        get(muscle_model, **(options or {})), src / "best_excitations.json", 1.2, **posture
+    )
     run_dir.mkdir(parents=True, exist_ok=True)
     traj.write(run_dir)
     return run_dir
 
 
-def save_start(dest: Path, control_col: Path, modified_col: Path, k: float,
-               target: GrfTarget) -> None:
+def save_start(
+    dest: Path, control_col: Path, modified_col: Path, k: float, target: GrfTarget
+) -> None:
     """The quick form's start: each collocation's solution and posture, and k."""
     for name, src in (("cmj_control", control_col), ("cmj_modified", modified_col)):
         (dest / name).mkdir(parents=True, exist_ok=True)
         for f in ("solution.npz", "posture.json"):
             shutil.copy2(src / f, dest / name / f)
-    meta = {"human_target_scale": k, "human_target_source": Path(target.source).name,
-            "written_by": "studies/countermovement_jump.py --save-start",
-            "date": time.strftime("%Y-%m-%d")}
+    meta = {
+        "human_target_scale": k,
+        "human_target_source": Path(target.source).name,
+        "written_by": "studies/countermovement_jump.py --save-start",
+        "date": time.strftime("%Y-%m-%d"),
+    }
     (dest / "cmj_control" / "control.json").write_text(json.dumps(meta, indent=2) + "\n")
 
 
@@ -265,8 +357,11 @@ def reaches(traj, target: GrfTarget, err: dict[str, float]) -> bool:
     """The control reproduces the target: GRF RMSE <= 0.15 BW over its contact phase and a
     take-off velocity at least 90 % of the target's."""
     v = traj.takeoff_velocity()
-    return (err["grf_rmse_bw"] <= REACH_GRF_RMSE_BW and v is not None
-            and v >= REACH_TAKEOFF_VELOCITY * target.takeoff_velocity_m_per_s)
+    return (
+        err["grf_rmse_bw"] <= REACH_GRF_RMSE_BW
+        and v is not None
+        and v >= REACH_TAKEOFF_VELOCITY * target.takeoff_velocity_m_per_s
+    )
 
 
 def grf_errors(traj, target: GrfTarget, onset_s: float | None) -> dict[str, float]:
@@ -291,8 +386,9 @@ class RunRecord:
 
     def __init__(self, run_dir: Path) -> None:
         self.summary = read_summary(run_dir)
-        self.kin, self.grf, self.mus = (read_columns(run_dir / f) for f in
-                                        ("kinematics.csv", "grf.csv", "muscles.csv"))
+        self.kin, self.grf, self.mus = (
+            read_columns(run_dir / f) for f in ("kinematics.csv", "grf.csv", "muscles.csv")
+        )
         self.time_s = self.kin["time_s"]
         skip = ("time_s", "com_x_m", "com_y_m")
         self.coordinate_names = tuple(k.rsplit("_", 1)[0] for k in self.kin if k not in skip)
@@ -322,64 +418,97 @@ def _group_mtus(group: str) -> list[str]:
     return [n for n, g, s in zip(t.names, t.groups, t.sides) if g == group and s == "r"]
 
 
-def cmj_table(runs: dict[str, RunRecord], target: GrfTarget, times: dict[str, float]
-              ) -> list[dict]:
+def cmj_table(runs: dict[str, RunRecord], target: GrfTarget, times: dict[str, float]) -> list[dict]:
     from histmuscle.optimize.jump import TrackingTarget, grf_tracking_errors, tracking_errors
 
     rows: list[dict] = []
 
     def row(q: str, values: dict, human: object = "", paper: object = "") -> None:
-        rows.append({"quantity": q, **{r: values.get(r, "") for r in RUNS},
-                     "human_target": human, "paper": paper})
+        rows.append(
+            {
+                "quantity": q,
+                **{r: values.get(r, "") for r in RUNS},
+                "human_target": human,
+                "paper": paper,
+            }
+        )
 
     def per_run(fn) -> dict:
         return {name: fn(run) for name, run in runs.items()}
 
     s = {name: run.summary for name, run in runs.items()}
-    row("human_target_scale", {"control": runs["control"].summary["human_target_scale"]},
-        human=target.scale)
+    row(
+        "human_target_scale",
+        {"control": runs["control"].summary["human_target_scale"]},
+        human=target.scale,
+    )
     row("jump_height_m", {n: s[n]["jump_height_m"] for n in RUNS}, target.flight_height_m)
     row("com_apex_rise_m", {n: s[n]["com_apex_rise_m"] for n in RUNS})
-    row("takeoff_com_velocity_m_per_s", {n: s[n]["takeoff_com_velocity_m_per_s"] for n in RUNS},
-        target.takeoff_velocity_m_per_s)
-    row("peak_vertical_grf_bw", {n: s[n]["peak_vertical_grf_bw"] for n in RUNS},
-        float(np.max(target.grf_bw)))
+    row(
+        "takeoff_com_velocity_m_per_s",
+        {n: s[n]["takeoff_com_velocity_m_per_s"] for n in RUNS},
+        target.takeoff_velocity_m_per_s,
+    )
+    row(
+        "peak_vertical_grf_bw",
+        {n: s[n]["peak_vertical_grf_bw"] for n in RUNS},
+        float(np.max(target.grf_bw)),
+    )
     row("com_lowering_m", {n: s[n]["com_lowering_m"] for n in RUNS}, target.com_lowering_m)
-    row("takeoff_time_s", {n: s[n]["takeoff_time_s"] for n in RUNS},
-        TARGET_ONSET_S + target.takeoff_s)
+    row(
+        "takeoff_time_s",
+        {n: s[n]["takeoff_time_s"] for n in RUNS},
+        TARGET_ONSET_S + target.takeoff_s,
+    )
     # the target where the control tracked it (its onset TARGET_ONSET_S into the run), and
     # at each run's own onset by the target's 5 %-of-body-weight rule
     human = per_run(lambda r: grf_tracking_errors(r, target, TARGET_ONSET_S))
-    row("rmse_vs_human_grf_bw", {n: human[n]["grf_rmse_bw"] for n in RUNS},
-        paper=PAPER["control_vs_subject_grf_rmse_bw"])
+    row(
+        "rmse_vs_human_grf_bw",
+        {n: human[n]["grf_rmse_bw"] for n in RUNS},
+        paper=PAPER["control_vs_subject_grf_rmse_bw"],
+    )
     row("rmse_vs_human_com_height_m", {n: human[n]["com_height_rmse_m"] for n in RUNS})
     own = per_run(lambda r: grf_tracking_errors(r, target))
     row("rmse_vs_human_grf_bw_at_own_onset", {n: own[n]["grf_rmse_bw"] for n in RUNS})
     row("movement_onset_s", {n: own[n]["onset_time_s"] for n in RUNS}, TARGET_ONSET_S)
-    ref = TrackingTarget(runs["control"].time_s,
-                         {j: runs["control"].kin[f"{j}_r_rad"] for j in ("hip", "knee", "ankle")},
-                         runs["control"].kin["trunk_ty_m"],
-                         {"fy": runs["control"].grf["fy_N"] / (runs["control"].body_mass_kg * G),
-                          "fx": runs["control"].grf["fx_N"] / (runs["control"].body_mass_kg * G)},
-                         float(runs["control"].takeoff_time_s or runs["control"].time_s[-1]))
+    ref = TrackingTarget(
+        runs["control"].time_s,
+        {j: runs["control"].kin[f"{j}_r_rad"] for j in ("hip", "knee", "ankle")},
+        runs["control"].kin["trunk_ty_m"],
+        {
+            "fy": runs["control"].grf["fy_N"] / (runs["control"].body_mass_kg * G),
+            "fx": runs["control"].grf["fx_N"] / (runs["control"].body_mass_kg * G),
+        },
+        float(runs["control"].takeoff_time_s or runs["control"].time_s[-1]),
+    )
     vs = {n: tracking_errors(runs[n], ref) for n in ("replay", "modified")}
     for key in ("grf_rmse_bw", "angles_rmse_deg", "hip_height_rmse_m"):
-        row(f"rmse_vs_control_{key}", {"control": 0.0, **{n: vs[n][key] for n in vs}},
-            paper=PAPER[key])
+        row(
+            f"rmse_vs_control_{key}",
+            {"control": 0.0, **{n: vs[n][key] for n in vs}},
+            paper=PAPER[key],
+        )
     for group in ACTIVATION_GROUPS:
         names = _group_mtus(group)
-        row(f"peak_activation_{group}",
-            per_run(lambda r, ns=names: max(float(np.max(r.mus[f"{m}_activation"]))
-                                            for m in ns)))
+        row(
+            f"peak_activation_{group}",
+            per_run(lambda r, ns=names: max(float(np.max(r.mus[f"{m}_activation"])) for m in ns)),
+        )
     fmax = _fmax()
     for group, mtu in FIG6.items():
         for j, comp in enumerate(("fe", "fd")):
             peak = per_run(lambda r, c=comp, m=mtu: float(np.max(r.mus[f"{m}_{c}_N"])))
             row(f"peak_{comp.upper()}_{group}_N", peak, paper=PAPER[group][j])
-            row(f"peak_{comp.upper()}_{group}_fmax", {n: v / fmax[mtu] for n, v in peak.items()},
-                paper=PAPER[group][j] / PAPER_FMAX_N[group])
-    row("stage_wall_time_s", {"control": times.get("control", ""),
-                              "modified": times.get("modified", "")})
+            row(
+                f"peak_{comp.upper()}_{group}_fmax",
+                {n: v / fmax[mtu] for n, v in peak.items()},
+                paper=PAPER[group][j] / PAPER_FMAX_N[group],
+            )
+    row(
+        "stage_wall_time_s",
+        {"control": times.get("control", ""), "modified": times.get("modified", "")},
+    )
     return rows
 
 
@@ -402,11 +531,18 @@ def _fmt(v: object) -> str:
 
 def print_table(rows: list[dict], fields: tuple[str, ...]) -> None:
     widths = [max(len(f), *(len(_fmt(r[f])) for r in rows)) for f in fields]
-    print("  ".join(f.ljust(w) if i == 0 else f.rjust(w)
-                    for i, (f, w) in enumerate(zip(fields, widths))))
+    print(
+        "  ".join(
+            f.ljust(w) if i == 0 else f.rjust(w) for i, (f, w) in enumerate(zip(fields, widths))
+        )
+    )
     for r in rows:
-        print("  ".join(_fmt(r[f]).ljust(w) if i == 0 else _fmt(r[f]).rjust(w)
-                        for i, (f, w) in enumerate(zip(fields, widths))))
+        print(
+            "  ".join(
+                _fmt(r[f]).ljust(w) if i == 0 else _fmt(r[f]).rjust(w)
+                for i, (f, w) in enumerate(zip(fields, widths))
+            )
+        )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -433,8 +569,14 @@ def plot_fig5(runs: dict[str, RunRecord], target: GrfTarget, onset_s: float, ste
     fig, axes = plt.subplots(2, 3, figsize=(12, 6.5), sharex=True)
     ax_grf, ax_com, ax_hip, ax_h, ax_k, ax_a = axes.flat
     th = onset_s + target.time_s
-    ax_grf.plot(th, target.grf_bw, color="k", lw=2.5, alpha=0.35,
-                label=f"human target (k = {target.scale:g})")
+    ax_grf.plot(
+        th,
+        target.grf_bw,
+        color="k",
+        lw=2.5,
+        alpha=0.35,
+        label=f"human target (k = {target.scale:g})",
+    )
     ax_com.plot(th, target.com_height_m, color="k", lw=2.5, alpha=0.35, label="human target")
     for name, run in runs.items():
         c, ls = STYLE[name]
@@ -485,10 +627,12 @@ def plot_fig6(runs: dict[str, RunRecord], stem: Path) -> None:
             axes[2][j].plot(t, m[f"{mtu}_force_N"], ls, color=c)
             if name == "modified":
                 f = m[f"{mtu}_force_N"]
-                axes[2][j].fill_between(t, f, f - m[f"{mtu}_fe_N"], color="C1", alpha=0.3,
-                                        label="FE (force gained)")
-                axes[2][j].fill_between(t, f, f + m[f"{mtu}_fd_N"], color="C4", alpha=0.3,
-                                        label="FD (force lost)")
+                axes[2][j].fill_between(
+                    t, f, f - m[f"{mtu}_fe_N"], color="C1", alpha=0.3, label="FE (force gained)"
+                )
+                axes[2][j].fill_between(
+                    t, f, f + m[f"{mtu}_fd_N"], color="C4", alpha=0.3, label="FD (force lost)"
+                )
         axes[0][j].set_title(f"{group} ({mtu})")
         axes[2][j].set_xlabel("time (s)")
     axes[0][0].set_ylabel("activation")
@@ -510,8 +654,9 @@ def fd_scaled_options(scale: float) -> dict[str, float]:
     from histmuscle.muscles.registry import get
 
     defaults = get("hill_fd_fe").options
-    return {k: scale * float(defaults[k])
-            for k in ("fd_work_coefficient", "fd_transient_coefficient")}
+    return {
+        k: scale * float(defaults[k]) for k in ("fd_work_coefficient", "fd_transient_coefficient")
+    }
 
 
 def max_height(args: argparse.Namespace) -> None:
@@ -531,13 +676,12 @@ def max_height(args: argparse.Namespace) -> None:
     rows = []
     hill = out / "hill"
     cases = [("hill", "hill", {}, "")] + [
-        (f"hill_fd_fe_fd{s:g}", "hill_fd_fe_smooth", fd_scaled_options(s), s)
-        for s in FD_SCALES]
+        (f"hill_fd_fe_fd{s:g}", "hill_fd_fe_smooth", fd_scaled_options(s), s) for s in FD_SCALES
+    ]
     for name, model, options, scale in cases:
         col = out / name
         if not (args.resume and (col / "summary.json").is_file()):
-            print(f"max-height: {name} ({model} collocation, excitations <= {cap:g})",
-                  flush=True)
+            print(f"max-height: {name} ({model} collocation, excitations <= {cap:g})", flush=True)
             if model == "hill":
                 start = shooting
             else:
@@ -545,26 +689,51 @@ def max_height(args: argparse.Namespace) -> None:
                 # (started from hill's excitations, the optimiser stalled in jumps that
                 # barely leave the ground)
                 start = out / f"{name}_start"
-                collocate_to_dir(model, args.nodes, start, warm_start_dir=hill / "replay",
-                                 track_dir=hill / "replay", max_excitation=cap,
-                                 muscle_options=options, replay_solution=False, jit=jit,
-                                 max_iter=300 if args.quick else 500)
-            collocate_to_dir(model, args.nodes, col, warm_start_dir=start, max_excitation=cap,
-                             objective="flight_height", muscle_options=options,
-                             replay_solution=False, jit=jit, **quick)
+                collocate_to_dir(
+                    model,
+                    args.nodes,
+                    start,
+                    warm_start_dir=hill / "replay",
+                    track_dir=hill / "replay",
+                    max_excitation=cap,
+                    muscle_options=options,
+                    replay_solution=False,
+                    jit=jit,
+                    max_iter=300 if args.quick else 500,
+                )
+            collocate_to_dir(
+                model,
+                args.nodes,
+                col,
+                warm_start_dir=start,
+                max_excitation=cap,
+                objective="flight_height",
+                muscle_options=options,
+                replay_solution=False,
+                jit=jit,
+                **quick,
+            )
         s = json.loads((col / "summary.json").read_text())
         sharp = "hill" if model == "hill" else "hill_fd_fe"
         traj = replay_to_dir(col, get(sharp, **options), col / "replay")
         r = traj.summary()
-        rows.append({"run": name, "fd_scale": scale, "max_excitation": cap,
-                     "collocation_status": s["status"],
-                     "collocation_jump_height_m": s["jump_height_m"],
-                     "collocation_takeoff_velocity_m_per_s": s["takeoff_com_velocity_m_per_s"],
-                     "replay_model": sharp, "jump_height_m": r["jump_height_m"],
-                     "takeoff_com_velocity_m_per_s": r["takeoff_com_velocity_m_per_s"],
-                     "com_apex_rise_m": r["com_apex_rise_m"],
-                     "peak_vertical_grf_bw": r["peak_vertical_grf_bw"],
-                     "com_lowering_m": r["com_lowering_m"], "peak_fd_N": r["peak_fd_N"]})
+        rows.append(
+            {
+                "run": name,
+                "fd_scale": scale,
+                "max_excitation": cap,
+                "collocation_status": s["status"],
+                "collocation_jump_height_m": s["jump_height_m"],
+                "collocation_takeoff_velocity_m_per_s": s["takeoff_com_velocity_m_per_s"],
+                "replay_model": sharp,
+                "jump_height_m": r["jump_height_m"],
+                "takeoff_com_velocity_m_per_s": r["takeoff_com_velocity_m_per_s"],
+                "com_apex_rise_m": r["com_apex_rise_m"],
+                "peak_vertical_grf_bw": r["peak_vertical_grf_bw"],
+                "com_lowering_m": r["com_lowering_m"],
+                "peak_fd_N": r["peak_fd_N"],
+            }
+        )
     fields = tuple(rows[0])
     write_table(out / "max_height_table.csv", rows, fields)
     print_table(rows, fields)

@@ -28,25 +28,33 @@ def main() -> None:
     plugins = tuple(args.plugins.split(","))
     args.out.mkdir(parents=True, exist_ok=True)
     rows = insitu.run_protocols(plugins)
-    insitu.write_csv(args.out / "insitu_protocols.csv", rows,
-                     ("plugin", "speed_mm_per_s", "stretch_mm", "quantity", "simulated_N",
-                      "published_N"))
+    insitu.write_csv(
+        args.out / "insitu_protocols.csv",
+        rows,
+        ("plugin", "speed_mm_per_s", "stretch_mm", "quantity", "simulated_N", "published_N"),
+    )
     insitu.plot_protocols(rows, args.out / "insitu_protocols.png")
     if args.traces is None:
         print(f"wrote {args.out}/insitu_protocols.csv (no --traces: protocols only)")
         return
-    results = insitu.run_manifest(data_file("herzog_leonard_2002_manifest.csv"), args.traces,
-                                  plugins, scale_to_reference=True)
+    results = insitu.run_manifest(
+        data_file("herzog_leonard_2002_manifest.csv"), args.traces, plugins, scale_to_reference=True
+    )
     table = insitu.write_rmse_table(results, args.out / "insitu_rmse.csv")
     insitu.plot_trials(results, args.out)
     means = insitu.mean_rmse(table)
     for r in means:
         r["paper_mean_rmse_N"] = PAPER_MEAN_RMSE_N.get(r["plugin"], float("nan"))
-    insitu.write_csv(args.out / "insitu_rmse_mean.csv", means,
-                     ("plugin", "window", "mean_rmse_N", "paper_mean_rmse_N"))
+    insitu.write_csv(
+        args.out / "insitu_rmse_mean.csv",
+        means,
+        ("plugin", "window", "mean_rmse_N", "paper_mean_rmse_N"),
+    )
     for r in means:
-        print(f"{r['plugin']:11s} {r['window']:13s} {r['mean_rmse_N']:.3f} N "
-              f"(paper {r['paper_mean_rmse_N']:.2f} N)")
+        print(
+            f"{r['plugin']:11s} {r['window']:13s} {r['mean_rmse_N']:.3f} N "
+            f"(paper {r['paper_mean_rmse_N']:.2f} N)"
+        )
 
 
 if __name__ == "__main__":

@@ -51,9 +51,18 @@ def read_jumper(path: Path) -> tuple[list[JumperRow], list[str]]:
                 comments.append(line[1:].strip())
             elif line.strip():
                 body.append(line)
-    rows = [JumperRow(r["name"], r["group"], r["side"], float(r["fmax_N"]), float(r["l_opt_m"]),
-                      float(r["tendon_slack_m"]), r.get("source", ""))
-            for r in csv.DictReader(body)]
+    rows = [
+        JumperRow(
+            r["name"],
+            r["group"],
+            r["side"],
+            float(r["fmax_N"]),
+            float(r["l_opt_m"]),
+            float(r["tendon_slack_m"]),
+            r.get("source", ""),
+        )
+        for r in csv.DictReader(body)
+    ]
     return rows, comments
 
 
@@ -68,9 +77,8 @@ def scale_factors(comments: list[str]) -> tuple[float | None, float | None]:
 # How studies/build_jumper_data.py handles the points histmuscle.io.osim reports unsupported.
 _JUMPER_HANDLING = {
     "ConditionalPathPoint": "the jumper keeps it always active if it is active in upright "
-                            "standing (all coordinates 0), else drops it",
-    "MovingPathPoint": "the jumper follows its knee-angle splines "
-                       "(data/jumper_moving_points.csv)",
+    "standing (all coordinates 0), else drops it",
+    "MovingPathPoint": "the jumper follows its knee-angle splines (data/jumper_moving_points.csv)",
 }
 
 
@@ -83,8 +91,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("osim", type=Path, help="gait2392_thelen2003muscle.osim (or similar)")
     ap.add_argument("--side", default="r", choices=("r", "l"))
-    ap.add_argument("--jumper", type=Path, default=None,
-                    help="jumper muscle table (default: data/jumper_muscles.csv)")
+    ap.add_argument(
+        "--jumper",
+        type=Path,
+        default=None,
+        help="jumper muscle table (default: data/jumper_muscles.csv)",
+    )
     args = ap.parse_args(argv)
 
     table = read_osim_muscles(args.osim)
@@ -97,9 +109,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"Model: {args.osim} ({table.model_name}, {len(table)} muscles); side {args.side}")
     print(f"Jumper table: {jumper_path} ({len(jrows)} MTUs on this side)")
     print(f"Jumper scale factors from its header: Fmax x {f_scale}, lengths x {l_scale}")
-    hdr = (f"{'group':6} | {'model muscles':44} {'n':>2} {'sumFmax':>8} {'l_opt':>7} "
-           f"{'l_ts':>7} | {'jumper MTUs':32} {'n':>2} {'sumFmax':>8} {'l_opt':>7} {'l_ts':>7}"
-           f" | {'F ratio':>7} {'L ratio':>7}")
+    hdr = (
+        f"{'group':6} | {'model muscles':44} {'n':>2} {'sumFmax':>8} {'l_opt':>7} "
+        f"{'l_ts':>7} | {'jumper MTUs':32} {'n':>2} {'sumFmax':>8} {'l_opt':>7} {'l_ts':>7}"
+        f" | {'F ratio':>7} {'L ratio':>7}"
+    )
     print(hdr)
     print("-" * len(hdr))
     notes: list[str] = []
@@ -115,30 +129,35 @@ def main(argv: list[str] | None = None) -> int:
         f_ratio = j_f / g_f if g_f else float("nan")
         l_ratio = j_l / g_l if g_l else float("nan")
         jnames = [r.name.removesuffix(f"_{args.side}") for r in jm]
-        print(f"{group:6} | {', '.join(gm):44.44} {len(gm):2d} {g_f:8.1f} {g_l:7.4f} "
-              f"{g_t:7.4f} | {', '.join(jnames):32.32} {len(jm):2d} {j_f:8.1f} {j_l:7.4f} "
-              f"{j_t:7.4f} | {f_ratio:7.4f} {l_ratio:7.4f}")
+        print(
+            f"{group:6} | {', '.join(gm):44.44} {len(gm):2d} {g_f:8.1f} {g_l:7.4f} "
+            f"{g_t:7.4f} | {', '.join(jnames):32.32} {len(jm):2d} {j_f:8.1f} {j_l:7.4f} "
+            f"{j_t:7.4f} | {f_ratio:7.4f} {l_ratio:7.4f}"
+        )
         missing = [b for b in MCGOWAN_GROUPS[group] if f"{b}_{args.side}" not in table]
         if missing:
             notes.append(f"{group}: not in the model: {', '.join(missing)}")
         if len(jm) != len(members):
-            lumps = "; ".join(f"{r.name} = {r.source.split(';')[0]}" for r in jm
-                              if "+" in r.source)
-            notes.append(f"{group}: {len(members)} model muscles -> {len(jm)} jumper MTUs "
-                         f"({lumps}); lumped MTUs keep the l_opt / tendon slack of the path "
-                         "muscle, so mean lengths differ from the model's mean")
+            lumps = "; ".join(f"{r.name} = {r.source.split(';')[0]}" for r in jm if "+" in r.source)
+            notes.append(
+                f"{group}: {len(members)} model muscles -> {len(jm)} jumper MTUs "
+                f"({lumps}); lumped MTUs keep the l_opt / tendon slack of the path "
+                "muscle, so mean lengths differ from the model's mean"
+            )
         if f_scale is not None and abs(f_ratio - f_scale) > 1e-3 * f_scale:
-            notes.append(f"{group}: summed Fmax ratio {f_ratio:.4f} != header factor "
-                         f"{f_scale:.6f}")
-        if (l_scale is not None and len(jm) == len(members)
-                and abs(l_ratio - l_scale) > 1e-3 * l_scale):
+            notes.append(f"{group}: summed Fmax ratio {f_ratio:.4f} != header factor {f_scale:.6f}")
+        if (
+            l_scale is not None
+            and len(jm) == len(members)
+            and abs(l_ratio - l_scale) > 1e-3 * l_scale
+        ):
             notes.append(f"{group}: l_opt ratio {l_ratio:.4f} != header factor {l_scale:.6f}")
         for kind, how in _JUMPER_HANDLING.items():
-            cut = [f"{u.muscle}:{u.name}" for m in members for u in m.unsupported
-                   if u.kind == kind]
+            cut = [f"{u.muscle}:{u.name}" for m in members for u in m.unsupported if u.kind == kind]
             if cut:
-                notes.append(f"{group}: {kind} not read by histmuscle.io.osim "
-                             f"({', '.join(cut)}); {how}")
+                notes.append(
+                    f"{group}: {kind} not read by histmuscle.io.osim ({', '.join(cut)}); {how}"
+                )
     grouped = {m.name for v in groups.values() for m in v}
     others = [n for n in table.names if n.endswith(f"_{args.side}") and n not in grouped]
     print()

@@ -23,15 +23,19 @@ def main() -> None:
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     rows, series = insitu.run_cycles()
-    insitu.write_csv(args.out / "cycles.csv", rows,
-                     ("plugin", "cycle", "preceding_mm", "final_force_N"))
+    insitu.write_csv(
+        args.out / "cycles.csv", rows, ("plugin", "cycle", "preceding_mm", "final_force_N")
+    )
     insitu.plot_cycles(series, args.out / "cycles.png")
     for plugin in dict.fromkeys(r["plugin"] for r in rows):
         for cycle in ("stretch_shorten", "shorten_stretch"):
-            f = np.array([r["final_force_N"] for r in rows
-                          if r["plugin"] == plugin and r["cycle"] == cycle])
-            print(f"{plugin:11s} {cycle:16s} final force after 0/2/4 mm: "
-                  f"{' / '.join(f'{x:.2f}' for x in f)} N (spread {np.ptp(f) / f.mean():.1%})")
+            f = np.array(
+                [r["final_force_N"] for r in rows if r["plugin"] == plugin and r["cycle"] == cycle]
+            )
+            print(
+                f"{plugin:11s} {cycle:16s} final force after 0/2/4 mm: "
+                f"{' / '.join(f'{x:.2f}' for x in f)} N (spread {np.ptp(f) / f.mean():.1%})"
+            )
 
 
 if __name__ == "__main__":

@@ -22,7 +22,8 @@ def test_plugins_lists_every_registered_model(capsys):
 def test_unknown_plugin_is_a_clean_usage_error():
     proc = subprocess.run(
         [sys.executable, "-m", "histmuscle.cli", "cycles", "--out", "x", "--plugins", "hil"],
-        capture_output=True, text=True,
+        capture_output=True,
+        text=True,
     )
     assert proc.returncode == 2
     assert "unknown muscle model 'hil'" in proc.stderr
@@ -39,10 +40,11 @@ def test_the_command_line_sets_one_blas_thread_before_numpy_loads():
     """cli.py sets OPENBLAS_NUM_THREADS before numpy is imported (OpenBLAS reads it once):
     importing the CLI module must not import numpy (a top-level import of the optimiser
     package once did)."""
-    code = ("import os, sys; os.environ.pop('OPENBLAS_NUM_THREADS', None); import histmuscle.cli; "
-            "print('numpy' in sys.modules, os.environ.get('OPENBLAS_NUM_THREADS'))")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          check=True)
+    code = (
+        "import os, sys; os.environ.pop('OPENBLAS_NUM_THREADS', None); import histmuscle.cli; "
+        "print('numpy' in sys.modules, os.environ.get('OPENBLAS_NUM_THREADS'))"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert proc.stdout.split() == ["False", "1"]
 
 
@@ -83,8 +85,23 @@ def test_collocate_writes_both_legs_either_way(tmp_path, legs, capsys):
     out = tmp_path / "c"
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        assert main(["collocate", "--nodes", "4", "--scheme", "first_order", "--max-iter",
-                     "2", "--out", str(out), *legs]) == 0
+        assert (
+            main(
+                [
+                    "collocate",
+                    "--nodes",
+                    "4",
+                    "--scheme",
+                    "first_order",
+                    "--max-iter",
+                    "2",
+                    "--out",
+                    str(out),
+                    *legs,
+                ]
+            )
+            == 0
+        )
     s = json.loads((out / "summary.json").read_text())
     assert s["symmetric"] is (not legs) and s["nodes"] == 4
     assert s["hessian_shift"] == (0.05 if legs else 0.0)

@@ -58,8 +58,9 @@ def _imports(path: Path, name: str, modules: dict[str, Path]) -> set[str]:
             if node.level:
                 anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
                 base = ".".join([*anchor, *([base] if base else [])])
-            targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base
-                       for a in node.names]
+            targets = [
+                f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base for a in node.names
+            ]
         else:
             continue
         for t in targets:
@@ -138,7 +139,8 @@ def test_no_cycle_between_subpackages() -> None:
     units: dict[str, set[str]] = {}
     for src, targets in _graph().items():
         units.setdefault(_unit(src), set()).update(
-            _unit(t) for t in targets if _unit(t) != _unit(src))
+            _unit(t) for t in targets if _unit(t) != _unit(src)
+        )
     assert _cycles(units) == []
 
 
@@ -147,7 +149,8 @@ def test_imports_point_down_the_layers(unit: str) -> None:
     mine = _layer(unit)
     wrong = sorted(
         f"{src} -> {t}"
-        for src, targets in _graph().items() if _unit(src) == unit
+        for src, targets in _graph().items()
+        if _unit(src) == unit
         for t in targets
         if _unit(t) not in ("", unit) and _layer(_unit(t)) >= max(mine, 1)
     )

@@ -30,8 +30,7 @@ import numpy as np
 __all__ = ["structured_derivatives"]
 
 
-def _embedded(values: ca.MX, rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]
-              ) -> ca.MX:
+def _embedded(values: ca.MX, rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]) -> ca.MX:
     """Sparse MX matrix with ``values`` (a column of nonzeros) at (``rows``, ``cols``)."""
     order = np.lexsort((rows, cols))  # column-major nonzero order of the target
     sp = ca.Sparsity.triplet(shape[0], shape[1], rows[order].tolist(), cols[order].tolist())
@@ -60,10 +59,17 @@ def checked_hessian_shift(value: float) -> float:
     return float(value)
 
 
-def structured_derivatives(point: ca.Function, index: np.ndarray, outer: ca.Function,
-                           n_w: int, n_p: int, n_g: int, scale: np.ndarray | None = None,
-                           jit: bool = False, hessian_shift: float = 0.0
-                           ) -> dict[str, ca.Function]:
+def structured_derivatives(
+    point: ca.Function,
+    index: np.ndarray,
+    outer: ca.Function,
+    n_w: int,
+    n_p: int,
+    n_g: int,
+    scale: np.ndarray | None = None,
+    jit: bool = False,
+    hessian_shift: float = 0.0,
+) -> dict[str, ca.Function]:
     """IPOPT's derivative functions for ``(f, g) = outer(w, Y, p)``,
     ``Y[:, k] = point(scale * w[index[:, k]])``: ``hess_lag`` (inputs ``x, p, lam_f,
     lam_g``; the upper triangle), ``jac_g`` (``x, p`` -> ``g, jac_g_x``) and ``grad_f``
@@ -83,8 +89,10 @@ def structured_derivatives(point: ca.Function, index: np.ndarray, outer: ca.Func
     nz, N = index.shape
     ny = point.size1_out(0)
     if point.size1_in(0) != nz:
-        raise ValueError(f"structured_derivatives: point takes {point.size1_in(0)} "
-                         f"variables, index has {nz} rows")
+        raise ValueError(
+            f"structured_derivatives: point takes {point.size1_in(0)} "
+            f"variables, index has {nz} rows"
+        )
     if np.any(np.diff(index, axis=0) <= 0):
         raise ValueError("structured_derivatives: index must increase down each column")
     # the outer functions' derivatives in (w, vec(Y)) (SX, cheap: no point function inside)
@@ -94,13 +102,16 @@ def structured_derivatives(point: ca.Function, index: np.ndarray, outer: ca.Func
     wy = ca.vertcat(w, ca.vec(Y))
     Lo = lf * f + ca.dot(lg, g)
     Ho, grad = ca.hessian(Lo, wy)
-    outer_h = ca.Function("outer_hess", [w, Y, p, lf, lg],
-                          [Ho[:n_w, :n_w], Ho[:n_w, n_w:], Ho[n_w:, n_w:],
-                           ca.reshape(grad[n_w:], ny, N)])
+    outer_h = ca.Function(
+        "outer_hess",
+        [w, Y, p, lf, lg],
+        [Ho[:n_w, :n_w], Ho[:n_w, n_w:], Ho[n_w:, n_w:], ca.reshape(grad[n_w:], ny, N)],
+    )
     Go = ca.jacobian(g, wy)
     Fo = ca.gradient(f, wy)
-    outer_j = ca.Function("outer_jac", [w, Y, p], [f, g, Fo[:n_w], Fo[n_w:], Go[:, :n_w],
-                                                   Go[:, n_w:]])
+    outer_j = ca.Function(
+        "outer_jac", [w, Y, p], [f, g, Fo[:n_w], Fo[n_w:], Go[:, :n_w], Go[:, n_w:]]
+    )
     # one point: Jacobian and omega-weighted Hessian, mapped over the points
     z, om = ca.SX.sym("z", nz), ca.SX.sym("omega", ny)
     y = point(z)
@@ -130,10 +141,12 @@ def structured_derivatives(point: ca.Function, index: np.ndarray, outer: ca.Func
     J = _embedded(Jnz.nz[:] * jac_factor, jr, jc, (ny * N, n_w))
     # first derivatives
     fo, go, fw, fY, Gw, GY = outer_j(x, Ym, pm)
-    jac_g = ca.Function("nlp_jac_g", [x, pm], [go, Gw + ca.mtimes(GY, J)],
-                        ["x", "p"], ["g", "jac_g_x"])
-    grad_f = ca.Function("nlp_grad_f", [x, pm], [fo, fw + ca.mtimes(J.T, fY)],
-                         ["x", "p"], ["f", "grad_f_x"])
+    jac_g = ca.Function(
+        "nlp_jac_g", [x, pm], [go, Gw + ca.mtimes(GY, J)], ["x", "p"], ["g", "jac_g_x"]
+    )
+    grad_f = ca.Function(
+        "nlp_grad_f", [x, pm], [fo, fw + ca.mtimes(J.T, fY)], ["x", "p"], ["f", "grad_f_x"]
+    )
     # second derivatives
     Hww, HwY, HYY, Om = outer_h(x, Ym, pm, lfm, lgm)
     Hpts = _embedded(hess_map(Z, Om).nz[:] * hess_factor, hr, hc, (n_w, n_w))
@@ -141,6 +154,11 @@ def structured_derivatives(point: ca.Function, index: np.ndarray, outer: ca.Func
     H = Hww + HwYJ + HwYJ.T + ca.mtimes(J.T, ca.mtimes(HYY, J)) + Hpts
     if hessian_shift:
         H = H + hessian_shift * ca.DM.eye(n_w)
-    hess_lag = ca.Function("nlp_hess_l", [x, pm, lfm, lgm], [ca.triu(H)],
-                           ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
+    hess_lag = ca.Function(
+        "nlp_hess_l",
+        [x, pm, lfm, lgm],
+        [ca.triu(H)],
+        ["x", "p", "lam_f", "lam_g"],
+        ["hess_gamma_x_x"],
+    )
     return {"hess_lag": hess_lag, "jac_g": jac_g, "grad_f": grad_f}

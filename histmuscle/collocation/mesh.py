@@ -90,24 +90,30 @@ class Mesh:
 
     def __post_init__(self) -> None:
         if self.degree < 1 or self.n_nodes < 2:
-            raise ValueError(f"a mesh needs at least 2 nodes and degree >= 1, got "
-                             f"{self.n_nodes} nodes, degree {self.degree}")
+            raise ValueError(
+                f"a mesh needs at least 2 nodes and degree >= 1, got "
+                f"{self.n_nodes} nodes, degree {self.degree}"
+            )
 
     @classmethod
     def for_schemes(cls, n_nodes: int, *schemes: str) -> Mesh:
         """The mesh the schemes share (they must have the same degree)."""
         degrees = {scheme_degree(s) for s in schemes}
         if len(degrees) != 1:
-            raise ValueError(f"schemes {schemes} mix degrees {sorted(degrees)}; use one "
-                             "Radau degree for every block, or only one-step schemes")
+            raise ValueError(
+                f"schemes {schemes} mix degrees {sorted(degrees)}; use one "
+                "Radau degree for every block, or only one-step schemes"
+            )
         return cls(int(n_nodes), degrees.pop())
 
     @classmethod
     def from_points(cls, n_points: int, degree: int) -> Mesh:
         """The mesh with ``n_points`` points (ValueError unless 1 + K * degree)."""
         if n_points < 2 or (n_points - 1) % degree:
-            raise ValueError(f"{n_points} points do not make a mesh of degree {degree} "
-                             f"(1 + K * {degree} points needed)")
+            raise ValueError(
+                f"{n_points} points do not make a mesh of degree {degree} "
+                f"(1 + K * {degree} points needed)"
+            )
         return cls((n_points - 1) // degree + 1, degree)
 
     @property
@@ -146,7 +152,7 @@ class Mesh:
         d, K = self.degree, self.n_intervals
         big = np.zeros((self.n_points, K * d))
         for k in range(K):
-            big[k * d:(k + 1) * d + 1, k * d:(k + 1) * d] += local
+            big[k * d : (k + 1) * d + 1, k * d : (k + 1) * d] += local
         return ca.sparsify(ca.DM(big))
 
     def defects(self, Z: Any, D: Any, h: Any, scheme: str) -> Any:

@@ -119,8 +119,9 @@ def _chebyshev(m: MathNamespace, x: Any, degree: int) -> tuple[list[Any], list[A
     return t[: degree + 1], dt[: degree + 1]
 
 
-def _basis(m: MathNamespace, x: Sequence[Any], exps: np.ndarray
-           ) -> tuple[list[Any], list[list[Any]]]:
+def _basis(
+    m: MathNamespace, x: Sequence[Any], exps: np.ndarray
+) -> tuple[list[Any], list[list[Any]]]:
     """Tensor Chebyshev basis ``prod_i T_{e_i}(x_i)`` per exponent row, and d/dx_i of each.
 
     Written against ``m`` (only arithmetic): numpy arrays or CasADi expressions. Returns
@@ -172,13 +173,16 @@ class MtuPolynomial:
 
         ``q`` is indexable as ``q[..., j]`` (numpy) or ``q[j]`` (CasADi vector).
         """
-        x = [(_component(q, int(j)) - float(c)) * (1.0 / float(h))
-             for j, c, h in zip(self.coordinates, self.center_rad, self.half_width_rad,
-                                strict=True)]
+        x = [
+            (_component(q, int(j)) - float(c)) * (1.0 / float(h))
+            for j, c, h in zip(self.coordinates, self.center_rad, self.half_width_rad, strict=True)
+        ]
         values, grads = _basis(m, x, self.exponents)
         length = _combine(self.coefficients, values)
-        dq = [_combine(self.coefficients, g) * (1.0 / float(h))
-              for g, h in zip(grads, self.half_width_rad, strict=True)]
+        dq = [
+            _combine(self.coefficients, g) * (1.0 / float(h))
+            for g, h in zip(grads, self.half_width_rad, strict=True)
+        ]
         return length, dq
 
 
@@ -206,9 +210,15 @@ class PathSurrogates:
             validation sample of the fit, and ``ranges_rad`` of the fit box per coordinate.
     """
 
-    def __init__(self, names: Sequence[str], nq: int, polys: Sequence[MtuPolynomial],
-                 fit_errors: Mapping[str, Any], key: str = "",
-                 coordinate_names: Sequence[str] = ()) -> None:
+    def __init__(
+        self,
+        names: Sequence[str],
+        nq: int,
+        polys: Sequence[MtuPolynomial],
+        fit_errors: Mapping[str, Any],
+        key: str = "",
+        coordinate_names: Sequence[str] = (),
+    ) -> None:
         self.names = tuple(names)
         self.nq = int(nq)
         self.polys = tuple(polys)
@@ -223,8 +233,10 @@ class PathSurrogates:
 
     def max_errors(self) -> dict[str, float]:
         """Largest validation errors of the fit: length (m) and moment arm (m)."""
-        return {"length_m": float(np.max(self.fit_errors["length_m"])),
-                "moment_arm_m": float(np.max(self.fit_errors["moment_arm_m"]))}
+        return {
+            "length_m": float(np.max(self.fit_errors["length_m"])),
+            "moment_arm_m": float(np.max(self.fit_errors["moment_arm_m"])),
+        }
 
     def degrees(self) -> dict[str, int]:
         """Total polynomial degree per MTU."""
@@ -232,8 +244,10 @@ class PathSurrogates:
 
     def crossed_coordinates(self) -> dict[str, tuple[int, ...]]:
         """Indices into q of the coordinates each MTU crosses."""
-        return {n: tuple(int(j) for j in p.coordinates)
-                for n, p in zip(self.names, self.polys, strict=True)}
+        return {
+            n: tuple(int(j) for j in p.coordinates)
+            for n, p in zip(self.names, self.polys, strict=True)
+        }
 
     # -- evaluation ---------------------------------------------------------------------------
 
@@ -295,18 +309,19 @@ class PathSurrogates:
         f = self.casadi_function()
         q, v = ca.SX.sym("q", self.nq), ca.SX.sym("v", self.nq)
         L, R = f(q)
-        return ca.Function("mtu_length_rate", [q, v], [L, -ca.mtimes(R, v)], ["q", "v"],
-                           ["L", "Ldot"])
+        return ca.Function(
+            "mtu_length_rate", [q, v], [L, -ca.mtimes(R, v)], ["q", "v"], ["L", "Ldot"]
+        )
 
     # -- checking -----------------------------------------------------------------------------
 
-    def errors_against(self, paths: MusclePaths, q_samples: np.ndarray
-                       ) -> tuple[np.ndarray, np.ndarray]:
+    def errors_against(
+        self, paths: MusclePaths, q_samples: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Max |error| per MTU of lengths (m) and moment arms (m) vs the exact paths."""
         L_ref, R_ref = _exact(paths, q_samples)
         L, R = self.lengths_and_moment_arms(q_samples)
-        return (np.max(np.abs(L - L_ref), axis=0),
-                np.max(np.abs(R - R_ref), axis=(0, 2)))
+        return (np.max(np.abs(L - L_ref), axis=0), np.max(np.abs(R - R_ref), axis=(0, 2)))
 
     # -- persistence --------------------------------------------------------------------------
 
@@ -322,8 +337,11 @@ class PathSurrogates:
             arrays[f"c{k}_exponents"] = p.exponents
             arrays[f"c{k}_coefficients"] = p.coefficients
         meta = {
-            "format": FORMAT_VERSION, "names": list(self.names), "nq": self.nq,
-            "degrees": [p.degree for p in self.polys], "key": self.key,
+            "format": FORMAT_VERSION,
+            "names": list(self.names),
+            "nq": self.nq,
+            "degrees": [p.degree for p in self.polys],
+            "key": self.key,
             "coordinate_names": list(self.coordinate_names),
             "fit_errors": {k: np.asarray(v).tolist() for k, v in self.fit_errors.items()},
         }
@@ -342,15 +360,25 @@ class PathSurrogates:
             polys = [
                 MtuPolynomial(
                     coordinates=z[f"c{k}_coordinates"].astype(int),
-                    center_rad=z[f"c{k}_center"], half_width_rad=z[f"c{k}_half_width"],
+                    center_rad=z[f"c{k}_center"],
+                    half_width_rad=z[f"c{k}_half_width"],
                     exponents=z[f"c{k}_exponents"].astype(int),
-                    coefficients=z[f"c{k}_coefficients"], degree=int(meta["degrees"][k]))
+                    coefficients=z[f"c{k}_coefficients"],
+                    degree=int(meta["degrees"][k]),
+                )
                 for k in range(len(meta["names"]))
             ]
-        errs = {k: (np.asarray(v) if k != "ranges_rad" else v)
-                for k, v in meta["fit_errors"].items()}
-        return cls(meta["names"], meta["nq"], polys, errs, meta.get("key", ""),
-                   meta.get("coordinate_names", ()))
+        errs = {
+            k: (np.asarray(v) if k != "ranges_rad" else v) for k, v in meta["fit_errors"].items()
+        }
+        return cls(
+            meta["names"],
+            meta["nq"],
+            polys,
+            errs,
+            meta.get("key", ""),
+            meta.get("coordinate_names", ()),
+        )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -366,8 +394,7 @@ def _exact(paths: MusclePaths, q_samples: np.ndarray) -> tuple[np.ndarray, np.nd
     return L, R
 
 
-def fit_ranges(body: Body, ranges: Mapping[str, tuple[float, float]] | None = None
-               ) -> np.ndarray:
+def fit_ranges(body: Body, ranges: Mapping[str, tuple[float, float]] | None = None) -> np.ndarray:
     """Fit box (nq, 2), rad: ``ranges`` by coordinate name or name prefix, else defaults.
 
     Lookup order per coordinate ``name``: ``ranges[name]``, ``ranges[prefix]``,
@@ -419,9 +446,17 @@ def _cache_key(body: Body, table: MuscleTable, settings: Mapping[str, Any]) -> s
     return h.hexdigest()[:16]
 
 
-def _fit_one(cols: np.ndarray, box: np.ndarray, q_fit: np.ndarray, L: np.ndarray,
-             dLdq: np.ndarray, degree: int, moment_weight: float,
-             samples_per_term: int = 12, min_samples: int = 800) -> MtuPolynomial:
+def _fit_one(
+    cols: np.ndarray,
+    box: np.ndarray,
+    q_fit: np.ndarray,
+    L: np.ndarray,
+    dLdq: np.ndarray,
+    degree: int,
+    moment_weight: float,
+    samples_per_term: int = 12,
+    min_samples: int = 800,
+) -> MtuPolynomial:
     """Least squares on lengths and weighted derivatives (one MTU), Chebyshev basis.
 
     Uses the first ``max(samples_per_term * T, min_samples)`` postures of the sample (a
@@ -487,14 +522,24 @@ def fit_path_surrogates(
     if paths is None:
         paths = MusclePaths(body, table)
     max_deg = dict(MAX_DEGREE if max_degree is None else max_degree)
-    settings = {"seed": seed, "ranges": sorted((ranges or {}).items()), "n_fit": n_fit,
-                "n_validate": n_validate, "max_degree": sorted(max_deg.items()),
-                "moment_weight": moment_weight, "target_fraction": target_fraction,
-                "crossing_tol_m": crossing_tol_m, "initial": sorted(INITIAL_DEGREE.items()),
-                "defaults": sorted(DEFAULT_RANGES_RAD.items())}
+    settings = {
+        "seed": seed,
+        "ranges": sorted((ranges or {}).items()),
+        "n_fit": n_fit,
+        "n_validate": n_validate,
+        "max_degree": sorted(max_deg.items()),
+        "moment_weight": moment_weight,
+        "target_fraction": target_fraction,
+        "crossing_tol_m": crossing_tol_m,
+        "initial": sorted(INITIAL_DEGREE.items()),
+        "defaults": sorted(DEFAULT_RANGES_RAD.items()),
+    }
     key = _cache_key(body, table, settings)
-    path = Path(cache_path) if cache_path is not None else (
-        default_cache_dir() / f"path_surrogates_{key}.npz")
+    path = (
+        Path(cache_path)
+        if cache_path is not None
+        else (default_cache_dir() / f"path_surrogates_{key}.npz")
+    )
     if use_cache and path.is_file():
         try:
             cached = PathSurrogates.load(path)
@@ -521,12 +566,14 @@ def fit_path_surrogates(
         top = max_deg.get(cols.size, 10)
         best: tuple[float, MtuPolynomial, float, float] | None = None
         while True:
-            poly = _fit_one(cols, box, q_fit, L_fit[:, k], -R_fit[:, k, :], degree,
-                            moment_weight)
+            poly = _fit_one(cols, box, q_fit, L_fit[:, k], -R_fit[:, k, :], degree, moment_weight)
             length, grads = poly.evaluate(NUMPY, q_val)
             eL = float(np.max(np.abs(length - L_val[:, k])))
-            eR = float(np.max([np.max(np.abs(-g - R_val[:, k, j]))
-                               for j, g in zip(cols, grads, strict=True)]))
+            eR = float(
+                np.max(
+                    [np.max(np.abs(-g - R_val[:, k, j])) for j, g in zip(cols, grads, strict=True)]
+                )
+            )
             score = max(eL / LENGTH_TOL_M, eR / MOMENT_ARM_TOL_M)
             if best is None or score < best[0]:
                 best = (score, poly, eL, eR)
@@ -537,11 +584,16 @@ def fit_path_surrogates(
         polys.append(poly)
         err_L[k], err_R[k] = eL, eR
         if verbose:
-            print(f"{table.names[k]:>16s} coords {cols.tolist()} degree {poly.degree}: "
-                  f"L {eL * 1e3:.4f} mm, r {eR * 1e3:.4f} mm")
-    errors = {"length_m": err_L, "moment_arm_m": err_R,
-              "ranges_rad": {body.coordinate_names[i]: box[i].tolist() for i in range(body.nq)},
-              "fit_time_s": time.perf_counter() - t0}
+            print(
+                f"{table.names[k]:>16s} coords {cols.tolist()} degree {poly.degree}: "
+                f"L {eL * 1e3:.4f} mm, r {eR * 1e3:.4f} mm"
+            )
+    errors = {
+        "length_m": err_L,
+        "moment_arm_m": err_R,
+        "ranges_rad": {body.coordinate_names[i]: box[i].tolist() for i in range(body.nq)},
+        "fit_time_s": time.perf_counter() - t0,
+    }
     out = PathSurrogates(table.names, body.nq, polys, errors, key, body.coordinate_names)
     out.save(path)
     return out

@@ -134,26 +134,30 @@ class CollocationModel:
         passive: JointPassive | None = None,
     ) -> None:
         if not isinstance(paths, PathSurrogates) and paths not in PATH_MODELS:
-            raise ValueError(f"unknown path model {paths!r}; choose from {PATH_MODELS} or "
-                             "pass PathSurrogates")
+            raise ValueError(
+                f"unknown path model {paths!r}; choose from {PATH_MODELS} or pass PathSurrogates"
+            )
         t0 = time.perf_counter()
-        self.plugin = registry.get(muscle_model) if isinstance(muscle_model, str) \
-            else muscle_model
+        self.plugin = registry.get(muscle_model) if isinstance(muscle_model, str) else muscle_model
         self.body = body if body is not None else load_body()
         self.table = table if table is not None else load_muscle_table()
         t = self.table
         # as histmuscle.simulate.jumper.Jumper builds them
-        self.params = MuscleParams(t.names, t.fmax_N, t.l_opt_m, t.tendon_slack_m,
-                                   t.pennation_rad, t.vmax_lopt_per_s)
+        self.params = MuscleParams(
+            t.names, t.fmax_N, t.l_opt_m, t.tendon_slack_m, t.pennation_rad, t.vmax_lopt_per_s
+        )
         self.n_mtu = t.n
         self.layout = MuscleStateLayout.of(self.plugin, self.n_mtu)
         self.nx = self.layout.size
         self.nq = self.body.nq
         self.nv = self.body.nv
         self.cm = ContactModel(
-            self.body.model, ContactPointTable.from_csv(data_file("jumper_contact_points.csv")),
-            contact_params if contact_params is not None else ContactParams.from_json(
-                data_file("contact_default.json")))
+            self.body.model,
+            ContactPointTable.from_csv(data_file("jumper_contact_points.csv")),
+            contact_params
+            if contact_params is not None
+            else ContactParams.from_json(data_file("contact_default.json")),
+        )
         self.passive = passive if passive is not None else JointPassive()
         self.sb = SymbolicBody(self.body)
         self.contact = self.sb.contact_functions(self.cm)
@@ -163,8 +167,11 @@ class CollocationModel:
             L = self.sb.mtu_lengths(MusclePaths(self.body, t), drop_root=True)
             self.path_function = ca.Function("mtu_paths", [q], [L, -ca.jacobian(L, q)])
         else:
-            self.surrogates = paths if isinstance(paths, PathSurrogates) else \
-                fit_path_surrogates(self.body, t, MusclePaths(self.body, t), seed=0)
+            self.surrogates = (
+                paths
+                if isinstance(paths, PathSurrogates)
+                else fit_path_surrogates(self.body, t, MusclePaths(self.body, t), seed=0)
+            )
             self.path_function = self.surrogates.casadi_function()
         # group excitations -> MTU excitations (both legs share a group)
         self.group_index = np.array([GROUPS.index(g) for g in t.groups], dtype=np.intp)
@@ -229,14 +236,19 @@ class CollocationModel:
     def reduce_x(self, x: np.ndarray) -> np.ndarray:
         """Muscle states in the full model's layout (name-major) -> this model's."""
         n, x = self.full.n_mtu, np.asarray(x, float)
-        return np.concatenate([self.reduce_mtu(x[i * n:(i + 1) * n], f"state {k}")
-                               for i, k in enumerate(self.layout.names)])
+        return np.concatenate(
+            [
+                self.reduce_mtu(x[i * n : (i + 1) * n], f"state {k}")
+                for i, k in enumerate(self.layout.names)
+            ]
+        )
 
     def expand_x(self, x: np.ndarray) -> np.ndarray:
         """Muscle states in this model's layout -> the full model's."""
         n, x = self.n_mtu, np.asarray(x)
-        return np.concatenate([self.expand_mtu(x[i * n:(i + 1) * n])
-                               for i in range(len(self.layout.names))])
+        return np.concatenate(
+            [self.expand_mtu(x[i * n : (i + 1) * n]) for i in range(len(self.layout.names))]
+        )
 
     def reduce_posture(self, posture: Any) -> Any:
         """A standing posture of the full body in this model's layout (one already in it is
@@ -244,9 +256,11 @@ class CollocationModel:
         if np.asarray(posture.q).shape[0] == self.nq:
             return posture
         return dataclasses.replace(
-            posture, q=self.reduce_coordinates(posture.q, "posture q"),
+            posture,
+            q=self.reduce_coordinates(posture.q, "posture q"),
             activation=self.reduce_mtu(posture.activation, "posture activation"),
-            fibre_length=self.reduce_mtu(posture.fibre_length, "posture fibre length"))
+            fibre_length=self.reduce_mtu(posture.fibre_length, "posture fibre length"),
+        )
 
     def reduce_guess(self, guess: dict) -> dict:
         """A node guess (``q, v, a, x, vm``, ``xdot`` in the full model's layout) in this
@@ -265,15 +279,22 @@ class CollocationModel:
     def expand_solution(self, sol: Solution) -> Solution:
         """A solution of this model in the full model's layout (every coordinate and MTU)."""
         return dataclasses.replace(
-            sol, q=self.expand_coordinates(sol.q.T).T, v=self.expand_coordinates(sol.v.T).T,
-            a=self.expand_coordinates(sol.a.T).T, x=self.expand_x(sol.x.T).T,
-            vm=self.expand_mtu(sol.vm.T).T)
+            sol,
+            q=self.expand_coordinates(sol.q.T).T,
+            v=self.expand_coordinates(sol.v.T).T,
+            a=self.expand_coordinates(sol.a.T).T,
+            x=self.expand_x(sol.x.T).T,
+            vm=self.expand_mtu(sol.vm.T).T,
+        )
 
     # -- pieces -----------------------------------------------------------------------------
     def passive_torques(self, q: Any, v: Any) -> ca.SX:
         """JointPassive's formula on CasADi symbols (nv,), N m (zero on the base)."""
-        return self._generalized(self.passive.torques(
-            self.body, self._full_coordinates(q), self._full_coordinates(v), casadi_namespace()))
+        return self._generalized(
+            self.passive.torques(
+                self.body, self._full_coordinates(q), self._full_coordinates(v), casadi_namespace()
+            )
+        )
 
     def core_function(self) -> ca.Function:
         """``(q, v, a, x, u, L, Ldot, R) -> (res, xdot, F, grf)`` (SX).
@@ -288,15 +309,20 @@ class CollocationModel:
             q, v, a = ca.SX.sym("q", nq), ca.SX.sym("v", nv), ca.SX.sym("a", nv)
             x, u = ca.SX.sym("x", self.nx), ca.SX.sym("u", n)
             L, Ld, R = ca.SX.sym("L", n), ca.SX.sym("Ldot", n), ca.SX.sym("R", n, nv)
-            states = {k: x[i * n:(i + 1) * n] for i, k in enumerate(self.layout.names)}
-            rates, out, _ = mtu_dynamics(casadi_namespace(), self.plugin, self.params, 0.0, u,
-                                         L, Ld, states, {})
+            states = {k: x[i * n : (i + 1) * n] for i, k in enumerate(self.layout.names)}
+            rates, out, _ = mtu_dynamics(
+                casadi_namespace(), self.plugin, self.params, 0.0, u, L, Ld, states, {}
+            )
             F = out.tendon_force_N
             res, grf = self._skeleton_residual(q, v, a, R, F)
             xdot = ca.vertcat(*[rates[k] for k in self.layout.names])
             self._core = ca.Function(
-                "node_core", [q, v, a, x, u, L, Ld, R], [res, xdot, F, grf],
-                ["q", "v", "a", "x", "u", "L", "Ldot", "R"], ["res", "xdot", "F", "grf"])
+                "node_core",
+                [q, v, a, x, u, L, Ld, R],
+                [res, xdot, F, grf],
+                ["q", "v", "a", "x", "u", "L", "Ldot", "R"],
+                ["res", "xdot", "F", "grf"],
+            )
         return self._core
 
     def node_function(self) -> ca.Function:
@@ -307,8 +333,13 @@ class CollocationModel:
             L, R = self._path_kinematics(q)
             Ld = -ca.mtimes(R, v)
             outs = self.core_function()(q, v, a, x, u, L, Ld, R)
-            self._node = ca.Function("node", [q, v, a, x, u], list(outs),
-                                     ["q", "v", "a", "x", "u"], ["res", "xdot", "F", "grf"])
+            self._node = ca.Function(
+                "node",
+                [q, v, a, x, u],
+                list(outs),
+                ["q", "v", "a", "x", "u"],
+                ["res", "xdot", "F", "grf"],
+            )
         return self._node
 
     def _skeleton_residual(self, q, v, a, R, F) -> tuple:
@@ -347,22 +378,28 @@ class CollocationModel:
             x, u, vm = ca.SX.sym("x", self.nx), ca.SX.sym("u", n), ca.SX.sym("vm", n)
             L, R = self._path_kinematics(q)
             Ld = -ca.mtimes(R, v)
-            states = {k: x[i * n:(i + 1) * n] for i, k in enumerate(self.layout.names)}
+            states = {k: x[i * n : (i + 1) * n] for i, k in enumerate(self.layout.names)}
             p = self.params
             act, lm = states["activation"], states["fibre_length"]
             s = context(m, p, 0.0, L, Ld, act, lm)
             vmax = m.const(p.vmax_lopt_per_s)
             s.fibre_velocity = vm * vmax
             eq = fibre_equilibrium_residual(m, self.plugin, p, s, states, {}, vm)
-            rates = {"activation": activation_rate(m, p, u, act),
-                     "fibre_length": vm * vmax,
-                     **self.plugin.history_rates(m, p, s, states, {})}
+            rates = {
+                "activation": activation_rate(m, p, u, act),
+                "fibre_length": vm * vmax,
+                **self.plugin.history_rates(m, p, s, states, {}),
+            }
             F = s.fibre_force * s.cos_pennation * m.const(p.fmax_N)
             res, grf = self._skeleton_residual(q, v, a, R, F)
             xdot = ca.vertcat(*[rates[k] for k in self.layout.names])
             self._implicit = ca.Function(
-                "node_implicit", [q, v, a, x, u, vm], [res, xdot, eq, F, grf],
-                ["q", "v", "a", "x", "u", "vm"], ["res", "xdot", "eq", "F", "grf"])
+                "node_implicit",
+                [q, v, a, x, u, vm],
+                [res, xdot, eq, F, grf],
+                ["q", "v", "a", "x", "u", "vm"],
+                ["res", "xdot", "eq", "F", "grf"],
+            )
         return self._implicit
 
     def history_force_function(self) -> ca.Function:
@@ -376,23 +413,29 @@ class CollocationModel:
         q, v = ca.SX.sym("q", self.nq), ca.SX.sym("v", self.nv)
         x, vm = ca.SX.sym("x", self.nx), ca.SX.sym("vm", n)
         L, R = self._path_kinematics(q)
-        states = {k: x[i * n:(i + 1) * n] for i, k in enumerate(self.layout.names)}
-        s = context(m, self.params, 0.0, L, -ca.mtimes(R, v), states["activation"],
-                    states["fibre_length"])
+        states = {k: x[i * n : (i + 1) * n] for i, k in enumerate(self.layout.names)}
+        s = context(
+            m, self.params, 0.0, L, -ca.mtimes(R, v), states["activation"], states["fibre_length"]
+        )
         s.fibre_velocity = vm * m.const(self.params.vmax_lopt_per_s)
         fe, _ = self.plugin.history_forces(m, self.params, s, states, {})
         fd = depression_force(m, self.plugin, self.params, s, states, {}, vm)
         fmax = m.const(self.params.fmax_N)
-        return ca.Function("history_forces", [q, v, x, vm],
-                           [ca.SX(fe) * fmax * ca.SX.ones(n), ca.SX(fd) * fmax * ca.SX.ones(n)],
-                           ["q", "v", "x", "vm"], ["fe_N", "fd_N"])
+        return ca.Function(
+            "history_forces",
+            [q, v, x, vm],
+            [ca.SX(fe) * fmax * ca.SX.ones(n), ca.SX(fd) * fmax * ca.SX.ones(n)],
+            ["q", "v", "x", "vm"],
+            ["fe_N", "fd_N"],
+        )
 
     def com_function(self) -> ca.Function:
         """``(q, v) -> (com (3,), vcom (3,))``."""
         q, v = ca.SX.sym("q", self.nq), ca.SX.sym("v", self.nv)
         qf, vf = self._full_coordinates(q), self._full_coordinates(v)
-        return ca.Function("com", [q, v], [self.sb.center_of_mass(qf),
-                                           self.sb.center_of_mass_velocity(qf, vf)])
+        return ca.Function(
+            "com", [q, v], [self.sb.center_of_mass(qf), self.sb.center_of_mass_velocity(qf, vf)]
+        )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -430,13 +473,19 @@ class Scaling:
 
     def vector(self, N: int, free_time: bool) -> np.ndarray:
         """Scale of every entry of ``w`` (layout of :func:`_stack`)."""
-        return _stack(np.array([self.T]) if free_time else np.zeros(0),
-                      *(np.tile(np.asarray(getattr(self, k), float)[:, None], (1, N))
-                        for k in _BLOCKS))
+        return _stack(
+            np.array([self.T]) if free_time else np.zeros(0),
+            *(np.tile(np.asarray(getattr(self, k), float)[:, None], (1, N)) for k in _BLOCKS),
+        )
 
 
-def default_scaling(cm: CollocationModel, N: int, T: float,
-                    guess: dict | None = None, n_intervals: int | None = None) -> Scaling:
+def default_scaling(
+    cm: CollocationModel,
+    N: int,
+    T: float,
+    guess: dict | None = None,
+    n_intervals: int | None = None,
+) -> Scaling:
     """Scales from a (consistent) guess where it has them, else typical values.
 
     q: 1 (rad, m); v, a, muscle-state rates: the largest magnitude per row over the guess
@@ -467,13 +516,22 @@ def default_scaling(cm: CollocationModel, N: int, T: float,
         hist = np.ones(cm.nx, dtype=bool)
         for i, k in enumerate(cm.layout.names):
             if k in ("activation", "fibre_length"):
-                hist[i * n:(i + 1) * n] = False
+                hist[i * n : (i + 1) * n] = False
         xs[hist] = np.maximum(np.max(np.abs(guess["x"][hist]), axis=1), 0.01)
         if "xdot" in guess:
             xd = np.maximum(np.max(np.abs(guess["xdot"]), axis=1), 1.0)
-    return Scaling(T=float(T), q=np.ones(cm.nq), v=v, a=a, x=xs, u=np.ones(cm.n_groups),
-                   vm=np.ones(n), xdot=xd, res=res,
-                   h=float(T) / (N - 1 if n_intervals is None else n_intervals))
+    return Scaling(
+        T=float(T),
+        q=np.ones(cm.nq),
+        v=v,
+        a=a,
+        x=xs,
+        u=np.ones(cm.n_groups),
+        vm=np.ones(n),
+        xdot=xd,
+        res=res,
+        h=float(T) / (N - 1 if n_intervals is None else n_intervals),
+    )
 
 
 @dataclass
@@ -507,8 +565,7 @@ class NLP:
         s = self.scale_w if self.scale_w is not None else np.ones_like(w)
         return np.clip(w / s, self.lbw, self.ubw)
 
-    def derivatives(self, jit: bool = False, hessian_shift: float = 0.0
-                    ) -> dict[str, ca.Function]:
+    def derivatives(self, jit: bool = False, hessian_shift: float = 0.0) -> dict[str, ca.Function]:
         """IPOPT's Hessian of the Lagrangian, constraint Jacobian and gradient from the NLP's
         point structure (built once, seconds; ``jit``: compiled, ``hessian_shift``: added to
         the Hessian's diagonal, see
@@ -520,9 +577,16 @@ class NLP:
 
             point, index, scale, outer = self.info["structure"]
             cache[key] = structured_derivatives(
-                point, index, outer, int(self.problem["x"].numel()),
-                int(self.problem["p"].numel()), int(self.problem["g"].numel()), scale, jit,
-                hessian_shift)
+                point,
+                index,
+                outer,
+                int(self.problem["x"].numel()),
+                int(self.problem["p"].numel()),
+                int(self.problem["g"].numel()),
+                scale,
+                jit,
+                hessian_shift,
+            )
         return cache[key]
 
     def outside_bounds(self, guess: dict) -> dict[str, int]:
@@ -536,8 +600,11 @@ class NLP:
         out = (w / s < self.lbw) | (w / s > self.ubw)
         sizes = np.cumsum([0] + [p.size for p in parts])
         names = ("T",) + _BLOCKS
-        return {k: int(out[a:b].sum()) for k, a, b in zip(names, sizes[:-1], sizes[1:],
-                                                          strict=True) if out[a:b].any()}
+        return {
+            k: int(out[a:b].sum())
+            for k, a, b in zip(names, sizes[:-1], sizes[1:], strict=True)
+            if out[a:b].any()
+        }
 
 
 @dataclass
@@ -559,8 +626,9 @@ class Solution:
     stats: dict = field(default_factory=dict)
 
 
-def _variables(cm: CollocationModel, N: int, free_time: bool, scaling: Scaling | None = None,
-               sym: Any = None):
+def _variables(
+    cm: CollocationModel, N: int, free_time: bool, scaling: Scaling | None = None, sym: Any = None
+):
     """Decision variables (SX by default: the NLP graph is built scalar, no expand step).
 
     Returns ``w_tilde`` (the scaled NLP vector), the SI expressions ``T, Q, V, A, X, U, VM``
@@ -578,6 +646,7 @@ def _variables(cm: CollocationModel, N: int, free_time: bool, scaling: Scaling |
     if scaling is None:
         T, Q, V, A, X, U, VM = Tt, Qt, Vt, At, Xt, Ut, VMt
     else:
+
         def sc(Z, s):
             return Z * ca.repmat(ca.DM(np.asarray(s, float)), 1, N)
 
@@ -589,8 +658,10 @@ def _variables(cm: CollocationModel, N: int, free_time: bool, scaling: Scaling |
 
 
 def _stack(T0, Q0, V0, A0, X0, U0, VM0) -> np.ndarray:
-    return np.concatenate([np.atleast_1d(np.asarray(T0, float)).ravel()] + [
-        np.asarray(z, float).ravel(order="F") for z in (Q0, V0, A0, X0, U0, VM0)])
+    return np.concatenate(
+        [np.atleast_1d(np.asarray(T0, float)).ravel()]
+        + [np.asarray(z, float).ravel(order="F") for z in (Q0, V0, A0, X0, U0, VM0)]
+    )
 
 
 def _state_bounds(cm: CollocationModel, N: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -615,8 +686,10 @@ def _state_bounds(cm: CollocationModel, N: int) -> dict[str, tuple[np.ndarray, n
         "q": (np.tile(qlo[:, None], (1, N)), np.tile(qhi[:, None], (1, N))),
         "v": (np.full((cm.nv, N), -50.0), np.full((cm.nv, N), 50.0)),
         "a": (np.full((cm.nv, N), -1e5), np.full((cm.nv, N), 1e5)),
-        "x": (np.tile(np.concatenate(xlo)[:, None], (1, N)),
-              np.tile(np.concatenate(xhi)[:, None], (1, N))),
+        "x": (
+            np.tile(np.concatenate(xlo)[:, None], (1, N)),
+            np.tile(np.concatenate(xhi)[:, None], (1, N)),
+        ),
         "u": (np.full((cm.n_groups, N), MIN_EXCITATION), np.ones((cm.n_groups, N))),
         "vm": (np.full((cm.n_mtu, N), -1.0), np.ones((cm.n_mtu, N))),
     }
@@ -635,8 +708,7 @@ def _block_schemes(scheme: Any, muscle_scheme: str | None) -> tuple[str, str, st
     return sq, sv, str(muscle_scheme)
 
 
-def mesh_of(n_nodes: int, scheme: Any = SKELETON_SCHEME, muscle_scheme: str | None = None
-            ) -> Mesh:
+def mesh_of(n_nodes: int, scheme: Any = SKELETON_SCHEME, muscle_scheme: str | None = None) -> Mesh:
     """The :class:`~histmuscle.collocation.mesh.Mesh` of ``n_nodes`` nodes that the schemes
     share (ValueError if they differ in degree); its ``n_points`` carry the variables."""
     return Mesh.for_schemes(n_nodes, *_block_schemes(scheme, muscle_scheme))
@@ -648,16 +720,15 @@ def _start_rate_unused(scheme: str) -> bool:
     return not np.any(local_scheme(scheme)[2][0])
 
 
-def _integral(mesh: Mesh, scheme: Any, muscle_scheme: str | None, duration: Any,
-              f: Any) -> Any:
+def _integral(mesh: Mesh, scheme: Any, muscle_scheme: str | None, duration: Any, f: Any) -> Any:
     """Integral over the stance of ``f`` (1, n_points) by the muscle scheme's quadrature."""
     w = mesh.quadrature(_block_schemes(scheme, muscle_scheme)[2])
     return duration * ca.mtimes(f, ca.DM(w))
 
 
-def _point_function(cm: CollocationModel, N: int, free_time: bool,
-                    scaling: Scaling | None = None
-                    ) -> tuple[ca.Function, np.ndarray, np.ndarray]:
+def _point_function(
+    cm: CollocationModel, N: int, free_time: bool, scaling: Scaling | None = None
+) -> tuple[ca.Function, np.ndarray, np.ndarray]:
     """The NLP's nonlinear functions at one point and where each point's variables are.
 
     Returns ``point``: a point's SI variables ``[q, v, a, x, u, vm]`` -> ``[res, xdot, eq, F,
@@ -669,17 +740,29 @@ def _point_function(cm: CollocationModel, N: int, free_time: bool,
     rows = [cm.nq, cm.nv, cm.nv, cm.nx, cm.n_groups, cm.n_mtu]
     z = ca.SX.sym("z", sum(rows))
     cut = np.cumsum([0] + rows)
-    q, v, a, x, u, vm = (z[cut[i]:cut[i + 1]] for i in range(6))
+    q, v, a, x, u, vm = (z[cut[i] : cut[i + 1]] for i in range(6))
     res, xd, eq, F, grf = cm.implicit_node_function()(
-        q, v, a, x, ca.mtimes(ca.DM(cm.group_matrix), u), vm)
+        q, v, a, x, ca.mtimes(ca.DM(cm.group_matrix), u), vm
+    )
     c, vc = cm.com_function()(q, v)
     point = ca.Function("point", [z], [ca.vertcat(res, xd, eq, F, grf, c, vc)])
     offsets = (1 if free_time else 0) + np.cumsum([0] + [r * N for r in rows])
-    index = np.concatenate([off + np.arange(r)[:, None] + r * np.arange(N)[None, :]
-                            for off, r in zip(offsets, rows, strict=False)])
-    scale = np.ones(sum(rows)) if scaling is None else np.concatenate(
-        [np.asarray(getattr(scaling, k), float) * np.ones(r)
-         for k, r in zip(_BLOCKS, rows, strict=True)])
+    index = np.concatenate(
+        [
+            off + np.arange(r)[:, None] + r * np.arange(N)[None, :]
+            for off, r in zip(offsets, rows, strict=False)
+        ]
+    )
+    scale = (
+        np.ones(sum(rows))
+        if scaling is None
+        else np.concatenate(
+            [
+                np.asarray(getattr(scaling, k), float) * np.ones(r)
+                for k, r in zip(_BLOCKS, rows, strict=True)
+            ]
+        )
+    )
     return point, index, scale
 
 
@@ -687,7 +770,7 @@ def _point_outputs(cm: CollocationModel, Y: Any) -> tuple:
     """``(RES, XD, EQ, F, GRF, C, VC)`` rows of the point function's outputs ``Y``."""
     rows = [cm.nv, cm.nx, cm.n_mtu, cm.n_mtu, 2, 3, 3]
     cut = np.cumsum([0] + rows)
-    return tuple(Y[cut[i]:cut[i + 1], :] for i in range(len(rows)))
+    return tuple(Y[cut[i] : cut[i + 1], :] for i in range(len(rows)))
 
 
 def _at_points(point: ca.Function, index: np.ndarray, scale: np.ndarray, w: Any) -> Any:
@@ -696,9 +779,22 @@ def _at_points(point: ca.Function, index: np.ndarray, scale: np.ndarray, w: Any)
     return point.map(index.shape[1])(Z * ca.repmat(ca.DM(scale), 1, index.shape[1]))
 
 
-def _dynamics_constraints(cm: CollocationModel, mesh: Mesh, h, Q, V, A, X, U, RES, XD, EQ,
-                          scaling: Scaling | None = None, scheme: Any = SKELETON_SCHEME,
-                          muscle_scheme: str | None = None) -> list:
+def _dynamics_constraints(
+    cm: CollocationModel,
+    mesh: Mesh,
+    h,
+    Q,
+    V,
+    A,
+    X,
+    U,
+    RES,
+    XD,
+    EQ,
+    scaling: Scaling | None = None,
+    scheme: Any = SKELETON_SCHEME,
+    muscle_scheme: str | None = None,
+) -> list:
     """Node residuals ``RES``, fibre force balances ``EQ``, defects (``h``: interval length,
     s; ``XD`` the muscle-state rates) and, on a Radau mesh, the piecewise-constant
     excitations, scaled: a list of constraint blocks."""
@@ -737,20 +833,34 @@ def _flat_bounds(cm, N, b, T_bounds):
 def standing_guess(cm: CollocationModel, posture: Any, N: int) -> dict[str, np.ndarray]:
     """Constant guess at the standing posture (q, 0, 0, activations/fibres, groups)."""
     posture = cm.reduce_posture(posture)
-    x0 = {"activation": posture.activation, "fibre_length": posture.fibre_length,
-          **cm.plugin.initial_history(cm.n_mtu)}
+    x0 = {
+        "activation": posture.activation,
+        "fibre_length": posture.fibre_length,
+        **cm.plugin.initial_history(cm.n_mtu),
+    }
     xs = cm.layout.pack(x0)
     ug = np.array([posture.group_activation[g] for g in GROUPS])
-    return {"q": np.tile(posture.q[:, None], (1, N)), "v": np.zeros((cm.nv, N)),
-            "a": np.zeros((cm.nv, N)), "x": np.tile(xs[:, None], (1, N)),
-            "u": np.tile(np.clip(ug, MIN_EXCITATION, 1.0)[:, None], (1, N)),
-            "vm": np.zeros((cm.n_mtu, N))}
+    return {
+        "q": np.tile(posture.q[:, None], (1, N)),
+        "v": np.zeros((cm.nv, N)),
+        "a": np.zeros((cm.nv, N)),
+        "x": np.tile(xs[:, None], (1, N)),
+        "u": np.tile(np.clip(ug, MIN_EXCITATION, 1.0)[:, None], (1, N)),
+        "vm": np.zeros((cm.n_mtu, N)),
+    }
 
 
-def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 0.3,
-                   posture: Any = None, accel_weight: float = 1e-3,
-                   velocity_weight: float = 1.0, scheme: Any = SKELETON_SCHEME,
-                   muscle_scheme: str | None = None, scaled: bool = True) -> NLP:
+def build_standing(
+    cm: CollocationModel,
+    n_nodes: int = 25,
+    duration_s: float = 0.3,
+    posture: Any = None,
+    accel_weight: float = 1e-3,
+    velocity_weight: float = 1.0,
+    scheme: Any = SKELETON_SCHEME,
+    muscle_scheme: str | None = None,
+    scaled: bool = True,
+) -> NLP:
     """Quiet standing for ``duration_s`` from the standing posture (q fixed at t = 0, v = 0).
 
     Objective: ``h * sum(n_g u_g^2) + h * (accel_weight sum(a^2) + velocity_weight sum(v^2))``
@@ -766,18 +876,24 @@ def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 
     N = mesh.n_points
     h = duration_s / mesh.n_intervals
     guess = standing_guess(cm, posture, N)
-    scaling = default_scaling(cm, N, duration_s, n_intervals=mesh.n_intervals) \
-        if scaled else None
+    scaling = default_scaling(cm, N, duration_s, n_intervals=mesh.n_intervals) if scaled else None
     w, T, Q, V, A, X, U, VM, unpack = _variables(cm, N, False, scaling)
     point, index, scale = _point_function(cm, N, False, scaling)
     Y = ca.SX.sym("Y", point.size1_out(0), N)
     RES, XD, EQ = _point_outputs(cm, Y)[:3]
-    g = _dynamics_constraints(cm, mesh, h, Q, V, A, X, U, RES, XD, EQ, scaling, scheme,
-                              muscle_scheme)
+    g = _dynamics_constraints(
+        cm, mesh, h, Q, V, A, X, U, RES, XD, EQ, scaling, scheme, muscle_scheme
+    )
     wg, wq = ca.DM(cm.group_mtu_counts), ca.DM(cm.coordinate_multiplicity)
-    J = _integral(mesh, scheme, muscle_scheme, duration_s,
-                  ca.mtimes(wg.T, U ** 2) + accel_weight * ca.mtimes(wq.T, A ** 2)
-                  + velocity_weight * ca.mtimes(wq.T, V ** 2))
+    J = _integral(
+        mesh,
+        scheme,
+        muscle_scheme,
+        duration_s,
+        ca.mtimes(wg.T, U**2)
+        + accel_weight * ca.mtimes(wq.T, A**2)
+        + velocity_weight * ca.mtimes(wq.T, V**2),
+    )
     b = _state_bounds(cm, N)
     b["q"][0][:, 0] = b["q"][1][:, 0] = posture.q
     b["v"][0][:, 0] = b["v"][1][:, 0] = 0.0
@@ -786,26 +902,55 @@ def build_standing(cm: CollocationModel, n_nodes: int = 25, duration_s: float = 
     p = ca.SX.sym("p", 0)
     outer = ca.Function("outer", [w, Y, p], [J, ca.vertcat(*g)])
     J, gg = outer(w, _at_points(point, index, scale, w), p)
-    nlp = NLP(cm, N, {"x": w, "f": J, "g": gg, "p": p}, lbw / sw, ubw / sw,
-              np.zeros(gg.numel()), np.zeros(gg.numel()), np.zeros_like(lbw), unpack, False,
-              "standing", {"duration_s": duration_s, "posture": posture, "scheme": scheme,
-                           "muscle_scheme": muscle_scheme, "tau": mesh.tau,
-                           "structure": (point, index, scale, outer)}, sw, scaling)
+    nlp = NLP(
+        cm,
+        N,
+        {"x": w, "f": J, "g": gg, "p": p},
+        lbw / sw,
+        ubw / sw,
+        np.zeros(gg.numel()),
+        np.zeros(gg.numel()),
+        np.zeros_like(lbw),
+        unpack,
+        False,
+        "standing",
+        {
+            "duration_s": duration_s,
+            "posture": posture,
+            "scheme": scheme,
+            "muscle_scheme": muscle_scheme,
+            "tau": mesh.tau,
+            "structure": (point, index, scale, outer),
+        },
+        sw,
+        scaling,
+    )
     nlp.w0 = nlp.pack(guess)
     return nlp
 
 
-def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = None,
-               posture: Any = None, countermovement_m: float = 0.1,
-               countermovement_node: int | None = None, T_bounds: tuple = (0.3, 1.2),
-               effort_weight: float = 1e-2, accel_weight: float = 1e-8,
-               grf_rate_weight: float = GRF_RATE_WEIGHT, takeoff_grf_N: float | None = None,
-               scheme: Any = SKELETON_SCHEME,
-               muscle_scheme: str | None = None, scaled: bool = True,
-               track: dict | None = None, track_weights: dict | None = None,
-               predictive: bool | None = None, max_excitation: float = 1.0,
-               trunk_pitch_bounds_rad: tuple[float, float] | None = None,
-               objective: str = "flight_height") -> NLP:
+def build_jump(
+    cm: CollocationModel,
+    n_nodes: int = 50,
+    guess: dict | None = None,
+    posture: Any = None,
+    countermovement_m: float = 0.1,
+    countermovement_node: int | None = None,
+    T_bounds: tuple = (0.3, 1.2),
+    effort_weight: float = 1e-2,
+    accel_weight: float = 1e-8,
+    grf_rate_weight: float = GRF_RATE_WEIGHT,
+    takeoff_grf_N: float | None = None,
+    scheme: Any = SKELETON_SCHEME,
+    muscle_scheme: str | None = None,
+    scaled: bool = True,
+    track: dict | None = None,
+    track_weights: dict | None = None,
+    predictive: bool | None = None,
+    max_excitation: float = 1.0,
+    trunk_pitch_bounds_rad: tuple[float, float] | None = None,
+    objective: str = "flight_height",
+) -> NLP:
     """Stance phase of a countermovement jump with free final time.
 
     From quiet standing (q fixed, v = 0 and the posture's activations at t = 0; fibres static,
@@ -870,8 +1015,9 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     if track is not None and not predictive:
         T_bounds = (float(track["T"]), float(track["T"]))
     T_guess = float(np.clip(np.atleast_1d(guess["T"])[0], *T_bounds))
-    scaling = default_scaling(cm, N, T_guess, guess, n_intervals=mesh.n_intervals) \
-        if scaled else None
+    scaling = (
+        default_scaling(cm, N, T_guess, guess, n_intervals=mesh.n_intervals) if scaled else None
+    )
     w, T, Q, V, A, X, U, VM, unpack = _variables(cm, N, True, scaling)
     # the NLP is outer(w, Y, beta) with Y = the point function at every point (one source for
     # the NLP and for its structured Hessian, see histmuscle.collocation.hessian)
@@ -879,8 +1025,9 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     Y = ca.SX.sym("Y", point.size1_out(0), N)
     RES, XD, EQ, F, GRF, C, VC = _point_outputs(cm, Y)
     h = T / mesh.n_intervals
-    g = _dynamics_constraints(cm, mesh, h, Q, V, A, X, U, RES, XD, EQ, scaling, scheme,
-                              muscle_scheme)
+    g = _dynamics_constraints(
+        cm, mesh, h, Q, V, A, X, U, RES, XD, EQ, scaling, scheme, muscle_scheme
+    )
     y0 = float(posture.com_y_m)
     if countermovement_node is None:
         if "com_y" in guess:
@@ -889,18 +1036,22 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
             countermovement_node = N // 2
     vy = VC[1, N - 1]
     # vy^2 (not max(vy, 0)^2): v_y(T) >= 0 is a constraint of the predictive problem
-    height = C[1, N - 1] + vy ** 2 / (2 * G) - y0
+    height = C[1, N - 1] + vy**2 / (2 * G) - y0
     # sums over MTUs and coordinates count every MTU and coordinate of the full body (the
     # symmetric model's leg coordinates twice)
     wg, wq = ca.DM(cm.group_mtu_counts), ca.DM(cm.coordinate_multiplicity)
-    regularisation = _integral(mesh, scheme, muscle_scheme, T,
-                               effort_weight * ca.mtimes(wg.T, U ** 2)
-                               + accel_weight * ca.mtimes(wq.T, A ** 2))
+    regularisation = _integral(
+        mesh,
+        scheme,
+        muscle_scheme,
+        T,
+        effort_weight * ca.mtimes(wg.T, U**2) + accel_weight * ca.mtimes(wq.T, A**2),
+    )
     if grf_rate_weight:
         # integral of the squared GRF rate (BW/s)^2 dt between consecutive points
         dgrf = (GRF[:, 1:] - GRF[:, :-1]) / (cm.mass_kg * G)
         dtau = ca.DM(np.diff(mesh.tau)).T
-        regularisation = regularisation + grf_rate_weight * ca.sum2(ca.sum1(dgrf ** 2) / dtau) / T
+        regularisation = regularisation + grf_rate_weight * ca.sum2(ca.sum1(dgrf**2) / dtau) / T
     gl = [ca.vertcat(*g)]
     n_dyn = int(gl[0].numel())
     lb: list[Any] = [np.zeros(n_dyn)]
@@ -908,8 +1059,14 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     tracking_cost = ca.SX(0)
     beta = ca.SX.sym("beta", 1 if (track is not None and predictive) else 0)
     if track is not None:
-        tw = {"angle_rad": 0.05, "position_m": 0.01, "grf_bw": 0.1, "com_m": 0.02,
-              "com_velocity_m_per_s": 0.05, **(track_weights or {})}
+        tw = {
+            "angle_rad": 0.05,
+            "position_m": 0.01,
+            "grf_bw": 0.1,
+            "com_m": 0.02,
+            "com_velocity_m_per_s": 0.05,
+            **(track_weights or {}),
+        }
         qref = np.asarray(track["q"], float)
         rows = [i for i in range(cm.nq) if np.all(np.isfinite(qref[i]))]
         sig = np.array([tw["position_m"] if i < 2 else tw["angle_rad"] for i in rows])
@@ -925,14 +1082,14 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
             tracking_cost = tracking_cost + ca.sumsqr((C[1, :] - ca.DM(com_ref)) / tw["com_m"])
         if "com_velocity_m_per_s" in track:
             vref = np.asarray(track["com_velocity_m_per_s"], float).reshape(1, N)
-            tracking_cost = tracking_cost + ca.sumsqr((VC[1, :] - ca.DM(vref))
-                                                      / tw["com_velocity_m_per_s"])
+            tracking_cost = tracking_cost + ca.sumsqr(
+                (VC[1, :] - ca.DM(vref)) / tw["com_velocity_m_per_s"]
+            )
         tracking_cost = tracking_cost / N
     if objective not in ("com_apex_rise", "flight_height"):
-        raise ValueError(f"objective must be 'com_apex_rise' or 'flight_height', got "
-                         f"{objective!r}")
+        raise ValueError(f"objective must be 'com_apex_rise' or 'flight_height', got {objective!r}")
     if predictive:
-        J = (-height if objective == "com_apex_rise" else -vy ** 2 / (2 * G)) + regularisation
+        J = (-height if objective == "com_apex_rise" else -(vy**2) / (2 * G)) + regularisation
         if track is not None:
             J = J + beta * tracking_cost
         gl += [C[1, countermovement_node] - (y0 - countermovement_m), vy]
@@ -952,8 +1109,7 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
             ub += [[np.inf], [float(takeoff_grf_N)]]
     b = _state_bounds(cm, N)
     if not MIN_EXCITATION < max_excitation <= 1.0:
-        raise ValueError(f"max_excitation must be in ({MIN_EXCITATION}, 1], "
-                         f"got {max_excitation}")
+        raise ValueError(f"max_excitation must be in ({MIN_EXCITATION}, 1], got {max_excitation}")
     b["u"][1][:] = max_excitation
     if trunk_pitch_bounds_rad is not None:
         rz = cm.body.coordinate_names.index("trunk_rz")
@@ -963,15 +1119,15 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     b["v"][0][:, 0] = b["v"][1][:, 0] = 0.0
     na = cm.n_mtu
     ia = cm.layout.names.index("activation")
-    b["x"][0][ia * na:(ia + 1) * na, 0] = np.maximum(posture.activation, MIN_EXCITATION)
-    b["x"][1][ia * na:(ia + 1) * na, 0] = np.maximum(posture.activation, MIN_EXCITATION)
+    b["x"][0][ia * na : (ia + 1) * na, 0] = np.maximum(posture.activation, MIN_EXCITATION)
+    b["x"][1][ia * na : (ia + 1) * na, 0] = np.maximum(posture.activation, MIN_EXCITATION)
     # start as the forward simulator does: fibres in static equilibrium (vm = 0; the fibre
     # lengths follow from the force balance) and no history yet
     b["vm"][0][:, 0] = b["vm"][1][:, 0] = 0.0
     h0 = cm.plugin.initial_history(na)
     for k, val in h0.items():
         i = cm.layout.names.index(k)
-        b["x"][0][i * na:(i + 1) * na, 0] = b["x"][1][i * na:(i + 1) * na, 0] = val
+        b["x"][0][i * na : (i + 1) * na, 0] = b["x"][1][i * na : (i + 1) * na, 0] = val
     lbw, ubw = _flat_bounds(cm, N, b, (np.array([T_bounds[0]]), np.array([T_bounds[1]])))
     sw = scaling.vector(N, True) if scaling is not None else np.ones_like(lbw)
     outer = ca.Function("outer", [w, Y, beta], [J, ca.vertcat(*gl)])
@@ -979,18 +1135,35 @@ def build_jump(cm: CollocationModel, n_nodes: int = 50, guess: dict | None = Non
     Yw = _at_points(point, index, scale, w)
     J, gg = outer(w, Yw, beta)
     outs = outputs(w, Yw)
-    nlp = NLP(cm, N, {"x": w, "f": J, "g": gg, "p": beta}, lbw / sw, ubw / sw,
-              np.concatenate(lb), np.concatenate(ub), np.zeros_like(lbw), unpack, True,
-              "jump" if predictive else "track",
-              {"posture": posture, "countermovement_node": countermovement_node,
-               "standing_com_y_m": y0, "scheme": scheme, "muscle_scheme": muscle_scheme,
-               "tau": mesh.tau,
-               "n_dynamics_constraints": n_dyn,
-               "outputs": ca.Function("outputs", [w], outs[:5]),
-               "tracking_cost": (None if track is None
-                                 else ca.Function("tracking_cost", [w], [outs[5]])),
-               "structure": (point, index, scale, outer)},
-              sw, scaling)
+    nlp = NLP(
+        cm,
+        N,
+        {"x": w, "f": J, "g": gg, "p": beta},
+        lbw / sw,
+        ubw / sw,
+        np.concatenate(lb),
+        np.concatenate(ub),
+        np.zeros_like(lbw),
+        unpack,
+        True,
+        "jump" if predictive else "track",
+        {
+            "posture": posture,
+            "countermovement_node": countermovement_node,
+            "standing_com_y_m": y0,
+            "scheme": scheme,
+            "muscle_scheme": muscle_scheme,
+            "tau": mesh.tau,
+            "n_dynamics_constraints": n_dyn,
+            "outputs": ca.Function("outputs", [w], outs[:5]),
+            "tracking_cost": (
+                None if track is None else ca.Function("tracking_cost", [w], [outs[5]])
+            ),
+            "structure": (point, index, scale, outer),
+        },
+        sw,
+        scaling,
+    )
     nlp.w0 = nlp.pack(guess)
     return nlp
 
@@ -1027,9 +1200,14 @@ class _IterateSink(ca.Callback):
         try:
             if self.target is not None and self.count % self.every == 0:
                 d = dict(zip(ca.nlpsol_out(), arg, strict=True))
-                self.target({"w": np.array(d["x"]).ravel(), "objective": float(d["f"]),
-                             "lam_x": np.array(d["lam_x"]).ravel(),
-                             "lam_g": np.array(d["lam_g"]).ravel()})
+                self.target(
+                    {
+                        "w": np.array(d["x"]).ravel(),
+                        "objective": float(d["f"]),
+                        "lam_x": np.array(d["lam_x"]).ravel(),
+                        "lam_g": np.array(d["lam_g"]).ravel(),
+                    }
+                )
             self.count += 1
         except BaseException as exc:  # noqa: BLE001 - re-raised by solve()
             self.error = exc
@@ -1037,11 +1215,15 @@ class _IterateSink(ca.Callback):
         return [0]
 
 
-IPOPT_DUAL_WARM_START = {"warm_start_init_point": "yes", "mu_init": 1e-6,
-                         "warm_start_bound_push": 1e-9, "warm_start_bound_frac": 1e-9,
-                         "warm_start_slack_bound_push": 1e-9,
-                         "warm_start_slack_bound_frac": 1e-9,
-                         "warm_start_mult_bound_push": 1e-9}
+IPOPT_DUAL_WARM_START = {
+    "warm_start_init_point": "yes",
+    "mu_init": 1e-6,
+    "warm_start_bound_push": 1e-9,
+    "warm_start_bound_frac": 1e-9,
+    "warm_start_slack_bound_push": 1e-9,
+    "warm_start_slack_bound_frac": 1e-9,
+    "warm_start_mult_bound_push": 1e-9,
+}
 """IPOPT options to go on from a mid-solve iterate and its multipliers (:func:`solve`'s
 ``lam0``): no push off the bounds, and the barrier parameter where the runs here spend
 their last hundreds of iterations (lg(mu) = -6)."""
@@ -1067,12 +1249,23 @@ def _sigint_noted() -> Iterator[list]:
         signal.signal(signal.SIGINT, previous)
 
 
-def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 0,
-          hessian: str = "exact", expand: bool = True, extra: dict | None = None,
-          w0: np.ndarray | None = None, p: Any = None, structured: bool = True,
-          jit: bool = False, on_iterate: Callable[[dict], None] | None = None,
-          on_iterate_every: int = 10, lam0: tuple[np.ndarray, np.ndarray] | None = None,
-          hessian_shift: float = 0.0) -> Solution:
+def solve(
+    nlp: NLP,
+    max_iter: int = 1000,
+    tol: float = 1e-6,
+    print_level: int = 0,
+    hessian: str = "exact",
+    expand: bool = True,
+    extra: dict | None = None,
+    w0: np.ndarray | None = None,
+    p: Any = None,
+    structured: bool = True,
+    jit: bool = False,
+    on_iterate: Callable[[dict], None] | None = None,
+    on_iterate_every: int = 10,
+    lam0: tuple[np.ndarray, np.ndarray] | None = None,
+    hessian_shift: float = 0.0,
+) -> Solution:
     """Solve with IPOPT (MUMPS). ``hessian``: ``"exact"`` or ``"limited-memory"``;
     ``structured``: the derivatives (exact Hessian, constraint Jacobian, gradient) assembled
     from one point's (:mod:`histmuscle.collocation.hessian`; the NLPs of :func:`build_jump`
@@ -1106,14 +1299,25 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
     Termination: ``tol``, or IPOPT's "acceptable" level once the objective has changed by less
     than 1e-4 (relative) for 10 iterations: on the 100-node jump the tail past that point
     took 300 of 441 s for 0.5 % of the objective (1.7 mm of jump height)."""
-    ipopt = {"max_iter": max_iter, "tol": tol, "print_level": print_level,
-             "linear_solver": "mumps", "hessian_approximation": hessian,
-             "mu_strategy": "adaptive", "acceptable_tol": 1e-3, "acceptable_iter": 10,
-             "acceptable_obj_change_tol": 1e-4, "nlp_scaling_method": "gradient-based"}
-    if on_iterate is not None and not (isinstance(on_iterate_every, (int, np.integer))
-                                       and on_iterate_every >= 1):
-        raise ValueError(f"on_iterate_every must be a positive whole number of iterations, "
-                         f"got {on_iterate_every!r}")
+    ipopt = {
+        "max_iter": max_iter,
+        "tol": tol,
+        "print_level": print_level,
+        "linear_solver": "mumps",
+        "hessian_approximation": hessian,
+        "mu_strategy": "adaptive",
+        "acceptable_tol": 1e-3,
+        "acceptable_iter": 10,
+        "acceptable_obj_change_tol": 1e-4,
+        "nlp_scaling_method": "gradient-based",
+    }
+    if on_iterate is not None and not (
+        isinstance(on_iterate_every, (int, np.integer)) and on_iterate_every >= 1
+    ):
+        raise ValueError(
+            f"on_iterate_every must be a positive whole number of iterations, "
+            f"got {on_iterate_every!r}"
+        )
     if extra:
         ipopt.update(extra)
     if lam0 is not None:
@@ -1121,16 +1325,22 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
     opts: dict[str, Any] = {"expand": expand, "print_time": False, "ipopt": ipopt}
     structured = structured and "structure" in nlp.info
     if hessian_shift and not (structured and hessian == "exact"):
-        raise ValueError("hessian_shift applies to the structured exact Hessian only "
-                         f"(hessian={hessian!r}, structured={structured})")
-    key = repr(sorted((k, repr(v)) for k, v in ipopt.items())) + repr((expand, structured,
-                                                                         jit, hessian_shift))
+        raise ValueError(
+            "hessian_shift applies to the structured exact Hessian only "
+            f"(hessian={hessian!r}, structured={structured})"
+        )
+    key = repr(sorted((k, repr(v)) for k, v in ipopt.items())) + repr(
+        (expand, structured, jit, hessian_shift)
+    )
     cache = nlp.info.setdefault("_solvers", {})
     t0 = time.perf_counter()
     if key not in cache:
         # every solver gets the sink (idle without on_iterate): one solver per option set
-        sink = _IterateSink(int(nlp.problem["x"].numel()), int(nlp.problem["g"].numel()),
-                            int(nlp.problem["p"].numel()) if "p" in nlp.problem else 0)
+        sink = _IterateSink(
+            int(nlp.problem["x"].numel()),
+            int(nlp.problem["g"].numel()),
+            int(nlp.problem["p"].numel()) if "p" in nlp.problem else 0,
+        )
         opts.update(iteration_callback=sink)
         if structured:
             d = nlp.derivatives(jit, hessian_shift)
@@ -1149,8 +1359,15 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
     t1 = time.perf_counter()
     try:
         with _sigint_noted() as interrupted:
-            r = solver(x0=nlp.w0 if w0 is None else w0, lbx=nlp.lbw, ubx=nlp.ubw,
-                       lbg=nlp.lbg, ubg=nlp.ubg, p=pv, **duals)
+            r = solver(
+                x0=nlp.w0 if w0 is None else w0,
+                lbx=nlp.lbw,
+                ubx=nlp.ubw,
+                lbg=nlp.lbg,
+                ubg=nlp.ubg,
+                p=pv,
+                **duals,
+            )
     finally:
         sink.target = None
     if interrupted:
@@ -1165,22 +1382,39 @@ def solve(nlp: NLP, max_iter: int = 1000, tol: float = 1e-6, print_level: int = 
     it = st.get("iterations", {})
     gv = np.array(r["g"]).ravel()
     viol = np.maximum(nlp.lbg - gv, 0.0) + np.maximum(gv - nlp.ubg, 0.0)
-    stats = {"build_time_s": t_build, "return_status": st.get("return_status"),
-             "w_opt": np.array(r["x"]).ravel(),
-             "inf_pr": float(it["inf_pr"][-1]) if it.get("inf_pr") else float("nan"),
-             "inf_du": float(it["inf_du"][-1]) if it.get("inf_du") else float("nan"),
-             "max_constraint_violation": float(np.max(viol)) if viol.size else 0.0}
-    return Solution(status=str(st.get("return_status")), success=bool(st.get("success")),
-                    iterations=int(st.get("iter_count", -1)), solve_time_s=t_solve,
-                    objective=float(r["f"]),
-                    time_s=dur * nlp.info.get("tau", np.linspace(0.0, 1.0, N)),
-                    q=Q.T, v=V.T, a=A.T, x=X.T, u=U.T, vm=VM.T, stats=stats)
+    stats = {
+        "build_time_s": t_build,
+        "return_status": st.get("return_status"),
+        "w_opt": np.array(r["x"]).ravel(),
+        "inf_pr": float(it["inf_pr"][-1]) if it.get("inf_pr") else float("nan"),
+        "inf_du": float(it["inf_du"][-1]) if it.get("inf_du") else float("nan"),
+        "max_constraint_violation": float(np.max(viol)) if viol.size else 0.0,
+    }
+    return Solution(
+        status=str(st.get("return_status")),
+        success=bool(st.get("success")),
+        iterations=int(st.get("iter_count", -1)),
+        solve_time_s=t_solve,
+        objective=float(r["f"]),
+        time_s=dur * nlp.info.get("tau", np.linspace(0.0, 1.0, N)),
+        q=Q.T,
+        v=V.T,
+        a=A.T,
+        x=X.T,
+        u=U.T,
+        vm=VM.T,
+        stats=stats,
+    )
 
 
-def solve_continuation(nlp: NLP, betas: tuple = (1.0, 0.1, 0.01, 0.001, 0.0), *,
-                       resume: dict | None = None,
-                       on_progress: Callable[[dict], None] | None = None, **kwargs: Any
-                       ) -> tuple[Solution, list[dict]]:
+def solve_continuation(
+    nlp: NLP,
+    betas: tuple = (1.0, 0.1, 0.01, 0.001, 0.0),
+    *,
+    resume: dict | None = None,
+    on_progress: Callable[[dict], None] | None = None,
+    **kwargs: Any,
+) -> tuple[Solution, list[dict]]:
     """Solve ``nlp`` (built with ``track`` and ``predictive=True``) for each tracking weight
     ``beta`` in turn, each warm-started from the previous solution; the last one (``beta = 0``:
     the pure predictive problem) is returned with a log of the stages (``beta``, status,
@@ -1197,26 +1431,53 @@ def solve_continuation(nlp: NLP, betas: tuple = (1.0, 0.1, 0.01, 0.001, 0.0), *,
     earlier stages are not solved again, and a mid-stage state resumes with its multipliers
     (``lam0`` of :func:`solve`); a state past the last stage re-solves the last one from
     its solution."""
-    stage, w, log, lam = (0, nlp.w0, [], None) if resume is None else (
-        min(int(resume["stage"]), len(betas) - 1), np.asarray(resume["w"], float),
-        list(resume["log"]), resume.get("lam"))
+    stage, w, log, lam = (
+        (0, nlp.w0, [], None)
+        if resume is None
+        else (
+            min(int(resume["stage"]), len(betas) - 1),
+            np.asarray(resume["w"], float),
+            list(resume["log"]),
+            resume.get("lam"),
+        )
+    )
     if stage < len(log):  # past the last stage: re-solve it from its solution
         log, lam = log[:stage], None
     sol = None
     for i in range(stage, len(betas)):
         b = betas[i]
-        watch = None if on_progress is None else (
-            lambda it, i=i: on_progress({"stage": i, "w": it["w"], "objective": it["objective"],
-                                         "log": list(log), "lam": (it["lam_x"], it["lam_g"])}))
+        watch = (
+            None
+            if on_progress is None
+            else (
+                lambda it, i=i: on_progress(
+                    {
+                        "stage": i,
+                        "w": it["w"],
+                        "objective": it["objective"],
+                        "log": list(log),
+                        "lam": (it["lam_x"], it["lam_g"]),
+                    }
+                )
+            )
+        )
         sol = solve(nlp, w0=w, p=b, on_iterate=watch, lam0=lam, **kwargs)
         lam = None
-        log.append({"beta": None if b is None else float(b), "status": sol.status,
-                    "iterations": sol.iterations, "solve_time_s": sol.solve_time_s,
-                    "objective": sol.objective, "build_time_s": sol.stats["build_time_s"]})
+        log.append(
+            {
+                "beta": None if b is None else float(b),
+                "status": sol.status,
+                "iterations": sol.iterations,
+                "solve_time_s": sol.solve_time_s,
+                "objective": sol.objective,
+                "build_time_s": sol.stats["build_time_s"],
+            }
+        )
         w = sol.stats["w_opt"]
         if on_progress is not None:
-            on_progress({"stage": i + 1, "w": w, "objective": sol.objective, "log": list(log),
-                         "lam": None})
+            on_progress(
+                {"stage": i + 1, "w": w, "objective": sol.objective, "log": list(log), "lam": None}
+            )
     assert sol is not None
     sol.iterations = int(sum(z["iterations"] for z in log))
     sol.solve_time_s = float(sum(z["solve_time_s"] for z in log))
@@ -1230,8 +1491,9 @@ def solve_continuation(nlp: NLP, betas: tuple = (1.0, 0.1, 0.01, 0.001, 0.0), *,
 # ---------------------------------------------------------------------------------------------
 
 
-def _trajectory_sampler(traj: Any, n_points: int, t_end: float | None,
-                        tau: np.ndarray | None) -> tuple[np.ndarray, Any]:
+def _trajectory_sampler(
+    traj: Any, n_points: int, t_end: float | None, tau: np.ndarray | None
+) -> tuple[np.ndarray, Any]:
     """(times, interp): ``n_points`` times on [0, t_end] (default: take-off; normalised
     ``tau``, default uniform) and a function sampling a (n_t, k) trajectory array there."""
     t_end = float(traj.takeoff_time_s if t_end is None else t_end)
@@ -1240,21 +1502,30 @@ def _trajectory_sampler(traj: Any, n_points: int, t_end: float | None,
 
     def interp(arr: np.ndarray) -> np.ndarray:
         return np.stack([np.interp(tn, ts, arr[:, j]) for j in range(arr.shape[1])])
+
     return tn, interp
 
 
-def excitations_from_trajectory(cm: CollocationModel, traj: Any, n_points: int,
-                                t_end: float | None = None, tau: np.ndarray | None = None
-                                ) -> np.ndarray:
+def excitations_from_trajectory(
+    cm: CollocationModel,
+    traj: Any,
+    n_points: int,
+    t_end: float | None = None,
+    tau: np.ndarray | None = None,
+) -> np.ndarray:
     """The (13, n_points) group excitations of a simulator :class:`Trajectory`, sampled as in
     :func:`guess_from_trajectory` (they are the same for both legs, whatever its states do)."""
     _, interp = _trajectory_sampler(traj, n_points, t_end, tau)
     return group_excitations(cm.full, interp(traj.excitation))
 
 
-def guess_from_trajectory(cm: CollocationModel, traj: Any, n_points: int,
-                          t_end: float | None = None, tau: np.ndarray | None = None
-                          ) -> dict[str, np.ndarray]:
+def guess_from_trajectory(
+    cm: CollocationModel,
+    traj: Any,
+    n_points: int,
+    t_end: float | None = None,
+    tau: np.ndarray | None = None,
+) -> dict[str, np.ndarray]:
     """Node guess from a simulator :class:`Trajectory` on [0, t_end] (default: take-off):
     states sampled at ``n_points`` times (normalised ``tau``, default uniform), finite-difference
     accelerations (not consistent with the dynamics; :func:`consistent_guess` makes one that
@@ -1266,27 +1537,36 @@ def guess_from_trajectory(cm: CollocationModel, traj: Any, n_points: int,
     a = np.stack([np.gradient(v[j], tn) for j in range(cm.nv)])
     lm = interp(traj.fibre_length_m / cm.params.l_opt_m[None, :])
     act = interp(traj.activation)
-    vm = np.stack([np.gradient(lm[j], tn) for j in range(cm.n_mtu)]) / \
-        cm.params.vmax_lopt_per_s[:, None]
+    vm = (
+        np.stack([np.gradient(lm[j], tn) for j in range(cm.n_mtu)])
+        / cm.params.vmax_lopt_per_s[:, None]
+    )
     x = {"activation": act, "fibre_length": lm}
     for k in cm.plugin.history_states:
         x[k] = np.zeros_like(act)
     X = np.concatenate([x[k] for k in cm.layout.names])
     U = excitations_from_trajectory(cm_red, traj, n_points, t_end, tau)
-    return cm_red.reduce_guess({"T": np.array([t_end]), "q": q, "v": v, "a": a, "x": X,
-                                "u": U, "vm": np.clip(vm, -1.0, 1.0),
-                                "com_y": interp(traj.com_m)[1]})
+    return cm_red.reduce_guess(
+        {
+            "T": np.array([t_end]),
+            "q": q,
+            "v": v,
+            "a": a,
+            "x": X,
+            "u": U,
+            "vm": np.clip(vm, -1.0, 1.0),
+            "com_y": interp(traj.com_m)[1],
+        }
+    )
 
 
 def group_excitations(cm: CollocationModel, exc: np.ndarray) -> np.ndarray:
     """(n_mtu, N) MTU excitations -> (13, N) group excitations (mean over the group)."""
     cnt = np.bincount(cm.group_index, minlength=cm.n_groups)
-    return np.clip((cm.group_matrix.T @ exc) / np.maximum(cnt, 1)[:, None],
-                   MIN_EXCITATION, 1.0)
+    return np.clip((cm.group_matrix.T @ exc) / np.maximum(cnt, 1)[:, None], MIN_EXCITATION, 1.0)
 
 
-def _step_residual(cm: CollocationModel, scheme: Any, muscle_scheme: str | None
-                   ) -> ca.Function:
+def _step_residual(cm: CollocationModel, scheme: Any, muscle_scheme: str | None) -> ca.Function:
     """``(z_1..z_d, [z0; u_0..u_d; h]) -> residual`` of one collocation interval (``z = [q, v,
     a, x, vm]`` at a point, ``d`` the mesh degree) for :func:`consistent_guess`: node
     residuals at the interval's points and its defects, as in the NLP, scaled roughly."""
@@ -1299,9 +1579,9 @@ def _step_residual(cm: CollocationModel, scheme: Any, muscle_scheme: str | None
     z0, zs = ca.SX.sym("z0", nz), ca.SX.sym("z", nz * d)
     us, h = ca.SX.sym("u", n * (d + 1)), ca.SX.sym("h")
     i = np.cumsum([0, nq, nv, nv, nx, n])
-    cols = [z0] + [zs[j * nz:(j + 1) * nz] for j in range(d)]
-    parts = [[c[i[k]:i[k + 1]] for k in range(5)] for c in cols]  # q, v, a, x, vm per point
-    outs = [imp(*p[:4], us[j * n:(j + 1) * n], p[4]) for j, p in enumerate(parts)]
+    cols = [z0] + [zs[j * nz : (j + 1) * nz] for j in range(d)]
+    parts = [[c[i[k] : i[k + 1]] for k in range(5)] for c in cols]  # q, v, a, x, vm per point
+    outs = [imp(*p[:4], us[j * n : (j + 1) * n], p[4]) for j, p in enumerate(parts)]
     weight = cm.mass_kg * G
     res = []
     for j in range(1, d + 1):
@@ -1317,9 +1597,14 @@ def _step_residual(cm: CollocationModel, scheme: Any, muscle_scheme: str | None
     return ca.Function("step", [zs, ca.vertcat(z0, us, h)], [ca.vertcat(*res)])
 
 
-def consistent_guess(cm: CollocationModel, u_groups: np.ndarray, T: float, posture: Any,
-                     scheme: Any = SKELETON_SCHEME, muscle_scheme: str | None = None,
-                     ) -> dict[str, np.ndarray]:
+def consistent_guess(
+    cm: CollocationModel,
+    u_groups: np.ndarray,
+    T: float,
+    posture: Any,
+    scheme: Any = SKELETON_SCHEME,
+    muscle_scheme: str | None = None,
+) -> dict[str, np.ndarray]:
     """Warm start that satisfies the NLP's dynamics: the discretised equations integrated
     interval by interval (Newton on each) for the group excitations ``u_groups`` (13, N) at
     the mesh points on [0, T] (held within each interval on a Radau mesh, as the NLP
@@ -1336,8 +1621,10 @@ def consistent_guess(cm: CollocationModel, u_groups: np.ndarray, T: float, postu
     d = mesh.degree
     h = T / mesh.n_intervals
     nq, nv, nx, n = cm.nq, cm.nv, cm.nx, cm.n_mtu
-    u_groups = mesh.hold(np.clip(u_groups, MIN_EXCITATION, 1.0),
-                         _start_rate_unused(_block_schemes(scheme, muscle_scheme)[2]))
+    u_groups = mesh.hold(
+        np.clip(u_groups, MIN_EXCITATION, 1.0),
+        _start_rate_unused(_block_schemes(scheme, muscle_scheme)[2]),
+    )
     umtu = cm.group_matrix @ u_groups
     imp = cm.implicit_node_function()
     # node 0: static fibres (vm = 0; fibre lengths from the force balance with the path
@@ -1347,27 +1634,43 @@ def consistent_guess(cm: CollocationModel, u_groups: np.ndarray, T: float, postu
     q0, v0 = np.asarray(posture.q, float), np.zeros(nv)
     al = ca.SX.sym("al", nv + n)
     xs0 = {"activation": act0, "fibre_length": al[nv:], **cm.plugin.initial_history(n)}
-    x0s = ca.vertcat(*[ca.DM(xs0[k]) if k != "fibre_length" else xs0[k]
-                       for k in cm.layout.names])
+    x0s = ca.vertcat(*[ca.DM(xs0[k]) if k != "fibre_length" else xs0[k] for k in cm.layout.names])
     r, _, eq, _, _ = imp(q0, v0, al[:nv], x0s, umtu[:, 0], np.zeros(n))
-    rf0 = ca.rootfinder("node0", "newton", ca.Function("f0", [al], [ca.vertcat(r, eq)]),
-                        {"abstol": 1e-10, "max_iter": 50})
+    rf0 = ca.rootfinder(
+        "node0",
+        "newton",
+        ca.Function("f0", [al], [ca.vertcat(r, eq)]),
+        {"abstol": 1e-10, "max_iter": 50},
+    )
     s0 = np.array(rf0(np.concatenate([np.zeros(nv), posture.fibre_length]))).ravel()
-    x0 = cm.layout.pack({"activation": act0, "fibre_length": s0[nv:],
-                         **cm.plugin.initial_history(n)})
+    x0 = cm.layout.pack(
+        {"activation": act0, "fibre_length": s0[nv:], **cm.plugin.initial_history(n)}
+    )
     z = np.concatenate([q0, v0, s0[:nv], x0, np.zeros(n)])
     step = _step_residual(cm, scheme, muscle_scheme)
     # KINSOL's line-search Newton (plain Newton overshoots on the smooth history switches)
     # trial points of a failing step may be NaN: the step is then retried (or reported), so
     # the solvers' own per-evaluation warnings are noise (thousands of lines)
     quiet = {"show_eval_warnings": False}
-    solvers = [ca.rootfinder("step_ls", "kinsol", step, {
-                   "abstol": 1e-9, "max_iter": 200, "strategy": "linesearch",
-                   "disable_internal_warnings": True, **quiet}),
-               ca.rootfinder("step", "newton", step, {"abstol": 1e-9, "max_iter": 100,
-                                                      **quiet})]
-    def one_step(z0: np.ndarray, start: np.ndarray, u_loc: np.ndarray, hh: float
-                 ) -> np.ndarray | None:
+    solvers = [
+        ca.rootfinder(
+            "step_ls",
+            "kinsol",
+            step,
+            {
+                "abstol": 1e-9,
+                "max_iter": 200,
+                "strategy": "linesearch",
+                "disable_internal_warnings": True,
+                **quiet,
+            },
+        ),
+        ca.rootfinder("step", "newton", step, {"abstol": 1e-9, "max_iter": 100, **quiet}),
+    ]
+
+    def one_step(
+        z0: np.ndarray, start: np.ndarray, u_loc: np.ndarray, hh: float
+    ) -> np.ndarray | None:
         p = np.concatenate([z0, u_loc.ravel(order="F"), [hh]])
         for rf in solvers:
             try:
@@ -1402,12 +1705,14 @@ def consistent_guess(cm: CollocationModel, u_groups: np.ndarray, T: float, postu
                     if zz is None:
                         ok = False
                         break
-                    zs = zz[-len(z):]
+                    zs = zz[-len(z) :]
                 if ok:
                     break
             else:
-                raise RuntimeError(f"consistent_guess: Newton failed on interval {k} "
-                                   f"(t = {k * h:.3f} s), even with 16 substeps")
+                raise RuntimeError(
+                    f"consistent_guess: Newton failed on interval {k} "
+                    f"(t = {k * h:.3f} s), even with 16 substeps"
+                )
             z_new = one_step(z, np.tile(zs, d), u_loc, h)
             if z_new is None:  # keep the substepped state (small defect on this interval)
                 z_new = np.tile(zs, d)
@@ -1416,12 +1721,22 @@ def consistent_guess(cm: CollocationModel, u_groups: np.ndarray, T: float, postu
         z = Z[-1]
     Zm = np.array(Z).T
     i = np.cumsum([0, nq, nv, nv, nx, n])
-    q, v, a, X, VM = (Zm[i[k]:i[k + 1]] for k in range(5))
+    q, v, a, X, VM = (Zm[i[k] : i[k + 1]] for k in range(5))
     outs = imp.map(N)(q, v, a, X, umtu, VM)
     com = cm.com_function().map(N)(q, v)
-    return {"T": np.array([T]), "q": q, "v": v, "a": a, "x": X, "u": u_groups.copy(),
-            "vm": VM, "xdot": np.array(outs[1]), "grf": np.array(outs[4]),
-            "com_y": np.array(com[0])[1], "n_substepped_intervals": n_sub}
+    return {
+        "T": np.array([T]),
+        "q": q,
+        "v": v,
+        "a": a,
+        "x": X,
+        "u": u_groups.copy(),
+        "vm": VM,
+        "xdot": np.array(outs[1]),
+        "grf": np.array(outs[4]),
+        "com_y": np.array(com[0])[1],
+        "n_substepped_intervals": n_sub,
+    }
 
 
 def guess_reference(guess: dict) -> dict:

@@ -80,8 +80,7 @@ warm start directly, radau2 crawled (Hessian regularisation ~1e2 every iteration
 FIRST_ORDER_SCHEME = SKELETON_SCHEME
 """Trapezoidal q, backward-Euler v and muscle states: the pre-solve of a Radau problem, and
 the default scheme of plugins with history states (:func:`default_scheme`)."""
-IPOPT_WARM = {"bound_push": 1e-8, "bound_frac": 1e-8, "mu_init": 1e-4,
-              "mu_strategy": "monotone"}
+IPOPT_WARM = {"bound_push": 1e-8, "bound_frac": 1e-8, "mu_init": 1e-4, "mu_strategy": "monotone"}
 """IPOPT options: keep the (feasible) warm start instead of pushing it off the bounds, and a
 monotone barrier (the adaptive strategy raised mu to ~25 within 3 iterations on the jump and
 never recovered). Termination: :func:`histmuscle.collocation.problem.solve`."""
@@ -136,8 +135,9 @@ still hold to 1e-6 (on the 50-node radau2 jump this stop came after 286 iteratio
 a crawl past 300 in the first stage alone)."""
 
 
-def collocation_plugin(muscle_model: str, smoothing_scale: float | None = None,
-                       options: dict[str, Any] | None = None) -> MuscleModel:
+def collocation_plugin(
+    muscle_model: str, smoothing_scale: float | None = None, options: dict[str, Any] | None = None
+) -> MuscleModel:
     """The plugin ``muscle_model`` (with ``options``) as the collocation uses it: a smooth
     plugin (one with :attr:`~histmuscle.muscles.base.MuscleModel.smoothing_widths`) at
     ``smoothing_scale`` (default :data:`SMOOTHING_SCALE`) times its default widths
@@ -146,8 +146,9 @@ def collocation_plugin(muscle_model: str, smoothing_scale: float | None = None,
     plugin = registry.get(muscle_model, **(options or {}))
     if not plugin.smoothing_widths:
         if smoothing_scale not in (None, 1.0):
-            raise ValueError(f"smoothing_scale: muscle model {muscle_model!r} has no "
-                             "smoothing widths to scale")
+            raise ValueError(
+                f"smoothing_scale: muscle model {muscle_model!r} has no smoothing widths to scale"
+            )
         return plugin
     scale = SMOOTHING_SCALE if smoothing_scale is None else float(smoothing_scale)
     if not (np.isfinite(scale) and scale > 0):
@@ -226,8 +227,13 @@ def _mtu_excitation(cm: CollocationModel, sol: Solution):
     return held_excitation(sol.time_s, sol.u, cm.group_index)
 
 
-def _simulate_held(plugin: str | MuscleModel, time_s: np.ndarray, u_groups: np.ndarray,
-                   posture: Any, after_s: float) -> Any:
+def _simulate_held(
+    plugin: str | MuscleModel,
+    time_s: np.ndarray,
+    u_groups: np.ndarray,
+    posture: Any,
+    after_s: float,
+) -> Any:
     """The forward simulation of node excitations (:func:`held_excitation`) from ``posture``
     over the stance ``[0, time_s[-1]]`` and ``after_s`` on to take-off and apex (the last
     excitations held), sampled at a 200th of the stance."""
@@ -239,12 +245,23 @@ def _simulate_held(plugin: str | MuscleModel, time_s: np.ndarray, u_groups: np.n
     jumper.set_excitation(held_excitation(time_s, u_groups, group_index))
     y0, d0 = jumper.initial_state(posture.q, activation=np.maximum(posture.activation, 0.01))
     T = float(time_s[-1])
-    return simulate(jumper, y0, d0, T + after_s, output_dt_s=T / 200, stop_at_apex=True,
-                    standing_com_y_m=posture.com_y_m)
+    return simulate(
+        jumper,
+        y0,
+        d0,
+        T + after_s,
+        output_dt_s=T / 200,
+        stop_at_apex=True,
+        standing_com_y_m=posture.com_y_m,
+    )
 
 
-def replay_to_dir(solution_dir: str | Path, muscle_model: str | MuscleModel,
-                  out_dir: str | Path, after_s: float = 0.5) -> Any:
+def replay_to_dir(
+    solution_dir: str | Path,
+    muscle_model: str | MuscleModel,
+    out_dir: str | Path,
+    after_s: float = 0.5,
+) -> Any:
     """Forward-simulate a ``collocate`` output's excitations (its :data:`SOLUTION_FILE`, from
     its standing posture) with any plugin: over the stance and ``after_s`` on (the last
     excitations held) to take-off and apex. Writes ``out_dir`` as ``histmuscle simulate``
@@ -264,8 +281,9 @@ def replay_to_dir(solution_dir: str | Path, muscle_model: str | MuscleModel,
     return traj
 
 
-def replay(cm: CollocationModel, sol: Solution, posture: Any, after_s: float = 0.5
-           ) -> tuple[dict, Any]:
+def replay(
+    cm: CollocationModel, sol: Solution, posture: Any, after_s: float = 0.5
+) -> tuple[dict, Any]:
     """Forward-simulate the optimal excitations with the NLP's own plugin instance (its
     options included) over [0, T] and on for ``after_s`` (the last excitations held) to its
     take-off and apex. Returns (metrics, the replay's Trajectory): hip-height RMSE at the
@@ -280,18 +298,24 @@ def replay(cm: CollocationModel, sol: Solution, posture: Any, after_s: float = 0
     c, vc = (np.array(z).ravel() for z in cm.com_function()(traj.q[k], traj.v[k]))
     height = float(c[1] + max(float(vc[1]), 0.0) ** 2 / (2 * G) - posture.com_y_m)
     stance = traj.time_s <= T + 1e-12
-    return {"resim_hip_height_rmse_m": rmse, "resim_com_apex_rise_m": height,
-            "resim_wall_time_s": traj.wall_time_s,
-            "resim_takeoff_time_s": traj.takeoff_time_s,
-            "resim_jump_height_m": traj.flight_height(),
-            "resim_peak_vertical_grf_bw": float(np.max(traj.grf_N[stance, 1])
-                                                / (cm.mass_kg * G))}, traj
+    return {
+        "resim_hip_height_rmse_m": rmse,
+        "resim_com_apex_rise_m": height,
+        "resim_wall_time_s": traj.wall_time_s,
+        "resim_takeoff_time_s": traj.takeoff_time_s,
+        "resim_jump_height_m": traj.flight_height(),
+        "resim_peak_vertical_grf_bw": float(np.max(traj.grf_N[stance, 1]) / (cm.mass_kg * G)),
+    }, traj
 
 
-def reference_from_dir(track_dir: str | Path, cm: CollocationModel, n_points: int,
-                       tau: np.ndarray | None = None,
-                       control_tau: np.ndarray | None = None,
-                       duration_s: float | None = None) -> dict:
+def reference_from_dir(
+    track_dir: str | Path,
+    cm: CollocationModel,
+    n_points: int,
+    tau: np.ndarray | None = None,
+    control_tau: np.ndarray | None = None,
+    duration_s: float | None = None,
+) -> dict:
     """Tracking reference from a ``histmuscle simulate`` / ``jump`` output folder.
 
     Reads ``summary.json`` (stance = [0, ``duration_s``], default [0, ``takeoff_time_s``],
@@ -309,8 +333,7 @@ def reference_from_dir(track_dir: str | Path, cm: CollocationModel, n_points: in
     kin = run_dir.read_columns(d / run_dir.KINEMATICS)
     grf = run_dir.read_columns(d / run_dir.GRF)
     T = duration_s or summary.get("takeoff_time_s") or float(kin["time_s"][-1])
-    tn = float(T) * (np.linspace(0.0, 1.0, n_points) if tau is None
-                     else np.asarray(tau, float))
+    tn = float(T) * (np.linspace(0.0, 1.0, n_points) if tau is None else np.asarray(tau, float))
     q = np.full((cm.nq, n_points), np.nan)
     for i, name in enumerate(cm.body.coordinate_names):
         if name == "trunk_tx":
@@ -318,10 +341,14 @@ def reference_from_dir(track_dir: str | Path, cm: CollocationModel, n_points: in
         col = f"{name}_{'m' if name in ('trunk_tx', 'trunk_ty') else 'rad'}"
         q[i] = np.interp(tn, kin["time_s"], kin[col])
     ref: dict[str, Any] = {
-        "T": float(T), "time_s": tn, "q": q,
+        "T": float(T),
+        "time_s": tn,
+        "q": q,
         "ends_at_takeoff": duration_s is None and summary.get("takeoff_time_s") is not None,
-        "grf": np.vstack([np.interp(tn, grf["time_s"], grf["fx_N"]),
-                          np.interp(tn, grf["time_s"], grf["fy_N"])])}
+        "grf": np.vstack(
+            [np.interp(tn, grf["time_s"], grf["fx_N"]), np.interp(tn, grf["time_s"], grf["fy_N"])]
+        ),
+    }
     mpath = d / run_dir.MUSCLES
     if mpath.is_file():
         mus = run_dir.read_columns(mpath)
@@ -334,8 +361,13 @@ def reference_from_dir(track_dir: str | Path, cm: CollocationModel, n_points: in
     return ref
 
 
-def reference_from_target(target: GrfTarget, cm: CollocationModel, n_points: int,
-                          onset_s: float, tau: np.ndarray | None = None) -> dict:
+def reference_from_target(
+    target: GrfTarget,
+    cm: CollocationModel,
+    n_points: int,
+    onset_s: float,
+    tau: np.ndarray | None = None,
+) -> dict:
     """Tracking reference from a force-plate target: the stance [0, T] with the target's
     movement onset at ``onset_s`` (s after the start of the simulation) and T its take-off
     (``onset_s + target.takeoff_s``); its vertical GRF (N, this model's body weight) and COM
@@ -343,18 +375,26 @@ def reference_from_target(target: GrfTarget, cm: CollocationModel, n_points: int
     ``tau``, default uniform). The joint angles and the horizontal GRF are not tracked
     (NaN)."""
     if not 0.0 <= onset_s <= -float(target.time_s[0]):
-        raise ValueError(f"onset_s must be in [0, {-target.time_s[0]:.3g}] s (the target "
-                         f"starts {-target.time_s[0]:.3g} s before its onset), got {onset_s}")
+        raise ValueError(
+            f"onset_s must be in [0, {-target.time_s[0]:.3g}] s (the target "
+            f"starts {-target.time_s[0]:.3g} s before its onset), got {onset_s}"
+        )
     T = float(onset_s + target.takeoff_s)
     tn = T * (np.linspace(0.0, 1.0, n_points) if tau is None else np.asarray(tau, float))
     ts = tn - onset_s
     weight = cm.mass_kg * G
-    grf = np.vstack([np.full(n_points, np.nan),
-                     np.interp(ts, target.time_s, target.grf_bw) * weight])
-    return {"T": T, "time_s": tn, "q": np.full((cm.nq, n_points), np.nan), "grf": grf,
-            "com_rise_m": np.interp(ts, target.time_s, target.com_height_m),
-            "com_velocity_m_per_s": np.interp(ts, target.time_s, target.com_velocity_m_per_s),
-            "ends_at_takeoff": True}
+    grf = np.vstack(
+        [np.full(n_points, np.nan), np.interp(ts, target.time_s, target.grf_bw) * weight]
+    )
+    return {
+        "T": T,
+        "time_s": tn,
+        "q": np.full((cm.nq, n_points), np.nan),
+        "grf": grf,
+        "com_rise_m": np.interp(ts, target.time_s, target.com_height_m),
+        "com_velocity_m_per_s": np.interp(ts, target.time_s, target.com_velocity_m_per_s),
+        "ends_at_takeoff": True,
+    }
 
 
 SOLUTION_FILE = "solution.npz"
@@ -369,8 +409,9 @@ measurable, `bench/README.md`, session 9)."""
 _GUESS_KEYS = ("q", "v", "a", "x", "u", "vm", "grf", "com_y")
 
 
-def interpolated_solution(path: Path, n_points: int, tau: np.ndarray | None = None,
-                          rows: int | None = None) -> dict[str, Any]:
+def interpolated_solution(
+    path: Path, n_points: int, tau: np.ndarray | None = None, rows: int | None = None
+) -> dict[str, Any]:
     """A guess at ``n_points`` times (normalised ``tau``, default uniform) from a saved
     solution (:data:`SOLUTION_FILE`): every node array linearly interpolated in normalised
     time, the same stance duration ``T``. Not feasible on the new mesh, but close to its
@@ -382,8 +423,9 @@ def interpolated_solution(path: Path, n_points: int, tau: np.ndarray | None = No
         n_old = arrays["q"].shape[1]
         s_old = z["tau"] if "tau" in z else np.linspace(0.0, 1.0, n_old)
     s_new = np.linspace(0.0, 1.0, n_points) if tau is None else np.asarray(tau, float)
-    guess: dict[str, Any] = {k: np.stack([np.interp(s_new, s_old, row) for row in a])
-                             for k, a in arrays.items()}
+    guess: dict[str, Any] = {
+        k: np.stack([np.interp(s_new, s_old, row) for row in a]) for k, a in arrays.items()
+    }
     guess["com_y"] = guess["com_y"][0]
     guess["T"] = np.array([T])
     return guess
@@ -407,11 +449,18 @@ def _save_checkpoint(path: Path, fingerprint: str, state: dict) -> None:
     """Write ``state`` (see :func:`solve_continuation`) atomically: a crash mid-write leaves
     the previous checkpoint."""
     tmp = path.with_name(path.name + ".tmp.npz")
-    lam = {} if state.get("lam") is None else dict(zip(("lam_x", "lam_g"), state["lam"],
-                                                       strict=True))
-    np.savez(tmp, w=state["w"], stage=int(state["stage"]),
-             objective=float(state["objective"]), log=json.dumps(state["log"]),
-             fingerprint=fingerprint, **lam)
+    lam = (
+        {} if state.get("lam") is None else dict(zip(("lam_x", "lam_g"), state["lam"], strict=True))
+    )
+    np.savez(
+        tmp,
+        w=state["w"],
+        stage=int(state["stage"]),
+        objective=float(state["objective"]),
+        log=json.dumps(state["log"]),
+        fingerprint=fingerprint,
+        **lam,
+    )
     tmp.replace(path)
 
 
@@ -419,17 +468,24 @@ def _load_checkpoint(path: Path, fingerprint: str) -> dict | None:
     """The state saved in ``path``, None if there is none; ValueError if it belongs to
     another problem."""
     if not path.exists():
-        warnings.warn(f"collocate: nothing to resume ({path} does not exist); starting afresh",
-                      stacklevel=3)
+        warnings.warn(
+            f"collocate: nothing to resume ({path} does not exist); starting afresh", stacklevel=3
+        )
         return None
     with np.load(path) as z:
         if str(z["fingerprint"]) != fingerprint:
-            raise ValueError(f"{path} was written by another problem (node count, scheme, "
-                             "muscle model or its options, warm start or continuation "
-                             "differ); delete it or run without resume")
-        return {"w": z["w"], "stage": int(z["stage"]), "objective": float(z["objective"]),
-                "log": json.loads(str(z["log"])),
-                "lam": (z["lam_x"], z["lam_g"]) if "lam_x" in z.files else None}
+            raise ValueError(
+                f"{path} was written by another problem (node count, scheme, "
+                "muscle model or its options, warm start or continuation "
+                "differ); delete it or run without resume"
+            )
+        return {
+            "w": z["w"],
+            "stage": int(z["stage"]),
+            "objective": float(z["objective"]),
+            "log": json.loads(str(z["log"])),
+            "lam": (z["lam_x"], z["lam_g"]) if "lam_x" in z.files else None,
+        }
 
 
 def _posture_args(run_dir: str | Path | None) -> dict[str, float]:
@@ -439,8 +495,7 @@ def _posture_args(run_dir: str | Path | None) -> dict[str, float]:
         path = None if run_dir is None else Path(run_dir) / name
         if path is not None and path.is_file():
             args = json.loads(path.read_text())
-            return {k: float(args[k]) for k in ("hip_flexion_rad", "knee_flexion_rad")
-                    if k in args}
+            return {k: float(args[k]) for k in ("hip_flexion_rad", "knee_flexion_rad") if k in args}
     return {}
 
 
@@ -458,8 +513,9 @@ def _is_solution(cm: CollocationModel, run_dir: str | Path | None) -> bool:
     return _solution_rows(run_dir) == cm.full.layout.size
 
 
-def _kinematic_guess(cm: CollocationModel, path: Path, n_points: int, tau: np.ndarray,
-                     T: float) -> dict[str, Any]:
+def _kinematic_guess(
+    cm: CollocationModel, path: Path, n_points: int, tau: np.ndarray, T: float
+) -> dict[str, Any]:
     """A guess from another plugin's solution (e.g. ``hill`` for ``hill_fd_fe_smooth``): its
     motion, GRF, excitations, activations and fibre lengths and velocities interpolated to
     this mesh over a stance of ``T`` s, the history states at their initial values. Its
@@ -469,15 +525,22 @@ def _kinematic_guess(cm: CollocationModel, path: Path, n_points: int, tau: np.nd
     guess = interpolated_solution(path, n_points, tau, rows=2 * cm.full.n_mtu)
     n = cm.full.n_mtu
     x = np.zeros((cm.full.layout.size, n_points))
-    x[:2 * n] = guess["x"]  # activation, fibre length: every layout starts with them
+    x[: 2 * n] = guess["x"]  # activation, fibre length: every layout starts with them
     for i, name in enumerate(cm.full.layout.names[2:], start=2):
-        x[i * n:(i + 1) * n] = cm.plugin.initial_history(n)[name][:, None]
+        x[i * n : (i + 1) * n] = cm.plugin.initial_history(n)[name][:, None]
     guess["x"], guess["T"] = x, np.array([T])
     return guess
 
 
-def _takeoff_stance(cm: CollocationModel, excitations: Any, T: float, posture: Any,
-                    scheme: Any, mesh: Any, takeoff_N: float) -> tuple[float, dict]:
+def _takeoff_stance(
+    cm: CollocationModel,
+    excitations: Any,
+    T: float,
+    posture: Any,
+    scheme: Any,
+    mesh: Any,
+    takeoff_N: float,
+) -> tuple[float, dict]:
     """(stance duration s, consistent guess) for a run's excitations ``excitations(t_end)``
     whose recorded take-off is ``T``: integrated on this mesh for
     :data:`TAKEOFF_SEARCH_WINDOW` longer, the stance ends where the vertical GRF first falls
@@ -492,6 +555,7 @@ def _takeoff_stance(cm: CollocationModel, excitations: Any, T: float, posture: A
     so its recorded take-off left the guess 0.22 BW and falling back, infeasible (IPOPT
     starts from inf_pr 122); from the other ``hill_fd_fe`` jump it still pushed at 0.077 BW
     (IPOPT spent its first ~125 iterations on that)."""
+
     def integrate(t_end: float) -> dict:
         return consistent_guess(cm, excitations(t_end), t_end, posture, scheme=scheme)
 
@@ -519,10 +583,16 @@ def _takeoff_stance(cm: CollocationModel, excitations: Any, T: float, posture: A
     return T, guess
 
 
-def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
-                ref: dict | None, warm_start_out: str | Path | None,
-                warm_start_dir: str | Path | None = None,
-                takeoff_N: float | None = None) -> tuple[dict, dict]:
+def _warm_start(
+    cm: CollocationModel,
+    nodes: int,
+    posture: Any,
+    scheme: Any,
+    ref: dict | None,
+    warm_start_out: str | Path | None,
+    warm_start_dir: str | Path | None = None,
+    takeoff_N: float | None = None,
+) -> tuple[dict, dict]:
     """(consistent guess, info) -- see the module docstring. For the predictive problem
     (``ref`` None) the stance of the excitations ends where their integration takes off
     below ``takeoff_N`` (N), the take-off constraint's bound (:func:`_takeoff_stance`)."""
@@ -532,15 +602,17 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
     mesh = mesh_of(nodes, scheme)
     P = mesh.n_points
     if _is_solution(cm, warm_start_dir):  # same plugin: refine the mesh / raise the order
-        guess = cm.reduce_guess(interpolated_solution(Path(warm_start_dir) / SOLUTION_FILE, P,
-                                                      mesh.tau))
+        guess = cm.reduce_guess(
+            interpolated_solution(Path(warm_start_dir) / SOLUTION_FILE, P, mesh.tau)
+        )
         guess["u"] = mesh.hold(guess["u"])  # as the NLP ties them (its muscle schemes)
         info["warm_start"] = f"solution in {warm_start_dir}, interpolated to {nodes} nodes"
         return guess, info
     if ref is not None and _solution_rows(warm_start_dir) is not None:
         # tracking from another plugin's solution: its motion, not its excitations' replay
-        guess = cm.reduce_guess(_kinematic_guess(cm, Path(warm_start_dir) / SOLUTION_FILE, P,
-                                                 mesh.tau, ref["T"]))
+        guess = cm.reduce_guess(
+            _kinematic_guess(cm, Path(warm_start_dir) / SOLUTION_FILE, P, mesh.tau, ref["T"])
+        )
         guess["u"] = mesh.hold(guess["u"])
         info["warm_start"] = f"motion of the solution in {warm_start_dir}"
         return guess, info
@@ -548,19 +620,24 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
     if warm_start_dir is not None:  # another plugin's solution, or a simulation
         prev = reference_from_dir(warm_start_dir, cm, P, mesh.tau, mesh.control_tau)
         if "u" not in prev:
-            raise ValueError(f"{warm_start_dir}: muscles.csv with every MTU's excitation "
-                             "column is needed for a warm start")
+            raise ValueError(
+                f"{warm_start_dir}: muscles.csv with every MTU's excitation "
+                "column is needed for a warm start"
+            )
         T = prev["T"] if ref is None else ref["T"]  # tracking: the reference's stance
 
         def excitations(t_end: float) -> np.ndarray:
-            return reference_from_dir(warm_start_dir, cm, P, mesh.tau, mesh.control_tau,
-                                      duration_s=t_end)["u"]
+            return reference_from_dir(
+                warm_start_dir, cm, P, mesh.tau, mesh.control_tau, duration_s=t_end
+            )["u"]
+
         info["warm_start"] = f"excitations of {warm_start_dir}"
     elif ref is not None and "u" in ref:  # tracking: the reference's own stance
         T = ref["T"]
 
         def excitations(t_end: float) -> np.ndarray:
             return ref["u"]
+
         info["warm_start"] = "reference excitations"
     else:
         t0 = time.perf_counter()
@@ -573,6 +650,7 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
 
         def excitations(t_end: float) -> np.ndarray:
             return excitations_from_trajectory(cm, traj, P, t_end=t_end, tau=mesh.control_tau)
+
         info["warm_start"] = "default excitations (hill forward simulation)"
     t0 = time.perf_counter()
     if ref is None and takeoff_N is not None:
@@ -584,25 +662,39 @@ def _warm_start(cm: CollocationModel, nodes: int, posture: Any, scheme: Any,
     return guess, info
 
 
-def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
-                     warm_start_out: str | Path | None = None, *,
-                     track_dir: str | Path | None = None, replay_solution: bool = True,
-                     hessian: str = "exact", max_iter: int = 3000,
-                     print_level: int = 0, tol: float = 1e-6,
-                     scheme: Any = None, ipopt_options: dict | None = None,
-                     cm: CollocationModel | None = None,
-                     continuation: tuple | None = None,
-                     warm_start_dir: str | Path | None = None,
-                     takeoff_grf_bw: float | None = TAKEOFF_GRF_BW,
-                     presolve: bool = True, smoothing_scale: float | None = None,
-                     symmetric: bool = True, jit: bool = False,
-                     grf_rate_weight: float = GRF_RATE_WEIGHT, resume: bool = False,
-                     hessian_shift: float | None = None,
-                     track_target: GrfTarget | None = None, target_onset_s: float = 0.1,
-                     max_excitation: float = 1.0, effort_weight: float | None = None,
-                     trunk_pitch_bounds_rad: tuple[float, float] | None = None,
-                     objective: str = "flight_height",
-                     muscle_options: dict[str, Any] | None = None) -> dict:
+def collocate_to_dir(
+    muscle_model: str,
+    nodes: int,
+    out_dir: str | Path,
+    warm_start_out: str | Path | None = None,
+    *,
+    track_dir: str | Path | None = None,
+    replay_solution: bool = True,
+    hessian: str = "exact",
+    max_iter: int = 3000,
+    print_level: int = 0,
+    tol: float = 1e-6,
+    scheme: Any = None,
+    ipopt_options: dict | None = None,
+    cm: CollocationModel | None = None,
+    continuation: tuple | None = None,
+    warm_start_dir: str | Path | None = None,
+    takeoff_grf_bw: float | None = TAKEOFF_GRF_BW,
+    presolve: bool = True,
+    smoothing_scale: float | None = None,
+    symmetric: bool = True,
+    jit: bool = False,
+    grf_rate_weight: float = GRF_RATE_WEIGHT,
+    resume: bool = False,
+    hessian_shift: float | None = None,
+    track_target: GrfTarget | None = None,
+    target_onset_s: float = 0.1,
+    max_excitation: float = 1.0,
+    effort_weight: float | None = None,
+    trunk_pitch_bounds_rad: tuple[float, float] | None = None,
+    objective: str = "flight_height",
+    muscle_options: dict[str, Any] | None = None,
+) -> dict:
     """Solve the predictive countermovement jump (or track ``track_dir``); write ``out_dir``.
 
     ``warm_start_out``: if given, the warm-start forward simulation is written there (the
@@ -690,8 +782,10 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         raise ValueError(f"max_excitation must be in (0.01, 1], got {max_excitation}")
     for option, folder in (("warm_start_dir", warm_start_dir), ("track_dir", track_dir)):
         if folder is not None and not Path(folder).is_dir():
-            raise FileNotFoundError(f"{option} {folder}: no such folder (give a `histmuscle "
-                                    "simulate`, `jump` or `collocate` output folder)")
+            raise FileNotFoundError(
+                f"{option} {folder}: no such folder (give a `histmuscle "
+                "simulate`, `jump` or `collocate` output folder)"
+            )
     t_all = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -716,16 +810,35 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
             first_order = run_dir.read_summary(fo)  # finished before
         else:
             first_order = collocate_to_dir(
-                muscle_model, nodes, fo, warm_start_out, track_dir=track_dir,
-                replay_solution=False, hessian=hessian, max_iter=max_iter,
-                print_level=print_level, tol=tol, scheme=FIRST_ORDER_SCHEME,
-                ipopt_options=ipopt_options, cm=cm, continuation=continuation,
-                warm_start_dir=warm_start_dir, takeoff_grf_bw=takeoff_grf_bw,
-                presolve=False, jit=jit, grf_rate_weight=grf_rate_weight, resume=resume,
-                hessian_shift=hessian_shift, track_target=track_target,
-                target_onset_s=target_onset_s, max_excitation=max_excitation,
-                effort_weight=effort_weight, trunk_pitch_bounds_rad=trunk_pitch_bounds_rad,
-                objective=objective, muscle_options=muscle_options)
+                muscle_model,
+                nodes,
+                fo,
+                warm_start_out,
+                track_dir=track_dir,
+                replay_solution=False,
+                hessian=hessian,
+                max_iter=max_iter,
+                print_level=print_level,
+                tol=tol,
+                scheme=FIRST_ORDER_SCHEME,
+                ipopt_options=ipopt_options,
+                cm=cm,
+                continuation=continuation,
+                warm_start_dir=warm_start_dir,
+                takeoff_grf_bw=takeoff_grf_bw,
+                presolve=False,
+                jit=jit,
+                grf_rate_weight=grf_rate_weight,
+                resume=resume,
+                hessian_shift=hessian_shift,
+                track_target=track_target,
+                target_onset_s=target_onset_s,
+                max_excitation=max_excitation,
+                effort_weight=effort_weight,
+                trunk_pitch_bounds_rad=trunk_pitch_bounds_rad,
+                objective=objective,
+                muscle_options=muscle_options,
+            )
         warm_start_dir, continuation = fo, None
     mesh = mesh_of(nodes, scheme)
     if track_target is not None:
@@ -735,50 +848,94 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
     else:
         ref = None
     takeoff_N = None if takeoff_grf_bw is None else float(takeoff_grf_bw) * cm.mass_kg * G
-    guess, info = _warm_start(cm, nodes, posture, scheme, ref, warm_start_out, warm_start_dir,
-                              takeoff_N)
+    guess, info = _warm_start(
+        cm, nodes, posture, scheme, ref, warm_start_out, warm_start_dir, takeoff_N
+    )
     if continuation is None:
-        continuation = (CONTINUATION if warm_start_dir is None
-                        else CONTINUATION_FROM_SOLUTION if _is_solution(cm, warm_start_dir)
-                        else CONTINUATION_FROM_RUN)
+        continuation = (
+            CONTINUATION
+            if warm_start_dir is None
+            else CONTINUATION_FROM_SOLUTION
+            if _is_solution(cm, warm_start_dir)
+            else CONTINUATION_FROM_RUN
+        )
     t0 = time.perf_counter()
     weights: dict[str, Any] = {} if effort_weight is None else {"effort_weight": effort_weight}
     if trunk_pitch_bounds_rad is None and track_target is not None:
         trunk_pitch_bounds_rad = TARGET_TRUNK_PITCH_BOUNDS_RAD
     weights["trunk_pitch_bounds_rad"] = trunk_pitch_bounds_rad
     if ref is None:  # predictive, with the continuation from the warm start
-        nlp = build_jump(cm, nodes, guess=guess, posture=posture, scheme=scheme,
-                         track=guess_reference(guess), predictive=True,
-                         takeoff_grf_N=takeoff_N, grf_rate_weight=grf_rate_weight,
-                         max_excitation=max_excitation, objective=objective, **weights)
+        nlp = build_jump(
+            cm,
+            nodes,
+            guess=guess,
+            posture=posture,
+            scheme=scheme,
+            track=guess_reference(guess),
+            predictive=True,
+            takeoff_grf_N=takeoff_N,
+            grf_rate_weight=grf_rate_weight,
+            max_excitation=max_excitation,
+            objective=objective,
+            **weights,
+        )
     else:
-        nlp = build_jump(cm, nodes, guess=guess, posture=posture, scheme=scheme, track=ref,
-                         grf_rate_weight=grf_rate_weight, max_excitation=max_excitation,
-                         takeoff_grf_N=takeoff_N if ref["ends_at_takeoff"] else None,
-                         **weights)
+        nlp = build_jump(
+            cm,
+            nodes,
+            guess=guess,
+            posture=posture,
+            scheme=scheme,
+            track=ref,
+            grf_rate_weight=grf_rate_weight,
+            max_excitation=max_excitation,
+            takeoff_grf_N=takeoff_N if ref["ends_at_takeoff"] else None,
+            **weights,
+        )
     t_build = time.perf_counter() - t0
     w_guess = nlp.w0.copy()
     from_solution = _is_solution(cm, warm_start_dir)
-    opts = {**IPOPT_WARM, **(IPOPT_WITH_SHIFT if hessian_shift else {}),
-            **(IPOPT_FROM_SOLUTION if from_solution else {}), **(ipopt_options or {})}
-    kw = {"max_iter": max_iter, "hessian": hessian, "print_level": print_level, "tol": tol,
-          "extra": opts, "jit": jit, "on_iterate_every": CHECKPOINT_EVERY,
-          "hessian_shift": hessian_shift}
+    opts = {
+        **IPOPT_WARM,
+        **(IPOPT_WITH_SHIFT if hessian_shift else {}),
+        **(IPOPT_FROM_SOLUTION if from_solution else {}),
+        **(ipopt_options or {}),
+    }
+    kw = {
+        "max_iter": max_iter,
+        "hessian": hessian,
+        "print_level": print_level,
+        "tol": tol,
+        "extra": opts,
+        "jit": jit,
+        "on_iterate_every": CHECKPOINT_EVERY,
+        "hessian_shift": hessian_shift,
+    }
     stages = continuation if ref is None else (None,)  # tracking: one stage, no parameter
     checkpoint, fingerprint = out / CHECKPOINT_FILE, _fingerprint(nlp, stages, cm, scheme)
     state = _load_checkpoint(checkpoint, fingerprint) if resume else None
     if state is not None:
         info["resumed_from"] = {"stage": state["stage"], "objective": state["objective"]}
     elif checkpoint.exists():
-        warnings.warn(f"collocate: {checkpoint} exists; starting afresh (resume=True, "
-                      "--resume, goes on from it)", stacklevel=2)
-    sol, log = solve_continuation(nlp, stages, resume=state, on_progress=partial(
-        _save_checkpoint, checkpoint, fingerprint), **kw)
+        warnings.warn(
+            f"collocate: {checkpoint} exists; starting afresh (resume=True, "
+            "--resume, goes on from it)",
+            stacklevel=2,
+        )
+    sol, log = solve_continuation(
+        nlp,
+        stages,
+        resume=state,
+        on_progress=partial(_save_checkpoint, checkpoint, fingerprint),
+        **kw,
+    )
     if ref is None:
         info["continuation"] = log
     height, C, VC, F, GRF = (np.array(z) for z in nlp.info["outputs"](sol.stats["w_opt"]))
-    FE, FD = (np.array(z) for z in cm.history_force_function().map(mesh.n_points)(
-        sol.q.T, sol.v.T, sol.x.T, sol.vm.T))
+    FE, FD = (
+        np.array(z)
+        for z in cm.history_force_function().map(mesh.n_points)(sol.q.T, sol.v.T, sol.x.T, sol.vm.T)
+    )
     weight = cm.mass_kg * G
     summary: dict[str, Any] = {
         "muscle_model": muscle_model,
@@ -819,16 +976,26 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         **info,
     }
     if first_order is not None:
-        summary["first_order"] = {k: first_order.get(k) for k in (
-            "scheme", "status", "iterations", "solve_time_s", "nlp_build_time_s",
-            "jump_height_m", "total_wall_time_s")}
+        summary["first_order"] = {
+            k: first_order.get(k)
+            for k in (
+                "scheme",
+                "status",
+                "iterations",
+                "solve_time_s",
+                "nlp_build_time_s",
+                "jump_height_m",
+                "total_wall_time_s",
+            )
+        }
     if ref is not None:
         rows = [i for i in range(cm.nq) if np.all(np.isfinite(ref["q"][i]))]
         ang = [i for i in rows if i >= 2]
         rms = lambda e: float(np.sqrt(np.mean(np.square(e))))  # noqa: E731
         if ang:
-            summary["track_joint_angle_rmse_deg"] = float(np.degrees(rms(
-                sol.q[:, ang].T - ref["q"][ang])))
+            summary["track_joint_angle_rmse_deg"] = float(
+                np.degrees(rms(sol.q[:, ang].T - ref["q"][ang]))
+            )
         if 1 in rows:
             summary["track_hip_height_rmse_m"] = rms(sol.q[:, 1] - ref["q"][1])
         grows = [i for i in range(2) if np.all(np.isfinite(ref["grf"][i]))]
@@ -837,16 +1004,22 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
             summary["track_com_height_rmse_m"] = rms(C[1] - posture.com_y_m - ref["com_rise_m"])
         summary["track_dir"] = None if track_dir is None else str(track_dir)
         if track_target is not None:
-            summary["track_target"] = {"source": track_target.source,
-                                       "scale": track_target.scale,
-                                       "onset_s": target_onset_s}
+            summary["track_target"] = {
+                "source": track_target.source,
+                "scale": track_target.scale,
+                "onset_s": target_onset_s,
+            }
     summary["max_excitation"] = max_excitation
     summary["objective_kind"] = objective if ref is None else "tracking"
     summary["trunk_pitch_bounds_rad"] = trunk_pitch_bounds_rad
     summary["effort_weight"] = effort_weight
     # from here on every coordinate and MTU (the full model's layout)
-    sol, F, FE, FD = (cm.expand_solution(sol), cm.expand_mtu(F), cm.expand_mtu(FE),
-                      cm.expand_mtu(FD))
+    sol, F, FE, FD = (
+        cm.expand_solution(sol),
+        cm.expand_mtu(F),
+        cm.expand_mtu(FE),
+        cm.expand_mtu(FD),
+    )
     cm = cm.full
     if replay_solution:
         try:
@@ -856,15 +1029,17 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         else:
             summary.update(metrics)
             traj.write(out / "replay")
-            (out / "replay" / "posture.json").write_text(json.dumps(posture_args, indent=1)
-                                                        + "\n")
+            (out / "replay" / "posture.json").write_text(json.dumps(posture_args, indent=1) + "\n")
         rmse = summary.get("resim_hip_height_rmse_m")
         summary["resim_within_tolerance"] = rmse is not None and rmse <= RESIM_TOLERANCE_M
         if not summary["resim_within_tolerance"]:
-            warnings.warn(f"collocate: the optimum does not replay in the forward simulator "
-                          f"(hip-height RMSE {rmse if rmse is None else f'{rmse:.4f} m'} > "
-                          f"{RESIM_TOLERANCE_M} m): it leans on the discretisation; refine the "
-                          "mesh or start elsewhere", stacklevel=2)
+            warnings.warn(
+                f"collocate: the optimum does not replay in the forward simulator "
+                f"(hip-height RMSE {rmse if rmse is None else f'{rmse:.4f} m'} > "
+                f"{RESIM_TOLERANCE_M} m): it leans on the discretisation; refine the "
+                "mesh or start elsewhere",
+                stacklevel=2,
+            )
     t = sol.time_s
     kin = {"time_s": t}
     for i, name in enumerate(cm.body.coordinate_names):
@@ -885,12 +1060,24 @@ def collocate_to_dir(muscle_model: str, nodes: int, out_dir: str | Path,
         mus[f"{name}_excitation"] = u_mtu[:, k]
         mus[f"{name}_fibre_length_m"] = sol.x[:, il * n + k] * cm.params.l_opt_m[k]
     run_dir.write_columns(out / run_dir.MUSCLES, mus)
-    np.savez(out / SOLUTION_FILE, T=float(sol.time_s[-1]), tau=sol.time_s / sol.time_s[-1],
-             q=sol.q.T, v=sol.v.T, a=sol.a.T,
-             x=sol.x.T, u=sol.u.T, vm=sol.vm.T, grf=GRF, com_y=C[1])
+    np.savez(
+        out / SOLUTION_FILE,
+        T=float(sol.time_s[-1]),
+        tau=sol.time_s / sol.time_s[-1],
+        q=sol.q.T,
+        v=sol.v.T,
+        a=sol.a.T,
+        x=sol.x.T,
+        u=sol.u.T,
+        vm=sol.vm.T,
+        grf=GRF,
+        com_y=C[1],
+    )
     summary["total_wall_time_s"] = time.perf_counter() - t_all
-    summary = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-               for k, v in summary.items()}
+    summary = {
+        k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+        for k, v in summary.items()
+    }
     run_dir.write_summary(out, summary, indent=1, final_newline=False)
     checkpoint.unlink(missing_ok=True)
     return summary

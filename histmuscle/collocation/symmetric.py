@@ -50,6 +50,7 @@ between the legs grows), solutions of the two-leg NLP with path surrogates (fitt
 separately) to ~1e-4; more means the input is not a symmetric motion. Simulated velocities part
 further at toe-off (~0.06 rad/s), so warm starts take only a simulation's excitations."""
 
+
 def _mirror_index(names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
     """(kept, source): ``kept`` the indices of the unsided and right-side names, ``source[i]``
     the position in ``kept`` of name i's right-side counterpart (itself if unsided)."""
@@ -73,8 +74,17 @@ class SymmetricCollocationModel(CollocationModel):
         if isinstance(full, SymmetricCollocationModel):
             raise ValueError("SymmetricCollocationModel: the model is already reduced")
         self._full = full
-        for k in ("plugin", "body", "table", "cm", "passive", "sb", "contact", "mass_kg",
-                  "surrogates"):
+        for k in (
+            "plugin",
+            "body",
+            "table",
+            "cm",
+            "passive",
+            "sb",
+            "contact",
+            "mass_kg",
+            "surrogates",
+        ):
             setattr(self, k, getattr(full, k))
         names = tuple(full.body.coordinate_names)
         self.coordinate_index, self._q_source = _mirror_index(names)
@@ -89,8 +99,10 @@ class SymmetricCollocationModel(CollocationModel):
         p = full.params
         self.params = MuscleParams(
             tuple(p.names[i] for i in keep),
-            **{f.name: getattr(p, f.name)[keep] for f in dataclasses.fields(p)
-               if f.name != "names"})
+            **{
+                f.name: getattr(p, f.name)[keep] for f in dataclasses.fields(p) if f.name != "names"
+            },
+        )
         self.n_mtu = len(keep)
         self.layout = MuscleStateLayout.of(self.plugin, self.n_mtu)
         self.nx = self.layout.size
@@ -109,8 +121,10 @@ class SymmetricCollocationModel(CollocationModel):
                 a = np.asarray(getattr(p, f.name))
                 bad = np.flatnonzero(a != a[src])
                 if bad.size:
-                    raise ValueError(f"symmetric model: {f.name} of {t.names[bad[0]]!r} "
-                                     "differs from its right-side twin's")
+                    raise ValueError(
+                        f"symmetric model: {f.name} of {t.names[bad[0]]!r} "
+                        "differs from its right-side twin's"
+                    )
         groups = np.asarray(t.groups)
         if np.any(groups != groups[src]):
             raise ValueError("symmetric model: a left MTU is not in its twin's group")
@@ -136,8 +150,9 @@ class SymmetricCollocationModel(CollocationModel):
         return L[keep], ca.mtimes(R[keep, :], ca.DM(self._E))
 
     # -- inputs and outputs in the full model's layout ---------------------------------------
-    def _reduce(self, rows: np.ndarray, index: np.ndarray, source: np.ndarray,
-                what: str) -> np.ndarray:
+    def _reduce(
+        self, rows: np.ndarray, index: np.ndarray, source: np.ndarray, what: str
+    ) -> np.ndarray:
         """The kept rows (``index``) of ``rows`` (full layout, first axis), each the mean of
         itself and its twin, after checking that twins agree to :data:`SYMMETRY_TOL` (NaN
         rows: both NaN)."""
@@ -146,13 +161,16 @@ class SymmetricCollocationModel(CollocationModel):
         diff = np.abs(np.nan_to_num(rows - twin, nan=0.0))
         if np.any(np.isnan(rows) != np.isnan(twin)) or np.max(diff, initial=0.0) > SYMMETRY_TOL:
             k = int(np.unravel_index(np.argmax(diff), diff.shape)[0])
-            raise ValueError(f"symmetric model: {what} is not left-right symmetric (row {k}, "
-                             f"difference {np.max(diff):.3g} > {SYMMETRY_TOL:g}); solve for "
-                             "both legs (symmetric=False, collocate --both-legs)")
+            raise ValueError(
+                f"symmetric model: {what} is not left-right symmetric (row {k}, "
+                f"difference {np.max(diff):.3g} > {SYMMETRY_TOL:g}); solve for "
+                "both legs (symmetric=False, collocate --both-legs)"
+            )
         total = np.zeros((len(index),) + rows.shape[1:])
         np.add.at(total, source, rows)
         return total / np.bincount(source, minlength=len(index)).reshape(
-            (-1,) + (1,) * (rows.ndim - 1))
+            (-1,) + (1,) * (rows.ndim - 1)
+        )
 
     def reduce_coordinates(self, z: np.ndarray, what: str = "q") -> np.ndarray:
         return self._reduce(z, self.coordinate_index, self._q_source, what)

@@ -65,8 +65,9 @@ class InSituMuscle:
         if missing:
             raise ValueError(f"{path}: missing muscle parameter(s) {missing}")
         optional = [f.name for f in dataclass_fields(MuscleParams) if f.name != "names"]
-        params = MuscleParams((cfg.get("name", "muscle"),),
-                              **{k: cfg[k] for k in optional if k in cfg})
+        params = MuscleParams(
+            (cfg.get("name", "muscle"),), **{k: cfg[k] for k in optional if k in cfg}
+        )
         rest = float(cfg.get("rest_fibre_length", 1.0))
         if not (0.3 < rest < 1.8):
             raise ValueError(f"{path}: rest_fibre_length {rest} outside (0.3, 1.8)")
@@ -83,13 +84,18 @@ class InSituMuscle:
         return float(along + p.tendon_slack_m[0])
 
     def with_fmax(self, fmax_N: float) -> InSituMuscle:
-        return InSituMuscle(self.params.replace(fmax_N=fmax_N), self.rest_fibre_length,
-                            self.fe_normalising_force_N)
+        return InSituMuscle(
+            self.params.replace(fmax_N=fmax_N), self.rest_fibre_length, self.fe_normalising_force_N
+        )
 
     def to_json(self, path: str | Path, **extra: object) -> None:
         p = self.params
-        cfg = {**extra, "name": p.names[0], "rest_fibre_length": self.rest_fibre_length,
-               "fe_normalising_force_N": self.fe_normalising_force_N}
+        cfg = {
+            **extra,
+            "name": p.names[0],
+            "rest_fibre_length": self.rest_fibre_length,
+            "fe_normalising_force_N": self.fe_normalising_force_N,
+        }
         for f in dataclass_fields(MuscleParams):
             if f.name != "names":
                 cfg[f.name] = float(getattr(p, f.name)[0])
@@ -108,17 +114,30 @@ def rmse(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt(np.mean((np.asarray(a) - np.asarray(b)) ** 2)))
 
 
-def simulate_trial(plugin: str, muscle: InSituMuscle, protocol: LengthProtocol,
-                   stim: Stimulation, t_end: float, **options: object) -> ErgometerResult:
+def simulate_trial(
+    plugin: str,
+    muscle: InSituMuscle,
+    protocol: LengthProtocol,
+    stim: Stimulation,
+    t_end: float,
+    **options: object,
+) -> ErgometerResult:
     """Run ``plugin`` on ``muscle`` with ``protocol`` given as length change from 0 mm (m)."""
-    shifted = LengthProtocol(protocol.corner_times_s,
-                             protocol.corner_lengths_m + muscle.zero_length_m)
+    shifted = LengthProtocol(
+        protocol.corner_times_s, protocol.corner_lengths_m + muscle.zero_length_m
+    )
     model = registry.get(plugin, **{**muscle.plugin_options(plugin), **options})
     return run_ergometer(model, muscle.params, shifted, stim, t_end)
 
 
-def scale_fmax_to(plugin: str, muscle: InSituMuscle, protocol: LengthProtocol,
-                  stim: Stimulation, target_N: float, iterations: int = 3) -> InSituMuscle:
+def scale_fmax_to(
+    plugin: str,
+    muscle: InSituMuscle,
+    protocol: LengthProtocol,
+    stim: Stimulation,
+    target_N: float,
+    iterations: int = 3,
+) -> InSituMuscle:
     """Scale Fmax so that the simulated steady force under ``protocol`` equals ``target_N``."""
     for _ in range(iterations):
         r = simulate_trial(plugin, muscle, protocol, stim, stim.off_s)
@@ -165,31 +184,48 @@ def run_manifest(
         traces = {t.trial: read_trace(t, traces_dir) for t in group}
         refs = [t for t in group if t.role == "reference"]
         if scale_to_reference and len(refs) != 1:
-            raise ValueError(f"--scale-to-reference needs one reference trial in {file}, "
-                             f"found {len(refs)}")
+            raise ValueError(
+                f"--scale-to-reference needs one reference trial in {file}, found {len(refs)}"
+            )
         for plugin in plugins:
             m = muscle
             if scale_to_reference:
                 ref = refs[0]
                 tr = traces[ref.trial]
                 target = steady_force(tr.time_s, tr.force_N, ref.stim_off_s)
-                m = scale_fmax_to(plugin, muscle, fit_ramp_protocol(tr.time_s, tr.length_m),
-                                  Stimulation(ref.stim_on_s, ref.stim_off_s), target)
+                m = scale_fmax_to(
+                    plugin,
+                    muscle,
+                    fit_ramp_protocol(tr.time_s, tr.length_m),
+                    Stimulation(ref.stim_on_s, ref.stim_off_s),
+                    target,
+                )
             for t in (t for t in group if t.role == "test"):
                 tr = traces[t.trial]
                 protocol = fit_ramp_protocol(tr.time_s, tr.length_m)
                 stim = Stimulation(t.stim_on_s, t.stim_off_s)
                 t_end = min(float(tr.time_s[-1]), t.stim_off_s + 1.0)
                 sim = simulate_trial(plugin, m, protocol, stim, t_end)
-                results.append(TrialResult(plugin, t, tr, sim, float(protocol.corner_times_s[0]),
-                                           float(m.params.fmax_N[0])))
+                results.append(
+                    TrialResult(
+                        plugin,
+                        t,
+                        tr,
+                        sim,
+                        float(protocol.corner_times_s[0]),
+                        float(m.params.fmax_N[0]),
+                    )
+                )
     return results
 
 
 def write_rmse_table(results: list[TrialResult], path: str | Path) -> list[dict]:
     """``plugin,trial,window,rmse_N`` rows (one per plugin, test trial and window)."""
-    rows = [{"plugin": r.plugin, "trial": r.trial.trial, "window": w, "rmse_N": r.rmse(w)}
-            for r in results for w in ("stimulated", "from_stretch")]
+    rows = [
+        {"plugin": r.plugin, "trial": r.trial.trial, "window": w, "rmse_N": r.rmse(w)}
+        for r in results
+        for w in ("stimulated", "from_stretch")
+    ]
     _write_csv(path, rows, ("plugin", "trial", "window", "rmse_N"))
     return rows
 
@@ -197,10 +233,16 @@ def write_rmse_table(results: list[TrialResult], path: str | Path) -> list[dict]
 def mean_rmse(rows: list[dict]) -> list[dict]:
     """Mean RMSE per plugin and window over the trials of :func:`write_rmse_table`."""
     keys = list(dict.fromkeys((r["plugin"], r["window"]) for r in rows))
-    return [{"plugin": p, "window": w,
-             "mean_rmse_N": float(np.mean([r["rmse_N"] for r in rows
-                                           if r["plugin"] == p and r["window"] == w]))}
-            for p, w in keys]
+    return [
+        {
+            "plugin": p,
+            "window": w,
+            "mean_rmse_N": float(
+                np.mean([r["rmse_N"] for r in rows if r["plugin"] == p and r["window"] == w])
+            ),
+        }
+        for p, w in keys
+    ]
 
 
 def plot_trials(results: list[TrialResult], out_dir: str | Path) -> list[Path]:
@@ -214,14 +256,20 @@ def plot_trials(results: list[TrialResult], out_dir: str | Path) -> list[Path]:
     plugins = list(dict.fromkeys(r.plugin for r in results))
     for file in dict.fromkeys(r.trial.file for r in results):
         group = [r for r in results if r.trial.file == file]
-        fig, axes = plt.subplots(1, len(plugins), figsize=(4.2 * len(plugins), 3.6),
-                                 sharey=True, squeeze=False)
+        fig, axes = plt.subplots(
+            1, len(plugins), figsize=(4.2 * len(plugins), 3.6), sharey=True, squeeze=False
+        )
         for ax, plugin in zip(axes[0], plugins):
             for k, r in enumerate(x for x in group if x.plugin == plugin):
                 c = f"C{k}"
                 ax.plot(r.measured.time_s, r.measured.force_N, color=c, alpha=0.45, lw=1)
-                ax.plot(r.simulated.time_s, r.simulated.force_N, color=c, lw=1.6,
-                        label=f"{r.trial.trial} ({r.rmse('from_stretch'):.2f} N)")
+                ax.plot(
+                    r.simulated.time_s,
+                    r.simulated.force_N,
+                    color=c,
+                    lw=1.6,
+                    label=f"{r.trial.trial} ({r.rmse('from_stretch'):.2f} N)",
+                )
             ax.set_title(plugin)
             ax.set_xlabel("time (s)")
             ax.legend(fontsize=7, title="sim (RMSE from stretch)", title_fontsize=7)
@@ -280,12 +328,21 @@ def plot_protocols(rows: list[dict], path: str | Path) -> Path:
     fig, axes = plt.subplots(1, len(speeds), figsize=(3.6 * len(speeds), 3.4), sharey=True)
     for ax, speed in zip(np.atleast_1d(axes), speeds):
         pub = [r for r in fe if r["speed_mm_per_s"] == speed and r["plugin"] == fe[0]["plugin"]]
-        ax.plot([r["stretch_mm"] for r in pub], [r["published_N"] for r in pub], "ko",
-                label="Herzog & Leonard 2002")
+        ax.plot(
+            [r["stretch_mm"] for r in pub],
+            [r["published_N"] for r in pub],
+            "ko",
+            label="Herzog & Leonard 2002",
+        )
         for k, plugin in enumerate(dict.fromkeys(r["plugin"] for r in fe)):
             sim = [r for r in fe if r["speed_mm_per_s"] == speed and r["plugin"] == plugin]
-            ax.plot([r["stretch_mm"] for r in sim], [r["simulated_N"] for r in sim], "-s",
-                    color=f"C{k}", label=plugin)
+            ax.plot(
+                [r["stretch_mm"] for r in sim],
+                [r["simulated_N"] for r in sim],
+                "-s",
+                color=f"C{k}",
+                label=plugin,
+            )
         ax.set_title(f"{speed:g} mm/s")
         ax.set_xlabel("stretch (mm)")
     np.atleast_1d(axes)[0].set_ylabel("steady force enhancement (N)")
@@ -297,8 +354,14 @@ def plot_protocols(rows: list[dict], path: str | Path) -> Path:
 
 
 def _row(plugin: str, speed: float, stretch: float, quantity: str, sim: float, pub: str) -> dict:
-    return {"plugin": plugin, "speed_mm_per_s": speed, "stretch_mm": stretch,
-            "quantity": quantity, "simulated_N": sim, "published_N": float(pub)}
+    return {
+        "plugin": plugin,
+        "speed_mm_per_s": speed,
+        "stretch_mm": stretch,
+        "quantity": quantity,
+        "simulated_N": sim,
+        "published_N": float(pub),
+    }
 
 
 CYCLES = {
@@ -312,15 +375,17 @@ CYCLES = {
 }
 
 
-def cycle_protocol(cycle: str, preceding_mm: int, speed_mm_per_s: float = 4.0,
-                   start_s: float = 1.5) -> LengthProtocol:
+def cycle_protocol(
+    cycle: str, preceding_mm: int, speed_mm_per_s: float = 4.0, start_s: float = 1.5
+) -> LengthProtocol:
     """Herzog & Leonard (2000) / Lee et al. (2001) cycle: length changes at 4 mm/s, ending at
     optimal length (0 mm). Lengths in m relative to 0 mm."""
     try:
         a, b, c = CYCLES[(cycle, preceding_mm)]
     except KeyError:
-        raise ValueError(f"unknown cycle {cycle!r} with {preceding_mm} mm; known: "
-                         f"{sorted(CYCLES)}") from None
+        raise ValueError(
+            f"unknown cycle {cycle!r} with {preceding_mm} mm; known: {sorted(CYCLES)}"
+        ) from None
     t1 = start_s + abs(b - a) / speed_mm_per_s
     t2 = t1 + abs(c - b) / speed_mm_per_s
     times, lengths = [start_s, t1, t2], [a, b, c]
@@ -344,8 +409,14 @@ def run_cycles(
         for cycle, pre in CYCLES:
             r = simulate_trial(plugin, muscle, cycle_protocol(cycle, pre), stim, stim.off_s + 0.5)
             series[(plugin, cycle, pre)] = r
-            rows.append({"plugin": plugin, "cycle": cycle, "preceding_mm": pre,
-                         "final_force_N": steady_force(r.time_s, r.force_N, stim.off_s)})
+            rows.append(
+                {
+                    "plugin": plugin,
+                    "cycle": cycle,
+                    "preceding_mm": pre,
+                    "final_force_N": steady_force(r.time_s, r.force_N, stim.off_s),
+                }
+            )
     return rows, series
 
 

@@ -82,16 +82,18 @@ def _read_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
     if time_col is None or force_col is None:
         missing = "time" if time_col is None else "vertical force"
         names = _TIME_COLUMNS if time_col is None else _FORCE_COLUMNS
-        raise ForcePlateError(path, f"no {missing} column: the header has {header}, "
-                                    f"expected one of {list(names)}")
+        raise ForcePlateError(
+            path, f"no {missing} column: the header has {header}, expected one of {list(names)}"
+        )
     t, f = [], []
     for line, row in enumerate(rows[1:], start=2):
         try:
             t.append(float(row[time_col]))
             f.append(float(row[force_col]))
         except (ValueError, IndexError):
-            raise ForcePlateError(path, f"data row {line}: not a number in the time or force "
-                                        f"column ({row})") from None
+            raise ForcePlateError(
+                path, f"data row {line}: not a number in the time or force column ({row})"
+            ) from None
     return np.array(t), np.array(f)
 
 
@@ -101,33 +103,49 @@ def _check_samples(source: str | Path, t: np.ndarray, f: np.ndarray) -> None:
     for name, x in (("time", t), ("force", f)):
         bad = np.flatnonzero(~np.isfinite(x))
         if bad.size:
-            raise ForcePlateError(source, f"{name} is NaN or infinite at sample {bad[0] + 1} "
-                                          f"({bad.size} such samples)")
+            raise ForcePlateError(
+                source,
+                f"{name} is NaN or infinite at sample {bad[0] + 1} ({bad.size} such samples)",
+            )
     back = np.flatnonzero(np.diff(t) <= 0)
     if back.size:
         i = int(back[0])
-        raise ForcePlateError(source, f"time does not increase at sample {i + 2} "
-                                      f"({t[i]} s -> {t[i + 1]} s)")
+        raise ForcePlateError(
+            source, f"time does not increase at sample {i + 2} ({t[i]} s -> {t[i + 1]} s)"
+        )
 
 
-def body_weight_N(time_s: np.ndarray, force_N: np.ndarray, source: str | Path = "force record",
-                  window_s: float = QUIET_WINDOW_S) -> float:
+def body_weight_N(
+    time_s: np.ndarray,
+    force_N: np.ndarray,
+    source: str | Path = "force record",
+    window_s: float = QUIET_WINDOW_S,
+) -> float:
     """Mean force over the first ``window_s`` of quiet standing (N). Raises
     :class:`ForcePlateError` if that window is shorter than 10 samples, its mean is not
     positive, or it varies by more than 2 % of its mean (not quiet standing)."""
     quiet = force_N[time_s - time_s[0] <= window_s]
     if quiet.size < 10:
-        raise ForcePlateError(source, f"only {quiet.size} samples in the first {window_s} s: "
-                                      "the body weight cannot be estimated")
+        raise ForcePlateError(
+            source,
+            f"only {quiet.size} samples in the first {window_s} s: "
+            "the body weight cannot be estimated",
+        )
     mean, sd = float(np.mean(quiet)), float(np.std(quiet))
     if not mean > 0.0:
-        raise ForcePlateError(source, f"mean force over the first {window_s} s is {mean:.4g} N:"
-                                      " the body weight cannot be estimated (no one standing?)")
+        raise ForcePlateError(
+            source,
+            f"mean force over the first {window_s} s is {mean:.4g} N:"
+            " the body weight cannot be estimated (no one standing?)",
+        )
     if sd > QUIET_MAX_RELATIVE_SD * mean:
-        raise ForcePlateError(source, f"the force varies by {100 * sd / mean:.1f} % of its mean "
-                                      f"over the first {window_s} s (quiet standing varies by "
-                                      f"< {100 * QUIET_MAX_RELATIVE_SD:g} %): the body weight "
-                                      "cannot be estimated")
+        raise ForcePlateError(
+            source,
+            f"the force varies by {100 * sd / mean:.1f} % of its mean "
+            f"over the first {window_s} s (quiet standing varies by "
+            f"< {100 * QUIET_MAX_RELATIVE_SD:g} %): the body weight "
+            "cannot be estimated",
+        )
     return mean
 
 
@@ -137,8 +155,9 @@ def takeoff_index(force_bw: np.ndarray, start: int = 0) -> int | None:
     return int(start + air[0]) if air.size else None
 
 
-def movement_onset_index(time_s: np.ndarray, force_bw: np.ndarray, end: int | None = None
-                         ) -> int | None:
+def movement_onset_index(
+    time_s: np.ndarray, force_bw: np.ndarray, end: int | None = None
+) -> int | None:
     """First sample (before ``end``) where the force leaves body weight by more than
     :data:`ONSET_BAND_BW` and stays out of that band for :data:`ONSET_HOLD_S` (None: the
     force never does)."""
@@ -202,10 +221,13 @@ class GrfTarget:
         the same time axis; its COM velocity and height are k times this target's."""
         if not (isinstance(k, (int, float)) and math.isfinite(k) and 0.0 < k <= 1.0):
             raise ValueError(f"target scale k must be in (0, 1], got {k!r}")
-        return replace(self, grf_bw=1.0 + k * (self.grf_bw - 1.0),
-                       com_height_m=k * self.com_height_m,
-                       com_velocity_m_per_s=k * self.com_velocity_m_per_s,
-                       scale=self.scale * k)
+        return replace(
+            self,
+            grf_bw=1.0 + k * (self.grf_bw - 1.0),
+            com_height_m=k * self.com_height_m,
+            com_velocity_m_per_s=k * self.com_velocity_m_per_s,
+            scale=self.scale * k,
+        )
 
     @classmethod
     def from_force_record(cls, path: str | Path, before_onset_s: float = 0.2) -> GrfTarget:
@@ -218,26 +240,42 @@ class GrfTarget:
         f_bw = f / weight
         first_air = takeoff_index(f_bw)
         if first_air is None:
-            raise ForcePlateError(path, f"the force never falls below {FLIGHT_BW} BW: no "
-                                        "take-off (not a jump, or not in body weights?)")
+            raise ForcePlateError(
+                path,
+                f"the force never falls below {FLIGHT_BW} BW: no "
+                "take-off (not a jump, or not in body weights?)",
+            )
         onset = movement_onset_index(t, f_bw, first_air)
         if onset is None:
-            raise ForcePlateError(path, "no movement onset before the take-off (the force "
-                                        f"never leaves body weight by {ONSET_BAND_BW} BW)")
+            raise ForcePlateError(
+                path,
+                "no movement onset before the take-off (the force "
+                f"never leaves body weight by {ONSET_BAND_BW} BW)",
+            )
         vel, height = com_motion(t, f_bw)
         height = height - height[onset]  # standing height: where the movement starts
         keep = slice(int(np.searchsorted(t, t[onset] - before_onset_s)), first_air + 1)
-        return cls(t[keep] - t[onset], f_bw[keep], height[keep], vel[keep],
-                   float(t[first_air] - t[onset]), weight / G, str(path))
+        return cls(
+            t[keep] - t[onset],
+            f_bw[keep],
+            height[keep],
+            vel[keep],
+            float(t[first_air] - t[onset]),
+            weight / G,
+            str(path),
+        )
 
     # -- the embedded file ------------------------------------------------------------------
     def to_csv(self, path: str | Path, n_points: int = 200, citation: str = "") -> None:
         """Write the target resampled to ``n_points`` evenly spaced times (the last at
         take-off), with its provenance in ``#`` comment lines."""
         t = np.linspace(self.time_s[0], self.takeoff_s, n_points)
-        cols = {"time_s": t, "vertical_grf_bw": np.interp(t, self.time_s, self.grf_bw),
-                "com_height_m": np.interp(t, self.time_s, self.com_height_m),
-                "com_velocity_m_per_s": np.interp(t, self.time_s, self.com_velocity_m_per_s)}
+        cols = {
+            "time_s": t,
+            "vertical_grf_bw": np.interp(t, self.time_s, self.grf_bw),
+            "com_height_m": np.interp(t, self.time_s, self.com_height_m),
+            "com_velocity_m_per_s": np.interp(t, self.time_s, self.com_velocity_m_per_s),
+        }
         with open(path, "w", newline="", encoding="utf-8") as fh:
             for line in citation.splitlines():
                 fh.write(f"# {line}\n")
@@ -266,8 +304,11 @@ class GrfTarget:
                     rows.append(line.strip().split(","))
         need = ["time_s", "vertical_grf_bw", "com_height_m", "com_velocity_m_per_s"]
         if not rows or rows[0] != need or len(meta) != 2:
-            raise ForcePlateError(path, f"not a GRF target file (columns {need} and a "
-                                        "'# body_mass_kg=... takeoff_s=...' line)")
+            raise ForcePlateError(
+                path,
+                f"not a GRF target file (columns {need} and a "
+                "'# body_mass_kg=... takeoff_s=...' line)",
+            )
         data = np.array(rows[1:], dtype=float)
         _check_samples(path, data[:, 0], data[:, 1])
         return cls(*data.T, meta["takeoff_s"], meta["body_mass_kg"], str(path))

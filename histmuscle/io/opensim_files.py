@@ -78,17 +78,24 @@ class OpenSimFileError(ValueError):
 def _check_path(path: str | Path) -> Path:
     path = Path(path)
     if path.suffix.lower() not in _SUFFIXES:
-        raise ValueError(f"{path}: OpenSim picks its reader from the extension; use .mot or "
-                         f".sto, not {path.suffix or '(none)'!r}")
+        raise ValueError(
+            f"{path}: OpenSim picks its reader from the extension; use .mot or "
+            f".sto, not {path.suffix or '(none)'!r}"
+        )
     return path
 
 
 def _check_name(name: str | None, path: Path) -> str:
     name = path.stem if name is None else name
-    if not isinstance(name, str) or not name.strip() or "=" in name or "\n" in name \
-            or "\r" in name or name.strip() == "endheader":
-        raise ValueError(f"table name must be a non-empty single line without '=', "
-                         f"got {name!r}")
+    if (
+        not isinstance(name, str)
+        or not name.strip()
+        or "=" in name
+        or "\n" in name
+        or "\r" in name
+        or name.strip() == "endheader"
+    ):
+        raise ValueError(f"table name must be a non-empty single line without '=', got {name!r}")
     return name.strip()
 
 
@@ -101,27 +108,30 @@ def _check_time(time_s: object) -> np.ndarray:
     bad = np.flatnonzero(np.diff(t) <= 0)
     if bad.size:
         i = int(bad[0])
-        raise ValueError(f"time_s must be strictly increasing (OpenSim TimeSeriesTable "
-                         f"requires it): t[{i}]={t[i]!r} >= t[{i + 1}]={t[i + 1]!r}")
+        raise ValueError(
+            f"time_s must be strictly increasing (OpenSim TimeSeriesTable "
+            f"requires it): t[{i}]={t[i]!r} >= t[{i + 1}]={t[i + 1]!r}"
+        )
     return t
 
 
-def _check_columns(columns: Mapping[str, object], n: int,
-                   allow_nan: bool) -> tuple[list[str], np.ndarray]:
+def _check_columns(
+    columns: Mapping[str, object], n: int, allow_nan: bool
+) -> tuple[list[str], np.ndarray]:
     if not isinstance(columns, Mapping) or not columns:
         raise ValueError("columns must be a non-empty mapping label -> 1-D array")
     labels: list[str] = []
     data = np.empty((n, len(columns)))
     for j, (label, values) in enumerate(columns.items()):
         if not isinstance(label, str) or not label or any(c.isspace() for c in label):
-            raise ValueError(f"column label {label!r}: must be a non-empty string without "
-                             "whitespace")
+            raise ValueError(
+                f"column label {label!r}: must be a non-empty string without whitespace"
+            )
         if label.lower() == "time":
             raise ValueError("'time' is written from time_s; do not pass it in columns")
         col = np.asarray(values, dtype=float)
         if col.shape != (n,):
-            raise ValueError(f"column {label!r}: shape {col.shape}, expected ({n},) like "
-                             "time_s")
+            raise ValueError(f"column {label!r}: shape {col.shape}, expected ({n},) like time_s")
         if not allow_nan:
             bad = np.flatnonzero(~np.isfinite(col))
             if bad.size:
@@ -129,7 +139,8 @@ def _check_columns(columns: Mapping[str, object], n: int,
                 raise ValueError(
                     f"column {label!r}: non-finite value {float(col[k])!r} at row {k} "
                     "(OpenSim Storage stops reading there and TimeSeriesTable turns inf into "
-                    "NaN); pass allow_nan=True to write NaN anyway")
+                    "NaN); pass allow_nan=True to write NaN anyway"
+                )
         labels.append(label)
         data[:, j] = col
     return labels, data
@@ -141,8 +152,9 @@ def _fmt(x: float) -> str:
     return "NaN"
 
 
-def _write(path: Path, header: list[str], t: np.ndarray, labels: list[str],
-           data: np.ndarray) -> Path:
+def _write(
+    path: Path, header: list[str], t: np.ndarray, labels: list[str], data: np.ndarray
+) -> Path:
     lines = [*header, "endheader", "\t".join(["time", *labels])]
     for ti, row in zip(t.tolist(), data.tolist()):
         lines.append("\t".join([_fmt(ti), *map(_fmt, row)]))
@@ -171,8 +183,13 @@ def write_mot(
     name = _check_name(name, path)
     t = _check_time(time_s)
     labels, data = _check_columns(columns, t.size, allow_nan)
-    header = [name, "version=1", f"nRows={t.size}", f"nColumns={len(labels) + 1}",
-              f"inDegrees={'yes' if in_degrees else 'no'}"]
+    header = [
+        name,
+        "version=1",
+        f"nRows={t.size}",
+        f"nColumns={len(labels) + 1}",
+        f"inDegrees={'yes' if in_degrees else 'no'}",
+    ]
     return _write(path, header, t, labels, data)
 
 
@@ -197,14 +214,26 @@ def write_sto(
     name = _check_name(name, path)
     t = _check_time(time_s)
     labels, data = _check_columns(columns, t.size, allow_nan)
-    header = [name, "version=1", f"nRows={t.size}", f"nColumns={len(labels) + 1}",
-              f"inDegrees={'yes' if in_degrees else 'no'}", "DataType=double"]
+    header = [
+        name,
+        "version=1",
+        f"nRows={t.size}",
+        f"nColumns={len(labels) + 1}",
+        f"inDegrees={'yes' if in_degrees else 'no'}",
+        "DataType=double",
+    ]
     for key, value in (metadata or {}).items():
         key, value = str(key), str(value)
-        if not key or key != key.strip() or any(c in key for c in "=\n\r\t ") \
-                or "\n" in value or "\r" in value:
-            raise ValueError(f"metadata {key!r}={value!r}: key must be one word without '=', "
-                             "value a single line")
+        if (
+            not key
+            or key != key.strip()
+            or any(c in key for c in "=\n\r\t ")
+            or "\n" in value
+            or "\r" in value
+        ):
+            raise ValueError(
+                f"metadata {key!r}={value!r}: key must be one word without '=', value a single line"
+            )
         if key in _RESERVED or key == "name":
             raise ValueError(f"metadata key {key!r} is written by write_sto itself")
         header.append(f"{key}={value}")
@@ -215,11 +244,13 @@ def _torque_prefix(prefix: str) -> str:
     i = prefix.rfind("force")
     if i < 0:
         return f"{prefix}_torque"
-    return prefix[:i] + "torque" + prefix[i + len("force"):]
+    return prefix[:i] + "torque" + prefix[i + len("force") :]
 
 
-def grf_column_labels(prefixes: str | Sequence[str] = "ground_force",
-                      torque_prefixes: str | Sequence[str] | None = None) -> list[str]:
+def grf_column_labels(
+    prefixes: str | Sequence[str] = "ground_force",
+    torque_prefixes: str | Sequence[str] | None = None,
+) -> list[str]:
     """Column labels of :func:`write_grf_mot`, in file order (without ``time``).
 
     Per plate ``{p}_vx, _vy, _vz`` (force, N), ``{p}_px, _py, _pz`` (point, m), then per
@@ -267,17 +298,22 @@ def write_grf_mot(
         if a.ndim == 2:
             a = a[None]
         if a.ndim != 3 or a.shape[0] != len(prefixes) or a.shape[2] != 3:
-            raise ValueError(f"{label}: shape {np.shape(arr)}, expected (n, 3) for one prefix "
-                             f"or (k, n, 3) for k={len(prefixes)} prefixes")
+            raise ValueError(
+                f"{label}: shape {np.shape(arr)}, expected (n, 3) for one prefix "
+                f"or (k, n, 3) for k={len(prefixes)} prefixes"
+            )
         arrays.append(a)
     f, p, m = arrays
     t = np.asarray(time_s, dtype=float)
     if not (f.shape[1] == p.shape[1] == m.shape[1] == t.size):
-        raise ValueError(f"force/cop/torque have {f.shape[1]}/{p.shape[1]}/{m.shape[1]} rows, "
-                         f"time_s has {t.size}")
+        raise ValueError(
+            f"force/cop/torque have {f.shape[1]}/{p.shape[1]}/{m.shape[1]} rows, "
+            f"time_s has {t.size}"
+        )
     labels = grf_column_labels(prefixes, torque_prefix)
-    blocks = [b for k in range(len(prefixes)) for b in (f[k], p[k])] + [m[k] for k in
-                                                                         range(len(prefixes))]
+    blocks = [b for k in range(len(prefixes)) for b in (f[k], p[k])] + [
+        m[k] for k in range(len(prefixes))
+    ]
     stacked = np.concatenate(blocks, axis=1)
     columns = {lab: stacked[:, j] for j, lab in enumerate(labels)}
     return write_mot(path, t, columns, in_degrees=False, name=name)
@@ -328,8 +364,9 @@ def read_table(
 
     end = next((i for i, ln in enumerate(lines) if ln.strip().lower() == "endheader"), None)
     if end is None:
-        raise OpenSimFileError(path, None, f"no 'endheader' line in {len(lines)} lines; not an "
-                               "OpenSim .mot/.sto file")
+        raise OpenSimFileError(
+            path, None, f"no 'endheader' line in {len(lines)} lines; not an OpenSim .mot/.sto file"
+        )
 
     header: dict[str, object] = {"name": ""}
     key_lines: dict[str, int] = {}
@@ -346,8 +383,9 @@ def read_table(
                 try:
                     header[key] = int(value)
                 except ValueError:
-                    raise OpenSimFileError(path, lineno, f"{key}={value!r}: expected an "
-                                           "integer") from None
+                    raise OpenSimFileError(
+                        path, lineno, f"{key}={value!r}: expected an integer"
+                    ) from None
             elif key == "inDegrees":
                 header[key] = _parse_bool(value, path, lineno, key)
             else:
@@ -360,8 +398,9 @@ def read_table(
         header["description"] = "\n".join(description)
     dtype = header.get("DataType")
     if dtype is not None and str(dtype).lower() != "double":
-        raise OpenSimFileError(path, key_lines["DataType"], f"DataType={dtype}: only double "
-                               "tables are supported")
+        raise OpenSimFileError(
+            path, key_lines["DataType"], f"DataType={dtype}: only double tables are supported"
+        )
 
     i = end + 1
     while i < len(lines) and not lines[i].strip():
@@ -383,9 +422,13 @@ def read_table(
         raise OpenSimFileError(path, label_line, f"duplicate column labels {dup}")
     ncol = len(labels)
     if "nColumns" in header and header["nColumns"] != ncol:
-        raise OpenSimFileError(path, label_line, f"{ncol} column labels but the header "
-                               f"(line {key_lines['nColumns']}) says nColumns="
-                               f"{header['nColumns']}")
+        raise OpenSimFileError(
+            path,
+            label_line,
+            f"{ncol} column labels but the header "
+            f"(line {key_lines['nColumns']}) says nColumns="
+            f"{header['nColumns']}",
+        )
 
     rows: list[list[float]] = []
     for k in range(i + 1, len(lines)):
@@ -393,17 +436,25 @@ def read_table(
         if not tokens:
             continue
         if len(tokens) != ncol:
-            raise OpenSimFileError(path, k + 1, f"{len(tokens)} values, expected {ncol} (one "
-                                   f"per column label of line {label_line})")
+            raise OpenSimFileError(
+                path,
+                k + 1,
+                f"{len(tokens)} values, expected {ncol} (one "
+                f"per column label of line {label_line})",
+            )
         try:
             rows.append([float(tok) for tok in tokens])
         except ValueError:
             j = next(j for j, tok in enumerate(tokens) if not _is_float(tok))
-            raise OpenSimFileError(path, k + 1, f"non-numeric value {tokens[j]!r} in column "
-                                   f"{labels[j]!r}") from None
+            raise OpenSimFileError(
+                path, k + 1, f"non-numeric value {tokens[j]!r} in column {labels[j]!r}"
+            ) from None
     if "nRows" in header and header["nRows"] != len(rows):
-        raise OpenSimFileError(path, key_lines["nRows"], f"header says nRows={header['nRows']} "
-                               f"but the file has {len(rows)} data rows")
+        raise OpenSimFileError(
+            path,
+            key_lines["nRows"],
+            f"header says nRows={header['nRows']} but the file has {len(rows)} data rows",
+        )
 
     data = np.array(rows, dtype=float).reshape(len(rows), ncol)
     columns = {lab: data[:, j].copy() for j, lab in enumerate(labels)}

@@ -74,22 +74,31 @@ MUSCLE_TYPES: tuple[str, ...] = (
 )
 
 #: OpenSim's default values of the five muscle properties (``OpenSim::Muscle``), SI units.
-OPENSIM_MUSCLE_DEFAULTS: Mapping[str, float] = MappingProxyType({
-    "max_isometric_force": 1000.0,
-    "optimal_fiber_length": 0.1,
-    "tendon_slack_length": 0.2,
-    "pennation_angle_at_optimal": 0.0,
-    "max_contraction_velocity": 10.0,
-})
+OPENSIM_MUSCLE_DEFAULTS: Mapping[str, float] = MappingProxyType(
+    {
+        "max_isometric_force": 1000.0,
+        "optimal_fiber_length": 0.1,
+        "tendon_slack_length": 0.2,
+        "pennation_angle_at_optimal": 0.0,
+        "max_contraction_velocity": 10.0,
+    }
+)
 
 # Older (OpenSim 1.x/2.x) spellings of the same properties.
-_ALIASES: Mapping[str, tuple[str, ...]] = MappingProxyType({
-    "pennation_angle_at_optimal": ("pennation_angle",),
-})
+_ALIASES: Mapping[str, tuple[str, ...]] = MappingProxyType(
+    {
+        "pennation_angle_at_optimal": ("pennation_angle",),
+    }
+)
 
 # Elements naming a path point's frame: 4.x socket, 4.0-beta connectee names, 3.x body.
-_FRAME_TAGS = ("socket_parent_frame", "socket_parent_frame_connectee_name",
-               "connector_parent_frame_connectee_name", "parent_frame", "body")
+_FRAME_TAGS = (
+    "socket_parent_frame",
+    "socket_parent_frame_connectee_name",
+    "connector_parent_frame_connectee_name",
+    "parent_frame",
+    "body",
+)
 
 _SCOPED_TAG = re.compile(rb"(</?[A-Za-z_][\w.-]*)::([A-Za-z_])")
 
@@ -98,21 +107,23 @@ _SCOPED_TAG = re.compile(rb"(</?[A-Za-z_][\w.-]*)::([A-Za-z_])")
 #: (gluteus maximus 1-3, adductor magnus 1-3, medial hamstrings = semimembranosus +
 #: semitendinosus, anterior/posterior gluteus medius from gluteus medius 1-3); here every
 #: gait2392 muscle of a group is listed.
-MCGOWAN_GROUPS: Mapping[str, tuple[str, ...]] = MappingProxyType({
-    "IL": ("iliacus", "psoas"),
-    "GMAX": ("glut_max1", "glut_max2", "glut_max3", "add_mag1", "add_mag2", "add_mag3"),
-    "GMED": ("glut_med1", "glut_med2", "glut_med3"),
-    "VAS": ("vas_med", "vas_int", "vas_lat"),
-    "RF": ("rect_fem",),
-    "HAM": ("semimem", "semiten", "bifemlh"),
-    "BFsh": ("bifemsh",),
-    "GAS": ("med_gas", "lat_gas"),
-    "SOL": ("soleus", "tib_post"),
-    "TA": ("tib_ant", "per_tert"),
-    "PR": ("per_long", "per_brev"),
-    "FLXDG": ("flex_dig", "flex_hal"),
-    "EXTDG": ("ext_dig", "ext_hal"),
-})
+MCGOWAN_GROUPS: Mapping[str, tuple[str, ...]] = MappingProxyType(
+    {
+        "IL": ("iliacus", "psoas"),
+        "GMAX": ("glut_max1", "glut_max2", "glut_max3", "add_mag1", "add_mag2", "add_mag3"),
+        "GMED": ("glut_med1", "glut_med2", "glut_med3"),
+        "VAS": ("vas_med", "vas_int", "vas_lat"),
+        "RF": ("rect_fem",),
+        "HAM": ("semimem", "semiten", "bifemlh"),
+        "BFsh": ("bifemsh",),
+        "GAS": ("med_gas", "lat_gas"),
+        "SOL": ("soleus", "tib_post"),
+        "TA": ("tib_ant", "per_tert"),
+        "PR": ("per_long", "per_brev"),
+        "FLXDG": ("flex_dig", "flex_hal"),
+        "EXTDG": ("ext_dig", "ext_hal"),
+    }
+)
 
 
 class OsimError(ValueError):
@@ -155,8 +166,10 @@ class UnsupportedPoint:
     @property
     def message(self) -> str:
         """One-line human-readable warning."""
-        return (f"{self.muscle}: path point {self.index} {self.name!r} is a {self.kind} "
-                f"on {self.body or '?'} ({self.detail}); not supported, left out of the path")
+        return (
+            f"{self.muscle}: path point {self.index} {self.name!r} is a {self.kind} "
+            f"on {self.body or '?'} ({self.detail}); not supported, left out of the path"
+        )
 
 
 @dataclass(frozen=True)
@@ -206,8 +219,7 @@ class OsimMuscleTable:
     source: str = ""
     model_name: str = ""
     document_version: int | None = None
-    _index: Mapping[str, int] = field(default_factory=dict, init=False, repr=False,
-                                      compare=False)
+    _index: Mapping[str, int] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         index: dict[str, int] = {}
@@ -247,20 +259,22 @@ class OsimMuscleTable:
         """One dict per muscle, for :class:`csv.DictWriter` (units in the column names)."""
         rows: list[dict[str, str | float | int]] = []
         for m in self.muscles:
-            rows.append({
-                "name": m.name,
-                "type": m.type,
-                "max_isometric_force_N": m.max_isometric_force,
-                "optimal_fiber_length_m": m.optimal_fiber_length,
-                "tendon_slack_length_m": m.tendon_slack_length,
-                "pennation_angle_at_optimal_rad": m.pennation_angle_at_optimal,
-                "max_contraction_velocity_lopt_per_s": m.max_contraction_velocity,
-                "applies_force": int(m.applies_force),
-                "n_path_points": len(m.path_points),
-                "bodies": ";".join(m.bodies),
-                "n_unsupported_points": len(m.unsupported),
-                "unsupported_points": ";".join(f"{u.name}:{u.kind}" for u in m.unsupported),
-            })
+            rows.append(
+                {
+                    "name": m.name,
+                    "type": m.type,
+                    "max_isometric_force_N": m.max_isometric_force,
+                    "optimal_fiber_length_m": m.optimal_fiber_length,
+                    "tendon_slack_length_m": m.tendon_slack_length,
+                    "pennation_angle_at_optimal_rad": m.pennation_angle_at_optimal,
+                    "max_contraction_velocity_lopt_per_s": m.max_contraction_velocity,
+                    "applies_force": int(m.applies_force),
+                    "n_path_points": len(m.path_points),
+                    "bodies": ";".join(m.bodies),
+                    "n_unsupported_points": len(m.unsupported),
+                    "unsupported_points": ";".join(f"{u.name}:{u.kind}" for u in m.unsupported),
+                }
+            )
         return rows
 
     def path_rows(self) -> list[dict[str, str | float | int]]:
@@ -268,9 +282,18 @@ class OsimMuscleTable:
         rows: list[dict[str, str | float | int]] = []
         for m in self.muscles:
             for p in m.path_points:
-                rows.append({"muscle": m.name, "index": p.index, "point": p.name,
-                             "body": p.body, "frame": p.frame, "x_m": p.location[0],
-                             "y_m": p.location[1], "z_m": p.location[2]})
+                rows.append(
+                    {
+                        "muscle": m.name,
+                        "index": p.index,
+                        "point": p.name,
+                        "body": p.body,
+                        "frame": p.frame,
+                        "x_m": p.location[0],
+                        "y_m": p.location[1],
+                        "z_m": p.location[2],
+                    }
+                )
         return rows
 
 
@@ -292,8 +315,7 @@ def read_osim_muscles(path: str | Path, *, strict: bool = False) -> OsimMuscleTa
     root = _parse_xml(path)
     model = root if root.tag == "Model" else root.find("Model")
     if model is None:
-        raise OsimError(f"{path}: not an OpenSim model (no <Model> element under "
-                        f"<{root.tag}>)")
+        raise OsimError(f"{path}: not an OpenSim model (no <Model> element under <{root.tag}>)")
     version = _document_version(root)
     forceset = model.find("ForceSet")
     if forceset is None:
@@ -310,8 +332,13 @@ def read_osim_muscles(path: str | Path, *, strict: bool = False) -> OsimMuscleTa
         default_el = _default_object(defaults, el.tag)
         muscles.append(_read_muscle(el, default_el, fs_source, strict))
     unsupported = tuple(u for m in muscles for u in m.unsupported)
-    return OsimMuscleTable(muscles=tuple(muscles), unsupported=unsupported, source=str(path),
-                           model_name=model.get("name", ""), document_version=version)
+    return OsimMuscleTable(
+        muscles=tuple(muscles),
+        unsupported=unsupported,
+        source=str(path),
+        model_name=model.get("name", ""),
+        document_version=version,
+    )
 
 
 def _parse_xml(path: Path) -> ET.Element:
@@ -329,8 +356,9 @@ def _parse_xml(path: Path) -> ET.Element:
         return ET.fromstring(raw)
     except ET.ParseError as exc:
         line, col = exc.position
-        raise OsimError(f"{path}: not a valid XML file (line {line}, column {col}: "
-                        f"{exc})") from None
+        raise OsimError(
+            f"{path}: not a valid XML file (line {line}, column {col}: {exc})"
+        ) from None
 
 
 def _document_version(root: ET.Element) -> int | None:
@@ -385,8 +413,9 @@ def _floats(text: str, where: str, n: int | None = None) -> tuple[float, ...]:
     return vals
 
 
-def _read_property(el: ET.Element, default_el: ET.Element | None, prop: str,
-                   where: str) -> tuple[float, bool]:
+def _read_property(
+    el: ET.Element, default_el: ET.Element | None, prop: str, where: str
+) -> tuple[float, bool]:
     """Value of ``prop`` and whether it was defaulted."""
     for source in (el, default_el):
         if source is None:
@@ -460,8 +489,9 @@ def _describe_unsupported(point: ET.Element) -> str:
     return "; ".join(bits) if bits else "no coordinate found"
 
 
-def _read_muscle(el: ET.Element, default_el: ET.Element | None, source: Path,
-                 strict: bool) -> OsimMuscle:
+def _read_muscle(
+    el: ET.Element, default_el: ET.Element | None, source: Path, strict: bool
+) -> OsimMuscle:
     name = el.get("name", "")
     where = f"{source}: muscle {name!r} ({el.tag})"
     if not name:
@@ -491,11 +521,17 @@ def _read_muscle(el: ET.Element, default_el: ET.Element | None, source: Path,
                 if not frame:
                     raise OsimError(f"{pwhere}: no <socket_parent_frame> or <body>")
                 loc = _floats(loc_text, f"{pwhere}, <location>", 3)
-                points.append(OsimPathPoint(pname, body, frame, (loc[0], loc[1], loc[2]),
-                                            index))
+                points.append(OsimPathPoint(pname, body, frame, (loc[0], loc[1], loc[2]), index))
                 continue
-            u = UnsupportedPoint(muscle=name, name=pname, kind=pt.tag, index=index, body=body,
-                                 frame=frame, detail=_describe_unsupported(pt))
+            u = UnsupportedPoint(
+                muscle=name,
+                name=pname,
+                kind=pt.tag,
+                index=index,
+                body=body,
+                frame=frame,
+                detail=_describe_unsupported(pt),
+            )
             if strict:
                 raise OsimError(f"{source}: {u.message} (strict=True)")
             unsupported.append(u)

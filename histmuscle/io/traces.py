@@ -9,8 +9,16 @@ from pathlib import Path
 
 import numpy as np
 
-MANIFEST_COLUMNS = ("trial", "file", "time_col", "length_col", "force_col", "stim_on_s",
-                    "stim_off_s", "role")
+MANIFEST_COLUMNS = (
+    "trial",
+    "file",
+    "time_col",
+    "length_col",
+    "force_col",
+    "stim_on_s",
+    "stim_off_s",
+    "role",
+)
 ROLES = ("reference", "test", "passive")
 
 
@@ -62,8 +70,18 @@ def read_manifest(path: str | Path) -> list[Trial]:
             raise ValueError(f"{where}: stim_on_s/stim_off_s must be numbers") from None
         if not (math.isfinite(on) and math.isfinite(off)) or off <= on:
             raise ValueError(f"{where}: need finite stim_on_s < stim_off_s, got {on}, {off}")
-        trials.append(Trial(r["trial"], r["file"], r["time_col"], r["length_col"],
-                            r["force_col"], on, off, r["role"]))
+        trials.append(
+            Trial(
+                r["trial"],
+                r["file"],
+                r["time_col"],
+                r["length_col"],
+                r["force_col"],
+                on,
+                off,
+                r["role"],
+            )
+        )
     names = [t.trial for t in trials]
     if len(set(names)) != len(names):
         raise ValueError(f"manifest {path}: trial names must be unique")
@@ -86,8 +104,9 @@ def read_trace(trial: Trial, traces_dir: str | Path, length_unit_m: float = 1e-3
     cols = {}
     for key in (trial.time_col, trial.length_col, trial.force_col):
         if key not in header:
-            raise ValueError(f"{path.name}: no column {key!r} for trial {trial.trial!r}; "
-                             f"columns are {header}")
+            raise ValueError(
+                f"{path.name}: no column {key!r} for trial {trial.trial!r}; columns are {header}"
+            )
         j = header.index(key)
         cols[key] = np.array([_number(r[j]) if j < len(r) else np.nan for r in rows])
     t = cols[trial.time_col]

@@ -62,7 +62,8 @@ class Body:
     def __post_init__(self) -> None:
         if len(self.coordinate_names) != self.model.nv:
             raise ValueError(
-                f"{len(self.coordinate_names)} coordinate names for nv = {self.model.nv}")
+                f"{len(self.coordinate_names)} coordinate names for nv = {self.model.nv}"
+            )
 
     @property
     def nq(self) -> int:

@@ -482,8 +482,10 @@ class ContactModel:
         points: Sequence[tuple[str, Sequence[float]]] | ContactPointTable,
         params: ContactParams | None = None,
     ) -> None:
-        table = points if isinstance(points, ContactPointTable) else (
-            ContactPointTable.from_points(points)
+        table = (
+            points
+            if isinstance(points, ContactPointTable)
+            else (ContactPointTable.from_points(points))
         )
         self.table = table
         self.params = params if params is not None else ContactParams.default()
@@ -521,8 +523,11 @@ class ContactModel:
         gx, gw = np.polynomial.legendre.leggauss(24)
         self._gl = (0.5 * (gx + 1.0), 0.5 * gw)
         self._energy_ramp = (
-            p.stiffness * w * float(np.sum(self._gl[1] * smooth_ramp(w * self._gl[0], w)
-                                           ** p.stiffness_exponent)) if w > 0 else 0.0
+            p.stiffness
+            * w
+            * float(np.sum(self._gl[1] * smooth_ramp(w * self._gl[0], w) ** p.stiffness_exponent))
+            if w > 0
+            else 0.0
         )
 
     def __repr__(self) -> str:
@@ -745,13 +750,13 @@ def ground_reaction(
     return GroundReaction(total, float(mz), cop)
 
 
-def pressure_moment_and_centre(total_of: Any, f: Any, pos: Any, total: Any, ground_y_m: float
-                               ) -> tuple[Any, tuple[Any, Any]]:
+def pressure_moment_and_centre(
+    total_of: Any, f: Any, pos: Any, total: Any, ground_y_m: float
+) -> tuple[Any, tuple[Any, Any]]:
     """The moment about world z through the origin of element forces ``f`` at ``pos`` (rows
     x, y, z; ``total``: their sums, ``total_of`` sums a row) and the centre of pressure on
     the ground plane y = ``ground_y_m``: ``x_cop = (M_z + y_g F_x) / F_y``, ``z_cop =
     (y_g F_z - M_x) / F_y`` (undefined where F_y <= 0). numpy (np.sum) or CasADi (ca.sum1)."""
     mz = total_of(pos[0] * f[1] - pos[1] * f[0])
     mx = total_of(pos[1] * f[2] - pos[2] * f[1])
-    return mz, ((mz + ground_y_m * total[0]) / total[1],
-                (ground_y_m * total[2] - mx) / total[1])
+    return mz, ((mz + ground_y_m * total[0]) / total[1], (ground_y_m * total[2] - mx) / total[1])

@@ -52,7 +52,19 @@ __all__ = [
 ]
 
 GROUPS: tuple[str, ...] = (
-    "IL", "GMAX", "GMED", "VAS", "RF", "HAM", "BFsh", "GAS", "SOL", "TA", "PR", "FLXDG", "EXTDG",
+    "IL",
+    "GMAX",
+    "GMED",
+    "VAS",
+    "RF",
+    "HAM",
+    "BFsh",
+    "GAS",
+    "SOL",
+    "TA",
+    "PR",
+    "FLXDG",
+    "EXTDG",
 )
 SIDES: tuple[str, ...] = ("r", "l")
 MAX_BURSTS = 4
@@ -73,8 +85,9 @@ def burst_phase(m: MathNamespace, t: Any, onset_s: Any, omega_rad_per_s: Any) ->
     return m.clip((t - onset_s) * omega_rad_per_s, 0.0, _TWO_PI)
 
 
-def hann_bursts(m: MathNamespace, t: Any, onset_s: Any, omega_rad_per_s: Any,
-                half_magnitude: Any) -> Any:
+def hann_bursts(
+    m: MathNamespace, t: Any, onset_s: Any, omega_rad_per_s: Any, half_magnitude: Any
+) -> Any:
     """Each burst at time ``t`` (s), elementwise: ``M/2 (1 - cos(phase))`` (phase:
     :func:`burst_phase`; ``half_magnitude`` = M/2). :meth:`ExcitationPattern.evaluate` sums
     the same bursts of a group as ``sum(M/2) - sum(M/2 cos(phase))``, one matrix product for
@@ -146,19 +159,24 @@ class ExcitationPattern:
         for gi, g in enumerate(groups):
             for k in range(MAX_BURSTS):
                 _check_burst(g, k, *p[gi, k])
-            if np.any(p[gi, nb[gi]:] != 0.0):
+            if np.any(p[gi, nb[gi] :] != 0.0):
                 raise ValueError(f"{g}: burst slots beyond n_bursts={nb[gi]} must be zero")
         umin = self.min_excitation
-        if isinstance(umin, bool) or not isinstance(umin, (int, float, np.floating)) or not (
-            math.isfinite(float(umin)) and 0.0 <= float(umin) < 1.0
+        if (
+            isinstance(umin, bool)
+            or not isinstance(umin, (int, float, np.floating))
+            or not (math.isfinite(float(umin)) and 0.0 <= float(umin) < 1.0)
         ):
             raise ValueError(f"min_excitation must be a number in [0, 1), got {umin!r}")
         umax = self.max_excitation
-        if isinstance(umax, bool) or not isinstance(umax, (int, float, np.floating)) or not (
-            math.isfinite(float(umax)) and float(umin) < float(umax) <= 1.0
+        if (
+            isinstance(umax, bool)
+            or not isinstance(umax, (int, float, np.floating))
+            or not (math.isfinite(float(umax)) and float(umin) < float(umax) <= 1.0)
         ):
-            raise ValueError(f"max_excitation must be a number in (min_excitation={umin}, 1], "
-                             f"got {umax!r}")
+            raise ValueError(
+                f"max_excitation must be a number in (min_excitation={umin}, 1], got {umax!r}"
+            )
         p.setflags(write=False)
         object.__setattr__(self, "groups", groups)
         object.__setattr__(self, "params", p)
@@ -171,8 +189,9 @@ class ExcitationPattern:
         # bursts shorter than 1 ns contribute nothing (and would overflow 2 pi / duration)
         real = dur > 1e-9
         object.__setattr__(self, "slot_onset_s", flat[:, 0].copy())
-        object.__setattr__(self, "slot_omega_rad_per_s",
-                           np.where(real, _TWO_PI / np.where(real, dur, 1.0), 0.0))
+        object.__setattr__(
+            self, "slot_omega_rad_per_s", np.where(real, _TWO_PI / np.where(real, dur, 1.0), 0.0)
+        )
         half = 0.5 * flat[:, 2]
         object.__setattr__(self, "slot_half_magnitude", half)
         sel = np.zeros((len(groups), flat.shape[0]))  # (n_groups, n_slots) block of M/2
@@ -181,9 +200,7 @@ class ExcitationPattern:
             sel[gi, block] = half[block]
         object.__setattr__(self, "_half_sum", sel.sum(axis=1))
         object.__setattr__(self, "_sel_T", np.ascontiguousarray(sel.T))
-        object.__setattr__(
-            self, "_group_index", {g: i for i, g in enumerate(groups)}
-        )
+        object.__setattr__(self, "_group_index", {g: i for i, g in enumerate(groups)})
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, ExcitationPattern):
@@ -241,9 +258,7 @@ class ExcitationPattern:
             if not isinstance(bursts, (list, tuple)):
                 raise ValueError(f"{g}: expected a list of bursts, got {type(bursts).__name__}")
             if len(bursts) > MAX_BURSTS:
-                raise ValueError(
-                    f"{g}: {len(bursts)} bursts given, at most {MAX_BURSTS} allowed"
-                )
+                raise ValueError(f"{g}: {len(bursts)} bursts given, at most {MAX_BURSTS} allowed")
             for k, b in enumerate(bursts):
                 label = f"{g} burst {k + 1}"
                 if not isinstance(b, Mapping):
@@ -262,8 +277,13 @@ class ExcitationPattern:
             min_excitation = spec.get("_min_excitation", 0.0)  # type: ignore[assignment]
         if max_excitation is None:
             max_excitation = spec.get("_max_excitation", 1.0)  # type: ignore[assignment]
-        return cls(groups, params, tuple(nb), min_excitation,  # type: ignore[arg-type]
-                   max_excitation)  # type: ignore[arg-type]
+        return cls(
+            groups,
+            params,
+            tuple(nb),
+            min_excitation,  # type: ignore[arg-type]
+            max_excitation,
+        )  # type: ignore[arg-type]
 
     @classmethod
     def from_json(
@@ -275,8 +295,9 @@ class ExcitationPattern:
         max_excitation: float | None = None,
     ) -> ExcitationPattern:
         """Read a JSON file (see :meth:`from_dict`)."""
-        return cls.from_dict(read_json(path, "excitation file"), groups, require_all,
-                             min_excitation, max_excitation)
+        return cls.from_dict(
+            read_json(path, "excitation file"), groups, require_all, min_excitation, max_excitation
+        )
 
     @classmethod
     def from_vector(
@@ -304,8 +325,7 @@ class ExcitationPattern:
                 except ValueError as exc:
                     i0 = (gi * MAX_BURSTS + k) * 3
                     raise ValueError(f"{exc} (vector entries {i0}..{i0 + 2})") from None
-        return cls(groups, params, (MAX_BURSTS,) * len(groups), min_excitation,
-                   max_excitation)
+        return cls(groups, params, (MAX_BURSTS,) * len(groups), min_excitation, max_excitation)
 
     @classmethod
     def zeros(cls, groups: Sequence[str] = GROUPS) -> ExcitationPattern:
@@ -375,8 +395,12 @@ class ExcitationPattern:
             if tt.ndim != 1:
                 raise ValueError(f"t must be a scalar or a 1-D array, got shape {tt.shape}")
             tt = tt[:, None]
-        phase = burst_phase(NUMPY, tt, self.slot_onset_s,  # type: ignore[attr-defined]
-                            self.slot_omega_rad_per_s)  # type: ignore[attr-defined]
+        phase = burst_phase(
+            NUMPY,
+            tt,
+            self.slot_onset_s,  # type: ignore[attr-defined]
+            self.slot_omega_rad_per_s,
+        )  # type: ignore[attr-defined]
         u = self._half_sum - NUMPY.cos(phase) @ self._sel_T  # type: ignore[attr-defined]
         _maximum(u, self.min_excitation, out=u)
         _minimum(u, self.max_excitation, out=u)

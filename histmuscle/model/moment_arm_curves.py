@@ -79,8 +79,9 @@ class RmsRow:
 # ------------------------------------------------------------------------------------------
 
 
-def _sweep_range(body: Body, coordinate: str,
-                 ranges: Mapping[str, tuple[float, float]] | None) -> tuple[float, float]:
+def _sweep_range(
+    body: Body, coordinate: str, ranges: Mapping[str, tuple[float, float]] | None
+) -> tuple[float, float]:
     """(lo, hi) in rad: ``ranges[coordinate]`` or ``ranges[joint]`` if given, else the URDF
     limits."""
     joint = coordinate.rsplit("_", 1)[0]
@@ -147,16 +148,20 @@ def moment_arm_curves(
             if not crossing:
                 continue
             for i in crossing:
-                rows.extend(MomentArmRow(g, table.names[i], coord, float(a), float(v))
-                            for a, v in zip(angles, r[:, i]))
+                rows.extend(
+                    MomentArmRow(g, table.names[i], coord, float(a), float(v))
+                    for a, v in zip(angles, r[:, i])
+                )
             mean = r[:, crossing].mean(axis=1)
-            rows.extend(MomentArmRow(g, MEAN, coord, float(a), float(v))
-                        for a, v in zip(angles, mean))
+            rows.extend(
+                MomentArmRow(g, MEAN, coord, float(a), float(v)) for a, v in zip(angles, mean)
+            )
     return rows
 
 
-def curves_by_key(rows: Iterable[MomentArmRow]
-                  ) -> dict[tuple[str, str, str, str], tuple[np.ndarray, np.ndarray]]:
+def curves_by_key(
+    rows: Iterable[MomentArmRow],
+) -> dict[tuple[str, str, str, str], tuple[np.ndarray, np.ndarray]]:
     """(source, group, mtu, coordinate) -> (angles, moment arms), sorted by angle."""
     acc: dict[tuple[str, str, str, str], list[tuple[float, float]]] = defaultdict(list)
     for r in rows:
@@ -187,6 +192,9 @@ def rms_differences(rows: Iterable[MomentArmRow]) -> list[RmsRow]:
         diff = r_h[ok] - r_o[idx[ok]]
         rms = float(np.sqrt(np.mean(diff**2)))
         peak = float(np.max(np.abs(r_o[idx[ok]])))
-        out.append(RmsRow(g, mtu, coord, int(ok.sum()), rms, peak,
-                          rms / peak if peak > 0 else float("nan")))
+        out.append(
+            RmsRow(
+                g, mtu, coord, int(ok.sum()), rms, peak, rms / peak if peak > 0 else float("nan")
+            )
+        )
     return out

@@ -250,8 +250,16 @@ def load_muscle_table(
     paths_path, moving_path = Path(paths_path), Path(moving_path)
 
     rows = _read_csv(path)
-    need = {"name", "group", "side", "fmax_N", "l_opt_m", "tendon_slack_m", "pennation_rad",
-            "vmax_lopt_per_s"}
+    need = {
+        "name",
+        "group",
+        "side",
+        "fmax_N",
+        "l_opt_m",
+        "tendon_slack_m",
+        "pennation_rad",
+        "vmax_lopt_per_s",
+    }
     missing = need - set(rows[0])
     if missing:
         raise ValueError(f"{path}: missing columns {sorted(missing)}")
@@ -285,9 +293,19 @@ def load_muscle_table(
         ky.sort()
         if [k for k, _ in kx] != [k for k, _ in ky]:
             raise ValueError(f"{moving_path}: x and y knots of {m} #{order} differ")
-        pts[m].append((order, PathPoint(
-            r["segment"], pos, coord, tuple(k for k, _ in kx),
-            tuple(v for _, v in kx), tuple(v for _, v in ky))))
+        pts[m].append(
+            (
+                order,
+                PathPoint(
+                    r["segment"],
+                    pos,
+                    coord,
+                    tuple(k for k, _ in kx),
+                    tuple(v for _, v in kx),
+                    tuple(v for _, v in ky),
+                ),
+            )
+        )
     paths = tuple(tuple(p for _, p in sorted(pts[n], key=lambda t: t[0])) for n in names)
     return MuscleTable(
         names=names,
@@ -365,7 +383,8 @@ class MusclePaths:
             if jid is None or model.joints[jid].nq != 1:
                 raise ValueError(
                     f"moving point on {p.segment!r}: coordinate {p.coordinate!r} is not a "
-                    "1-DOF joint of the model")
+                    "1-DOF joint of the model"
+                )
             self._mov_q[i] = model.joints[jid].idx_q
             self._mov_v[i] = model.joints[jid].idx_v
             n = len(p.knots_rad)
@@ -375,7 +394,8 @@ class MusclePaths:
                 s = fmm_spline(p.knots_rad, vals)
                 self._coef[i, ax, :, :n] = np.array([s.a, s.b, s.c, s.d])
         self._mov_identity = bool(
-            np.allclose(self._mov_rot, np.eye(3)) and np.allclose(self._mov_trans, 0.0))
+            np.allclose(self._mov_rot, np.eye(3)) and np.allclose(self._mov_trans, 0.0)
+        )
         self._mov_z = np.array([p.position_m[2] for _, p, _ in moving], dtype=float)
         self._nv = model.nv
         self._nq = model.nq
@@ -388,14 +408,15 @@ class MusclePaths:
         A = np.zeros((n_pt, 4 * nj))
         for k in range(n_pt):
             c = 4 * self._pt_slot[k]
-            A[k, c:c + 3] = self._local[k]
+            A[k, c : c + 3] = self._local[k]
             A[k, c + 3] = 1.0
         self._A = A
         self._mov_cols = (4 * self._pt_slot[self._mov_idx])[:, None] + np.arange(3)[None, :]
         # Coefficients flattened to (point, interval, axis*4 + power) for one fancy index.
         nm, nk = self._kn.shape
         self._coef_rows = np.ascontiguousarray(
-            self._coef.transpose(0, 3, 2, 1).reshape(nm * nk, 4, 2))  # (point*interval, pow, ax)
+            self._coef.transpose(0, 3, 2, 1).reshape(nm * nk, 4, 2)
+        )  # (point*interval, pow, ax)
         self._kn_flat = self._kn.ravel().copy()
         self._mov_base = np.arange(nm) * nk
         self._kn_inner = np.ascontiguousarray(self._kn[:, 1:])
@@ -408,7 +429,7 @@ class MusclePaths:
             a = j
             while a > 0:
                 jm = model.joints[a]
-                S[jm.idx_v:jm.idx_v + jm.nv, slot] = 1.0
+                S[jm.idx_v : jm.idx_v + jm.nv, slot] = 1.0
                 a = parents[a]
         self._support = S
         n_seg = self._seg_a.size
@@ -434,8 +455,9 @@ class MusclePaths:
         rows = np.arange(th.size)
         h = th - self._kn[rows, i]
         c = self._coef[rows, :, :, i]  # (nm, 2, 4)
-        val = c[:, :, 0] + h[:, None] * (c[:, :, 1] + h[:, None] * (c[:, :, 2]
-                                                                     + h[:, None] * c[:, :, 3]))
+        val = c[:, :, 0] + h[:, None] * (
+            c[:, :, 1] + h[:, None] * (c[:, :, 2] + h[:, None] * c[:, :, 3])
+        )
         der = c[:, :, 1] + h[:, None] * (2.0 * c[:, :, 2] + 3.0 * h[:, None] * c[:, :, 3])
         p = np.column_stack([val, self._mov_z])
         dp = np.column_stack([der, np.zeros(th.size)])
@@ -484,8 +506,10 @@ def _segments(paths: MusclePaths, pts: np.ndarray) -> tuple[np.ndarray, np.ndarr
     ln = np.sqrt(np.einsum("ki,ki->k", d, d))
     if np.any(ln < 1e-12):
         k = int(np.argmin(ln))
-        raise ValueError(f"two consecutive path points of {paths.names[paths._seg_muscle[k]]!r}"
-                         " coincide; the length is not differentiable there")
+        raise ValueError(
+            f"two consecutive path points of {paths.names[paths._seg_muscle[k]]!r}"
+            " coincide; the length is not differentiable there"
+        )
     return ln, d / ln[:, None]
 
 

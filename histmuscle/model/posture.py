@@ -78,16 +78,44 @@ class JointPassive:
     well-conditioned light foot segments.
     """
 
-    lower_rad: dict[str, float] = field(default_factory=lambda: {
-        "hip": -0.35, "knee": -2.09, "ankle": -0.87, "midfoot": -0.35, "toe": -0.52})
-    upper_rad: dict[str, float] = field(default_factory=lambda: {
-        "hip": 2.09, "knee": 0.0, "ankle": 0.52, "midfoot": 0.35, "toe": 1.05})
+    lower_rad: dict[str, float] = field(
+        default_factory=lambda: {
+            "hip": -0.35,
+            "knee": -2.09,
+            "ankle": -0.87,
+            "midfoot": -0.35,
+            "toe": -0.52,
+        }
+    )
+    upper_rad: dict[str, float] = field(
+        default_factory=lambda: {
+            "hip": 2.09,
+            "knee": 0.0,
+            "ankle": 0.52,
+            "midfoot": 0.35,
+            "toe": 1.05,
+        }
+    )
     limit_torque_Nm: float = 1.0
     limit_sharpness_per_rad: float = 30.0
-    spring_Nm_per_rad: dict[str, float] = field(default_factory=lambda: {
-        "hip": 0.0, "knee": 0.0, "ankle": 0.0, "midfoot": 200.0, "toe": 30.0})
-    damping_Nms_per_rad: dict[str, float] = field(default_factory=lambda: {
-        "hip": 0.1, "knee": 0.1, "ankle": 0.1, "midfoot": 0.05, "toe": 0.05})
+    spring_Nm_per_rad: dict[str, float] = field(
+        default_factory=lambda: {
+            "hip": 0.0,
+            "knee": 0.0,
+            "ankle": 0.0,
+            "midfoot": 200.0,
+            "toe": 30.0,
+        }
+    )
+    damping_Nms_per_rad: dict[str, float] = field(
+        default_factory=lambda: {
+            "hip": 0.1,
+            "knee": 0.1,
+            "ankle": 0.1,
+            "midfoot": 0.05,
+            "toe": 0.05,
+        }
+    )
 
     def arrays(self, body: Body) -> tuple[np.ndarray, ...]:
         """(index, lower, upper, k_spring, damping) arrays over the body's leg joints."""
@@ -100,22 +128,30 @@ class JointPassive:
                 hi.append(self.upper_rad[base])
                 ks.append(self.spring_Nm_per_rad[base])
                 c.append(self.damping_Nms_per_rad[base])
-        return tuple(np.array(a, dtype=float if k else np.intp)
-                     for k, a in enumerate((idx, lo, hi, ks, c)))
+        return tuple(
+            np.array(a, dtype=float if k else np.intp) for k, a in enumerate((idx, lo, hi, ks, c))
+        )
 
-
-    def joint_torques(self, m: MathNamespace, arrays: tuple[np.ndarray, ...], q_joint: Any,
-                      v_joint: Any) -> Any:
+    def joint_torques(
+        self, m: MathNamespace, arrays: tuple[np.ndarray, ...], q_joint: Any, v_joint: Any
+    ) -> Any:
         """The formula above on the leg joints ``arrays[0]`` (from :meth:`arrays`), for the
         joint angles ``q_joint`` and rates ``v_joint`` at those indices (numpy or CasADi)."""
         _, lo, hi, ks, c = arrays
         s = self.limit_sharpness_per_rad
-        lim = self.limit_torque_Nm * (m.exp(-s * (q_joint - m.const(lo)))
-                                      - m.exp(s * (q_joint - m.const(hi))))
+        lim = self.limit_torque_Nm * (
+            m.exp(-s * (q_joint - m.const(lo))) - m.exp(s * (q_joint - m.const(hi)))
+        )
         return lim - m.const(ks) * q_joint - m.const(c) * v_joint
 
-    def torques(self, body: Body, q: Any, v: Any, m: MathNamespace = NUMPY,
-                arrays: tuple[np.ndarray, ...] | None = None) -> Any:
+    def torques(
+        self,
+        body: Body,
+        q: Any,
+        v: Any,
+        m: MathNamespace = NUMPY,
+        arrays: tuple[np.ndarray, ...] | None = None,
+    ) -> Any:
         """Passive generalised torques (nv,), N m, at ``(q, v)`` (zero on the base); numpy
         arrays, or CasADi SX symbols with ``m = casadi_namespace()``. ``arrays``:
         :meth:`arrays` of ``body``, computed once by callers on a hot path."""
@@ -153,19 +189,30 @@ class StandingPosture:
 
 
 class _Statics:
-    def __init__(self, hip: float, knee: float, com_forward: float, body: Body,
-                 passive: JointPassive, contact_params: ContactParams | None) -> None:
+    def __init__(
+        self,
+        hip: float,
+        knee: float,
+        com_forward: float,
+        body: Body,
+        passive: JointPassive,
+        contact_params: ContactParams | None,
+    ) -> None:
         self.body, self.model = body, body.model
         self.data = body.new_data()
         self.table = load_muscle_table()
         t = self.table
         self.paths = MusclePaths(body, t)
-        self.params = MuscleParams(t.names, t.fmax_N, t.l_opt_m, t.tendon_slack_m,
-                                   t.pennation_rad, t.vmax_lopt_per_s)
+        self.params = MuscleParams(
+            t.names, t.fmax_N, t.l_opt_m, t.tendon_slack_m, t.pennation_rad, t.vmax_lopt_per_s
+        )
         self.cm = ContactModel(
-            self.model, ContactPointTable.from_csv(data_file("jumper_contact_points.csv")),
-            contact_params if contact_params is not None else ContactParams.from_json(
-                data_file("contact_default.json")))
+            self.model,
+            ContactPointTable.from_csv(data_file("jumper_contact_points.csv")),
+            contact_params
+            if contact_params is not None
+            else ContactParams.from_json(data_file("contact_default.json")),
+        )
         self.passive = passive
         self._pj = passive.arrays(body)
         self.hip, self.knee = hip, knee
@@ -175,7 +222,8 @@ class _Statics:
         self.gcount = np.bincount(self.gidx, minlength=len(GROUPS)).astype(float)
         ci = body.coordinate_index
         self.eq = [ci("trunk_ty"), ci("trunk_rz")] + [
-            ci(f"{j}_r") for j in ("hip", "knee", "ankle", "midfoot", "toe")]
+            ci(f"{j}_r") for j in ("hip", "knee", "ankle", "midfoot", "toe")
+        ]
 
     def q_of(self, z: np.ndarray) -> np.ndarray:
         ci = self.body.coordinate_index
@@ -230,8 +278,9 @@ class _Statics:
         return self.residual_at(q, F)
 
 
-def _residual_jacobian(st: _Statics, z: np.ndarray, h: float = 1e-7,
-                       central: bool = True) -> np.ndarray:
+def _residual_jacobian(
+    st: _Statics, z: np.ndarray, h: float = 1e-7, central: bool = True
+) -> np.ndarray:
     """d residual / dz by finite differences (central, or forward: half the cost, enough for
     SLSQP's search; the Newton polish uses central differences). Over the posture unknowns,
     of the whole residual; over the activations, through the muscle torques R^T F alone, all
@@ -249,9 +298,10 @@ def _residual_jacobian(st: _Statics, z: np.ndarray, h: float = 1e-7,
     qs.append(st.q_of(z))  # last: the point itself
     L = np.array([mtu_lengths(st.paths, st.data, q) for q in qs])
     # rows: every posture at a; then the point at a + s h for each sign
-    F, _ = st.tendon_forces(np.vstack([L, np.repeat(L[-1:], len(signs), axis=0)]),
-                            np.vstack([np.broadcast_to(a, L.shape)]
-                                      + [a + sign * h for sign in signs]))
+    F, _ = st.tendon_forces(
+        np.vstack([L, np.repeat(L[-1:], len(signs), axis=0)]),
+        np.vstack([np.broadcast_to(a, L.shape)] + [a + sign * h for sign in signs]),
+    )
     n = len(qs)
     if central:
         r = [st.residual_at(q, f) for q, f in zip(qs[:-1], F, strict=False)]
@@ -269,8 +319,9 @@ def _residual_jacobian(st: _Statics, z: np.ndarray, h: float = 1e-7,
 
 
 @lru_cache(maxsize=8)
-def _solve(hip: float, knee: float, com_forward: float,
-           passive: JointPassive | None) -> StandingPosture:
+def _solve(
+    hip: float, knee: float, com_forward: float, passive: JointPassive | None
+) -> StandingPosture:
     body = load_body()
     passive = passive if passive is not None else JointPassive()
     st = _Statics(hip, knee, com_forward, body, passive, None)
@@ -279,8 +330,9 @@ def _solve(hip: float, knee: float, com_forward: float,
     z0 = np.concatenate([np.zeros(_NP), np.full(ng, 0.05)])
     from scipy.optimize import brentq
 
-    z0[1] = brentq(lambda rz: st.com_offset(st.q_of(np.r_[0.0, rz, z0[2:]])) - com_forward,
-                   -0.6, 0.6)
+    z0[1] = brentq(
+        lambda rz: st.com_offset(st.q_of(np.r_[0.0, rz, z0[2:]])) - com_forward, -0.6, 0.6
+    )
     q = st.q_of(z0)
     pos, _ = contact_points_state(st.cm, st.model, st.data, q, np.zeros(body.nv))
     z0[0] = -pos[:, 1].min() - 0.003
@@ -289,12 +341,20 @@ def _solve(hip: float, knee: float, com_forward: float,
     w = st.gcount
 
     res = minimize(
-        lambda z: float(np.sum(w * z[_NP:] ** 2)), z0,
+        lambda z: float(np.sum(w * z[_NP:] ** 2)),
+        z0,
         jac=lambda z: np.r_[np.zeros(_NP), 2 * w * z[_NP:]],
-        constraints=[{"type": "eq", "fun": st.residual,
-                      "jac": lambda z: _residual_jacobian(st, z, central=False)}],
-        bounds=list(zip(lb, ub, strict=True)), method="SLSQP",
-        options={"maxiter": 300, "ftol": 1e-12})
+        constraints=[
+            {
+                "type": "eq",
+                "fun": st.residual,
+                "jac": lambda z: _residual_jacobian(st, z, central=False),
+            }
+        ],
+        bounds=list(zip(lb, ub, strict=True)),
+        method="SLSQP",
+        options={"maxiter": 300, "ftol": 1e-12},
+    )
     z = np.clip(res.x, lb, ub)
     # polish: minimum-norm Newton on the variables off their bounds
     free = np.r_[np.ones(_NP, bool), z[_NP:] > MIN_ACTIVATION + 1e-6]
@@ -312,11 +372,16 @@ def _solve(hip: float, knee: float, com_forward: float,
     com = pin.centerOfMass(st.model, st.data, q)
     cs = contact_dynamics(st.cm, st.model, st.data, q, np.zeros(body.nv))
     ga = {g: float(z[_NP + i]) for i, g in enumerate(GROUPS)}
-    return StandingPosture(q=q, activation=z[_NP:][st.gidx].copy(), group_activation=ga,
-                           fibre_length=lm, com_y_m=float(com[1]), residual=resid,
-                           vertical_grf_N=float(cs.forces[:, 1].sum()),
-                           info={"slsqp": res.message, "objective": float(res.fun),
-                                 "tendon_force_N": F})
+    return StandingPosture(
+        q=q,
+        activation=z[_NP:][st.gidx].copy(),
+        group_activation=ga,
+        fibre_length=lm,
+        com_y_m=float(com[1]),
+        residual=resid,
+        vertical_grf_N=float(cs.forces[:, 1].sum()),
+        info={"slsqp": res.message, "objective": float(res.fun), "tendon_force_N": F},
+    )
 
 
 def standing_posture(
@@ -333,5 +398,6 @@ def standing_posture(
     solved (module docstring). Cached per arguments. RuntimeError if no equilibrium within
     the activation bounds is found.
     """
-    return _solve(float(hip_flexion_rad), -float(knee_flexion_rad),
-                  float(com_forward_of_ankle_m), passive)
+    return _solve(
+        float(hip_flexion_rad), -float(knee_flexion_rad), float(com_forward_of_ankle_m), passive
+    )

@@ -54,8 +54,7 @@ def _truncated_powers(th: ca.SX, knots: np.ndarray) -> tuple[ca.SX, list[ca.SX]]
     return th - knots[0], [ca.fmax(th - k, 0.0) ** 3 for k in knots[1:-1]]
 
 
-def _spline_expr(powers: tuple[ca.SX, list[ca.SX]], knots: np.ndarray, coef: np.ndarray
-                 ) -> ca.SX:
+def _spline_expr(powers: tuple[ca.SX, list[ca.SX]], knots: np.ndarray, coef: np.ndarray) -> ca.SX:
     """The piecewise cubic of :class:`~histmuscle.model.paths.MusclePaths` (coef (4,
     n_intervals): a, b, c, d in powers of ``th - knot``; the first/last cubic extended outside
     the knots) in the truncated-power basis of :func:`_truncated_powers`: the first cubic plus
@@ -67,8 +66,13 @@ def _spline_expr(powers: tuple[ca.SX, list[ca.SX]], knots: np.ndarray, coef: np.
     h0, cubes = powers
     a, b, c, d = coef
     w = np.diff(knots)[:-1]  # each cubic continues the one before in value, slope, curvature
-    ahead = np.array([a[:-1] + w * (b[:-1] + w * (c[:-1] + w * d[:-1])),
-                      b[:-1] + w * (2.0 * c[:-1] + 3.0 * w * d[:-1]), c[:-1] + 3.0 * w * d[:-1]])
+    ahead = np.array(
+        [
+            a[:-1] + w * (b[:-1] + w * (c[:-1] + w * d[:-1])),
+            b[:-1] + w * (2.0 * c[:-1] + 3.0 * w * d[:-1]),
+            c[:-1] + 3.0 * w * d[:-1],
+        ]
+    )
     if not np.allclose(ahead, [a[1:], b[1:], c[1:]], rtol=1e-9, atol=1e-12):
         raise ValueError("moving-point spline is not twice continuously differentiable")
     out = a[0] + h0 * (b[0] + h0 * (c[0] + h0 * d[0]))
@@ -132,13 +136,20 @@ def _flatten(model: pin.Model) -> tuple[list[ElementaryJoint], dict[int, int]]:
             if kind not in _SUPPORTED:
                 raise ValueError(
                     f"joint {name!r}: type {kind} is not supported by the planar symbolic "
-                    f"model (supported: {', '.join(_SUPPORTED)}, and composites of them)")
+                    f"model (supported: {', '.join(_SUPPORTED)}, and composites of them)"
+                )
             angle = planar_angle(placement.rotation, f"placement of joint {name!r}")
             is_last = k == len(parts) - 1
-            elems.append(ElementaryJoint(
-                kind=kind.removeprefix("JointModel"), parent=parent, angle_rad=angle,
-                translation_m=np.array(placement.translation, dtype=float), iq=iq + k,
-                pin_joint=jid if is_last else 0))
+            elems.append(
+                ElementaryJoint(
+                    kind=kind.removeprefix("JointModel"),
+                    parent=parent,
+                    angle_rad=angle,
+                    translation_m=np.array(placement.translation, dtype=float),
+                    iq=iq + k,
+                    pin_joint=jid if is_last else 0,
+                )
+            )
             parent = len(elems) - 1
         last[jid] = parent
     return elems, last
@@ -221,8 +232,9 @@ class SymbolicBody:
             raise ValueError(f"gravity must lie in the x-y plane, got {model.gravity}")
         self.gravity = g
         self._masses = [float(model.inertias[j].mass) for j in range(model.njoints)]
-        self._levers = [np.array(model.inertias[j].lever, dtype=float)
-                        for j in range(model.njoints)]
+        self._levers = [
+            np.array(model.inertias[j].lever, dtype=float) for j in range(model.njoints)
+        ]
         # rotational inertia about the centre of mass, z component (in-plane dynamics)
         self._izz = [float(model.inertias[j].inertia[2, 2]) for j in range(model.njoints)]
         self.total_mass = float(sum(self._masses))
@@ -243,8 +255,7 @@ class SymbolicBody:
 
         self.rnea = ca.Function("rnea", [q, v, a], [tau], ["q", "v", "a"], ["tau"])
         self.mass_matrix = ca.Function("mass_matrix", [q], [mass], ["q"], ["M"])
-        self.nonlinear_effects = ca.Function(
-            "nonlinear_effects", [q, v], [h], ["q", "v"], ["h"])
+        self.nonlinear_effects = ca.Function("nonlinear_effects", [q, v], [h], ["q", "v"], ["h"])
         self.gravity_torques = ca.Function("gravity_torques", [q], [grav], ["q"], ["g"])
 
         # joint and frame placements
@@ -254,8 +265,12 @@ class SymbolicBody:
             jang.append(kin.theta[e])
             jpos.append(ca.horzcat(kin.pos[e][0], kin.pos[e][1], kin.z[e]))
         self.forward_kinematics = ca.Function(
-            "forward_kinematics", [q], [ca.vertcat(*jang), ca.vertcat(*jpos)],
-            ["q"], ["angles", "positions"])
+            "forward_kinematics",
+            [q],
+            [ca.vertcat(*jang), ca.vertcat(*jpos)],
+            ["q"],
+            ["angles", "positions"],
+        )
         self._kin = kin
         fang, fpos = [], []
         self._frame_angle: list[float | None] = []
@@ -269,8 +284,12 @@ class SymbolicBody:
             fang.append(theta + (phi if phi is not None else np.nan))
             fpos.append(p.T)
         self.frame_kinematics = ca.Function(
-            "frame_kinematics", [q], [ca.vertcat(*fang), ca.vertcat(*fpos)],
-            ["q"], ["angles", "positions"])
+            "frame_kinematics",
+            [q],
+            [ca.vertcat(*fang), ca.vertcat(*fpos)],
+            ["q"],
+            ["angles", "positions"],
+        )
 
         # centre of mass
         com_xy = [0.0, 0.0]
@@ -287,12 +306,14 @@ class SymbolicBody:
         com = ca.vertcat(com_xy[0], com_xy[1], com_z) / self.total_mass
         self.center_of_mass = ca.Function("center_of_mass", [q], [com], ["q"], ["com"])
         self.center_of_mass_velocity = ca.Function(
-            "center_of_mass_velocity", [q, v], [ca.jtimes(com, q, v)], ["q", "v"], ["vcom"])
+            "center_of_mass_velocity", [q, v], [ca.jtimes(com, q, v)], ["q", "v"], ["vcom"]
+        )
 
         qm, vm, tm = ca.MX.sym("q", self.nq), ca.MX.sym("v", self.nv), ca.MX.sym("tau", self.nv)
         acc = ca.solve(self.mass_matrix(qm), tm - self.nonlinear_effects(qm, vm))
         self.forward_dynamics = ca.Function(
-            "forward_dynamics", [qm, vm, tm], [acc], ["q", "v", "tau"], ["a"])
+            "forward_dynamics", [qm, vm, tm], [acc], ["q", "v", "tau"], ["a"]
+        )
         self._point_functions: dict[int, tuple[ca.Function, ca.Function]] = {}
         self.build_time_s = time.perf_counter() - t0
 
@@ -344,8 +365,10 @@ class SymbolicBody:
                 assert axis is not None
                 cor = _cross2(w0, axis)
                 vel = (vel[0] + axis[0] * vi, vel[1] + axis[1] * vi)
-                acc = (acc[0] + axis[0] * ai + 2.0 * cor[0] * vi,
-                       acc[1] + axis[1] * ai + 2.0 * cor[1] * vi)
+                acc = (
+                    acc[0] + axis[0] * ai + 2.0 * cor[0] * vi,
+                    acc[1] + axis[1] * ai + 2.0 * cor[1] * vi,
+                )
             k.theta.append(th)
             k.cos.append(c)
             k.sin.append(s)
@@ -396,8 +419,7 @@ class SymbolicBody:
                 fy[p] = fy[p] + fy[e]
         return ca.vertcat(*tau)
 
-    def _frame_point(self, frame_id: int, local_point: np.ndarray | ca.SX
-                     ) -> tuple[Any, ca.SX]:
+    def _frame_point(self, frame_id: int, local_point: np.ndarray | ca.SX) -> tuple[Any, ca.SX]:
         """Angle of the frame's parent joint and world position (3,) of ``local_point``."""
         frame = self.model.frames[frame_id]
         j = int(frame.parentJoint)
@@ -491,15 +513,18 @@ class SymbolicBody:
             key = (int(paths._mov_q[i]), knots.tobytes())
             if key not in powers:
                 powers[key] = _truncated_powers(q[key[0]], knots)
-            xy = [_spline_expr(powers[key], knots, paths._coef[i, ax, :, :nk - 1])
-                  for ax in range(2)]
+            xy = [
+                _spline_expr(powers[key], knots, paths._coef[i, ax, :, : nk - 1]) for ax in range(2)
+            ]
             p = [xy[0], xy[1], float(paths._mov_z[i])]
             if not paths._mov_identity:
                 rot, tr = paths._mov_rot[i], paths._mov_trans[i]
                 p = [tr[r] + sum(rot[r, c] * p[c] for c in range(3)) for r in range(3)]
             local[int(k)] = p
-        world = [self.joint_point(paths._joints[paths._pt_slot[k]], local[k])
-                 for k in range(paths.n_points)]
+        world = [
+            self.joint_point(paths._joints[paths._pt_slot[k]], local[k])
+            for k in range(paths.n_points)
+        ]
         lengths = [ca.SX(0.0) for _ in range(paths.n_mtu)]
         for a, b, m in zip(paths._seg_a, paths._seg_b, paths._seg_muscle, strict=True):
             d = world[int(b)] - world[int(a)]
@@ -510,10 +535,13 @@ class SymbolicBody:
         # depend on the root's coordinates structurally either (sparser derivatives).
         model = self.model
         roots = [j for j in range(1, model.njoints) if model.parents[j] == 0]
-        if drop_root and len(roots) == 1 and all(int(paths._joints[paths._pt_slot[k]]) != 0
-                                                 for k in range(paths.n_points)):
+        if (
+            drop_root
+            and len(roots) == 1
+            and all(int(paths._joints[paths._pt_slot[k]]) != 0 for k in range(paths.n_points))
+        ):
             jm = model.joints[roots[0]]
-            L = ca.substitute(L, q[jm.idx_q:jm.idx_q + jm.nq], ca.SX.zeros(jm.nq))
+            L = ca.substitute(L, q[jm.idx_q : jm.idx_q + jm.nq], ca.SX.zeros(jm.nq))
         return L
 
     @property
@@ -525,7 +553,6 @@ class SymbolicBody:
     def v_symbol(self) -> ca.SX:
         """The velocity symbol (nv,) matching :attr:`q_symbol`."""
         return self._v
-
 
     def frame_index(self, frame: str | int) -> int:
         """Frame id of a name (link frames win over joints of the same name) or an id."""
@@ -546,19 +573,26 @@ class SymbolicBody:
             lp = ca.SX.sym("p_local", 3)
             _, p = self._frame_point(fid, lp)
             pos = ca.Function(f"frame{fid}_point", [self._q, lp], [p], ["q", "p_local"], ["p"])
-            vel = ca.Function(f"frame{fid}_point_velocity", [self._q, self._v, lp],
-                              [ca.jtimes(p, self._q, self._v)], ["q", "v", "p_local"], ["v_p"])
+            vel = ca.Function(
+                f"frame{fid}_point_velocity",
+                [self._q, self._v, lp],
+                [ca.jtimes(p, self._q, self._v)],
+                ["q", "v", "p_local"],
+                ["v_p"],
+            )
             self._point_functions[fid] = (pos, vel)
         return self._point_functions[fid]
 
-    def frame_position(self, frame: str | int, q: Any,
-                       local_point: Sequence[float] | None = None) -> Any:
+    def frame_position(
+        self, frame: str | int, q: Any, local_point: Sequence[float] | None = None
+    ) -> Any:
         """World position (3,) m of the frame origin, or of ``local_point`` (frame coords)."""
         lp = np.zeros(3) if local_point is None else np.asarray(local_point, dtype=float)
         return self.frame_point_functions(frame)[0](q, lp)
 
-    def frame_velocity(self, frame: str | int, q: Any, v: Any,
-                       local_point: Sequence[float] | None = None) -> Any:
+    def frame_velocity(
+        self, frame: str | int, q: Any, v: Any, local_point: Sequence[float] | None = None
+    ) -> Any:
         """World velocity (3,) m/s of the frame origin, or of ``local_point``."""
         lp = np.zeros(3) if local_point is None else np.asarray(local_point, dtype=float)
         return self.frame_point_functions(frame)[1](q, v, lp)
@@ -572,8 +606,7 @@ class SymbolicBody:
 
     # -- contact ----------------------------------------------------------------------------
 
-    def contact_functions(self, cm: ContactModel, planar_friction: bool = True
-                          ) -> SymbolicContact:
+    def contact_functions(self, cm: ContactModel, planar_friction: bool = True) -> SymbolicContact:
         """CasADi functions of the elements of ``cm`` with the force law of ``contact.py``.
 
         The force law is :func:`histmuscle.model.contact.element_forces`, the same code the
@@ -593,8 +626,14 @@ class SymbolicBody:
         m = casadi_namespace()
         area = ca.DM(cm.area)
         fn, fx, fz = element_forces(
-            m, p, p.ground_height_m - pos[:, 1], -vel[:, 1], vel[:, 0],
-            None if planar_friction else vel[:, 2], area)
+            m,
+            p,
+            p.ground_height_m - pos[:, 1],
+            -vel[:, 1],
+            vel[:, 0],
+            None if planar_friction else vel[:, 2],
+            area,
+        )
         if fz is None:
             fz = ca.SX.zeros(cm.n_points)
         forces = ca.horzcat(fx, fn, fz)
@@ -603,10 +642,12 @@ class SymbolicBody:
         generalized = ca.Function("contact_generalized", [q, fsym], [jtf], ["q", "f"], ["tau"])
         tau = ca.substitute(jtf, ca.vec(fsym), ca.vec(forces))
         return SymbolicContact(
-            points=ca.Function("contact_points", [q, v], [pos, vel], ["q", "v"],
-                               ["positions", "velocities"]),
-            forces=ca.Function("contact_forces", [q, v], [forces, tau], ["q", "v"],
-                               ["forces", "tau"]),
+            points=ca.Function(
+                "contact_points", [q, v], [pos, vel], ["q", "v"], ["positions", "velocities"]
+            ),
+            forces=ca.Function(
+                "contact_forces", [q, v], [forces, tau], ["q", "v"], ["forces", "tau"]
+            ),
             generalized=generalized,
             n_points=cm.n_points,
         )

@@ -75,8 +75,9 @@ def _bounds() -> tuple[np.ndarray, np.ndarray]:
 BOUNDS = _bounds()
 
 
-def decode(x: np.ndarray, max_excitation: float = 1.0
-           ) -> tuple[dict[str, float], ExcitationPattern]:
+def decode(
+    x: np.ndarray, max_excitation: float = 1.0
+) -> tuple[dict[str, float], ExcitationPattern]:
     """(posture keyword arguments, excitation pattern) of a decision vector; every group's
     excitation capped at ``max_excitation``."""
     from histmuscle.model.posture import standing_posture
@@ -96,9 +97,9 @@ def decode(x: np.ndarray, max_excitation: float = 1.0
             params[g, 0] = (*STANDING_BURST, standing[name])
         onset, duration, magnitude = bursts[g].T
         params[g, 1:] = np.stack([onset, onset + duration, magnitude], axis=1)
-    return posture, ExcitationPattern.from_vector(params.reshape(-1), GROUPS,
-                                                  min_excitation=MIN_EXCITATION,
-                                                  max_excitation=max_excitation)
+    return posture, ExcitationPattern.from_vector(
+        params.reshape(-1), GROUPS, min_excitation=MIN_EXCITATION, max_excitation=max_excitation
+    )
 
 
 def encode(posture: dict[str, float], pattern: ExcitationPattern) -> np.ndarray:
@@ -106,11 +107,16 @@ def encode(posture: dict[str, float], pattern: ExcitationPattern) -> np.ndarray:
     (a burst on exactly :data:`STANDING_BURST`, implied by the posture); at most 3 a group."""
     x = [posture["hip_flexion_rad"], posture["knee_flexion_rad"]]
     for g, name in enumerate(pattern.groups):
-        free = [b for b in pattern.params[g]
-                if b[2] > 0 and not (b[0] == STANDING_BURST[0] and b[1] == STANDING_BURST[1])]
+        free = [
+            b
+            for b in pattern.params[g]
+            if b[2] > 0 and not (b[0] == STANDING_BURST[0] and b[1] == STANDING_BURST[1])
+        ]
         if len(free) > FREE_BURSTS:
-            raise ValueError(f"group {name}: {len(free)} bursts besides the standing one; "
-                             f"at most {FREE_BURSTS} are free")
+            raise ValueError(
+                f"group {name}: {len(free)} bursts besides the standing one; "
+                f"at most {FREE_BURSTS} are free"
+            )
         free += [np.zeros(3)] * (FREE_BURSTS - len(free))
         for onset, offset, mag in free:
             x += [onset, max(offset - onset, 0.0), mag]
@@ -141,13 +147,18 @@ class TrackingTarget:
         weight = summary["body_mass_kg"] * G
         angles = {k: kin[f"{k}_r_rad"] for k in ("hip", "knee", "ankle")}
         end = summary.get("takeoff_time_s") or float(kin["time_s"][-1])
-        return cls(kin["time_s"], angles, kin["hip_height_m"] if "hip_height_m" in kin
-                   else kin["trunk_ty_m"], {"fy": grf["fy_N"] / weight, "fx": grf["fx_N"] / weight},
-                   float(end))
+        return cls(
+            kin["time_s"],
+            angles,
+            kin["hip_height_m"] if "hip_height_m" in kin else kin["trunk_ty_m"],
+            {"fy": grf["fy_N"] / weight, "fx": grf["fx_N"] / weight},
+            float(end),
+        )
 
     @classmethod
-    def from_opensim(cls, kinematics_mot: str | Path, grf_mot: str | Path,
-                     body_mass_kg: float) -> TrackingTarget:
+    def from_opensim(
+        cls, kinematics_mot: str | Path, grf_mot: str | Path, body_mass_kg: float
+    ) -> TrackingTarget:
         """From OpenSim files: a kinematics .mot/.sto with gait2392 coordinate names
         (``hip_flexion_r``, ``knee_angle_r``, ``ankle_angle_r``, ``pelvis_ty``) or this
         project's (``hip_r``, ``knee_r``, ``ankle_r``, ``trunk_ty``), angles in degrees or
@@ -155,8 +166,10 @@ class TrackingTarget:
         are summed (all plates)."""
         from histmuscle.io.opensim_files import read_table
 
-        namings = (("hip_flexion_r", "knee_angle_r", "ankle_angle_r", "pelvis_ty"),
-                   ("hip_r", "knee_r", "ankle_r", "trunk_ty"))
+        namings = (
+            ("hip_flexion_r", "knee_angle_r", "ankle_angle_r", "pelvis_ty"),
+            ("hip_r", "knee_r", "ankle_r", "trunk_ty"),
+        )
         header, kin = read_table(kinematics_mot)
         names = next((n for n in namings if all(c in kin for c in n)), None)
         if names is None:
@@ -169,10 +182,16 @@ class TrackingTarget:
             raise ValueError(f"{grf_mot}: no '*force_vy' column")
         weight = body_mass_kg * G
         t = kin["time"]
-        return cls(t, dict(zip(("hip", "knee", "ankle"), (kin[c] for c in names[:3]))),
-                   kin[names[3]], {"fy": np.interp(t, grf["time"], sum(fy)) / weight,
-                                   "fx": np.interp(t, grf["time"], sum(fx)) / weight},
-                   float(t[-1]))
+        return cls(
+            t,
+            dict(zip(("hip", "knee", "ankle"), (kin[c] for c in names[:3]))),
+            kin[names[3]],
+            {
+                "fy": np.interp(t, grf["time"], sum(fy)) / weight,
+                "fx": np.interp(t, grf["time"], sum(fx)) / weight,
+            },
+            float(t[-1]),
+        )
 
 
 @dataclass(frozen=True)
@@ -211,9 +230,16 @@ class JumpProblem:
         jumper = _jumper(self.muscle_model, self.muscle_options)
         jumper.set_excitation(pattern)
         y0, d0 = jumper.initial_state(posture.q)
-        return simulate(jumper, y0, d0, self.duration_s, rtol=self.rtol,
-                        standing_com_y_m=posture.com_y_m,
-                        collapse_below_m=posture.com_y_m - COLLAPSE_DROP_M, jit=self.jit)
+        return simulate(
+            jumper,
+            y0,
+            d0,
+            self.duration_s,
+            rtol=self.rtol,
+            standing_com_y_m=posture.com_y_m,
+            collapse_below_m=posture.com_y_m - COLLAPSE_DROP_M,
+            jit=self.jit,
+        )
 
     def terms(self, traj) -> dict[str, float]:
         """The cost's terms for a trajectory (see module docstring)."""
@@ -235,11 +261,18 @@ class JumpProblem:
 
     def cost_of(self, terms: dict[str, float]) -> float:
         if self.target is not None:
-            return (terms["angles_rmse_deg"] / 5.0 + terms["hip_height_rmse_m"] / 0.02
-                    + terms["grf_rmse_bw"] / 0.05)
-        return (-terms["jump_height_m"] + 3.0 * terms["depth_shortfall_m"]
-                + 0.05 * terms["no_takeoff"] + 2.0 * terms["trunk_pitch_excess_rad"]
-                + 0.2 * terms["grf_excess_bw"])
+            return (
+                terms["angles_rmse_deg"] / 5.0
+                + terms["hip_height_rmse_m"] / 0.02
+                + terms["grf_rmse_bw"] / 0.05
+            )
+        return (
+            -terms["jump_height_m"]
+            + 3.0 * terms["depth_shortfall_m"]
+            + 0.05 * terms["no_takeoff"]
+            + 2.0 * terms["trunk_pitch_excess_rad"]
+            + 0.2 * terms["grf_excess_bw"]
+        )
 
     def __call__(self, x: np.ndarray) -> float:
         try:
@@ -263,8 +296,9 @@ def _jumper(muscle_model: str, options: tuple = ()):
 
     key = (muscle_model, options)
     if key not in _JUMPERS:
-        _JUMPERS[key] = Jumper(registry.get(muscle_model, **dict(options)),
-                               ExcitationPattern.zeros())
+        _JUMPERS[key] = Jumper(
+            registry.get(muscle_model, **dict(options)), ExcitationPattern.zeros()
+        )
     return _JUMPERS[key]
 
 
@@ -306,12 +340,15 @@ def tracking_errors(traj, target: TrackingTarget) -> dict[str, float]:
         # after the simulation ends (e.g. at its apex) hold the last value
         return np.interp(t, traj.time_s, col)
 
-    angle_err = [sim(traj.q[:, names.index(f"{j}_r")]) - np.interp(t, target.time_s, a)
-                 for j, a in target.angles_rad.items()]
-    hip = sim(traj.q[:, names.index("trunk_ty")]) - np.interp(t, target.time_s,
-                                                             target.hip_height_m)
-    grf_err = [sim(traj.grf_N[:, k] / weight) - np.interp(t, target.time_s, target.grf_bw[c])
-               for k, c in ((1, "fy"), (0, "fx"))]
+    angle_err = [
+        sim(traj.q[:, names.index(f"{j}_r")]) - np.interp(t, target.time_s, a)
+        for j, a in target.angles_rad.items()
+    ]
+    hip = sim(traj.q[:, names.index("trunk_ty")]) - np.interp(t, target.time_s, target.hip_height_m)
+    grf_err = [
+        sim(traj.grf_N[:, k] / weight) - np.interp(t, target.time_s, target.grf_bw[c])
+        for k, c in ((1, "fy"), (0, "fx"))
+    ]
     rms = lambda e: float(np.sqrt(np.mean(np.square(e))))  # noqa: E731
     return {
         "angles_rmse_deg": float(np.degrees(rms(np.concatenate(angle_err)))),
@@ -320,8 +357,7 @@ def tracking_errors(traj, target: TrackingTarget) -> dict[str, float]:
     }
 
 
-def grf_tracking_errors(traj, target: GrfTarget, onset_s: float | None = None
-                        ) -> dict[str, float]:
+def grf_tracking_errors(traj, target: GrfTarget, onset_s: float | None = None) -> dict[str, float]:
     """Vertical GRF (BW) and COM height (m, above standing) RMSE of a run against a
     force-plate target over the target's contact phase (onset to take-off), the target's
     movement onset placed at ``onset_s`` on the run's clock; None: at the run's own onset,
@@ -342,9 +378,11 @@ def grf_tracking_errors(traj, target: GrfTarget, onset_s: float | None = None
     grf = np.interp(t0 + tau, traj.time_s, f_bw)
     com = np.interp(t0 + tau, traj.time_s, traj.com_m[:, 1]) - traj.standing_com_y_m
     rms = lambda e: float(np.sqrt(np.mean(np.square(e))))  # noqa: E731
-    return {"grf_rmse_bw": rms(grf - target.grf_bw[contact]),
-            "com_height_rmse_m": rms(com - target.com_height_m[contact]),
-            "onset_time_s": t0}
+    return {
+        "grf_rmse_bw": rms(grf - target.grf_bw[contact]),
+        "com_height_rmse_m": rms(com - target.com_height_m[contact]),
+        "onset_time_s": t0,
+    }
 
 
 def run_jump(
@@ -396,19 +434,34 @@ def run_jump(
     else:
         pattern = ExcitationPattern.from_json(data_file("default_excitations.json"))
         posture = {"hip_flexion_rad": 0.15, "knee_flexion_rad": 0.2}
-    problem = JumpProblem(muscle_model, duration_s, target=target, jit=jit,
-                          max_excitation=max_excitation,
-                          muscle_options=tuple(sorted((muscle_options or {}).items())))
+    problem = JumpProblem(
+        muscle_model,
+        duration_s,
+        target=target,
+        jit=jit,
+        max_excitation=max_excitation,
+        muscle_options=tuple(sorted((muscle_options or {}).items())),
+    )
     x0 = encode(posture, pattern)
     if workers is None:
         workers = available_cores() if optimizer == "cmaes" else 1
     executor = make_executor(workers, dask_scheduler)
     t0 = time.perf_counter()
     try:
-        result = minimize(problem, x0, *BOUNDS, method=optimizer, budget=budget, seed=seed,
-                          executor=executor, workers=workers,
-                          checkpoint=out / "checkpoint.json", resume=resume,
-                          checkpoint_every=checkpoint_every, sigma0=sigma0)
+        result = minimize(
+            problem,
+            x0,
+            *BOUNDS,
+            method=optimizer,
+            budget=budget,
+            seed=seed,
+            executor=executor,
+            workers=workers,
+            checkpoint=out / "checkpoint.json",
+            resume=resume,
+            checkpoint_every=checkpoint_every,
+            sigma0=sigma0,
+        )
     finally:
         if executor is not None and hasattr(executor, "shutdown"):
             executor.shutdown()
@@ -422,14 +475,21 @@ def run_jump(
         w.writerow(("evaluation", "cost", "best_cost"))
         w.writerows(result.history)
     summary = run_folder.read_summary(out)
-    summary.update({
-        "optimizer": optimizer, "budget": budget, "seed": seed,
-        "evaluations": result.n_evaluations, "best_cost": result.cost,
-        "cost_terms": problem.terms(traj), "mode": "tracking" if target else "predictive",
-        "max_excitation": max_excitation,
-        "muscle_options": dict(problem.muscle_options),
-        "optimization_wall_time_s": time.perf_counter() - t0, "workers": workers,
-        "sigma0": sigma0,
-    })
+    summary.update(
+        {
+            "optimizer": optimizer,
+            "budget": budget,
+            "seed": seed,
+            "evaluations": result.n_evaluations,
+            "best_cost": result.cost,
+            "cost_terms": problem.terms(traj),
+            "mode": "tracking" if target else "predictive",
+            "max_excitation": max_excitation,
+            "muscle_options": dict(problem.muscle_options),
+            "optimization_wall_time_s": time.perf_counter() - t0,
+            "workers": workers,
+            "sigma0": sigma0,
+        }
+    )
     run_folder.write_summary(out, summary, default=float)
     return summary

@@ -109,9 +109,17 @@ class OptimizationResult:
 class _Scaled:
     """The objective on [0, 1]^n variables, cached, counted and budgeted."""
 
-    def __init__(self, fun: Objective, lower: np.ndarray, upper: np.ndarray, log: EvaluationLog,
-                 budget: int, executor: Executor | None, progress: Callable[[str], None] | None,
-                 t0: float) -> None:
+    def __init__(
+        self,
+        fun: Objective,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        log: EvaluationLog,
+        budget: int,
+        executor: Executor | None,
+        progress: Callable[[str], None] | None,
+        t0: float,
+    ) -> None:
         self.fun, self.lower, self.span = fun, lower, upper - lower
         self.log, self.budget, self.executor, self.progress = log, budget, executor, progress
         self.t0, self.calls, self.last_report = t0, 0, 0.0
@@ -155,8 +163,10 @@ class _Scaled:
         rate = self.calls / max(now - self.t0, 1e-9)
         left = (self.budget - self.calls) / rate if rate > 0 else float("nan")
         best = self.log.history[-1][2] if self.log.history else float("nan")
-        self.progress(f"evaluations {self.calls}/{self.budget}  best cost {best:.6g}  "
-                      f"{rate:.1f} eval/s  ~{left:.0f} s left")
+        self.progress(
+            f"evaluations {self.calls}/{self.budget}  best cost {best:.6g}  "
+            f"{rate:.1f} eval/s  ~{left:.0f} s left"
+        )
 
 
 def minimize(
@@ -194,13 +204,21 @@ def minimize(
     if budget < 1 or not isinstance(budget, int):
         raise ValueError(f"budget must be a positive integer, got {budget!r}")
     path = Path(checkpoint) if checkpoint else None
-    log = (EvaluationLog.resume(path, checkpoint_every) if resume and path
-           else EvaluationLog(path, checkpoint_every))
+    log = (
+        EvaluationLog.resume(path, checkpoint_every)
+        if resume and path
+        else EvaluationLog(path, checkpoint_every)
+    )
     t0 = time.perf_counter()
     z0 = (x0 - lower) / (upper - lower)
     if method == "cmaes":
-        z, f = _cmaes(_Scaled(fun, lower, upper, log, budget, executor, progress, t0), z0, seed,
-                      sigma0, popsize)
+        z, f = _cmaes(
+            _Scaled(fun, lower, upper, log, budget, executor, progress, t0),
+            z0,
+            seed,
+            sigma0,
+            popsize,
+        )
     else:
         z, f = _sa(fun, lower, upper, log, budget, executor, workers, progress, t0, z0, seed)
     log.save()
@@ -208,8 +226,9 @@ def minimize(
     return OptimizationResult(x, f, log.n, log.history, time.perf_counter() - t0, method, seed)
 
 
-def _cmaes(obj: _Scaled, z0: np.ndarray, seed: int, sigma0: float,
-           popsize: int | None) -> tuple[np.ndarray, float]:
+def _cmaes(
+    obj: _Scaled, z0: np.ndarray, seed: int, sigma0: float, popsize: int | None
+) -> tuple[np.ndarray, float]:
     import cma
 
     opts = {"seed": seed + 1, "bounds": [0.0, 1.0], "verbose": -9, "maxfevals": obj.budget}
@@ -230,9 +249,19 @@ def _cmaes(obj: _Scaled, z0: np.ndarray, seed: int, sigma0: float,
     return best_z, best_f
 
 
-def _sa(fun: Objective, lower: np.ndarray, upper: np.ndarray, log: EvaluationLog, budget: int,
-        executor: Executor | None, workers: int, progress: Callable[[str], None] | None,
-        t0: float, z0: np.ndarray, seed: int) -> tuple[np.ndarray, float]:
+def _sa(
+    fun: Objective,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    log: EvaluationLog,
+    budget: int,
+    executor: Executor | None,
+    workers: int,
+    progress: Callable[[str], None] | None,
+    t0: float,
+    z0: np.ndarray,
+    seed: int,
+) -> tuple[np.ndarray, float]:
     from scipy.optimize import dual_annealing
 
     chains = max(1, int(workers))
@@ -263,8 +292,19 @@ def _sa(fun: Objective, lower: np.ndarray, upper: np.ndarray, log: EvaluationLog
 
         def remote_chain(k: int) -> tuple[np.ndarray, float]:
             obj_fun = _RemoteObjective(fun, executor)
-            return _sa(obj_fun, lower, upper, log, share, None, 1,
-                       progress if k == 0 else None, t0, z0, seed + k)
+            return _sa(
+                obj_fun,
+                lower,
+                upper,
+                log,
+                share,
+                None,
+                1,
+                progress if k == 0 else None,
+                t0,
+                z0,
+                seed + k,
+            )
 
         with ThreadPoolExecutor(chains) as pool:
             results = list(pool.map(remote_chain, range(chains)))

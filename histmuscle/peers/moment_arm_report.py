@@ -34,8 +34,15 @@ __all__ = [
 ]
 
 CSV_COLUMNS = ("group", "mtu", "coordinate", "angle_rad", "moment_arm_m", "source")
-RMS_COLUMNS = ("group", "mtu", "coordinate", "n_points", "rms_diff_m", "peak_abs_opensim_m",
-               "rms_diff_rel_peak")
+RMS_COLUMNS = (
+    "group",
+    "mtu",
+    "coordinate",
+    "n_points",
+    "rms_diff_m",
+    "peak_abs_opensim_m",
+    "rms_diff_rel_peak",
+)
 
 
 def write_moment_arm_csv(rows: Iterable[MomentArmRow], path: str | Path) -> Path:
@@ -46,8 +53,16 @@ def write_moment_arm_csv(rows: Iterable[MomentArmRow], path: str | Path) -> Path
         w = csv.writer(fh)
         w.writerow(CSV_COLUMNS)
         for r in rows:
-            w.writerow([r.group, r.mtu, r.coordinate, f"{r.angle_rad:.10g}",
-                        f"{r.moment_arm_m:.10g}", r.source])
+            w.writerow(
+                [
+                    r.group,
+                    r.mtu,
+                    r.coordinate,
+                    f"{r.angle_rad:.10g}",
+                    f"{r.moment_arm_m:.10g}",
+                    r.source,
+                ]
+            )
     return path
 
 
@@ -60,8 +75,17 @@ def read_moment_arm_csv(path: str | Path) -> list[MomentArmRow]:
         reader = csv.DictReader(fh)
         if tuple(reader.fieldnames or ()) != CSV_COLUMNS:
             raise ValueError(f"{path}: expected columns {CSV_COLUMNS}, got {reader.fieldnames}")
-        return [MomentArmRow(d["group"], d["mtu"], d["coordinate"], float(d["angle_rad"]),
-                             float(d["moment_arm_m"]), d["source"]) for d in reader]
+        return [
+            MomentArmRow(
+                d["group"],
+                d["mtu"],
+                d["coordinate"],
+                float(d["angle_rad"]),
+                float(d["moment_arm_m"]),
+                d["source"],
+            )
+            for d in reader
+        ]
 
 
 def write_rms_csv(rows: Iterable[RmsRow], path: str | Path) -> Path:
@@ -114,18 +138,21 @@ def plot_moment_arms(rows: Sequence[MomentArmRow], path: str | Path, ncols: int 
         ax.set_ylabel("moment arm (cm)", fontsize=8)
         ax.tick_params(labelsize=7)
         ax.legend(fontsize=6, frameon=False)
-    for ax in list(axes.flat)[len(panels):]:
+    for ax in list(axes.flat)[len(panels) :]:
         ax.set_visible(False)
-    fig.suptitle("Moment arms r = -dL/dq (solid: histmuscle, dashed: OpenSim gait2392 x "
-                 "length scale)", fontsize=10)
+    fig.suptitle(
+        "Moment arms r = -dL/dq (solid: histmuscle, dashed: OpenSim gait2392 x length scale)",
+        fontsize=10,
+    )
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     return path
 
 
-def moment_arms_to_dir(out_dir: str | Path, osim_path: str | Path | None = None,
-                       n_points: int = 41) -> dict:
+def moment_arms_to_dir(
+    out_dir: str | Path, osim_path: str | Path | None = None, n_points: int = 41
+) -> dict:
     """Write ``moment_arms.csv`` and ``moment_arms.png`` to ``out_dir`` (right leg), and with
     an ``.osim`` file also OpenSim's curves (in the same CSV) and ``moment_arms_rms.csv``.
 
@@ -146,8 +173,9 @@ def moment_arms_to_dir(out_dir: str | Path, osim_path: str | Path | None = None,
     if osim_path is not None:
         rows = rows + opensim_curves(rows, osim_path)
         rms = rms_differences(rows)
-        summary["files"]["moment_arms_rms.csv"] = str(write_rms_csv(
-            rms, out / "moment_arms_rms.csv"))
+        summary["files"]["moment_arms_rms.csv"] = str(
+            write_rms_csv(rms, out / "moment_arms_rms.csv")
+        )
         means = {f"{r.group}/{r.coordinate}": r.rms_diff_m for r in rms if r.mtu == MEAN}
         summary["rms_mean_m"] = means
         summary["max_rms_mean_m"] = max(means.values()) if means else float("nan")

@@ -88,10 +88,23 @@ def run_opensim_ergometer(
     """
     if params.n != 1:
         raise ValueError("the OpenSim ergometer drives one MTU")
-    cfg = {k: float(getattr(params, k)[0]) for k in (
-        "fmax_N", "l_opt_m", "tendon_slack_m", "vmax_lopt_per_s", "pennation_rad",
-        "tendon_strain", "passive_strain")}
-    cfg.update(times_s=list(map(float, times_s)), lengths_m=list(map(float, lengths_m)),
-               output_times_s=list(map(float, output_times_s)), accuracy=accuracy)
+    cfg = {
+        k: float(getattr(params, k)[0])
+        for k in (
+            "fmax_N",
+            "l_opt_m",
+            "tendon_slack_m",
+            "vmax_lopt_per_s",
+            "pennation_rad",
+            "tendon_strain",
+            "passive_strain",
+        )
+    }
+    cfg.update(
+        times_s=list(map(float, times_s)),
+        lengths_m=list(map(float, lengths_m)),
+        output_times_s=list(map(float, output_times_s)),
+        accuracy=accuracy,
+    )
     out = run_python_json(_SCRIPT, stdin=json.dumps(cfg), timeout_s=timeout_s)
     return {"force_N": np.array(out["force_N"]), "wall_time_s": out["wall_time_s"]}

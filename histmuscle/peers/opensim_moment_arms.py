@@ -207,7 +207,8 @@ def _run(payload: dict, timeout_s: float) -> dict:
         raise RuntimeError(f"OpenSim subprocess timed out after {timeout_s} s") from exc
     if "import_error" in result:
         raise OpenSimUnavailableError(
-            f"opensim is not importable by {sys.executable}: {result['import_error']}")
+            f"opensim is not importable by {sys.executable}: {result['import_error']}"
+        )
     if "error" in result:
         raise KeyError(result["error"])
     return result
@@ -229,20 +230,39 @@ def opensim_moment_arms(
     muscle or coordinate absent from the model, RuntimeError if OpenSim fails.
     """
     path = check_osim_file(osim_path)
-    reqs = [r if isinstance(r, OpenSimRequest)
-            else OpenSimRequest(r[0], r[1], tuple(float(a) for a in r[2])) for r in requests]
+    reqs = [
+        r
+        if isinstance(r, OpenSimRequest)
+        else OpenSimRequest(r[0], r[1], tuple(float(a) for a in r[2]))
+        for r in requests
+    ]
     if not reqs:
         return []
-    payload = {"osim": str(path.resolve()),
-               "requests": [{"muscle": r.muscle, "coordinate": r.coordinate,
-                             "angles": [float(a) for a in r.angles_rad]} for r in reqs]}
+    payload = {
+        "osim": str(path.resolve()),
+        "requests": [
+            {
+                "muscle": r.muscle,
+                "coordinate": r.coordinate,
+                "angles": [float(a) for a in r.angles_rad],
+            }
+            for r in reqs
+        ],
+    }
     result = _run(payload, timeout_s)
     rows: list[MomentArmRow] = []
     for r, vals in zip(reqs, result["moment_arms"], strict=True):
         for a, v in zip(r.angles_rad, vals, strict=True):
-            rows.append(MomentArmRow(r.group or r.muscle, r.mtu or r.muscle,
-                                     r.label or r.coordinate, float(a),
-                                     float(v) * length_scale, "opensim"))
+            rows.append(
+                MomentArmRow(
+                    r.group or r.muscle,
+                    r.mtu or r.muscle,
+                    r.label or r.coordinate,
+                    float(a),
+                    float(v) * length_scale,
+                    "opensim",
+                )
+            )
     return rows
 
 
@@ -269,8 +289,16 @@ def opensim_curves(
         osim_coord = opensim_coordinate_name(coord)
         if src != "histmuscle" or mtu == MEAN or osim_coord is None:
             continue
-        reqs.append(OpenSimRequest(opensim_muscle_name(mtu, source_of.get(mtu, "")),
-                                   osim_coord, tuple(angles.tolist()), g, mtu, coord))
+        reqs.append(
+            OpenSimRequest(
+                opensim_muscle_name(mtu, source_of.get(mtu, "")),
+                osim_coord,
+                tuple(angles.tolist()),
+                g,
+                mtu,
+                coord,
+            )
+        )
     out = opensim_moment_arms(osim_path, reqs, length_scale=length_scale)
     per_mtu = curves_by_key(out)
     means: dict[tuple[str, str], list[np.ndarray]] = defaultdict(list)
@@ -280,6 +308,8 @@ def opensim_curves(
         angles_of[(g, coord)] = angles
     for (g, coord), curves in means.items():
         mean = np.mean(curves, axis=0)
-        out.extend(MomentArmRow(g, MEAN, coord, float(a), float(v), "opensim")
-                   for a, v in zip(angles_of[(g, coord)], mean))
+        out.extend(
+            MomentArmRow(g, MEAN, coord, float(a), float(v), "opensim")
+            for a, v in zip(angles_of[(g, coord)], mean)
+        )
     return out

@@ -15,18 +15,25 @@ from functools import cache
 @cache
 def opensim_available() -> bool:
     """Whether ``import opensim`` works in a fresh interpreter."""
-    proc = subprocess.run([sys.executable, "-c", "import opensim"], capture_output=True,
-                          timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-c", "import opensim"], capture_output=True, timeout=300
+    )
     return proc.returncode == 0
 
 
-def run_python_json(script: str, *args: str, stdin: str | None = None,
-                    timeout_s: float = 600) -> dict:
+def run_python_json(
+    script: str, *args: str, stdin: str | None = None, timeout_s: float = 600
+) -> dict:
     """Run ``script`` with ``args``; its answer is the last stdout line that starts with
     ``JSON`` (the prefix removed), or else its last line. RuntimeError with the script's stderr
     if it fails."""
-    proc = subprocess.run([sys.executable, "-c", script, *args], input=stdin,
-                          capture_output=True, text=True, timeout=timeout_s)
+    proc = subprocess.run(
+        [sys.executable, "-c", script, *args],
+        input=stdin,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+    )
     if proc.returncode != 0:
         raise RuntimeError(f"peer script failed: {proc.stderr.strip()[-2000:]}")
     lines = proc.stdout.strip().splitlines()

@@ -87,8 +87,10 @@ class _Buffered:
                 raise ValueError(f"argument {i}: {a.size} values, {buf.size} expected")
             buf[:] = a.ravel(order="F")
         self._eval()
-        return [o.reshape(c, r).T.copy() if c > 1 else o.copy()
-                for o, (r, c) in zip(self._out, self._shape)]
+        return [
+            o.reshape(c, r).T.copy() if c > 1 else o.copy()
+            for o, (r, c) in zip(self._out, self._shape)
+        ]
 
     def state_function(self) -> Callable[..., np.ndarray]:
         """The hot path of a ``(t, y, p, *rest)`` function with one vector output: a callable
@@ -110,12 +112,20 @@ class _Buffered:
                 buf[:] = a
             evaluate()
             return out.copy()
+
         call.owner = self  # type: ignore[attr-defined]  # the buffer must outlive the callable
         return call
 
 
-def _symbolic_switching(m: Any, jumper: Any, t: ca.SX, L: ca.SX, Ld: ca.SX,
-                        states: dict[str, ca.SX], d_sym: dict[str, ca.SX]) -> ca.SX | None:
+def _symbolic_switching(
+    m: Any,
+    jumper: Any,
+    t: ca.SX,
+    L: ca.SX,
+    Ld: ca.SX,
+    states: dict[str, ca.SX],
+    d_sym: dict[str, ca.SX],
+) -> ca.SX | None:
     """The plugin's switching functions (flat, as :meth:`Jumper.switching` returns them) on
     the graph's symbols; None if it has none (:meth:`CompiledJumper._check_switching`
     compares the result with the numpy evaluation)."""
@@ -124,15 +134,16 @@ def _symbolic_switching(m: Any, jumper: Any, t: ca.SX, L: ca.SX, Ld: ca.SX,
         g = jumper.plugin.switching_functions(m, jumper.params, s, states, d_sym)
         return None if g is None else ca.vec(ca.SX(g))
     except (TypeError, ValueError, NotImplementedError, RuntimeError) as exc:
-        raise TypeError(f"muscle model {jumper.plugin.name!r}: its switching_functions do not "
-                        "evaluate on CasADi symbols; write them against the namespace m "
-                        f"(m.where, m.stack, ...), not numpy: {exc}") from exc
+        raise TypeError(
+            f"muscle model {jumper.plugin.name!r}: its switching_functions do not "
+            "evaluate on CasADi symbols; write them against the namespace m "
+            f"(m.where, m.stack, ...), not numpy: {exc}"
+        ) from exc
 
 
 def _state_key(t: float, y: np.ndarray, dv: np.ndarray) -> bytes:
     """Cache key of a state ``y`` at time ``t`` under discrete states ``dv``."""
-    return (np.float64(t).tobytes() + np.ascontiguousarray(y, dtype=float).tobytes()
-            + dv.tobytes())
+    return np.float64(t).tobytes() + np.ascontiguousarray(y, dtype=float).tobytes() + dv.tobytes()
 
 
 class CompiledJumper:
@@ -155,10 +166,12 @@ class CompiledJumper:
 
     def __init__(self, jumper: Jumper, chunk_intervals: int = 32, jit: bool = False) -> None:
         if not jumper.compilable:
-            raise ValueError("the compiled engine needs an ExcitationPattern (burst "
-                             "parameters, not an excitation callable) and the full jumper "
-                             "(contact, muscles, passive torques and gravity on); use "
-                             "engine='pinocchio'")
+            raise ValueError(
+                "the compiled engine needs an ExcitationPattern (burst "
+                "parameters, not an excitation callable) and the full jumper "
+                "(contact, muscles, passive torques and gravity on); use "
+                "engine='pinocchio'"
+            )
         t0 = time.perf_counter()
         self.jumper = jumper
         self.jit = bool(jit)
@@ -183,16 +196,16 @@ class CompiledJumper:
         p = ca.vertcat(*[d_sym[k] for k in self._d_names], onset, omega, half, umin, umax)
         self.n_p = int(p.numel())
         contrib = hann_bursts(m, t, onset, omega, half)
-        u_groups = [ca.sum1(contrib[g * MAX_BURSTS:(g + 1) * MAX_BURSTS])
-                    for g in range(self._n_groups)]
+        u_groups = [
+            ca.sum1(contrib[g * MAX_BURSTS : (g + 1) * MAX_BURSTS]) for g in range(self._n_groups)
+        ]
         u_groups = [ca.fmin(ca.fmax(ug, umin), umax) for ug in u_groups]
         u = ca.vertcat(*[u_groups[int(i)] for i in jumper.pattern_columns])
         # paths, muscles, forces
         L = sb.mtu_lengths(jumper.paths)
         Ld = ca.jtimes(L, q, v)
-        states = {k: x[i * n:(i + 1) * n] for i, k in enumerate(jumper.layout.names)}
-        rates, out, ctx = mtu_dynamics(m, jumper.plugin, jumper.params, t, u, L, Ld, states,
-                                       d_sym)
+        states = {k: x[i * n : (i + 1) * n] for i, k in enumerate(jumper.layout.names)}
+        rates, out, ctx = mtu_dynamics(m, jumper.plugin, jumper.params, t, u, L, Ld, states, d_sym)
         F = out.tendon_force_N
         tau = -ca.jtimes(L, q, F, True)  # R^T F with R = -dL/dq
         cf = sb.contact_functions(jumper.cm)
@@ -217,13 +230,20 @@ class CompiledJumper:
         g = _symbolic_switching(m, jumper, t, L, Ld, states, d_sym)
         self.has_switching = g is not None
         self._probe = ca.Function(
-            "jumper_probe", [t, y, d_vec],
+            "jumper_probe",
+            [t, y, d_vec],
             [L, Ld, grf[1], com[1], vcom[1], g if g is not None else ca.SX(0, 1)],
-            ["t", "y", "d"], ["L", "Ldot", "grf_y", "com_y", "vcom_y", "g"])
+            ["t", "y", "d"],
+            ["L", "Ldot", "grf_y", "com_y", "vcom_y", "g"],
+        )
         # time-scaled dynamics for chunks: s in [0, 1], t = t0 + s * h
         s_, t_start, h_len = ca.SX.sym("s"), ca.SX.sym("t0"), ca.SX.sym("h")
-        self._dae = {"t": s_, "x": y, "p": ca.vertcat(t_start, h_len, p),
-                     "ode": h_len * ca.substitute(ydot, t, t_start + s_ * h_len)}
+        self._dae = {
+            "t": s_,
+            "x": y,
+            "p": ca.vertcat(t_start, h_len, p),
+            "ode": h_len * ca.substitute(ydot, t, t_start + s_ * h_len),
+        }
         self._n_groups_layout = (self._n_groups, tuple(int(i) for i in jumper.pattern_columns))
         self.K = int(chunk_intervals)
         self._integrators: dict[tuple[float, float], ca.Function] = {}
@@ -234,25 +254,35 @@ class CompiledJumper:
         # by the next event after a few intervals, and the later states are never looked at.
         self.probe_block = min(8, self.K)
         # a single state's switching functions alone (crossing searches): 40 % cheaper
-        switch = ca.Function("jumper_switching", [t, y, d_vec],
-                             [g if g is not None else ca.SX(0, 1)], ["t", "y", "d"], ["g"])
+        switch = ca.Function(
+            "jumper_switching",
+            [t, y, d_vec],
+            [g if g is not None else ca.SX(0, 1)],
+            ["t", "y", "d"],
+            ["g"],
+        )
         rhs = self.rhs
         if self.jit:
             self._probe, switch, rhs = (jit_function(f) for f in (self._probe, switch, rhs))
         self._probe_fast = _Buffered(self._probe)
         self._switch_fast = _Buffered(switch)
-        self._probe_maps = {b: _Buffered(self._probe.map(f"map{b}_jumper_probe", "serial", b,
-                                                         [2], []))
-                            for b in {self.probe_block, self.K}}
+        self._probe_maps = {
+            b: _Buffered(self._probe.map(f"map{b}_jumper_probe", "serial", b, [2], []))
+            for b in {self.probe_block, self.K}
+        }
         self._rhs_fast = _Buffered(rhs)
         self._rhs_call = self._rhs_fast.state_function()
         self._jac: tuple[_Buffered, np.ndarray, np.ndarray] | None = None  # on first use
         self._jac_call: Callable[..., np.ndarray] | None = None
         # every event row at once, evaluated once per step by the sundials engine (on first use)
         floor = ca.SX.sym("floor")
-        self._roots_expr = ([t, y, p, floor], ca.vertcat(
-            g if g is not None else ca.SX(0, 1),
-            *watched_event_values(m, grf[1], com[1], vcom[1], floor)))
+        self._roots_expr = (
+            [t, y, p, floor],
+            ca.vertcat(
+                g if g is not None else ca.SX(0, 1),
+                *watched_event_values(m, grf[1], com[1], vcom[1], floor),
+            ),
+        )
         self._n_switching = 0 if g is None else int(g.numel())
         self._roots: _Buffered | None = None
         # what Trajectory.from_solution records at each output time, in one graph call
@@ -265,18 +295,29 @@ class CompiledJumper:
             f = [fc[sel, k] for k in range(3)]
             total = [ca.sum1(c) for c in f]
             _, (cop_x, cop_z) = pressure_moment_and_centre(
-                ca.sum1, f, [pos[sel, k] for k in range(3)], total, yg)
+                ca.sum1, f, [pos[sel, k] for k in range(3)], total, yg
+            )
             feet.append(ca.horzcat(*total))
             cops.append(ca.horzcat(*[ca.if_else(total[1] > 0, c, 0.0) for c in (cop_x, yg, cop_z)]))
         acom = ca.jtimes(vcom, q, v) + ca.jtimes(vcom, v, acc)
         # keyed by the Trajectory's fields
-        self._outputs_expr = ([t, y, p], {
-            "force_N": out.tendon_force_N, "fe_N": out.fe_N, "fd_N": out.fd_N,
-            "activation": ctx.activation, "excitation": u,
-            "fibre_length_m": ctx.fibre_length * ca.DM(jumper.params.l_opt_m), "grf_N": grf,
-            "grf_feet_N": ca.vertcat(*feet), "cop_feet_m": ca.vertcat(*cops),
-            "com_m": com[:2], "com_velocity_m_per_s": vcom[:2],
-            "com_acceleration_m_per_s2": acom[:2]})
+        self._outputs_expr = (
+            [t, y, p],
+            {
+                "force_N": out.tendon_force_N,
+                "fe_N": out.fe_N,
+                "fd_N": out.fd_N,
+                "activation": ctx.activation,
+                "excitation": u,
+                "fibre_length_m": ctx.fibre_length * ca.DM(jumper.params.l_opt_m),
+                "grf_N": grf,
+                "grf_feet_N": ca.vertcat(*feet),
+                "cop_feet_m": ca.vertcat(*cops),
+                "com_m": com[:2],
+                "com_velocity_m_per_s": vcom[:2],
+                "com_acceleration_m_per_s2": acom[:2],
+            },
+        )
         self._outputs: _Buffered | None = None
         if self.has_switching:
             self._check_switching()
@@ -287,21 +328,24 @@ class CompiledJumper:
         a sample state (code that traces into something else, e.g. a numpy-only branch)."""
         j, rng = self.jumper, np.random.default_rng(0)
         y = np.zeros(self.n_y)
-        y[j.nq:j.nq + j.nv] = rng.normal(0.0, 0.5, j.nv)
+        y[j.nq : j.nq + j.nv] = rng.normal(0.0, 0.5, j.nv)
         x = j.layout.unpack(np.full(j.layout.size, 0.01))
         x["activation"] = rng.uniform(0.0, 1.0, j.n_mtu)
         x["fibre_length"] = rng.uniform(0.6, 1.4, j.n_mtu)
-        y[j.nq + j.nv:] = j.layout.pack(x)
+        y[j.nq + j.nv :] = j.layout.pack(x)
         d = j.plugin.initial_discrete(j.n_mtu)
         L, Ld = self.probe(y)[:2]
         s = context(NUMPY, j.params, 0.1, L, Ld, x["activation"], x["fibre_length"])
-        ref = np.asarray(j.plugin.switching_functions(NUMPY, j.params, s, x, d),
-                         dtype=float).ravel()
+        ref = np.asarray(
+            j.plugin.switching_functions(NUMPY, j.params, s, x, d), dtype=float
+        ).ravel()
         got = self.switching(0.1, y, d)
         if got.shape != ref.shape or not np.allclose(got, ref, rtol=1e-12, atol=1e-12):
-            raise ValueError(f"muscle model {j.plugin.name!r}: its switching functions give "
-                             "other values on CasADi symbols than on numpy arrays; write them "
-                             "against the namespace m only")
+            raise ValueError(
+                f"muscle model {j.plugin.name!r}: its switching functions give "
+                "other values on CasADi symbols than on numpy arrays; write them "
+                "against the namespace m only"
+            )
 
     # -- the right-hand side and its Jacobian as callbacks (engine "sundials") -------------
     def jacobian_function(self) -> tuple[_Buffered, np.ndarray, np.ndarray]:
@@ -312,12 +356,16 @@ class CompiledJumper:
             J = ca.jacobian(self.rhs(t_, y_, p_), y_)
             colind, rows = J.sparsity().get_ccs()  # CasADi's nonzeros are in CSC order
             f = ca.Function("jumper_jacobian", [t_, y_, p_], [ca.vertcat(*J.nonzeros())])
-            self._jac = (_Buffered(jit_function(f) if self.jit else f), np.array(rows),
-                         np.array(colind))
+            self._jac = (
+                _Buffered(jit_function(f) if self.jit else f),
+                np.array(rows),
+                np.array(colind),
+            )
         return self._jac
 
-    def roots_function(self, n_watched: int, collapse_below_m: float | None = None
-                       ) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
+    def roots_function(
+        self, n_watched: int, collapse_below_m: float | None = None
+    ) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
         """``(t, y, p) -> rows``: the plugin's switching functions (as :meth:`switching`) and
         then the first ``n_watched`` of take-off, apex and collapse below ``collapse_below_m``
         (:func:`~histmuscle.simulate.reference.watched_event_values`, the rows of
@@ -335,6 +383,7 @@ class CompiledJumper:
 
         def roots(t: float, y: np.ndarray, p: np.ndarray) -> np.ndarray:
             return fn(t, y, p, floor)[:n]
+
         return roots
 
     def outputs_at(self, t: float, y: np.ndarray, p: np.ndarray) -> dict[str, np.ndarray]:
@@ -373,8 +422,9 @@ class CompiledJumper:
             return np.zeros(0)
         return np.concatenate([np.asarray(d[k], dtype=float).ravel() for k in self._d_names])
 
-    def switching(self, t: float, y: np.ndarray, d: dict[str, np.ndarray] | np.ndarray
-                  ) -> np.ndarray:
+    def switching(
+        self, t: float, y: np.ndarray, d: dict[str, np.ndarray] | np.ndarray
+    ) -> np.ndarray:
         """The plugin's switching functions (flat, as :meth:`Jumper.switching`) at ``(t, y)``
         under discrete states ``d`` (a dict or :meth:`discrete_vector`), from the graph
         (:attr:`has_switching`); cached per (t, y, d)."""
@@ -386,8 +436,9 @@ class CompiledJumper:
             self._remember(self._sw_cache, key, g)
         return g
 
-    def discrete_switching(self, t: float, y: np.ndarray, d: dict[str, np.ndarray]
-                           ) -> np.ndarray | None:
+    def discrete_switching(
+        self, t: float, y: np.ndarray, d: dict[str, np.ndarray]
+    ) -> np.ndarray | None:
         """:meth:`Jumper.switching` on this graph: from the graph where it has the switching
         functions (:meth:`switching`), else the plugin's numpy code on the graph's MTU
         kinematics (:meth:`probe`)."""
@@ -407,19 +458,30 @@ class CompiledJumper:
         key = (float(rtol), float(atol))
         if key not in self._integrators:
             grid = list(np.arange(1, self.K + 1) / self.K)
-            opts = {"reltol": key[0], "abstol": key[1], "max_num_steps": 1_000_000,
-                    "linear_solver": "qr", "newton_scheme": "direct",
-                    "disable_internal_warnings": True}
+            opts = {
+                "reltol": key[0],
+                "abstol": key[1],
+                "max_num_steps": 1_000_000,
+                "linear_solver": "qr",
+                "newton_scheme": "direct",
+                "disable_internal_warnings": True,
+            }
             if self.jit:
-                f = ca.Function("dae", [self._dae["t"], self._dae["x"], self._dae["p"]],
-                                [self._dae["ode"]])
+                f = ca.Function(
+                    "dae", [self._dae["t"], self._dae["x"], self._dae["p"]], [self._dae["ode"]]
+                )
                 material = "|".join([f.serialize(), repr(sorted(opts.items())), repr(grid)])
                 self._integrators[key] = jit_cached(
-                    "jumper_cvodes", material, lambda jo: ca.integrator(
-                        "jumper_cvodes", "cvodes", self._dae, 0.0, grid, {**opts, **jo}))
+                    "jumper_cvodes",
+                    material,
+                    lambda jo: ca.integrator(
+                        "jumper_cvodes", "cvodes", self._dae, 0.0, grid, {**opts, **jo}
+                    ),
+                )
             else:
-                self._integrators[key] = ca.integrator("jumper_cvodes", "cvodes", self._dae,
-                                                       0.0, grid, opts)
+                self._integrators[key] = ca.integrator(
+                    "jumper_cvodes", "cvodes", self._dae, 0.0, grid, opts
+                )
         return self._integrators[key]
 
     def probe(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float, float]:
@@ -447,8 +509,11 @@ class CompiledJumper:
         G = G.reshape(-1, b)
         for k in range(n):
             y = Y[:, k]
-            self._remember(self._probe_cache, np.ascontiguousarray(y).tobytes(),
-                           (L[:, k], Ld[:, k], float(fy[k]), float(cy[k]), float(vy[k])))
+            self._remember(
+                self._probe_cache,
+                np.ascontiguousarray(y).tobytes(),
+                (L[:, k], Ld[:, k], float(fy[k]), float(cy[k]), float(vy[k])),
+            )
             self._remember(self._sw_cache, _state_key(float(ts[k]), y, dv), G[:, k])
 
     def accepts_layout(self, n_groups: int, columns: np.ndarray) -> bool:
@@ -459,22 +524,32 @@ class CompiledJumper:
     def parameters(self, d: dict[str, np.ndarray], pattern: ExcitationPattern) -> np.ndarray:
         """The parameter vector ``p`` for discrete states ``d`` and the burst ``pattern``."""
         if len(pattern.groups) != self._n_groups:
-            raise ValueError(f"pattern has {len(pattern.groups)} groups; this compiled "
-                             f"jumper was built for {self._n_groups}")
-        parts = [self.discrete_vector(d), pattern.slot_onset_s,  # type: ignore[attr-defined]
-                 pattern.slot_omega_rad_per_s,  # type: ignore[attr-defined]
-                 pattern.slot_half_magnitude,  # type: ignore[attr-defined]
-                 [pattern.min_excitation, pattern.max_excitation]]
+            raise ValueError(
+                f"pattern has {len(pattern.groups)} groups; this compiled "
+                f"jumper was built for {self._n_groups}"
+            )
+        parts = [
+            self.discrete_vector(d),
+            pattern.slot_onset_s,  # type: ignore[attr-defined]
+            pattern.slot_omega_rad_per_s,  # type: ignore[attr-defined]
+            pattern.slot_half_magnitude,  # type: ignore[attr-defined]
+            [pattern.min_excitation, pattern.max_excitation],
+        ]
         return np.concatenate(parts)
 
-    def stepper(self, max_step_s: float = np.inf, grid_s: float = 0.002,
-                min_grid_s: float = 0.000125) -> partial:
+    def stepper(
+        self, max_step_s: float = np.inf, grid_s: float = 0.002, min_grid_s: float = 0.000125
+    ) -> partial:
         """A solver factory for :func:`integrate_hybrid` (``method=``): chunks of K grid
         intervals, ``min_grid_s`` wide after a (re)start, doubling up to ``grid_s`` (and at
         most ``max_step_s``)."""
         grid = float(min(grid_s, max_step_s))
-        return partial(CvodesStepper, compiled=self, max_chunk_s=self.K * grid,
-                       min_chunk_s=self.K * min(min_grid_s, grid))
+        return partial(
+            CvodesStepper,
+            compiled=self,
+            max_chunk_s=self.K * grid,
+            min_chunk_s=self.K * min(min_grid_s, grid),
+        )
 
 
 def compiled_jumper(jumper: Jumper, jit: bool | None = None) -> CompiledJumper:
@@ -482,9 +557,14 @@ def compiled_jumper(jumper: Jumper, jit: bool | None = None) -> CompiledJumper:
     ``jumper.engines``; rebuilt when ``jumper``'s excitation pattern has another group layout
     than the graph's, or when ``jit`` True/False differs from how it was built."""
     c = jumper.engines.get("compiled")
-    if not isinstance(c, CompiledJumper) or (jit is not None and c.jit != jit) or (
+    if (
+        not isinstance(c, CompiledJumper)
+        or (jit is not None and c.jit != jit)
+        or (
             jumper.pattern is not None
-            and not c.accepts_layout(len(jumper.pattern.groups), jumper.pattern_columns)):
+            and not c.accepts_layout(len(jumper.pattern.groups), jumper.pattern_columns)
+        )
+    ):
         c = jumper.engines["compiled"] = CompiledJumper(jumper, jit=bool(jit))
     return c
 
@@ -496,10 +576,21 @@ class CvodesStepper:
     ``discrete`` (the discrete states in force) is passed by :func:`integrate_hybrid`.
     """
 
-    def __init__(self, fun: Any, t0: float, y0: np.ndarray, t_bound: float, *,
-                 compiled: CompiledJumper, discrete: dict, rtol: float = 1e-5,
-                 atol: float | np.ndarray = 1e-6, max_chunk_s: float = 0.064,
-                 min_chunk_s: float = 0.004, **_: Any) -> None:
+    def __init__(
+        self,
+        fun: Any,
+        t0: float,
+        y0: np.ndarray,
+        t_bound: float,
+        *,
+        compiled: CompiledJumper,
+        discrete: dict,
+        rtol: float = 1e-5,
+        atol: float | np.ndarray = 1e-6,
+        max_chunk_s: float = 0.064,
+        min_chunk_s: float = 0.004,
+        **_: Any,
+    ) -> None:
         self.c = compiled
         self.t, self.t_bound = float(t0), float(t_bound)
         self.y = np.array(y0, dtype=float)
@@ -524,8 +615,10 @@ class CvodesStepper:
         try:
             Y = np.array(self._F(x0=self.y, p=np.r_[self.t, length, self._p])["xf"])
         except RuntimeError as exc:
-            raise RuntimeError(f"CVODES failed in [{self.t:.6g}, {self.t + length:.6g}] s: "
-                               f"{str(exc).splitlines()[0]}") from exc
+            raise RuntimeError(
+                f"CVODES failed in [{self.t:.6g}, {self.t + length:.6g}] s: "
+                f"{str(exc).splitlines()[0]}"
+            ) from exc
         ts = self.t + length * np.arange(1, K + 1) / K
         ts[-1] = self.t + length if self.t + length < self.t_bound else self.t_bound
         self._buf = [(float(ts[k]), np.ascontiguousarray(Y[:, k]), None) for k in range(K)]
@@ -545,8 +638,9 @@ class CvodesStepper:
             self._integrate_chunk()
         B = self.c.probe_block if self.n_chunks == 1 else self.c.K
         if self._k % B == 0:  # probe the next block of grid states when it is reached
-            self.c.prefill(self._Y[:, self._k:self._k + B], self._ts[self._k:self._k + B],
-                           self._dv)
+            self.c.prefill(
+                self._Y[:, self._k : self._k + B], self._ts[self._k : self._k + B], self._dv
+            )
         self._k += 1
         t1, y1, f1 = self._buf.pop(0)
         self.t_old, self._y_old, self._f_old = self.t, self.y, self._f

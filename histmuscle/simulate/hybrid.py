@@ -28,8 +28,12 @@ import numpy as np
 from scipy import integrate
 
 Discrete = dict[str, np.ndarray]
-_METHODS = {"LSODA": integrate.LSODA, "BDF": integrate.BDF, "Radau": integrate.Radau,
-            "RK45": integrate.RK45}
+_METHODS = {
+    "LSODA": integrate.LSODA,
+    "BDF": integrate.BDF,
+    "Radau": integrate.Radau,
+    "RK45": integrate.RK45,
+}
 
 
 @dataclass
@@ -161,8 +165,9 @@ def integrate_hybrid(
             kwargs: dict[str, Any] = {"rtol": rtol, "atol": atol, "max_step": max_step}
             warm = warm_restart and h_last is not None
             if system.jac is not None and method in ("BDF", "Radau", "LSODA"):
-                kwargs["jac"] = _jac_wrapper(system.jac, d, t_cap, last_jac,
-                                             reuse_first=warm and last_jac[0] is not None)
+                kwargs["jac"] = _jac_wrapper(
+                    system.jac, d, t_cap, last_jac, reuse_first=warm and last_jac[0] is not None
+                )
             if warm and method != "LSODA":
                 kwargs["first_step"] = min(float(h_last), stop - t)  # type: ignore[arg-type]
             if custom:
@@ -188,12 +193,13 @@ def integrate_hybrid(
                 event: tuple[float, np.ndarray, Discrete] | None = None
                 hit = None
                 while g_lo is not None and np.any(g_new != g_lo):
-                    def values(tt: float, _d: Discrete = d, _dense: Callable = dense
-                               ) -> np.ndarray:
+
+                    def values(tt: float, _d: Discrete = d, _dense: Callable = dense) -> np.ndarray:
                         return _values(system.switching(tt, _dense(tt), _d))
 
-                    t_hi, _ = _first_crossing(values, g_lo, t_lo, solver.t, regula_falsi, v_lo,
-                                              v_new)
+                    t_hi, _ = _first_crossing(
+                        values, g_lo, t_lo, solver.t, regula_falsi, v_lo, v_new
+                    )
                     if coalesce_s > 0.0:
                         t_hi = _coalesce(values, g_lo, t_hi, min(t_hi + coalesce_s, solver.t))
                     y_hi = dense(t_hi)
@@ -215,8 +221,9 @@ def integrate_hybrid(
                             n_events += 1
                             event_times.append(t_hi)
                             if n_events > max_events:
-                                raise RuntimeError(f"more than {max_events} discrete events: "
-                                                   "chattering?")
+                                raise RuntimeError(
+                                    f"more than {max_events} discrete events: chattering?"
+                                )
                         else:
                             event = (t_hi, y2, d2)
                             break
@@ -265,13 +272,30 @@ def integrate_hybrid(
         if t_terminal is not None:
             break
     t_out, out_y, out_d = _outputs(t_eval, out_y, out_d, k_out, t_terminal, y, d)
-    return HybridSolution(t_out, out_y, out_d, n_rhs[0], n_steps, n_events, event_times,
-                          t_events, t_terminal, n_null, n_restarts)
+    return HybridSolution(
+        t_out,
+        out_y,
+        out_d,
+        n_rhs[0],
+        n_steps,
+        n_events,
+        event_times,
+        t_events,
+        t_terminal,
+        n_null,
+        n_restarts,
+    )
 
 
-def _outputs(t_eval: np.ndarray, out_y: np.ndarray, out_d: list[Discrete], k: int,
-             t_terminal: float | None, y: np.ndarray, d: Discrete
-             ) -> tuple[np.ndarray, np.ndarray, list[Discrete]]:
+def _outputs(
+    t_eval: np.ndarray,
+    out_y: np.ndarray,
+    out_d: list[Discrete],
+    k: int,
+    t_terminal: float | None,
+    y: np.ndarray,
+    d: Discrete,
+) -> tuple[np.ndarray, np.ndarray, list[Discrete]]:
     """Output times, states and discrete states: all of them, or after a terminal event at
     ``t_terminal`` the ``k`` before it and ``(y, d)`` there as the last row."""
     if t_terminal is None:
@@ -296,8 +320,9 @@ def _jac_wrapper(
     return wrapped
 
 
-def _unchanged(y: np.ndarray, y2: np.ndarray, d: Discrete, d2: Discrete,
-               y_tol: float | np.ndarray = 0.0) -> bool:
+def _unchanged(
+    y: np.ndarray, y2: np.ndarray, d: Discrete, d2: Discrete, y_tol: float | np.ndarray = 0.0
+) -> bool:
     """True if a discrete update left the discrete state as it was and moved no continuous
     state by more than ``y_tol`` (a reset of a state that is zero up to the solver's round-off
     is no event)."""
@@ -350,8 +375,9 @@ def _signs(g: np.ndarray | None) -> np.ndarray | None:
     return None if g is None else np.asarray(g).ravel() > 0.0
 
 
-def _coalesce(values: Callable[[float], np.ndarray], g_lo: np.ndarray, t_hi: float,
-              t_join: float) -> float:
+def _coalesce(
+    values: Callable[[float], np.ndarray], g_lo: np.ndarray, t_hi: float, t_join: float
+) -> float:
     """``t_join`` if every switching function (``values(t)``) crossed at ``t_hi`` is still
     crossed there and more have joined them; else ``t_hi``."""
     if t_join <= t_hi:

@@ -135,8 +135,9 @@ def simulate(
     elif engine == "sundials":
         c.jacobian_function()
         c.roots_function(0)  # built before the clock, as the Jacobian
-    jac = jumper.jacobian if (use_jacobian and not compiled and method in ("BDF", "Radau")) \
-        else None
+    jac = (
+        jumper.jacobian if (use_jacobian and not compiled and method in ("BDF", "Radau")) else None
+    )
 
     def counts() -> tuple[int, int]:
         if compiled:  # CVODES's right-hand-side and Jacobian evaluations
@@ -148,29 +149,52 @@ def simulate(
     wall0 = time.perf_counter()
     try:
         with np.errstate(over="raise", invalid="raise"):
-            events = jumper.events(stop_at_apex, probe=c.probe if compiled else None,
-                                   collapse_below_m=collapse_below_m)
+            events = jumper.events(
+                stop_at_apex, probe=c.probe if compiled else None, collapse_below_m=collapse_below_m
+            )
             coalesce = _COALESCE_S if fast_events else 0.0
             if engine == "sundials":
                 from histmuscle.simulate.sundials import integrate_warm
 
-                sol = integrate_warm(c.roots_function(len(events), collapse_below_m), update,
-                                     c.rhs_at, c.jacobian_at, c.jacobian_sparsity(),
-                                     partial(c.parameters, pattern=jumper.pattern), y0, d0,
-                                     t_eval, rtol=rtol, atol=atol,
-                                     max_step=max_step, events=events, coalesce_s=coalesce)
+                sol = integrate_warm(
+                    c.roots_function(len(events), collapse_below_m),
+                    update,
+                    c.rhs_at,
+                    c.jacobian_at,
+                    c.jacobian_sparsity(),
+                    partial(c.parameters, pattern=jumper.pattern),
+                    y0,
+                    d0,
+                    t_eval,
+                    rtol=rtol,
+                    atol=atol,
+                    max_step=max_step,
+                    events=events,
+                    coalesce_s=coalesce,
+                )
             else:
                 system = HybridSystem(jumper.rhs, switching, update, jac, jumper.same_dynamics)
-                sol = integrate_hybrid(system, y0, d0, t_eval, method=method, rtol=rtol,
-                                       atol=atol, max_step=max_step, events=events,
-                                       skip_null_events=fast_events, warm_restart=fast_events,
-                                       crossing="illinois" if fast_events else "bisection",
-                                       coalesce_s=coalesce)
+                sol = integrate_hybrid(
+                    system,
+                    y0,
+                    d0,
+                    t_eval,
+                    method=method,
+                    rtol=rtol,
+                    atol=atol,
+                    max_step=max_step,
+                    events=events,
+                    skip_null_events=fast_events,
+                    warm_restart=fast_events,
+                    crossing="illinois" if fast_events else "bisection",
+                    coalesce_s=coalesce,
+                )
     except (RuntimeError, FloatingPointError, ValueError, np.linalg.LinAlgError) as exc:
         raise RuntimeError(f"jumper integration failed ({jumper.plugin.name}): {exc}") from exc
     wall = time.perf_counter() - wall0
-    traj = Trajectory.from_solution(jumper, sol, standing_com_y_m=standing_com_y_m,
-                                    compiled=c if compiled else None)
+    traj = Trajectory.from_solution(
+        jumper, sol, standing_com_y_m=standing_com_y_m, compiled=c if compiled else None
+    )
     traj.wall_time_s = wall
     n_rhs1, n_jac1 = counts()
     traj.n_rhs, traj.n_jac = n_rhs1 - n_rhs0, n_jac1 - n_jac0
@@ -223,15 +247,31 @@ def simulate_jump(
     posture = standing_posture(**posture_options)
     jumper = Jumper(plugin, pattern)
     y0, d0 = jumper.initial_state(posture.q)
-    traj = simulate(jumper, y0, d0, duration_s, output_dt_s, method, rtol, atol, stop_at_apex,
-                    standing_com_y_m=posture.com_y_m, engine=engine, jit=jit)
+    traj = simulate(
+        jumper,
+        y0,
+        d0,
+        duration_s,
+        output_dt_s,
+        method,
+        rtol,
+        atol,
+        stop_at_apex,
+        standing_com_y_m=posture.com_y_m,
+        engine=engine,
+        jit=jit,
+    )
     traj.total_wall_time_s = time.perf_counter() - t0
     return traj
 
 
 def simulate_to_dir(
-    muscle_model: str, excitations_path: str | None, duration_s: float, out_dir: str,
-    engine: str = "auto", jit: bool = False,
+    muscle_model: str,
+    excitations_path: str | None,
+    duration_s: float,
+    out_dir: str,
+    engine: str = "auto",
+    jit: bool = False,
 ) -> dict:
     """Simulate a jump and write ``summary.json``, ``grf.csv``, ``kinematics.csv``,
     ``muscles.csv`` and PNG plots into ``out_dir`` (created). Returns the summary dict."""

@@ -64,15 +64,18 @@ _TAKEOFF_FORCE_N = 1.0  # total vertical GRF below which the body counts as airb
 Probe = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, float, float, float]]
 
 
-def watched_event_values(m: MathNamespace, grf_y_N: Any, com_y_m: Any, vcom_y_m_per_s: Any,
-                         floor_m: Any) -> list[Any]:
+def watched_event_values(
+    m: MathNamespace, grf_y_N: Any, com_y_m: Any, vcom_y_m_per_s: Any, floor_m: Any
+) -> list[Any]:
     """The watched event functions at a state, for numpy (:meth:`Jumper.events`) and the
     compiled graph (:meth:`CompiledJumper.roots_function`): take-off (the vertical GRF falls
     to ``_TAKEOFF_FORCE_N``), apex (the airborne COM stops rising) and collapse (the COM
     falls to ``floor_m``), each crossing zero downwards."""
-    return [grf_y_N - _TAKEOFF_FORCE_N,
-            m.where(grf_y_N >= _TAKEOFF_FORCE_N, 1.0, vcom_y_m_per_s),
-            com_y_m - floor_m]
+    return [
+        grf_y_N - _TAKEOFF_FORCE_N,
+        m.where(grf_y_N >= _TAKEOFF_FORCE_N, 1.0, vcom_y_m_per_s),
+        com_y_m - floor_m,
+    ]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -119,15 +122,19 @@ class Jumper:
         self.table = table if table is not None else load_muscle_table()
         self.paths = MusclePaths(self.body, self.table)
         t = self.table
-        self.params = MuscleParams(t.names, t.fmax_N, t.l_opt_m, t.tendon_slack_m,
-                                   t.pennation_rad, t.vmax_lopt_per_s)
+        self.params = MuscleParams(
+            t.names, t.fmax_N, t.l_opt_m, t.tendon_slack_m, t.pennation_rad, t.vmax_lopt_per_s
+        )
         self.n_mtu = t.n
         self.layout = MuscleStateLayout.of(self.plugin, self.n_mtu)
         self.n_y = self.nq + self.nv + self.layout.size
         self.cm = ContactModel(
-            self.model, ContactPointTable.from_csv(data_file("jumper_contact_points.csv")),
-            contact_params if contact_params is not None else ContactParams.from_json(
-                data_file("contact_default.json")))
+            self.model,
+            ContactPointTable.from_csv(data_file("jumper_contact_points.csv")),
+            contact_params
+            if contact_params is not None
+            else ContactParams.from_json(data_file("contact_default.json")),
+        )
         self.passive = passive if passive is not None else JointPassive()
         self._pj = self.passive.arrays(self.body)
         self.muscles_on, self.contact_on, self.passive_on = muscles_on, contact_on, passive_on
@@ -151,12 +158,15 @@ class Jumper:
         if isinstance(excitation, ExcitationPattern):
             cols = {s: excitation.columns(s) for s in set(self.table.sides)}
             gi = {g: i for i, g in enumerate(GROUPS)}
-            idx = np.array([cols[s][gi[g]] for g, s in zip(self.table.groups, self.table.sides,
-                                                            strict=True)], dtype=np.intp)
+            idx = np.array(
+                [cols[s][gi[g]] for g, s in zip(self.table.groups, self.table.sides, strict=True)],
+                dtype=np.intp,
+            )
             pattern = excitation
             self.pattern_columns = idx  # pattern column of each MTU
-            self.excitation: Callable[[float], np.ndarray] = (
-                lambda t: pattern.evaluate(float(t))[idx])
+            self.excitation: Callable[[float], np.ndarray] = lambda t: pattern.evaluate(float(t))[
+                idx
+            ]
             self.pattern: ExcitationPattern | None = pattern
         else:
             self.excitation = excitation
@@ -165,8 +175,13 @@ class Jumper:
     @property
     def compilable(self) -> bool:
         """True if the compiled engine applies (a burst pattern, all force sources on)."""
-        return self.pattern is not None and self.contact_on and self.muscles_on and \
-            self.passive_on and self.model.gravity.linear[1] != 0.0
+        return (
+            self.pattern is not None
+            and self.contact_on
+            and self.muscles_on
+            and self.passive_on
+            and self.model.gravity.linear[1] != 0.0
+        )
 
     # -- force mapping (muscle point forces -> generalised forces) ----------------------------
     def _setup_force_map(self) -> None:
@@ -184,7 +199,7 @@ class Jumper:
         self._joint_of_dof = np.empty(m.nv, dtype=np.intp)
         for j in range(1, nj):
             iv, n = m.joints[j].idx_v, m.joints[j].nv
-            self._joint_of_dof[iv:iv + n] = j
+            self._joint_of_dof[iv : iv + n] = j
         # rows of T for each dof, restricted to the joints that carry path points
         self._T_dof = T[self._joint_of_dof][:, self.paths._joints]  # (nv, n_path_joints)
         P = self.paths
@@ -226,8 +241,7 @@ class Jumper:
         tau = np.einsum("kv,vk->v", self.data.J, W_dof)
         if dp is not None:
             mi = P._mov_idx
-            tau_mov = np.einsum("ki,ki->k", np.einsum("kij,kj->ki", rot[P._pt_slot[mi]], dp),
-                                f[mi])
+            tau_mov = np.einsum("ki,ki->k", np.einsum("kij,kj->ki", rot[P._pt_slot[mi]], dp), f[mi])
             np.add.at(tau, P._mov_v, tau_mov)
         return tau
 
@@ -250,8 +264,8 @@ class Jumper:
     def evaluate(self, t: float, y: np.ndarray, d: dict, full: bool = False) -> dict[str, Any]:
         """Everything at ``(t, y)``: ``ydot`` and, with ``full``, forces for the results."""
         nq, nv = self.nq, self.nv
-        q, v = y[:nq], y[nq:nq + nv]
-        x = self.layout.unpack(y[nq + nv:])
+        q, v = y[:nq], y[nq : nq + nv]
+        x = self.layout.unpack(y[nq + nv :])
         model, data = self.model, self.data
         # One kinematics pass: joint placements and world Jacobians serve contact and paths.
         if self.contact_on:
@@ -272,12 +286,22 @@ class Jumper:
         a = pin.aba(model, data, q, v, tau)
         ydot = np.empty_like(y)
         ydot[:nq] = v
-        ydot[nq:nq + nv] = a
-        ydot[nq + nv:] = self.layout.pack(rates)
+        ydot[nq : nq + nv] = a
+        ydot[nq + nv :] = self.layout.pack(rates)
         res: dict[str, Any] = {"ydot": ydot}
         if full:
-            res.update(q=q, v=v, a=np.array(a), excitation=u, outputs=out, ctx=ctx,
-                       contact=cs, tau=tau, L=L, Ld=Ld)
+            res.update(
+                q=q,
+                v=v,
+                a=np.array(a),
+                excitation=u,
+                outputs=out,
+                ctx=ctx,
+                contact=cs,
+                tau=tau,
+                L=L,
+                Ld=Ld,
+            )
         return res
 
     def rhs(self, t: float, y: np.ndarray, d: dict) -> np.ndarray:
@@ -351,43 +375,47 @@ class Jumper:
             vals.append(block[rr, cc])
         J = sparse.coo_matrix(
             (np.concatenate(vals), (np.concatenate(rows), np.concatenate(colsi))),
-            shape=(self.n_y, self.n_y))
+            shape=(self.n_y, self.n_y),
+        )
         return J.tocsc()
 
     # -- discrete history ------------------------------------------------------------------------
     def _context(self, t: float, y: np.ndarray, probe: Probe | None = None) -> tuple:
         nq, nv = self.nq, self.nv
-        q, v = y[:nq], y[nq:nq + nv]
+        q, v = y[:nq], y[nq : nq + nv]
         if probe is not None:  # an engine's MTU kinematics (Pinocchio's to round-off)
             L, Ld = probe(y)[:2]
         else:
             pin.computeJointJacobians(self.model, self.data, q)
             kin = path_kinematics(self.paths, self.data, q, v)
             L, Ld = kin.L, kin.Ld
-        x = self.layout.unpack(y[nq + nv:])
+        x = self.layout.unpack(y[nq + nv :])
         s = context(NUMPY, self.params, t, L, Ld, x["activation"], x["fibre_length"])
         return s, x
 
-    def switching(self, t: float, y: np.ndarray, d: dict, probe: Probe | None = None
-                  ) -> np.ndarray | None:
+    def switching(
+        self, t: float, y: np.ndarray, d: dict, probe: Probe | None = None
+    ) -> np.ndarray | None:
         """Switching functions of the plugin's discrete history (flat) or None. ``probe``:
         MTU kinematics from an engine (:data:`Probe`) instead of Pinocchio."""
-        if not self.plugin.discrete_states and type(self.plugin).switching_functions is \
-                MuscleModel.switching_functions:
+        if (
+            not self.plugin.discrete_states
+            and type(self.plugin).switching_functions is MuscleModel.switching_functions
+        ):
             return None
         s, x = self._context(t, y, probe)
         g = self.plugin.switching_functions(NUMPY, self.params, s, x, d)
         return None if g is None else np.asarray(g).ravel()
 
-    def update(self, t: float, y: np.ndarray, d: dict, probe: Probe | None = None
-               ) -> tuple[np.ndarray, dict]:
+    def update(
+        self, t: float, y: np.ndarray, d: dict, probe: Probe | None = None
+    ) -> tuple[np.ndarray, dict]:
         """Discrete update of the plugin at ``(t, y)``: new (y, d) (``probe``: as in
         :meth:`switching`)."""
         s, x = self._context(t, y, probe)
-        h, d2 = self.plugin.update_discrete(self.params, s, {k: v.copy() for k, v in x.items()},
-                                            d)
+        h, d2 = self.plugin.update_discrete(self.params, s, {k: v.copy() for k, v in x.items()}, d)
         y2 = y.copy()
-        y2[self.nq + self.nv:] = self.layout.pack(h)
+        y2[self.nq + self.nv :] = self.layout.pack(h)
         return y2, d2
 
     def same_dynamics(self, d1: dict, d2: dict) -> bool:
@@ -404,7 +432,7 @@ class Jumper:
         c = self._grf_cache
         if c is not None and np.array_equal(c[0], y):
             return c[1]
-        q, v = y[:self.nq], y[self.nq:self.nq + self.nv]
+        q, v = y[: self.nq], y[self.nq : self.nq + self.nv]
         cs = contact_dynamics(self.cm, self.model, self.data, q, v)
         f = float(cs.forces[:, 1].sum())
         self._grf_cache = (np.array(y, dtype=float, copy=True), f)
@@ -416,21 +444,25 @@ class Jumper:
         c = self._com_cache
         if c is not None and np.array_equal(c[0], y):
             return c[1]
-        q, v = y[:self.nq], y[self.nq:self.nq + self.nv]
+        q, v = y[: self.nq], y[self.nq : self.nq + self.nv]
         com = pin.centerOfMass(self.model, self.data, q, v)
         out = (np.array(com), np.array(self.data.vcom[0]))
         self._com_cache = (np.array(y, dtype=float, copy=True), out)
         return out
 
-    def events(self, stop_at_apex: bool, probe: Probe | None = None,
-               collapse_below_m: float | None = None,
-               ) -> list[Callable[[float, np.ndarray, dict], float]]:
+    def events(
+        self,
+        stop_at_apex: bool,
+        probe: Probe | None = None,
+        collapse_below_m: float | None = None,
+    ) -> list[Callable[[float, np.ndarray, dict], float]]:
         """[take-off, apex(, collapse)] watched event functions for
         :func:`~histmuscle.simulate.hybrid.integrate_hybrid` (``probe``: GRF and COM from an
         engine, :data:`Probe`). ``collapse_below_m``: a terminal event when the COM falls
         below this height (m): a candidate that collapses stops there instead of grinding
         through the impact on its joint limits."""
         if probe is not None:
+
             def grf(y: np.ndarray) -> float:
                 return probe(y)[2]
 
@@ -453,6 +485,7 @@ class Jumper:
         def row(i: int) -> Callable[[float, np.ndarray, dict], float]:
             def g(t: float, y: np.ndarray, d: dict) -> float:
                 return float(watched_event_values(NUMPY, grf(y), com_y(y), vcom_y(y), floor)[i])
+
             return g
 
         takeoff, apex, collapse = row(0), row(1), row(2)
@@ -471,8 +504,11 @@ class Jumper:
     ) -> tuple[np.ndarray, dict]:
         """State with fibres in static equilibrium at ``activation`` (default: u(0))."""
         v0 = np.zeros(self.nv) if v0 is None else np.asarray(v0, float)
-        a0 = np.clip(self.excitation(0.0), 0.0, 1.0) if activation is None else np.asarray(
-            activation, float)
+        a0 = (
+            np.clip(self.excitation(0.0), 0.0, 1.0)
+            if activation is None
+            else np.asarray(activation, float)
+        )
         L, _ = mtu_lengths_and_velocities(self.paths, self.data, q0, v0)
         lm = static_fibre_length(self.params, L, a0)
         x = {"activation": a0, "fibre_length": lm, **self.plugin.initial_history(self.n_mtu)}
@@ -488,5 +524,3 @@ def _default_body() -> Body:
 def build_jumper(muscle_model: str | MuscleModel, **kwargs: Any) -> Jumper:
     """A :class:`Jumper` (convenience alias)."""
     return Jumper(muscle_model, **kwargs)
-
-

@@ -21,8 +21,9 @@ if TYPE_CHECKING:  # pragma: no cover
 G = 9.81  # m/s^2, as the body's gravity
 
 
-def _numpy_outputs(jumper: Jumper, sides: list[np.ndarray], t: float, y: np.ndarray,
-                   d: dict) -> dict[str, Any]:
+def _numpy_outputs(
+    jumper: Jumper, sides: list[np.ndarray], t: float, y: np.ndarray, d: dict
+) -> dict[str, Any]:
     """What :meth:`Trajectory.from_solution` records at ``(t, y)`` (keyed by its fields, as
     :meth:`CompiledJumper.outputs_at`), from :meth:`Jumper.evaluate` and Pinocchio."""
     import pinocchio as pin
@@ -41,12 +42,20 @@ def _numpy_outputs(jumper: Jumper, sides: list[np.ndarray], t: float, y: np.ndar
             feet[k] = gr.force
             cops[k] = np.nan_to_num(gr.cop) if gr.force[1] > 0 else 0.0
     com = pin.centerOfMass(jumper.model, jumper.data, r["q"], r["v"], r["a"])
-    return {"force_N": out.tendon_force_N, "fe_N": out.fe_N, "fd_N": out.fd_N,
-            "activation": ctx.activation, "excitation": r["excitation"],
-            "fibre_length_m": ctx.fibre_length * jumper.params.l_opt_m, "grf_N": grf,
-            "grf_feet_N": feet, "cop_feet_m": cops, "com_m": np.asarray(com)[:2],
-            "com_velocity_m_per_s": np.asarray(jumper.data.vcom[0])[:2],
-            "com_acceleration_m_per_s2": np.asarray(jumper.data.acom[0])[:2]}
+    return {
+        "force_N": out.tendon_force_N,
+        "fe_N": out.fe_N,
+        "fd_N": out.fd_N,
+        "activation": ctx.activation,
+        "excitation": r["excitation"],
+        "fibre_length_m": ctx.fibre_length * jumper.params.l_opt_m,
+        "grf_N": grf,
+        "grf_feet_N": feet,
+        "cop_feet_m": cops,
+        "com_m": np.asarray(com)[:2],
+        "com_velocity_m_per_s": np.asarray(jumper.data.vcom[0])[:2],
+        "com_acceleration_m_per_s2": np.asarray(jumper.data.acom[0])[:2],
+    }
 
 
 @dataclass
@@ -96,7 +105,10 @@ class Trajectory:
     # -- construction --------------------------------------------------------------------------
     @classmethod
     def from_solution(
-        cls, jumper: Jumper, sol: HybridSolution, standing_com_y_m: float | None = None,
+        cls,
+        jumper: Jumper,
+        sol: HybridSolution,
+        standing_com_y_m: float | None = None,
         compiled: CompiledJumper | None = None,
     ) -> Trajectory:
         """Evaluate forces, GRF and COM at every output sample of ``sol``: with Pinocchio and
@@ -105,8 +117,9 @@ class Trajectory:
         n_t, nq, nv = sol.t.size, jumper.nq, jumper.nv
         counters = (jumper.n_rhs, jumper.n_jac)
         if compiled is None:
-            sample = partial(_numpy_outputs, jumper,
-                             [jumper.cm.indices(f"_{side}") for side in ("r", "l")])
+            sample = partial(
+                _numpy_outputs, jumper, [jumper.cm.indices(f"_{side}") for side in ("r", "l")]
+            )
         else:
             last: list[Any] = [None, None]  # samples share a discrete state between events
 
@@ -114,6 +127,7 @@ class Trajectory:
                 if d is not last[0]:
                     last[:] = [d, compiled.parameters(d, jumper.pattern)]
                 return compiled.outputs_at(t, y, last[1])
+
         arrs: dict[str, np.ndarray] = {}  # the Trajectory's fields, shaped by the first sample
         for i, (t, y, d) in enumerate(zip(sol.t, sol.y, sol.discrete, strict=True)):
             for k, val in sample(float(t), y, d).items():
@@ -130,12 +144,13 @@ class Trajectory:
             time_s=np.asarray(sol.t, dtype=float),
             coordinate_names=jumper.body.coordinate_names,
             q=sol.y[:, :nq].copy(),
-            v=sol.y[:, nq:nq + nv].copy(),
+            v=sol.y[:, nq : nq + nv].copy(),
             mtu_names=jumper.table.names,
             **arrs,
             body_mass_kg=jumper.mass_kg,
-            standing_com_y_m=float(arrs["com_m"][0, 1] if standing_com_y_m is None
-                                   else standing_com_y_m),
+            standing_com_y_m=float(
+                arrs["com_m"][0, 1] if standing_com_y_m is None else standing_com_y_m
+            ),
             takeoff_time_s=takeoff,
             apex_time_s=apex,
             n_discrete_events=sol.n_events,
@@ -162,8 +177,7 @@ class Trajectory:
         """Vertical COM velocity at take-off, m/s (None: no take-off)."""
         if self.takeoff_time_s is None:
             return None
-        return float(np.interp(self.takeoff_time_s, self.time_s,
-                               self.com_velocity_m_per_s[:, 1]))
+        return float(np.interp(self.takeoff_time_s, self.time_s, self.com_velocity_m_per_s[:, 1]))
 
     def flight_height(self) -> float:
         """Jump height as a force plate measures it: the COM rise after take-off,
@@ -180,18 +194,21 @@ class Trajectory:
         s = {
             "muscle_model": self.muscle_model,
             "jump_height_m": self.flight_height(),
-            "jump_height_method": ("takeoff_velocity" if self.takeoff_time_s is not None
-                                   else "no_takeoff"),
+            "jump_height_method": (
+                "takeoff_velocity" if self.takeoff_time_s is not None else "no_takeoff"
+            ),
             "com_apex_rise_m": rise,
             "com_apex_rise_method": how,
             "takeoff_time_s": self.takeoff_time_s,
             "apex_time_s": self.apex_time_s,
             "takeoff_com_velocity_m_per_s": self.takeoff_velocity(),
             "peak_vertical_grf_bw": float(np.max(self.grf_N[:, 1]) / weight),
-            "min_vertical_grf_bw": float(np.min(self.grf_N[: (k_to or len(self.time_s)), 1])
-                                         / weight),
-            "com_lowering_m": float(self.standing_com_y_m - np.min(
-                self.com_m[: (k_to or len(self.time_s)), 1])),
+            "min_vertical_grf_bw": float(
+                np.min(self.grf_N[: (k_to or len(self.time_s)), 1]) / weight
+            ),
+            "com_lowering_m": float(
+                self.standing_com_y_m - np.min(self.com_m[: (k_to or len(self.time_s)), 1])
+            ),
             "body_mass_kg": self.body_mass_kg,
             "standing_com_y_m": self.standing_com_y_m,
             "end_time_s": float(self.time_s[-1]),
@@ -205,8 +222,9 @@ class Trajectory:
             "peak_fe_N": float(np.max(self.fe_N)),
             "peak_fd_N": float(np.max(self.fd_N)),
         }
-        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-                for k, v in s.items()}
+        return {
+            k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in s.items()
+        }
 
     # -- files -----------------------------------------------------------------------------------
     def grf_columns(self) -> dict[str, np.ndarray]:
@@ -257,11 +275,18 @@ class Trajectory:
             kin[name] = self.q[:, i] if linear else np.degrees(self.q[:, i])
         paths = [write_mot(out / "kinematics.mot", self.time_s, kin, True, "kinematics")]
         if self.grf_feet_N is not None and self.cop_feet_m is not None:
-            paths.append(write_grf_mot(
-                out / "grf.mot", self.time_s, self.grf_feet_N.transpose(1, 0, 2),
-                self.cop_feet_m.transpose(1, 0, 2), np.zeros((2, self.time_s.size, 3)),
-                ("r_ground_force", "l_ground_force"),
-                torque_prefix=("r_ground_torque", "l_ground_torque"), name="grf"))
+            paths.append(
+                write_grf_mot(
+                    out / "grf.mot",
+                    self.time_s,
+                    self.grf_feet_N.transpose(1, 0, 2),
+                    self.cop_feet_m.transpose(1, 0, 2),
+                    np.zeros((2, self.time_s.size, 3)),
+                    ("r_ground_force", "l_ground_force"),
+                    torque_prefix=("r_ground_torque", "l_ground_torque"),
+                    name="grf",
+                )
+            )
         cols = {k: v for k, v in self.muscle_columns().items() if k != "time_s"}
         paths.append(write_sto(out / "muscles.sto", self.time_s, cols, name="muscles"))
         return paths
@@ -312,8 +337,9 @@ class Trajectory:
         ax.set_title("Centre of mass")
         save(fig, "com_height.png")
 
-        picks = [n for n in ("glut_max_r", "vas_lat_r", "soleus_r", "med_gas_r")
-                 if n in self.mtu_names]
+        picks = [
+            n for n in ("glut_max_r", "vas_lat_r", "soleus_r", "med_gas_r") if n in self.mtu_names
+        ]
         fig, axes = plt.subplots(len(picks), 1, figsize=(6, 2.0 * len(picks)), sharex=True)
         for ax, name in zip(np.atleast_1d(axes), picks, strict=True):
             i = self.mtu_names.index(name)
@@ -324,4 +350,3 @@ class Trajectory:
         np.atleast_1d(axes)[0].legend(fontsize=7)
         save(fig, "muscles.png")
         return files
-

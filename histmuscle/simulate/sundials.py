@@ -150,10 +150,16 @@ def integrate_warm(
 
     rowsfn.terminal = [False] * n_rows  # type: ignore[attr-defined]  # stops are ours
     rowsfn.direction = [0] * n_sw + [  # type: ignore[attr-defined]
-        int(np.sign(getattr(g, "direction", 0))) for g in watched]
+        int(np.sign(getattr(g, "direction", 0))) for g in watched
+    ]
     options: dict[str, Any] = {
-        "userdata": data, "rtol": rtol, "atol": atol, "linsolver": "sparse",
-        "sparsity": sparsity, "jacfn": jacfn, "max_num_steps": 1_000_000,
+        "userdata": data,
+        "rtol": rtol,
+        "atol": atol,
+        "linsolver": "sparse",
+        "sparsity": sparsity,
+        "jacfn": jacfn,
+        "max_num_steps": 1_000_000,
         "max_order": int(max_order),
         "max_step": 0.0 if not np.isfinite(max_step) else float(max_step),
     }
@@ -244,8 +250,7 @@ def integrate_warm(
                     n_events += 1
                     event_times.append(t)
                     if n_events > max_events:
-                        raise RuntimeError(f"more than {max_events} discrete events: "
-                                           "chattering?")
+                        raise RuntimeError(f"more than {max_events} discrete events: chattering?")
                     p2 = params(d2)
                     f_old, f_new = rhs(t, y, data["p"]), rhs(t, y2, p2)
                     h = abs(data["t_b"] - data["t_a"])
@@ -267,5 +272,16 @@ def integrate_warm(
             out_y[k], out_d[k] = y, d
             k += 1
     t_out, out_y, out_d = _outputs(t_eval, out_y, out_d, k, t_terminal, y, d)
-    return HybridSolution(t_out, out_y, out_d, 0, data["n_steps"], n_events, event_times,
-                          t_events, t_terminal, n_null, n_restarts)
+    return HybridSolution(
+        t_out,
+        out_y,
+        out_d,
+        0,
+        data["n_steps"],
+        n_events,
+        event_times,
+        t_events,
+        t_terminal,
+        n_null,
+        n_restarts,
+    )

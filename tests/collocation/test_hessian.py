@@ -16,27 +16,37 @@ def _reference(problem: dict) -> dict[str, ca.Function]:
     w, p, f, g = problem["x"], problem["p"], problem["f"], problem["g"]
     lf, lg = ca.SX.sym("lf"), ca.SX.sym("lg", g.numel())
     H = ca.hessian(lf * f + ca.dot(lg, g), w)[0]
-    return {"hess_lag": ca.Function("ref_h", [w, p, lf, lg], [ca.triu(H)]),
-            "jac_g": ca.Function("ref_j", [w, p], [g, ca.jacobian(g, w)]),
-            "grad_f": ca.Function("ref_g", [w, p], [f, ca.gradient(f, w)])}
+    return {
+        "hess_lag": ca.Function("ref_h", [w, p, lf, lg], [ca.triu(H)]),
+        "jac_g": ca.Function("ref_j", [w, p], [g, ca.jacobian(g, w)]),
+        "grad_f": ca.Function("ref_g", [w, p], [f, ca.gradient(f, w)]),
+    }
 
 
-def compare_derivatives(ours: dict, ref: dict, n_w: int, n_p: int, n_g: int,
-                        w0: np.ndarray | None = None, seed: int = 0) -> float:
+def compare_derivatives(
+    ours: dict, ref: dict, n_w: int, n_p: int, n_g: int, w0: np.ndarray | None = None, seed: int = 0
+) -> float:
     """Largest difference (relative to the largest entry) over the three derivative
     functions and all their outputs at random points (near ``w0`` if given)."""
     rng = np.random.default_rng(seed)
     worst = 0.0
     for _ in range(2):
         w = rng.normal(size=n_w) if w0 is None else w0 + 0.01 * rng.normal(size=n_w)
-        x = {"hess_lag": [w, rng.normal(size=n_p), rng.normal(), rng.normal(size=n_g)],
-             "jac_g": [w, rng.normal(size=n_p)]}
+        x = {
+            "hess_lag": [w, rng.normal(size=n_p), rng.normal(), rng.normal(size=n_g)],
+            "jac_g": [w, rng.normal(size=n_p)],
+        }
         x["grad_f"] = x["jac_g"]
         for k in ("hess_lag", "jac_g", "grad_f"):
             for a, b in zip(ours[k].call(x[k]), ref[k].call(x[k]), strict=True):
                 a, b = np.array(ca.densify(a)), np.array(ca.densify(b))
-                worst = max(worst, float(np.max(np.abs(a - b), initial=0.0)
-                                         / max(np.max(np.abs(b), initial=0.0), 1e-300)))
+                worst = max(
+                    worst,
+                    float(
+                        np.max(np.abs(a - b), initial=0.0)
+                        / max(np.max(np.abs(b), initial=0.0), 1e-300)
+                    ),
+                )
     return worst
 
 
@@ -45,8 +55,9 @@ def test_toy_collocation_lagrangian() -> None:
     quadratic of the outputs and a parameter: every term of the chain rule is exercised."""
     N, nz = 5, 3
     z = ca.SX.sym("z", nz)
-    point = ca.Function("point", [z], [ca.vertcat(ca.sin(z[0] * z[1]), z[1] ** 2 * ca.exp(z[2]),
-                                                  z[0] * z[2] ** 3)])
+    point = ca.Function(
+        "point", [z], [ca.vertcat(ca.sin(z[0] * z[1]), z[1] ** 2 * ca.exp(z[2]), z[0] * z[2] ** 3)]
+    )
     n_w = 1 + nz * N
     # block-major layout as in the jump NLP: T, then each variable's N values
     index = 1 + np.arange(nz)[:, None] * N + np.arange(N)[None, :]
@@ -73,8 +84,9 @@ def test_hessian_shift_adds_to_the_diagonal_only() -> None:
     n_w = nz * N + 1  # the last variable enters linearly only: no Hessian entry of its own
     index = np.arange(nz)[:, None] * N + np.arange(N)[None, :]
     w, Y, p = ca.SX.sym("w", n_w), ca.SX.sym("Y", 2, N), ca.SX.sym("p", 1)
-    outer = ca.Function("outer", [w, Y, p], [ca.sumsqr(Y) + p * w[-1],
-                                             ca.vec(Y[1, 1:] - Y[0, :-1]) - w[-1]])
+    outer = ca.Function(
+        "outer", [w, Y, p], [ca.sumsqr(Y) + p * w[-1], ca.vec(Y[1, 1:] - Y[0, :-1]) - w[-1]]
+    )
     Z = ca.reshape(w[index.ravel(order="F").tolist()], nz, N)
     fi, gi = outer(w, point.map(N)(Z), p)
     ng = int(gi.numel())
@@ -82,8 +94,9 @@ def test_hessian_shift_adds_to_the_diagonal_only() -> None:
     ours = structured_derivatives(point, index, outer, n_w, 1, ng, hessian_shift=shift)
     ref = _reference({"x": w, "p": p, "f": fi, "g": gi})
     args = ref["hess_lag"].sx_in()
-    ref["hess_lag"] = ca.Function("ref_shifted", args, [
-        ref["hess_lag"](*args) + shift * ca.DM.eye(n_w)])
+    ref["hess_lag"] = ca.Function(
+        "ref_shifted", args, [ref["hess_lag"](*args) + shift * ca.DM.eye(n_w)]
+    )
     assert compare_derivatives(ours, ref, n_w, 1, ng) < 1e-12
     for bad in (-1e-3, float("nan")):
         with pytest.raises(ValueError, match="hessian_shift must be finite and >= 0"):
@@ -105,8 +118,9 @@ def _small_jump(scheme: str):
     N = mesh_of(5, scheme).n_points
     ug = np.tile(np.linspace(0.05, 0.6, N)[None, :], (13, 1))
     g = consistent_guess(cm, ug, 0.4, standing_posture(), scheme=scheme)
-    return build_jump(cm, 5, guess=g, scheme=scheme, track=guess_reference(g),
-                      predictive=True, takeoff_grf_N=30.0)
+    return build_jump(
+        cm, 5, guess=g, scheme=scheme, track=guess_reference(g), predictive=True, takeoff_grf_N=30.0
+    )
 
 
 @pytest.mark.parametrize("scheme", ["first_order", "radau2"])
@@ -116,8 +130,7 @@ def test_jump_nlp_derivatives_equal_casadis(scheme) -> None:
     rounding."""
     nlp = _small_jump(scheme)
     n_w, n_g = int(nlp.problem["x"].numel()), int(nlp.problem["g"].numel())
-    worst = compare_derivatives(nlp.derivatives(), _reference(nlp.problem), n_w, 1, n_g,
-                                w0=nlp.w0)
+    worst = compare_derivatives(nlp.derivatives(), _reference(nlp.problem), n_w, 1, n_g, w0=nlp.w0)
     assert worst < 1e-12
 
 
@@ -133,8 +146,10 @@ def test_compiled_point_derivatives_equal_the_virtual_machines(monkeypatch, tmp_
     monkeypatch.chdir(work)
     nlp = _small_jump("radau2")
     n_w, n_g = int(nlp.problem["x"].numel()), int(nlp.problem["g"].numel())
-    assert compare_derivatives(nlp.derivatives(jit=True), nlp.derivatives(), n_w, 1, n_g,
-                               w0=nlp.w0) < 1e-12
+    assert (
+        compare_derivatives(nlp.derivatives(jit=True), nlp.derivatives(), n_w, 1, n_g, w0=nlp.w0)
+        < 1e-12
+    )
     assert os.listdir(work) == []
 
 

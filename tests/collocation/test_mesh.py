@@ -38,7 +38,7 @@ def test_quadrature_is_exact_to_its_order(scheme):
     w = mesh.quadrature(scheme)
     assert w.sum() == pytest.approx(1.0, abs=1e-14)
     for p in range(exact_to + 1):
-        assert w @ mesh.tau ** p == pytest.approx(1.0 / (p + 1), abs=1e-13)
+        assert w @ mesh.tau**p == pytest.approx(1.0 / (p + 1), abs=1e-13)
 
 
 def _solve_linear(scheme: str, lam: float, n_intervals: int, T: float = 1.0) -> float:
@@ -57,8 +57,9 @@ def _solve_linear(scheme: str, lam: float, n_intervals: int, T: float = 1.0) -> 
     return z
 
 
-@pytest.mark.parametrize("scheme,order", [("backward_euler", 1), ("trapezoidal", 2),
-                                          ("radau2", 3), ("radau3", 5)])
+@pytest.mark.parametrize(
+    "scheme,order", [("backward_euler", 1), ("trapezoidal", 2), ("radau2", 3), ("radau3", 5)]
+)
 def test_order_of_convergence_on_a_linear_ode(scheme, order):
     lam = -2.0
     errs = [abs(_solve_linear(scheme, lam, k) - np.exp(lam)) for k in (4, 8, 16)]

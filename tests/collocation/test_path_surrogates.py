@@ -43,11 +43,16 @@ def test_accuracy_on_independent_sample(setup) -> None:
     q = uniform_postures(body, 1200, seed=2024)
     e_len, e_arm = sur.errors_against(paths, q)
     worst_l, worst_r = int(np.argmax(e_len)), int(np.argmax(e_arm))
-    print(f"\nmax length error {e_len.max() * 1e3:.4f} mm ({table.names[worst_l]}), "
-          f"max moment-arm error {e_arm.max() * 1e3:.4f} mm ({table.names[worst_r]}); "
-          f"fit validation {sur.max_errors()}; degrees {sorted(set(sur.degrees().values()))}")
-    bad = [(n, el, er) for n, el, er in zip(table.names, e_len, e_arm, strict=True)
-           if el >= LENGTH_TOL_M or er >= MOMENT_ARM_TOL_M]
+    print(
+        f"\nmax length error {e_len.max() * 1e3:.4f} mm ({table.names[worst_l]}), "
+        f"max moment-arm error {e_arm.max() * 1e3:.4f} mm ({table.names[worst_r]}); "
+        f"fit validation {sur.max_errors()}; degrees {sorted(set(sur.degrees().values()))}"
+    )
+    bad = [
+        (n, el, er)
+        for n, el, er in zip(table.names, e_len, e_arm, strict=True)
+        if el >= LENGTH_TOL_M or er >= MOMENT_ARM_TOL_M
+    ]
     assert not bad, bad
     assert sur.max_errors()["length_m"] < LENGTH_TOL_M
     assert sur.max_errors()["moment_arm_m"] < MOMENT_ARM_TOL_M

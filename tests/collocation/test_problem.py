@@ -39,8 +39,13 @@ def cm() -> CollocationModel:
 @pytest.fixture(scope="module")
 def cm_surrogate(tmp_path_factory: pytest.TempPathFactory) -> CollocationModel:
     body, table = load_body(), load_muscle_table()
-    sur = fit_path_surrogates(body, table, MusclePaths(body, table), seed=0,
-                              cache_path=tmp_path_factory.mktemp("sur") / "paths.npz")
+    sur = fit_path_surrogates(
+        body,
+        table,
+        MusclePaths(body, table),
+        seed=0,
+        cache_path=tmp_path_factory.mktemp("sur") / "paths.npz",
+    )
     return CollocationModel("hill", body=body, table=table, paths=sur)
 
 
@@ -85,11 +90,11 @@ def test_core_dynamics_match_simulator(cm: CollocationModel) -> None:
         res, xd, F, _ = core(q, v, r["a"], np.r_[act, lm], u, kin.L, kin.Ld, R)
         tau_scale = np.max(np.abs(r["tau"]))
         assert np.max(np.abs(np.array(res).ravel())) <= 1e-6 * tau_scale
-        rates = r["ydot"][cm.nq + cm.nv:]
-        assert np.allclose(np.array(xd).ravel(), rates, rtol=1e-6,
-                           atol=1e-6 * np.max(np.abs(rates)))
-        assert np.allclose(np.array(F).ravel(), r["outputs"].tendon_force_N, rtol=1e-9,
-                           atol=1e-6)
+        rates = r["ydot"][cm.nq + cm.nv :]
+        assert np.allclose(
+            np.array(xd).ravel(), rates, rtol=1e-6, atol=1e-6 * np.max(np.abs(rates))
+        )
+        assert np.allclose(np.array(F).ravel(), r["outputs"].tendon_force_N, rtol=1e-9, atol=1e-6)
 
 
 def test_implicit_fibre_balance_matches_explicit(cm: CollocationModel) -> None:
@@ -100,7 +105,7 @@ def test_implicit_fibre_balance_matches_explicit(cm: CollocationModel) -> None:
     a = np.zeros(cm.nv)
     x = np.r_[act, lm]
     _, xd, _, _ = node(q, v, a, x, u)
-    vm_exp = np.array(xd).ravel()[cm.n_mtu:] / cm.params.vmax_lopt_per_s
+    vm_exp = np.array(xd).ravel()[cm.n_mtu :] / cm.params.vmax_lopt_per_s
     inside = np.abs(vm_exp) < 0.999  # explicit velocity not clipped at vmax
     res_i, xd_i, eq, _, _ = imp(q, v, a, x, u, vm_exp)
     res_e = node(q, v, a, x, u)[0]
@@ -124,8 +129,7 @@ def test_node_dynamics_with_exact_paths_match_simulator(cm: CollocationModel) ->
         r = jm.evaluate(0.0, np.concatenate([q, v, act, lm]), {}, full=True)
         res, _, F, _ = cm.node_function()(q, v, r["a"], np.r_[act, lm], u)
         assert np.max(np.abs(np.array(res))) <= 1e-6 * np.max(np.abs(r["tau"]))
-        assert np.allclose(np.array(F).ravel(), r["outputs"].tendon_force_N, rtol=1e-9,
-                           atol=1e-6)
+        assert np.allclose(np.array(F).ravel(), r["outputs"].tendon_force_N, rtol=1e-9, atol=1e-6)
 
 
 def test_surrogate_dynamics_close_to_simulator(cm_surrogate: CollocationModel) -> None:
@@ -146,21 +150,27 @@ def test_unknown_path_model_is_refused_by_name() -> None:
         CollocationModel("hill", paths="splines")
 
 
-@pytest.mark.parametrize("n_nodes, duration_s, hessian_shift", [
-    (8, 0.15, 0.0),  # ~20 s in all
-    # the damped Newton steps reach a KKT point too (IPOPT's convergence test uses the
-    # exact first derivatives, not the Hessian), if more slowly near it: without its
-    # "acceptable" stop, which fires on the slow tail (17 iterations here)
-    (8, 0.15, 0.01),
-    pytest.param(20, 0.3, 0.0, marks=pytest.mark.slow),  # ~75 s (178 iterations)
-])
-def test_standing_nlp_solves(cm: CollocationModel, n_nodes: int, duration_s: float,
-                             hessian_shift: float) -> None:
+@pytest.mark.parametrize(
+    "n_nodes, duration_s, hessian_shift",
+    [
+        (8, 0.15, 0.0),  # ~20 s in all
+        # the damped Newton steps reach a KKT point too (IPOPT's convergence test uses the
+        # exact first derivatives, not the Hessian), if more slowly near it: without its
+        # "acceptable" stop, which fires on the slow tail (17 iterations here)
+        (8, 0.15, 0.01),
+        pytest.param(20, 0.3, 0.0, marks=pytest.mark.slow),  # ~75 s (178 iterations)
+    ],
+)
+def test_standing_nlp_solves(
+    cm: CollocationModel, n_nodes: int, duration_s: float, hessian_shift: float
+) -> None:
     nlp = build_standing(cm, n_nodes=n_nodes, duration_s=duration_s)
     extra = {"constr_viol_tol": 1e-6, **({"acceptable_iter": 0} if hessian_shift else {})}
     sol = solve(nlp, max_iter=500, tol=1e-4, extra=extra, hessian_shift=hessian_shift)
-    print(f"\nstanding NLP ({n_nodes} nodes, shift {hessian_shift}): {sol.status}, "
-          f"{sol.iterations} it, {sol.solve_time_s:.1f} s")
+    print(
+        f"\nstanding NLP ({n_nodes} nodes, shift {hessian_shift}): {sol.status}, "
+        f"{sol.iterations} it, {sol.solve_time_s:.1f} s"
+    )
     assert sol.status == "Solve_Succeeded"
     assert np.max(np.abs(sol.q - sol.q[0])) < 0.02
     assert np.all(sol.u >= 0.01 - 1e-6) and np.all(sol.u <= 1.0 + 1e-6)
@@ -221,8 +231,10 @@ def test_a_resumed_solve_reaches_the_uninterrupted_optimum(cm: CollocationModel)
     assert saved["lam"] is not None and stop > 0
     resumed: list[dict] = []
     sol, log = solve_continuation(nlp, (None,), resume=saved, on_progress=resumed.append, **kw)
-    print(f"\nuninterrupted {ref.iterations} iterations, f = {ref.objective:.10g}; "
-          f"resumed at {stop}: {sol.iterations} more, f = {sol.objective:.10g}")
+    print(
+        f"\nuninterrupted {ref.iterations} iterations, f = {ref.objective:.10g}; "
+        f"resumed at {stop}: {sol.iterations} more, f = {sol.objective:.10g}"
+    )
     first = resumed[0]
     np.testing.assert_array_equal(first["w"], saved["w"])
     (lam_x, lam_g), (saved_x, saved_g) = first["lam"], saved["lam"]
@@ -248,16 +260,22 @@ def test_jump_nlp_builds_and_evaluates(cm: CollocationModel) -> None:
 
 # -- scaling, consistent warm start -------------------------------------------------------------
 
+
 def test_scaled_variables_unpack_to_si(cm: CollocationModel) -> None:
     """The NLP sees w / scale; unpack returns SI values equal to the guess packed in."""
     from histmuscle.collocation.problem import default_scaling
 
     N = 5
     rng = np.random.default_rng(5)
-    guess = {"T": np.array([0.5]), "q": rng.normal(0, 0.1, (cm.nq, N)),
-             "v": rng.normal(0, 3.0, (cm.nv, N)), "a": rng.normal(0, 300.0, (cm.nv, N)),
-             "x": rng.uniform(0.2, 0.9, (cm.nx, N)), "u": rng.uniform(0.1, 0.9, (13, N)),
-             "vm": rng.uniform(-0.5, 0.5, (cm.n_mtu, N))}
+    guess = {
+        "T": np.array([0.5]),
+        "q": rng.normal(0, 0.1, (cm.nq, N)),
+        "v": rng.normal(0, 3.0, (cm.nv, N)),
+        "a": rng.normal(0, 300.0, (cm.nv, N)),
+        "x": rng.uniform(0.2, 0.9, (cm.nx, N)),
+        "u": rng.uniform(0.1, 0.9, (13, N)),
+        "vm": rng.uniform(-0.5, 0.5, (cm.n_mtu, N)),
+    }
     guess["q"][:, 0] = standing_posture().q
     guess["v"][:, 0] = 0.0
     sc = default_scaling(cm, N, 0.5, guess)
@@ -265,7 +283,7 @@ def test_scaled_variables_unpack_to_si(cm: CollocationModel) -> None:
     nlp = build_jump(cm, n_nodes=N, guess=guess)
     assert not np.allclose(nlp.scale_w, 1.0)
     T, Q, V, A, X, U, VM = (np.array(z) for z in nlp.unpack(nlp.w0))
-    inside = (guess["x"] >= 0.01)  # activations at t = 0 are fixed by bounds
+    inside = guess["x"] >= 0.01  # activations at t = 0 are fixed by bounds
     assert np.allclose(V[:, 1:], guess["v"][:, 1:]) and np.allclose(A, guess["a"])
     assert np.allclose(X[:, 1:][inside[:, 1:]], guess["x"][:, 1:][inside[:, 1:]])
     assert np.allclose(U, guess["u"]) and np.isclose(float(T.ravel()[0]), 0.5)
@@ -293,7 +311,7 @@ def test_consistent_guess_satisfies_the_nlp(cm: CollocationModel, scheme, nodes)
     g = consistent_guess(cm, ug, T, post, **kw)
     nlp = build_jump(cm, n_nodes=nodes, guess=g, T_bounds=(0.1, 1.0), **kw)
     f = ca.Function("g", [nlp.problem["x"]], [nlp.problem["g"]])
-    gv = np.array(f(nlp.w0)).ravel()[:nlp.info["n_dynamics_constraints"]]
+    gv = np.array(f(nlp.w0)).ravel()[: nlp.info["n_dynamics_constraints"]]
     assert np.max(np.abs(gv)) < 1e-6
     assert np.allclose(g["q"][:, 0], post.q) and np.allclose(g["v"][:, 0], 0.0)
 
@@ -309,15 +327,15 @@ def test_discretised_jump_close_to_forward_simulation(cm: CollocationModel) -> N
     traj = simulate_jump("hill")
     N = 50
     ref = guess_from_trajectory(cm, traj, N)
-    g = consistent_guess(cm, ref["u"], float(traj.takeoff_time_s), standing_posture(),
-                         scheme=FIRST_ORDER_SCHEME)
+    g = consistent_guess(
+        cm, ref["u"], float(traj.takeoff_time_s), standing_posture(), scheme=FIRST_ORDER_SCHEME
+    )
     err = g["q"][1] - ref["q"][1]
-    assert np.sqrt(np.mean(err ** 2)) < 0.01
+    assert np.sqrt(np.mean(err**2)) < 0.01
     assert np.max(np.abs(err)) < 0.02
 
 
-def test_radau_discretisation_converges_to_the_forward_simulation(cm: CollocationModel
-                                                                  ) -> None:
+def test_radau_discretisation_converges_to_the_forward_simulation(cm: CollocationModel) -> None:
     """The issue's cross-check, on the discretisation alone: the NLP's discretised dynamics
     driven by the default jump's excitations (held over each mesh interval) against the
     forward simulator (CVODES) replaying exactly those excitations. With 61 points, Radau IIA
@@ -341,8 +359,20 @@ def test_radau_discretisation_converges_to_the_forward_simulation(cm: Collocatio
         tau = mesh.tau
         u = guess_from_trajectory(cm, traj, mesh.n_points, tau=tau)["u"]
         g = consistent_guess(cm, u, T, post, scheme=scheme)
-        sol = Solution("guess", True, 0, 0.0, 0.0, T * tau, g["q"].T, g["v"].T, g["a"].T,
-                       g["x"].T, g["u"].T, g["vm"].T)
+        sol = Solution(
+            "guess",
+            True,
+            0,
+            0.0,
+            0.0,
+            T * tau,
+            g["q"].T,
+            g["v"].T,
+            g["a"].T,
+            g["x"].T,
+            g["u"].T,
+            g["vm"].T,
+        )
         r, _ = replay(cm, sol, post)
         rmse[str(scheme)] = r["resim_hip_height_rmse_m"]
         c, vc = (np.array(z).ravel() for z in cm.com_function()(g["q"][:, -1], g["v"][:, -1]))
@@ -372,8 +402,9 @@ def test_replay_excitation_is_the_backward_euler_hold(cm: CollocationModel) -> N
     assert np.allclose(f(1.0), u[-1, cm.group_index])
 
 
-def test_warm_start_from_a_previous_run_is_feasible(cm: CollocationModel, default_jump,
-                                                    tmp_path) -> None:
+def test_warm_start_from_a_previous_run_is_feasible(
+    cm: CollocationModel, default_jump, tmp_path
+) -> None:
     """``warm_start_dir``: the excitations and take-off time of an earlier run's folder (here a
     forward simulation written by ``histmuscle simulate``), integrated at another node count,
     start the NLP feasible; a folder without excitations is refused by name."""
@@ -385,10 +416,11 @@ def test_warm_start_from_a_previous_run_is_feasible(cm: CollocationModel, defaul
     g, info = _warm_start(cm, N, post, DEFAULT_SCHEME, None, None, warm_start_dir=run)
     assert info["warm_start"].startswith("excitations of")
     assert g["T"] == pytest.approx(summary["takeoff_time_s"])
-    nlp = build_jump(cm, n_nodes=N, guess=g, T_bounds=(0.1, 1.0), scheme=DEFAULT_SCHEME,
-                     posture=post)
+    nlp = build_jump(
+        cm, n_nodes=N, guess=g, T_bounds=(0.1, 1.0), scheme=DEFAULT_SCHEME, posture=post
+    )
     f = ca.Function("g", [nlp.problem["x"]], [nlp.problem["g"]])
-    gv = np.array(f(nlp.w0)).ravel()[:nlp.info["n_dynamics_constraints"]]
+    gv = np.array(f(nlp.w0)).ravel()[: nlp.info["n_dynamics_constraints"]]
     assert np.max(np.abs(gv)) < 1e-6
 
     bare = tmp_path / "bare"
@@ -399,8 +431,9 @@ def test_warm_start_from_a_previous_run_is_feasible(cm: CollocationModel, defaul
         _warm_start(cm, N, post, DEFAULT_SCHEME, None, None, warm_start_dir=bare)
 
 
-def test_warm_start_ends_where_its_integration_takes_off(cm: CollocationModel, default_jump,
-                                                        tmp_path) -> None:
+def test_warm_start_ends_where_its_integration_takes_off(
+    cm: CollocationModel, default_jump, tmp_path
+) -> None:
     """A run whose recorded take-off is off (moved back to where the simulated vertical GRF
     was still 0.2 BW, or 40 ms into the flight) gives a predictive warm start whose stance
     ends where the integrated excitations take off: its last vertical GRF, as the NLP's own
@@ -419,15 +452,23 @@ def test_warm_start_ends_where_its_integration_takes_off(cm: CollocationModel, d
     ends = []
     for t_rec in (float(grf["time_s"][pushing][-1]), t_off + 0.04):
         (run / "summary.json").write_text(json.dumps({**summary, "takeoff_time_s": t_rec}))
-        g, info = _warm_start(cm, N, post, DEFAULT_SCHEME, None, None, warm_start_dir=run,
-                              takeoff_N=limit)
-        nlp = build_jump(cm, n_nodes=N, guess=g, T_bounds=(0.1, 1.0), scheme=DEFAULT_SCHEME,
-                         posture=post, takeoff_grf_N=limit)
+        g, info = _warm_start(
+            cm, N, post, DEFAULT_SCHEME, None, None, warm_start_dir=run, takeoff_N=limit
+        )
+        nlp = build_jump(
+            cm,
+            n_nodes=N,
+            guess=g,
+            T_bounds=(0.1, 1.0),
+            scheme=DEFAULT_SCHEME,
+            posture=post,
+            takeoff_grf_N=limit,
+        )
         f = ca.Function("g", [nlp.problem["x"]], [nlp.problem["g"]])
         gv = np.array(f(nlp.w0)).ravel()
         assert gv[-1] <= limit
         assert info["warm_start_final_grf_bw"] * weight == pytest.approx(gv[-1], rel=1e-6)
-        assert np.max(np.abs(gv[:nlp.info["n_dynamics_constraints"]])) < 1e-6
+        assert np.max(np.abs(gv[: nlp.info["n_dynamics_constraints"]])) < 1e-6
         ends.append(float(g["T"][0]))
     interval = t_off / (N - 1)
     assert abs(ends[0] - t_off) < interval and abs(ends[1] - t_off) < interval
@@ -481,11 +522,12 @@ def test_grf_rate_term_is_the_integrated_squared_grf_rate(cm: CollocationModel) 
     g = consistent_guess(cm, ug, T, post, scheme="radau2")
     f = {}
     for weight in (0.0, w):
-        nlp = build_jump(cm, n_nodes=nodes, guess=g, T_bounds=(0.1, 1.0), scheme="radau2",
-                         grf_rate_weight=weight)
+        nlp = build_jump(
+            cm, n_nodes=nodes, guess=g, T_bounds=(0.1, 1.0), scheme="radau2", grf_rate_weight=weight
+        )
         f[weight] = float(ca.Function("f", [nlp.problem["x"]], [nlp.problem["f"]])(nlp.w0))
     rate = np.diff(g["grf"], axis=1) / (cm.mass_kg * G) / (T * np.diff(mesh.tau))
-    expected = w * np.sum(rate ** 2 * T * np.diff(mesh.tau))
+    expected = w * np.sum(rate**2 * T * np.diff(mesh.tau))
     assert expected > 1e-6  # the guess's GRF changes: the test can fail
     assert f[w] - f[0.0] == pytest.approx(expected, rel=1e-6)
 
@@ -498,15 +540,17 @@ def test_a_warm_start_keeps_the_standing_posture_of_its_run(tmp_path) -> None:
     from histmuscle.collocation.run import _posture_args
 
     assert _posture_args(None) == {} and _posture_args(tmp_path) == {}
-    (tmp_path / "best_posture.json").write_text(json.dumps(
-        {"hip_flexion_rad": 0.13, "knee_flexion_rad": 0.24}))
+    (tmp_path / "best_posture.json").write_text(
+        json.dumps({"hip_flexion_rad": 0.13, "knee_flexion_rad": 0.24})
+    )
     assert _posture_args(tmp_path) == {"hip_flexion_rad": 0.13, "knee_flexion_rad": 0.24}
     (tmp_path / "posture.json").write_text(json.dumps({"knee_flexion_rad": 0.3}))
     assert _posture_args(tmp_path) == {"knee_flexion_rad": 0.3}
 
 
-def test_collocate_runs_the_first_order_presolve_then_radau(cm: CollocationModel, default_jump,
-                                                            tmp_path) -> None:
+def test_collocate_runs_the_first_order_presolve_then_radau(
+    cm: CollocationModel, default_jump, tmp_path
+) -> None:
     """The default pipeline on a tiny mesh (a few IPOPT iterations, the plumbing only): the
     first-order problem on the same nodes is solved into ``first_order/``, the radau2 problem
     starts from its solution (interpolated to 2 * nodes - 1 points) with the pure predictive
@@ -516,11 +560,13 @@ def test_collocate_runs_the_first_order_presolve_then_radau(cm: CollocationModel
     from histmuscle.collocation.run import CONTINUATION_FROM_SOLUTION, collocate_to_dir
 
     run = default_jump[0]
-    (run / "best_posture.json").write_text(json.dumps({"hip_flexion_rad": 0.15,
-                                                       "knee_flexion_rad": 0.25}))
+    (run / "best_posture.json").write_text(
+        json.dumps({"hip_flexion_rad": 0.15, "knee_flexion_rad": 0.25})
+    )
     out = tmp_path / "colloc"
-    s = collocate_to_dir("hill", 6, out, cm=cm, warm_start_dir=run, max_iter=3,
-                         replay_solution=False)
+    s = collocate_to_dir(
+        "hill", 6, out, cm=cm, warm_start_dir=run, max_iter=3, replay_solution=False
+    )
     assert s["scheme"] == "radau2" and s["points"] == 11 and s["nodes"] == 6
     assert s["first_order"]["scheme"] == ["trapezoidal", "backward_euler"]
     assert [st["beta"] for st in s["continuation"]] == list(CONTINUATION_FROM_SOLUTION)
@@ -532,8 +578,9 @@ def test_collocate_runs_the_first_order_presolve_then_radau(cm: CollocationModel
     assert s["standing_posture"] == {"hip_flexion_rad": 0.15, "knee_flexion_rad": 0.25}
 
 
-def test_collocate_checkpoints_and_resumes_where_it_stopped(cm: CollocationModel, default_jump,
-                                                           tmp_path, monkeypatch) -> None:
+def test_collocate_checkpoints_and_resumes_where_it_stopped(
+    cm: CollocationModel, default_jump, tmp_path, monkeypatch
+) -> None:
     """An interrupted run (Ctrl-C arrives as a KeyboardInterrupt) leaves OUT/checkpoint.npz;
     ``resume=True`` solves only the unfinished stage, from exactly the saved iterate, and
     removes the checkpoint once the results are written; a checkpoint of another problem is
@@ -543,8 +590,7 @@ def test_collocate_checkpoints_and_resumes_where_it_stopped(cm: CollocationModel
 
     src = default_jump[0]
     out = tmp_path / "colloc"
-    args = dict(cm=cm, warm_start_dir=src, scheme="first_order", max_iter=8,
-                replay_solution=False)
+    args = dict(cm=cm, warm_start_dir=src, scheme="first_order", max_iter=8, replay_solution=False)
     monkeypatch.setattr(run, "CHECKPOINT_EVERY", 2)
     save, saved = run._save_checkpoint, []
 
@@ -577,14 +623,21 @@ def test_collocate_checkpoints_and_resumes_where_it_stopped(cm: CollocationModel
     assert [z["beta"] for z in s["continuation"]] == list(CONTINUATION_FROM_RUN)
     assert (out / "summary.json").exists() and not (out / CHECKPOINT_FILE).exists()
 
-    np.savez(out / CHECKPOINT_FILE, w=calls[0][0], stage=1, objective=0.0, log="[]",
-             fingerprint="another problem")
+    np.savez(
+        out / CHECKPOINT_FILE,
+        w=calls[0][0],
+        stage=1,
+        objective=0.0,
+        log="[]",
+        fingerprint="another problem",
+    )
     with pytest.raises(ValueError, match="another problem"):
         run.collocate_to_dir("hill", 6, out, resume=True, **args)
 
 
-def test_resume_reuses_a_finished_first_order_presolve(cm: CollocationModel, default_jump, tmp_path,
-                                                       monkeypatch) -> None:
+def test_resume_reuses_a_finished_first_order_presolve(
+    cm: CollocationModel, default_jump, tmp_path, monkeypatch
+) -> None:
     """Interrupted in the radau2 stage, the default pipeline resumes there: the finished
     first-order presolve (its files and summary) is not solved again."""
     from histmuscle.collocation import run
@@ -615,16 +668,25 @@ def test_resume_reuses_a_finished_first_order_presolve(cm: CollocationModel, def
     assert not (out / CHECKPOINT_FILE).exists()
 
 
-def test_tracking_runs_as_one_stage_without_parameter(cm: CollocationModel, default_jump,
-                                                      tmp_path) -> None:
+def test_tracking_runs_as_one_stage_without_parameter(
+    cm: CollocationModel, default_jump, tmp_path
+) -> None:
     """``track_dir`` solves the tracking NLP (one stage, no continuation parameter; the
     plumbing on a tiny mesh) and reports its tracking errors; no checkpoint is left."""
     from histmuscle.collocation.run import CHECKPOINT_FILE, collocate_to_dir
 
     src = default_jump[0]
     out = tmp_path / "track"
-    s = collocate_to_dir("hill", 6, out, cm=cm, track_dir=src, scheme="first_order",
-                         max_iter=3, replay_solution=False)
+    s = collocate_to_dir(
+        "hill",
+        6,
+        out,
+        cm=cm,
+        track_dir=src,
+        scheme="first_order",
+        max_iter=3,
+        replay_solution=False,
+    )
     assert s["mode"] == "track" and "continuation" not in s and s["iterations"] == 3
     assert np.isfinite(s["track_hip_height_rmse_m"]) and s["track_dir"] == str(src)
     assert (out / "summary.json").exists() and not (out / CHECKPOINT_FILE).exists()
@@ -639,8 +701,10 @@ def test_collocation_plugin_scales_the_smooth_widths_only() -> None:
     default = collocation_plugin("hill_fd_fe_smooth")
     for k, v in SMOOTHING_DEFAULTS.items():
         assert default.options[k] == pytest.approx(SMOOTHING_SCALE * v)
-    assert collocation_plugin("hill_fd_fe_smooth", 1.0).options["smooth_length_width"] == \
-        SMOOTHING_DEFAULTS["smooth_length_width"]
+    assert (
+        collocation_plugin("hill_fd_fe_smooth", 1.0).options["smooth_length_width"]
+        == SMOOTHING_DEFAULTS["smooth_length_width"]
+    )
     assert collocation_plugin("hill").name == "hill"
     with pytest.raises(ValueError, match="'hill' has no smoothing widths"):
         collocation_plugin("hill", 2.0)
@@ -680,11 +744,14 @@ def test_collocate_names_a_missing_run_folder(tmp_path, option):
     assert not (tmp_path / "out").exists()  # refused before writing anything
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"hessian_shift": -0.01}, "hessian_shift must be finite and >= 0"),
-    ({"hessian_shift": float("inf")}, "hessian_shift must be finite and >= 0"),
-    ({"hessian_shift": 0.01, "hessian": "limited-memory"}, "applies to the exact Hessian"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"hessian_shift": -0.01}, "hessian_shift must be finite and >= 0"),
+        ({"hessian_shift": float("inf")}, "hessian_shift must be finite and >= 0"),
+        ({"hessian_shift": 0.01, "hessian": "limited-memory"}, "applies to the exact Hessian"),
+    ],
+)
 def test_collocate_refuses_a_bad_hessian_shift(tmp_path, kwargs, message):
     from histmuscle.collocation.run import collocate_to_dir
 
@@ -700,6 +767,7 @@ def test_solve_refuses_a_shift_without_the_structured_exact_hessian(cm: Collocat
 
 
 # -- force-plate targets, bounds, objectives ---------------------------------------------------
+
 
 def test_excitation_cap_and_trunk_pitch_bound_the_variables(cm: CollocationModel) -> None:
     """``max_excitation`` is every excitation's upper bound; ``trunk_pitch_bounds_rad`` bounds
@@ -717,8 +785,7 @@ def test_excitation_cap_and_trunk_pitch_bound_the_variables(cm: CollocationModel
         build_jump(cm, n_nodes=6, max_excitation=0.0)
 
 
-def test_flight_height_objective_leaves_out_the_rise_before_take_off(cm: CollocationModel
-                                                                     ) -> None:
+def test_flight_height_objective_leaves_out_the_rise_before_take_off(cm: CollocationModel) -> None:
     """The two predictive objectives differ by the COM's height above standing at T; the
     default is the flight height."""
     from histmuscle.collocation.problem import consistent_guess
@@ -748,8 +815,9 @@ def _force_record(run: Path, quiet_s: float = 0.5) -> Path:
     return path
 
 
-def test_a_force_plate_target_of_a_run_gives_its_grf_and_com_back(cm: CollocationModel,
-                                                                  default_jump) -> None:
+def test_a_force_plate_target_of_a_run_gives_its_grf_and_com_back(
+    cm: CollocationModel, default_jump
+) -> None:
     """The reference of a run's own force record, its onset placed where the run's is, is the
     run's vertical GRF and COM height (the COM from the GRF by impulse-momentum)."""
     from histmuscle.collocation.run import reference_from_target
@@ -773,8 +841,9 @@ def test_a_force_plate_target_of_a_run_gives_its_grf_and_com_back(cm: Collocatio
         reference_from_target(target, cm, 40, 0.5)
 
 
-def test_collocate_tracks_a_force_plate_target_and_replays_it(cm: CollocationModel,
-                                                              default_jump, tmp_path) -> None:
+def test_collocate_tracks_a_force_plate_target_and_replays_it(
+    cm: CollocationModel, default_jump, tmp_path
+) -> None:
     """``track_target``: one tracking stage over [0, onset + take-off] with the take-off
     constraint, reporting GRF and COM errors (no joint angles); ``replay_to_dir`` then drives
     any plugin with the solution's excitations, held as the NLP sees them."""
@@ -785,9 +854,19 @@ def test_collocate_tracks_a_force_plate_target_and_replays_it(cm: CollocationMod
     run, _ = default_jump
     target = GrfTarget.from_force_record(_force_record(run)).scaled(0.8)
     out = tmp_path / "track"
-    s = collocate_to_dir("hill", 6, out, cm=cm, track_target=target, target_onset_s=0.05,
-                         warm_start_dir=run, scheme="first_order", max_iter=3,
-                         replay_solution=False, max_excitation=0.9)
+    s = collocate_to_dir(
+        "hill",
+        6,
+        out,
+        cm=cm,
+        track_target=target,
+        target_onset_s=0.05,
+        warm_start_dir=run,
+        scheme="first_order",
+        max_iter=3,
+        replay_solution=False,
+        max_excitation=0.9,
+    )
     assert s["mode"] == "track" and s["takeoff_time_s"] == pytest.approx(0.05 + target.takeoff_s)
     assert np.isfinite(s["track_grf_rmse_bw"]) and np.isfinite(s["track_com_height_rmse_m"])
     assert "track_joint_angle_rmse_deg" not in s and s["track_target"]["scale"] == 0.8

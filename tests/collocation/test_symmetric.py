@@ -40,13 +40,18 @@ def test_reduced_node_equations_are_the_full_models_rows(plugin) -> None:
     for _ in range(5):
         q = red.q + rng.normal(0.0, 0.05, sym.nq)
         v, a = rng.normal(0.0, 1.0, sym.nq), rng.normal(0.0, 20.0, sym.nq)
-        x = sym.layout.pack({"activation": rng.uniform(0.01, 1.0, sym.n_mtu),
-                             "fibre_length": rng.uniform(0.7, 1.2, sym.n_mtu),
-                             **{k: rng.uniform(0.0, 0.1, sym.n_mtu)
-                                for k in sym.plugin.history_states}})
+        x = sym.layout.pack(
+            {
+                "activation": rng.uniform(0.01, 1.0, sym.n_mtu),
+                "fibre_length": rng.uniform(0.7, 1.2, sym.n_mtu),
+                **{k: rng.uniform(0.0, 0.1, sym.n_mtu) for k in sym.plugin.history_states},
+            }
+        )
         u, vm = rng.uniform(0.01, 1.0, sym.n_mtu), rng.uniform(-0.5, 0.5, sym.n_mtu)
-        of = [np.array(z) for z in f(E @ q, E @ v, E @ a, sym.expand_x(x),
-                                     sym.expand_mtu(u), sym.expand_mtu(vm))]
+        of = [
+            np.array(z)
+            for z in f(E @ q, E @ v, E @ a, sym.expand_x(x), sym.expand_mtu(u), sym.expand_mtu(vm))
+        ]
         orr = [np.array(z) for z in r(q, v, a, x, u, vm)]
         res_f, res_r = of[0].ravel(), orr[0].ravel()
         scale = np.max(np.abs(res_f))
@@ -55,12 +60,15 @@ def test_reduced_node_equations_are_the_full_models_rows(plugin) -> None:
         # muscle rates, fibre balances, forces: the kept MTUs' rows, mirrored to both legs
         assert np.allclose(sym.expand_x(orr[1].ravel()), of[1].ravel(), rtol=1e-12, atol=0)
         for k in (2, 3):
-            assert np.allclose(sym.expand_mtu(orr[k].ravel()), of[k].ravel(), rtol=1e-12,
-                               atol=1e-12)
+            assert np.allclose(
+                sym.expand_mtu(orr[k].ravel()), of[k].ravel(), rtol=1e-12, atol=1e-12
+            )
         assert np.allclose(orr[4], of[4], rtol=1e-12, atol=1e-9)  # GRF
         cf, cr = full.com_function()(E @ q, E @ v), sym.com_function()(q, v)
-        assert all(np.allclose(np.array(a_), np.array(b_), atol=1e-14)
-                   for a_, b_ in zip(cf, cr, strict=True))
+        assert all(
+            np.allclose(np.array(a_), np.array(b_), atol=1e-14)
+            for a_, b_ in zip(cf, cr, strict=True)
+        )
 
 
 def test_reduced_guess_expands_to_a_feasible_point_of_the_full_nlp() -> None:
@@ -73,18 +81,25 @@ def test_reduced_guess_expands_to_a_feasible_point_of_the_full_nlp() -> None:
     gs = consistent_guess(sym, ug, 0.2, post, scheme="radau2")
     gf = consistent_guess(full, ug, 0.2, post, scheme="radau2")
     E = sym._E
-    expanded = {"T": gs["T"], "q": E @ gs["q"], "v": E @ gs["v"], "a": E @ gs["a"],
-                "x": sym.expand_x(gs["x"]), "u": gs["u"], "vm": sym.expand_mtu(gs["vm"])}
+    expanded = {
+        "T": gs["T"],
+        "q": E @ gs["q"],
+        "v": E @ gs["v"],
+        "a": E @ gs["a"],
+        "x": sym.expand_x(gs["x"]),
+        "u": gs["u"],
+        "vm": sym.expand_mtu(gs["vm"]),
+    }
     for k in ("q", "v", "x", "vm"):
         assert np.allclose(expanded[k], gf[k], atol=1e-7), k
     nlp = build_jump(full, n_nodes=5, guess=expanded, T_bounds=(0.1, 1.0), scheme="radau2")
     g = ca.Function("g", [nlp.problem["x"]], [nlp.problem["g"]])
-    gv = np.array(g(nlp.w0)).ravel()[:nlp.info["n_dynamics_constraints"]]
+    gv = np.array(g(nlp.w0)).ravel()[: nlp.info["n_dynamics_constraints"]]
     assert np.max(np.abs(gv)) < 1e-6
     # and the reduced NLP is the smaller one, its guess as feasible
     nlp_s = build_jump(sym, n_nodes=5, guess=gs, T_bounds=(0.1, 1.0), scheme="radau2")
     gs_v = np.array(ca.Function("g", [nlp_s.problem["x"]], [nlp_s.problem["g"]])(nlp_s.w0))
-    assert np.max(np.abs(gs_v.ravel()[:nlp_s.info["n_dynamics_constraints"]])) < 1e-6
+    assert np.max(np.abs(gs_v.ravel()[: nlp_s.info["n_dynamics_constraints"]])) < 1e-6
     assert nlp_s.problem["x"].numel() < 0.6 * nlp.problem["x"].numel()
     # the same objective at the same motion: every term (height, effort over all 50 MTUs,
     # accelerations and tracked angles of both legs, GRF) counted as in the two-leg NLP
@@ -93,10 +108,25 @@ def test_reduced_guess_expands_to_a_feasible_point_of_the_full_nlp() -> None:
         nlps = []
         for cm, g_ in ((full, expanded), (sym, gs)):
             track = guess_reference(g_) if kw else None
-            nlps.append(build_jump(cm, n_nodes=5, guess=g_, T_bounds=(0.1, 1.0),
-                                   scheme="radau2", track=track, predictive=True))
-        f = [float(ca.Function("f", [n.problem["x"], n.problem["p"]], [n.problem["f"]])(
-            n.w0, [0.7] if kw else [])) for n in nlps]
+            nlps.append(
+                build_jump(
+                    cm,
+                    n_nodes=5,
+                    guess=g_,
+                    T_bounds=(0.1, 1.0),
+                    scheme="radau2",
+                    track=track,
+                    predictive=True,
+                )
+            )
+        f = [
+            float(
+                ca.Function("f", [n.problem["x"], n.problem["p"]], [n.problem["f"]])(
+                    n.w0, [0.7] if kw else []
+                )
+            )
+            for n in nlps
+        ]
         assert f[1] == pytest.approx(f[0], rel=1e-9, abs=1e-12), kw
 
 
@@ -130,15 +160,24 @@ def test_symmetric_collocation_writes_both_legs_and_warm_starts_from_them(tmp_pa
 
     _, sym = _models("hill")
     out = tmp_path / "a"
-    s = collocate_to_dir("hill", 6, out, cm=sym, max_iter=3, replay_solution=False,
-                         scheme="first_order")
+    s = collocate_to_dir(
+        "hill", 6, out, cm=sym, max_iter=3, replay_solution=False, scheme="first_order"
+    )
     assert s["symmetric"] is True
     kin, mus = read_csv(out / "kinematics.csv"), read_csv(out / "muscles.csv")
     assert np.array_equal(kin["knee_l_rad"], kin["knee_r_rad"]) and "toe_l_rad" in kin
     assert np.array_equal(mus["soleus_l_force_N"], mus["soleus_r_force_N"])
     with np.load(out / "solution.npz") as z:
         assert z["q"].shape[0] == 13 and z["x"].shape[0] == 100
-    s2 = collocate_to_dir("hill", 6, tmp_path / "b", cm=sym, max_iter=2,
-                          replay_solution=False, scheme="first_order", warm_start_dir=out)
+    s2 = collocate_to_dir(
+        "hill",
+        6,
+        tmp_path / "b",
+        cm=sym,
+        max_iter=2,
+        replay_solution=False,
+        scheme="first_order",
+        warm_start_dir=out,
+    )
     assert s2["warm_start"].startswith(f"solution in {out}")
     assert json.loads((tmp_path / "b" / "summary.json").read_text())["symmetric"] is True

@@ -62,8 +62,9 @@ def test_scale_to_reference_matches_the_reference_force(tmp_path):
     muscle = insitu.InSituMuscle.from_json()
     # the traces were made with the default Fmax: start from a wrong one and recover it
     wrong = muscle.with_fmax(float(muscle.params.fmax_N[0]) * 1.3)
-    results = insitu.run_manifest(manifest, tmp_path, ("hill",), scale_to_reference=True,
-                                  muscle=wrong)
+    results = insitu.run_manifest(
+        manifest, tmp_path, ("hill",), scale_to_reference=True, muscle=wrong
+    )
     assert results[0].fmax_N == pytest.approx(float(muscle.params.fmax_N[0]), rel=5e-3)
 
 
@@ -115,8 +116,11 @@ def test_shorten_stretch_depression_is_cumulative(cycles):
     f = [cycles[("hill_fd_fe", "shorten_stretch", pre)] for pre in (0, 2, 4)]
     assert f[0] > f[1] > f[2]
     # Hill alone has no memory: the same final force whatever came before
-    hill = [cycles[("hill", c, pre)] for c in ("shorten_stretch", "stretch_shorten")
-            for pre in (0, 2, 4)]
+    hill = [
+        cycles[("hill", c, pre)]
+        for c in ("shorten_stretch", "stretch_shorten")
+        for pre in (0, 2, 4)
+    ]
     assert np.ptp(hill) < 1e-3 * np.mean(hill)
 
 

@@ -31,8 +31,7 @@ def _record(traj, quiet_s: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     the run's starting load before it, 2 ms samples."""
     t0 = np.arange(0.0, quiet_s, 0.002)
     f = traj.grf_N[:, 1]
-    return np.concatenate([t0, quiet_s + traj.time_s]), np.concatenate([np.full(t0.size, f[0]),
-                                                                         f])
+    return np.concatenate([t0, quiet_s + traj.time_s]), np.concatenate([np.full(t0.size, f[0]), f])
 
 
 def test_com_from_the_grf_is_the_simulated_com(jump):
@@ -86,8 +85,9 @@ def test_a_target_from_a_recorded_run_gives_the_run_back(jump, tmp_path):
     target.to_csv(tmp_path / "target.csv", n_points=200, citation="test")
     again = GrfTarget.from_csv(tmp_path / "target.csv")
     assert again.time_s.size == 200
-    assert again.takeoff_velocity_m_per_s == pytest.approx(target.takeoff_velocity_m_per_s,
-                                                           abs=0.01)
+    assert again.takeoff_velocity_m_per_s == pytest.approx(
+        target.takeoff_velocity_m_per_s, abs=0.01
+    )
 
 
 def test_scaled_target_has_k_times_the_com_motion():
@@ -123,15 +123,18 @@ def _good_rows(n: int = 400) -> list[str]:
     return [f"{i / 1000:.3f},{700.0:.1f}" for i in range(n)]
 
 
-@pytest.mark.parametrize("content, message", [
-    ("time_s,foo\n" + "\n".join(_good_rows()), "no vertical force column"),
-    ("a,fz_N\n" + "\n".join(_good_rows()), "no time column"),
-    ("", "empty file"),
-    ("time_s,fz_N\n0,700\n0.001,700\n", "2 samples"),
-    ("time_s,fz_N\n" + "\n".join(_good_rows() + ["0.1,700"]), "does not increase"),
-    ("time_s,fz_N\n" + "\n".join(_good_rows()[:5] + ["0.005,nan"] + _good_rows()[6:]), "NaN"),
-    ("time_s,fz_N\n" + "\n".join(_good_rows()[:5] + ["0.005,abc"]), "not a number"),
-])
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ("time_s,foo\n" + "\n".join(_good_rows()), "no vertical force column"),
+        ("a,fz_N\n" + "\n".join(_good_rows()), "no time column"),
+        ("", "empty file"),
+        ("time_s,fz_N\n0,700\n0.001,700\n", "2 samples"),
+        ("time_s,fz_N\n" + "\n".join(_good_rows() + ["0.1,700"]), "does not increase"),
+        ("time_s,fz_N\n" + "\n".join(_good_rows()[:5] + ["0.005,nan"] + _good_rows()[6:]), "NaN"),
+        ("time_s,fz_N\n" + "\n".join(_good_rows()[:5] + ["0.005,abc"]), "not a number"),
+    ],
+)
 def test_bad_force_records_are_refused_with_the_file_and_problem(tmp_path, content, message):
     path = _write(tmp_path / "bad.csv", content)
     with pytest.raises(ForcePlateError, match=message) as err:
@@ -148,8 +151,13 @@ def test_body_weight_needs_quiet_standing(tmp_path):
     assert body_weight_N(t, np.full_like(t, 700.0)) == pytest.approx(700.0)
     # a record that stands still and never jumps
     path = tmp_path / "standing.csv"
-    np.savetxt(path, np.column_stack([t, np.full_like(t, 700.0)]), delimiter=",",
-               header="time_s,fz_N", comments="")
+    np.savetxt(
+        path,
+        np.column_stack([t, np.full_like(t, 700.0)]),
+        delimiter=",",
+        header="time_s,fz_N",
+        comments="",
+    )
     with pytest.raises(ForcePlateError, match="no take-off"):
         GrfTarget.from_force_record(path)
     with pytest.raises(FileNotFoundError, match="not found"):
@@ -164,8 +172,15 @@ def test_an_opensim_grf_file_is_read_as_the_sum_of_its_plates(jump, tmp_path):
     np.testing.assert_allclose(f, jump.grf_N[:, 1], rtol=1e-6, atol=1e-3)
     empty = tmp_path / "no_vy.mot"
     n = 20
-    write_grf_mot(empty, np.arange(n) * 0.01, np.zeros((1, n, 3)), np.zeros((1, n, 3)),
-                  np.zeros((1, n, 3)), ("plate",), name="grf")
+    write_grf_mot(
+        empty,
+        np.arange(n) * 0.01,
+        np.zeros((1, n, 3)),
+        np.zeros((1, n, 3)),
+        np.zeros((1, n, 3)),
+        ("plate",),
+        name="grf",
+    )
     text = empty.read_text().replace("force_vy", "force_qq")
     empty.write_text(text)
     with pytest.raises(ForcePlateError, match="force_vy"):

@@ -9,11 +9,14 @@ from histmuscle.model.contact import ContactParams
 from histmuscle.model.excitations import ExcitationPattern
 
 
-@pytest.mark.parametrize("load, what", [
-    (ExcitationPattern.from_json, "excitation file"),
-    (ContactParams.from_json, "contact parameter file"),
-    (InSituMuscle.from_json, "muscle file"),
-])
+@pytest.mark.parametrize(
+    "load, what",
+    [
+        (ExcitationPattern.from_json, "excitation file"),
+        (ContactParams.from_json, "contact parameter file"),
+        (InSituMuscle.from_json, "muscle file"),
+    ],
+)
 def test_missing_or_malformed_json_is_named(tmp_path, load, what):
     with pytest.raises(FileNotFoundError, match=f"{what} .*none.json not found"):
         load(tmp_path / "none.json")

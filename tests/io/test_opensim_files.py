@@ -28,11 +28,17 @@ from histmuscle.peers.runner import opensim_available, run_python_json
 N = 40
 TIME = np.linspace(0.0, 0.39, N) + 1.0 / 3.0  # awkward decimals on purpose
 RNG = np.random.default_rng(7)
-ANGLES_DEG = {"hip_flexion_r": 60.0 * np.sin(7 * TIME), "knee_angle_r": -90.0 * TIME ** 2,
-              "ankle_angle_r": RNG.normal(0.0, 10.0, N)}
-STATES = {"/forceset/soleus_r/activation": RNG.uniform(0.01, 1.0, N),
-          "/forceset/soleus_r/fiber_length": 1e-12 + 0.05 * RNG.uniform(size=N),
-          "big": 1e8 * RNG.normal(size=N), "tiny": 1e-300 * np.ones(N)}
+ANGLES_DEG = {
+    "hip_flexion_r": 60.0 * np.sin(7 * TIME),
+    "knee_angle_r": -90.0 * TIME**2,
+    "ankle_angle_r": RNG.normal(0.0, 10.0, N),
+}
+STATES = {
+    "/forceset/soleus_r/activation": RNG.uniform(0.01, 1.0, N),
+    "/forceset/soleus_r/fiber_length": 1e-12 + 0.05 * RNG.uniform(size=N),
+    "big": 1e8 * RNG.normal(size=N),
+    "tiny": 1e-300 * np.ones(N),
+}
 
 
 def _grf_single() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -50,8 +56,14 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         "mot": write_mot(d / "ik.mot", TIME, ANGLES_DEG, in_degrees=True, name="ik_test"),
         "sto": write_sto(d / "sto.sto", TIME, STATES, metadata={"subject": "jumper01"}),
         "grf": write_grf_mot(d / "grf.mot", TIME, f, p, m),
-        "grf2": write_grf_mot(d / "grf2.mot", TIME, np.stack([f, 2 * f]), np.stack([p, -p]),
-                              np.stack([m, 3 * m]), prefix=("ground_force", "1_ground_force")),
+        "grf2": write_grf_mot(
+            d / "grf2.mot",
+            TIME,
+            np.stack([f, 2 * f]),
+            np.stack([p, -p]),
+            np.stack([m, 3 * m]),
+            prefix=("ground_force", "1_ground_force"),
+        ),
     }
     return out
 
@@ -158,8 +170,7 @@ def test_opensim_storage_reads(key: str, opensim_read: dict[str, dict]) -> None:
     rows = np.array(r["s_rows"])
     assert rows.shape == (N, len(exp) + 1)
     np.testing.assert_allclose(rows[:, 0], TIME, rtol=1e-9, atol=0)
-    np.testing.assert_allclose(rows[:, 1:], np.column_stack(list(exp.values())), rtol=1e-9,
-                               atol=0)
+    np.testing.assert_allclose(rows[:, 1:], np.column_stack(list(exp.values())), rtol=1e-9, atol=0)
 
 
 def test_read_files_written_by_opensim(tmp_path: Path) -> None:
@@ -176,7 +187,11 @@ def test_read_files_written_by_opensim(tmp_path: Path) -> None:
     assert "OpenSimVersion" in header
     header, _ = read_table(made["storage"])
     assert (header["name"], header["version"], header["nRows"], header["nColumns"]) == (
-        "from_storage", 1, 5, 3)
+        "from_storage",
+        1,
+        5,
+        3,
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -200,17 +215,31 @@ def test_round_trip_exact(key: str, files: dict[str, Path]) -> None:
 
 def test_header_text(files: dict[str, Path]) -> None:
     head = files["mot"].read_text().splitlines()[:7]
-    assert head == ["ik_test", "version=1", f"nRows={N}", "nColumns=4", "inDegrees=yes",
-                    "endheader", "time\thip_flexion_r\tknee_angle_r\tankle_angle_r"]
+    assert head == [
+        "ik_test",
+        "version=1",
+        f"nRows={N}",
+        "nColumns=4",
+        "inDegrees=yes",
+        "endheader",
+        "time\thip_flexion_r\tknee_angle_r\tankle_angle_r",
+    ]
     sto = files["sto"].read_text().splitlines()
     assert sto[5:8] == ["DataType=double", "subject=jumper01", "endheader"]
 
 
 def test_grf_labels() -> None:
     assert grf_column_labels() == [
-        "ground_force_vx", "ground_force_vy", "ground_force_vz", "ground_force_px",
-        "ground_force_py", "ground_force_pz", "ground_torque_x", "ground_torque_y",
-        "ground_torque_z"]
+        "ground_force_vx",
+        "ground_force_vy",
+        "ground_force_vz",
+        "ground_force_px",
+        "ground_force_py",
+        "ground_force_pz",
+        "ground_torque_x",
+        "ground_torque_y",
+        "ground_torque_z",
+    ]
     two = grf_column_labels(["ground_force", "1_ground_force"])
     assert two[6:12] == [f"1_ground_force_{q}{a}" for q in "vp" for a in "xyz"]
     assert two[-3:] == ["1_ground_torque_x", "1_ground_torque_y", "1_ground_torque_z"]
@@ -231,9 +260,11 @@ def test_to_radians(files: dict[str, Path]) -> None:
 def test_opensim3_style_file(tmp_path: Path) -> None:
     """Space-separated, blank lines, free description lines, no nRows/nColumns."""
     path = tmp_path / "old.mot"
-    path.write_text("Coordinates\nUnits are S.I. units (second, meters, Newtons, ...)\n"
-                    "version=1\ninDegrees=no\n\nendheader\n\ntime   q1   q2\n"
-                    "  0.0   1.5   -2e-3\n\n  0.5   NaN   3\n")
+    path.write_text(
+        "Coordinates\nUnits are S.I. units (second, meters, Newtons, ...)\n"
+        "version=1\ninDegrees=no\n\nendheader\n\ntime   q1   q2\n"
+        "  0.0   1.5   -2e-3\n\n  0.5   NaN   3\n"
+    )
     header, cols = read_table(path)
     assert header["name"] == "Coordinates" and header["inDegrees"] is False
     assert header["description"].startswith("Units are S.I.")
@@ -285,8 +316,9 @@ def test_good_fixture_reads(tmp_path: Path) -> None:
         (GOOD.split("endheader")[0] + "endheader\n\n", 6, "no column labels line"),
     ],
 )
-def test_malformed_files_name_the_line(tmp_path: Path, text: str, line: int | None,
-                                       match: str) -> None:
+def test_malformed_files_name_the_line(
+    tmp_path: Path, text: str, line: int | None, match: str
+) -> None:
     path = _bad(tmp_path, text)
     with pytest.raises(OpenSimFileError, match=match) as info:
         read_table(path)
@@ -339,8 +371,15 @@ def test_write_sto_and_grf_reject(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="rows"):
         write_grf_mot(tmp_path / "g.mot", TIME[:-1], f, p, m)
     with pytest.raises(ValueError, match="k=1 prefixes"):
-        write_grf_mot(tmp_path / "g.mot", TIME, np.stack([f, f]), np.stack([p, p]),
-                      np.stack([m, m]))
+        write_grf_mot(
+            tmp_path / "g.mot", TIME, np.stack([f, f]), np.stack([p, p]), np.stack([m, m])
+        )
     with pytest.raises(ValueError, match="duplicate"):
-        write_grf_mot(tmp_path / "g.mot", TIME, np.stack([f, f]), np.stack([p, p]),
-                      np.stack([m, m]), prefix=("a_force", "a_force"))
+        write_grf_mot(
+            tmp_path / "g.mot",
+            TIME,
+            np.stack([f, f]),
+            np.stack([p, p]),
+            np.stack([m, m]),
+            prefix=("a_force", "a_force"),
+        )

@@ -34,22 +34,51 @@ MILLARD2392 = ROOT.parent / "shared" / "opensim-models" / "gait2392_millard2012m
 
 # What the OpenSim 4 test model holds (the XML is generated from this).
 MUSCLES_4 = [
-    dict(name="vasti_r", type="Thelen2003Muscle", fmax=5127.25, lopt=0.0899, lts=0.1253,
-         penn=0.0524, vmax=10.5, applies="true",
-         points=[("PathPoint", "vasti_r-P1", "/bodyset/femur_r", (0.029, -0.192, 0.031)),
-                 ("ConditionalPathPoint", "vasti_r-P2", "/bodyset/femur_r",
-                  (0.0335, -0.2084, 0.0285)),
-                 ("PathPoint", "vasti_r-P3", "/bodyset/tibia_r", (0.0343, 0.0403, 0.0055))]),
-    dict(name="rf_r", type="Millard2012EquilibriumMuscle", fmax=1169.0, lopt=0.114, lts=0.31,
-         penn=0.08726646, vmax=12.0, applies="false",
-         points=[("PathPoint", "rf_r-P1", "/bodyset/pelvis", (-0.0295, -0.0311, 0.0968)),
-                 ("MovingPathPoint", "rf_r-P2", "/bodyset/tibia_r", None)]),
+    dict(
+        name="vasti_r",
+        type="Thelen2003Muscle",
+        fmax=5127.25,
+        lopt=0.0899,
+        lts=0.1253,
+        penn=0.0524,
+        vmax=10.5,
+        applies="true",
+        points=[
+            ("PathPoint", "vasti_r-P1", "/bodyset/femur_r", (0.029, -0.192, 0.031)),
+            ("ConditionalPathPoint", "vasti_r-P2", "/bodyset/femur_r", (0.0335, -0.2084, 0.0285)),
+            ("PathPoint", "vasti_r-P3", "/bodyset/tibia_r", (0.0343, 0.0403, 0.0055)),
+        ],
+    ),
+    dict(
+        name="rf_r",
+        type="Millard2012EquilibriumMuscle",
+        fmax=1169.0,
+        lopt=0.114,
+        lts=0.31,
+        penn=0.08726646,
+        vmax=12.0,
+        applies="false",
+        points=[
+            ("PathPoint", "rf_r-P1", "/bodyset/pelvis", (-0.0295, -0.0311, 0.0968)),
+            ("MovingPathPoint", "rf_r-P2", "/bodyset/tibia_r", None),
+        ],
+    ),
     # max_contraction_velocity left out: OpenSim's default applies.
-    dict(name="sol_r", type="DeGrooteFregly2016Muscle", fmax=3549.0, lopt=0.05, lts=0.25,
-         penn=0.43633231, vmax=None, applies=None,
-         points=[("PathPoint", "sol_r-P1", "/bodyset/tibia_r", (-0.0024, -0.1533, 0.0071)),
-                 ("PathPoint", "sol_r-P2", "/bodyset/calcn_r", (0.0, 0.031, -0.0053)),
-                 ("PathPoint", "sol_r-P3", "../bodyset/calcn_r", (1e-17, -2.5e3, 3.0))]),
+    dict(
+        name="sol_r",
+        type="DeGrooteFregly2016Muscle",
+        fmax=3549.0,
+        lopt=0.05,
+        lts=0.25,
+        penn=0.43633231,
+        vmax=None,
+        applies=None,
+        points=[
+            ("PathPoint", "sol_r-P1", "/bodyset/tibia_r", (-0.0024, -0.1533, 0.0071)),
+            ("PathPoint", "sol_r-P2", "/bodyset/calcn_r", (0.0, 0.031, -0.0053)),
+            ("PathPoint", "sol_r-P3", "../bodyset/calcn_r", (1e-17, -2.5e3, 3.0)),
+        ],
+    ),
 ]
 
 
@@ -58,13 +87,17 @@ def _point_xml_4(kind: str, name: str, frame: str, loc: tuple[float, ...] | None
     if loc is not None:
         body += f"<location> {' '.join(repr(v) for v in loc)} </location>"
     if kind == "ConditionalPathPoint":
-        body += ("<socket_coordinate>/jointset/knee_r/knee_angle_r</socket_coordinate>"
-                 "<range>-2.0944 -1.5</range>")
+        body += (
+            "<socket_coordinate>/jointset/knee_r/knee_angle_r</socket_coordinate>"
+            "<range>-2.0944 -1.5</range>"
+        )
     if kind == "MovingPathPoint":
         for axis in "xyz":
-            body += (f"<socket_{axis}_coordinate>/jointset/knee_r/knee_angle_r"
-                     f"</socket_{axis}_coordinate><{axis}_location><SimmSpline>"
-                     f"<x>-2 0 1</x><y>0.01 0.02 0.03</y></SimmSpline></{axis}_location>")
+            body += (
+                f"<socket_{axis}_coordinate>/jointset/knee_r/knee_angle_r"
+                f"</socket_{axis}_coordinate><{axis}_location><SimmSpline>"
+                f"<x>-2 0 1</x><y>0.01 0.02 0.03</y></SimmSpline></{axis}_location>"
+            )
     return f'<{kind} name="{name}"><!-- a comment -->{body}</{kind}>'
 
 
@@ -73,13 +106,15 @@ def _muscle_xml_4(m: dict) -> str:
     props = ""
     if m["applies"] is not None:
         props += f"<appliesForce>{m['applies']}</appliesForce>"
-    props += (f"<GeometryPath name='geometrypath'><PathPointSet><objects>{pts}</objects>"
-              f"<groups /></PathPointSet><PathWrapSet><objects /><groups /></PathWrapSet>"
-              f"</GeometryPath><optimal_force>1</optimal_force>"
-              f"<max_isometric_force>{m['fmax']!r}</max_isometric_force>"
-              f"<optimal_fiber_length>{m['lopt']!r}</optimal_fiber_length>"
-              f"<tendon_slack_length>\n  {m['lts']!r}\n</tendon_slack_length>"
-              f"<pennation_angle_at_optimal>{m['penn']!r}</pennation_angle_at_optimal>")
+    props += (
+        f"<GeometryPath name='geometrypath'><PathPointSet><objects>{pts}</objects>"
+        f"<groups /></PathPointSet><PathWrapSet><objects /><groups /></PathWrapSet>"
+        f"</GeometryPath><optimal_force>1</optimal_force>"
+        f"<max_isometric_force>{m['fmax']!r}</max_isometric_force>"
+        f"<optimal_fiber_length>{m['lopt']!r}</optimal_fiber_length>"
+        f"<tendon_slack_length>\n  {m['lts']!r}\n</tendon_slack_length>"
+        f"<pennation_angle_at_optimal>{m['penn']!r}</pennation_angle_at_optimal>"
+    )
     if m["vmax"] is not None:
         props += f"<max_contraction_velocity>{m['vmax']!r}</max_contraction_velocity>"
     return f'<{m["type"]} name="{m["name"]}">{props}</{m["type"]}>'
@@ -157,17 +192,20 @@ MODEL_3 = """<?xml version="1.0" encoding="UTF-8"?>
 """
 
 # An OpenSim nested-class tag (invalid as an XML name) that real models contain.
-HUNT_CROSSLEY = ('<HuntCrossleyForce name="foot_r"><HuntCrossleyForce::ContactParametersSet>'
-                 "<objects><HuntCrossleyForce::ContactParameters><stiffness>1e7</stiffness>"
-                 "</HuntCrossleyForce::ContactParameters></objects>"
-                 "</HuntCrossleyForce::ContactParametersSet></HuntCrossleyForce>")
+HUNT_CROSSLEY = (
+    '<HuntCrossleyForce name="foot_r"><HuntCrossleyForce::ContactParametersSet>'
+    "<objects><HuntCrossleyForce::ContactParameters><stiffness>1e7</stiffness>"
+    "</HuntCrossleyForce::ContactParameters></objects>"
+    "</HuntCrossleyForce::ContactParametersSet></HuntCrossleyForce>"
+)
 
 
 @pytest.fixture
 def osim4(tmp_path: Path) -> Path:
     path = tmp_path / "tiny4.osim"
-    path.write_text(_model_4("\n".join(_muscle_xml_4(m) for m in MUSCLES_4), HUNT_CROSSLEY),
-                    encoding="utf-8")
+    path.write_text(
+        _model_4("\n".join(_muscle_xml_4(m) for m in MUSCLES_4), HUNT_CROSSLEY), encoding="utf-8"
+    )
     return path
 
 
@@ -198,8 +236,7 @@ def test_opensim4_values_match_written(osim4: Path) -> None:
         assert m.pennation_angle_at_optimal == spec["penn"]
         expected_v = spec["vmax"] if spec["vmax"] is not None else 10.0
         assert m.max_contraction_velocity == expected_v
-        assert m.defaulted == (() if spec["vmax"] is not None
-                               else ("max_contraction_velocity",))
+        assert m.defaulted == (() if spec["vmax"] is not None else ("max_contraction_velocity",))
         assert m.applies_force is (spec["applies"] != "false")
         fixed = [(i, p) for i, p in enumerate(spec["points"]) if p[0] == "PathPoint"]
         assert len(m.path_points) == len(fixed)
@@ -209,13 +246,16 @@ def test_opensim4_values_match_written(osim4: Path) -> None:
             assert got.body == frame.rsplit("/", 1)[-1]
         others = [(i, p) for i, p in enumerate(spec["points"]) if p[0] != "PathPoint"]
         assert [(u.index, u.kind, u.name, u.frame) for u in m.unsupported] == [
-            (i, p[0], p[1], p[2]) for i, p in others]
+            (i, p[0], p[1], p[2]) for i, p in others
+        ]
 
 
 def test_unsupported_points_reported(osim4: Path) -> None:
     table = read_osim_muscles(osim4)
     assert [(u.muscle, u.kind) for u in table.unsupported] == [
-        ("vasti_r", "ConditionalPathPoint"), ("rf_r", "MovingPathPoint")]
+        ("vasti_r", "ConditionalPathPoint"),
+        ("rf_r", "MovingPathPoint"),
+    ]
     cond, moving = table.unsupported
     assert "knee_angle_r" in cond.detail and "-2.0944" in cond.detail and "-1.5" in cond.detail
     assert "x = f(" in moving.detail and "z = f(" in moving.detail
@@ -234,14 +274,19 @@ def test_opensim3_layout(osim3: Path) -> None:
     table = read_osim_muscles(osim3)
     assert table.document_version == 30000 and table.names == ("semimem_r", "old_r")
     m = table["semimem_r"]
-    assert (m.max_isometric_force, m.optimal_fiber_length, m.pennation_angle_at_optimal,
-            m.max_contraction_velocity) == (1288.0, 0.08, 0.2618, 10.0)
+    assert (
+        m.max_isometric_force,
+        m.optimal_fiber_length,
+        m.pennation_angle_at_optimal,
+        m.max_contraction_velocity,
+    ) == (1288.0, 0.08, 0.2618, 10.0)
     assert m.tendon_slack_length == 0.321  # from <defaults>, not the class default
     assert m.defaulted == ("tendon_slack_length",)
     assert m.applies_force is True
     assert [(p.name, p.body, p.frame, p.location, p.index) for p in m.path_points] == [
         ("semimem_r-P1", "pelvis", "pelvis", (-0.05, -0.1, 0.07), 0),
-        ("semimem_r-P3", "tibia_r", "tibia_r", (-0.027, -0.048, -0.02), 2)]
+        ("semimem_r-P3", "tibia_r", "tibia_r", (-0.027, -0.048, -0.02), 2),
+    ]
     (u,) = m.unsupported
     assert (u.kind, u.body, u.index) == ("ConditionalPathPoint", "tibia_r", 1)
     assert "coordinate knee_angle_r" in u.detail and "-0.5585" in u.detail
@@ -253,8 +298,12 @@ def test_opensim3_layout(osim3: Path) -> None:
 
 def test_class_defaults_when_everything_missing(tmp_path: Path) -> None:
     path = tmp_path / "bare.osim"
-    path.write_text(_model_4('<RigidTendonMuscle name="m"><GeometryPath><PathPointSet>'
-                             "<objects /></PathPointSet></GeometryPath></RigidTendonMuscle>"))
+    path.write_text(
+        _model_4(
+            '<RigidTendonMuscle name="m"><GeometryPath><PathPointSet>'
+            "<objects /></PathPointSet></GeometryPath></RigidTendonMuscle>"
+        )
+    )
     (m,) = read_osim_muscles(path).muscles
     assert m.path_points == () and m.unsupported == ()
     assert set(m.defaulted) == set(OPENSIM_MUSCLE_DEFAULTS)
@@ -303,8 +352,9 @@ def test_not_xml(tmp_path: Path) -> None:
 
 def test_no_forceset_or_model(tmp_path: Path) -> None:
     nofs = tmp_path / "nofs.osim"
-    nofs.write_text('<OpenSimDocument Version="40000"><Model name="m"><BodySet/></Model>'
-                    "</OpenSimDocument>")
+    nofs.write_text(
+        '<OpenSimDocument Version="40000"><Model name="m"><BodySet/></Model></OpenSimDocument>'
+    )
     with pytest.raises(OsimError, match=r"nofs\.osim: model 'm' has no <ForceSet>"):
         read_osim_muscles(nofs)
     nomodel = tmp_path / "nomodel.osim"
@@ -328,10 +378,12 @@ def test_bad_values_named(tmp_path: Path) -> None:
 def test_forceset_file_reference(tmp_path: Path) -> None:
     (tmp_path / "forces.xml").write_text(
         f"<OpenSimDocument><ForceSet><objects>{_muscle_xml_4(MUSCLES_4[2])}</objects>"
-        "</ForceSet></OpenSimDocument>")
+        "</ForceSet></OpenSimDocument>"
+    )
     model = tmp_path / "ref.osim"
-    model.write_text('<OpenSimDocument><Model name="r"><ForceSet file="forces.xml"/></Model>'
-                     "</OpenSimDocument>")
+    model.write_text(
+        '<OpenSimDocument><Model name="r"><ForceSet file="forces.xml"/></Model></OpenSimDocument>'
+    )
     assert read_osim_muscles(model).names == ("sol_r",)
     (tmp_path / "forces.xml").unlink()
     with pytest.raises(OsimError, match=r"ref\.osim.*forces\.xml"):
@@ -344,16 +396,32 @@ def test_forceset_file_reference(tmp_path: Path) -> None:
 
 
 def _named_table(tmp_path: Path, names: list[str]) -> OsimMuscleTable:
-    xml = "".join(f'<Thelen2003Muscle name="{n}"><max_isometric_force>{i + 1}'
-                  "</max_isometric_force></Thelen2003Muscle>" for i, n in enumerate(names))
+    xml = "".join(
+        f'<Thelen2003Muscle name="{n}"><max_isometric_force>{i + 1}'
+        "</max_isometric_force></Thelen2003Muscle>"
+        for i, n in enumerate(names)
+    )
     path = tmp_path / "named.osim"
     path.write_text(_model_4(xml))
     return read_osim_muscles(path)
 
 
 def test_mcgowan_groups_definition() -> None:
-    assert list(MCGOWAN_GROUPS) == ["IL", "GMAX", "GMED", "VAS", "RF", "HAM", "BFsh", "GAS",
-                                    "SOL", "TA", "PR", "FLXDG", "EXTDG"]
+    assert list(MCGOWAN_GROUPS) == [
+        "IL",
+        "GMAX",
+        "GMED",
+        "VAS",
+        "RF",
+        "HAM",
+        "BFsh",
+        "GAS",
+        "SOL",
+        "TA",
+        "PR",
+        "FLXDG",
+        "EXTDG",
+    ]
     names = [n for g in MCGOWAN_GROUPS.values() for n in g]
     assert len(names) == len(set(names)) == 31  # gait2392 muscles in 25 paper MTUs
     assert not any(n.endswith(("_r", "_l")) for n in names)
@@ -363,8 +431,7 @@ def test_group_muscles_sides_and_errors(tmp_path: Path) -> None:
     table = _named_table(tmp_path, ["a_r", "b_r", "a_l", "c_l", "solo"])
     groups = {"G1": ["a", "b"], "G2": ["c"]}
     right = group_muscles(table, groups, side="r", allow_missing=True)
-    assert {k: [m.name for m in v] for k, v in right.items()} == {"G1": ["a_r", "b_r"],
-                                                                  "G2": []}
+    assert {k: [m.name for m in v] for k, v in right.items()} == {"G1": ["a_r", "b_r"], "G2": []}
     with pytest.raises(KeyError, match=r"named\.osim.*b_l"):
         group_muscles(table, groups, side="l")
     exact = group_muscles(table, {"S": ["solo", "a_l"]}, side=None)
@@ -379,11 +446,17 @@ def test_group_muscles_sides_and_errors(tmp_path: Path) -> None:
 # (d) gait2392 and OpenSim itself
 # --------------------------------------------------------------------------------------------
 
-needs_gait2392 = pytest.mark.skipif(not GAIT2392.is_file(),
-                                    reason=f"{GAIT2392} not present")
+needs_gait2392 = pytest.mark.skipif(not GAIT2392.is_file(), reason=f"{GAIT2392} not present")
 
-CHECK_MUSCLES = ["glut_med1_r", "rect_fem_r", "semimem_r", "soleus_l", "vas_med_r",
-                 "ercspn_r", "tib_post_l"]
+CHECK_MUSCLES = [
+    "glut_med1_r",
+    "rect_fem_r",
+    "semimem_r",
+    "soleus_l",
+    "vas_med_r",
+    "ercspn_r",
+    "tib_post_l",
+]
 
 _OSIM_SCRIPT = r"""
 import json, sys
@@ -443,17 +516,25 @@ def test_gait2392_matches_opensim() -> None:
     for name in CHECK_MUSCLES:
         r, m = ref["muscles"][name], table[name]
         assert m.type == r["type"]
-        got = (m.max_isometric_force, m.optimal_fiber_length, m.tendon_slack_length,
-               m.pennation_angle_at_optimal, m.max_contraction_velocity)
-        assert got == pytest.approx((r["fmax"], r["lopt"], r["lts"], r["penn"], r["vmax"]),
-                                    rel=1e-12)
+        got = (
+            m.max_isometric_force,
+            m.optimal_fiber_length,
+            m.tendon_slack_length,
+            m.pennation_angle_at_optimal,
+            m.max_contraction_velocity,
+        )
+        assert got == pytest.approx(
+            (r["fmax"], r["lopt"], r["lts"], r["penn"], r["vmax"]), rel=1e-12
+        )
         fixed = [(i, p) for i, p in enumerate(r["points"]) if p[1] == "PathPoint"]
         assert [(p.index, p.name, p.body) for p in m.path_points] == [
-            (i, p[0], p[2]) for i, p in fixed]
+            (i, p[0], p[2]) for i, p in fixed
+        ]
         for p, (_, rp) in zip(m.path_points, fixed):
             assert p.location == pytest.approx(tuple(rp[3]), rel=1e-12, abs=1e-15)
         assert [(u.index, u.name, u.kind, u.body) for u in m.unsupported] == [
-            (i, p[0], p[1], p[2]) for i, p in enumerate(r["points"]) if p[1] != "PathPoint"]
+            (i, p[0], p[1], p[2]) for i, p in enumerate(r["points"]) if p[1] != "PathPoint"
+        ]
 
 
 @pytest.mark.skipif(not MILLARD2392.is_file(), reason=f"{MILLARD2392} not present")

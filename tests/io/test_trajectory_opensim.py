@@ -36,15 +36,17 @@ def _csv(path):
 def test_opensim_reads_the_results_back(tmp_path):
     simulate_to_dir("hill", None, 0.1, str(tmp_path))
     files = [str(tmp_path / n) for n in ("kinematics.mot", "grf.mot", "muscles.sto")]
-    proc = subprocess.run([sys.executable, "-c", READ, *files], capture_output=True, text=True,
-                          check=True)
+    proc = subprocess.run(
+        [sys.executable, "-c", READ, *files], capture_output=True, text=True, check=True
+    )
     tables = json.loads(proc.stdout.strip().splitlines()[-1])
     kin_csv, grf_csv = _csv(tmp_path / "kinematics.csv"), _csv(tmp_path / "grf.csv")
     mus_csv = _csv(tmp_path / "muscles.csv")
     kin = tables[files[0]]
     np.testing.assert_allclose(kin["time"], kin_csv["time_s"], rtol=1e-9)
-    np.testing.assert_allclose(kin["cols"]["knee_r"], np.degrees(kin_csv["knee_r_rad"]),
-                               rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(
+        kin["cols"]["knee_r"], np.degrees(kin_csv["knee_r_rad"]), rtol=1e-8, atol=1e-9
+    )
     np.testing.assert_allclose(kin["cols"]["trunk_ty"], kin_csv["trunk_ty_m"], rtol=1e-8)
     grf = tables[files[1]]["cols"]
     total = np.array(grf["r_ground_force_vy"]) + np.array(grf["l_ground_force_vy"])

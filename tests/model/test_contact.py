@@ -48,8 +48,9 @@ def block_model(mass: float = BODY_MASS, length: float = 0.25) -> pin.Model:
     model.gravity = pin.Motion(np.array([0.0, -G, 0.0, 0.0, 0.0, 0.0]))
     jid = model.addJoint(0, _planar_root(), pin.SE3.Identity(), "root")
     izz = mass * (length**2 + 0.05**2) / 12.0
-    model.appendBodyToJoint(jid, pin.Inertia(mass, np.zeros(3), np.diag([izz, izz, izz])),
-                            pin.SE3.Identity())
+    model.appendBodyToJoint(
+        jid, pin.Inertia(mass, np.zeros(3), np.diag([izz, izz, izz])), pin.SE3.Identity()
+    )
     model.addFrame(pin.Frame("foot", jid, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
     return model
 
@@ -67,12 +68,14 @@ def foot_chain_model() -> pin.Model:
     j0 = model.addJoint(0, _planar_root(), pin.SE3.Identity(), "root")
     model.appendBodyToJoint(j0, inertia, pin.SE3.Identity())
     model.addFrame(pin.Frame("hindfoot", j0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
-    j1 = model.addJoint(j0, pin.JointModelRZ(), pin.SE3(np.eye(3), np.array([0.05, -0.03, 0])),
-                        "midfoot")
+    j1 = model.addJoint(
+        j0, pin.JointModelRZ(), pin.SE3(np.eye(3), np.array([0.05, -0.03, 0])), "midfoot"
+    )
     model.appendBodyToJoint(j1, inertia, pin.SE3.Identity())
     model.addFrame(pin.Frame("midfoot", j1, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
-    j2 = model.addJoint(j1, pin.JointModelRZ(), pin.SE3(np.eye(3), np.array([0.08, 0.015, 0])),
-                        "mtp")
+    j2 = model.addJoint(
+        j1, pin.JointModelRZ(), pin.SE3(np.eye(3), np.array([0.08, 0.015, 0])), "mtp"
+    )
     model.appendBodyToJoint(j2, inertia, pin.SE3.Identity())
     # an offset, rotated frame so the frame-to-point mapping is exercised in full
     off = pin.SE3(pin.rpy.rpyToMatrix(0.1, -0.2, 0.3), np.array([0.01, 0.002, 0.003]))
@@ -93,8 +96,10 @@ def chain_points():
 def double_pendulum() -> pin.Model:
     root = Path(pin.__file__).resolve()
     for parent in root.parents:
-        cand = (parent / "cmeel.prefix/share/example-robot-data/robots/"
-                "double_pendulum_description/urdf/double_pendulum.urdf")
+        cand = (
+            parent / "cmeel.prefix/share/example-robot-data/robots/"
+            "double_pendulum_description/urdf/double_pendulum.urdf"
+        )
         if cand.is_file():
             return pin.buildModelFromUrdf(str(cand))
     pytest.skip("example-robot-data double_pendulum.urdf not found")
@@ -111,10 +116,12 @@ def _fd_generalized(cm, model, q, forces, eps=1e-6):
     for j in range(model.nv):
         dq = np.zeros(model.nv)
         dq[j] = eps
-        pp, _ = contact_points_state(cm, model, data, pin.integrate(model, q, dq),
-                                     np.zeros(model.nv))
-        pm, _ = contact_points_state(cm, model, data, pin.integrate(model, q, -dq),
-                                     np.zeros(model.nv))
+        pp, _ = contact_points_state(
+            cm, model, data, pin.integrate(model, q, dq), np.zeros(model.nv)
+        )
+        pm, _ = contact_points_state(
+            cm, model, data, pin.integrate(model, q, -dq), np.zeros(model.nv)
+        )
         tau[j] = np.sum((pp - pm) / (2 * eps) * forces)
     return tau
 
@@ -130,8 +137,11 @@ def test_generalized_forces_virtual_work_and_finite_differences(which):
         model, points = foot_chain_model(), chain_points()
     else:
         model = double_pendulum()
-        points = [("link1", (0.01, -0.2, 0.03)), ("link2", (0.0, 0.0, -0.3)),
-                  ("link2", (0.02, 0.01, 0.1))]
+        points = [
+            ("link1", (0.01, -0.2, 0.03)),
+            ("link2", (0.0, 0.0, -0.3)),
+            ("link2", (0.02, 0.01, 0.1)),
+        ]
     cm = ContactModel(model, points, ContactParams())
     data = model.createData()
     rng = np.random.default_rng(0)
@@ -145,8 +155,7 @@ def test_generalized_forces_virtual_work_and_finite_differences(which):
         assert tau @ v == pytest.approx(power, rel=1e-9, abs=1e-9)
         tau_reuse = generalized_contact_forces(cm, model, data, q, forces, kinematics_done=True)
         np.testing.assert_allclose(tau_reuse, tau, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(tau, _fd_generalized(cm, model, q, forces),
-                                   rtol=1e-7, atol=1e-7)
+        np.testing.assert_allclose(tau, _fd_generalized(cm, model, q, forces), rtol=1e-7, atol=1e-7)
 
 
 def test_contact_dynamics_matches_separate_calls():
@@ -163,8 +172,9 @@ def test_contact_dynamics_matches_separate_calls():
     np.testing.assert_allclose(st_.positions, pos, atol=1e-14)
     np.testing.assert_allclose(st_.velocities, vel, atol=1e-14)
     np.testing.assert_allclose(st_.forces, f, atol=1e-12)
-    np.testing.assert_allclose(st_.generalized,
-                               generalized_contact_forces(cm, model, data, q, f), atol=1e-10)
+    np.testing.assert_allclose(
+        st_.generalized, generalized_contact_forces(cm, model, data, q, f), atol=1e-10
+    )
 
 
 def test_positions_match_pinocchio_frame_placement():
@@ -248,8 +258,7 @@ def test_elastic_force_matches_published_form_beyond_smoothing():
     np.testing.assert_allclose(fn, p.stiffness * d**p.stiffness_exponent, rtol=1e-12)
     vy = -0.2
     fn = normal_forces(cm, *_state(-d, vy=vy))
-    np.testing.assert_allclose(
-        fn, p.stiffness * d**1.5 + p.damping * d * (-vy), rtol=1e-12)
+    np.testing.assert_allclose(fn, p.stiffness * d**1.5 + p.damping * d * (-vy), rtol=1e-12)
 
 
 @settings(max_examples=200, deadline=None)
@@ -380,8 +389,9 @@ def test_block_drop_settles_with_decreasing_energy():
     # lowest point 2 cm above the ground, slightly tilted and sliding
     s0 = np.array([0.0, 0.025 + 0.02 + 0.0, 0.02, 0.2, 0.0, 0.0])
     s0[1] += 0.125 * np.sin(0.02)
-    sol = solve_ivp(rhs, (0.0, 0.8), s0, method="LSODA", rtol=1e-9, atol=1e-11,
-                    dense_output=True, max_step=1e-3)
+    sol = solve_ivp(
+        rhs, (0.0, 0.8), s0, method="LSODA", rtol=1e-9, atol=1e-11, dense_output=True, max_step=1e-3
+    )
     assert sol.success, sol.message
     t = np.linspace(0.0, 0.8, 1601)
     states = sol.sol(t)
@@ -403,8 +413,16 @@ def test_block_drop_settles_with_decreasing_energy():
 
 
 @pytest.mark.parametrize(
-    "field", ["stiffness", "damping", "friction_coefficient", "slip_velocity_m_per_s",
-              "penetration_smoothing_m", "area_factor", "stiffness_exponent"],
+    "field",
+    [
+        "stiffness",
+        "damping",
+        "friction_coefficient",
+        "slip_velocity_m_per_s",
+        "penetration_smoothing_m",
+        "area_factor",
+        "stiffness_exponent",
+    ],
 )
 @pytest.mark.parametrize("bad", [-1.0, float("nan")])
 def test_params_validation_names_field(field, bad):
@@ -499,8 +517,9 @@ def test_table_from_csv_validation(tmp_path):
 
 def test_area_factor_scales_normal_force():
     model = block_model()
-    table = ContactPointTable(("foot", "foot"), np.array([[0, 0, 0], [0.1, 0, 0]]),
-                              np.array([1.0, 0.25]))
+    table = ContactPointTable(
+        ("foot", "foot"), np.array([[0, 0, 0], [0.1, 0, 0]]), np.array([1.0, 0.25])
+    )
     cm = ContactModel(model, table, ContactParams(area_factor=2.0))
     pos, vel = _state([-0.003, -0.003])
     fn = normal_forces(cm, pos, vel)

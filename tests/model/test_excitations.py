@@ -100,31 +100,46 @@ def test_numpy_and_casadi_bursts_agree():
     p = ExcitationPattern.from_vector(x.reshape(-1))
     args = (p.slot_onset_s, p.slot_omega_rad_per_s, p.slot_half_magnitude)
     n = args[0].size
-    t, onset, omega, half = (ca.SX.sym(k, s) for k, s in (("t", 1), ("on", n), ("om", n),
-                                                           ("half", n)))
-    f = ca.Function("bursts", [t, onset, omega, half],
-                    [hann_bursts(casadi_namespace(), t, onset, omega, half)])
+    t, onset, omega, half = (
+        ca.SX.sym(k, s) for k, s in (("t", 1), ("on", n), ("om", n), ("half", n))
+    )
+    f = ca.Function(
+        "bursts", [t, onset, omega, half], [hann_bursts(casadi_namespace(), t, onset, omega, half)]
+    )
     times = np.concatenate([np.linspace(-0.1, 1.0, 301), x[..., 0].ravel(), x[..., 1].ravel()])
     for tk in times:
         bursts = hann_bursts(NUMPY, tk, *args)
-        np.testing.assert_allclose(np.asarray(f(tk, *args)).ravel(), bursts, rtol=0,
-                                   atol=1e-12)
-        np.testing.assert_allclose(np.clip(bursts.reshape(13, MAX_BURSTS).sum(axis=1), 0, 1),
-                                   p.evaluate(float(tk)), rtol=0, atol=1e-14)
+        np.testing.assert_allclose(np.asarray(f(tk, *args)).ravel(), bursts, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            np.clip(bursts.reshape(13, MAX_BURSTS).sum(axis=1), 0, 1),
+            p.evaluate(float(tk)),
+            rtol=0,
+            atol=1e-14,
+        )
 
 
 def test_burst_integral():
     onset, offset, mag = 0.12, 0.47, 0.65
     p = single(onset=onset, offset=offset, magnitude=mag)
     j = col(p, "VAS")
-    val, _ = quad(lambda t: p.evaluate(t)[j], onset - 0.1, offset + 0.1,
-                  points=[onset, offset], epsabs=1e-13, epsrel=1e-12)
+    val, _ = quad(
+        lambda t: p.evaluate(t)[j],
+        onset - 0.1,
+        offset + 0.1,
+        points=[onset, offset],
+        epsabs=1e-13,
+        epsrel=1e-12,
+    )
     assert val == pytest.approx(mag * (offset - onset) / 2, rel=1e-10)
 
 
 def test_sum_is_clipped_to_one_and_floor():
-    spec = {"SOL": [{"onset_s": 0.0, "offset_s": 1.0, "magnitude": 0.9},
-                    {"onset_s": 0.2, "offset_s": 0.8, "magnitude": 0.9}]}
+    spec = {
+        "SOL": [
+            {"onset_s": 0.0, "offset_s": 1.0, "magnitude": 0.9},
+            {"onset_s": 0.2, "offset_s": 0.8, "magnitude": 0.9},
+        ]
+    }
     p = ExcitationPattern.from_dict(spec)
     j = col(p, "SOL")
     assert p.evaluate(0.5)[j] == 1.0
@@ -144,8 +159,10 @@ def test_zero_length_burst_contributes_nothing():
 
 
 def test_side_overrides():
-    spec = {"VAS": [{"onset_s": 0.1, "offset_s": 0.5, "magnitude": 0.5}],
-            "VAS_l": [{"onset_s": 0.2, "offset_s": 0.6, "magnitude": 1.0}]}
+    spec = {
+        "VAS": [{"onset_s": 0.1, "offset_s": 0.5, "magnitude": 0.5}],
+        "VAS_l": [{"onset_s": 0.2, "offset_s": 0.6, "magnitude": 1.0}],
+    }
     p = ExcitationPattern.from_dict(spec)
     assert p.groups[:13] == GROUPS and p.groups[13:] == ("VAS_l",)
     right, left = p.columns("r"), p.columns("l")
@@ -163,8 +180,10 @@ def test_side_overrides():
 
 def _example_spec():
     return {
-        "VAS": [{"onset_s": 0.1, "offset_s": 0.4, "magnitude": 0.8},
-                {"onset_s": 0.5, "offset_s": 0.7, "magnitude": 0.3}],
+        "VAS": [
+            {"onset_s": 0.1, "offset_s": 0.4, "magnitude": 0.8},
+            {"onset_s": 0.5, "offset_s": 0.7, "magnitude": 0.3},
+        ],
         "GMAX": [{"onset_s": 0.0, "offset_s": 0.9, "magnitude": 1.0}],
         "SOL_r": [{"onset_s": 0.25, "offset_s": 0.45, "magnitude": 0.2}],
     }
@@ -195,13 +214,14 @@ def test_vector_round_trip_and_ordering():
     np.testing.assert_array_equal(p.to_vector(), v)
     # documented ordering: entry 12 g + 3 k + j
     g, k = GROUPS.index("GAS"), 2
-    assert tuple(v[12 * g + 3 * k: 12 * g + 3 * k + 3]) == tuple(p.params[g, k])
+    assert tuple(v[12 * g + 3 * k : 12 * g + 3 * k + 3]) == tuple(p.params[g, k])
     assert ExcitationPattern.from_vector(p.to_vector()) == p
     # a JSON pattern maps to the vector with zero-padded slots and back
     q = ExcitationPattern.from_dict(_example_spec(), groups=GROUPS + ("SOL_r",))
     back = ExcitationPattern.from_vector(q.to_vector(), groups=q.groups)
-    np.testing.assert_array_equal(back.evaluate(np.linspace(0, 1, 51)),
-                                  q.evaluate(np.linspace(0, 1, 51)))
+    np.testing.assert_array_equal(
+        back.evaluate(np.linspace(0, 1, 51)), q.evaluate(np.linspace(0, 1, 51))
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -216,8 +236,10 @@ def _burst(onset=0.1, offset=0.3, magnitude=0.5):
 @pytest.mark.parametrize(
     ("spec", "message"),
     [
-        ({"VAS": [_burst(), _burst(0.5, 0.3)]},
-         r"VAS burst 2: onset_s 0\.5 is after offset_s 0\.3"),
+        (
+            {"VAS": [_burst(), _burst(0.5, 0.3)]},
+            r"VAS burst 2: onset_s 0\.5 is after offset_s 0\.3",
+        ),
         ({"RF": [_burst(magnitude=1.2)]}, r"RF burst 1: magnitude 1\.2 outside \[0, 1\]"),
         ({"TA": [_burst(magnitude=-0.1)]}, r"TA burst 1: magnitude -0\.1 outside"),
         ({"VASX": [_burst()]}, r"unknown muscle group 'VASX'"),
@@ -252,9 +274,12 @@ def test_require_all():
 def test_from_vector_validation_names_entry():
     x = np.zeros(156)
     g = GROUPS.index("VAS")
-    x[12 * g + 3 * 1: 12 * g + 3 * 1 + 3] = [0.5, 0.3, 0.2]
-    with pytest.raises(ValueError, match=r"VAS burst 2: onset_s 0\.5 is after offset_s 0\.3 "
-                                         r"\(vector entries 39\.\.41\)"):
+    x[12 * g + 3 * 1 : 12 * g + 3 * 1 + 3] = [0.5, 0.3, 0.2]
+    with pytest.raises(
+        ValueError,
+        match=r"VAS burst 2: onset_s 0\.5 is after offset_s 0\.3 "
+        r"\(vector entries 39\.\.41\)",
+    ):
         ExcitationPattern.from_vector(x)
     with pytest.raises(ValueError, match="156 entries"):
         ExcitationPattern.from_vector(np.zeros(155))
@@ -278,9 +303,9 @@ def test_pattern_is_immutable():
 # property test
 # ---------------------------------------------------------------------------------------------
 
-_burst_st = st.tuples(
-    st.floats(-1.0, 2.0), st.floats(0.0, 1.5), st.floats(0.0, 1.0)
-).map(lambda b: (b[0], b[0] + b[1], b[2]))
+_burst_st = st.tuples(st.floats(-1.0, 2.0), st.floats(0.0, 1.5), st.floats(0.0, 1.0)).map(
+    lambda b: (b[0], b[0] + b[1], b[2])
+)
 
 
 @settings(max_examples=60, deadline=None)
@@ -301,8 +326,12 @@ def test_output_always_within_bounds(bursts, times, umin):
 def test_max_excitation_caps_the_sum_and_survives_json(tmp_path):
     """The summed bursts are clipped to [min_excitation, max_excitation] (against the slow
     reference burst); the cap is written to and read from JSON; bad caps are refused."""
-    spec = {"VAS": [{"onset_s": 0.0, "offset_s": 0.4, "magnitude": 0.8},
-                    {"onset_s": 0.1, "offset_s": 0.3, "magnitude": 0.6}]}
+    spec = {
+        "VAS": [
+            {"onset_s": 0.0, "offset_s": 0.4, "magnitude": 0.8},
+            {"onset_s": 0.1, "offset_s": 0.3, "magnitude": 0.6},
+        ]
+    }
     p = ExcitationPattern.from_dict(spec, max_excitation=0.9, min_excitation=0.01)
     t = np.linspace(-0.1, 0.5, 301)
     ref = hann_burst(t, 0.0, 0.4, 0.8) + hann_burst(t, 0.1, 0.3, 0.6)

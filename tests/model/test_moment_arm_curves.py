@@ -67,8 +67,7 @@ def test_curves_match_finite_differences_of_lengths(setup):
     worst = 0.0
     for (_, g, mtu, coord), (angles, r) in curves.items():
         if mtu == MEAN:
-            members = [curves[k][1] for k in curves if k[1] == g and k[3] == coord
-                       and k[2] != MEAN]
+            members = [curves[k][1] for k in curves if k[1] == g and k[3] == coord and k[2] != MEAN]
             np.testing.assert_allclose(r, np.mean(members, axis=0), atol=1e-15)
             continue
         i, iv = table.index(mtu), body.coordinate_index(coord)
@@ -89,16 +88,33 @@ def test_sweep_layout_and_crossing(setup):
     assert a[0] == pytest.approx(body.model.lowerPositionLimit[knee])
     assert a[-1] == pytest.approx(body.model.upperPositionLimit[knee])
     pairs = {(r.group, r.coordinate) for r in rows}
-    for p in [("VAS", "knee_r"), ("RF", "hip_r"), ("RF", "knee_r"), ("HAM", "hip_r"),
-              ("HAM", "knee_r"), ("GAS", "knee_r"), ("GAS", "ankle_r"), ("SOL", "ankle_r"),
-              ("TA", "ankle_r"), ("GMAX", "hip_r"), ("FLXDG", "toe_r")]:
+    for p in [
+        ("VAS", "knee_r"),
+        ("RF", "hip_r"),
+        ("RF", "knee_r"),
+        ("HAM", "hip_r"),
+        ("HAM", "knee_r"),
+        ("GAS", "knee_r"),
+        ("GAS", "ankle_r"),
+        ("SOL", "ankle_r"),
+        ("TA", "ankle_r"),
+        ("GMAX", "hip_r"),
+        ("FLXDG", "toe_r"),
+    ]:
         assert p in pairs, p
-    for p in [("VAS", "hip_r"), ("VAS", "ankle_r"), ("SOL", "knee_r"), ("GMAX", "knee_r"),
-              ("TA", "knee_r"), ("IL", "knee_r")]:
+    for p in [
+        ("VAS", "hip_r"),
+        ("VAS", "ankle_r"),
+        ("SOL", "knee_r"),
+        ("GMAX", "knee_r"),
+        ("TA", "knee_r"),
+        ("IL", "knee_r"),
+    ]:
         assert p not in pairs, p
     assert all(r.coordinate.endswith("_r") and r.source == "histmuscle" for r in rows)
-    sub = moment_arm_curves(body, MusclePaths(body, table), n_points=5, ranges={"knee": (-1, 0)},
-                            joints=("knee",))
+    sub = moment_arm_curves(
+        body, MusclePaths(body, table), n_points=5, ranges={"knee": (-1, 0)}, joints=("knee",)
+    )
     assert {r.coordinate for r in sub} == {"knee_r"}
     assert min(r.angle_rad for r in sub) == -1.0 and max(r.angle_rad for r in sub) == 0.0
 
@@ -124,7 +140,7 @@ def test_anatomical_signs(setup):
         ("GMAX", "hip_r", -1, (-20, 110)),
         ("GAS", "ankle_r", -1, (-50, 40)),
         ("HAM", "knee_r", -1, (-110, 10)),  # knee flexors
-        ("RF", "hip_r", +1, (-30, 100)),    # hip flexor
+        ("RF", "hip_r", +1, (-30, 100)),  # hip flexor
     ]
     for g, coord, sign, (lo, hi) in cases:
         for (_src, gg, mtu, cc), (a, r) in curves_by_key(rows).items():
@@ -169,8 +185,9 @@ def with_opensim(setup):
         osim_rows = opensim_curves(rows, OSIM)
     except OpenSimUnavailableError as exc:
         pytest.skip(str(exc))
-    return rows + osim_rows, {(r.group, r.mtu, r.coordinate): r
-                              for r in rms_differences(rows + osim_rows)}
+    return rows + osim_rows, {
+        (r.group, r.mtu, r.coordinate): r for r in rms_differences(rows + osim_rows)
+    }
 
 
 # RMS (m) over the URDF range, measured (n = 41): hip GMAX 4e-17 (identical paths, exact
@@ -227,8 +244,9 @@ def test_opensim_raw_values_and_tuples():
         pytest.skip(f"{OSIM} not available")
     try:
         raw = opensim_moment_arms(OSIM, [("glut_max2_r", "hip_flexion_r", [0.0, 0.5])])
-        half = opensim_moment_arms(OSIM, [("glut_max2_r", "hip_flexion_r", [0.0, 0.5])],
-                                   length_scale=0.5)
+        half = opensim_moment_arms(
+            OSIM, [("glut_max2_r", "hip_flexion_r", [0.0, 0.5])], length_scale=0.5
+        )
     except OpenSimUnavailableError as exc:
         pytest.skip(str(exc))
     assert [r.source for r in raw] == ["opensim", "opensim"]
@@ -261,8 +279,11 @@ def test_opensim_not_importable(monkeypatch, tmp_path: Path):
     """The import failure inside the subprocess becomes OpenSimUnavailableError."""
     fake = tmp_path / "m.osim"
     fake.write_text('<?xml version="1.0"?>\n<OpenSimDocument Version="40000"/>')
-    monkeypatch.setattr(osma, "_SCRIPT", osma._SCRIPT.replace(
-        "import opensim as osim", "import opensim_missing_module_xyz as osim"))
+    monkeypatch.setattr(
+        osma,
+        "_SCRIPT",
+        osma._SCRIPT.replace("import opensim as osim", "import opensim_missing_module_xyz as osim"),
+    )
     with pytest.raises(OpenSimUnavailableError, match="not importable"):
         opensim_moment_arms(fake, [("soleus_r", "ankle_angle_r", [0.0])])
 
@@ -274,8 +295,9 @@ def test_csv_round_trip_and_outputs(setup, tmp_path: Path):
         assert tuple(next(csv.reader(fh))) == CSV_COLUMNS
     back = read_moment_arm_csv(p)
     assert len(back) == len(rows)
-    np.testing.assert_allclose([r.moment_arm_m for r in back], [r.moment_arm_m for r in rows],
-                               rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(
+        [r.moment_arm_m for r in back], [r.moment_arm_m for r in rows], rtol=1e-9, atol=1e-15
+    )
     summary = moment_arms_to_dir(tmp_path / "out")
     files = sorted(x.name for x in (tmp_path / "out").iterdir())
     assert files == ["moment_arms.csv", "moment_arms.png"]

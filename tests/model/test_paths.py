@@ -29,8 +29,21 @@ from histmuscle.model.paths import (
 from histmuscle.resources import ROOT
 
 OSIM = ROOT.parent / "shared" / "opensim-models" / "gait2392_thelen2003muscle.osim"
-PAPER_GROUPS = {"IL": 2, "GMAX": 2, "GMED": 2, "VAS": 3, "RF": 1, "HAM": 2, "BFsh": 1,
-                "GAS": 2, "SOL": 2, "TA": 2, "PR": 2, "FLXDG": 2, "EXTDG": 2}
+PAPER_GROUPS = {
+    "IL": 2,
+    "GMAX": 2,
+    "GMED": 2,
+    "VAS": 3,
+    "RF": 1,
+    "HAM": 2,
+    "BFsh": 1,
+    "GAS": 2,
+    "SOL": 2,
+    "TA": 2,
+    "PR": 2,
+    "FLXDG": 2,
+    "EXTDG": 2,
+}
 
 
 @pytest.fixture(scope="module")
@@ -43,8 +56,13 @@ def setup():
 def random_q(body, rng):
     q = np.zeros(body.nq)
     q[:3] = rng.uniform([-0.5, 0.5, -0.6], [0.5, 1.2, 0.6])
-    lim = {"hip": (-0.5, 1.8), "knee": (-2.0, 0.1), "ankle": (-0.7, 0.5),
-           "midfoot": (-0.3, 0.3), "toe": (-0.6, 0.6)}
+    lim = {
+        "hip": (-0.5, 1.8),
+        "knee": (-2.0, 0.1),
+        "ankle": (-0.7, 0.5),
+        "midfoot": (-0.3, 0.3),
+        "toe": (-0.6, 0.6),
+    }
     for side in "rl":
         for j, (a, b) in lim.items():
             q[body.coordinate_index(f"{j}_{side}")] = rng.uniform(a, b)
@@ -90,8 +108,17 @@ def test_table_has_the_papers_25_mtus_per_leg(setup):
 
 def test_table_validation():
     pts = (PathPoint("a", (0, 0, 0)), PathPoint("b", (0, 1, 0)))
-    good = dict(names=("m",), groups=("G",), sides=("r",), fmax_N=[1.0], l_opt_m=[0.1],
-                tendon_slack_m=[0.2], pennation_rad=[0.0], vmax_lopt_per_s=[10.0], paths=(pts,))
+    good = dict(
+        names=("m",),
+        groups=("G",),
+        sides=("r",),
+        fmax_N=[1.0],
+        l_opt_m=[0.1],
+        tendon_slack_m=[0.2],
+        pennation_rad=[0.0],
+        vmax_lopt_per_s=[10.0],
+        paths=(pts,),
+    )
     MuscleTable(**good)
     with pytest.raises(ValueError, match="fmax_N"):
         MuscleTable(**{**good, "fmax_N": [-1.0]})
@@ -117,7 +144,8 @@ def test_moment_arms_equal_minus_dL_dq(setup):
             dq = np.zeros(body.nv)
             dq[k] = h
             fd[:, k] = -(mtu_lengths(paths, data, q + dq) - mtu_lengths(paths, data, q - dq)) / (
-                2 * h)
+                2 * h
+            )
         np.testing.assert_allclose(R, fd, atol=1e-6, rtol=0)
 
 
@@ -160,8 +188,9 @@ def test_floating_base_does_not_change_lengths(setup):
     np.testing.assert_allclose(R[:, :3], 0.0, atol=1e-12)
     q2 = q.copy()
     q2[:3] += [0.3, -0.2, 0.7]
-    np.testing.assert_allclose(mtu_lengths(paths, data, q2), mtu_lengths(paths, data, q),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        mtu_lengths(paths, data, q2), mtu_lengths(paths, data, q), atol=1e-12
+    )
 
 
 def test_left_right_symmetry(setup):
@@ -180,9 +209,18 @@ def test_left_right_symmetry(setup):
 # anatomy: expected sign of the moment arm (+ = flexion at hip, extension at knee,
 # dorsiflexion at ankle), 0 = does not cross
 ANATOMY = {
-    "IL": (+1, 0, 0), "GMAX": (-1, 0, 0), "VAS": (0, +1, 0), "RF": (+1, +1, 0),
-    "HAM": (-1, -1, 0), "BFsh": (0, -1, 0), "GAS": (0, -1, -1), "SOL": (0, 0, -1),
-    "TA": (0, 0, +1), "PR": (0, 0, -1), "FLXDG": (0, 0, -1), "EXTDG": (0, 0, +1),
+    "IL": (+1, 0, 0),
+    "GMAX": (-1, 0, 0),
+    "VAS": (0, +1, 0),
+    "RF": (+1, +1, 0),
+    "HAM": (-1, -1, 0),
+    "BFsh": (0, -1, 0),
+    "GAS": (0, -1, -1),
+    "SOL": (0, 0, -1),
+    "TA": (0, 0, +1),
+    "PR": (0, 0, -1),
+    "FLXDG": (0, 0, -1),
+    "EXTDG": (0, 0, +1),
 }
 
 
@@ -222,7 +260,8 @@ def test_bad_q(setup):
 def test_analytic_two_link_geometry(tmp_path):
     """One MTU across a revolute joint: L = law of cosines, r = -dL/dtheta analytic."""
     urdf = tmp_path / "two.urdf"
-    urdf.write_text(textwrap.dedent("""\
+    urdf.write_text(
+        textwrap.dedent("""\
         <robot name="two">
           <link name="a"><inertial><mass value="1"/>
             <inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial></link>
@@ -231,14 +270,21 @@ def test_analytic_two_link_geometry(tmp_path):
           <joint name="j" type="revolute"><parent link="a"/><child link="b"/>
             <origin xyz="0 -1 0"/><axis xyz="0 0 1"/>
             <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
-        </robot>"""))
+        </robot>""")
+    )
     body = load_body(urdf, planar_base=False)
     a, b = 0.3, 0.5  # point at distance a above the joint on 'a', b below on 'b'
-    table = MuscleTable(names=("m",), groups=("G",), sides=("r",), fmax_N=[1.0],
-                        l_opt_m=[0.1], tendon_slack_m=[0.1], pennation_rad=[0.0],
-                        vmax_lopt_per_s=[10.0],
-                        paths=((PathPoint("a", (0.05, -1 + a, 0.0)),
-                                PathPoint("b", (0.05, -b, 0.0))),))
+    table = MuscleTable(
+        names=("m",),
+        groups=("G",),
+        sides=("r",),
+        fmax_N=[1.0],
+        l_opt_m=[0.1],
+        tendon_slack_m=[0.1],
+        pennation_rad=[0.0],
+        vmax_lopt_per_s=[10.0],
+        paths=((PathPoint("a", (0.05, -1 + a, 0.0)), PathPoint("b", (0.05, -b, 0.0))),),
+    )
     paths = MusclePaths(body, table)
     data = body.new_data()
     for th in (-1.0, -0.2, 0.4, 1.3):
@@ -275,8 +321,13 @@ def test_standing_lengths_match_opensim(setup):
     if not OSIM.is_file():
         pytest.skip(f"{OSIM} not available")
     try:
-        out = subprocess.run([sys.executable, "-c", _OSIM_SCRIPT, str(OSIM)], check=True,
-                             capture_output=True, text=True, timeout=120).stdout
+        out = subprocess.run(
+            [sys.executable, "-c", _OSIM_SCRIPT, str(OSIM)],
+            check=True,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        ).stdout
     except (subprocess.CalledProcessError, subprocess.TimeoutExpired) as exc:
         pytest.skip(f"opensim not usable: {exc}")
     ref = json.loads(next(ln[4:] for ln in out.splitlines() if ln.startswith("JSON")))

@@ -66,14 +66,15 @@ def test_rnea_crba_nle_com(body: Body, sb: SymbolicBody) -> None:
         mp = pin.crba(model, data, q)
         mp = np.triu(mp) + np.triu(mp, 1).T
         errs["crba"] = rel_err(sb.mass_matrix(q), mp)
-        errs["nle"] = rel_err(np.array(sb.nonlinear_effects(q, v)).ravel(),
-                              pin.nonLinearEffects(model, data, q, v))
-        errs["gravity"] = rel_err(np.array(sb.gravity_torques(q)).ravel(),
-                                  pin.computeGeneralizedGravity(model, data, q))
+        errs["nle"] = rel_err(
+            np.array(sb.nonlinear_effects(q, v)).ravel(), pin.nonLinearEffects(model, data, q, v)
+        )
+        errs["gravity"] = rel_err(
+            np.array(sb.gravity_torques(q)).ravel(), pin.computeGeneralizedGravity(model, data, q)
+        )
         com = pin.centerOfMass(model, data, q, v)
         errs["com"] = rel_err(np.array(sb.center_of_mass(q)).ravel(), com)
-        errs["vcom"] = rel_err(np.array(sb.center_of_mass_velocity(q, v)).ravel(),
-                               data.vcom[0])
+        errs["vcom"] = rel_err(np.array(sb.center_of_mass_velocity(q, v)).ravel(), data.vcom[0])
         for k, e in errs.items():
             worst[k] = max(worst.get(k, 0.0), e)
     print("max relative errors vs Pinocchio:", worst)
@@ -117,8 +118,10 @@ def test_frame_and_joint_placements(body: Body, sb: SymbolicBody) -> None:
             v_sym = np.array(sb.frame_velocity(fid, q, v, local)).ravel()
             assert rel_err(v_sym, v_ref) < RTOL, frame.name
         toes = body.frame_id("toes_r")
-        assert rel_err(np.array(sb.frame_position("toes_r", q)).ravel(),
-                       data.oMf[toes].translation) < RTOL
+        assert (
+            rel_err(np.array(sb.frame_position("toes_r", q)).ravel(), data.oMf[toes].translation)
+            < RTOL
+        )
         assert abs(float(sb.frame_angle("toes_r", q)) - ang[toes]) < 1e-15
         for jid in range(1, model.njoints):
             assert rel_err(jpos[jid - 1], data.oMi[jid].translation) < RTOL
@@ -142,9 +145,14 @@ def test_contact_points_forces_generalised(
         pos, vel = cf.points(q, v)
         forces, tau = cf.forces(q, v)
         n_loaded += int(np.any(ref.forces[:, 1] > 0))
-        for i, (x, r) in enumerate([(pos, ref.positions), (vel, ref.velocities),
-                                    (forces, ref.forces), (np.array(tau).ravel(),
-                                                           ref.generalized)]):
+        for i, (x, r) in enumerate(
+            [
+                (pos, ref.positions),
+                (vel, ref.velocities),
+                (forces, ref.forces),
+                (np.array(tau).ravel(), ref.generalized),
+            ]
+        ):
             worst[i] = max(worst[i], rel_err(x, r))
         tau_given = np.array(cf.generalized(q, ref.forces)).ravel()
         assert rel_err(tau_given, ref.generalized) < RTOL
@@ -175,22 +183,36 @@ def _composite_test_model() -> Body:
     model.gravity.linear = np.array([0.3, -9.81, 0.0])
     root = pin.JointModelComposite(pin.JointModelPY())
     root.addJoint(pin.JointModelRZ(), pin.SE3(pin.utils.rotate("z", 0.4), np.array([0.1, 0, 0])))
-    root.addJoint(pin.JointModelPX(), pin.SE3(pin.utils.rotate("z", -0.2), np.array([0, .2, 0])))
-    j1 = model.addJoint(0, root, pin.SE3(pin.utils.rotate("z", 0.3), np.array([1.0, 2.0, 0.5])),
-                        "root")
+    root.addJoint(pin.JointModelPX(), pin.SE3(pin.utils.rotate("z", -0.2), np.array([0, 0.2, 0])))
+    j1 = model.addJoint(
+        0, root, pin.SE3(pin.utils.rotate("z", 0.3), np.array([1.0, 2.0, 0.5])), "root"
+    )
     inertia = pin.Inertia(2.0, np.array([0.1, -0.2, 0.05]), np.diag([0.1, 0.2, 0.3]))
     model.appendBodyToJoint(j1, inertia, pin.SE3.Identity())
-    j2 = model.addJoint(j1, pin.JointModelRZ(),
-                        pin.SE3(pin.utils.rotate("z", 1.1), np.array([0.3, -0.4, 0.1])), "a")
-    model.appendBodyToJoint(j2, pin.Inertia(1.5, np.array([0.2, 0.1, 0.0]),
-                                            np.diag([0.05, 0.06, 0.07])), pin.SE3.Identity())
-    j3 = model.addJoint(j2, pin.JointModelPY(),
-                        pin.SE3(pin.utils.rotate("z", -0.7), np.array([0.5, 0.0, 0.0])), "b")
-    model.appendBodyToJoint(j3, pin.Inertia(0.7, np.array([0.0, 0.3, 0.0]),
-                                            np.diag([0.01, 0.02, 0.03])), pin.SE3.Identity())
-    model.addFrame(pin.Frame("tip", j3, pin.SE3(pin.utils.rotate("z", 0.5), np.array([0.1, 0.2,
-                                                                                     0.3])),
-                             pin.FrameType.OP_FRAME))
+    j2 = model.addJoint(
+        j1, pin.JointModelRZ(), pin.SE3(pin.utils.rotate("z", 1.1), np.array([0.3, -0.4, 0.1])), "a"
+    )
+    model.appendBodyToJoint(
+        j2,
+        pin.Inertia(1.5, np.array([0.2, 0.1, 0.0]), np.diag([0.05, 0.06, 0.07])),
+        pin.SE3.Identity(),
+    )
+    j3 = model.addJoint(
+        j2, pin.JointModelPY(), pin.SE3(pin.utils.rotate("z", -0.7), np.array([0.5, 0.0, 0.0])), "b"
+    )
+    model.appendBodyToJoint(
+        j3,
+        pin.Inertia(0.7, np.array([0.0, 0.3, 0.0]), np.diag([0.01, 0.02, 0.03])),
+        pin.SE3.Identity(),
+    )
+    model.addFrame(
+        pin.Frame(
+            "tip",
+            j3,
+            pin.SE3(pin.utils.rotate("z", 0.5), np.array([0.1, 0.2, 0.3])),
+            pin.FrameType.OP_FRAME,
+        )
+    )
     return Body(model, ("y", "rz", "x", "a", "b"))
 
 
@@ -205,14 +227,16 @@ def test_general_planar_tree_with_placements() -> None:
         pin.forwardKinematics(model, data, q, v)
         pin.updateFramePlacements(model, data)
         fid = model.getFrameId("tip")
-        assert rel_err(np.array(sb.frame_position(fid, q)).ravel(),
-                       data.oMf[fid].translation) < RTOL
+        assert (
+            rel_err(np.array(sb.frame_position(fid, q)).ravel(), data.oMf[fid].translation) < RTOL
+        )
         vel = pin.getFrameVelocity(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
         assert rel_err(np.array(sb.frame_velocity(fid, q, v)).ravel(), vel.linear) < RTOL
         ang = float(sb.frame_angle(fid, q))
         assert abs(np.sin(ang) - data.oMf[fid].rotation[1, 0]) < 1e-12
-        assert rel_err(np.array(sb.center_of_mass(q)).ravel(),
-                       pin.centerOfMass(model, data, q)) < RTOL
+        assert (
+            rel_err(np.array(sb.center_of_mass(q)).ravel(), pin.centerOfMass(model, data, q)) < RTOL
+        )
 
 
 def test_unsupported_joint_raises() -> None:

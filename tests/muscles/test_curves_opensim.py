@@ -126,8 +126,9 @@ def test_force_velocity_inverse(opensim_curves: dict) -> None:
             _close(ours, case["fv_inverse"])
     # Independently of OpenSim: a root-finding inversion of the forward curve.
     for fv, v in zip(FV_VALUES, ours, strict=True):
-        root = brentq(lambda x, fv=fv: curves.force_velocity(NUMPY, x) - fv, -3.0, 3.0,
-                      xtol=1e-14, rtol=1e-14)
+        root = brentq(
+            lambda x, fv=fv: curves.force_velocity(NUMPY, x) - fv, -3.0, 3.0, xtol=1e-14, rtol=1e-14
+        )
         assert v == pytest.approx(root, rel=1e-9, abs=1e-12)
 
 
@@ -150,8 +151,14 @@ def _equilibrium_residual(lm_norm: float, p: MuscleParams, i: int, l_mtu: float,
 @pytest.mark.parametrize("pennation", [0.0, 0.3])
 def test_static_fibre_length_matches_brentq(pennation: float) -> None:
     names = tuple(f"m{i}" for i in range(6))
-    p = MuscleParams(names, fmax_N=28.6, l_opt_m=0.036, tendon_slack_m=0.074,
-                     vmax_lopt_per_s=3.3, pennation_rad=pennation)
+    p = MuscleParams(
+        names,
+        fmax_N=28.6,
+        l_opt_m=0.036,
+        tendon_slack_m=0.074,
+        vmax_lopt_per_s=3.3,
+        pennation_rad=pennation,
+    )
     # MTU lengths from a slack tendon to a fibre on the descending limb, various activations.
     cos0 = math.cos(pennation)
     l_mtu = 0.074 * 1.03 + 0.036 * cos0 * np.array([0.7, 0.85, 1.0, 1.1, 1.25, 1.4])

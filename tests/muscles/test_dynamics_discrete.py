@@ -15,18 +15,30 @@ def test_hill_fd_fe_view_keeps_rates_and_forces() -> None:
     the view ignores the limb before a stretch (the case that saves solver restarts)."""
     rng = np.random.default_rng(3)
     n = 300
-    p = MuscleParams([f"m{i}" for i in range(n)], np.full(n, 1000.0), np.full(n, 0.08),
-                     np.full(n, 0.25), np.full(n, 0.1), np.full(n, 10.0))
+    p = MuscleParams(
+        [f"m{i}" for i in range(n)],
+        np.full(n, 1000.0),
+        np.full(n, 0.08),
+        np.full(n, 0.25),
+        np.full(n, 0.1),
+        np.full(n, 10.0),
+    )
     model = get("hill_fd_fe")
-    d = {"fe_phase": rng.integers(0, 3, n).astype(float),
-         "fe_limb": rng.integers(0, 3, n).astype(float),
-         "fe_start_length_m": rng.uniform(0.30, 0.34, n),
-         "fe_stretch_end": rng.uniform(0.0, 0.25, n),
-         "fe_end_time_s": rng.uniform(0.0, 0.5, n),
-         "fe_amp": rng.uniform(0.0, 0.1, n)}
+    d = {
+        "fe_phase": rng.integers(0, 3, n).astype(float),
+        "fe_limb": rng.integers(0, 3, n).astype(float),
+        "fe_start_length_m": rng.uniform(0.30, 0.34, n),
+        "fe_stretch_end": rng.uniform(0.0, 0.25, n),
+        "fe_end_time_s": rng.uniform(0.0, 0.5, n),
+        "fe_amp": rng.uniform(0.0, 0.1, n),
+    }
     view = model.dynamics_discrete(d)
-    states = {"activation": rng.uniform(0.0, 1.0, n), "fibre_length": rng.uniform(0.6, 1.4, n),
-              "fd_work": rng.uniform(0.0, 0.1, n), "fd_transient": rng.uniform(0.0, 0.1, n)}
+    states = {
+        "activation": rng.uniform(0.0, 1.0, n),
+        "fibre_length": rng.uniform(0.6, 1.4, n),
+        "fd_work": rng.uniform(0.0, 0.1, n),
+        "fd_transient": rng.uniform(0.0, 0.1, n),
+    }
     L, Ld = rng.uniform(0.31, 0.35, n), rng.uniform(-0.5, 0.5, n)
     u = rng.uniform(0.0, 1.0, n)
     r1, o1, _ = mtu_dynamics(NUMPY, model, p, 0.7, u, L, Ld, states, d)

@@ -152,13 +152,17 @@ FD_FORMS = {
         "fd_saturation": 0.5,
     },
 }
-_CASES = [(plugin, {}, plugin) for plugin in available()] + [
-    ("hill_fd_fe", {"fe_transient_form": "linear"}, "hill_fd_fe-linear"),
-] + [
-    (plugin, form, f"{plugin}-{name}")
-    for plugin in ("hill_fd", "hill_fd_fe")
-    for name, form in FD_FORMS.items()
-]
+_CASES = (
+    [(plugin, {}, plugin) for plugin in available()]
+    + [
+        ("hill_fd_fe", {"fe_transient_form": "linear"}, "hill_fd_fe-linear"),
+    ]
+    + [
+        (plugin, form, f"{plugin}-{name}")
+        for plugin in ("hill_fd", "hill_fd_fe")
+        for name, form in FD_FORMS.items()
+    ]
+)
 
 
 @pytest.mark.parametrize(("plugin", "options"), [c[:2] for c in _CASES], ids=[c[2] for c in _CASES])

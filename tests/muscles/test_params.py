@@ -23,8 +23,16 @@ def _with(field: str, bad_value: float) -> dict:
 
 @pytest.mark.parametrize(
     "field",
-    ["fmax_N", "l_opt_m", "tendon_slack_m", "tau_act_s", "tau_deact_s", "vmax_lopt_per_s",
-     "tendon_strain", "passive_strain"],
+    [
+        "fmax_N",
+        "l_opt_m",
+        "tendon_slack_m",
+        "tau_act_s",
+        "tau_deact_s",
+        "vmax_lopt_per_s",
+        "tendon_strain",
+        "passive_strain",
+    ],
 )
 @pytest.mark.parametrize("bad", [-1.0, 0.0, math.nan, math.inf])
 def test_positive_parameters_rejected(field: str, bad: float) -> None:
@@ -50,11 +58,21 @@ def test_pennation_inside_range_accepted(ok: float) -> None:
 
 
 def test_scalars_broadcast() -> None:
-    p = MuscleParams(("a", "b", "c"), fmax_N=100.0, l_opt_m=0.1, tendon_slack_m=[0.2, 0.3, 0.4],
-                     tau_act_s=0.02)
+    p = MuscleParams(
+        ("a", "b", "c"), fmax_N=100.0, l_opt_m=0.1, tendon_slack_m=[0.2, 0.3, 0.4], tau_act_s=0.02
+    )
     assert p.n == 3
-    for name in ("fmax_N", "l_opt_m", "tendon_slack_m", "pennation_rad", "vmax_lopt_per_s",
-                 "tau_act_s", "tau_deact_s", "tendon_strain", "passive_strain"):
+    for name in (
+        "fmax_N",
+        "l_opt_m",
+        "tendon_slack_m",
+        "pennation_rad",
+        "vmax_lopt_per_s",
+        "tau_act_s",
+        "tau_deact_s",
+        "tendon_strain",
+        "passive_strain",
+    ):
         arr = getattr(p, name)
         assert isinstance(arr, np.ndarray) and arr.shape == (3,) and arr.dtype == float, name
         assert not arr.flags.writeable, name
@@ -68,8 +86,9 @@ def test_scalars_broadcast() -> None:
 
 def test_inputs_are_copied() -> None:
     fmax = np.array([28.6, 3000.0])
-    p = MuscleParams(NAMES, fmax_N=fmax, l_opt_m=GOOD["l_opt_m"],
-                     tendon_slack_m=GOOD["tendon_slack_m"])
+    p = MuscleParams(
+        NAMES, fmax_N=fmax, l_opt_m=GOOD["l_opt_m"], tendon_slack_m=GOOD["tendon_slack_m"]
+    )
     fmax[0] = -5.0  # mutating the caller's array must not change (or invalidate) the params
     assert p.fmax_N[0] == 28.6
 

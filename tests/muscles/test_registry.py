@@ -73,22 +73,26 @@ def test_register_rejects_duplicate_name(private_registry: dict) -> None:
 def _write_plugin_distribution(root: Path, tag: str) -> tuple[str, str]:
     """A minimal installed distribution with two entry points (a class, and a module)."""
     class_mod, reg_mod = f"hm_plugin_cls_{tag}", f"hm_plugin_reg_{tag}"
-    (root / f"{class_mod}.py").write_text(textwrap.dedent("""
+    (root / f"{class_mod}.py").write_text(
+        textwrap.dedent("""
         from histmuscle.muscles.base import MuscleModel
 
         class Twitchy(MuscleModel):
             '''A third-party plugin: a Hill MTU with one made-up option.'''
             option_defaults = {"twitchiness": 1.0}
             nonnegative_options = ("twitchiness",)
-    """))
-    (root / f"{reg_mod}.py").write_text(textwrap.dedent("""
+    """)
+    )
+    (root / f"{reg_mod}.py").write_text(
+        textwrap.dedent("""
         from histmuscle.muscles.base import MuscleModel
         from histmuscle.muscles.registry import register
 
         @register("selfregistered_plugin")
         class SelfRegistered(MuscleModel):
             '''Registers itself when its module is imported.'''
-    """))
+    """)
+    )
     dist = root / f"hm_plugin_{tag}-0.1.dist-info"
     dist.mkdir()
     (dist / "METADATA").write_text(f"Metadata-Version: 2.1\nName: hm-plugin-{tag}\nVersion: 0.1\n")
@@ -171,7 +175,8 @@ def test_a_plugin_of_one_class_appears_everywhere(private_registry: dict, capsys
     assert main(["plugins"]) == 0
     assert "Throwaway Hill plugin of this test." in capsys.readouterr().out
     args = build_parser().parse_args(
-        ["collocate", "--muscle-model", "throwaway_hill", "--out", "unused"])
+        ["collocate", "--muscle-model", "throwaway_hill", "--out", "unused"]
+    )
     assert args.muscle_model == "throwaway_hill"
     with pytest.raises(SystemExit):
         build_parser().parse_args(["collocate", "--muscle-model", "hill_fd_fe", "--out", "x"])

@@ -75,7 +75,8 @@ def test_tracking_a_run_against_itself_costs_nothing(short_run):
     assert max(errors.values()) < 1e-6  # only the CSV's 9 significant digits differ
     # and a different run does not track it
     other = JumpProblem("hill", duration_s=0.25).simulate(
-        np.where(np.arange(x.size) == 1, x + 0.2, x))
+        np.where(np.arange(x.size) == 1, x + 0.2, x)
+    )
     assert tracking_errors(other, target)["angles_rmse_deg"] > 0.5
 
 
@@ -116,8 +117,9 @@ def test_a_simulation_past_its_wall_time_counts_as_failed():
 
 def test_tracking_target_from_opensim_files_matches_the_csv_target(short_run):
     _, _, traj, out = short_run
-    from_mot = TrackingTarget.from_opensim(out / "kinematics.mot", out / "grf.mot",
-                                           traj.body_mass_kg)
+    from_mot = TrackingTarget.from_opensim(
+        out / "kinematics.mot", out / "grf.mot", traj.body_mass_kg
+    )
     errors = tracking_errors(traj, from_mot)
     assert max(errors.values()) < 1e-6
     with pytest.raises(ValueError, match="needs columns"):

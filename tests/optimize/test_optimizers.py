@@ -48,8 +48,9 @@ def test_sa_escapes_local_minima():
 def test_process_pool_gives_the_serial_result():
     serial = minimize(sphere, np.zeros(5), *BOX, "cmaes", budget=200, seed=1, progress=None)
     with ProcessPoolExecutor(2) as pool:
-        par = minimize(sphere, np.zeros(5), *BOX, "cmaes", budget=200, seed=1, executor=pool,
-                       progress=None)
+        par = minimize(
+            sphere, np.zeros(5), *BOX, "cmaes", budget=200, seed=1, executor=pool, progress=None
+        )
     assert np.array_equal(serial.x, par.x)
 
 
@@ -59,8 +60,9 @@ def test_dask_local_cluster_gives_the_serial_result():
     with distributed.LocalCluster(n_workers=2, processes=False, dashboard_address=None) as lc:
         with distributed.Client(lc) as client:
             ex = client.get_executor()
-            dask = minimize(sphere, np.zeros(5), *BOX, "cmaes", budget=120, seed=2, executor=ex,
-                            progress=None)
+            dask = minimize(
+                sphere, np.zeros(5), *BOX, "cmaes", budget=120, seed=2, executor=ex, progress=None
+            )
     assert np.array_equal(serial.x, dask.x)
 
 
@@ -105,8 +107,9 @@ def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path, method):
         return _slow(x)
 
     args = (np.zeros(4), np.full(4, -1.0), np.full(4, 1.0), method)
-    resumed = minimize(counted, *args, budget=300, seed=5, checkpoint=ckpt, resume=True,
-                       progress=None)
+    resumed = minimize(
+        counted, *args, budget=300, seed=5, checkpoint=ckpt, resume=True, progress=None
+    )
     fresh = minimize(_slow, *args, budget=300, seed=5, progress=None)
     assert np.array_equal(resumed.x, fresh.x) and resumed.cost == fresh.cost
     assert len(calls) < fresh.n_evaluations  # what the killed run computed was reused
@@ -129,5 +132,6 @@ def test_bad_input_is_named(kwargs, message):
 
 def test_resume_without_checkpoint_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="no checkpoint"):
-        minimize(sphere, np.zeros(5), *BOX, checkpoint=tmp_path / "none.json", resume=True,
-                 progress=None)
+        minimize(
+            sphere, np.zeros(5), *BOX, checkpoint=tmp_path / "none.json", resume=True, progress=None
+        )

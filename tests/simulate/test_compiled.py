@@ -33,8 +33,10 @@ def test_state_function_equals_the_function_and_returns_new_arrays():
     f = ca.Function("f", [t, y, p, c], [ca.vertcat(t * y, ca.dot(p, p) + c)])
     call = _Buffered(f).state_function()
     rng = np.random.default_rng(1)
-    args = [(float(rng.normal()), rng.normal(size=3), rng.normal(size=2), float(rng.normal()))
-            for _ in range(2)]
+    args = [
+        (float(rng.normal()), rng.normal(size=3), rng.normal(size=2), float(rng.normal()))
+        for _ in range(2)
+    ]
     first = call(*args[0])
     second = call(*args[1])
     for a, got in zip(args, (first, second), strict=True):  # the first result not overwritten
@@ -45,15 +47,15 @@ def test_state_function_equals_the_function_and_returns_new_arrays():
 
 def _random_state(j: Jumper, y0: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     y = y0.copy()
-    y[:j.nq] += rng.normal(0.0, 0.05, j.nq)
-    y[j.nq:j.nq + j.nv] = rng.normal(0.0, 1.0, j.nv)
+    y[: j.nq] += rng.normal(0.0, 0.05, j.nq)
+    y[j.nq : j.nq + j.nv] = rng.normal(0.0, 1.0, j.nv)
     n = j.n_mtu
-    x = j.layout.unpack(y[j.nq + j.nv:])
+    x = j.layout.unpack(y[j.nq + j.nv :])
     x["activation"] = rng.uniform(0.02, 1.0, n)
     x["fibre_length"] = x["fibre_length"] * rng.uniform(0.97, 1.03, n)
     for k in j.plugin.history_states:
         x[k] = rng.uniform(0.0, 0.05, n)
-    y[j.nq + j.nv:] = j.layout.pack(x)
+    y[j.nq + j.nv :] = j.layout.pack(x)
     return y
 
 
@@ -97,8 +99,10 @@ def test_recorded_outputs_from_the_graph_equal_the_pinocchio_pass(plugin, postur
     y0, d0 = j.initial_state(posture.q)
     c = compiled_jumper(j)
     sides = [j.cm.indices(f"_{side}") for side in ("r", "l")]
-    states = [(0.0, y0, d0)] + [(float(rng.uniform(0.0, 0.8)), _random_state(j, y0, rng),
-                                 _random_discrete(j, d0, rng)) for _ in range(3)]
+    states = [(0.0, y0, d0)] + [
+        (float(rng.uniform(0.0, 0.8)), _random_state(j, y0, rng), _random_discrete(j, d0, rng))
+        for _ in range(3)
+    ]
     standing = _numpy_outputs(j, sides, *states[0])
     assert np.all(standing["grf_feet_N"][:, 1] > 100.0)  # both feet loaded: centres of pressure
     for t, y, d in states:
@@ -108,8 +112,9 @@ def test_recorded_outputs_from_the_graph_equal_the_pinocchio_pass(plugin, postur
         for k in ref:
             r = np.asarray(ref[k], dtype=float)
             g = np.reshape(got[k], r.shape)
-            np.testing.assert_allclose(g, r, rtol=1e-9, atol=1e-9 * max(np.abs(r).max(), 1.0),
-                                       err_msg=k)
+            np.testing.assert_allclose(
+                g, r, rtol=1e-9, atol=1e-9 * max(np.abs(r).max(), 1.0), err_msg=k
+            )
 
 
 def test_probe_equals_pinocchio_kinematics(posture, pattern):
@@ -118,7 +123,7 @@ def test_probe_equals_pinocchio_kinematics(posture, pattern):
     y0, _ = j.initial_state(posture.q)
     y = _random_state(j, y0, rng)
     y[1] -= 0.01  # press the feet into the ground: contact forces on
-    q, v = y[:j.nq], y[j.nq:j.nq + j.nv]
+    q, v = y[: j.nq], y[j.nq : j.nq + j.nv]
     L, Ld, fy, com_y, vcom_y = compiled_jumper(j).probe(y)
     pin.computeJointJacobians(j.model, j.data, q)
     kin = path_kinematics(j.paths, j.data, q, v)
@@ -146,17 +151,18 @@ def test_graph_switching_equals_numpy_switching(plugin, posture, pattern):
     for t, y in zip(ts, ys):
         for d in (d0, _random_discrete(j, d0, rng)):  # hill_fd_fe holds rows by phase
             ref = j.switching(float(t), y, d)
-            np.testing.assert_allclose(c.switching(float(t), y, d), ref, rtol=1e-10,
-                                       atol=1e-12)
-            np.testing.assert_allclose(c.discrete_switching(float(t), y, d), ref,
-                                       rtol=1e-10, atol=1e-12)
+            np.testing.assert_allclose(c.switching(float(t), y, d), ref, rtol=1e-10, atol=1e-12)
+            np.testing.assert_allclose(
+                c.discrete_switching(float(t), y, d), ref, rtol=1e-10, atol=1e-12
+            )
     c2 = compiled_jumper(Jumper(plugin, pattern))  # fresh caches: the block comes from prefill
     n0 = len(c2._sw_cache)
     c2.prefill(np.column_stack(ys), ts, c2.discrete_vector(d0))
     assert len(c2._sw_cache) == n0 + len(ys)
     for t, y in zip(ts, ys):
-        np.testing.assert_allclose(c2.switching(float(t), y, d0), j.switching(float(t), y, d0),
-                                   rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(
+            c2.switching(float(t), y, d0), j.switching(float(t), y, d0), rtol=1e-10, atol=1e-12
+        )
         np.testing.assert_allclose(c2.probe(y)[1], c.probe(y)[1], rtol=0, atol=1e-12)
     assert len(c2._sw_cache) == n0 + len(ys)  # all served from the block
 
@@ -182,8 +188,9 @@ def test_tree_ltdl_solve_equals_dense_solve(posture):
         bb = rng.normal(0.0, 10.0, (j.nv, 2))
         M = pin.crba(j.model, j.data, qq)
         M = np.triu(M) + np.triu(M, 1).T
-        np.testing.assert_allclose(np.array(f(qq, bb)), np.linalg.solve(M, bb), rtol=1e-9,
-                                   atol=1e-9)
+        np.testing.assert_allclose(
+            np.array(f(qq, bb)), np.linalg.solve(M, bb), rtol=1e-9, atol=1e-9
+        )
 
 
 def test_engines_agree_on_the_default_jump(posture, pattern):
@@ -192,8 +199,7 @@ def test_engines_agree_on_the_default_jump(posture, pattern):
     for engine in ("cvodes", "sundials", "pinocchio"):
         j = Jumper("hill", pattern)
         y0, d0 = j.initial_state(posture.q)
-        runs[engine] = simulate(j, y0, d0, 1.0, engine=engine,
-                                standing_com_y_m=posture.com_y_m)
+        runs[engine] = simulate(j, y0, d0, 1.0, engine=engine, standing_com_y_m=posture.com_y_m)
     b = runs["pinocchio"]
     for a in (runs["cvodes"], runs["sundials"]):
         assert a.takeoff_time_s is not None and b.takeoff_time_s is not None
@@ -201,8 +207,7 @@ def test_engines_agree_on_the_default_jump(posture, pattern):
         n = min(a.time_s.size, b.time_s.size) - 1  # the last row is the apex itself
         np.testing.assert_array_equal(a.time_s[:n], b.time_s[:n])
         assert np.max(np.linalg.norm(a.com_m[:n] - b.com_m[:n], axis=1)) < 1e-3
-        assert a.summary()["jump_height_m"] == pytest.approx(b.summary()["jump_height_m"],
-                                                             abs=1e-3)
+        assert a.summary()["jump_height_m"] == pytest.approx(b.summary()["jump_height_m"], abs=1e-3)
         assert a.n_rhs > 0 and a.n_jac > 0
 
 
@@ -308,8 +313,9 @@ mine = [p for p in libs if "sundae" in p]
 assert mine, libs
 print(ctypes.CDLL(mine[0]).omp_get_max_threads(), os.environ["OMP_NUM_THREADS"])
 """
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout.split()
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.split()
     assert out == ["1", "2"]
 
 
@@ -325,23 +331,31 @@ def test_held_switching_rows_change_nothing_but_the_crossings(posture, pattern):
             tol = o["velocity_tolerance_lopt_per_s"] * m.const(p.l_opt_m)
             hy, low = o["fe_limb_hysteresis"], o["fe_ascending_limit"]
             v, lm = s.v_mtu_m_per_s, s.fibre_length
-            return m.stack([v - tol, v + tol, s.activation - o["active_threshold"],
-                            *(lm - e for e in (1.0 + hy, 1.0 - hy, low + hy, low - hy))])
+            return m.stack(
+                [
+                    v - tol,
+                    v + tol,
+                    s.activation - o["active_threshold"],
+                    *(lm - e for e in (1.0 + hy, 1.0 - hy, low + hy, low - hy)),
+                ]
+            )
 
     runs = {}
     for plugin in (HillFDFE(), AllRowsLive()):
         j = Jumper(plugin, pattern)
         y0, d0 = j.initial_state(posture.q)
-        runs[type(plugin)] = simulate(j, y0, d0, 1.0, engine="cvodes",
-                                      standing_com_y_m=posture.com_y_m)
+        runs[type(plugin)] = simulate(
+            j, y0, d0, 1.0, engine="cvodes", standing_com_y_m=posture.com_y_m
+        )
     held, live = runs[HillFDFE], runs[AllRowsLive]
     assert held.n_discrete_events > 20 and held.fe_N.max() > 100.0
     assert live.n_null_events > 10 * max(held.n_null_events, 1)
     n = min(held.time_s.size, live.time_s.size) - 1
     assert np.max(np.abs(held.com_m[:n] - live.com_m[:n])) < 2e-5  # COM error vs tight: 1e-5
     assert np.max(np.abs(held.fe_N[:n] - live.fe_N[:n])) < 1.0
-    assert held.summary()["jump_height_m"] == pytest.approx(live.summary()["jump_height_m"],
-                                                            abs=2e-5)
+    assert held.summary()["jump_height_m"] == pytest.approx(
+        live.summary()["jump_height_m"], abs=2e-5
+    )
 
 
 def test_sundials_engine_is_within_a_millimetre_of_a_tight_reference(posture, pattern):
@@ -352,15 +366,15 @@ def test_sundials_engine_is_within_a_millimetre_of_a_tight_reference(posture, pa
     for engine, rtol in (("sundials", None), ("cvodes", 1e-9)):
         j = Jumper("hill_fd_fe", pattern)
         y0, d0 = j.initial_state(posture.q)
-        runs[engine] = simulate(j, y0, d0, 1.0, engine=engine, rtol=rtol,
-                                standing_com_y_m=posture.com_y_m)
+        runs[engine] = simulate(
+            j, y0, d0, 1.0, engine=engine, rtol=rtol, standing_com_y_m=posture.com_y_m
+        )
     a, ref = runs["sundials"], runs["cvodes"]
     assert a.engine == "sundials" and a.apex_time_s is not None
     assert a.apex_time_s == pytest.approx(ref.apex_time_s, abs=1e-3)
     n = min(a.time_s.size, ref.time_s.size) - 1
     assert np.max(np.linalg.norm(a.com_m[:n] - ref.com_m[:n], axis=1)) < 1e-3
-    assert a.summary()["jump_height_m"] == pytest.approx(ref.summary()["jump_height_m"],
-                                                         abs=1e-3)
+    assert a.summary()["jump_height_m"] == pytest.approx(ref.summary()["jump_height_m"], abs=1e-3)
     assert a.fe_N.max() == pytest.approx(ref.fe_N.max(), rel=0.02)
     assert a.n_discrete_events > 20 and a.n_restarts < 0.7 * a.n_discrete_events
     # the rows an update redefines do not cross again after a coalesced pair (24 of 53 did)
@@ -391,8 +405,7 @@ def test_collapse_event_stops_a_falling_body(posture):
 
 
 @pytest.mark.slow
-def test_jit_compiled_engine_equals_the_virtual_machine(posture, pattern, tmp_path,
-                                                        monkeypatch):
+def test_jit_compiled_engine_equals_the_virtual_machine(posture, pattern, tmp_path, monkeypatch):
     """The graph compiled to C (gcc, ~2 min) integrates the same jump as CasADi's VM; a
     second process-like build loads the compiled functions from the disk cache."""
     monkeypatch.setenv("HISTMUSCLE_JIT_CACHE", str(tmp_path))
@@ -425,8 +438,9 @@ def test_switching_functions_that_do_not_trace_are_refused(pattern):
 def test_an_excitation_cap_is_the_same_in_the_graph(posture, pattern):
     """A pattern's ``max_excitation`` caps the graph's excitations as numpy's evaluate does:
     the recorded excitations agree at times where the default pattern exceeds the cap."""
-    capped = ExcitationPattern(pattern.groups, pattern.params, pattern.n_bursts,
-                               pattern.min_excitation, max_excitation=0.3)
+    capped = ExcitationPattern(
+        pattern.groups, pattern.params, pattern.n_bursts, pattern.min_excitation, max_excitation=0.3
+    )
     j = Jumper("hill", capped)
     y0, d0 = j.initial_state(posture.q)
     c = compiled_jumper(j)
@@ -435,6 +449,5 @@ def test_an_excitation_cap_is_the_same_in_the_graph(posture, pattern):
     assert full.max() > 0.3  # the cap binds somewhere
     for t in times:
         got = np.asarray(c.outputs_at(float(t), y0, c.parameters(d0, capped))["excitation"])
-        np.testing.assert_allclose(got, capped.evaluate(float(t))[j.pattern_columns],
-                                   atol=1e-12)
+        np.testing.assert_allclose(got, capped.evaluate(float(t))[j.pattern_columns], atol=1e-12)
         assert got.max() <= 0.3 + 1e-12

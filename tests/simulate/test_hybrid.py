@@ -58,8 +58,15 @@ def test_bouncing_ball_event_times(method: str) -> None:
     times, speeds = _ball_analytic(6)
     t_end = times[4] + 0.5 * (times[5] - times[4])  # between the 5th and 6th impacts
     t_eval = np.linspace(0.0, t_end, 301)
-    sol = integrate_hybrid(_bouncing_ball(), np.array([H0, 0.0]), {"bounces": 0}, t_eval,
-                           method=method, rtol=1e-10, atol=1e-12)
+    sol = integrate_hybrid(
+        _bouncing_ball(),
+        np.array([H0, 0.0]),
+        {"bounces": 0},
+        t_eval,
+        method=method,
+        rtol=1e-10,
+        atol=1e-12,
+    )
     events = np.array(sol.event_times)
     assert events.size == 5, events
     np.testing.assert_allclose(events, times[:5], atol=1e-6)
@@ -93,8 +100,9 @@ def _thermostat() -> HybridSystem:
 def test_switched_rhs_piecewise_linear(method: str) -> None:
     # From y = 0.5 upwards: a triangle wave of period 2 with peaks at t = 0.5 + 2k.
     t_eval = np.linspace(0.0, 6.3, 631)
-    sol = integrate_hybrid(_thermostat(), np.array([0.5]), {"dir": 1.0}, t_eval,
-                           method=method, rtol=1e-9, atol=1e-12)
+    sol = integrate_hybrid(
+        _thermostat(), np.array([0.5]), {"dir": 1.0}, t_eval, method=method, rtol=1e-9, atol=1e-12
+    )
     phase = np.mod(t_eval + 0.5, 2.0)
     exact = np.where(phase < 1.0, phase, 2.0 - phase)
     np.testing.assert_allclose(sol.y[:, 0], exact, atol=1e-6)
@@ -123,8 +131,16 @@ def test_tstop_discontinuous_input(method: str) -> None:
 
     system = HybridSystem(rhs, lambda t, y, d: None, lambda t, y, d: (y, d))
     t_eval = np.linspace(0.0, 2.0, 21)
-    sol = integrate_hybrid(system, np.array([0.0]), {}, t_eval, tstops=[t_star, 5.0],
-                           method=method, rtol=1e-6, atol=1e-9)
+    sol = integrate_hybrid(
+        system,
+        np.array([0.0]),
+        {},
+        t_eval,
+        tstops=[t_star, 5.0],
+        method=method,
+        rtol=1e-6,
+        atol=1e-9,
+    )
     exact = np.where(t_eval < t_star, t_eval, t_star - 2.0 * (t_eval - t_star))
     np.testing.assert_allclose(sol.y[:, 0], exact, atol=1e-10)
     assert sol.n_events == 0 and sol.discrete == [{}] * t_eval.size
@@ -144,8 +160,14 @@ def test_tstops_are_not_crossed() -> None:
         return y, {"segment": 0 if t < t_star else 1}
 
     system = HybridSystem(rhs, lambda t, y, d: None, update)
-    sol = integrate_hybrid(system, np.array([0.0]), {"segment": 0}, np.linspace(0, 2, 5),
-                           tstops=[t_star], method="RK45")
+    sol = integrate_hybrid(
+        system,
+        np.array([0.0]),
+        {"segment": 0},
+        np.linspace(0, 2, 5),
+        tstops=[t_star],
+        method="RK45",
+    )
     assert late_calls == []
     assert [d["segment"] for d in sol.discrete] == [0, 0, 1, 1, 1]
     np.testing.assert_allclose(sol.y[:, 0], np.linspace(0, 2, 5), atol=1e-12)
@@ -167,11 +189,13 @@ def test_chattering_is_reported() -> None:
     def update(t, y, d):
         return y, {"n": d["n"] + 1}
 
-    system = HybridSystem(lambda t, y, d: np.array([1.0]),
-                          lambda t, y, d: np.array([math.sin(200.0 * t)]), update)
+    system = HybridSystem(
+        lambda t, y, d: np.array([1.0]), lambda t, y, d: np.array([math.sin(200.0 * t)]), update
+    )
     with pytest.raises(RuntimeError, match="events"):
-        integrate_hybrid(system, np.array([0.0]), {"n": 0}, np.array([0.0, 1.0]),
-                         method="RK45", max_events=10)
+        integrate_hybrid(
+            system, np.array([0.0]), {"n": 0}, np.array([0.0, 1.0]), method="RK45", max_events=10
+        )
 
 
 @pytest.mark.parametrize("method", ["BDF", "LSODA"])
@@ -179,6 +203,7 @@ def test_update_invisible_to_rhs_keeps_the_solver(method: str) -> None:
     """dy/dt = -y; crossings of y = 0.5 and 0.25 bump a counter the rhs ignores: with
     ``same_dynamics`` both are applied as events without a solver restart, the counter is in
     force from each crossing on, and y is exp(-t) as without events."""
+
     def rhs(t, y, d):
         return -y
 
@@ -191,9 +216,16 @@ def test_update_invisible_to_rhs_keeps_the_solver(method: str) -> None:
     t_eval = np.linspace(0.0, 2.0, 41)
     t_cross = np.log([2.0, 4.0])
     for same in (None, lambda d1, d2: True):
-        sol = integrate_hybrid(HybridSystem(rhs, switching, update, same_dynamics=same),
-                               np.array([1.0]), {"count": 0}, t_eval, method=method,
-                               rtol=1e-9, atol=1e-12, skip_null_events=True)
+        sol = integrate_hybrid(
+            HybridSystem(rhs, switching, update, same_dynamics=same),
+            np.array([1.0]),
+            {"count": 0},
+            t_eval,
+            method=method,
+            rtol=1e-9,
+            atol=1e-12,
+            skip_null_events=True,
+        )
         np.testing.assert_allclose(sol.y[:, 0], np.exp(-t_eval), rtol=1e-6)
         np.testing.assert_allclose(sol.event_times, t_cross, atol=1e-6)
         expected = [int(np.sum(t >= t_cross - 1e-9)) for t in t_eval]
@@ -206,6 +238,7 @@ def test_coalesce_joins_crossings_within_its_window(gap: float) -> None:
     """y = t; two switching functions cross at 0.5 and 0.5 + gap (wider than the crossing
     locator's 1e-10 s). With ``coalesce_s`` 1e-8 s a nanosecond apart is one event, within the
     window; a microsecond apart stays two events, each at its own time."""
+
     def switching(t, y, d):
         return np.array([y[0] - 0.5, y[0] - 0.5 - gap])
 
@@ -215,8 +248,16 @@ def test_coalesce_joins_crossings_within_its_window(gap: float) -> None:
     system = HybridSystem(lambda t, y, d: np.ones(1), switching, update)
     t_eval = np.linspace(0.0, 1.0, 11)
     for coalesce in (0.0, 1e-8):
-        sol = integrate_hybrid(system, np.zeros(1), {"count": 0}, t_eval, method="RK45",
-                               rtol=1e-10, atol=1e-12, coalesce_s=coalesce)
+        sol = integrate_hybrid(
+            system,
+            np.zeros(1),
+            {"count": 0},
+            t_eval,
+            method="RK45",
+            rtol=1e-10,
+            atol=1e-12,
+            coalesce_s=coalesce,
+        )
         joined = coalesce > 0.0 and gap < coalesce
         assert sol.n_events == (1 if joined else 2)
         if joined:  # handled at the end of the window

@@ -30,8 +30,9 @@ def default_runs():
     """0.3 s of the default jump with each plugin (shared by several tests)."""
     from histmuscle.simulate.jumper import simulate_jump
 
-    return {m: simulate_jump(m, None, 0.3, output_dt_s=0.002) for m in
-            ("hill", "hill_fd", "hill_fd_fe")}
+    return {
+        m: simulate_jump(m, None, 0.3, output_dt_s=0.002) for m in ("hill", "hill_fd", "hill_fd_fe")
+    }
 
 
 def _free_jumper() -> Jumper:
@@ -40,7 +41,7 @@ def _free_jumper() -> Jumper:
 
 def _momenta(j: Jumper, y: np.ndarray) -> tuple[np.ndarray, float, float]:
     """Linear momentum (2,), angular momentum about the COM (z), and total energy."""
-    q, v = y[:j.nq], y[j.nq:j.nq + j.nv]
+    q, v = y[: j.nq], y[j.nq : j.nq + j.nv]
     pin.computeCentroidalMomentum(j.model, j.data, q, v)
     h = j.data.hg
     ke = pin.computeKineticEnergy(j.model, j.data, q, v)
@@ -66,9 +67,9 @@ def test_free_flight_conserves_momentum_and_energy(posture):
     j = _free_jumper()
     rng = np.random.default_rng(2)
     y0 = np.zeros(j.n_y)
-    y0[:j.nq] = posture.q + rng.normal(0, 0.1, j.nq)
-    y0[j.nq:j.nq + j.nv] = rng.normal(0, 1.0, j.nv)
-    y0[j.nq + j.nv:] = j.initial_state(posture.q)[0][j.nq + j.nv:]
+    y0[: j.nq] = posture.q + rng.normal(0, 0.1, j.nq)
+    y0[j.nq : j.nq + j.nv] = rng.normal(0, 1.0, j.nv)
+    y0[j.nq + j.nv :] = j.initial_state(posture.q)[0][j.nq + j.nv :]
     p0, l0, e0 = _momenta(j, y0)
     t_end = 0.5
     from scipy.integrate import solve_ivp
@@ -94,7 +95,7 @@ def test_muscle_force_map_equals_moment_arms(posture):
     y0, d0 = j.initial_state(posture.q, activation=posture.activation)
     rng = np.random.default_rng(3)
     q = posture.q + rng.normal(0, 0.2, j.nq)
-    y0[:j.nq] = q
+    y0[: j.nq] = q
     r = j.evaluate(0.0, y0, d0, full=True)  # kinematics at q
     F = rng.uniform(0, 1000.0, j.n_mtu)
     tau = j.muscle_generalized_forces(q, F)
@@ -120,11 +121,12 @@ def test_fused_path_evaluation_equals_reference_functions(posture):
         ref = R.T @ F
         np.testing.assert_allclose(tau, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
         # the old two-pass force mapping of the Jumper agrees too
-        np.testing.assert_allclose(j.muscle_generalized_forces(q, F), ref, rtol=0,
-                                   atol=1e-12 * np.abs(ref).max())
+        np.testing.assert_allclose(
+            j.muscle_generalized_forces(q, F), ref, rtol=0, atol=1e-12 * np.abs(ref).max()
+        )
         # and the RHS uses exactly these lengths
         y, d = j.initial_state(q)
-        y[j.nq:j.nq + j.nv] = v
+        y[j.nq : j.nq + j.nv] = v
         r = j.evaluate(0.0, y, d, full=True)
         np.testing.assert_array_equal(r["L"], kin.L)
 
@@ -136,8 +138,9 @@ def test_fast_events_agree_with_cold_restarts(posture):
     for fast in (True, False):
         j = Jumper("hill_fd_fe", pattern)
         y0, d0 = j.initial_state(posture.q)
-        runs[fast] = simulate(j, y0, d0, 0.4, stop_at_apex=False, fast_events=fast,
-                              engine="pinocchio")  # the first stretches start by 0.4 s
+        runs[fast] = simulate(
+            j, y0, d0, 0.4, stop_at_apex=False, fast_events=fast, engine="pinocchio"
+        )  # the first stretches start by 0.4 s
     fast, cold = runs[True], runs[False]
     assert fast.n_null_events > 0
     assert fast.n_discrete_events < cold.n_discrete_events
@@ -159,16 +162,28 @@ def test_hybrid_fast_options_on_a_bouncing_ball():
         return y, d
 
     # the second switching function (height 0.5 m) crosses without changing anything
-    system = HybridSystem(lambda t, y, d: np.array([y[1], -g]),
-                          lambda t, y, d: np.array([y[0], y[0] - 0.5]), update,
-                          lambda t, y, d: np.array([[0.0, 1.0], [0.0, 0.0]]))
+    system = HybridSystem(
+        lambda t, y, d: np.array([y[1], -g]),
+        lambda t, y, d: np.array([y[0], y[0] - 0.5]),
+        update,
+        lambda t, y, d: np.array([[0.0, 1.0], [0.0, 0.0]]),
+    )
     t1 = math.sqrt(2.0 / g)
     times = [t1, t1 + 2 * e * g * t1 / g, t1 + 2 * e * g * t1 / g + 2 * e * e * g * t1 / g]
     t_eval = np.linspace(0.0, times[2] + 0.05, 50)
     for method in ("Radau", "BDF", "LSODA"):
-        sol = integrate_hybrid(system, np.array([1.0, 0.0]), {"n": 0}, t_eval, method=method,
-                               rtol=1e-10, atol=1e-12, skip_null_events=True,
-                               warm_restart=True, crossing="illinois")
+        sol = integrate_hybrid(
+            system,
+            np.array([1.0, 0.0]),
+            {"n": 0},
+            t_eval,
+            method=method,
+            rtol=1e-10,
+            atol=1e-12,
+            skip_null_events=True,
+            warm_restart=True,
+            crossing="illinois",
+        )
         assert sol.discrete[-1]["n"] == 3
         np.testing.assert_allclose(sol.event_times, times, atol=1e-6)
         assert sol.n_events == 3 and sol.n_null_events >= 1  # crossings of 0.5 m
@@ -180,8 +195,8 @@ def test_structured_jacobian_matches_finite_differences(posture):
     j = Jumper("hill_fd", lambda t: np.full(50, 0.3))
     y, d = j.initial_state(posture.q, activation=posture.activation)
     rng = np.random.default_rng(4)
-    y[j.nq:j.nq + j.nv] += rng.normal(0, 0.3, j.nv)
-    y[j.nq + j.nv + 50:j.nq + j.nv + 100] *= 1.02
+    y[j.nq : j.nq + j.nv] += rng.normal(0, 0.3, j.nv)
+    y[j.nq + j.nv + 50 : j.nq + j.nv + 100] *= 1.02
     J = j.jacobian(0.0, y, d).toarray()
     f0 = j.rhs(0.0, y, d)
     D = np.empty_like(J)
@@ -236,14 +251,21 @@ def test_errors():
     with pytest.raises(ValueError, match="unknown muscle model"):
         simulate_jump("nope", None, 0.1)
     with pytest.raises(ValueError):
-        ExcitationPattern.from_dict({"VAS": [{"onset_s": 0.1, "offset_s": float("nan"),
-                                              "magnitude": 0.5}]})
+        ExcitationPattern.from_dict(
+            {"VAS": [{"onset_s": 0.1, "offset_s": float("nan"), "magnitude": 0.5}]}
+        )
 
 
 def test_simulate_to_dir_writes_files(tmp_path):
     summary = simulate_to_dir("hill", str(DEFAULT_EXCITATIONS), 0.1, str(tmp_path))
-    for key in ("jump_height_m", "takeoff_time_s", "peak_vertical_grf_bw", "body_mass_kg",
-                "wall_time_s", "muscle_model"):
+    for key in (
+        "jump_height_m",
+        "takeoff_time_s",
+        "peak_vertical_grf_bw",
+        "body_mass_kg",
+        "wall_time_s",
+        "muscle_model",
+    ):
         assert key in summary
     on_disk = json.loads((tmp_path / "summary.json").read_text())
     assert on_disk["muscle_model"] == "hill"
@@ -255,12 +277,25 @@ def test_simulate_to_dir_writes_files(tmp_path):
 
     assert header("grf.csv") == ["time_s", "fx_N", "fy_N"]
     kin = header("kinematics.csv")
-    for col in ("time_s", "trunk_tx_m", "trunk_ty_m", "trunk_rz_rad", "knee_r_rad",
-                "toe_l_rad", "com_x_m", "com_y_m"):
+    for col in (
+        "time_s",
+        "trunk_tx_m",
+        "trunk_ty_m",
+        "trunk_rz_rad",
+        "knee_r_rad",
+        "toe_l_rad",
+        "com_x_m",
+        "com_y_m",
+    ):
         assert col in kin
     mus = header("muscles.csv")
-    for col in ("vas_lat_r_force_N", "vas_lat_r_fe_N", "vas_lat_r_fd_N",
-                "vas_lat_r_activation", "soleus_l_fibre_length_m"):
+    for col in (
+        "vas_lat_r_force_N",
+        "vas_lat_r_fe_N",
+        "vas_lat_r_fd_N",
+        "vas_lat_r_activation",
+        "soleus_l_fibre_length_m",
+    ):
         assert col in mus
     for png in ("grf.png", "joint_angles.png", "com_height.png", "muscles.png"):
         assert (tmp_path / png).stat().st_size > 1000

@@ -24,13 +24,17 @@ def _switched_decay(dc: float, rtol: float = 1e-6, atol: float = 1e-9):
     t = np.linspace(0.0, 2.0, 201)
     sol = integrate_warm(
         roots=lambda tt, y, p: np.array([y[0] - 0.5]),
-        update=lambda tt, y, d: (y, {"on": np.array([1.0 if (y[0] < 0.5 or d["on"][0])
-                                                     else 0.0])}),
+        update=lambda tt, y, d: (y, {"on": np.array([1.0 if (y[0] < 0.5 or d["on"][0]) else 0.0])}),
         rhs=lambda tt, y, p: np.array([-y[0] + p[0]]),
         jac=lambda tt, y, p: np.array([-1.0]),
         sparsity=sparse.csc_matrix(np.ones((1, 1))),
         params=lambda d: np.array([dc * d["on"][0]]),
-        y0=np.array([1.0]), d0={"on": np.array([0.0])}, t_eval=t, rtol=rtol, atol=atol)
+        y0=np.array([1.0]),
+        d0={"on": np.array([0.0])},
+        t_eval=t,
+        rtol=rtol,
+        atol=atol,
+    )
     after = t > T_CROSS
     exact = np.where(after, dc + (0.5 - dc) * np.exp(-(t - T_CROSS)), np.exp(-t))
     return sol, t, exact
@@ -51,14 +55,24 @@ def test_a_jump_the_error_test_absorbs_steps_on_and_a_large_one_restarts(dc, res
 def _decay(roots, events=()):
     """y' = -y from y = 1 on [0, 2] with no discrete state, event rows ``roots``."""
     return integrate_warm(
-        roots=roots, update=lambda tt, y, d: (y, d), rhs=lambda tt, y, p: -y,
-        jac=lambda tt, y, p: np.array([-1.0]), sparsity=sparse.csc_matrix(np.ones((1, 1))),
-        params=lambda d: np.zeros(1), y0=np.array([1.0]), d0={},
-        t_eval=np.linspace(0.0, 2.0, 201), rtol=1e-8, atol=1e-10, events=events)
+        roots=roots,
+        update=lambda tt, y, d: (y, d),
+        rhs=lambda tt, y, p: -y,
+        jac=lambda tt, y, p: np.array([-1.0]),
+        sparsity=sparse.csc_matrix(np.ones((1, 1))),
+        params=lambda d: np.zeros(1),
+        y0=np.array([1.0]),
+        d0={},
+        t_eval=np.linspace(0.0, 2.0, 201),
+        rtol=1e-8,
+        atol=1e-10,
+        events=events,
+    )
 
 
 class _Falling:
     """A watched event: the row's falling crossings, stopping at the first."""
+
     direction, terminal = -1, True
 
 
@@ -66,8 +80,9 @@ def test_a_terminal_watched_event_stops_at_its_root_and_no_rows_run_to_the_end()
     """Watched rows only in their direction (y - 0.7 rising never fires, y - 0.5 falling
     stops the run at ln 2 with the state there as the last row); without any row the run goes
     to the end. Both on the exact exponential."""
-    sol = _decay(lambda tt, y, p: np.array([y[0] - 0.5, 0.7 - y[0]]),
-                 events=[_Falling(), _Falling()])
+    sol = _decay(
+        lambda tt, y, p: np.array([y[0] - 0.5, 0.7 - y[0]]), events=[_Falling(), _Falling()]
+    )
     err = np.max(np.abs(sol.y[:, 0] - np.exp(-sol.t)))
     assert err < 1e-6
     # the numerical solution's root: off ln 2 by at most its own error over |y'| = 0.5
@@ -88,10 +103,17 @@ def test_a_row_that_stays_exactly_zero_after_its_root_restarts_instead_of_failin
     SUNDIALS's message of the handled error is not printed."""
     sol = integrate_warm(
         roots=lambda tt, y, p: np.array([max(y[0] - 0.5, 0.0)]),
-        update=lambda tt, y, d: (y, d), rhs=lambda tt, y, p: np.array([-1.0]),
-        jac=lambda tt, y, p: np.array([0.0]), sparsity=sparse.csc_matrix(np.ones((1, 1))),
-        params=lambda d: np.zeros(1), y0=np.array([1.0]), d0={},
-        t_eval=np.linspace(0.0, 1.0, 11), rtol=1e-8, atol=1e-10)
+        update=lambda tt, y, d: (y, d),
+        rhs=lambda tt, y, p: np.array([-1.0]),
+        jac=lambda tt, y, p: np.array([0.0]),
+        sparsity=sparse.csc_matrix(np.ones((1, 1))),
+        params=lambda d: np.zeros(1),
+        y0=np.array([1.0]),
+        d0={},
+        t_eval=np.linspace(0.0, 1.0, 11),
+        rtol=1e-8,
+        atol=1e-10,
+    )
     assert sol.t[-1] == 1.0
     np.testing.assert_allclose(sol.y[:, 0], 1.0 - sol.t, atol=1e-12)
     assert sol.n_null_events == 1 and sol.n_restarts == 2
@@ -108,10 +130,17 @@ def test_threads_integrate_alike_and_leave_stdout_alone():
     def one(_):
         return integrate_warm(
             roots=lambda tt, y, p: np.array([max(y[0] - 0.5, 0.0)]),
-            update=lambda tt, y, d: (y, d), rhs=lambda tt, y, p: np.array([-1.0]),
-            jac=lambda tt, y, p: np.array([0.0]), sparsity=sparse.csc_matrix(np.ones((1, 1))),
-            params=lambda d: np.zeros(1), y0=np.array([1.0]), d0={},
-            t_eval=np.linspace(0.0, 1.0, 11), rtol=1e-8, atol=1e-10)
+            update=lambda tt, y, d: (y, d),
+            rhs=lambda tt, y, p: np.array([-1.0]),
+            jac=lambda tt, y, p: np.array([0.0]),
+            sparsity=sparse.csc_matrix(np.ones((1, 1))),
+            params=lambda d: np.zeros(1),
+            y0=np.array([1.0]),
+            d0={},
+            t_eval=np.linspace(0.0, 1.0, 11),
+            rtol=1e-8,
+            atol=1e-10,
+        )
 
     before = sys.stdout
     with ThreadPoolExecutor(4) as pool:
@@ -131,11 +160,17 @@ def test_an_update_that_reads_the_state_sees_the_crossed_side():
     t = np.linspace(0.0, 1.0, 101)
     sol = integrate_warm(
         roots=lambda tt, y, p: np.array([round(y[0], 12) - 0.5]),
-        update=lambda tt, y, d: (y, {"on": np.array([1.0 if (y[0] < 0.5 or d["on"][0])
-                                                     else 0.0])}),
-        rhs=lambda tt, y, p: np.array([-1.0 - p[0]]), jac=lambda tt, y, p: np.array([0.0]),
-        sparsity=sparse.csc_matrix(np.ones((1, 1))), params=lambda d: d["on"].copy(),
-        y0=np.array([1.0]), d0={"on": np.array([0.0])}, t_eval=t, rtol=1e-8, atol=1e-10)
+        update=lambda tt, y, d: (y, {"on": np.array([1.0 if (y[0] < 0.5 or d["on"][0]) else 0.0])}),
+        rhs=lambda tt, y, p: np.array([-1.0 - p[0]]),
+        jac=lambda tt, y, p: np.array([0.0]),
+        sparsity=sparse.csc_matrix(np.ones((1, 1))),
+        params=lambda d: d["on"].copy(),
+        y0=np.array([1.0]),
+        d0={"on": np.array([0.0])},
+        t_eval=t,
+        rtol=1e-8,
+        atol=1e-10,
+    )
     assert sol.n_events == 1 and abs(sol.event_times[0] - 0.5) < 1e-9
     exact = np.where(t <= 0.5, 1.0 - t, 0.5 - 2.0 * (t - 0.5))
     np.testing.assert_allclose(sol.y[:, 0], exact, atol=1e-8)
@@ -146,16 +181,20 @@ def test_a_falling_optimiser_candidate_is_within_a_millimetre_of_a_tight_run():
     fibres at vmax and at their length bound) on sundials at its default tolerance against
     cvodes at rtol 1e-7: within 1 mm of COM (at rtol 1e-4 it was 23 mm off)."""
     control = DATA_DIR / "cmj_max_height"
-    x0 = encode(json.loads((control / "best_posture.json").read_text()),
-                ExcitationPattern.from_json(control / "best_excitations.json"))
+    x0 = encode(
+        json.loads((control / "best_posture.json").read_text()),
+        ExcitationPattern.from_json(control / "best_excitations.json"),
+    )
     lo, hi = BOUNDS
     x = np.clip(x0 + 0.1 * (hi - lo) * np.random.default_rng(4).normal(size=x0.size), lo, hi)
     posture_kw, pattern = decode(x)
     posture = standing_posture(**posture_kw)
     j = Jumper("hill", pattern)
     y0, d0 = j.initial_state(posture.q)
-    kw = {"standing_com_y_m": posture.com_y_m,
-          "collapse_below_m": posture.com_y_m - COLLAPSE_DROP_M}
+    kw = {
+        "standing_com_y_m": posture.com_y_m,
+        "collapse_below_m": posture.com_y_m - COLLAPSE_DROP_M,
+    }
     ref = simulate(j, y0, d0, 1.2, engine="cvodes", rtol=1e-7, **kw)
     got = simulate(j, y0, d0, 1.2, engine="sundials", **kw)
     n = min(len(ref.time_s), len(got.time_s))
