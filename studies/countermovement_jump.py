@@ -133,11 +133,14 @@ def main() -> None:
     ap.add_argument("--resume", action="store_true", help="keep the stages already written")
     args = ap.parse_args()
     # every input checked before anything is written
-    target = (
-        GrfTarget.from_force_record(args.target_grf)
-        if args.target_grf is not None
-        else embedded_human_target()
-    )
+    try:
+        target = (
+            GrfTarget.from_force_record(args.target_grf)
+            if args.target_grf is not None
+            else embedded_human_target()
+        )
+    except (OSError, ValueError) as exc:  # ForcePlateError is a ValueError naming the file
+        ap.error(f"--target-grf: {exc}")
     if args.target_scale is not None and not 0.0 < args.target_scale <= 1.0:
         ap.error(f"--target-scale must be in (0, 1], got {args.target_scale}")
     if args.nodes < 10:
