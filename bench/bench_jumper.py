@@ -1,19 +1,18 @@
 """Benchmark of the whole-body jumper (not a test): wall time per plugin and engine, accuracy.
 
 Run: ``OPENBLAS_NUM_THREADS=1 python bench/bench_jumper.py [--duration 1.0] [--profile]``.
-For the default jump on one core, per plugin and engine (``cvodes``: the compiled graph and
-SUNDIALS CVODES through CasADi; ``sundials``: the compiled graph and its sparse Jacobian as
-callbacks of CVODES through scikit-sundae, warm across discrete events;
-``pinocchio``: ``pin.aba`` + numpy + scipy BDF; each at its default tolerance; ``+jit``: the
-graph compiled to C), the fastest of ``--repeat`` runs: integration wall time, real-time
-factor, RHS and Jacobian evaluations, steps
-(grid intervals for cvodes), discrete events (and null crossings), solver (re)starts (events
-that changed the dynamics; the others keep the solver going), the ratio to ``hill`` on the
-same engine (of wall time, and of wall time per simulated second, "rt": with ``--apex`` the
-plugins stop at their own apex), and the largest centre-of-mass deviation from a reference
-run of the same plugin with CVODES at ``--ref-rtol`` (default 1e-9, atol 10x smaller), over
+For the default jump on one core, per plugin and engine (``sundials``: the compiled graph and
+its sparse Jacobian as callbacks of SUNDIALS CVODES through scikit-sundae, warm across discrete
+events; ``pinocchio``: ``pin.aba`` + numpy + scipy BDF; each at its default tolerance;
+``+jit``: the graph compiled to C), the fastest of ``--repeat`` runs: integration wall time,
+real-time factor, RHS and Jacobian evaluations, steps, discrete events (and null crossings),
+solver (re)starts (events that changed the dynamics; the others keep the solver going), the
+ratio to ``hill`` on the same engine (of wall time, and of wall time per simulated second,
+"rt": with ``--apex`` the plugins stop at their own apex), and the largest centre-of-mass
+deviation from a reference run of the same plugin with sundials at ``--ref-rtol`` (default
+1e-9, atol 10x smaller), over
 the whole ``--duration`` (1 s: push-off, flight and, for the history plugins, the landing),
-or to the apex with ``--apex``. Build times (graph, integrator) are printed apart: they are paid
+or to the apex with ``--apex``. Build times (graph, Jacobian) are printed apart: they are paid
 once per process and plugin. ``--jitter N``: the default jump over N rounding-level variants
 of its excitations (the same jump on other solver paths: one run's step count is a lottery of
 rounding), and ``--perturbed N``: N variants that move other bodies
@@ -244,7 +243,7 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=1.0)
     ap.add_argument("--profile", action="store_true")
     ap.add_argument("--plugins", default="hill,hill_fd,hill_fd_fe,hill_fd_fe_smooth")
-    ap.add_argument("--engines", default="cvodes,sundials,pinocchio")
+    ap.add_argument("--engines", default="sundials,pinocchio")
     ap.add_argument(
         "--repeat",
         type=int,
@@ -258,9 +257,8 @@ def main() -> None:
     ap.add_argument(
         "--jit-plugins",
         default="hill,hill_fd_fe",
-        help="plugins also run with the graph compiled to C (cvodes+jit, "
-        "sundials+jit; ~70-90 s compile each the first time, then from the disk "
-        "cache; not timed); empty to skip",
+        help="plugins also run with the graph compiled to C (sundials+jit; ~70-90 s "
+        "compile each the first time, then from the disk cache; not timed); empty to skip",
     )
     ap.add_argument(
         "--perturbed",
@@ -297,10 +295,9 @@ def main() -> None:
     for plugin in plugins:
         t0 = time.perf_counter()
         c = compiled_jumper(jumper(plugin))
-        c.integrator(args.ref_rtol, 0.1 * args.ref_rtol)
-        c.integrator(1e-4, 1e-5)
+        c.jacobian_function()
         builds.append((plugin, c.build_time_s, time.perf_counter() - t0))
-        ref = run(plugin, args.duration, "cvodes", args.ref_rtol, 0.1 * args.ref_rtol, args.apex)
+        ref = run(plugin, args.duration, "sundials", args.ref_rtol, 0.1 * args.ref_rtol, args.apex)
         engines = args.engines.split(",")
         if plugin in jit_plugins:
             engines += [f"{e}+jit" for e in engines if e != "pinocchio"]
@@ -309,7 +306,6 @@ def main() -> None:
             if jit:  # compile outside the timing
                 t1 = time.perf_counter()
                 c = compiled_jumper(jumper(plugin), jit=True)
-                c.integrator(1e-4, 1e-5)
                 c.jacobian_function()
                 builds.append((f"{plugin} (jit)", 0.0, time.perf_counter() - t1))
             trs = [
@@ -339,7 +335,7 @@ def main() -> None:
     span = " (to the apex)" if args.apex else ""
     print(
         f"\ndefault jump, up to {args.duration} s{span}, one core; "
-        f"reference: cvodes rtol {args.ref_rtol}"
+        f"reference: sundials rtol {args.ref_rtol}"
     )
     print(
         f"{'plugin':<18} {'engine':<10} {'sim s':>6} {'wall s':>7} {'x real':>7} "
@@ -357,9 +353,10 @@ def main() -> None:
             f"{r[4]:6d} {r[5]:5d} {r[6]:6d} {r[7]:6d} {r[8]:5d} {r[11]:8d} {r[9] * 1e3:10.3f} "
             f"{r[10]:10.2f}"
         )
-    if "cvodes" in hill and "pinocchio" in hill:
+    if "sundials" in hill and "pinocchio" in hill:
         print(
-            f"hill: cvodes is {hill['pinocchio'][3] / hill['cvodes'][3]:.1f}x faster than pinocchio"
+            f"hill: sundials is {hill['pinocchio'][3] / hill['sundials'][3]:.1f}x faster than "
+            "pinocchio"
         )
     for jit in ("", "+jit"):  # each plugin on its fastest engine against hill on its fastest
         best = {}
@@ -374,7 +371,7 @@ def main() -> None:
                     for k, r in best.items()
                 )
             )
-    print("\nbuild (once per process and plugin): graph s, graph + integrators s")
+    print("\nbuild (once per process and plugin): graph s, graph + Jacobian s")
     for b in builds:
         print(f"  {b[0]:<18} {b[1]:6.2f} {b[2]:6.2f}")
     per_call_table(plugins, jit_plugins)

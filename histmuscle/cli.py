@@ -279,12 +279,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=1.2, help="simulated time, s")
     p.add_argument(
         "--engine",
-        choices=("auto", "cvodes", "sundials", "pinocchio"),
+        choices=("auto", "sundials", "pinocchio"),
         default="auto",
-        help="cvodes: compiled graph + CVODES through CasADi; sundials: compiled "
-        "graph + CVODES through scikit-sundae, warm across discrete history "
-        "events; pinocchio: pin.aba + scipy BDF (reference); auto: sundials "
-        "where the compiled graph applies, else pinocchio",
+        help="sundials: compiled graph + CVODES through scikit-sundae, warm across "
+        "discrete history events; pinocchio: pin.aba + scipy BDF (reference); auto: "
+        "sundials where the compiled graph applies, else pinocchio",
     )
     p.add_argument("--jit", action="store_true", help=_JIT_HELP)
     p.add_argument("--out", type=Path, required=True)

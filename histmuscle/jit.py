@@ -53,9 +53,9 @@ def _scratch_cwd() -> Iterator[None]:
 
 
 def jit_cached(name: str, material: str, build: Callable[[dict], ca.Function]) -> ca.Function:
-    """``build(jit options)`` (CasADi compiles the generated C with gcc -O1: ~60 s for the
-    integrator, ~10-20 s for a smaller function), kept on disk with the compiled code embedded
-    and loaded from there by later processes; keyed by ``material`` (the serialised graph and
+    """``build(jit options)`` (CasADi compiles the generated C with gcc -O1: ~10-20 s for a
+    function), kept on disk with the compiled code embedded and loaded from there by later
+    processes; keyed by ``material`` (the serialised graph and
     options) and the CasADi version."""
     # the JIT options too: a function loaded from the cache keeps the options it was built with
     # (e.g. where its shared object is unpacked)

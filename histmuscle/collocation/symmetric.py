@@ -45,10 +45,10 @@ __all__ = ["SymmetricCollocationModel", "SYMMETRY_TOL"]
 SYMMETRY_TOL = 1e-3
 """Largest left-right difference (rad, m, or normalised muscle state) an input may have to be
 reduced (to the mean of the two legs): the default jump's simulated coordinates agree to
-~1e-9 rad (cvodes) or ~3e-4 rad (sundials; the toes after take-off, where rounding that differs
-between the legs grows), solutions of the two-leg NLP with path surrogates (fitted to each leg
-separately) to ~1e-4; more means the input is not a symmetric motion. Simulated velocities part
-further at toe-off (~0.06 rad/s), so warm starts take only a simulation's excitations."""
+~3e-4 rad (the toes after take-off, where rounding that differs between the legs grows),
+solutions of the two-leg NLP with path surrogates (fitted to each leg separately) to ~1e-4;
+more means the input is not a symmetric motion. Simulated velocities part further at toe-off
+(~0.06 rad/s), so warm starts take only a simulation's excitations."""
 
 
 def _mirror_index(names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:

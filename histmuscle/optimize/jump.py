@@ -290,7 +290,7 @@ _JUMPERS: dict[tuple, object] = {}
 
 def _jumper(muscle_model: str, options: tuple = ()):
     """One Jumper per process, plugin and options, reused by every evaluation: its compiled
-    graph and CVODES integrator are built once (~1 s) and the bursts are graph parameters."""
+    graph and its Jacobian are built once (~1 s) and the bursts are graph parameters."""
     from histmuscle.muscles import registry
     from histmuscle.simulate.jumper import Jumper
 

@@ -1,4 +1,4 @@
-"""The jumper's right-hand side compiled into one CasADi graph, integrated by SUNDIALS CVODES.
+"""The jumper's right-hand side compiled into one CasADi graph (engine ``"sundials"``).
 
 Why: the Pinocchio/numpy right-hand side of :class:`~histmuscle.simulate.reference.Jumper` costs
 ~0.35 ms per call in Python overhead and scipy's BDF adds its own per-step overhead, which
@@ -19,38 +19,28 @@ written once more *as a graph*, not as a second copy of any number or equation:
   burst parameters as graph parameters (one graph serves every pattern);
 * passive joint torques: :meth:`JointPassive.joint_torques`.
 
-:class:`CvodesStepper` wraps CVODES (BDF, Newton with CasADi's sparse symbolic Jacobian and a
-sparse direct solver) as a scipy-``OdeSolver``-like stepper, so that
-:func:`~histmuscle.simulate.hybrid.integrate_hybrid` handles discrete events, take-off and
-apex exactly as for scipy's solvers: CVODES integrates a *chunk* (up to
-``max_chunk_s``, one call, no restart inside) with outputs on a grid; the stepper serves the
-grid intervals as steps with a cubic Hermite dense output (states and their derivatives at
-both ends). After an event the chunk restarts short and doubles, so little work past an event
-is thrown away.
-
-The same graph's right-hand side and sparse Jacobian also serve
-:func:`histmuscle.simulate.sundials.integrate_warm` (engine ``"sundials"``), which keeps CVODES
-warm across the discrete events that leave the right-hand side continuous.
+The graph's right-hand side and sparse Jacobian serve
+:func:`histmuscle.simulate.sundials.integrate_warm`, which keeps CVODES (scikit-sundae) warm
+across the discrete events that leave the right-hand side continuous.
 
 The plugin's switching functions are traced into the graph too, next to the kinematics, GRF and
-COM that the watched events need: the states of a chunk's grid are probed in one mapped call,
-and a crossing search evaluates one small compiled function per trial instead of a kinematics
-probe plus the numpy muscle context. Small functions are called through CasADi's function
-buffers (:class:`_Buffered`), which cost a third of a plain call from Python.
+COM that the watched events need: CVODES evaluates every event row in one compiled call, and a
+discrete update takes its MTU kinematics from the graph (:meth:`CompiledJumper.probe`) instead
+of a Pinocchio pass. Small functions are called through CasADi's function buffers
+(:class:`_Buffered`), which cost a third of a plain call from Python.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from functools import partial
 from typing import Any
 
 import casadi as ca
 import numpy as np
 from scipy import sparse
 
-from histmuscle.jit import jit_cached, jit_function
+from histmuscle.jit import jit_function
 from histmuscle.maths import NUMPY, casadi_namespace
 from histmuscle.model.contact import pressure_moment_and_centre
 from histmuscle.model.excitations import MAX_BURSTS, ExcitationPattern, hann_bursts
@@ -58,7 +48,7 @@ from histmuscle.model.symbolic_body import SymbolicBody
 from histmuscle.muscles.base import context, mtu_dynamics
 from histmuscle.simulate.reference import Jumper, watched_event_values
 
-__all__ = ["CompiledJumper", "CvodesStepper", "compiled_jumper"]
+__all__ = ["CompiledJumper", "compiled_jumper"]
 
 
 class _Buffered:
@@ -141,30 +131,25 @@ def _symbolic_switching(
         ) from exc
 
 
-def _state_key(t: float, y: np.ndarray, dv: np.ndarray) -> bytes:
-    """Cache key of a state ``y`` at time ``t`` under discrete states ``dv``."""
-    return np.float64(t).tobytes() + np.ascontiguousarray(y, dtype=float).tobytes() + dv.tobytes()
-
-
 class CompiledJumper:
     """The right-hand side of ``jumper`` (a :class:`Jumper` with an :class:`ExcitationPattern`)
-    as CasADi functions, and CVODES integrators over it. Build once per Jumper (a few s).
+    as CasADi functions. Build once per Jumper (a few s).
 
     Attributes:
         rhs: ``(t, y, p) -> ydot``; ``p`` = :meth:`parameters` (discrete states, bursts).
         build_time_s: wall time of the graph construction.
-        jit: compile every function here (CVODES's right-hand side and Jacobian, the probe,
-            switching, event-row and recorded-output functions) to C with the system compiler
+        jit: compile every function here (the right-hand side and its Jacobian, the probe,
+            event-row and recorded-output functions) to C with the system compiler
             (``gcc -O1`` through CasADi's "shell" JIT; -O2 and -Os were no faster) instead of
             CasADi's virtual machine: the default jump's integration ~1.8x (``hill``) and
             ~1.7x (``hill_fd_fe``) faster on sundials. The first build compiles (~70-90 s per
             plugin set-up); the compiled functions are kept in :func:`jit_cache_dir` and later
             processes load them in a few seconds.
         has_switching: True if the plugin has switching functions (evaluated in the graph,
-            :meth:`switching`; checked against their numpy evaluation when built).
+            :meth:`roots_function`; checked against their numpy evaluation when built).
     """
 
-    def __init__(self, jumper: Jumper, chunk_intervals: int = 32, jit: bool = False) -> None:
+    def __init__(self, jumper: Jumper, jit: bool = False) -> None:
         if not jumper.compilable:
             raise ValueError(
                 "the compiled engine needs an ExcitationPattern (burst "
@@ -219,59 +204,28 @@ class CompiledJumper:
         ydot = ca.vertcat(v, acc, xdot)
         self.n_y = nq + nv + jumper.layout.size
         self.rhs = ca.Function("jumper_rhs", [t, y, p], [ydot], ["t", "y", "p"], ["ydot"])
-        # What the event and switching functions need, without a Pinocchio pass: kinematics,
-        # GRF, COM and (if the plugin's switching functions trace to CasADi) the switching
-        # functions in one graph, evaluated per state or mapped over a block of grid states.
+        # What the discrete updates and the event rows need, without a Pinocchio pass:
+        # kinematics, GRF, COM and (if the plugin's switching functions trace to CasADi) the
+        # switching functions.
         com = sb.center_of_mass(q)
         vcom = ca.jtimes(com, q, v)
         grf = ca.sum1(fc[:, :2]).T  # (x, y) summed over the elements
-        d_vec = ca.vertcat(*[d_sym[k] for k in self._d_names])
-        self.n_d = int(d_vec.numel())
         g = _symbolic_switching(m, jumper, t, L, Ld, states, d_sym)
         self.has_switching = g is not None
-        self._probe = ca.Function(
+        probe = ca.Function(
             "jumper_probe",
-            [t, y, d_vec],
-            [L, Ld, grf[1], com[1], vcom[1], g if g is not None else ca.SX(0, 1)],
-            ["t", "y", "d"],
-            ["L", "Ldot", "grf_y", "com_y", "vcom_y", "g"],
+            [y],
+            [L, Ld, grf[1], com[1], vcom[1]],
+            ["y"],
+            ["L", "Ldot", "grf_y", "com_y", "vcom_y"],
         )
-        # time-scaled dynamics for chunks: s in [0, 1], t = t0 + s * h
-        s_, t_start, h_len = ca.SX.sym("s"), ca.SX.sym("t0"), ca.SX.sym("h")
-        self._dae = {
-            "t": s_,
-            "x": y,
-            "p": ca.vertcat(t_start, h_len, p),
-            "ode": h_len * ca.substitute(ydot, t, t_start + s_ * h_len),
-        }
         self._n_groups_layout = (self._n_groups, tuple(int(i) for i in jumper.pattern_columns))
-        self.K = int(chunk_intervals)
-        self._integrators: dict[tuple[float, float], ca.Function] = {}
-        self.stats: dict[str, float] = {}  # SUNDIALS counters summed over chunks
-        self._probe_cache: dict[bytes, tuple] = {}  # per y
-        self._sw_cache: dict[bytes, np.ndarray] = {}  # per (t, y, d)
-        # The first chunk after a (re)start probes its grid states in blocks: it is often cut
-        # by the next event after a few intervals, and the later states are never looked at.
-        self.probe_block = min(8, self.K)
-        # a single state's switching functions alone (crossing searches): 40 % cheaper
-        switch = ca.Function(
-            "jumper_switching",
-            [t, y, d_vec],
-            [g if g is not None else ca.SX(0, 1)],
-            ["t", "y", "d"],
-            ["g"],
-        )
+        self.stats: dict[str, float] = {}  # right-hand-side and Jacobian evaluations
         rhs = self.rhs
         if self.jit:
-            self._probe, switch, rhs = (jit_function(f) for f in (self._probe, switch, rhs))
-        self._probe_fast = _Buffered(self._probe)
-        self._switch_fast = _Buffered(switch)
-        self._probe_maps = {
-            b: _Buffered(self._probe.map(f"map{b}_jumper_probe", "serial", b, [2], []))
-            for b in {self.probe_block, self.K}
-        }
-        self._rhs_fast = _Buffered(rhs)
-        self._rhs_call = self._rhs_fast.state_function()
+            probe, rhs = jit_function(probe), jit_function(rhs)
+        self._probe_fast = _Buffered(probe)
+        self._rhs_call = _Buffered(rhs).state_function()
         self._jac: tuple[_Buffered, np.ndarray, np.ndarray] | None = None  # on first use
         self._jac_call: Callable[..., np.ndarray] | None = None
         # every event row at once, evaluated once per step by the sundials engine (on first use)
@@ -339,7 +293,7 @@ class CompiledJumper:
         ref = np.asarray(
             j.plugin.switching_functions(NUMPY, j.params, s, x, d), dtype=float
         ).ravel()
-        got = self.switching(0.1, y, d)
+        got = self.roots_function(0)(0.1, y, self.parameters(d, j.pattern))
         if got.shape != ref.shape or not np.allclose(got, ref, rtol=1e-12, atol=1e-12):
             raise ValueError(
                 f"muscle model {j.plugin.name!r}: its switching functions give "
@@ -366,7 +320,7 @@ class CompiledJumper:
     def roots_function(
         self, n_watched: int, collapse_below_m: float | None = None
     ) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
-        """``(t, y, p) -> rows``: the plugin's switching functions (as :meth:`switching`) and
+        """``(t, y, p) -> rows``: the plugin's switching functions (as :meth:`Jumper.switching`) and
         then the first ``n_watched`` of take-off, apex and collapse below ``collapse_below_m``
         (:func:`~histmuscle.simulate.reference.watched_event_values`, the rows of
         :meth:`Jumper.events`), in one graph call without caches: the sundials engine's
@@ -422,99 +376,11 @@ class CompiledJumper:
             return np.zeros(0)
         return np.concatenate([np.asarray(d[k], dtype=float).ravel() for k in self._d_names])
 
-    def switching(
-        self, t: float, y: np.ndarray, d: dict[str, np.ndarray] | np.ndarray
-    ) -> np.ndarray:
-        """The plugin's switching functions (flat, as :meth:`Jumper.switching`) at ``(t, y)``
-        under discrete states ``d`` (a dict or :meth:`discrete_vector`), from the graph
-        (:attr:`has_switching`); cached per (t, y, d)."""
-        dv = d if isinstance(d, np.ndarray) else self.discrete_vector(d)
-        key = _state_key(t, y, dv)
-        g = self._sw_cache.get(key)
-        if g is None:
-            g = self._switch_fast(t, y, dv)[0]
-            self._remember(self._sw_cache, key, g)
-        return g
-
-    def discrete_switching(
-        self, t: float, y: np.ndarray, d: dict[str, np.ndarray]
-    ) -> np.ndarray | None:
-        """:meth:`Jumper.switching` on this graph: from the graph where it has the switching
-        functions (:meth:`switching`), else the plugin's numpy code on the graph's MTU
-        kinematics (:meth:`probe`)."""
-        if self.has_switching:
-            return self.switching(t, y, d)
-        return self.jumper.switching(t, y, d, probe=self.probe)
-
-    def _remember(self, cache: dict, key: bytes, value: Any) -> None:
-        """Bounded caches: the event logic revisits the states of the current chunk only."""
-        if len(cache) > 4 * self.K:
-            cache.clear()
-        cache[key] = value
-
-    def integrator(self, rtol: float, atol: float) -> ca.Function:
-        """CVODES (BDF, Newton with the sparse symbolic Jacobian, sparse LU) over one chunk,
-        outputs at its K grid points; cached per tolerance."""
-        key = (float(rtol), float(atol))
-        if key not in self._integrators:
-            grid = list(np.arange(1, self.K + 1) / self.K)
-            opts = {
-                "reltol": key[0],
-                "abstol": key[1],
-                "max_num_steps": 1_000_000,
-                "linear_solver": "qr",
-                "newton_scheme": "direct",
-                "disable_internal_warnings": True,
-            }
-            if self.jit:
-                f = ca.Function(
-                    "dae", [self._dae["t"], self._dae["x"], self._dae["p"]], [self._dae["ode"]]
-                )
-                material = "|".join([f.serialize(), repr(sorted(opts.items())), repr(grid)])
-                self._integrators[key] = jit_cached(
-                    "jumper_cvodes",
-                    material,
-                    lambda jo: ca.integrator(
-                        "jumper_cvodes", "cvodes", self._dae, 0.0, grid, {**opts, **jo}
-                    ),
-                )
-            else:
-                self._integrators[key] = ca.integrator(
-                    "jumper_cvodes", "cvodes", self._dae, 0.0, grid, opts
-                )
-        return self._integrators[key]
-
     def probe(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float, float]:
         """MTU lengths (m), lengthening rates (m/s), total vertical GRF (N), COM height (m)
-        and vertical COM velocity (m/s) at state ``y``; cached (event and switching
-        functions ask for the same state several times)."""
-        yb = np.ascontiguousarray(y, dtype=float).tobytes()
-        out = self._probe_cache.get(yb)
-        if out is None:
-            L, Ld, fy, cy, vy, _ = self._probe_fast(0.0, y, np.zeros(self.n_d))
-            out = (L, Ld, float(fy[0]), float(cy[0]), float(vy[0]))
-            self._remember(self._probe_cache, yb, out)
-        return out
-
-    def prefill(self, Y: np.ndarray, ts: np.ndarray, dv: np.ndarray) -> None:
-        """Probe the states in the columns of ``Y`` (at most K) at times ``ts`` under discrete
-        states ``dv`` (:meth:`discrete_vector`) in one mapped call."""
-        n = Y.shape[1]
-        b = min(m for m in self._probe_maps if m >= n)
-        if n < b:  # pad with the last column
-            Y = np.hstack([Y, np.repeat(Y[:, -1:], b - n, axis=1)])
-            ts = np.concatenate([ts, np.repeat(ts[-1:], b - n)])
-        L, Ld, fy, cy, vy, G = self._probe_maps[b](ts, Y, dv)
-        fy, cy, vy = fy.ravel(), cy.ravel(), vy.ravel()
-        G = G.reshape(-1, b)
-        for k in range(n):
-            y = Y[:, k]
-            self._remember(
-                self._probe_cache,
-                np.ascontiguousarray(y).tobytes(),
-                (L[:, k], Ld[:, k], float(fy[k]), float(cy[k]), float(vy[k])),
-            )
-            self._remember(self._sw_cache, _state_key(float(ts[k]), y, dv), G[:, k])
+        and vertical COM velocity (m/s) at state ``y``."""
+        L, Ld, fy, cy, vy = self._probe_fast(y)
+        return L, Ld, float(fy[0]), float(cy[0]), float(vy[0])
 
     def accepts_layout(self, n_groups: int, columns: np.ndarray) -> bool:
         """True if a pattern of ``n_groups`` groups mapped to the MTUs by ``columns`` fits
@@ -537,20 +403,6 @@ class CompiledJumper:
         ]
         return np.concatenate(parts)
 
-    def stepper(
-        self, max_step_s: float = np.inf, grid_s: float = 0.002, min_grid_s: float = 0.000125
-    ) -> partial:
-        """A solver factory for :func:`integrate_hybrid` (``method=``): chunks of K grid
-        intervals, ``min_grid_s`` wide after a (re)start, doubling up to ``grid_s`` (and at
-        most ``max_step_s``)."""
-        grid = float(min(grid_s, max_step_s))
-        return partial(
-            CvodesStepper,
-            compiled=self,
-            max_chunk_s=self.K * grid,
-            min_chunk_s=self.K * min(min_grid_s, grid),
-        )
-
 
 def compiled_jumper(jumper: Jumper, jit: bool | None = None) -> CompiledJumper:
     """The :class:`CompiledJumper` of ``jumper``, built on first use and kept in
@@ -567,116 +419,3 @@ def compiled_jumper(jumper: Jumper, jit: bool | None = None) -> CompiledJumper:
     ):
         c = jumper.engines["compiled"] = CompiledJumper(jumper, jit=bool(jit))
     return c
-
-
-class CvodesStepper:
-    """CVODES chunks served as steps (the ``OdeSolver`` attributes integrate_hybrid uses:
-    ``step()``, ``dense_output()``, ``t``, ``t_old``, ``y``, ``status``, ``step_size``).
-
-    ``discrete`` (the discrete states in force) is passed by :func:`integrate_hybrid`.
-    """
-
-    def __init__(
-        self,
-        fun: Any,
-        t0: float,
-        y0: np.ndarray,
-        t_bound: float,
-        *,
-        compiled: CompiledJumper,
-        discrete: dict,
-        rtol: float = 1e-5,
-        atol: float | np.ndarray = 1e-6,
-        max_chunk_s: float = 0.064,
-        min_chunk_s: float = 0.004,
-        **_: Any,
-    ) -> None:
-        self.c = compiled
-        self.t, self.t_bound = float(t0), float(t_bound)
-        self.y = np.array(y0, dtype=float)
-        self.t_old: float | None = None
-        self.status = "running" if self.t < self.t_bound else "finished"
-        self._p = compiled.parameters(discrete, compiled.jumper.pattern)
-        self._dv = compiled.discrete_vector(discrete)
-        self._F = compiled.integrator(rtol, float(np.min(atol)))
-        self._f: np.ndarray | None = None  # dy/dt at the current point, on demand
-        self._chunk = float(min_chunk_s)
-        self._max_chunk = float(max_chunk_s)
-        self._buf: list[tuple[float, np.ndarray, np.ndarray]] = []
-        self.n_chunks = 0
-
-    @property
-    def step_size(self) -> float | None:
-        return None if self.t_old is None else self.t - self.t_old
-
-    def _integrate_chunk(self) -> None:
-        length = min(self._chunk, self.t_bound - self.t)
-        K = self.c.K
-        try:
-            Y = np.array(self._F(x0=self.y, p=np.r_[self.t, length, self._p])["xf"])
-        except RuntimeError as exc:
-            raise RuntimeError(
-                f"CVODES failed in [{self.t:.6g}, {self.t + length:.6g}] s: "
-                f"{str(exc).splitlines()[0]}"
-            ) from exc
-        ts = self.t + length * np.arange(1, K + 1) / K
-        ts[-1] = self.t + length if self.t + length < self.t_bound else self.t_bound
-        self._buf = [(float(ts[k]), np.ascontiguousarray(Y[:, k]), None) for k in range(K)]
-        self._Y, self._ts, self._k = Y, ts, 0
-        st = self._F.stats()
-        c = self.c.stats
-        for k in ("nsteps", "nfevals", "n_call_jacF", "netfails", "nncfails"):
-            c[k] = c.get(k, 0) + int(st.get(k, 0))
-        for k in ("t_wall_daeF", "t_wall_jacF", "t_wall_total"):
-            c[k] = c.get(k, 0.0) + float(st.get(k, 0.0))
-        c["chunks"] = c.get("chunks", 0) + 1
-        self._chunk = min(2.0 * self._chunk, self._max_chunk)
-        self.n_chunks += 1
-
-    def step(self) -> str | None:
-        if not self._buf:
-            self._integrate_chunk()
-        B = self.c.probe_block if self.n_chunks == 1 else self.c.K
-        if self._k % B == 0:  # probe the next block of grid states when it is reached
-            self.c.prefill(
-                self._Y[:, self._k : self._k + B], self._ts[self._k : self._k + B], self._dv
-            )
-        self._k += 1
-        t1, y1, f1 = self._buf.pop(0)
-        self.t_old, self._y_old, self._f_old = self.t, self.y, self._f
-        self.t, self.y, self._f = t1, y1, f1
-        if self.t >= self.t_bound:
-            self.status = "finished"
-        return None
-
-    def _derivative(self, t: float, y: np.ndarray) -> np.ndarray:
-        return self.c._rhs_call(t, y, self._p)
-
-    def dense_output(self):
-        """Cubic Hermite interpolant on the last step (values and derivatives at the ends;
-        the derivatives are evaluated on first use)."""
-        t0, t1 = float(self.t_old), self.t
-        y0, y1 = self._y_old, self.y
-        hstep = t1 - t0
-        ends: list[np.ndarray] = []
-
-        def dense(tt: float) -> np.ndarray:
-            if tt == t1:
-                return y1
-            if tt == t0:
-                return y0
-            if not ends:
-                if self._f_old is None:
-                    self._f_old = self._derivative(t0, y0)
-                if self._f is None:
-                    self._f = self._derivative(t1, y1)
-                ends.extend((self._f_old, self._f))
-            f0, f1 = ends
-            s = (tt - t0) / hstep
-            h00 = (1 + 2 * s) * (1 - s) ** 2
-            h10 = s * (1 - s) ** 2
-            h01 = s * s * (3 - 2 * s)
-            h11 = s * s * (s - 1)
-            return h00 * y0 + h10 * hstep * f0 + h01 * y1 + h11 * hstep * f1
-
-        return dense

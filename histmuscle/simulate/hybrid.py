@@ -74,7 +74,7 @@ def integrate_hybrid(
     d0: Discrete,
     t_eval: np.ndarray,
     tstops: tuple[float, ...] | list[float] = (),
-    method: str | Callable[..., Any] = "LSODA",
+    method: str = "LSODA",
     rtol: float = 1e-6,
     atol: float | np.ndarray = 1e-8,
     max_step: float = np.inf,
@@ -94,9 +94,7 @@ def integrate_hybrid(
     After a terminal crossing at ``t_terminal`` the returned ``t``/``y``/``discrete`` hold the
     output times up to it, with the state at ``t_terminal`` appended as the last row.
 
-    ``method``: a scipy method name, or a factory ``method(fun, t0, y0, t_bound, discrete=d,
-    rtol=, atol=, max_step=, ...)`` returning an object with scipy ``OdeSolver``'s stepping
-    attributes (as :meth:`histmuscle.simulate.compiled.CompiledJumper.stepper` does).
+    ``method``: a scipy method name (:data:`_METHODS`).
     ``skip_null_events`` / ``warm_restart``: see the module docstring. ``crossing``:
     ``"bisection"`` or ``"illinois"`` (regula falsi on the switching values, bracketing to the
     same tolerance in a few evaluations instead of ~30). ``coalesce_s``: crossings that follow
@@ -106,8 +104,7 @@ def integrate_hybrid(
     if crossing not in ("bisection", "illinois"):
         raise ValueError(f"unknown crossing locator {crossing!r}; 'bisection' or 'illinois'")
     regula_falsi = crossing == "illinois"
-    custom = callable(method)  # a stepper factory, e.g. CompiledJumper.stepper()
-    if not custom and method not in _METHODS:
+    if method not in _METHODS:
         raise ValueError(f"unknown integration method {method!r}; choose from {list(_METHODS)}")
     t_eval = np.asarray(t_eval, dtype=float)
     if t_eval.ndim != 1 or t_eval.size < 2 or np.any(np.diff(t_eval) <= 0):
@@ -170,10 +167,7 @@ def integrate_hybrid(
                 )
             if warm and method != "LSODA":
                 kwargs["first_step"] = min(float(h_last), stop - t)  # type: ignore[arg-type]
-            if custom:
-                solver = method(fun, t, y, stop, discrete=d, **kwargs)
-            else:
-                solver = _METHODS[method](fun, t, y, stop, **kwargs)
+            solver = _METHODS[method](fun, t, y, stop, **kwargs)
             n_restarts += 1
             v_prev = _values(system.switching(t, y, d))  # switching values, step start
             g_prev = _signs(v_prev)

@@ -36,18 +36,18 @@ __all__ = [
 ]
 
 DEFAULT_EXCITATIONS = DATA_DIR / "default_excitations.json"
-ENGINES = ("cvodes", "sundials", "pinocchio")
-# Default relative tolerances; absolute: a tenth, the same for every state (CasADi's CVODES
-# takes one value anyway). sundials at 1e-5: over the 3 default jumps' full second (push-off,
-# flight, landing impact) and 12 seeded optimiser-like candidates (the embedded control
-# + N(0, 0.1 x range); most stumble or fall, fibres at vmax and their length bound), COM
-# against CVODES at rtol 1e-9, order <= 3 (bench/README.md):
+ENGINES = ("sundials", "pinocchio")
+# Default relative tolerances; absolute: a tenth, the same for every state. sundials at 1e-5:
+# over the 3 default jumps' full second (push-off, flight, landing impact) and 12 seeded
+# optimiser-like candidates (the embedded control + N(0, 0.1 x range); most stumble or fall,
+# fibres at vmax and their length bound), COM against CVODES at rtol 1e-9, order <= 3
+# (bench/README.md):
 #   rtol 3e-5, velocities' atol 10x: worst 8.5 mm (hill_fd's landing), 5 of 15 > 1 mm,
 #                                   71k right-hand sides in all;
 #   rtol 3e-5, uniform atol:        worst 6.8 mm (a candidate), 3 > 1 mm, 85k;
 #   rtol 1e-5, uniform atol:        worst 0.38 mm, median 0.016 mm, none > 1 mm, 134k.
 # (At 1e-4 two of the candidates were 23 and 53 mm off; BDF order 2 at 3e-5: worst 2.3 mm.)
-_DEFAULT_RTOL = {"cvodes": 1e-4, "sundials": 1e-5, "pinocchio": 1e-5}
+_DEFAULT_RTOL = {"sundials": 1e-5, "pinocchio": 1e-5}
 # Crossings this close after an event are handled with it (fast_events): the legs of a
 # symmetric jump cross within rounding of each other. Far below what the integrators resolve.
 _COALESCE_S = 1e-8
@@ -55,12 +55,7 @@ _COALESCE_S = 1e-8
 
 def auto_engine(jumper: Jumper) -> str:
     """The engine ``"auto"`` takes: sundials where the compiled graph applies (an excitation
-    pattern, every force on), else pinocchio. Over 12 perturbed default jumps
-    (``bench/bench_jumper.py --perturbed``, 1 s each) sundials took 0.73 / 1.20 / 2.01 s
-    (median) for hill, hill_fd and hill_fd_fe against cvodes's 0.72 / 1.32 / 3.30 s: it is
-    kept warm across most discrete events, where CasADi's CVODES restarts cold, and is
-    accurate at its default tolerance over the whole second (cvodes's default misses 1 mm
-    after hill_fd_fe's landing)."""
+    pattern, every force on), else pinocchio."""
     return "sundials" if jumper.compilable else "pinocchio"
 
 
@@ -84,19 +79,17 @@ def simulate(
 ) -> Trajectory:
     """Integrate ``jumper`` from ``(y0, d0)`` for ``duration_s`` s and collect the results.
 
-    ``engine``: ``"cvodes"`` integrates the right-hand side compiled into one CasADi graph with
-    SUNDIALS CVODES (:mod:`histmuscle.simulate.compiled`; needs an :class:`ExcitationPattern`
-    and all force sources on; ``method`` is ignored); ``"sundials"``: the same graph and its
-    sparse Jacobian as callbacks of CVODES (scikit-sundae), whose own root finding stops at
-    the discrete events, going on without a restart where an event leaves the right-hand side
-    continuous
+    ``engine``: ``"sundials"`` integrates the right-hand side compiled into one CasADi graph
+    (:mod:`histmuscle.simulate.compiled`; needs an :class:`ExcitationPattern` and all force
+    sources on; ``method`` is ignored), the graph and its sparse Jacobian as callbacks of
+    SUNDIALS CVODES (scikit-sundae), whose own root finding stops at the discrete events,
+    going on without a restart where an event leaves the right-hand side continuous
     (:func:`histmuscle.simulate.sundials.integrate_warm`; BDF order <= 3); ``"pinocchio"``
     evaluates it with ``pin.aba`` and numpy and integrates with scipy's ``method`` (the
     reference); ``"auto"`` (default): :func:`auto_engine`. Default tolerances
-    (``_DEFAULT_RTOL``; ``atol`` a tenth): 1e-4 for cvodes, 1e-5 for sundials and pinocchio
-    (centre of mass of the default jumps over their whole second, from an rtol 1e-9 run:
-    sundials 0.01-0.36 mm, pinocchio 0.06-0.61 mm, cvodes 0.42-0.48 mm and 1.3 mm after
-    ``hill_fd_fe``'s landing; bench/README.md).
+    (``_DEFAULT_RTOL``; ``atol`` a tenth): 1e-5 (centre of mass of the default jumps over
+    their whole second, from an rtol 1e-9 run: sundials 0.01-0.36 mm, pinocchio 0.06-0.61 mm;
+    bench/README.md).
 
     ``fast_events``: at discrete-history events skip crossings whose update changes nothing,
     keep the solver going across updates of discrete states the dynamics ignore
@@ -105,7 +98,7 @@ def simulate(
     within 1e-8 s of an event with it (the only one of these that applies to sundials, whose
     own loop skips null updates and restarts only where needed); False gives the
     cold-restart/bisection reference.
-    ``jit`` (cvodes): compile the graph to C first (:class:`CompiledJumper`; ~70-90 s the
+    ``jit`` (sundials): compile the graph to C first (:class:`CompiledJumper`; ~70-90 s the
     first time, then loaded from a disk cache; 1.7-2.3x faster). ``collapse_below_m``: stop
     when the COM falls below this height (see :meth:`Jumper.events`; the trajectory then
     records ``collapse_time_s`` in ``extra``).
@@ -118,23 +111,17 @@ def simulate(
         raise ValueError(f"unknown engine {engine!r}; choose from {(*ENGINES, 'auto')}")
     if engine == "auto":
         engine = auto_engine(jumper)
-    compiled = engine in ("cvodes", "sundials")
+    compiled = engine == "sundials"
     rtol = _DEFAULT_RTOL[engine] if rtol is None else float(rtol)
     atol = 0.1 * rtol if atol is None else float(atol)
     n_out = int(np.floor(duration_s / output_dt_s + 1e-9))
     t_eval = np.linspace(0.0, n_out * output_dt_s, n_out + 1)
     if t_eval[-1] < duration_s - 1e-12:
         t_eval = np.append(t_eval, duration_s)
-    switching, update = jumper.switching, jumper.update
-    if compiled:  # the graph (and CVODES) built before the clock starts; kept on the jumper
-        c = compiled_jumper(jumper, jit)
-        switching, update = c.discrete_switching, partial(update, probe=c.probe)
-    if engine == "cvodes":
-        method = c.stepper(max_step_s=max_step)
-        c.integrator(rtol, atol)
-    elif engine == "sundials":
+    if compiled:  # the graph, its Jacobian and event rows built before the clock starts
+        c = compiled_jumper(jumper, jit)  # kept on the jumper
         c.jacobian_function()
-        c.roots_function(0)  # built before the clock, as the Jacobian
+        c.roots_function(0)
     jac = (
         jumper.jacobian if (use_jacobian and not compiled and method in ("BDF", "Radau")) else None
     )
@@ -153,12 +140,12 @@ def simulate(
                 stop_at_apex, probe=c.probe if compiled else None, collapse_below_m=collapse_below_m
             )
             coalesce = _COALESCE_S if fast_events else 0.0
-            if engine == "sundials":
+            if compiled:
                 from histmuscle.simulate.sundials import integrate_warm
 
                 sol = integrate_warm(
                     c.roots_function(len(events), collapse_below_m),
-                    update,
+                    partial(jumper.update, probe=c.probe),
                     c.rhs_at,
                     c.jacobian_at,
                     c.jacobian_sparsity(),
@@ -173,7 +160,9 @@ def simulate(
                     coalesce_s=coalesce,
                 )
             else:
-                system = HybridSystem(jumper.rhs, switching, update, jac, jumper.same_dynamics)
+                system = HybridSystem(
+                    jumper.rhs, jumper.switching, jumper.update, jac, jumper.same_dynamics
+                )
                 sol = integrate_hybrid(
                     system,
                     y0,

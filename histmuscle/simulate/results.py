@@ -95,7 +95,7 @@ class Trajectory:
     n_discrete_events: int = 0
     n_null_events: int = 0
     n_restarts: int = 0  # solver (re)starts (integrate_hybrid's HybridSolution.n_restarts)
-    engine: str | None = None  # "cvodes" or "pinocchio" (histmuscle.simulate.jumper.simulate)
+    engine: str | None = None  # "sundials" or "pinocchio" (histmuscle.simulate.jumper.simulate)
     # Per foot (right, left): force (n_t, 2, 3), N, and centre of pressure (n_t, 2, 3), m
     # (0 where the foot carries no load, as OpenSim's external-loads files expect).
     grf_feet_N: np.ndarray | None = None

@@ -1,4 +1,4 @@
-"""The compiled engines (CasADi graph + CVODES through CasADi or scikit-sundae) against the
+"""The compiled engine (CasADi graph + CVODES through scikit-sundae) against the
 Pinocchio/numpy reference engine."""
 
 from __future__ import annotations
@@ -139,32 +139,24 @@ def test_probe_equals_pinocchio_kinematics(posture, pattern):
 
 @pytest.mark.parametrize("plugin", ["hill_fd", "hill_fd_fe"])
 def test_graph_switching_equals_numpy_switching(plugin, posture, pattern):
-    """The switching functions traced into the graph (single states and mapped blocks) equal
-    the plugin's numpy code on Pinocchio kinematics."""
+    """The switching functions traced into the graph (the event rows without watched events)
+    equal the plugin's numpy code on Pinocchio kinematics."""
     rng = np.random.default_rng(6)
     j = Jumper(plugin, pattern)
     y0, d0 = j.initial_state(posture.q)
     c = compiled_jumper(j)
     assert c.has_switching
+    switching = c.roots_function(0)
     ys = [_random_state(j, y0, rng) for _ in range(5)]
     ts = rng.uniform(0.0, 0.8, len(ys))
     for t, y in zip(ts, ys):
         for d in (d0, _random_discrete(j, d0, rng)):  # hill_fd_fe holds rows by phase
-            ref = j.switching(float(t), y, d)
-            np.testing.assert_allclose(c.switching(float(t), y, d), ref, rtol=1e-10, atol=1e-12)
             np.testing.assert_allclose(
-                c.discrete_switching(float(t), y, d), ref, rtol=1e-10, atol=1e-12
+                switching(float(t), y, c.parameters(d, pattern)),
+                j.switching(float(t), y, d),
+                rtol=1e-10,
+                atol=1e-12,
             )
-    c2 = compiled_jumper(Jumper(plugin, pattern))  # fresh caches: the block comes from prefill
-    n0 = len(c2._sw_cache)
-    c2.prefill(np.column_stack(ys), ts, c2.discrete_vector(d0))
-    assert len(c2._sw_cache) == n0 + len(ys)
-    for t, y in zip(ts, ys):
-        np.testing.assert_allclose(
-            c2.switching(float(t), y, d0), j.switching(float(t), y, d0), rtol=1e-10, atol=1e-12
-        )
-        np.testing.assert_allclose(c2.probe(y)[1], c.probe(y)[1], rtol=0, atol=1e-12)
-    assert len(c2._sw_cache) == n0 + len(ys)  # all served from the block
 
 
 @pytest.mark.parametrize("plugin", ["hill", "hill_fd_fe_smooth"])
@@ -194,57 +186,72 @@ def test_tree_ltdl_solve_equals_dense_solve(posture):
 
 
 def test_engines_agree_on_the_default_jump(posture, pattern):
-    """Same jump (to the apex) with CVODES at its default tolerance and the reference engine."""
+    """Same jump (to the apex) with the compiled engine at its default tolerance and the
+    reference engine."""
     runs = {}
-    for engine in ("cvodes", "sundials", "pinocchio"):
+    for engine in ("sundials", "pinocchio"):
         j = Jumper("hill", pattern)
         y0, d0 = j.initial_state(posture.q)
         runs[engine] = simulate(j, y0, d0, 1.0, engine=engine, standing_com_y_m=posture.com_y_m)
-    b = runs["pinocchio"]
-    for a in (runs["cvodes"], runs["sundials"]):
-        assert a.takeoff_time_s is not None and b.takeoff_time_s is not None
-        assert a.takeoff_time_s == pytest.approx(b.takeoff_time_s, abs=2e-3)
-        n = min(a.time_s.size, b.time_s.size) - 1  # the last row is the apex itself
-        np.testing.assert_array_equal(a.time_s[:n], b.time_s[:n])
-        assert np.max(np.linalg.norm(a.com_m[:n] - b.com_m[:n], axis=1)) < 1e-3
-        assert a.summary()["jump_height_m"] == pytest.approx(b.summary()["jump_height_m"], abs=1e-3)
-        assert a.n_rhs > 0 and a.n_jac > 0
+    a, b = runs["sundials"], runs["pinocchio"]
+    assert a.takeoff_time_s is not None and b.takeoff_time_s is not None
+    assert a.takeoff_time_s == pytest.approx(b.takeoff_time_s, abs=2e-3)
+    n = min(a.time_s.size, b.time_s.size) - 1  # the last row is the apex itself
+    np.testing.assert_array_equal(a.time_s[:n], b.time_s[:n])
+    assert np.max(np.linalg.norm(a.com_m[:n] - b.com_m[:n], axis=1)) < 1e-3
+    assert a.summary()["jump_height_m"] == pytest.approx(b.summary()["jump_height_m"], abs=1e-3)
+    assert a.n_rhs > 0 and a.n_jac > 0
 
 
 def test_compiled_engine_keeps_a_symmetric_jump_symmetric(posture, pattern):
-    """Both legs share the excitations and start alike, so their coordinates stay equal: the
-    compiled graph evaluates the two legs by the same operations (a rewrite that broke this,
-    the root dropped from the path lengths, let rounding grow to 1e-3 rad/s by take-off, and
-    the one-leg collocation refused the jump as a warm start)."""
+    """Both legs share the excitations and start alike: the compiled graph evaluates the two
+    legs by the same operations, so at every state of the default jump made symmetric (the
+    mean of the legs) its right-hand side is symmetric to the last bit (a rewrite that broke
+    this, the root dropped from the path lengths, let rounding grow to 1e-3 rad/s by take-off,
+    and the one-leg collocation refused the jump as a warm start). The integration itself
+    parts the legs by the sparse LU's rounding only (~5e-7 rad by take-off)."""
     j = Jumper("hill", pattern)
     y0, d0 = j.initial_state(posture.q)
-    tr = simulate(j, y0, d0, 1.0, engine="cvodes", standing_com_y_m=posture.com_y_m)
+    tr = simulate(j, y0, d0, 1.0, engine="sundials", standing_com_y_m=posture.com_y_m)
     names = list(j.body.coordinate_names)
-    left = [i for i, n in enumerate(names) if n.endswith("_l")]
-    right = [names.index(names[i][:-2] + "_r") for i in left]
-    assert len(left) == 5
+    mirror_q = np.arange(j.nq)
+    for i, n in enumerate(names):
+        if n.endswith(("_l", "_r")):
+            mirror_q[i] = names.index(n[:-2] + ("_r" if n.endswith("_l") else "_l"))
+    mtu = list(j.paths.table.names)
+    mirror_m = np.array([mtu.index(n[:-2] + ("_l" if n.endswith("_r") else "_r")) for n in mtu])
+    assert np.count_nonzero(mirror_q != np.arange(j.nq)) == 10 and len(mtu) == 50
     up = tr.time_s <= tr.takeoff_time_s
-    assert np.max(np.abs(tr.q[up][:, left] - tr.q[up][:, right])) < 1e-9
-    assert np.max(np.abs(tr.v[up][:, left] - tr.v[up][:, right])) < 1e-7
+    assert np.max(np.abs(tr.q[up] - tr.q[up][:, mirror_q])) < 1e-5
+    c = compiled_jumper(j)
+    p = c.parameters(d0, pattern)
+    mirror_x = np.concatenate([mirror_m, mirror_m + j.n_mtu])  # activation, fibre length
+    assert j.layout.names == ("activation", "fibre_length")
+    for k in range(0, tr.time_s.size, 5):
+        q, v = (0.5 * (z[k] + z[k][mirror_q]) for z in (tr.q, tr.v))
+        a, lm = (0.5 * (z[k] + z[k][mirror_m]) for z in (tr.activation, tr.fibre_length_m))
+        x = j.layout.pack({"activation": a, "fibre_length": lm / j.params.l_opt_m})
+        ydot = c.rhs_at(float(tr.time_s[k]), np.concatenate([q, v, x]), p)
+        acc, xdot = ydot[j.nq : j.nq + j.nv], ydot[j.nq + j.nv :]
+        np.testing.assert_array_equal(acc, acc[mirror_q])
+        np.testing.assert_array_equal(xdot, xdot[mirror_x])
 
 
 def test_engines_agree_with_discrete_history_events(posture, pattern):
     runs = {}
-    for engine in ("cvodes", "sundials", "pinocchio"):
+    for engine in ("sundials", "pinocchio"):
         j = Jumper("hill_fd_fe", pattern)
         y0, d0 = j.initial_state(posture.q)
         runs[engine] = simulate(j, y0, d0, 0.45, engine=engine, stop_at_apex=False)
-    b = runs["pinocchio"]
+    a, b = runs["sundials"], runs["pinocchio"]
     assert b.n_discrete_events > 5 and b.fe_N.max() > 10.0
-    for a in (runs["cvodes"], runs["sundials"]):
-        assert abs(a.n_discrete_events - b.n_discrete_events) <= 2
-        assert np.max(np.linalg.norm(a.com_m - b.com_m, axis=1)) < 1e-3
-        # FE jumps at limb switches: a sample that falls between the two engines' event
-        # times (which differ by far less than an output interval) differs by the jump; all
-        # others agree
-        off = np.abs(a.fe_N - b.fe_N) > 0.5
-        assert off.sum() <= 2 * max(a.n_discrete_events, 1) and off.mean() < 1e-3
-        assert np.median(np.abs(a.fe_N - b.fe_N)[b.fe_N > 1.0]) < 0.05
+    assert abs(a.n_discrete_events - b.n_discrete_events) <= 2
+    assert np.max(np.linalg.norm(a.com_m - b.com_m, axis=1)) < 1e-3
+    # FE jumps at limb switches: a sample that falls between the two engines' event times
+    # (which differ by far less than an output interval) differs by the jump; all others agree
+    off = np.abs(a.fe_N - b.fe_N) > 0.5
+    assert off.sum() <= 2 * max(a.n_discrete_events, 1) and off.mean() < 1e-3
+    assert np.median(np.abs(a.fe_N - b.fe_N)[b.fe_N > 1.0]) < 0.05
 
 
 def test_graph_jacobian_equals_finite_differences(posture, pattern):
@@ -345,31 +352,32 @@ def test_held_switching_rows_change_nothing_but_the_crossings(posture, pattern):
         j = Jumper(plugin, pattern)
         y0, d0 = j.initial_state(posture.q)
         runs[type(plugin)] = simulate(
-            j, y0, d0, 1.0, engine="cvodes", standing_com_y_m=posture.com_y_m
+            j, y0, d0, 1.0, engine="sundials", standing_com_y_m=posture.com_y_m
         )
     held, live = runs[HillFDFE], runs[AllRowsLive]
     assert held.n_discrete_events > 20 and held.fe_N.max() > 100.0
     assert live.n_null_events > 10 * max(held.n_null_events, 1)
     n = min(held.time_s.size, live.time_s.size) - 1
-    assert np.max(np.abs(held.com_m[:n] - live.com_m[:n])) < 2e-5  # COM error vs tight: 1e-5
+    # each run's COM error against an rtol 1e-9 run: ~1e-5 m
+    assert np.max(np.abs(held.com_m[:n] - live.com_m[:n])) < 3e-5
     assert np.max(np.abs(held.fe_N[:n] - live.fe_N[:n])) < 1.0
     assert held.summary()["jump_height_m"] == pytest.approx(
-        live.summary()["jump_height_m"], abs=2e-5
+        live.summary()["jump_height_m"], abs=3e-5
     )
 
 
 def test_sundials_engine_is_within_a_millimetre_of_a_tight_reference(posture, pattern):
     """The default jump with hill_fd_fe: the sundials engine (warm across events) at its
-    default tolerance against CVODES at rtol 1e-9 (centre of mass, jump height, FE, events);
+    default tolerance against itself at rtol 1e-9 (centre of mass, jump height, FE, events);
     most events leave the right-hand side continuous and need no restart."""
     runs = {}
-    for engine, rtol in (("sundials", None), ("cvodes", 1e-9)):
+    for rtol in (None, 1e-9):
         j = Jumper("hill_fd_fe", pattern)
         y0, d0 = j.initial_state(posture.q)
-        runs[engine] = simulate(
-            j, y0, d0, 1.0, engine=engine, rtol=rtol, standing_com_y_m=posture.com_y_m
+        runs[rtol] = simulate(
+            j, y0, d0, 1.0, engine="sundials", rtol=rtol, standing_com_y_m=posture.com_y_m
         )
-    a, ref = runs["sundials"], runs["cvodes"]
+    a, ref = runs[None], runs[1e-9]
     assert a.engine == "sundials" and a.apex_time_s is not None
     assert a.apex_time_s == pytest.approx(ref.apex_time_s, abs=1e-3)
     n = min(a.time_s.size, ref.time_s.size) - 1
@@ -384,9 +392,8 @@ def test_sundials_engine_is_within_a_millimetre_of_a_tight_reference(posture, pa
 def test_engine_errors(posture, pattern):
     j = Jumper("hill", lambda t: np.zeros(50))
     y0, d0 = j.initial_state(posture.q)
-    for engine in ("cvodes", "sundials"):
-        with pytest.raises(ValueError, match="ExcitationPattern"):
-            simulate(j, y0, d0, 0.01, engine=engine)
+    with pytest.raises(ValueError, match="ExcitationPattern"):
+        simulate(j, y0, d0, 0.01, engine="sundials")
     with pytest.raises(ValueError, match="unknown engine"):
         simulate(j, y0, d0, 0.01, engine="euler")
     assert not j.compilable and Jumper("hill", pattern).compilable
@@ -415,7 +422,7 @@ def test_jit_compiled_engine_equals_the_virtual_machine(posture, pattern, tmp_pa
         y0, d0 = j.initial_state(posture.q)
         runs[jit] = simulate(j, y0, d0, 0.45, stop_at_apex=False, jit=bool(jit))
     assert runs[True].engine == "sundials"  # auto, for a plugin with discrete states
-    assert len(list(tmp_path.glob("*.casadi"))) == 5  # probe, switching, rhs, Jacobian, roots
+    assert len(list(tmp_path.glob("*.casadi"))) == 4  # probe, rhs, Jacobian, roots
     np.testing.assert_allclose(runs[True].com_m, runs[False].com_m, rtol=0, atol=1e-6)
     np.testing.assert_array_equal(runs["cached"].com_m, runs[True].com_m)
     assert runs[True].n_discrete_events == runs[False].n_discrete_events > 5

@@ -179,7 +179,7 @@ def test_an_update_that_reads_the_state_sees_the_crossed_side():
 def test_a_falling_optimiser_candidate_is_within_a_millimetre_of_a_tight_run():
     """A CMA-ES-like candidate around the embedded control jump (seed 4; it stumbles, with
     fibres at vmax and at their length bound) on sundials at its default tolerance against
-    cvodes at rtol 1e-7: within 1 mm of COM (at rtol 1e-4 it was 23 mm off)."""
+    sundials at rtol 1e-7: within 1 mm of COM (at rtol 1e-4 it was 23 mm off)."""
     control = DATA_DIR / "cmj_max_height"
     x0 = encode(
         json.loads((control / "best_posture.json").read_text()),
@@ -195,7 +195,7 @@ def test_a_falling_optimiser_candidate_is_within_a_millimetre_of_a_tight_run():
         "standing_com_y_m": posture.com_y_m,
         "collapse_below_m": posture.com_y_m - COLLAPSE_DROP_M,
     }
-    ref = simulate(j, y0, d0, 1.2, engine="cvodes", rtol=1e-7, **kw)
+    ref = simulate(j, y0, d0, 1.2, engine="sundials", rtol=1e-7, **kw)
     got = simulate(j, y0, d0, 1.2, engine="sundials", **kw)
     n = min(len(ref.time_s), len(got.time_s))
     dev = np.max(np.linalg.norm(got.com_m[:n] - ref.com_m[:n], axis=1))
