@@ -422,7 +422,7 @@ def test_jit_compiled_engine_equals_the_virtual_machine(posture, pattern, tmp_pa
         y0, d0 = j.initial_state(posture.q)
         runs[jit] = simulate(j, y0, d0, 0.45, stop_at_apex=False, jit=bool(jit))
     assert runs[True].engine == "sundials"  # auto, for a plugin with discrete states
-    assert len(list(tmp_path.glob("*.casadi"))) == 4  # probe, rhs, Jacobian, roots
+    assert len(list(tmp_path.glob("*.casadi"))) == 5  # probe, rhs, Jacobian, roots, outputs
     np.testing.assert_allclose(runs[True].com_m, runs[False].com_m, rtol=0, atol=1e-6)
     np.testing.assert_array_equal(runs["cached"].com_m, runs[True].com_m)
     assert runs[True].n_discrete_events == runs[False].n_discrete_events > 5
