@@ -25,7 +25,8 @@ sensitivity of the maximal jump to force depression (``max_height_table.csv``). 
 from the shooting optimiser's maximal jump shipped in ``data/cmj_max_height``.
 
 ``--quick`` starts from the optimised results shipped in ``data/`` (``cmj_control``,
-``cmj_modified``, ``cmj_max_height``) with short solves; the full study regenerates them.
+``cmj_modified``) with short solves; the full study regenerates them (``--save-start data``)
+from ``hill``'s maximal jump at cap 0.9 shipped in ``data/cmj_predictive``.
 Writes ``control/``, ``replay/``, ``modified/`` (run folders as ``histmuscle simulate``
 writes them; the collocations in ``*_collocation/``), ``cmj_table.csv``,
 ``fig5_kinematics_grf.{png,pdf}``, ``fig6_muscles.{png,pdf}``. ``--resume`` keeps the
