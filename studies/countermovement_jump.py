@@ -51,7 +51,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from histmuscle.io.force_plate import GrfTarget, embedded_human_target  # noqa: E402
-from histmuscle.io.run_dir import read_columns, read_summary  # noqa: E402
+from histmuscle.io.run_dir import read_columns, read_summary, write_summary  # noqa: E402
 from histmuscle.resources import DATA_DIR  # noqa: E402
 
 # McGowan et al. 2013, Results: modified vs control RMSE and peak FE / FD (N) per muscle.
@@ -227,7 +227,7 @@ def track(args: argparse.Namespace, target: GrfTarget) -> None:
             if ok or k == ladder[-1]:
                 break
         _replace(col / "run", out / "control")
-        control = json.loads((out / "control" / "summary.json").read_text())
+        control = read_summary(out / "control")
         control.update(
             {
                 "human_target_scale": k,
@@ -238,9 +238,9 @@ def track(args: argparse.Namespace, target: GrfTarget) -> None:
                 "collocation": str(col),
             }
         )
-        (out / "control" / "summary.json").write_text(json.dumps(control, indent=2) + "\n")
+        write_summary(out / "control", control)
     times["control"] = time.perf_counter() - t0
-    control = json.loads((out / "control" / "summary.json").read_text())
+    control = read_summary(out / "control")
     k = float(control["human_target_scale"])
     col = Path(control["collocation"])
 
