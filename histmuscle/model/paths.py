@@ -40,6 +40,8 @@ __all__ = [
     "fmm_spline",
     "load_muscle_table",
     "path_points",
+    "world_points",
+    "segment_directions",
     "mtu_lengths",
     "mtu_lengths_and_velocities",
     "moment_arms",
@@ -329,8 +331,25 @@ def load_muscle_table(
 class MusclePaths:
     """Set-up of the paths of ``table`` on ``body`` (done once, outside any RHS).
 
-    Attributes (read-only by convention): ``n_mtu``, ``n_points``, ``names``; private arrays
-    index points by joint, muscles by contiguous point ranges.
+    Attributes (read-only by convention): ``n_mtu``, ``n_points``, ``names``, and the set-up
+    arrays that other evaluators of the same paths (the reference engine's generalized forces,
+    the symbolic body's lengths) build on:
+
+    - ``local_points`` (n_points, 3): each point in its parent joint's frame (a moving point's
+      entry is overwritten by its splines at ``q``);
+    - ``point_joints``: the joints that carry points, ascending; ``point_slot`` (n_points,):
+      each point's index into ``point_joints``;
+    - ``segment_start``, ``segment_end``, ``segment_muscle`` (n_segments,): the two points of
+      each segment between consecutive points of one muscle, and that muscle;
+    - ``segment_to_point`` (n_points, n_segments): a point's force from the segment forces
+      (+1 at the start, -1 at the end); ``point_to_slot`` (len(point_joints), n_points): sums
+      point quantities per joint slot;
+    - moving points (those with a ``coordinate``), one row each: ``moving_index`` (the point),
+      ``moving_q`` / ``moving_v`` (the coordinate's index in q / v), ``moving_knots``
+      (padded with inf), ``moving_n_knots``, ``moving_coef`` (point, axis x/y, powers a..d,
+      interval), ``moving_z`` (the constant local z), ``moving_rotation`` /
+      ``moving_translation`` (the frame's placement in its joint) and ``moving_identity``
+      (True if every such placement is the identity).
     """
 
     def __init__(self, body: Body, table: MuscleTable) -> None:
@@ -354,30 +373,30 @@ class MusclePaths:
                 if p.coordinate is not None:
                     moving.append((k, p, frame.placement))
         self.n_points = len(local)
-        self._local = np.array(local)
+        self.local_points = np.array(local)
         mop = np.array(muscle_of_point)
         self._muscle_of_point = mop
         self._starts = np.flatnonzero(np.r_[True, mop[1:] != mop[:-1]])
         # Segments between consecutive points of the same muscle.
         same = mop[1:] == mop[:-1]
-        self._seg_a = np.flatnonzero(same)
-        self._seg_b = self._seg_a + 1
-        self._seg_muscle = mop[self._seg_a]
+        self.segment_start = np.flatnonzero(same)
+        self.segment_end = self.segment_start + 1
+        self.segment_muscle = mop[self.segment_start]
         # Unique joints carrying points, and the slot of each point in that list.
-        self._joints = [int(j) for j in np.unique(joint_of_point)]
-        slot = {j: i for i, j in enumerate(self._joints)}
-        self._pt_slot = np.array([slot[j] for j in joint_of_point], dtype=int)
+        self.point_joints = [int(j) for j in np.unique(joint_of_point)]
+        slot = {j: i for i, j in enumerate(self.point_joints)}
+        self.point_slot = np.array([slot[j] for j in joint_of_point], dtype=int)
         # Moving points: spline tables padded to a common number of knots.
-        self._mov_idx = np.array([k for k, _, _ in moving], dtype=int)
-        self._mov_rot = np.array([pl.rotation for _, _, pl in moving]).reshape(-1, 3, 3)
-        self._mov_trans = np.array([pl.translation for _, _, pl in moving]).reshape(-1, 3)
-        self._mov_q = np.empty(len(moving), dtype=int)
-        self._mov_v = np.empty(len(moving), dtype=int)
+        self.moving_index = np.array([k for k, _, _ in moving], dtype=int)
+        self.moving_rotation = np.array([pl.rotation for _, _, pl in moving]).reshape(-1, 3, 3)
+        self.moving_translation = np.array([pl.translation for _, _, pl in moving]).reshape(-1, 3)
+        self.moving_q = np.empty(len(moving), dtype=int)
+        self.moving_v = np.empty(len(moving), dtype=int)
         nk = max((len(p.knots_rad) for _, p, _ in moving), default=2)
         nm = len(moving)
-        self._kn = np.full((nm, nk), np.inf)
-        self._nk = np.empty(nm, dtype=int)
-        self._coef = np.zeros((nm, 2, 4, nk))  # point, axis, (a,b,c,d), interval
+        self.moving_knots = np.full((nm, nk), np.inf)
+        self.moving_n_knots = np.empty(nm, dtype=int)
+        self.moving_coef = np.zeros((nm, 2, 4, nk))  # point, axis, (a,b,c,d), interval
         for i, (_, p, _) in enumerate(moving):
             jid = model.getJointId(p.coordinate) if model.existJointName(p.coordinate) else None
             if jid is None or model.joints[jid].nq != 1:
@@ -385,98 +404,99 @@ class MusclePaths:
                     f"moving point on {p.segment!r}: coordinate {p.coordinate!r} is not a "
                     "1-DOF joint of the model"
                 )
-            self._mov_q[i] = model.joints[jid].idx_q
-            self._mov_v[i] = model.joints[jid].idx_v
+            self.moving_q[i] = model.joints[jid].idx_q
+            self.moving_v[i] = model.joints[jid].idx_v
             n = len(p.knots_rad)
-            self._kn[i, :n] = p.knots_rad
-            self._nk[i] = n
+            self.moving_knots[i, :n] = p.knots_rad
+            self.moving_n_knots[i] = n
             for ax, vals in enumerate((p.x_values_m, p.y_values_m)):
                 s = fmm_spline(p.knots_rad, vals)
-                self._coef[i, ax, :, :n] = np.array([s.a, s.b, s.c, s.d])
-        self._mov_identity = bool(
-            np.allclose(self._mov_rot, np.eye(3)) and np.allclose(self._mov_trans, 0.0)
+                self.moving_coef[i, ax, :, :n] = np.array([s.a, s.b, s.c, s.d])
+        self.moving_identity = bool(
+            np.allclose(self.moving_rotation, np.eye(3))
+            and np.allclose(self.moving_translation, 0.0)
         )
-        self._mov_z = np.array([p.position_m[2] for _, p, _ in moving], dtype=float)
+        self.moving_z = np.array([p.position_m[2] for _, p, _ in moving], dtype=float)
         self._nv = model.nv
         self._nq = model.nq
         self._setup_fused(model)
 
     def _setup_fused(self, model: pin.Model) -> None:
         """Arrays of the one-pass evaluation (:func:`path_kinematics`)."""
-        nj, n_pt = len(self._joints), self.n_points
+        nj, n_pt = len(self.point_joints), self.n_points
         # pts = A @ blocks, blocks = [R_k^T; t_k^T] stacked per joint slot (4 nj x 3).
         A = np.zeros((n_pt, 4 * nj))
         for k in range(n_pt):
-            c = 4 * self._pt_slot[k]
-            A[k, c : c + 3] = self._local[k]
+            c = 4 * self.point_slot[k]
+            A[k, c : c + 3] = self.local_points[k]
             A[k, c + 3] = 1.0
         self._A = A
-        self._mov_cols = (4 * self._pt_slot[self._mov_idx])[:, None] + np.arange(3)[None, :]
+        self._mov_cols = (4 * self.point_slot[self.moving_index])[:, None] + np.arange(3)[None, :]
         # Coefficients flattened to (point, interval, axis*4 + power) for one fancy index.
-        nm, nk = self._kn.shape
+        nm, nk = self.moving_knots.shape
         self._coef_rows = np.ascontiguousarray(
-            self._coef.transpose(0, 3, 2, 1).reshape(nm * nk, 4, 2)
+            self.moving_coef.transpose(0, 3, 2, 1).reshape(nm * nk, 4, 2)
         )  # (point*interval, pow, ax)
-        self._kn_flat = self._kn.ravel().copy()
+        self._kn_flat = self.moving_knots.ravel().copy()
         self._mov_base = np.arange(nm) * nk
-        self._kn_inner = np.ascontiguousarray(self._kn[:, 1:])
-        if self._mov_identity:  # the local z of a moving point is constant
-            A[self._mov_idx, 4 * self._pt_slot[self._mov_idx] + 2] = self._mov_z
+        self._kn_inner = np.ascontiguousarray(self.moving_knots[:, 1:])
+        if self.moving_identity:  # the local z of a moving point is constant
+            A[self.moving_index, 4 * self.point_slot[self.moving_index] + 2] = self.moving_z
         # Support of each joint slot: S[dof, slot] = 1 if dof moves the slot's joint.
         parents = list(model.parents)
         S = np.zeros((model.nv, nj))
-        for slot, j in enumerate(self._joints):
+        for slot, j in enumerate(self.point_joints):
             a = j
             while a > 0:
                 jm = model.joints[a]
                 S[jm.idx_v : jm.idx_v + jm.nv, slot] = 1.0
                 a = parents[a]
         self._support = S
-        n_seg = self._seg_a.size
+        n_seg = self.segment_start.size
         # Point forces from segment forces (+u at a, -u at b), then per joint slot.
         seg_to_pt = np.zeros((n_pt, n_seg))
-        seg_to_pt[self._seg_a, np.arange(n_seg)] = 1.0
-        seg_to_pt[self._seg_b, np.arange(n_seg)] = -1.0
-        self._seg_to_pt = seg_to_pt
+        seg_to_pt[self.segment_start, np.arange(n_seg)] = 1.0
+        seg_to_pt[self.segment_end, np.arange(n_seg)] = -1.0
+        self.segment_to_point = seg_to_pt
         pt_to_slot = np.zeros((nj, n_pt))
-        pt_to_slot[self._pt_slot, np.arange(n_pt)] = 1.0
-        self._pt_to_slot = pt_to_slot
+        pt_to_slot[self.point_slot, np.arange(n_pt)] = 1.0
+        self.point_to_slot = pt_to_slot
         seg_to_mtu = np.zeros((self.n_mtu, n_seg))
-        seg_to_mtu[self._seg_muscle, np.arange(n_seg)] = 1.0
+        seg_to_mtu[self.segment_muscle, np.arange(n_seg)] = 1.0
         self._seg_to_mtu = seg_to_mtu
-        self._mov_slot = self._pt_slot[self._mov_idx]
+        self._mov_slot = self.point_slot[self.moving_index]
 
     # -- moving points -------------------------------------------------------------------
     def _moving_local(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Local positions (nm,3) in the joint frames and their d/dtheta (nm,3)."""
-        th = q[self._mov_q]
-        i = np.sum(th[:, None] >= self._kn[:, 1:], axis=1)
-        i = np.minimum(i, self._nk - 2)
+        th = q[self.moving_q]
+        i = np.sum(th[:, None] >= self.moving_knots[:, 1:], axis=1)
+        i = np.minimum(i, self.moving_n_knots - 2)
         rows = np.arange(th.size)
-        h = th - self._kn[rows, i]
-        c = self._coef[rows, :, :, i]  # (nm, 2, 4)
+        h = th - self.moving_knots[rows, i]
+        c = self.moving_coef[rows, :, :, i]  # (nm, 2, 4)
         val = c[:, :, 0] + h[:, None] * (
             c[:, :, 1] + h[:, None] * (c[:, :, 2] + h[:, None] * c[:, :, 3])
         )
         der = c[:, :, 1] + h[:, None] * (2.0 * c[:, :, 2] + 3.0 * h[:, None] * c[:, :, 3])
-        p = np.column_stack([val, self._mov_z])
+        p = np.column_stack([val, self.moving_z])
         dp = np.column_stack([der, np.zeros(th.size)])
-        if not self._mov_identity:
-            p = np.einsum("kij,kj->ki", self._mov_rot, p) + self._mov_trans
-            dp = np.einsum("kij,kj->ki", self._mov_rot, dp)
+        if not self.moving_identity:
+            p = np.einsum("kij,kj->ki", self.moving_rotation, p) + self.moving_translation
+            dp = np.einsum("kij,kj->ki", self.moving_rotation, dp)
         return p, dp
 
     def _local_points(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        if self._mov_idx.size == 0:
-            return self._local, None
-        local = self._local.copy()
+        if self.moving_index.size == 0:
+            return self.local_points, None
+        local = self.local_points.copy()
         p, dp = self._moving_local(q)
-        local[self._mov_idx] = p
+        local[self.moving_index] = p
         return local, dp
 
     def _placements(self, data: pin.Data) -> tuple[np.ndarray, np.ndarray]:
         oMi = data.oMi
-        H = np.array([oMi[j].homogeneous for j in self._joints])
+        H = np.array([oMi[j].homogeneous for j in self.point_joints])
         return H[:, :3, :3], H[:, :3, 3]
 
 
@@ -493,21 +513,27 @@ def _check_q(paths: MusclePaths, q: np.ndarray) -> np.ndarray:
     return check_vector(q, paths._nq, "q")
 
 
-def _world_points(paths: MusclePaths, data: pin.Data, q: np.ndarray):
-    """After forward kinematics: world points (np,3), offsets r = R p (np,3), rot, dp."""
+def world_points(
+    paths: MusclePaths, data: pin.Data, q: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    """After forward kinematics in ``data`` at ``q``: world points (n_points, 3), their offsets
+    ``r = R p`` from their joints (n_points, 3), the joints' rotations (len(point_joints),
+    3, 3) and the moving points' local d/dtheta (None without moving points)."""
     rot, trans = paths._placements(data)
     local, dp = paths._local_points(q)
-    r = np.einsum("kij,kj->ki", rot[paths._pt_slot], local)
-    return trans[paths._pt_slot] + r, r, rot, dp
+    r = np.einsum("kij,kj->ki", rot[paths.point_slot], local)
+    return trans[paths.point_slot] + r, r, rot, dp
 
 
-def _segments(paths: MusclePaths, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    d = pts[paths._seg_b] - pts[paths._seg_a]
+def segment_directions(paths: MusclePaths, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lengths (n_segments,) and unit vectors start to end (n_segments, 3) of the segments of
+    the world points ``pts``; raises if two consecutive points of a muscle coincide."""
+    d = pts[paths.segment_end] - pts[paths.segment_start]
     ln = np.sqrt(np.einsum("ki,ki->k", d, d))
     if np.any(ln < 1e-12):
         k = int(np.argmin(ln))
         raise ValueError(
-            f"two consecutive path points of {paths.names[paths._seg_muscle[k]]!r}"
+            f"two consecutive path points of {paths.names[paths.segment_muscle[k]]!r}"
             " coincide; the length is not differentiable there"
         )
     return ln, d / ln[:, None]
@@ -517,16 +543,16 @@ def path_points(paths: MusclePaths, data: pin.Data, q: np.ndarray) -> np.ndarray
     """World positions (n_points, 3) of all path points, metres, muscle by muscle."""
     q = _check_q(paths, q)
     pin.forwardKinematics(paths.body.model, data, q)
-    return _world_points(paths, data, q)[0]
+    return world_points(paths, data, q)[0]
 
 
 def mtu_lengths(paths: MusclePaths, data: pin.Data, q: np.ndarray) -> np.ndarray:
     """MTU lengths (n_mtu,), metres, at configuration ``q`` (nq,)."""
     q = _check_q(paths, q)
     pin.forwardKinematics(paths.body.model, data, q)
-    pts = _world_points(paths, data, q)[0]
-    ln, _ = _segments(paths, pts)
-    return np.bincount(paths._seg_muscle, weights=ln, minlength=paths.n_mtu)
+    pts = world_points(paths, data, q)[0]
+    ln, _ = segment_directions(paths, pts)
+    return np.bincount(paths.segment_muscle, weights=ln, minlength=paths.n_mtu)
 
 
 def mtu_lengths_and_velocities(
@@ -540,21 +566,21 @@ def mtu_lengths_and_velocities(
     v = check_vector(v, paths._nv, "v")
     model = paths.body.model
     pin.forwardKinematics(model, data, q, v)
-    pts, r, rot, dp = _world_points(paths, data, q)
+    pts, r, rot, dp = world_points(paths, data, q)
     vel = data.v
-    V = np.array([vel[j].vector for j in paths._joints])  # (nj, 6) local [linear, angular]
+    V = np.array([vel[j].vector for j in paths.point_joints])  # (nj, 6) local [linear, angular]
     # Local (joint-frame) spatial velocity -> world: v_o = R v_lin, w = R w_loc.
     v_o = np.einsum("kij,kj->ki", rot, V[:, :3])
     w = np.einsum("kij,kj->ki", rot, V[:, 3:])
-    s = paths._pt_slot
+    s = paths.point_slot
     vp = v_o[s] + _cross(w[s], r)
     if dp is not None:
-        mi = paths._mov_idx
-        vp[mi] += np.einsum("kij,kj->ki", rot[s[mi]], dp) * v[paths._mov_v][:, None]
-    ln, u = _segments(paths, pts)
-    rate = np.einsum("ki,ki->k", u, vp[paths._seg_b] - vp[paths._seg_a])
-    L = np.bincount(paths._seg_muscle, weights=ln, minlength=paths.n_mtu)
-    Ld = np.bincount(paths._seg_muscle, weights=rate, minlength=paths.n_mtu)
+        mi = paths.moving_index
+        vp[mi] += np.einsum("kij,kj->ki", rot[s[mi]], dp) * v[paths.moving_v][:, None]
+    ln, u = segment_directions(paths, pts)
+    rate = np.einsum("ki,ki->k", u, vp[paths.segment_end] - vp[paths.segment_start])
+    L = np.bincount(paths.segment_muscle, weights=ln, minlength=paths.n_mtu)
+    Ld = np.bincount(paths.segment_muscle, weights=rate, minlength=paths.n_mtu)
     return L, Ld
 
 
@@ -567,13 +593,13 @@ def moment_arms(paths: MusclePaths, data: pin.Data, q: np.ndarray) -> np.ndarray
     q = _check_q(paths, q)
     model = paths.body.model
     pin.computeJointJacobians(model, data, q)
-    pts, r, rot, dp = _world_points(paths, data, q)
+    pts, r, rot, dp = world_points(paths, data, q)
     frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-    J = np.zeros((len(paths._joints), 6, model.nv))
-    for k, j in enumerate(paths._joints):
+    J = np.zeros((len(paths.point_joints), 6, model.nv))
+    for k, j in enumerate(paths.point_joints):
         if j > 0:  # joint 0 (universe) does not move
             J[k] = np.reshape(pin.getJointJacobian(model, data, j, frame), (6, model.nv))
-    s = paths._pt_slot
+    s = paths.point_slot
     Jv = J[s, :3, :]
     Jw = J[s, 3:, :]
     # v_p = v_o + w x r  ->  J_p = J_v - [r]x J_w = J_v + J_w x r (column-wise).
@@ -582,12 +608,12 @@ def moment_arms(paths: MusclePaths, data: pin.Data, q: np.ndarray) -> np.ndarray
     Jp[:, 1] += Jw[:, 2] * r[:, 0, None] - Jw[:, 0] * r[:, 2, None]
     Jp[:, 2] += Jw[:, 0] * r[:, 1, None] - Jw[:, 1] * r[:, 0, None]
     if dp is not None:
-        mi = paths._mov_idx
-        Jp[mi, :, paths._mov_v] += np.einsum("kij,kj->ki", rot[s[mi]], dp)
-    _, u = _segments(paths, pts)
+        mi = paths.moving_index
+        Jp[mi, :, paths.moving_v] += np.einsum("kij,kj->ki", rot[s[mi]], dp)
+    _, u = segment_directions(paths, pts)
     g = np.zeros((paths.n_points, 3))
-    np.add.at(g, paths._seg_b, u)
-    np.subtract.at(g, paths._seg_a, u)
+    np.add.at(g, paths.segment_end, u)
+    np.subtract.at(g, paths.segment_start, u)
     contrib = np.einsum("ki,kiv->kv", g, Jp)
     dLdq = np.add.reduceat(contrib, paths._starts, axis=0)
     return -dLdq
@@ -620,7 +646,7 @@ _DPOWERS = np.array([1.0, 2.0, 3.0])
 
 def _moving_fused(paths: MusclePaths, th: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Moving-point local x, y (nm, 2) and their d/dtheta (nm, 2) (same splines)."""
-    i = np.minimum((th[:, None] >= paths._kn_inner).sum(axis=1), paths._nk - 2)
+    i = np.minimum((th[:, None] >= paths._kn_inner).sum(axis=1), paths.moving_n_knots - 2)
     fi = paths._mov_base + i
     h = th - paths._kn_flat[fi]
     c = paths._coef_rows[fi]  # (nm, 4, 2): power, axis
@@ -640,7 +666,7 @@ def path_kinematics(
     pass. Equal to :func:`mtu_lengths_and_velocities` (tested to 1e-12).
     """
     oMi = data.oMi
-    H = np.array([oMi[j].homogeneous for j in paths._joints])  # (nj, 4, 4)
+    H = np.array([oMi[j].homogeneous for j in paths.point_joints])  # (nj, 4, 4)
     nj = H.shape[0]
     R, t = H[:, :3, :3], H[:, :3, 3]
     # Per joint: point = R l + t, velocity = v_o + w x (R l + t) = [w]x R l + (v_o + w x t)
@@ -657,32 +683,32 @@ def path_kinematics(
     blocks[:, 3, 3:] = Vw[:, :3] + (wx @ t[:, :, None])[:, :, 0]
     A = paths._A
     dpw = None
-    if paths._mov_idx.size:
+    if paths.moving_index.size:
         A = A.copy()
-        val, der = _moving_fused(paths, q[paths._mov_q])
-        if paths._mov_identity:
-            A[paths._mov_idx[:, None], paths._mov_cols[:, :2]] = val
+        val, der = _moving_fused(paths, q[paths.moving_q])
+        if paths.moving_identity:
+            A[paths.moving_index[:, None], paths._mov_cols[:, :2]] = val
             dpw = np.einsum("kij,kj->ki", R[paths._mov_slot, :, :2], der)
         else:
             nm = val.shape[0]
             p = np.empty((nm, 3))
             p[:, :2] = val
-            p[:, 2] = paths._mov_z
+            p[:, 2] = paths.moving_z
             dp = np.zeros((nm, 3))
             dp[:, :2] = der
-            p = np.einsum("kij,kj->ki", paths._mov_rot, p) + paths._mov_trans
-            dp = np.einsum("kij,kj->ki", paths._mov_rot, dp)
-            A[paths._mov_idx[:, None], paths._mov_cols] = p
+            p = np.einsum("kij,kj->ki", paths.moving_rotation, p) + paths.moving_translation
+            dp = np.einsum("kij,kj->ki", paths.moving_rotation, dp)
+            A[paths.moving_index[:, None], paths._mov_cols] = p
             dpw = np.einsum("kij,kj->ki", R[paths._mov_slot], dp)  # world d(point)/d(theta)
     pv = A @ blocks.reshape(4 * nj, 6)
     pts, vp = pv[:, :3], pv[:, 3:]
     if dpw is not None:
-        vp[paths._mov_idx] += dpw * v[paths._mov_v][:, None]
-    dd = pv[paths._seg_b] - pv[paths._seg_a]  # (n_seg, 6): positions and velocities
+        vp[paths.moving_index] += dpw * v[paths.moving_v][:, None]
+    dd = pv[paths.segment_end] - pv[paths.segment_start]  # (n_seg, 6): positions and velocities
     d = dd[:, :3]
     ln = np.sqrt(np.einsum("ki,ki->k", d, d))
     if ln.min() < 1e-12:
-        _segments(paths, pts)  # raises with the muscle's name
+        segment_directions(paths, pts)  # raises with the muscle's name
     u = d / ln[:, None]
     rate = np.einsum("ki,ki->k", u, dd[:, 3:])
     S = paths._seg_to_mtu
@@ -698,15 +724,15 @@ def path_generalized_forces(
     joints each dof moves, and projected on the world joint Jacobians ``data.J`` (same
     ``data`` and ``q`` as ``kin``). Equal to ``moment_arms(...).T @ F`` (tested).
     """
-    fseg = kin.u * np.asarray(force_N)[paths._seg_muscle][:, None]  # pulls a towards b
-    f = paths._seg_to_pt @ fseg
+    fseg = kin.u * np.asarray(force_N)[paths.segment_muscle][:, None]  # pulls a towards b
+    f = paths.segment_to_point @ fseg
     pts = kin.points
     wr = np.empty((paths.n_points, 6))
     wr[:, :3] = f
     wr[:, 3:] = _cross(pts, f)
-    W = paths._pt_to_slot @ wr  # (nj, 6)
+    W = paths.point_to_slot @ wr  # (nj, 6)
     tau = (data.J * (W.T @ paths._support.T)).sum(axis=0)
     if kin.dp_world is not None:
-        mi = paths._mov_idx
-        np.add.at(tau, paths._mov_v, (kin.dp_world * f[mi]).sum(axis=1))
+        mi = paths.moving_index
+        np.add.at(tau, paths.moving_v, (kin.dp_world * f[mi]).sum(axis=1))
     return tau

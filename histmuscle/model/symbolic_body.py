@@ -505,28 +505,31 @@ class SymbolicBody:
         operations, bit for bit, and a symmetric jump stays symmetric to ~1e-9 (with the root
         dropped, rounding differences between the legs grew to 1e-3 rad/s by take-off)."""
         q = self.q_symbol
-        local: list[list[Any]] = [list(map(float, p)) for p in paths._local]
+        local: list[list[Any]] = [list(map(float, p)) for p in paths.local_points]
         powers: dict[tuple[int, bytes], tuple[ca.SX, list[ca.SX]]] = {}
-        for i, k in enumerate(paths._mov_idx):
-            nk = int(paths._nk[i])
-            knots = paths._kn[i, :nk]
-            key = (int(paths._mov_q[i]), knots.tobytes())
+        for i, k in enumerate(paths.moving_index):
+            nk = int(paths.moving_n_knots[i])
+            knots = paths.moving_knots[i, :nk]
+            key = (int(paths.moving_q[i]), knots.tobytes())
             if key not in powers:
                 powers[key] = _truncated_powers(q[key[0]], knots)
             xy = [
-                _spline_expr(powers[key], knots, paths._coef[i, ax, :, : nk - 1]) for ax in range(2)
+                _spline_expr(powers[key], knots, paths.moving_coef[i, ax, :, : nk - 1])
+                for ax in range(2)
             ]
-            p = [xy[0], xy[1], float(paths._mov_z[i])]
-            if not paths._mov_identity:
-                rot, tr = paths._mov_rot[i], paths._mov_trans[i]
+            p = [xy[0], xy[1], float(paths.moving_z[i])]
+            if not paths.moving_identity:
+                rot, tr = paths.moving_rotation[i], paths.moving_translation[i]
                 p = [tr[r] + sum(rot[r, c] * p[c] for c in range(3)) for r in range(3)]
             local[int(k)] = p
         world = [
-            self.joint_point(paths._joints[paths._pt_slot[k]], local[k])
+            self.joint_point(paths.point_joints[paths.point_slot[k]], local[k])
             for k in range(paths.n_points)
         ]
         lengths = [ca.SX(0.0) for _ in range(paths.n_mtu)]
-        for a, b, m in zip(paths._seg_a, paths._seg_b, paths._seg_muscle, strict=True):
+        for a, b, m in zip(
+            paths.segment_start, paths.segment_end, paths.segment_muscle, strict=True
+        ):
             d = world[int(b)] - world[int(a)]
             lengths[int(m)] = lengths[int(m)] + ca.norm_2(d)
         L = ca.vertcat(*lengths)
@@ -538,7 +541,9 @@ class SymbolicBody:
         if (
             drop_root
             and len(roots) == 1
-            and all(int(paths._joints[paths._pt_slot[k]]) != 0 for k in range(paths.n_points))
+            and all(
+                int(paths.point_joints[paths.point_slot[k]]) != 0 for k in range(paths.n_points)
+            )
         ):
             jm = model.joints[roots[0]]
             L = ca.substitute(L, q[jm.idx_q : jm.idx_q + jm.nq], ca.SX.zeros(jm.nq))

@@ -198,8 +198,8 @@ def integrate_hybrid(
                         t_hi = _coalesce(values, g_lo, t_hi, min(t_hi + coalesce_s, solver.t))
                     y_hi = dense(t_hi)
                     y2, d2 = system.update(t_hi, y_hi, d)
-                    if skip_null_events and _unchanged(y_hi, y2, d, d, null_tol):  # y kept
-                        if _unchanged(y_hi, y2, d, d2, null_tol):
+                    if skip_null_events and update_unchanged(y_hi, y2, d, d, null_tol):  # y kept
+                        if update_unchanged(y_hi, y2, d, d2, null_tol):
                             n_null += 1
                         elif system.same_dynamics is not None and system.same_dynamics(d, d2):
                             # a real update the right-hand side cannot see: apply, keep stepping
@@ -265,7 +265,7 @@ def integrate_hybrid(
                 record_now()
         if t_terminal is not None:
             break
-    t_out, out_y, out_d = _outputs(t_eval, out_y, out_d, k_out, t_terminal, y, d)
+    t_out, out_y, out_d = terminal_outputs(t_eval, out_y, out_d, k_out, t_terminal, y, d)
     return HybridSolution(
         t_out,
         out_y,
@@ -281,7 +281,7 @@ def integrate_hybrid(
     )
 
 
-def _outputs(
+def terminal_outputs(
     t_eval: np.ndarray,
     out_y: np.ndarray,
     out_d: list[Discrete],
@@ -314,7 +314,7 @@ def _jac_wrapper(
     return wrapped
 
 
-def _unchanged(
+def update_unchanged(
     y: np.ndarray, y2: np.ndarray, d: Discrete, d2: Discrete, y_tol: float | np.ndarray = 0.0
 ) -> bool:
     """True if a discrete update left the discrete state as it was and moved no continuous

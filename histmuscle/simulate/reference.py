@@ -48,6 +48,8 @@ from histmuscle.model.paths import (
     mtu_lengths_and_velocities,
     path_generalized_forces,
     path_kinematics,
+    segment_directions,
+    world_points,
 )
 from histmuscle.model.posture import JointPassive
 from histmuscle.muscles import registry
@@ -201,14 +203,7 @@ class Jumper:
             iv, n = m.joints[j].idx_v, m.joints[j].nv
             self._joint_of_dof[iv : iv + n] = j
         # rows of T for each dof, restricted to the joints that carry path points
-        self._T_dof = T[self._joint_of_dof][:, self.paths._joints]  # (nv, n_path_joints)
-        P = self.paths
-        n_seg = P._seg_a.size
-        self._seg_to_pt = np.zeros((P.n_points, n_seg))  # point force = sum of +-u F
-        self._seg_to_pt[P._seg_a, np.arange(n_seg)] = 1.0
-        self._seg_to_pt[P._seg_b, np.arange(n_seg)] = -1.0
-        self._pt_to_joint = np.zeros((len(P._joints), P.n_points))
-        self._pt_to_joint[P._pt_slot, np.arange(P.n_points)] = 1.0
+        self._T_dof = T[self._joint_of_dof][:, self.paths.point_joints]  # (nv, n_path_joints)
 
     def muscle_generalized_forces(
         self, q: np.ndarray, force_N: np.ndarray, kin: PathKinematics | None = None
@@ -223,26 +218,26 @@ class Jumper:
         """
         if kin is not None:
             return path_generalized_forces(self.paths, self.data, kin, force_N)
-        # Uses the path set-up arrays of MusclePaths (same package) to avoid building R.
-        from histmuscle.model import paths as _p
-
+        # Uses the path set-up arrays of MusclePaths to avoid building R.
         P = self.paths
-        pts, _r, rot, dp = _p._world_points(P, self.data, q)
-        _, u = _p._segments(P, pts)
-        fseg = u * force_N[P._seg_muscle][:, None]  # tension pulls a towards b
-        f = self._seg_to_pt @ fseg
+        pts, _r, rot, dp = world_points(P, self.data, q)
+        _, u = segment_directions(P, pts)
+        fseg = u * force_N[P.segment_muscle][:, None]  # tension pulls a towards b
+        f = P.segment_to_point @ fseg  # point force = sum of +-u F
         wr = np.empty((P.n_points, 6))
         wr[:, :3] = f
         wr[:, 3] = pts[:, 1] * f[:, 2] - pts[:, 2] * f[:, 1]
         wr[:, 4] = pts[:, 2] * f[:, 0] - pts[:, 0] * f[:, 2]
         wr[:, 5] = pts[:, 0] * f[:, 1] - pts[:, 1] * f[:, 0]
-        W = self._pt_to_joint @ wr
+        W = P.point_to_slot @ wr
         W_dof = self._T_dof @ W  # (nv, 6) subtree wrench seen by each dof
         tau = np.einsum("kv,vk->v", self.data.J, W_dof)
         if dp is not None:
-            mi = P._mov_idx
-            tau_mov = np.einsum("ki,ki->k", np.einsum("kij,kj->ki", rot[P._pt_slot[mi]], dp), f[mi])
-            np.add.at(tau, P._mov_v, tau_mov)
+            mi = P.moving_index
+            tau_mov = np.einsum(
+                "ki,ki->k", np.einsum("kij,kj->ki", rot[P.point_slot[mi]], dp), f[mi]
+            )
+            np.add.at(tau, P.moving_v, tau_mov)
         return tau
 
     def _excitation_at(self, t: float) -> np.ndarray:

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from scipy import sparse
 
-from histmuscle.simulate.hybrid import Discrete, HybridSolution, _outputs, _unchanged
+from histmuscle.simulate.hybrid import Discrete, HybridSolution, terminal_outputs, update_unchanged
 
 __all__ = ["integrate_warm"]
 
@@ -244,7 +244,7 @@ def integrate_warm(
                     watch(t, more)
             if t_terminal is None:
                 y2, d2 = update(t, y, d)
-                if _unchanged(y, y2, d, d2, null_tol):
+                if update_unchanged(y, y2, d, d2, null_tol):
                     n_null += 1
                 else:
                     n_events += 1
@@ -271,7 +271,7 @@ def integrate_warm(
         if t == t_next:
             out_y[k], out_d[k] = y, d
             k += 1
-    t_out, out_y, out_d = _outputs(t_eval, out_y, out_d, k, t_terminal, y, d)
+    t_out, out_y, out_d = terminal_outputs(t_eval, out_y, out_d, k, t_terminal, y, d)
     return HybridSolution(
         t_out,
         out_y,

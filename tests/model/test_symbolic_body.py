@@ -262,7 +262,7 @@ def test_mtu_lengths_and_velocities_match_the_path_module(body: Body, sb: Symbol
     L = sb.mtu_lengths(paths)
     f = ca.Function("L", [q, v], [L, ca.jtimes(L, q, v)])
     data = body.new_data()
-    knees = sorted({int(i) for i in paths._mov_q})
+    knees = sorted({int(i) for i in paths.moving_q})
     states = [(qq, vv) for qq, vv, _ in random_states(body, 7)]
     for th in np.r_[np.linspace(-2.2, 0.3, 41), np.linspace(-2e-4, 6e-4, 17)]:
         qq, vv = states[0][0].copy(), np.full(body.nv, 2.0)
