@@ -45,19 +45,29 @@ def _modules() -> dict[str, Path]:
     return {_module_name(p): p for p in sorted(PACKAGE.rglob("*.py"))}
 
 
+def _from_base(node: ast.ImportFrom, path: Path, name: str) -> str:
+    """The absolute module of ``from <module> import ...`` in module ``name`` at ``path``."""
+    base = node.module or ""
+    if node.level:
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
+        base = ".".join([*anchor, *([base] if base else [])])
+    return base
+
+
+def _private(attr: str) -> bool:
+    return attr.startswith("_") and not attr.startswith("__")
+
+
 def _imports(path: Path, name: str, modules: dict[str, Path]) -> set[str]:
     """The histmuscle modules ``path`` imports (``from pkg import sub`` counts as ``pkg.sub``
     when ``sub`` is a module)."""
-    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     found: set[str] = set()
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.Import):
             targets = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:
-                anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
-                base = ".".join([*anchor, *([base] if base else [])])
+            base = _from_base(node, path, name)
             targets = [
                 f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base for a in node.names
             ]
@@ -155,3 +165,38 @@ def test_imports_point_down_the_layers(unit: str) -> None:
         if _unit(t) not in ("", unit) and _layer(_unit(t)) >= max(mine, 1)
     )
     assert wrong == []
+
+
+def _private_uses(path: Path, name: str, modules: dict[str, Path]) -> list[str]:
+    """Private names of other histmuscle modules that ``path`` uses: ``from mod import _x``,
+    and ``alias._x`` where ``alias`` is bound to a histmuscle module by an import."""
+    tree = ast.parse(path.read_text(), str(path))
+    aliases: set[str] = set()
+    found: list[str] = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            aliases.update(a.asname for a in node.names if a.asname and a.name in modules)
+        elif isinstance(node, ast.ImportFrom):
+            base = _from_base(node, path, name)
+            for a in node.names:
+                if f"{base}.{a.name}" in modules:
+                    aliases.add(a.asname or a.name)
+                elif base in modules and base != name and _private(a.name):
+                    found.append(f"{name}:{node.lineno}: from {base} import {a.name}")
+    for node in ast.walk(tree):
+        if (
+            isinstance(node, ast.Attribute)
+            and isinstance(node.value, ast.Name)
+            and node.value.id in aliases
+            and _private(node.attr)
+        ):
+            found.append(f"{name}:{node.lineno}: {node.value.id}.{node.attr}")
+    return found
+
+
+def test_no_module_uses_the_private_names_of_another() -> None:
+    """A module reaches another module's names through its public API: no ``from mod import
+    _name`` and no ``mod._name`` across ``histmuscle`` modules."""
+    modules = _modules()
+    found = [u for name, path in modules.items() for u in _private_uses(path, name, modules)]
+    assert found == []
