@@ -42,7 +42,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from itertools import combinations_with_replacement
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.linalg
@@ -51,6 +51,9 @@ from scipy.stats import qmc
 from histmuscle.maths import NUMPY, MathNamespace
 from histmuscle.model.body import Body
 from histmuscle.model.paths import MusclePaths, MuscleTable, moment_arms, mtu_lengths
+
+if TYPE_CHECKING:
+    import casadi as ca
 
 __all__ = [
     "DEFAULT_RANGES_RAD",
@@ -285,7 +288,7 @@ class PathSurrogates:
                 R[..., k, j] = r
         return L, R
 
-    def casadi_function(self) -> Any:
+    def casadi_function(self) -> ca.Function:
         """``casadi.Function`` ``q -> (L (n_mtu,), R (n_mtu, nq))`` (SX; built once)."""
         if self._casadi is None:
             import casadi as ca
@@ -302,7 +305,7 @@ class PathSurrogates:
             self._casadi = ca.Function("path_surrogates", [q], [L, R], ["q"], ["L", "R"])
         return self._casadi
 
-    def casadi_length_rate_function(self) -> Any:
+    def casadi_length_rate_function(self) -> ca.Function:
         """``(q, v) -> (L, dL/dt = -R v)`` (m, m/s) as a ``casadi.Function``."""
         import casadi as ca
 

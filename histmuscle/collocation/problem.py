@@ -56,7 +56,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
@@ -68,13 +68,16 @@ from histmuscle.model.body import Body, load_body
 from histmuscle.model.contact import ContactModel, ContactParams, ContactPointTable
 from histmuscle.model.excitations import GROUPS
 from histmuscle.model.paths import MusclePaths, MuscleTable, load_muscle_table
-from histmuscle.model.posture import JointPassive
+from histmuscle.model.posture import JointPassive, StandingPosture
 from histmuscle.model.symbolic_body import SymbolicBody
 from histmuscle.muscles import registry
 from histmuscle.muscles.base import MuscleModel, mtu_dynamics
 from histmuscle.muscles.params import MuscleParams
 from histmuscle.muscles.state import MuscleStateLayout
 from histmuscle.resources import data_file
+
+if TYPE_CHECKING:
+    from histmuscle.simulate.results import Trajectory
 
 __all__ = [
     "CollocationModel",
@@ -250,7 +253,7 @@ class CollocationModel:
             [self.expand_mtu(x[i * n : (i + 1) * n]) for i in range(len(self.layout.names))]
         )
 
-    def reduce_posture(self, posture: Any) -> Any:
+    def reduce_posture(self, posture: StandingPosture) -> StandingPosture:
         """A standing posture of the full body in this model's layout (one already in it is
         returned as is)."""
         if np.asarray(posture.q).shape[0] == self.nq:
@@ -830,7 +833,7 @@ def _flat_bounds(cm, N, b, T_bounds):
     return lbw, ubw
 
 
-def standing_guess(cm: CollocationModel, posture: Any, N: int) -> dict[str, np.ndarray]:
+def standing_guess(cm: CollocationModel, posture: StandingPosture, N: int) -> dict[str, np.ndarray]:
     """Constant guess at the standing posture (q, 0, 0, activations/fibres, groups)."""
     posture = cm.reduce_posture(posture)
     x0 = {
@@ -854,7 +857,7 @@ def build_standing(
     cm: CollocationModel,
     n_nodes: int = 25,
     duration_s: float = 0.3,
-    posture: Any = None,
+    posture: StandingPosture | None = None,
     accel_weight: float = 1e-3,
     velocity_weight: float = 1.0,
     scheme: Any = SKELETON_SCHEME,
@@ -933,7 +936,7 @@ def build_jump(
     cm: CollocationModel,
     n_nodes: int = 50,
     guess: dict | None = None,
-    posture: Any = None,
+    posture: StandingPosture | None = None,
     countermovement_m: float = 0.1,
     countermovement_node: int | None = None,
     T_bounds: tuple = (0.3, 1.2),
@@ -1193,7 +1196,7 @@ class _IterateSink(ca.Callback):
     def get_name_in(self, i: int) -> str:
         return ca.nlpsol_out(i)
 
-    def get_sparsity_in(self, i: int) -> Any:
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
         return ca.Sparsity.dense(self.n[ca.nlpsol_out(i)], 1)
 
     def eval(self, arg: list) -> list:
@@ -1492,7 +1495,7 @@ def solve_continuation(
 
 
 def _trajectory_sampler(
-    traj: Any, n_points: int, t_end: float | None, tau: np.ndarray | None
+    traj: Trajectory, n_points: int, t_end: float | None, tau: np.ndarray | None
 ) -> tuple[np.ndarray, Any]:
     """(times, interp): ``n_points`` times on [0, t_end] (default: take-off; normalised
     ``tau``, default uniform) and a function sampling a (n_t, k) trajectory array there."""
@@ -1508,7 +1511,7 @@ def _trajectory_sampler(
 
 def excitations_from_trajectory(
     cm: CollocationModel,
-    traj: Any,
+    traj: Trajectory,
     n_points: int,
     t_end: float | None = None,
     tau: np.ndarray | None = None,
@@ -1521,7 +1524,7 @@ def excitations_from_trajectory(
 
 def guess_from_trajectory(
     cm: CollocationModel,
-    traj: Any,
+    traj: Trajectory,
     n_points: int,
     t_end: float | None = None,
     tau: np.ndarray | None = None,
@@ -1601,7 +1604,7 @@ def consistent_guess(
     cm: CollocationModel,
     u_groups: np.ndarray,
     T: float,
-    posture: Any,
+    posture: StandingPosture,
     scheme: Any = SKELETON_SCHEME,
     muscle_scheme: str | None = None,
 ) -> dict[str, np.ndarray]:

@@ -42,11 +42,12 @@ import time
 import warnings
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from histmuscle.collocation.hessian import checked_hessian_shift
+from histmuscle.collocation.mesh import Mesh
 from histmuscle.collocation.problem import (
     GRF_RATE_WEIGHT,
     SKELETON_SCHEME,
@@ -64,8 +65,12 @@ from histmuscle.collocation.problem import (
 from histmuscle.collocation.symmetric import SymmetricCollocationModel
 from histmuscle.io import run_dir
 from histmuscle.io.force_plate import GrfTarget, flight_height_m
+from histmuscle.model.posture import StandingPosture
 from histmuscle.muscles import registry
 from histmuscle.muscles.base import MuscleModel
+
+if TYPE_CHECKING:
+    from histmuscle.simulate.results import Trajectory
 
 __all__ = ["collocate_to_dir", "reference_from_dir", "replay"]
 
@@ -231,9 +236,9 @@ def _simulate_held(
     plugin: str | MuscleModel,
     time_s: np.ndarray,
     u_groups: np.ndarray,
-    posture: Any,
+    posture: StandingPosture,
     after_s: float,
-) -> Any:
+) -> Trajectory:
     """The forward simulation of node excitations (:func:`held_excitation`) from ``posture``
     over the stance ``[0, time_s[-1]]`` and ``after_s`` on to take-off and apex (the last
     excitations held), sampled at a 200th of the stance."""
@@ -261,7 +266,7 @@ def replay_to_dir(
     muscle_model: str | MuscleModel,
     out_dir: str | Path,
     after_s: float = 0.5,
-) -> Any:
+) -> Trajectory:
     """Forward-simulate a ``collocate`` output's excitations (its :data:`SOLUTION_FILE`, from
     its standing posture) with any plugin: over the stance and ``after_s`` on (the last
     excitations held) to take-off and apex. Writes ``out_dir`` as ``histmuscle simulate``
@@ -282,8 +287,8 @@ def replay_to_dir(
 
 
 def replay(
-    cm: CollocationModel, sol: Solution, posture: Any, after_s: float = 0.5
-) -> tuple[dict, Any]:
+    cm: CollocationModel, sol: Solution, posture: StandingPosture, after_s: float = 0.5
+) -> tuple[dict, Trajectory]:
     """Forward-simulate the optimal excitations with the NLP's own plugin instance (its
     options included) over [0, T] and on for ``after_s`` (the last excitations held) to its
     take-off and apex. Returns (metrics, the replay's Trajectory): hip-height RMSE at the
@@ -536,9 +541,9 @@ def _takeoff_stance(
     cm: CollocationModel,
     excitations: Any,
     T: float,
-    posture: Any,
+    posture: StandingPosture,
     scheme: Any,
-    mesh: Any,
+    mesh: Mesh,
     takeoff_N: float,
 ) -> tuple[float, dict]:
     """(stance duration s, consistent guess) for a run's excitations ``excitations(t_end)``
@@ -586,7 +591,7 @@ def _takeoff_stance(
 def _warm_start(
     cm: CollocationModel,
     nodes: int,
-    posture: Any,
+    posture: StandingPosture,
     scheme: Any,
     ref: dict | None,
     warm_start_out: str | Path | None,

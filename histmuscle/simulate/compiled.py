@@ -41,7 +41,7 @@ import numpy as np
 from scipy import sparse
 
 from histmuscle.jit import jit_function
-from histmuscle.maths import NUMPY, casadi_namespace
+from histmuscle.maths import NUMPY, MathNamespace, casadi_namespace
 from histmuscle.model.contact import pressure_moment_and_centre
 from histmuscle.model.excitations import MAX_BURSTS, ExcitationPattern, hann_bursts
 from histmuscle.model.symbolic_body import SymbolicBody
@@ -108,8 +108,8 @@ class _Buffered:
 
 
 def _symbolic_switching(
-    m: Any,
-    jumper: Any,
+    m: MathNamespace,
+    jumper: Jumper,
     t: ca.SX,
     L: ca.SX,
     Ld: ca.SX,
