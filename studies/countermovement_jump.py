@@ -52,6 +52,7 @@ import numpy as np  # noqa: E402
 
 from histmuscle.io.force_plate import GrfTarget, embedded_human_target  # noqa: E402
 from histmuscle.io.run_dir import read_columns, read_summary, write_summary  # noqa: E402
+from histmuscle.optimize.jump import grf_tracking_errors  # noqa: E402
 from histmuscle.resources import DATA_DIR  # noqa: E402
 
 # McGowan et al. 2013, Results: modified vs control RMSE and peak FE / FD (N) per muscle.
@@ -205,7 +206,7 @@ def track(args: argparse.Namespace, target: GrfTarget) -> None:
                 **quick,
             )
             traj = replay_to_dir(col, "hill", col / "run")
-            err = grf_errors(traj, target.scaled(k), TARGET_ONSET_S)
+            err = grf_tracking_errors(traj, target.scaled(k), TARGET_ONSET_S)
             ok = reaches(traj, target.scaled(k), err)
             trials.append(
                 {
@@ -368,12 +369,6 @@ def reaches(traj, target: GrfTarget, err: dict[str, float]) -> bool:
     )
 
 
-def grf_errors(traj, target: GrfTarget, onset_s: float | None) -> dict[str, float]:
-    from histmuscle.optimize.jump import grf_tracking_errors
-
-    return grf_tracking_errors(traj, target, onset_s)
-
-
 def _replace(src: Path, dst: Path) -> None:
     if dst.exists():
         shutil.rmtree(dst)
@@ -423,7 +418,7 @@ def _group_mtus(group: str) -> list[str]:
 
 
 def cmj_table(runs: dict[str, RunRecord], target: GrfTarget, times: dict[str, float]) -> list[dict]:
-    from histmuscle.optimize.jump import TrackingTarget, grf_tracking_errors, tracking_errors
+    from histmuscle.optimize.jump import TrackingTarget, tracking_errors
 
     rows: list[dict] = []
 
