@@ -1297,7 +1297,7 @@ def solve(
     last. The steps are those of a damped (Levenberg-Marquardt) Newton method: IPOPT's
     convergence test uses the exact first derivatives, so it still ends at a KKT point of the
     NLP (another one where there are many), but the damped steps are shorter, and on a slow
-    crawl its acceptable stop fires sooner and lower (bench/README.md, session 20).
+    crawl its acceptable stop fires sooner and lower (bench/README.md).
 
     Termination: ``tol``, or IPOPT's "acceptable" level once the objective has changed by less
     than 1e-4 (relative) for 10 iterations: on the 100-node jump the tail past that point

@@ -176,7 +176,7 @@ plugins with history states: IPOPT regularised the smooth plugin's Hessian at ne
 iteration, after a first, failed factorisation without (2.7 MUMPS factorisations per
 iteration). Larger shifts stop sooner and lower (0.03: 4.6 min, 0.122 m; 0.1: 2.0 min,
 0.112 m, from a 0.109 m start; 0.02 stalled from one start). Measured with
-:data:`IPOPT_WITH_SHIFT`: bench/README.md, session 20."""
+:data:`IPOPT_WITH_SHIFT`: bench/README.md."""
 
 
 IPOPT_WITH_SHIFT = {"perturb_dec_fact": 0.8}
@@ -410,20 +410,19 @@ iterations and after each continuation stage); removed when the run has written 
 continued by ``resume=True`` (``collocate --resume``)."""
 CHECKPOINT_EVERY = 10
 """IPOPT iterations between checkpoints (~5 s at 100 nodes; the callback costs nothing
-measurable, `bench/README.md`, session 9)."""
+measurable, `bench/README.md`)."""
 _GUESS_KEYS = ("q", "v", "a", "x", "u", "vm", "grf", "com_y")
 
 
 def interpolated_solution(
-    path: Path, n_points: int, tau: np.ndarray | None = None, rows: int | None = None
+    path: Path, n_points: int, tau: np.ndarray | None = None
 ) -> dict[str, Any]:
     """A guess at ``n_points`` times (normalised ``tau``, default uniform) from a saved
     solution (:data:`SOLUTION_FILE`): every node array linearly interpolated in normalised
     time, the same stance duration ``T``. Not feasible on the new mesh, but close to its
-    optimum (mesh refinement). ``rows``: keep only the first rows of the muscle states."""
+    optimum (mesh refinement)."""
     with np.load(path) as z:
         arrays = {k: np.atleast_2d(z[k]) for k in _GUESS_KEYS}
-        arrays["x"] = arrays["x"][:rows]
         T = float(z["T"])
         n_old = arrays["q"].shape[1]
         s_old = z["tau"] if "tau" in z else np.linspace(0.0, 1.0, n_old)
@@ -518,25 +517,6 @@ def _is_solution(cm: CollocationModel, run_dir: str | Path | None) -> bool:
     return _solution_rows(run_dir) == cm.full.layout.size
 
 
-def _kinematic_guess(
-    cm: CollocationModel, path: Path, n_points: int, tau: np.ndarray, T: float
-) -> dict[str, Any]:
-    """A guess from another plugin's solution (e.g. ``hill`` for ``hill_fd_fe_smooth``): its
-    motion, GRF, excitations, activations and fibre lengths and velocities interpolated to
-    this mesh over a stance of ``T`` s, the history states at their initial values. Its
-    fibre force balances do not hold (no history force in the solution); its kinematics are
-    the solution's, which a guess integrated from the excitations with history effects
-    loses (the quick control's excitations with ``hill_fd_fe_smooth`` do not jump)."""
-    guess = interpolated_solution(path, n_points, tau, rows=2 * cm.full.n_mtu)
-    n = cm.full.n_mtu
-    x = np.zeros((cm.full.layout.size, n_points))
-    x[: 2 * n] = guess["x"]  # activation, fibre length: every layout starts with them
-    for i, name in enumerate(cm.full.layout.names[2:], start=2):
-        x[i * n : (i + 1) * n] = cm.plugin.initial_history(n)[name][:, None]
-    guess["x"], guess["T"] = x, np.array([T])
-    return guess
-
-
 def _takeoff_stance(
     cm: CollocationModel,
     excitations: Any,
@@ -612,14 +592,6 @@ def _warm_start(
         )
         guess["u"] = mesh.hold(guess["u"])  # as the NLP ties them (its muscle schemes)
         info["warm_start"] = f"solution in {warm_start_dir}, interpolated to {nodes} nodes"
-        return guess, info
-    if ref is not None and _solution_rows(warm_start_dir) is not None:
-        # tracking from another plugin's solution: its motion, not its excitations' replay
-        guess = cm.reduce_guess(
-            _kinematic_guess(cm, Path(warm_start_dir) / SOLUTION_FILE, P, mesh.tau, ref["T"])
-        )
-        guess["u"] = mesh.hold(guess["u"])
-        info["warm_start"] = f"motion of the solution in {warm_start_dir}"
         return guess, info
     # excitations(t_end): the group excitations at the mesh points of a stance of t_end s
     if warm_start_dir is not None:  # another plugin's solution, or a simulation
