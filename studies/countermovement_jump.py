@@ -8,7 +8,7 @@
 1. control: ``hill`` tracks a measured person's countermovement jump (vertical GRF in body
    weights and the COM height it implies, aligned at movement onset; the embedded
    ``data/human_cmj_target.csv`` or ``--target-grf FILE``), every excitation capped at 0.9
-   (activation to spare), by direct collocation; its excitations replayed in the forward
+   (activation to spare), by direct collocation on 75 nodes; its excitations replayed in the forward
    simulator are the control run. The target's deviation from body weight is scaled, F* = 1
    + k (F - 1), with k the largest of :data:`SCALE_LADDER` whose control reproduces it (GRF
    RMSE <= 0.15 BW over the person's contact phase, take-off velocity >= 90 % of the
@@ -111,7 +111,19 @@ def main() -> None:
         help="k of F* = 1 + k (F - 1) (default: the largest of the ladder the "
         "control reproduces; with --quick, the shipped control's)",
     )
-    ap.add_argument("--nodes", type=int, default=50, help="collocation mesh nodes")
+    ap.add_argument(
+        "--nodes",
+        type=int,
+        default=50,
+        help="collocation mesh nodes (the modified jump and the maximal jumps)",
+    )
+    ap.add_argument(
+        "--control-nodes",
+        type=int,
+        default=75,
+        help="collocation mesh nodes of the tracking control (on 50 nodes, the control "
+        "reproduces the target only at a smaller k)",
+    )
     ap.add_argument(
         "--jit",
         action=argparse.BooleanOptionalAction,
@@ -145,8 +157,9 @@ def main() -> None:
         ap.error(f"--target-grf: {exc}")
     if args.target_scale is not None and not 0.0 < args.target_scale <= 1.0:
         ap.error(f"--target-scale must be in (0, 1], got {args.target_scale}")
-    if args.nodes < 10:
-        ap.error(f"--nodes must be at least 10, got {args.nodes}")
+    for name in ("nodes", "control_nodes"):
+        if getattr(args, name) < 10:
+            ap.error(f"--{name.replace('_', '-')} must be at least 10, got {getattr(args, name)}")
     if args.max_excitation is not None and not 0.01 < args.max_excitation <= 1.0:
         ap.error(f"--max-excitation must be in (0.01, 1], got {args.max_excitation}")
     args.out.mkdir(parents=True, exist_ok=True)
@@ -195,7 +208,7 @@ def track(args: argparse.Namespace, target: GrfTarget) -> None:
             col = out / "control_collocation" / f"k{k:g}"
             s = collocate_to_dir(
                 "hill",
-                args.nodes,
+                args.control_nodes,
                 col,
                 warm_start_dir=start,
                 track_target=target.scaled(k),

@@ -184,6 +184,17 @@ class Trajectory:
         v_takeoff^2 / 2g, m; 0 for a run that never leaves the ground."""
         return flight_height_m(self.takeoff_velocity())
 
+    def status(self) -> str:
+        """How the run ended: ``jumped`` (left the ground moving up), ``fell`` (the feet lost
+        contact while the COM moved down: the run stops there, no jump), ``collapsed`` (the COM
+        fell below the collapse height), ``no_takeoff`` (on the ground to the end)."""
+        if "collapse_time_s" in self.extra:
+            return "collapsed"
+        v = self.takeoff_velocity()
+        if v is None:
+            return "no_takeoff"
+        return "jumped" if v > 0.0 else "fell"
+
     def summary(self) -> dict[str, Any]:
         """Scalar outcomes (JSON-ready; NaN -> None)."""
         rise, how = self.com_apex_rise()
@@ -193,6 +204,7 @@ class Trajectory:
             k_to = int(np.argmin(np.abs(self.time_s - self.takeoff_time_s)))
         s = {
             "muscle_model": self.muscle_model,
+            "status": self.status(),
             "jump_height_m": self.flight_height(),
             "jump_height_method": (
                 "takeoff_velocity" if self.takeoff_time_s is not None else "no_takeoff"

@@ -189,11 +189,17 @@ def integrate_warm(
             after_root = False
             return tt, y.copy(), None
         r, said = _step(solver, tt, t_end)
-        if r.status == _ILL_INPUT and after_root:
+        if after_root and (
+            r.status == _ILL_INPUT or (r.status == _ROOT_RETURN and float(np.ravel(r.t)[-1]) == t)
+        ):
             # "root found at and very near t": a row exactly zero at the last root is still
             # zero ~1e-14 (|t| + |h|) s later (early in a run that is below its rounding);
-            # restarted there, CVODES sets such rows aside until they move (its message is
-            # dropped: handled)
+            # or a root returned again at the last root's time (two rows crossing within
+            # rounding of each other, in opposite order at the two ends of CVODES's last
+            # bracket: the left and right copies of a muscle under a symmetric pattern, rows
+            # 0 and 4e-16 at one time, -4e-16 and 0 at the next; CVODES returned that root
+            # for ever). Restarted there, CVODES sets rows that are zero aside until they move
+            # (its message is dropped: handled)
             restart()
             r, said = _step(solver, tt, t_end)
         if said:
