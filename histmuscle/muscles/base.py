@@ -82,6 +82,9 @@ class MuscleModel:
     option_defaults: ClassVar[Mapping[str, Any]] = MappingProxyType({})
     # Options that must be >= 0 (others need only be finite); string options list their choices.
     nonnegative_options: ClassVar[tuple[str, ...]] = ()
+    # Options with a closed range [low, high] outside which the model is meaningless or has no
+    # solution (each plugin says why where it declares them).
+    option_bounds: ClassVar[Mapping[str, tuple[float, float]]] = MappingProxyType({})
     option_choices: ClassVar[Mapping[str, tuple[str, ...]]] = MappingProxyType({})
     # True if the direct collocation (histmuscle.collocation) takes the plugin: its equations
     # are smooth and it has no discrete states. The CLI's `collocate` offers these plugins.
@@ -115,6 +118,12 @@ class MuscleModel:
                 rule = ">= 0 and finite" if key in self.nonnegative_options else "finite"
                 raise ValueError(
                     f"muscle model {self.name!r}: option {key} must be {rule}, got {v}"
+                )
+            low, high = self.option_bounds.get(key, (-math.inf, math.inf))
+            if not low <= v <= high:
+                raise ValueError(
+                    f"muscle model {self.name!r}: option {key} must be in [{low:g}, {high:g}], "
+                    f"got {v:g}"
                 )
             merged[key] = v
         self.options: Mapping[str, Any] = MappingProxyType(merged)

@@ -122,6 +122,9 @@ class HillFD(MuscleModel):
         "active_threshold",
         "velocity_tolerance_lopt_per_s",
     )
+    # Activations reach 1 only at full excitation: a threshold near 1 or above would switch
+    # the history effects off for good.
+    option_bounds = MappingProxyType({"active_threshold": (0.0, 0.9)})
     option_choices = FD_FORM_CHOICES
     # The "after_shortening" gate as a discrete state switched at events (False: the plugin
     # gates smoothly, see transient_gate).

@@ -40,6 +40,7 @@ from histmuscle.muscles.base import MuscleContext
 from histmuscle.muscles.hill_fd import HillFD
 from histmuscle.muscles.history_laws import (
     FE_NONNEGATIVE_OPTIONS,
+    FE_OPTION_BOUNDS,
     FE_OPTION_CHOICES,
     FE_OPTION_DEFAULTS,
     residual_caps,
@@ -68,6 +69,7 @@ class HillFDFE(HillFD):
     )
     option_defaults = MappingProxyType({**HillFD.option_defaults, **FE_OPTION_DEFAULTS})
     nonnegative_options = HillFD.nonnegative_options + FE_NONNEGATIVE_OPTIONS
+    option_bounds = MappingProxyType({**HillFD.option_bounds, **FE_OPTION_BOUNDS})
     option_choices = MappingProxyType({**HillFD.option_choices, **FE_OPTION_CHOICES})
 
     # --- the equations (numpy or CasADi) -------------------------------------------------

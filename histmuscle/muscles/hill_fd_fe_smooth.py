@@ -97,6 +97,7 @@ from histmuscle.muscles.base import MuscleContext, MuscleModel
 from histmuscle.muscles.hill_fd import HillFD
 from histmuscle.muscles.history_laws import (
     FE_NONNEGATIVE_OPTIONS,
+    FE_OPTION_BOUNDS,
     FE_OPTION_CHOICES,
     FE_OPTION_DEFAULTS,
     residual_caps,
@@ -148,6 +149,12 @@ class HillFDFESmooth(HillFD):
         HillFD.nonnegative_options
         + tuple(k for k in FE_NONNEGATIVE_OPTIONS if k not in _DROPPED)
         + tuple(SMOOTHING_DEFAULTS)
+    )
+    option_bounds = MappingProxyType(
+        {
+            **HillFD.option_bounds,
+            **{k: v for k, v in FE_OPTION_BOUNDS.items() if k not in _DROPPED},
+        }
     )
     option_choices = MappingProxyType({**HillFD.option_choices, **FE_OPTION_CHOICES})
 

@@ -50,6 +50,17 @@ FE_NONNEGATIVE_OPTIONS = (
     "fe_max_stretch",
     "fe_limb_hysteresis",
 )
+FE_OPTION_BOUNDS: Mapping[str, tuple[float, float]] = MappingProxyType(
+    {
+        # The ascending limb ends below the plateau at L = 1 (Eq. 1c), its boundary and the
+        # limb switch's band (+- the hysteresis) clear of L = 1's.
+        "fe_ascending_limit": (0.5, 0.98),
+        # At 0 the FE force's jump at L = 1 holds the fibre there in a sliding mode whose
+        # switching never ends; the limb changes grow as 1 / hysteresis (in situ stretch-shorten
+        # cycle with 4 mm: 5 events at 5e-3, 29 at 1e-5, 255 at 1e-6).
+        "fe_limb_hysteresis": (1e-6, 0.01),
+    }
+)
 FE_OPTION_CHOICES: Mapping[str, tuple[str, ...]] = MappingProxyType(
     {"fe_transient_form": ("exponential", "linear")}
 )

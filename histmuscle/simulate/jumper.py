@@ -76,6 +76,7 @@ def simulate(
     engine: str = "auto",
     collapse_below_m: float | None = None,
     jit: bool = False,
+    max_steps: int = 300_000,
 ) -> Trajectory:
     """Integrate ``jumper`` from ``(y0, d0)`` for ``duration_s`` s and collect the results.
 
@@ -101,12 +102,16 @@ def simulate(
     ``jit`` (sundials): compile the graph to C first (:class:`CompiledJumper`; ~70-90 s the
     first time, then loaded from a disk cache; 1.7-2.3x faster). ``collapse_below_m``: stop
     when the COM falls below this height (see :meth:`Jumper.events`; the trajectory then
-    records ``collapse_time_s`` in ``extra``).
+    records ``collapse_time_s`` in ``extra``). ``max_steps`` (sundials): the budget of solver
+    steps over the run, past which it fails (a limit on work, not on wall time, so the result
+    does not depend on the machine's load).
 
     Raises RuntimeError naming the time and the reason when the integration fails.
     """
     if not (np.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration_s must be positive and finite, got {duration_s}")
+    if not (isinstance(max_steps, int) and max_steps > 0):
+        raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
     if engine not in (*ENGINES, "auto"):
         raise ValueError(f"unknown engine {engine!r}; choose from {(*ENGINES, 'auto')}")
     if engine == "auto":
@@ -158,6 +163,7 @@ def simulate(
                     max_step=max_step,
                     events=events,
                     coalesce_s=coalesce,
+                    max_steps=max_steps,
                 )
             else:
                 system = HybridSystem(

@@ -98,6 +98,7 @@ def integrate_warm(
     max_events: int = 100_000,
     coalesce_s: float = 0.0,
     max_order: int = 3,
+    max_steps: int = 300_000,
 ) -> HybridSolution:
     """Integrate the right-hand side ``rhs(t, y, params(d))`` (its Jacobian's nonzeros
     ``jac(t, y, p)`` in the CSC order of ``sparsity``) with the discrete update
@@ -113,6 +114,9 @@ def integrate_warm(
     (:func:`integrate_hybrid`'s option; at least ``_PAST_ROOT_S`` here). ``n_restarts`` counts
     the (re)initialisations, ``n_steps`` the times the right-hand side was first called at a
     later time (steps tried).
+    ``max_steps``: the budget of solver work, steps tried over the whole run; beyond it the
+    run fails (RuntimeError) instead of grinding on (the default jumps take 1,000-3,000, the
+    slowest of 200 random valid ``hill_fd_fe`` patterns 72,000).
     ``max_order``: BDF's highest order. 3 by default: orders 4-5 are unstable for lightly damped
     modes far off the real axis, and the jumper's light foot segments ring in flight (arch and
     toe modes near -120 + 950j and -11 + 180j per s); on the default ``hill`` jump order 3
@@ -159,7 +163,7 @@ def integrate_warm(
         "linsolver": "sparse",
         "sparsity": sparsity,
         "jacfn": jacfn,
-        "max_num_steps": 1_000_000,
+        "max_num_steps": int(max_steps),
         "max_order": int(max_order),
         "max_step": 0.0 if not np.isfinite(max_step) else float(max_step),
     }
@@ -206,6 +210,10 @@ def integrate_warm(
             sys.stdout.write(said)
         if not r.success:
             raise RuntimeError(f"CVODES failed after t = {t:.6g} s: {r.message}")
+        if data["n_steps"] > max_steps:
+            raise RuntimeError(
+                f"CVODES took more than max_steps = {max_steps} steps by t = {t:.6g} s"
+            )
         after_root = r.status == _ROOT_RETURN
         hit = np.asarray(r.i_events[-1]) != 0 if after_root else None
         for name in ("_i", "_t", "_y"):  # scikit-sundae keeps every root; copied at each call

@@ -9,6 +9,7 @@ import pytest
 
 from histmuscle.experiments import insitu
 from histmuscle.io.traces import read_manifest
+from histmuscle.muscles import get
 from histmuscle.simulate.ergometer import LengthProtocol, Stimulation, fit_ramp_protocol
 
 HEADER = "trial,file,time_col,length_col,force_col,stim_on_s,stim_off_s,role\n"
@@ -138,3 +139,18 @@ def test_protocols_compare_with_published_values():
     # FE grows with stretch magnitude at every speed, as measured, within 0.6 N of it
     assert np.all(np.diff(sim.reshape(3, 3), axis=1) > 0)
     assert np.max(np.abs(sim - pub)) < 0.6
+
+
+def test_limb_hysteresis_at_its_lower_bound_finishes() -> None:
+    """The limb switch's hysteresis bounds the FE force's sliding mode at L = l_opt: the limb
+    changes grow as 1 / hysteresis (at 0 they never end, hence the option's lower bound); at
+    the bound the stretch-shorten cycle that crosses L = l_opt still finishes, with more limb
+    events than at the default and the same force to 1 %."""
+    muscle = insitu.InSituMuscle.from_json()
+    protocol, stim = insitu.cycle_protocol("stretch_shorten", 4), Stimulation(0.5, 4.0)
+    low = get("hill_fd_fe").option_bounds["fe_limb_hysteresis"][0]
+    default = insitu.simulate_trial("hill_fd_fe", muscle, protocol, stim, 4.5)
+    tight = insitu.simulate_trial("hill_fd_fe", muscle, protocol, stim, 4.5, fe_limb_hysteresis=low)
+    assert tight.n_events > 10 * default.n_events, (tight.n_events, default.n_events)
+    peak = default.force_N.max()
+    assert abs(tight.force_N.max() - peak) < 0.01 * peak

@@ -235,9 +235,11 @@ def test_original_form_reproduces_the_runs_of_the_code_before(
     )
     every = original_runs["every"]
     assert r.n_events == ref["n_events"]
+    # identical at fixed library versions; numpy/scipy updates move the integrator's rounding
+    # (up to 2e-7 relative, 4e-6 N after a reinstall), far below any form's effect (> 1 N)
     for col in ("time_s", "force_N", "fd_N", "fe_N"):
         np.testing.assert_allclose(
-            getattr(r, col)[::every], ref[col], rtol=1e-12, atol=1e-12, err_msg=col
+            getattr(r, col)[::every], ref[col], rtol=1e-6, atol=1e-5, err_msg=col
         )
     assert max(ref["fd_N"]) > 1.0
 

@@ -140,6 +140,10 @@ def test_entry_point_plugin(
         ("hill_fd_fe", {"fe_dyn_factor": -2.0}, "fe_dyn_factor"),
         ("hill_fd_fe", {"fe_transient_form": "quadratic"}, "fe_transient_form"),
         ("hill_fd_fe", {"fe_k_a": "fast"}, "fe_k_a"),
+        ("hill_fd", {"active_threshold": 2.0}, "active_threshold"),
+        ("hill_fd_fe", {"fe_limb_hysteresis": 0.0}, "fe_limb_hysteresis"),
+        ("hill_fd_fe", {"fe_ascending_limit": 5.0}, "fe_ascending_limit"),
+        ("hill_fd_fe_smooth", {"fe_ascending_limit": 1.0}, "fe_ascending_limit"),
     ],
 )
 def test_option_validation(plugin: str, options: dict, option: str) -> None:
