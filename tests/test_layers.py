@@ -4,7 +4,7 @@ Layers, lowest first; a module may import the modules of its own subpackage (wit
 cycles) and any lower layer, never a higher one; the subpackages of one layer do not import
 each other, except the utilities of layer 0::
 
-    0  maths, jit, resources, io        utilities: import only each other
+    0  maths, jit, resources, io, blas  utilities: import only each other
     1  muscles                          plugins, curves, parameters, registry
     2  model                            body, paths, contact, excitations, symbolic body
     3  simulate                         forward engines, events, results
@@ -27,7 +27,7 @@ import histmuscle
 
 PACKAGE = Path(histmuscle.__file__).parent
 LAYERS: tuple[frozenset[str], ...] = (
-    frozenset({"maths", "jit", "resources", "io"}),
+    frozenset({"maths", "jit", "resources", "io", "blas"}),
     frozenset({"muscles"}),
     frozenset({"model"}),
     frozenset({"simulate"}),

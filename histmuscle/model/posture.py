@@ -31,6 +31,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.optimize import minimize
 
+from histmuscle.blas import one_thread
 from histmuscle.maths import NUMPY, MathNamespace
 from histmuscle.model.body import Body, load_body
 from histmuscle.model.contact import (
@@ -340,30 +341,31 @@ def _solve(
     ub = np.r_[z0[0] + 0.05, 0.6, 0.3, 0.5, 0.3, np.ones(ng)]
     w = st.gcount
 
-    res = minimize(
-        lambda z: float(np.sum(w * z[_NP:] ** 2)),
-        z0,
-        jac=lambda z: np.r_[np.zeros(_NP), 2 * w * z[_NP:]],
-        constraints=[
-            {
-                "type": "eq",
-                "fun": st.residual,
-                "jac": lambda z: _residual_jacobian(st, z, central=False),
-            }
-        ],
-        bounds=list(zip(lb, ub, strict=True)),
-        method="SLSQP",
-        options={"maxiter": 300, "ftol": 1e-12},
-    )
-    z = np.clip(res.x, lb, ub)
-    # polish: minimum-norm Newton on the variables off their bounds
-    free = np.r_[np.ones(_NP, bool), z[_NP:] > MIN_ACTIVATION + 1e-6]
-    for _ in range(20):
-        r = st.residual(z)
-        if np.max(np.abs(r)) < 1e-12:
-            break
-        J = _residual_jacobian(st, z)[:, free]
-        z[free] -= np.linalg.lstsq(J, r, rcond=None)[0]
+    with one_thread():  # the posture, and every jump from it, the same on any machine
+        res = minimize(
+            lambda z: float(np.sum(w * z[_NP:] ** 2)),
+            z0,
+            jac=lambda z: np.r_[np.zeros(_NP), 2 * w * z[_NP:]],
+            constraints=[
+                {
+                    "type": "eq",
+                    "fun": st.residual,
+                    "jac": lambda z: _residual_jacobian(st, z, central=False),
+                }
+            ],
+            bounds=list(zip(lb, ub, strict=True)),
+            method="SLSQP",
+            options={"maxiter": 300, "ftol": 1e-12},
+        )
+        z = np.clip(res.x, lb, ub)
+        # polish: minimum-norm Newton on the variables off their bounds
+        free = np.r_[np.ones(_NP, bool), z[_NP:] > MIN_ACTIVATION + 1e-6]
+        for _ in range(20):
+            r = st.residual(z)
+            if np.max(np.abs(r)) < 1e-12:
+                break
+            J = _residual_jacobian(st, z)[:, free]
+            z[free] -= np.linalg.lstsq(J, r, rcond=None)[0]
     r_full = st.residual_full(z)
     resid = float(np.max(np.abs(np.delete(r_full, body.coordinate_index("trunk_tx")))))
     if resid > 1e-6 or np.any(z[_NP:] < MIN_ACTIVATION - 1e-9) or np.any(z[_NP:] > 1.0):

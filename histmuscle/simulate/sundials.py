@@ -46,6 +46,9 @@ _ROOT_RETURN = 2  # CVODES's CV_ROOT_RETURN: CVode stopped at a root of the even
 # 1e-12 / 1e-10 / 1e-9 / 1e-8 s past it: 0.11 / 0.07 / 0.09 / 0.07 mm).
 _PAST_ROOT_S = 1e-10
 _ILL_INPUT = -22  # CV_ILL_INPUT (here: "root found at and very near t")
+# A run fails (instead of looping) after this many CVODES calls in a row that return at the time
+# they started from; a handled root at t takes one or two.
+_MAX_STALLED_CALLS = 50
 
 
 def _sksundae() -> Any:
@@ -175,6 +178,7 @@ def integrate_warm(
     solver.init_step(t0, y)
 
     after_root = False
+    stalled = [0]  # consecutive CVODES calls that returned at the time they started from
 
     def restart() -> None:
         """Re-initialise CVODES at the current ``(t, y)`` (BDF from order 1)."""
@@ -218,7 +222,11 @@ def integrate_warm(
         hit = np.asarray(r.i_events[-1]) != 0 if after_root else None
         for name in ("_i", "_t", "_y"):  # scikit-sundae keeps every root; copied at each call
             getattr(rowsfn, name, []).clear()
-        return float(np.ravel(r.t)[-1]), np.array(r.y, dtype=float).reshape(-1), hit
+        t_new = float(np.ravel(r.t)[-1])
+        stalled[0] = stalled[0] + 1 if t_new == t else 0
+        if stalled[0] > _MAX_STALLED_CALLS:
+            raise RuntimeError(f"CVODES made no progress past t = {t!r} s (roots at t)")
+        return t_new, np.array(r.y, dtype=float).reshape(-1), hit
 
     out_y = np.empty((t_eval.size, y.size))
     out_d: list[Discrete] = [d] * t_eval.size

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -34,3 +38,24 @@ def test_the_structured_jacobian_equals_finite_differences_of_the_whole_residual
     assert got.shape == ref.shape
     assert np.abs(ref[:, _NP:]).max() > 1.0  # the activation columns are not trivially zero
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-7 * np.abs(ref).max())
+
+
+def test_standing_posture_does_not_depend_on_blas_threads() -> None:
+    """Solved with 1 or 2 BLAS threads, the posture is the same to the bit (OpenBLAS's thread
+    split changes the rounding of SLSQP's and lstsq's factorisations by ~1e-12 otherwise, and
+    a jump from it can take another step path)."""
+    code = (
+        "from histmuscle.model.posture import standing_posture as s;"
+        "p=s();print([float(x).hex() for x in [*p.q, *p.activation, *p.fibre_length]])"
+    )
+    out = {
+        n: subprocess.run(
+            [sys.executable, "-c", code],
+            env={**os.environ, "OPENBLAS_NUM_THREADS": n, "OMP_NUM_THREADS": n},
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+        for n in ("1", "2")
+    }
+    assert out["1"] and out["1"] == out["2"]
