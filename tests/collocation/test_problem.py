@@ -195,7 +195,7 @@ def test_ctrl_c_during_ipopt_raises_keyboard_interrupt(cm: CollocationModel) -> 
 
 def test_a_resumed_solve_reaches_the_uninterrupted_optimum(cm: CollocationModel) -> None:
     """Stopped halfway and resumed from the saved iterate and its multipliers, IPOPT starts
-    exactly there (not pushed off the bounds, its multipliers not re-estimated: the
+    there (not pushed off the bounds beyond a 1e-9 push, its multipliers not re-estimated: the
     constraints' as saved, the bounds' to IPOPT's 1e-9 push) and ends
     converged within 0.5 % of the optimum of the same solve left alone, in about its
     remaining iterations.
@@ -236,7 +236,10 @@ def test_a_resumed_solve_reaches_the_uninterrupted_optimum(cm: CollocationModel)
         f"resumed at {stop}: {sol.iterations} more, f = {sol.objective:.10g}"
     )
     first = resumed[0]
-    np.testing.assert_array_equal(first["w"], saved["w"])
+    # within IPOPT's warm-start push of 1e-9 (its default 1e-2 would show): with casadi 3.8.2
+    # one variable 1e-8 inside its bound moves by 1.4e-10
+    scale = max(1.0, float(np.abs(saved["w"]).max()))
+    np.testing.assert_allclose(first["w"], saved["w"], rtol=0, atol=1e-9 * scale)
     (lam_x, lam_g), (saved_x, saved_g) = first["lam"], saved["lam"]
     np.testing.assert_allclose(lam_g, saved_g, rtol=0, atol=1e-9 * np.abs(saved_g).max())
     # warm_start_mult_bound_push (1e-9) moves only the smallest bound multipliers
