@@ -230,6 +230,18 @@ def cmd_moment_arms(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export_osim(args: argparse.Namespace) -> int:
+    from histmuscle.model.osim_export import export_osim
+
+    try:
+        path = export_osim(args.out, muscle_class=args.muscle_class)
+    except OSError as exc:
+        print(f"histmuscle export-osim: error: cannot write {args.out}: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="histmuscle",
@@ -436,6 +448,22 @@ def build_parser() -> argparse.ArgumentParser:
         help="gait2392 .osim model: draw OpenSim 4.6's curves beside ours",
     )
     p.set_defaults(func=cmd_moment_arms)
+
+    from histmuscle.io.osim_model import MUSCLE_CLASSES
+
+    p = sub.add_parser(
+        "export-osim",
+        help="write the jumper as an OpenSim model (.osim) whose coordinates are the "
+        "columns of a run's kinematics.mot",
+    )
+    p.add_argument("--out", type=Path, required=True, help="model file to write (.osim)")
+    p.add_argument(
+        "--muscle-class",
+        choices=MUSCLE_CLASSES,
+        default=MUSCLE_CLASSES[0],
+        help="OpenSim muscle class of every MTU (default: %(default)s)",
+    )
+    p.set_defaults(func=cmd_export_osim)
     return ap
 
 
