@@ -61,6 +61,7 @@ from typing import TYPE_CHECKING, Any
 import casadi as ca
 import numpy as np
 
+from histmuscle.blas import one_thread
 from histmuscle.collocation.mesh import Mesh, local_scheme, scheme_degree
 from histmuscle.collocation.path_surrogates import PathSurrogates, fit_path_surrogates
 from histmuscle.maths import casadi_namespace
@@ -1361,7 +1362,8 @@ def solve(
     duals = {} if lam0 is None else {"lam_x0": lam0[0], "lam_g0": lam0[1]}
     t1 = time.perf_counter()
     try:
-        with _sigint_noted() as interrupted:
+        # one BLAS thread: IPOPT's path (and optimum) depends on the thread count
+        with _sigint_noted() as interrupted, one_thread():
             r = solver(
                 x0=nlp.w0 if w0 is None else w0,
                 lbx=nlp.lbw,

@@ -883,3 +883,30 @@ def test_collocate_tracks_a_force_plate_target_and_replays_it(
     assert np.allclose(u, mus["vas_lat_r_excitation"][1:], atol=0.02)
     with pytest.raises(ValueError, match="not both"):
         collocate_to_dir("hill", 6, tmp_path / "x", cm=cm, track_target=target, track_dir=run)
+
+
+def test_a_solve_does_not_depend_on_blas_threads() -> None:
+    """IPOPT (MUMPS on CasADi's OpenBLAS) run with 1 or 2 BLAS threads takes the same path to
+    the same optimum (its rounding, and so its path among this NLP's many optima, otherwise
+    follows the thread count: 97 iterations with 2 threads, 203 with 1)."""
+    import subprocess
+    import sys
+
+    code = (
+        "from histmuscle.collocation.problem import CollocationModel, build_standing, "
+        "solve_continuation as s;"
+        "nlp=build_standing(CollocationModel('hill'),n_nodes=8,duration_s=0.15);"
+        "r,_=s(nlp,(None,),max_iter=500,tol=1e-4,extra={'constr_viol_tol':1e-6});"
+        "print(r.iterations, float(r.objective).hex())"
+    )
+    out = {
+        n: subprocess.run(
+            [sys.executable, "-c", code],
+            env={**os.environ, "OPENBLAS_NUM_THREADS": n, "OMP_NUM_THREADS": n},
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.splitlines()[-1]
+        for n in ("1", "2")
+    }
+    assert out["1"] == out["2"], out
