@@ -230,6 +230,22 @@ def cmd_moment_arms(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_animate(args: argparse.Namespace) -> int:
+    from histmuscle.viz.animate import animate
+
+    labels = [s.strip() for s in args.labels.split(",")] if args.labels else None
+    path = animate(
+        args.run_dirs,
+        args.out,
+        labels=labels,
+        fps=args.fps,
+        speed=args.speed,
+        overlay=args.overlay,
+    )
+    print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="histmuscle",
@@ -436,6 +452,36 @@ def build_parser() -> argparse.ArgumentParser:
         help="gait2392 .osim model: draw OpenSim 4.6's curves beside ours",
     )
     p.set_defaults(func=cmd_moment_arms)
+
+    p = sub.add_parser(
+        "animate",
+        help="stick-figure animation of run folders (.gif, .mp4 or .html)",
+    )
+    p.add_argument(
+        "run_dirs",
+        nargs="+",
+        type=Path,
+        metavar="RUN_DIR",
+        help="output folder of `histmuscle simulate`, `jump` or `collocate`",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        help="file to write; the format follows the extension: .gif, .mp4 (needs ffmpeg) "
+        "or .html (a self-contained page a browser plays)",
+    )
+    p.add_argument(
+        "--labels", default=None, help="comma-separated run names (default: folder names)"
+    )
+    p.add_argument("--overlay", action="store_true", help="all runs in one panel with a legend")
+    p.add_argument(
+        "--fps", type=float, default=30.0, help="frames per second of playback (default: 30)"
+    )
+    p.add_argument(
+        "--speed", type=float, default=1.0, help="playback speed, 0.25: 4x slow motion (default: 1)"
+    )
+    p.set_defaults(func=cmd_animate)
     return ap
 
 

@@ -625,6 +625,41 @@ def write_csv(path: Path, rows: list[dict], header: list[str]) -> None:
             w.writerow({k: (f"{v:.8g}" if isinstance(v, float) else v) for k, v in r.items()})
 
 
+MIN_BOX_SIDE_M = 0.01
+"""Thinnest side of a visual box, m (the toes' inertia gives a flat plate of zero height)."""
+
+
+def inertia_box(r: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The uniform box with a segment's mass and inertia: ``(size, xyz, rpy)``.
+
+    The box is centred at the COM with its edges along the principal axes of the inertia
+    about the COM (each axis assigned to the segment axis it is closest to, right-handed);
+    side ``a_i = sqrt(6 (I_j + I_k - I_i) / m)`` for principal moments ``I_i``, at least
+    :data:`MIN_BOX_SIDE_M`. ``rpy`` is the URDF roll-pitch-yaw of the principal axes.
+    """
+    inertia = np.array(
+        [
+            [r["ixx_kg_m2"], r["ixy_kg_m2"], 0.0],
+            [r["ixy_kg_m2"], r["iyy_kg_m2"], 0.0],
+            [0.0, 0.0, r["izz_kg_m2"]],
+        ]
+    )
+    moments, axes = np.linalg.eigh(inertia)
+    order = [int(np.argmax(np.abs(axes[i]))) for i in range(3)]
+    axes, moments = axes[:, order], moments[order]
+    axes *= np.sign(np.diag(axes))
+    if np.linalg.det(axes) < 0:
+        axes[:, 2] *= -1.0
+    total = moments.sum()
+    size = np.sqrt(np.maximum(6.0 * (total - 2.0 * moments) / r["mass_kg"], 0.0))
+    size = np.maximum(size, MIN_BOX_SIDE_M)
+    roll = np.arctan2(axes[2, 1], axes[2, 2])
+    pitch = np.arcsin(np.clip(-axes[2, 0], -1.0, 1.0))
+    yaw = np.arctan2(axes[1, 0], axes[0, 0])
+    xyz = np.array([r["com_x_m"], r["com_y_m"], r["com_z_m"]])
+    return size, xyz, np.array([roll, pitch, yaw]) + 0.0
+
+
 def write_urdf(path: Path, seg_rows: list[dict], header: list[str]) -> None:
     lines = (
         ['<?xml version="1.0"?>', "<!--"]
@@ -632,6 +667,9 @@ def write_urdf(path: Path, seg_rows: list[dict], header: list[str]) -> None:
         + [
             "  Planar jumper: all joints revolute about +z; the floating base (PX, PY, RZ) is added",  # noqa: E501
             "  by histmuscle.model.body.load_body. Segment data: data/jumper_anthropometry.csv.",
+            "  Visual: per link the uniform box of the link's mass and inertia, centred at its",
+            "  COM along the principal axes (no collision geometry; contact is in",
+            "  data/jumper_contact_points.csv).",
             "-->",
             '<robot name="jumper">',
         ]
@@ -646,6 +684,16 @@ def write_urdf(path: Path, seg_rows: list[dict], header: list[str]) -> None:
             f'      <inertia ixx="{r["ixx_kg_m2"]:.8g}" ixy="{r["ixy_kg_m2"]:.8g}" ixz="0" '
             f'iyy="{r["iyy_kg_m2"]:.8g}" iyz="0" izz="{r["izz_kg_m2"]:.8g}"/>',
             "    </inertial>",
+        ]
+        size, xyz, rpy = inertia_box(r)
+        lines += [
+            "    <visual>",
+            f'      <origin xyz="{xyz[0]:.8g} {xyz[1]:.8g} {xyz[2]:.8g}" '
+            f'rpy="{rpy[0]:.8g} {rpy[1]:.8g} {rpy[2]:.8g}"/>',
+            "      <geometry>",
+            f'        <box size="{size[0]:.6g} {size[1]:.6g} {size[2]:.6g}"/>',
+            "      </geometry>",
+            "    </visual>",
             "  </link>",
         ]
     for r in seg_rows:

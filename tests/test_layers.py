@@ -9,7 +9,7 @@ each other, except the utilities of layer 0::
     2  model                            body, paths, contact, excitations, symbolic body
     3  simulate                         forward engines, events, results
     4  optimize, collocation,           users of the model and the engines; peers runs
-       experiments, peers               other programs (OpenSim) beside ours
+       experiments, peers, viz          other programs (OpenSim) beside ours; viz draws runs
     5  cli                              subcommands
 
 Every import statement counts: at module level, inside functions and under
@@ -31,7 +31,7 @@ LAYERS: tuple[frozenset[str], ...] = (
     frozenset({"muscles"}),
     frozenset({"model"}),
     frozenset({"simulate"}),
-    frozenset({"optimize", "collocation", "experiments", "peers"}),
+    frozenset({"optimize", "collocation", "experiments", "peers", "viz"}),
     frozenset({"cli"}),
 )
 

@@ -6,6 +6,9 @@
   Planar: all joints about +z; z (mediolateral) of points kept from gait2392, so it is constant and MTU lengths are 3-D.
   Planar jumper: all joints revolute about +z; the floating base (PX, PY, RZ) is added
   by histmuscle.model.body.load_body. Segment data: data/jumper_anthropometry.csv.
+  Visual: per link the uniform box of the link's mass and inertia, centred at its
+  COM along the principal axes (no collision geometry; contact is in
+  data/jumper_contact_points.csv).
 -->
 <robot name="jumper">
   <link name="trunk">
@@ -14,6 +17,12 @@
       <mass value="43.586586"/>
       <inertia ixx="2.2940563" ixy="0.16196738" ixz="0" iyy="0.67071117" iyz="0" izz="2.2507403"/>
     </inertial>
+    <visual>
+      <origin xyz="-0.10380891 0.26886389 0" rpy="0 0 0.098480301"/>
+      <geometry>
+        <box size="0.286286 0.733281 0.313514"/>
+      </geometry>
+    </visual>
   </link>
   <link name="thigh_r">
     <inertial>
@@ -21,6 +30,12 @@
       <mass value="8.8107923"/>
       <inertia ixx="0.10273827" ixy="0" ixz="0" iyy="0.026931391" iyz="0" izz="0.10833938"/>
     </inertial>
+    <visual>
+      <origin xyz="0 -0.153 0" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.148842 0.354119 0.120522"/>
+      </geometry>
+    </visual>
   </link>
   <link name="shank_r">
     <inertial>
@@ -28,6 +43,12 @@
       <mass value="3.5119458"/>
       <inertia ixx="0.038670715" ixy="0" ixz="0" iyy="0.003913108" iyz="0" izz="0.039207808"/>
     </inertial>
+    <visual>
+      <origin xyz="0.0050506072 -0.15513108 0" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.087195 0.355481 0.0759458"/>
+      </geometry>
+    </visual>
   </link>
   <link name="hindfoot_r">
     <inertial>
@@ -35,6 +56,12 @@
       <mass value="0.56835266"/>
       <inertia ixx="0.0010259459" ixy="-1.8414306e-06" ixz="0" iyy="0.0010351262" iyz="0" izz="0.0010753217"/>
     </inertial>
+    <visual>
+      <origin xyz="-0.0018075 -0.0089625 0.00594" rpy="0 0 0.19075731"/>
+      <geometry>
+        <box size="0.107035 0.106055 0.102012"/>
+      </geometry>
+    </visual>
   </link>
   <link name="midfoot_r">
     <inertial>
@@ -42,6 +69,12 @@
       <mass value="0.71044082"/>
       <inertia ixx="0.00082865817" ixy="0" ixz="0" iyy="0.00088920467" iyz="0" izz="0.0010075844"/>
     </inertial>
+    <visual>
+      <origin xyz="0.057816 0.009 0" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0949782 0.0894325 0.0774508"/>
+      </geometry>
+    </visual>
   </link>
   <link name="toes_r">
     <inertial>
@@ -49,6 +82,12 @@
       <mass value="0.20517531"/>
       <inertia ixx="7.6727608e-05" ixy="0" ixz="0" iyy="0.00015345522" iyz="0" izz="7.6727608e-05"/>
     </inertial>
+    <visual>
+      <origin xyz="0.03114 0.0054 -0.01575" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0669891 0.01 0.0669891"/>
+      </geometry>
+    </visual>
   </link>
   <link name="thigh_l">
     <inertial>
@@ -56,6 +95,12 @@
       <mass value="8.8107923"/>
       <inertia ixx="0.10273827" ixy="0" ixz="0" iyy="0.026931391" iyz="0" izz="0.10833938"/>
     </inertial>
+    <visual>
+      <origin xyz="0 -0.153 0" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.148842 0.354119 0.120522"/>
+      </geometry>
+    </visual>
   </link>
   <link name="shank_l">
     <inertial>
@@ -63,6 +108,12 @@
       <mass value="3.5119458"/>
       <inertia ixx="0.038670715" ixy="0" ixz="0" iyy="0.003913108" iyz="0" izz="0.039207808"/>
     </inertial>
+    <visual>
+      <origin xyz="0.0050506072 -0.15513108 0" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.087195 0.355481 0.0759458"/>
+      </geometry>
+    </visual>
   </link>
   <link name="hindfoot_l">
     <inertial>
@@ -70,6 +121,12 @@
       <mass value="0.56835266"/>
       <inertia ixx="0.0010259459" ixy="-1.8414306e-06" ixz="0" iyy="0.0010351262" iyz="0" izz="0.0010753217"/>
     </inertial>
+    <visual>
+      <origin xyz="-0.0018075 -0.0089625 -0.00594" rpy="0 0 0.19075731"/>
+      <geometry>
+        <box size="0.107035 0.106055 0.102012"/>
+      </geometry>
+    </visual>
   </link>
   <link name="midfoot_l">
     <inertial>
@@ -77,6 +134,12 @@
       <mass value="0.71044082"/>
       <inertia ixx="0.00082865817" ixy="0" ixz="0" iyy="0.00088920467" iyz="0" izz="0.0010075844"/>
     </inertial>
+    <visual>
+      <origin xyz="0.057816 0.009 0" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0949782 0.0894325 0.0774508"/>
+      </geometry>
+    </visual>
   </link>
   <link name="toes_l">
     <inertial>
@@ -84,6 +147,12 @@
       <mass value="0.20517531"/>
       <inertia ixx="7.6727608e-05" ixy="0" ixz="0" iyy="0.00015345522" iyz="0" izz="7.6727608e-05"/>
     </inertial>
+    <visual>
+      <origin xyz="0.03114 0.0054 0.01575" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0669891 0.01 0.0669891"/>
+      </geometry>
+    </visual>
   </link>
   <joint name="hip_r" type="revolute">
     <parent link="trunk"/>

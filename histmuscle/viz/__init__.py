@@ -1,0 +1,1 @@
+"""Looking at runs: stick-figure animations of run folders (GIF, MP4, HTML)."""
