@@ -272,9 +272,13 @@ def track(args: argparse.Namespace, target: GrfTarget) -> None:
             flush=True,
         )
         mcol = out / "modified_collocation"
-        # the full form starts from the control's excitations integrated with the history
-        # model (a start from the control's motion with zero history diverged)
-        start = DATA_DIR / "cmj_modified" if args.quick else out / "control"
+        # from the shipped modified jump (a previous full run's); without one, from the
+        # control's excitations integrated with the history model, which collapses (COM
+        # 0.21 m below standing for the 75-node k = 0.75 control: IPOPT then ran 3000
+        # iterations to a 0.80 BW GRF error) (a start from the control's motion with zero
+        # history diverged)
+        shipped = DATA_DIR / "cmj_modified"
+        start = shipped if (shipped / "solution.npz").is_file() else out / "control"
         collocate_to_dir(
             "hill_fd_fe_smooth",
             args.nodes,
