@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+from histmuscle import __version__
 from histmuscle.resources import data_file
 
 # One BLAS thread per simulation process (set before numpy loads): with default threading and
@@ -263,6 +264,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="histmuscle",
         description="Muscle-driven simulation with history-dependent muscle properties.",
     )
+    ap.add_argument("--version", action="version", version=f"histmuscle {__version__}")
     sub = ap.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("plugins", help="list the registered muscle models")

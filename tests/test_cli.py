@@ -113,3 +113,12 @@ def test_collocate_writes_both_legs_either_way(tmp_path, legs, capsys):
     with open(out / "kinematics.csv") as fh:
         head = next(csv.reader(fh))
     assert "knee_l_rad" in head and "knee_r_rad" in head
+
+
+def test_version_is_the_installed_package_version(capsys) -> None:
+    from importlib.metadata import version
+
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0
+    assert capsys.readouterr().out.strip() == f"histmuscle {version('histmuscle')}"
