@@ -29,7 +29,8 @@ from the shooting optimiser's maximal jump shipped in ``data/cmj_max_height``.
 from ``hill``'s maximal jump at cap 0.9 shipped in ``data/cmj_predictive``.
 Writes ``control/``, ``replay/``, ``modified/`` (run folders as ``histmuscle simulate``
 writes them; the collocations in ``*_collocation/``), ``cmj_table.csv``,
-``fig5_kinematics_grf.{png,pdf}``, ``fig6_muscles.{png,pdf}``. ``--resume`` keeps the
+``fig5_kinematics_grf.{png,pdf}``, ``fig6_muscles.{png,pdf}``, ``jump.gif`` and ``jump.html``
+(the three jumps side by side). ``--resume`` keeps the
 stages already written.
 """
 
@@ -54,6 +55,7 @@ from histmuscle.io.force_plate import GrfTarget, embedded_human_target  # noqa: 
 from histmuscle.io.run_dir import read_columns, read_summary, write_summary  # noqa: E402
 from histmuscle.optimize.jump import grf_tracking_errors  # noqa: E402
 from histmuscle.resources import DATA_DIR  # noqa: E402
+from histmuscle.viz.animate import animate  # noqa: E402
 
 # McGowan et al. 2013, Results: modified vs control RMSE and peak FE / FD (N) per muscle.
 PAPER = {
@@ -300,10 +302,14 @@ def track(args: argparse.Namespace, target: GrfTarget) -> None:
     write_table(out / "cmj_table.csv", rows, ("quantity", *RUNS, "human_target", "paper"))
     plot_fig5(runs, scaled, TARGET_ONSET_S, out / "fig5_kinematics_grf")
     plot_fig6(runs, out / "fig6_muscles")
+    dirs = [out / name for name in RUNS]
+    animate(dirs, out / "jump.gif", labels=list(RUNS), speed=0.5)
+    animate(dirs, out / "jump.html", labels=list(RUNS))
     print_table(rows, ("quantity", *RUNS, "human_target", "paper"))
     print(
         f"results in {out}: cmj_table.csv, fig5_kinematics_grf.png/.pdf, "
-        f"fig6_muscles.png/.pdf, control/, replay/, modified/"
+        f"fig6_muscles.png/.pdf, jump.gif and jump.html (the three jumps side by side, "
+        f"half speed in the GIF), control/, replay/, modified/"
     )
 
 
