@@ -306,7 +306,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="excitation JSON (default: data/default_excitations.json)",
     )
-    p.add_argument("--duration", type=float, default=1.2, help="simulated time, s")
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=1.5,
+        help="simulated time, s; the run stops earlier at the apex of the flight",
+    )
     p.add_argument(
         "--engine",
         choices=("auto", "sundials", "pinocchio"),

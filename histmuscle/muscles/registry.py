@@ -33,7 +33,7 @@ def register(name: str, description: str | None = None) -> Callable[[M], M]:
         cls.name = name
         if description is not None:
             cls.description = description
-        elif not cls.description:
+        elif not cls.__dict__.get("description"):  # its own, not a parent's
             cls.description = (cls.__doc__ or name).strip().splitlines()[0]
         _REGISTRY[name] = cls
         return cls

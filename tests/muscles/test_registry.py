@@ -185,3 +185,11 @@ def test_a_plugin_of_one_class_appears_everywhere(private_registry: dict, capsys
     with pytest.raises(SystemExit):
         build_parser().parse_args(["collocate", "--muscle-model", "hill_fd_fe", "--out", "x"])
     assert "invalid choice" in capsys.readouterr().err
+
+
+def test_each_plugin_describes_itself() -> None:
+    """A subclass's description is its own docstring's first line, not its parent's."""
+    descriptions = [muscles.get_class(name).description for name in muscles.available()]
+    assert len(set(descriptions)) == len(descriptions), descriptions
+    cls = muscles.get_class("hill_fd_fe")
+    assert cls.description == cls.__doc__.strip().splitlines()[0]
