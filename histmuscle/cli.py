@@ -29,6 +29,29 @@ def _plugins(text: str) -> tuple[str, ...]:
     return names
 
 
+def _duration(text: str) -> float:
+    """A simulated duration in (0, MAX_DURATION_S] s."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (0.0 < value <= MAX_DURATION_S):
+        raise argparse.ArgumentTypeError(
+            f"{text} s: give a simulated time in (0, {MAX_DURATION_S:g}] s (a jump takes ~1.5 s)"
+        )
+    return value
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Refuse output folders that cannot be written (a file, inside a file, read-only)."""
+    from histmuscle.io import run_dir
+
+    for option in ("out", "warm_start_out"):
+        path = getattr(args, option, None)
+        if path is not None:
+            run_dir.check_out_dir(path, "--" + option.replace("_", "-"))
+
+
 def _collocation_models() -> list[str]:
     """The registered plugins that declare :attr:`MuscleModel.collocation`."""
     from histmuscle.muscles import registry
@@ -41,7 +64,7 @@ def _print_table(rows: list[dict], columns: tuple[str, ...]) -> None:
         return f"{v:.3f}" if isinstance(v, float) else str(v)
 
     cells = [[fmt(r[c]) for c in columns] for r in rows]
-    widths = [max(len(c), *(len(row[i]) for row in cells)) for i, c in enumerate(columns)]
+    widths = [max(len(c), *(len(row[i]) for row in cells), 0) for i, c in enumerate(columns)]
     print("  ".join(c.ljust(w) for c, w in zip(columns, widths)))
     for row in cells:
         print("  ".join(v.ljust(w) for v, w in zip(row, widths)))
@@ -57,18 +80,19 @@ def cmd_plugins(args: argparse.Namespace) -> int:
 
 def cmd_insitu(args: argparse.Namespace) -> int:
     from histmuscle.experiments import insitu
+    from histmuscle.io import run_dir
 
     if args.manifest is not None and args.traces is None:
         raise ValueError("--manifest lists the measured trials: it needs --traces DIR")
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     muscle = insitu.InSituMuscle.from_json(args.muscle)
     t0 = time.perf_counter()
     if args.traces is None:
-        rows = insitu.run_protocols(args.plugins, muscle)
         cols = ("plugin", "speed_mm_per_s", "stretch_mm", "quantity", "simulated_N", "published_N")
-        insitu.write_csv(out / "insitu_protocols.csv", rows, cols)
-        insitu.plot_protocols(rows, out / "insitu_protocols.png")
+        with run_dir.staged(out) as tmp:
+            rows = insitu.run_protocols(args.plugins, muscle)
+            insitu.write_csv(tmp / "insitu_protocols.csv", rows, cols)
+            insitu.plot_protocols(rows, tmp / "insitu_protocols.png")
         _print_table(rows, cols)
         print(
             f"\nwrote {out / 'insitu_protocols.csv'} ({time.perf_counter() - t0:.1f} s); "
@@ -76,15 +100,16 @@ def cmd_insitu(args: argparse.Namespace) -> int:
         )
         return 0
     manifest = args.manifest or data_file("herzog_leonard_2002_manifest.csv")
-    results = insitu.run_manifest(
-        manifest,
-        args.traces,
-        args.plugins,
-        scale_to_reference=args.scale_to_reference,
-        muscle=muscle,
-    )
-    rows = insitu.write_rmse_table(results, out / "insitu_rmse.csv")
-    insitu.plot_trials(results, out)
+    with run_dir.staged(out) as tmp:
+        results = insitu.run_manifest(
+            manifest,
+            args.traces,
+            args.plugins,
+            scale_to_reference=args.scale_to_reference,
+            muscle=muscle,
+        )
+        rows = insitu.write_rmse_table(results, tmp / "insitu_rmse.csv")
+        insitu.plot_trials(results, tmp)
     _print_table(rows, ("plugin", "trial", "window", "rmse_N"))
     print()
     _print_table(insitu.mean_rmse(rows), ("plugin", "window", "mean_rmse_N"))
@@ -94,13 +119,15 @@ def cmd_insitu(args: argparse.Namespace) -> int:
 
 def cmd_cycles(args: argparse.Namespace) -> int:
     from histmuscle.experiments import insitu
+    from histmuscle.io import run_dir
 
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    rows, series = insitu.run_cycles(args.plugins, insitu.InSituMuscle.from_json(args.muscle))
+    muscle = insitu.InSituMuscle.from_json(args.muscle)
     cols = ("plugin", "cycle", "preceding_mm", "final_force_N")
-    insitu.write_csv(out / "cycles.csv", rows, cols)
-    insitu.plot_cycles(series, out / "cycles.png")
+    with run_dir.staged(out) as tmp:
+        rows, series = insitu.run_cycles(args.plugins, muscle)
+        insitu.write_csv(tmp / "cycles.csv", rows, cols)
+        insitu.plot_cycles(series, tmp / "cycles.png")
     _print_table(rows, cols)
     print(f"\nwrote {out / 'cycles.csv'}")
     return 0
@@ -164,6 +191,8 @@ def cmd_jump(args: argparse.Namespace) -> int:
 
 
 QUICK_BUDGET = 60
+# Longest `simulate --duration`, s: a jump takes ~1.5 s; every 10 ms is an output row.
+MAX_DURATION_S = 60.0
 _JIT_HELP = (
     "compile the simulator's graph to C (gcc): ~70-90 s the first time, then loaded "
     "from ~/.cache/histmuscle/jit; 1.7-2.3x faster simulations"
@@ -276,7 +305,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="excitation JSON (default: data/default_excitations.json)",
     )
-    p.add_argument("--duration", type=float, default=1.2, help="simulated time, s")
+    p.add_argument(
+        "--duration",
+        type=_duration,
+        default=1.2,
+        help=f"simulated time, s (at most {MAX_DURATION_S:g})",
+    )
     p.add_argument(
         "--engine",
         choices=("auto", "sundials", "pinocchio"),
@@ -442,8 +476,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        _check_outputs(args)
         return args.func(args)
-    except (ValueError, FileNotFoundError, KeyError, RuntimeError) as exc:
+    except (ValueError, OSError, KeyError, RuntimeError) as exc:
         print(f"histmuscle {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

@@ -40,6 +40,7 @@ import json
 import math
 import time
 import warnings
+import zipfile
 from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -468,6 +469,25 @@ def _save_checkpoint(path: Path, fingerprint: str, state: dict) -> None:
     tmp.replace(path)
 
 
+def _read_checkpoint(path: Path) -> tuple[str, dict]:
+    """The fingerprint and the state saved in ``path``; ValueError naming the file if it is
+    not a complete checkpoint (empty, truncated, another file)."""
+    try:
+        with path.open("rb") as fh, np.load(fh) as z:
+            return str(z["fingerprint"]), {
+                "w": z["w"],
+                "stage": int(z["stage"]),
+                "objective": float(z["objective"]),
+                "log": json.loads(str(z["log"])),
+                "lam": (z["lam_x"], z["lam_g"]) if "lam_x" in z.files else None,
+            }
+    except (OSError, EOFError, KeyError, ValueError, AttributeError, zipfile.BadZipFile) as exc:
+        raise ValueError(
+            f"checkpoint {path} cannot be read ({type(exc).__name__}: {exc}): it is not a "
+            "complete collocate checkpoint; delete it or run without --resume"
+        ) from None
+
+
 def _load_checkpoint(path: Path, fingerprint: str) -> dict | None:
     """The state saved in ``path``, None if there is none; ValueError if it belongs to
     another problem."""
@@ -476,20 +496,14 @@ def _load_checkpoint(path: Path, fingerprint: str) -> dict | None:
             f"collocate: nothing to resume ({path} does not exist); starting afresh", stacklevel=3
         )
         return None
-    with np.load(path) as z:
-        if str(z["fingerprint"]) != fingerprint:
-            raise ValueError(
-                f"{path} was written by another problem (node count, scheme, "
-                "muscle model or its options, warm start or continuation "
-                "differ); delete it or run without resume"
-            )
-        return {
-            "w": z["w"],
-            "stage": int(z["stage"]),
-            "objective": float(z["objective"]),
-            "log": json.loads(str(z["log"])),
-            "lam": (z["lam_x"], z["lam_g"]) if "lam_x" in z.files else None,
-        }
+    saved, state = _read_checkpoint(path)
+    if saved != fingerprint:
+        raise ValueError(
+            f"{path} was written by another problem (node count, scheme, "
+            "muscle model or its options, warm start or continuation "
+            "differ); delete it or run without resume"
+        )
+    return state
 
 
 def _posture_args(run_dir: str | Path | None) -> dict[str, float]:
@@ -765,6 +779,10 @@ def collocate_to_dir(
             )
     t_all = time.perf_counter()
     out = Path(out_dir)
+    if resume:  # an unreadable checkpoint is refused before any work
+        for saved in (out / CHECKPOINT_FILE, out / "first_order" / CHECKPOINT_FILE):
+            if saved.exists():
+                _read_checkpoint(saved)
     out.mkdir(parents=True, exist_ok=True)
     posture_args = _posture_args(warm_start_dir if warm_start_dir is not None else track_dir)
     posture = standing_posture(**posture_args)

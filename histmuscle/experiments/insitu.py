@@ -60,14 +60,27 @@ class InSituMuscle:
         the paper's own values."""
         path = Path(path) if path else data_file("cat_soleus_fitted.json")
         cfg = read_json(path, "muscle file")
+        if not isinstance(cfg, dict):
+            raise ValueError(f"muscle file {path} must hold a JSON object of parameters")
         required = ("fmax_N", "l_opt_m", "tendon_slack_m")
         missing = [k for k in required if k not in cfg]
         if missing:
             raise ValueError(f"{path}: missing muscle parameter(s) {missing}")
         optional = [f.name for f in dataclass_fields(MuscleParams) if f.name != "names"]
-        params = MuscleParams(
-            (cfg.get("name", "muscle"),), **{k: cfg[k] for k in optional if k in cfg}
-        )
+        name = cfg.get("name", "muscle")
+        if not isinstance(name, str):
+            raise ValueError(f"{path}: name must be a string, got {name!r}")
+        numeric = [k for k in (*optional, "rest_fibre_length") if k in cfg]
+        if cfg.get("fe_normalising_force_N") is not None:  # null: normalise by Fmax
+            numeric.append("fe_normalising_force_N")
+        for key in numeric:
+            value = cfg[key]
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"{path}: muscle {name!r}: {key} must be a number, got {value!r}")
+        try:
+            params = MuscleParams((name,), **{k: cfg[k] for k in optional if k in cfg})
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
         rest = float(cfg.get("rest_fibre_length", 1.0))
         if not (0.3 < rest < 1.8):
             raise ValueError(f"{path}: rest_fibre_length {rest} outside (0.3, 1.8)")
@@ -173,15 +186,35 @@ def run_manifest(
     scale_to_reference: bool = False,
     muscle: InSituMuscle | None = None,
 ) -> list[TrialResult]:
-    """Simulate every ``test`` trial of the manifest with each plugin, driven by its trace."""
+    """Simulate every ``test`` trial of the manifest with each plugin, driven by its trace.
+
+    Every trace is read and checked before the first simulation: ValueError naming the
+    manifest if it has no ``test`` trial, and the trial if its stimulation window holds
+    fewer than 10 of its trace's samples."""
     muscle = muscle or InSituMuscle.from_json()
     trials = read_manifest(manifest)
     for name in plugins:
         registry.get_class(name)  # fail early on an unknown plugin
+    if not any(t.role == "test" for t in trials):
+        raise ValueError(
+            f"manifest {manifest} has no trial with role 'test' (the trials compared with "
+            "the simulations); roles are " + ", ".join(sorted({t.role for t in trials}))
+        )
+    traces = {t.trial: read_trace(t, traces_dir) for t in trials}
+    for t in trials:
+        if t.role == "passive":
+            continue
+        time_s = traces[t.trial].time_s
+        inside = np.count_nonzero((time_s >= t.stim_on_s) & (time_s <= t.stim_off_s))
+        if inside < 10:
+            raise ValueError(
+                f"manifest {manifest}: trial {t.trial!r}: its stimulation window "
+                f"{t.stim_on_s:g}-{t.stim_off_s:g} s holds {inside} samples of its trace "
+                f"({t.file}: {time_s[0]:g}-{time_s[-1]:g} s); it must lie within the trace"
+            )
     results = []
     for file in dict.fromkeys(t.file for t in trials):
         group = [t for t in trials if t.file == file]
-        traces = {t.trial: read_trace(t, traces_dir) for t in group}
         refs = [t for t in group if t.role == "reference"]
         if scale_to_reference and len(refs) != 1:
             raise ValueError(
@@ -205,7 +238,10 @@ def run_manifest(
                 protocol = fit_ramp_protocol(tr.time_s, tr.length_m)
                 stim = Stimulation(t.stim_on_s, t.stim_off_s)
                 t_end = min(float(tr.time_s[-1]), t.stim_off_s + 1.0)
-                sim = simulate_trial(plugin, m, protocol, stim, t_end)
+                try:
+                    sim = simulate_trial(plugin, m, protocol, stim, t_end)
+                except ValueError as exc:
+                    raise ValueError(f"trial {t.trial!r} ({t.file}), {plugin}: {exc}") from None
                 results.append(
                     TrialResult(
                         plugin,

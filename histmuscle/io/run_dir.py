@@ -7,16 +7,22 @@ output folder, and what tracking, replays and comparisons read back.
   output time, every value with 9 significant digits.
 
 Every write is atomic: the file is written beside its destination and moved into place with
-:func:`os.replace`, so a reader never sees a partly written file.
+:func:`os.replace`, so a reader never sees a partly written file. A whole run folder is made
+atomic by :func:`staged`: the run is written into a temporary folder beside ``--out`` and
+swapped into place when complete, so a folder never mixes two runs nor holds half a run.
+:func:`check_out_dir` refuses an output path that cannot become a folder before any work.
 """
 
 from __future__ import annotations
 
 import csv
+import fnmatch
 import json
 import os
+import shutil
 import uuid
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Any
 
@@ -27,6 +33,47 @@ SUMMARY = "summary.json"
 KINEMATICS = "kinematics.csv"
 GRF = "grf.csv"
 MUSCLES = "muscles.csv"
+
+PROJECT_FILES = (
+    # simulate (and the best candidate of jump, the replay of collocate)
+    SUMMARY,
+    KINEMATICS,
+    GRF,
+    MUSCLES,
+    "kinematics.mot",
+    "grf.mot",
+    "muscles.sto",
+    "grf.png",
+    "joint_angles.png",
+    "com_height.png",
+    "muscles.png",
+    "posture.json",
+    # jump
+    "best_excitations.json",
+    "best_posture.json",
+    "checkpoint.json",
+    "optimization.csv",
+    # collocate
+    "checkpoint.npz",
+    "solution.npz",
+    "replay",
+    "first_order",
+    # insitu, cycles, moment-arms
+    "insitu_protocols.csv",
+    "insitu_protocols.png",
+    "insitu_rmse.csv",
+    "insitu_*.png",
+    "cycles.csv",
+    "cycles.png",
+    "moment_arms.csv",
+    "moment_arms_rms.csv",
+    "moment_arms.png",
+    # temporary files of atomic writes
+    ".*.tmp",
+    "*.tmp.npz",
+)
+"""Names (glob patterns) of what the commands write into a run folder: :func:`staged`
+replaces a folder holding only these, and refuses one holding anything else."""
 
 
 def _write_atomic(path: Path, write: Callable[[IO[str]], None]) -> None:
@@ -77,3 +124,74 @@ def write_summary(
 def read_summary(run_dir: str | Path) -> dict[str, Any]:
     """The content of ``run_dir/summary.json``."""
     return json.loads((Path(run_dir) / SUMMARY).read_text(encoding="utf-8"))
+
+
+def check_out_dir(path: str | Path, option: str = "--out") -> Path:
+    """``path`` if it can be (or is) a run folder: not a file, not inside a file, and in a
+    writable folder; otherwise ValueError naming ``option``, the path and the problem."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ValueError(f"{option} {p}: is a file, not a folder")
+    existing = p
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ValueError(f"{option} {p}: {existing} is a file, not a folder")
+    for folder in dict.fromkeys((p.parent if p.exists() else existing, existing)):
+        if not os.access(folder, os.W_OK | os.X_OK):
+            raise ValueError(f"{option} {p}: folder {folder} is not writable")
+    return p
+
+
+def unknown_files(path: str | Path) -> list[str]:
+    """Entries of folder ``path`` that no command writes (not matching :data:`PROJECT_FILES`),
+    sorted; empty if ``path`` does not exist."""
+    p = Path(path)
+    if not p.is_dir():
+        return []
+    return sorted(
+        e.name
+        for e in p.iterdir()
+        if not any(fnmatch.fnmatchcase(e.name, pat) for pat in PROJECT_FILES)
+    )
+
+
+def _check_replaceable(out: Path, option: str) -> None:
+    check_out_dir(out, option)
+    unknown = unknown_files(out)
+    if unknown:
+        shown = ", ".join(unknown[:5]) + (", ..." if len(unknown) > 5 else "")
+        raise ValueError(
+            f"{option} {out}: the folder holds files histmuscle did not write ({shown}); "
+            "give a new or empty folder, or one holding only an earlier run"
+        )
+
+
+@contextmanager
+def staged(out: str | Path, option: str = "--out") -> Iterator[Path]:
+    """Write a run folder atomically: yields a new temporary folder beside ``out``; when the
+    block ends normally the temporary folder replaces ``out`` (an earlier run in it is
+    removed as a whole), and when it raises (or is interrupted) the temporary folder is
+    removed and ``out`` is left as it was.
+
+    Refused with ValueError before the block runs (and again before the swap) if ``out``
+    cannot be a folder (:func:`check_out_dir`) or holds files no command writes
+    (:func:`unknown_files`)."""
+    out = Path(out).absolute()
+    _check_replaceable(out, option)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex}.staging")
+    tmp.mkdir()
+    try:
+        yield tmp
+        _check_replaceable(out, option)
+        if out.exists():
+            old = out.with_name(f".{out.name}.{uuid.uuid4().hex}.old")
+            os.replace(out, old)
+            os.replace(tmp, out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, out)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)

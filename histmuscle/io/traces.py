@@ -90,7 +90,9 @@ def read_manifest(path: str | Path) -> list[Trial]:
 
 def read_trace(trial: Trial, traces_dir: str | Path, length_unit_m: float = 1e-3) -> Trace:
     """Columns of one trial; rows without a time value are dropped (an appended second
-    recording in Herzog & Leonard's 3 mm/s file has none). Lengths in mm by default."""
+    recording in Herzog & Leonard's 3 mm/s file has none). Lengths in mm by default.
+    ValueError naming the file for an empty file, a missing column, fewer than 10 complete
+    rows or times that go back."""
     path = Path(traces_dir) / trial.file
     if not path.is_file():
         raise FileNotFoundError(
@@ -99,7 +101,10 @@ def read_trace(trial: Trial, traces_dir: str | Path, length_unit_m: float = 1e-3
         )
     with open(path, newline="") as fh:
         reader = csv.reader(fh)
-        header = [h.strip() for h in next(reader)]
+        first = next(reader, None)
+        if first is None:
+            raise ValueError(f"trace file {path} for trial {trial.trial!r} is empty")
+        header = [h.strip() for h in first]
         rows = list(reader)
     cols = {}
     for key in (trial.time_col, trial.length_col, trial.force_col):
@@ -113,6 +118,13 @@ def read_trace(trial: Trial, traces_dir: str | Path, length_unit_m: float = 1e-3
     keep = np.isfinite(t) & np.isfinite(cols[trial.length_col]) & np.isfinite(cols[trial.force_col])
     if keep.sum() < 10:
         raise ValueError(f"{path.name}: trial {trial.trial!r} has fewer than 10 complete rows")
+    back = np.flatnonzero(np.diff(t[keep]) < 0)
+    if back.size:
+        k = np.flatnonzero(keep)[back[0] + 1]
+        raise ValueError(
+            f"{path}: time column {trial.time_col!r} goes back at line {k + 2} "
+            f"({t[keep][back[0]]:g} s, then {t[k]:g} s); the rows must be in time order"
+        )
     return Trace(t[keep], cols[trial.length_col][keep] * length_unit_m, cols[trial.force_col][keep])
 
 

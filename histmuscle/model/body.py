@@ -12,6 +12,8 @@ The :class:`Body` is immutable (model parameters); state-dependent work goes int
 
 from __future__ import annotations
 
+import math
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -129,17 +131,65 @@ def _coordinate_names(model: pin.Model, root_names: tuple[str, ...]) -> tuple[st
     return tuple(names)
 
 
+_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def check_urdf_inertias(path: str | Path) -> None:
+    """ValueError naming the file and the link unless every ``<inertial>`` of the URDF at
+    ``path`` has a finite positive mass and a finite positive-definite inertia matrix (urdfdom,
+    which Pinocchio uses, only prints a message for an unreadable mass and drops the link's
+    inertia)."""
+    path = Path(path)
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise ValueError(f"URDF {path} is not valid XML: {exc}") from None
+    for link in root.iter("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        where = f"URDF {path}: link {link.get('name')!r}"
+        mass_el = inertial.find("mass")
+        text = None if mass_el is None else mass_el.get("value")
+        if text is None:
+            raise ValueError(f"{where}: <inertial> has no <mass value=...>")
+        mass = _number(text)
+        if not (math.isfinite(mass) and mass > 0):
+            raise ValueError(f"{where}: mass {text!r} must be a positive finite number (kg)")
+        inertia_el = inertial.find("inertia")
+        if inertia_el is None:
+            raise ValueError(f"{where}: <inertial> has no <inertia>")
+        values = {k: _number(inertia_el.get(k)) for k in _INERTIA_KEYS}
+        bad = [k for k, v in values.items() if not math.isfinite(v)]
+        if bad:
+            shown = {k: inertia_el.get(k) for k in bad}
+            raise ValueError(f"{where}: inertia {shown} must be finite numbers (kg m^2)")
+        xx, xy, xz, yy, yz, zz = (values[k] for k in _INERTIA_KEYS)
+        matrix = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+        if np.linalg.eigvalsh(matrix).min() <= 0:
+            raise ValueError(f"{where}: inertia matrix {values} is not positive definite (kg m^2)")
+
+
+def _number(text: str | None) -> float:
+    try:
+        return float(text) if text is not None else math.nan
+    except ValueError:
+        return math.nan
+
+
 def load_body(urdf_path: str | Path | None = None, planar_base: bool = True) -> Body:
     """Build the Body from a URDF (default: the repository's ``urdf/jumper.urdf``).
 
     With ``planar_base`` the root link gets the PX-PY-RZ composite joint named
     ``root_joint`` (coordinates ``trunk_tx, trunk_ty, trunk_rz``); otherwise the root is
     fixed. Gravity is set to (0, -9.81, 0) m/s^2. A missing or unparsable file raises
-    FileNotFoundError / ValueError naming it.
+    FileNotFoundError / ValueError naming it, and so does a link whose mass or inertia is
+    not physical (:func:`check_urdf_inertias`).
     """
     path = Path(urdf_path) if urdf_path is not None else URDF_DIR / "jumper.urdf"
     if not path.is_file():
         raise FileNotFoundError(f"URDF file not found: {path}")
+    check_urdf_inertias(path)
     try:
         if planar_base:
             model = pin.buildModelFromUrdf(str(path), planar_root_joint(), ROOT_JOINT_NAME)

@@ -83,6 +83,8 @@ class MuscleModel:
     # Options that must be >= 0 (others need only be finite); string options list their choices.
     nonnegative_options: ClassVar[tuple[str, ...]] = ()
     option_choices: ClassVar[Mapping[str, tuple[str, ...]]] = MappingProxyType({})
+    # Options with a range: name -> (low, high, why); the value must be in [low, high).
+    option_ranges: ClassVar[Mapping[str, tuple[float, float, str]]] = MappingProxyType({})
     # True if the direct collocation (histmuscle.collocation) takes the plugin: its equations
     # are smooth and it has no discrete states. The CLI's `collocate` offers these plugins.
     collocation: ClassVar[bool] = False
@@ -116,6 +118,13 @@ class MuscleModel:
                 raise ValueError(
                     f"muscle model {self.name!r}: option {key} must be {rule}, got {v}"
                 )
+            if key in self.option_ranges:
+                low, high, why = self.option_ranges[key]
+                if not low <= v < high:
+                    raise ValueError(
+                        f"muscle model {self.name!r}: option {key} must be in "
+                        f"[{low:g}, {high:g}) ({why}), got {v:g}"
+                    )
             merged[key] = v
         self.options: Mapping[str, Any] = MappingProxyType(merged)
 

@@ -34,6 +34,14 @@ FV_D4 = 0.8825327733249912
 # OpenSim's minimum normalised fibre length 0.2).
 PASSIVE_KPE = 4.0
 PASSIVE_MIN_LENGTH = 0.2
+# Domain of the fibre curves, l_opt: OpenSim's DeGrooteFregly2016Muscle bounds the normalised
+# fibre length to [0.2, 1.8] (m_minNormFiberLength, m_maxNormFiberLength). At 1.8 the active
+# curve is 0.03 and the passive curve (strain 0.6 at 1 Fmax) 3.8 Fmax.
+MAX_FIBRE_LENGTH = 1.8
+# Far outside that domain, l_opt: at 2.5 the active curve is 4e-4 and the passive curve
+# 400 Fmax (1.8e7 Fmax at the cat soleus's fitted strain 0.29) -- no muscle stretches so far,
+# so results there are refused rather than reported.
+FIBRE_LENGTH_REFUSED = 2.5
 # Tendon: c1 exp(kT (l - c2)) - c3 (De Groote et al. 2016, OpenSim's c2 = 1, c3 = 0.2).
 TENDON_C1 = 0.2
 TENDON_C2 = 1.0

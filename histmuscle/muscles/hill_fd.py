@@ -123,6 +123,15 @@ class HillFD(MuscleModel):
         "velocity_tolerance_lopt_per_s",
     )
     option_choices = FD_FORM_CHOICES
+    option_ranges = MappingProxyType(
+        {
+            "active_threshold": (
+                0.0,
+                1.0,
+                "an activation: at 1 or above the muscle never counts as active",
+            ),
+        }
+    )
     # The "after_shortening" gate as a discrete state switched at events (False: the plugin
     # gates smoothly, see transient_gate).
     fd_gate_is_discrete: ClassVar[bool] = True

@@ -42,6 +42,7 @@ from histmuscle.muscles.history_laws import (
     FE_NONNEGATIVE_OPTIONS,
     FE_OPTION_CHOICES,
     FE_OPTION_DEFAULTS,
+    FE_OPTION_RANGES,
     residual_caps,
     residual_polynomial,
     transient_rate,
@@ -69,6 +70,7 @@ class HillFDFE(HillFD):
     option_defaults = MappingProxyType({**HillFD.option_defaults, **FE_OPTION_DEFAULTS})
     nonnegative_options = HillFD.nonnegative_options + FE_NONNEGATIVE_OPTIONS
     option_choices = MappingProxyType({**HillFD.option_choices, **FE_OPTION_CHOICES})
+    option_ranges = MappingProxyType({**HillFD.option_ranges, **FE_OPTION_RANGES})
 
     # --- the equations (numpy or CasADi) -------------------------------------------------
     def stretch(self, m: MathNamespace, p: MuscleParams, s: MuscleContext, d: Mapping) -> Any:

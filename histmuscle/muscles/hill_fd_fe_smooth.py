@@ -99,6 +99,7 @@ from histmuscle.muscles.history_laws import (
     FE_NONNEGATIVE_OPTIONS,
     FE_OPTION_CHOICES,
     FE_OPTION_DEFAULTS,
+    FE_OPTION_RANGES,
     residual_caps,
     residual_polynomial,
     transient_rate,
@@ -150,6 +151,7 @@ class HillFDFESmooth(HillFD):
         + tuple(SMOOTHING_DEFAULTS)
     )
     option_choices = MappingProxyType({**HillFD.option_choices, **FE_OPTION_CHOICES})
+    option_ranges = MappingProxyType({**HillFD.option_ranges, **FE_OPTION_RANGES})
 
     fd_gate_is_discrete = False  # the after-shortening gate is transient_gate's smooth switch
     collocation = True

@@ -50,6 +50,16 @@ FE_NONNEGATIVE_OPTIONS = (
     "fe_max_stretch",
     "fe_limb_hysteresis",
 )
+FE_OPTION_RANGES: Mapping[str, tuple[float, float, str]] = MappingProxyType(
+    {
+        "fe_ascending_limit": (
+            0.2,
+            1.0,
+            "a fibre length, l_opt, below the plateau at 1 and above the shortest fibre 0.2",
+        ),
+    }
+)
+"""FE options with a range (see :attr:`MuscleModel.option_ranges`)."""
 FE_OPTION_CHOICES: Mapping[str, tuple[str, ...]] = MappingProxyType(
     {"fe_transient_form": ("exponential", "linear")}
 )

@@ -11,6 +11,7 @@ simulate many trials per evaluation).
 from __future__ import annotations
 
 import csv
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -19,7 +20,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from histmuscle.maths import NUMPY
-from histmuscle.muscles import registry
+from histmuscle.muscles import curves, registry
 from histmuscle.muscles.base import MuscleModel, context, mtu_dynamics, static_fibre_length
 from histmuscle.muscles.params import MuscleParams
 from histmuscle.muscles.state import MuscleStateLayout
@@ -189,6 +190,7 @@ def run_ergometer(
         raise ValueError(f"the ergometer drives one MTU; got {params.n}")
     if np.any(protocol.corner_lengths_m <= 0):
         raise ValueError("the ergometer needs positive MTU lengths (m) in the protocol")
+    _check_protocol_length(params, protocol)
     if not (np.isfinite(t_end_s) and t_end_s > t_start_s):
         raise ValueError(f"t_end_s ({t_end_s}) must be finite and after t_start_s ({t_start_s})")
     m = NUMPY
@@ -256,7 +258,54 @@ def run_ergometer(
         cols["fd_N"][i] = out.fd_N[0]
         cols["activation"][i] = s.activation[0]
         cols["fibre_velocity_m_per_s"][i] = out.fibre_velocity_lopt_per_s[0] * params.l_opt_m[0]
-    return ErgometerResult(model.name, sol.t, n_rhs=sol.n_rhs, n_events=sol.n_events, **cols)
+    return _within_fibre_domain(
+        ErgometerResult(model.name, sol.t, n_rhs=sol.n_rhs, n_events=sol.n_events, **cols),
+        params,
+    )
+
+
+def _check_protocol_length(params: MuscleParams, protocol: LengthProtocol) -> None:
+    """ValueError before a run whose longest MTU length would leave the fibre, beside a tendon
+    at its slack length, longer than :data:`~histmuscle.muscles.curves.FIBRE_LENGTH_REFUSED`
+    l_opt. A fibre above 0.2 l_opt bears passive force, so the tendon is taut and the fibre
+    at most that long; far outside the curves' domain the passive force grows so steeply
+    that the integration stalls (a 60 mm stretch of the cat soleus did not finish in 100 s)."""
+    longest = float(np.max(protocol.corner_lengths_m))
+    along = max(longest - float(params.tendon_slack_m[0]), 0.0)
+    bound = float(np.hypot(along, params.fibre_width_m[0]) / params.l_opt_m[0])
+    if bound > curves.FIBRE_LENGTH_REFUSED:
+        raise ValueError(
+            f"{params.names[0]}: the length protocol reaches an MTU length of "
+            f"{longest * 1e3:.4g} mm, which stretches the fibre to up to {bound:.3g} l_opt "
+            f"beside its {params.tendon_slack_m[0] * 1e3:.4g} mm tendon: far beyond the "
+            f"force-length curves' domain (up to {curves.MAX_FIBRE_LENGTH} l_opt; refused "
+            f"beyond {curves.FIBRE_LENGTH_REFUSED})"
+        )
+
+
+def _within_fibre_domain(result: ErgometerResult, params: MuscleParams) -> ErgometerResult:
+    """``result``, with a warning if its fibre passed the curves' domain
+    (:data:`~histmuscle.muscles.curves.MAX_FIBRE_LENGTH`); ValueError if it went far beyond
+    (:data:`~histmuscle.muscles.curves.FIBRE_LENGTH_REFUSED`), where the forces mean nothing."""
+    peak = float(np.max(result.l_fibre_m)) / float(params.l_opt_m[0])
+    i = int(np.argmax(result.l_fibre_m))
+    where = (
+        f"{params.names[0]}: the fibre reaches {peak:.3g} l_opt at {result.time_s[i]:g} s "
+        f"(MTU length {result.l_mtu_m[i] * 1e3:.4g} mm)"
+    )
+    if not np.isfinite(peak) or peak > curves.FIBRE_LENGTH_REFUSED:
+        raise ValueError(
+            f"{where}, far beyond the force-length curves' domain (up to "
+            f"{curves.MAX_FIBRE_LENGTH} l_opt): the length protocol stretches the muscle "
+            "beyond any physiological length"
+        )
+    if peak > curves.MAX_FIBRE_LENGTH:
+        warnings.warn(
+            f"{where}, beyond the force-length curves' domain (up to "
+            f"{curves.MAX_FIBRE_LENGTH} l_opt); its forces are extrapolated",
+            stacklevel=3,
+        )
+    return result
 
 
 def run_ergometer_group(
@@ -284,6 +333,8 @@ def run_ergometer_group(
         raise ValueError("run_ergometer_group needs at least one protocol")
     if any(np.any(q.corner_lengths_m <= 0) for q in protocols):
         raise ValueError("the ergometer needs positive MTU lengths (m) in the protocol")
+    for q in protocols:
+        _check_protocol_length(params, q)
     if not (np.isfinite(t_end_s) and t_end_s > 0.0):
         raise ValueError(f"t_end_s ({t_end_s}) must be finite and > 0")
     p = MuscleParams(
@@ -401,12 +452,15 @@ def run_ergometer_group(
     }
     cols = {key: np.broadcast_to(val, shape) for key, val in cols.items()}
     return [
-        ErgometerResult(
-            model.name,
-            sol.t,
-            n_rhs=sol.n_rhs,
-            n_events=sol.n_events,
-            **{key: np.array(val[:, i]) for key, val in cols.items()},
+        _within_fibre_domain(
+            ErgometerResult(
+                model.name,
+                sol.t,
+                n_rhs=sol.n_rhs,
+                n_events=sol.n_events,
+                **{key: np.array(val[:, i]) for key, val in cols.items()},
+            ),
+            params,
         )
         for i in range(n)
     ]

@@ -263,9 +263,14 @@ def simulate_to_dir(
     jit: bool = False,
 ) -> dict:
     """Simulate a jump and write ``summary.json``, ``grf.csv``, ``kinematics.csv``,
-    ``muscles.csv`` and PNG plots into ``out_dir`` (created). Returns the summary dict."""
-    traj = simulate_jump(muscle_model, excitations_path, duration_s, engine=engine, jit=jit)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    traj.write(out)
+    ``muscles.csv`` and PNG plots into ``out_dir``. Returns the summary dict.
+
+    The folder appears complete or not at all (:func:`histmuscle.io.run_dir.staged`): an
+    earlier run in it is replaced as a whole; a folder holding files no command writes is
+    refused before the simulation."""
+    from histmuscle.io import run_dir
+
+    with run_dir.staged(out_dir) as tmp:
+        traj = simulate_jump(muscle_model, excitations_path, duration_s, engine=engine, jit=jit)
+        traj.write(tmp)
     return traj.summary()

@@ -138,3 +138,24 @@ def test_protocols_compare_with_published_values():
     # FE grows with stretch magnitude at every speed, as measured, within 0.6 N of it
     assert np.all(np.diff(sim.reshape(3, 3), axis=1) > 0)
     assert np.max(np.abs(sim - pub)) < 0.6
+
+
+def test_a_stretch_far_beyond_the_force_length_domain_is_refused_before_the_run():
+    """A 1 m stretch of the 36 mm cat soleus returned 1.9e152 N; a 60 mm one stalled the
+    integration. Both are refused (the fibre would exceed 2.5 l_opt beside a slack tendon)."""
+    muscle = insitu.InSituMuscle.from_json()
+    stim = Stimulation(0.5, 2.0)
+    for stretch_m in (1.0, 0.06):
+        ramp = LengthProtocol(np.array([1.0, 1.5]), np.array([0.0, stretch_m]))
+        with pytest.raises(ValueError, match="far beyond the force-length curves' domain"):
+            insitu.simulate_trial("hill", muscle, ramp, stim, 2.0)
+
+
+def test_a_fibre_past_the_curves_domain_is_warned_about():
+    """A 54 mm stretch puts the fibre at ~1.9 l_opt (past OpenSim's 1.8): the result comes with
+    a warning naming the muscle and the length."""
+    muscle = insitu.InSituMuscle.from_json()
+    ramp = LengthProtocol(np.array([1.0, 1.5]), np.array([0.0, 0.054]))
+    with pytest.warns(UserWarning, match=r"cat_soleus: the fibre reaches 1\.9\d l_opt"):
+        r = insitu.simulate_trial("hill", muscle, ramp, Stimulation(0.5, 2.0), 2.0)
+    assert np.all(np.isfinite(r.force_N))

@@ -11,7 +11,7 @@ import pinocchio as pin
 import pytest
 
 from histmuscle.model.body import center_of_mass, load_body
-from histmuscle.resources import DATA_DIR
+from histmuscle.resources import DATA_DIR, URDF_DIR
 
 LEG_JOINTS = ("hip", "knee", "ankle", "midfoot", "toe")
 SEGMENTS = ("thigh", "shank", "hindfoot", "midfoot", "toes")
@@ -186,6 +186,30 @@ def test_bad_inputs(tmp_path, body):
     q[4] = np.nan
     with pytest.raises(ValueError, match="non-finite"):
         center_of_mass(body, body.new_data(), q)
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        ('<mass value="43.586586"/>', '<mass value="nan"/>', "mass 'nan'"),
+        ('<mass value="43.586586"/>', '<mass value="heavy"/>', "mass 'heavy'"),
+        ('<mass value="43.586586"/>', '<mass value="-5"/>', "mass '-5'"),
+        ('<mass value="43.586586"/>', "", "<inertial> has no <mass value"),
+        ('ixx="2.2940563"', 'ixx="inf"', "inertia {'ixx': 'inf'} must be finite"),
+        ('ixx="2.2940563"', 'ixx="-2.2940563"', "is not positive definite"),
+        ('ixy="0.16196738"', 'ixy="5"', "is not positive definite"),
+    ],
+)
+def test_a_link_without_a_physical_mass_or_inertia_is_refused(tmp_path, old, new, message):
+    """urdfdom drops the trunk's inertia of such a file (27.6 kg instead of 71.2) with only a
+    message on stderr: the error names the file and the link instead."""
+    text = (URDF_DIR / "jumper.urdf").read_text()
+    assert old in text
+    path = tmp_path / "bad.urdf"
+    path.write_text(text.replace(old, new, 1))
+    with pytest.raises(ValueError, match="bad.urdf: link 'trunk'") as err:
+        load_body(path)
+    assert message in str(err.value)
 
 
 def test_works_on_other_urdf():

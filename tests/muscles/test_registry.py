@@ -140,6 +140,11 @@ def test_entry_point_plugin(
         ("hill_fd_fe", {"fe_dyn_factor": -2.0}, "fe_dyn_factor"),
         ("hill_fd_fe", {"fe_transient_form": "quadratic"}, "fe_transient_form"),
         ("hill_fd_fe", {"fe_k_a": "fast"}, "fe_k_a"),
+        ("hill_fd_fe", {"active_threshold": 2.0}, "active_threshold must be in [0, 1)"),
+        ("hill_fd", {"active_threshold": 1.0}, "active_threshold must be in [0, 1)"),
+        ("hill_fd_fe_smooth", {"active_threshold": -0.1}, "active_threshold"),
+        ("hill_fd_fe", {"fe_ascending_limit": 5.0}, "fe_ascending_limit must be in [0.2, 1)"),
+        ("hill_fd_fe_smooth", {"fe_ascending_limit": 0.1}, "fe_ascending_limit"),
     ],
 )
 def test_option_validation(plugin: str, options: dict, option: str) -> None:
