@@ -40,9 +40,9 @@ from histmuscle.muscles.base import MuscleContext
 from histmuscle.muscles.hill_fd import HillFD
 from histmuscle.muscles.history_laws import (
     FE_NONNEGATIVE_OPTIONS,
-    FE_OPTION_BOUNDS,
     FE_OPTION_CHOICES,
     FE_OPTION_DEFAULTS,
+    FE_OPTION_RANGES,
     residual_caps,
     residual_polynomial,
     transient_rate,
@@ -69,8 +69,8 @@ class HillFDFE(HillFD):
     )
     option_defaults = MappingProxyType({**HillFD.option_defaults, **FE_OPTION_DEFAULTS})
     nonnegative_options = HillFD.nonnegative_options + FE_NONNEGATIVE_OPTIONS
-    option_bounds = MappingProxyType({**HillFD.option_bounds, **FE_OPTION_BOUNDS})
     option_choices = MappingProxyType({**HillFD.option_choices, **FE_OPTION_CHOICES})
+    option_ranges = MappingProxyType({**HillFD.option_ranges, **FE_OPTION_RANGES})
 
     # --- the equations (numpy or CasADi) -------------------------------------------------
     def stretch(self, m: MathNamespace, p: MuscleParams, s: MuscleContext, d: Mapping) -> Any:

@@ -97,9 +97,9 @@ from histmuscle.muscles.base import MuscleContext, MuscleModel
 from histmuscle.muscles.hill_fd import HillFD
 from histmuscle.muscles.history_laws import (
     FE_NONNEGATIVE_OPTIONS,
-    FE_OPTION_BOUNDS,
     FE_OPTION_CHOICES,
     FE_OPTION_DEFAULTS,
+    FE_OPTION_RANGES,
     residual_caps,
     residual_polynomial,
     transient_rate,
@@ -150,13 +150,13 @@ class HillFDFESmooth(HillFD):
         + tuple(k for k in FE_NONNEGATIVE_OPTIONS if k not in _DROPPED)
         + tuple(SMOOTHING_DEFAULTS)
     )
-    option_bounds = MappingProxyType(
+    option_choices = MappingProxyType({**HillFD.option_choices, **FE_OPTION_CHOICES})
+    option_ranges = MappingProxyType(
         {
-            **HillFD.option_bounds,
-            **{k: v for k, v in FE_OPTION_BOUNDS.items() if k not in _DROPPED},
+            **HillFD.option_ranges,
+            **{k: v for k, v in FE_OPTION_RANGES.items() if k not in _DROPPED},
         }
     )
-    option_choices = MappingProxyType({**HillFD.option_choices, **FE_OPTION_CHOICES})
 
     fd_gate_is_discrete = False  # the after-shortening gate is transient_gate's smooth switch
     collocation = True
