@@ -123,7 +123,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_jump(args: argparse.Namespace) -> int:
-    from histmuscle.optimize.jump import TrackingTarget, run_jump
+    from histmuscle.optimize.jump import CHECKPOINT, TrackingTarget, run_jump
 
     if args.track and args.target_run:
         raise ValueError("give either --track or --target-run, not both")
@@ -135,19 +135,30 @@ def cmd_jump(args: argparse.Namespace) -> int:
             raise ValueError("--track FILE.mot needs --track-grf GRF.mot (experimental GRF)")
         target = TrackingTarget.from_opensim(args.track, args.track_grf, args.body_mass)
     budget = QUICK_BUDGET if args.quick else args.budget
-    summary = run_jump(
-        args.out,
-        args.muscle_model,
-        args.optimizer,
-        budget,
-        args.seed,
-        target,
-        args.start,
-        args.workers,
-        args.dask_scheduler,
-        args.resume,
-        jit=args.jit,
-    )
+    try:
+        summary = run_jump(
+            args.out,
+            args.muscle_model,
+            args.optimizer,
+            budget,
+            args.seed,
+            target,
+            args.start,
+            args.workers,
+            args.dask_scheduler,
+            args.resume,
+            duration_s=args.duration,
+            jit=args.jit,
+        )
+    except KeyboardInterrupt:
+        checkpoint = args.out / CHECKPOINT
+        kept = (
+            f"progress kept in {checkpoint}; the same command with --resume goes on from it"
+            if checkpoint.is_file()
+            else "nothing was computed yet"
+        )
+        print(f"\nhistmuscle jump: interrupted; {kept}", file=sys.stderr)
+        return 130
     for k in (
         "mode",
         "muscle_model",
@@ -161,6 +172,36 @@ def cmd_jump(args: argparse.Namespace) -> int:
     ):
         print(f"{k:26s} {summary.get(k)}")
     return 0
+
+
+def _seed(text: str) -> int:
+    try:
+        seed = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not 0 <= seed <= 2**32 - 1:
+        raise argparse.ArgumentTypeError(f"must be in 0..{2**32 - 1}, got {seed}")
+    return seed
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be positive and finite, got {text}")
+    return value
 
 
 QUICK_BUDGET = 60
@@ -292,22 +333,32 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("jump", help="optimise a countermovement jump (paper Figs. 5-6)")
     p.add_argument("--muscle-model", type=lambda s: _plugins(s)[0], default="hill")
     p.add_argument("--optimizer", choices=("sa", "cmaes"), default="cmaes")
-    p.add_argument("--budget", type=int, default=2000, help="number of simulations")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--budget", type=_positive_int, default=2000, help="number of simulations")
+    p.add_argument("--seed", type=_seed, default=0, help="random seed, 0..4294967295")
+    p.add_argument(
+        "--duration", type=_positive_float, default=1.2, help="simulated time per candidate, s"
+    )
     p.add_argument("--track", type=Path, help="experimental kinematics .mot/.sto to track")
     p.add_argument("--track-grf", type=Path, help="experimental GRF .mot (with --track)")
-    p.add_argument("--body-mass", type=float, default=71.2, help="subject mass for --track, kg")
+    p.add_argument(
+        "--body-mass", type=_positive_float, default=71.2, help="subject mass for --track, kg"
+    )
     p.add_argument("--target-run", type=Path, help="a previous run's --out folder to track")
     p.add_argument("--start", type=Path, help="a previous run's --out folder to start from")
     p.add_argument(
         "--workers",
-        type=int,
+        type=_positive_int,
         default=None,
         help="parallel simulations (default: every core for cmaes, whose result "
         "does not depend on it; 1 for sa, one chain per worker)",
     )
     p.add_argument("--dask-scheduler", help="evaluate on a Dask cluster at this address")
-    p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.json")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue from OUT/checkpoint.json (written after every generation, at most "
+        "every 2 s, and on Ctrl-C; refused if written with other arguments)",
+    )
     p.add_argument("--jit", action="store_true", help=_JIT_HELP)
     p.add_argument(
         "--quick", action="store_true", help=f"a {QUICK_BUDGET}-simulation demo (a few minutes)"

@@ -39,6 +39,11 @@ def _write_atomic(path: Path, write: Callable[[IO[str]], None]) -> None:
         tmp.unlink(missing_ok=True)
 
 
+def write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (UTF-8)."""
+    _write_atomic(Path(path), lambda fh: fh.write(text))
+
+
 def write_columns(path: str | Path, columns: Mapping[str, ArrayLike]) -> None:
     """Write equal-length columns (name -> values) as a CSV table of the run-folder format."""
     names = list(columns)
@@ -53,11 +58,23 @@ def write_columns(path: str | Path, columns: Mapping[str, ArrayLike]) -> None:
 
 
 def read_columns(path: str | Path) -> dict[str, np.ndarray]:
-    """The columns (name -> float array) of a CSV table of the run-folder format."""
+    """The columns (name -> float array) of a CSV table of the run-folder format; ValueError
+    naming the file for an empty, ragged (e.g. cut mid-row) or non-numeric table."""
     with Path(path).open(newline="", encoding="utf-8") as fh:
         rows = list(csv.reader(fh))
+    if not rows:
+        raise ValueError(f"{path} is empty")
     head = rows[0]
-    body = np.array(rows[1:], dtype=float).reshape(len(rows) - 1, len(head))
+    for line, row in enumerate(rows[1:], start=2):
+        if len(row) != len(head):
+            raise ValueError(
+                f"{path}: line {line} has {len(row)} values, the header {len(head)} "
+                "(a cut or damaged file?)"
+            )
+    try:
+        body = np.array(rows[1:], dtype=float).reshape(len(rows) - 1, len(head))
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
     return {k: body[:, i].copy() for i, k in enumerate(head)}
 
 

@@ -36,13 +36,13 @@ vertical GRF and the COM height it implies), as the tracking control of
 
 from __future__ import annotations
 
-import csv
+import inspect
+import json
 import math
-import signal
-import threading
-from contextlib import contextmanager
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -64,6 +64,11 @@ G = 9.81
 # 0.15-0.4 m; REFERENCE section 6): the simulation stops there and the candidate scores as
 # a jump without take-off.
 COLLAPSE_DROP_M = 0.5
+# Solver steps a candidate may take (CVODES steps tried over the run) before it counts as
+# failed: the default jumps take 1,000-3,000, typical candidates up to 10,000, the slowest of
+# 200 random valid hill_fd_fe patterns 72,000. A limit on work, not on wall time, so a
+# candidate's cost does not depend on the machine's load.
+MAX_STEPS = 100_000
 
 
 def _bounds() -> tuple[np.ndarray, np.ndarray]:
@@ -143,15 +148,36 @@ class TrackingTarget:
                 raise FileNotFoundError(f"target run {run_dir} has no {name}")
         kin = run_folder.read_columns(run_dir / run_folder.KINEMATICS)
         grf = run_folder.read_columns(run_dir / run_folder.GRF)
-        summary = run_folder.read_summary(run_dir)
-        weight = summary["body_mass_kg"] * G
+        try:
+            summary = run_folder.read_summary(run_dir)
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"{run_dir / run_folder.SUMMARY}: not JSON ({exc})") from None
+        mass = summary.get("body_mass_kg") if isinstance(summary, dict) else None
+        if not (isinstance(mass, (int, float)) and math.isfinite(mass) and mass > 0):
+            raise ValueError(f"{run_dir / run_folder.SUMMARY}: no positive 'body_mass_kg'")
+        need = {
+            run_folder.KINEMATICS: (kin, ("time_s", "hip_r_rad", "knee_r_rad", "ankle_r_rad")),
+            run_folder.GRF: (grf, ("time_s", "fx_N", "fy_N")),
+        }
+        for name, (table, columns) in need.items():
+            missing = [c for c in columns if c not in table]
+            if missing:
+                raise ValueError(f"{run_dir / name}: no column {', '.join(missing)}")
+            if len(table["time_s"]) < 2:
+                raise ValueError(f"{run_dir / name}: fewer than 2 rows")
+        if "hip_height_m" not in kin and "trunk_ty_m" not in kin:
+            raise ValueError(f"{run_dir / run_folder.KINEMATICS}: no column trunk_ty_m")
+        weight = mass * G
         angles = {k: kin[f"{k}_r_rad"] for k in ("hip", "knee", "ankle")}
         end = summary.get("takeoff_time_s") or float(kin["time_s"][-1])
         return cls(
             kin["time_s"],
             angles,
             kin["hip_height_m"] if "hip_height_m" in kin else kin["trunk_ty_m"],
-            {"fy": grf["fy_N"] / weight, "fx": grf["fx_N"] / weight},
+            {
+                "fy": np.interp(kin["time_s"], grf["time_s"], grf["fy_N"]) / weight,
+                "fx": np.interp(kin["time_s"], grf["time_s"], grf["fx_N"]) / weight,
+            },
             float(end),
         )
 
@@ -200,8 +226,35 @@ class JumpProblem:
 
     ``target``: None (predictive) or a run to track (:class:`TrackingTarget`); see the module
     docstring. ``max_excitation``: cap of every group's excitation. ``muscle_options``: the
-    plugin's options as (name, value) pairs.
+    plugin's options as (name, value) pairs. ``max_steps``: the solver-step budget of one
+    candidate (:data:`MAX_STEPS`).
     """
+
+    def fingerprint(self) -> dict[str, Any]:
+        """What decides the costs (JSON-able; the target as a digest), for checkpoints."""
+        from histmuscle.optimize.optimizers import array_digest
+
+        target = None
+        if self.target is not None:
+            t = self.target
+            target = array_digest(
+                t.time_s,
+                *(t.angles_rad[k] for k in sorted(t.angles_rad)),
+                t.hip_height_m,
+                *(t.grf_bw[k] for k in sorted(t.grf_bw)),
+                np.array([t.end_s]),
+            )
+        return {
+            "muscle_model": self.muscle_model,
+            "muscle_options": [list(kv) for kv in self.muscle_options],
+            "duration_s": self.duration_s,
+            "countermovement_depth_m": self.countermovement_depth_m,
+            "target": target,
+            "rtol": self.rtol,
+            "max_steps": self.max_steps,
+            "jit": self.jit,
+            "max_excitation": self.max_excitation,
+        }
 
     muscle_model: str = "hill"
     duration_s: float = 1.2
@@ -209,8 +262,8 @@ class JumpProblem:
     target: TrackingTarget | None = None
     rtol: float | None = None  # the engine's default (see simulate)
     # A candidate that falls or lands can make the integration crawl (stiff knee limits and
-    # impacts); past this wall time it counts as failed.
-    max_wall_s: float = 8.0
+    # impacts); past this many solver steps it counts as failed (see MAX_STEPS).
+    max_steps: int = MAX_STEPS
     # compile the jumper's graph to C (see histmuscle.simulate.jumper.simulate): the first
     # process compiles (~70-90 s), every later one loads it from the disk cache
     jit: bool = False
@@ -230,7 +283,8 @@ class JumpProblem:
         jumper = _jumper(self.muscle_model, self.muscle_options)
         jumper.set_excitation(pattern)
         y0, d0 = jumper.initial_state(posture.q)
-        return simulate(
+        budget = {"max_steps": self.max_steps} if _simulate_takes_max_steps() else {}
+        traj = simulate(
             jumper,
             y0,
             d0,
@@ -239,7 +293,12 @@ class JumpProblem:
             standing_com_y_m=posture.com_y_m,
             collapse_below_m=posture.com_y_m - COLLAPSE_DROP_M,
             jit=self.jit,
+            **budget,
         )
+        n_steps = getattr(traj, "n_steps", None)
+        if n_steps is not None and n_steps > self.max_steps:
+            raise RuntimeError(f"the simulation took {n_steps} > max_steps = {self.max_steps}")
+        return traj
 
     def terms(self, traj) -> dict[str, float]:
         """The cost's terms for a trajectory (see module docstring)."""
@@ -276,10 +335,8 @@ class JumpProblem:
 
     def __call__(self, x: np.ndarray) -> float:
         try:
-            with _time_limit(self.max_wall_s):
-                traj = self.simulate(x)
-        except (RuntimeError, ValueError, TimeoutError, SystemError):
-            # SystemError: the time limit fired inside a CasADi call, which wraps it
+            traj = self.simulate(x)
+        except (RuntimeError, ValueError):
             return FAILED_COST
         c = self.cost_of(self.terms(traj))
         return c if math.isfinite(c) else FAILED_COST
@@ -302,32 +359,13 @@ def _jumper(muscle_model: str, options: tuple = ()):
     return _JUMPERS[key]
 
 
-@contextmanager
-def _time_limit(seconds: float):
-    """Raise TimeoutError in this block after ``seconds`` of wall time (main thread only;
-    elsewhere, e.g. in a Dask thread worker, no limit)."""
-    if threading.current_thread() is not threading.main_thread() or seconds <= 0:
-        yield
-        return
+@cache
+def _simulate_takes_max_steps() -> bool:
+    """Whether :func:`histmuscle.simulate.jumper.simulate` has the ``max_steps`` budget (it
+    stops the integration there; without it the budget is checked on the finished run)."""
+    from histmuscle.simulate.jumper import simulate
 
-    expired = []
-
-    def expire(signum, frame):
-        # CVODES treats a failed callback as recoverable and may swallow this exception:
-        # fire again shortly, and check the flag after the block
-        expired.append(True)
-        signal.setitimer(signal.ITIMER_REAL, 0.05)
-        raise TimeoutError(f"simulation exceeded {seconds} s")
-
-    previous = signal.signal(signal.SIGALRM, expire)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
-    if expired:
-        raise TimeoutError(f"simulation exceeded {seconds} s")
+    return "max_steps" in inspect.signature(simulate).parameters
 
 
 def tracking_errors(traj, target: TrackingTarget) -> dict[str, float]:
@@ -385,6 +423,50 @@ def grf_tracking_errors(traj, target: GrfTarget, onset_s: float | None = None) -
     }
 
 
+CHECKPOINT = "checkpoint.json"
+
+
+def _check_out_dir(out: Path) -> None:
+    """ValueError unless ``out`` is a folder or can be made one."""
+    for p in (out, *out.parents):
+        if p.exists():
+            if not p.is_dir():
+                what = "is a file" if p == out else f"is inside the file {p}"
+                raise ValueError(f"output folder {out} {what}")
+            if not _writable(p):
+                raise ValueError(f"output folder {out}: {p} is not writable")
+            return
+
+
+def _writable(p: Path) -> bool:
+    import os
+
+    return os.access(p, os.W_OK | os.X_OK)
+
+
+def _read_start(start: str | Path | None) -> tuple[dict[str, float], ExcitationPattern]:
+    from histmuscle.resources import data_file
+
+    if start is None:
+        pattern = ExcitationPattern.from_json(data_file("default_excitations.json"))
+        return {"hip_flexion_rad": 0.15, "knee_flexion_rad": 0.2}, pattern
+    start = Path(start)
+    for name in ("best_excitations.json", "best_posture.json"):
+        if not (start / name).is_file():
+            raise FileNotFoundError(f"start run {start} has no {name}")
+    pattern = ExcitationPattern.from_json(start / "best_excitations.json")
+    try:
+        posture = json.loads((start / "best_posture.json").read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{start / 'best_posture.json'}: not JSON ({exc})") from None
+    keys = ("hip_flexion_rad", "knee_flexion_rad")
+    if not isinstance(posture, dict) or not all(
+        isinstance(posture.get(k), (int, float)) and math.isfinite(posture[k]) for k in keys
+    ):
+        raise ValueError(f"{start / 'best_posture.json'}: needs numbers {keys[0]}, {keys[1]}")
+    return {k: float(posture[k]) for k in keys}, pattern
+
+
 def run_jump(
     out_dir: str | Path,
     muscle_model: str = "hill",
@@ -402,13 +484,16 @@ def run_jump(
     jit: bool = False,
     max_excitation: float = 1.0,
     muscle_options: dict[str, float | str] | None = None,
+    plots: bool = True,
+    progress=print,
 ) -> dict:
     """Optimise a jump and write the best run into ``out_dir``.
 
     Writes what ``histmuscle simulate`` writes (summary.json, grf.csv, kinematics.csv,
     muscles.csv, plots) for the best candidate, plus ``optimization.csv``
     (evaluation,cost,best_cost), ``best_excitations.json``, ``best_posture.json`` and the
-    checkpoint ``checkpoint.json`` (``resume=True`` continues from it). ``sigma0``: the
+    checkpoint ``checkpoint.json`` (``resume=True`` continues from it; it is refused if it
+    was written with other settings). ``sigma0``: the
     initial CMA-ES step, as a fraction of each variable's range (0.05: starting from a jump
     that works, larger steps mostly sample falls). ``start``: a folder
     with a previous run's best_excitations.json/best_posture.json to start from (default:
@@ -417,64 +502,87 @@ def run_jump(
     :class:`JumpProblem`. ``workers``: parallel simulations; default
     every core for ``cmaes`` (it evaluates a generation at once: the same result for any
     number) and 1 for ``sa`` (its chains are its workers, so the count changes the result).
+
+    Every argument, the start, the checkpoint (when resuming) and the Dask scheduler are
+    checked before anything is written; every file is written atomically, summary.json
+    last. Ctrl-C or SIGTERM stops the run with its checkpoint saved
+    (:class:`~histmuscle.optimize.optimizers.Interrupted`).
     """
-    import json
     import time
 
+    from histmuscle.muscles import registry
     from histmuscle.optimize.executors import available_cores, make_executor
-    from histmuscle.optimize.optimizers import minimize
-    from histmuscle.resources import data_file
+    from histmuscle.optimize.optimizers import (
+        OPTIMIZERS,
+        check_budget,
+        check_seed,
+        minimize,
+        open_log,
+    )
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    if start is not None:
-        start = Path(start)
-        pattern = ExcitationPattern.from_json(start / "best_excitations.json")
-        posture = json.loads((start / "best_posture.json").read_text())
-    else:
-        pattern = ExcitationPattern.from_json(data_file("default_excitations.json"))
-        posture = {"hip_flexion_rad": 0.15, "knee_flexion_rad": 0.2}
+    if optimizer not in OPTIMIZERS:
+        raise ValueError(f"unknown optimizer {optimizer!r}; choose from {list(OPTIMIZERS)}")
+    budget, seed = check_budget(budget), check_seed(seed)
+    if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s > 0):
+        raise ValueError(f"duration must be positive and finite, got {duration_s!r}")
+    if not (MIN_EXCITATION < max_excitation <= 1.0):
+        raise ValueError(f"max_excitation must be in ({MIN_EXCITATION}, 1], got {max_excitation}")
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+    ):
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    _check_out_dir(out)
+    checkpoint = out / CHECKPOINT
+    if resume and not checkpoint.is_file():
+        raise FileNotFoundError(f"nothing to resume: {checkpoint} does not exist")
+    posture, pattern = _read_start(start)
+    options = tuple(sorted((muscle_options or {}).items()))
+    registry.get(muscle_model, **dict(options))  # the plugin checks its options
     problem = JumpProblem(
         muscle_model,
         duration_s,
         target=target,
         jit=jit,
         max_excitation=max_excitation,
-        muscle_options=tuple(sorted((muscle_options or {}).items())),
+        muscle_options=options,
     )
     x0 = encode(posture, pattern)
     if workers is None:
         workers = available_cores() if optimizer == "cmaes" else 1
+    settings = {
+        "method": optimizer,
+        "budget": budget,
+        "seed": seed,
+        "workers": workers,
+        "checkpoint": checkpoint,
+        "checkpoint_every": checkpoint_every,
+        "sigma0": sigma0,
+        "fingerprint": problem.fingerprint(),
+    }
+    open_log(x0, *BOUNDS, resume=resume, **settings)  # the checkpoint checked, nothing written
     executor = make_executor(workers, dask_scheduler)
+    for stale in out.glob(f".{CHECKPOINT}.*.tmp") if out.is_dir() else ():
+        stale.unlink(missing_ok=True)  # left by a run killed while writing its checkpoint
     t0 = time.perf_counter()
     try:
         result = minimize(
-            problem,
-            x0,
-            *BOUNDS,
-            method=optimizer,
-            budget=budget,
-            seed=seed,
-            executor=executor,
-            workers=workers,
-            checkpoint=out / "checkpoint.json",
-            resume=resume,
-            checkpoint_every=checkpoint_every,
-            sigma0=sigma0,
+            problem, x0, *BOUNDS, executor=executor, resume=resume, progress=progress, **settings
         )
-    finally:
-        if executor is not None and hasattr(executor, "shutdown"):
-            executor.shutdown()
+    except BaseException as exc:
+        if executor is not None:
+            executor.terminate()
+        if isinstance(exc, RuntimeError) and checkpoint.is_file():
+            raise RuntimeError(
+                f"{exc}; progress kept in {checkpoint} (the same command with --resume "
+                "goes on from it)"
+            ) from exc
+        raise
+    if executor is not None:
+        executor.shutdown()
     best_posture, best_pattern = problem.decode(result.x)
     traj = problem.simulate(result.x)
-    traj.write(out)
-    best_pattern.to_json(out / "best_excitations.json")
-    (out / "best_posture.json").write_text(json.dumps(best_posture, indent=2) + "\n")
-    with open(out / "optimization.csv", "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(("evaluation", "cost", "best_cost"))
-        w.writerows(result.history)
-    summary = run_folder.read_summary(out)
+    summary = traj.summary()
     summary.update(
         {
             "optimizer": optimizer,
@@ -491,5 +599,18 @@ def run_jump(
             "sigma0": sigma0,
         }
     )
+    out.mkdir(parents=True, exist_ok=True)
+    run_folder.write_columns(out / run_folder.GRF, traj.grf_columns())
+    run_folder.write_columns(out / run_folder.KINEMATICS, traj.kinematics_columns())
+    run_folder.write_columns(out / run_folder.MUSCLES, traj.muscle_columns())
+    traj.write_opensim(out)
+    if plots:
+        traj.plot(out)
+    run_folder.write_text(
+        out / "best_excitations.json", json.dumps(best_pattern.to_dict(), indent=2) + "\n"
+    )
+    run_folder.write_text(out / "best_posture.json", json.dumps(best_posture, indent=2) + "\n")
+    rows = ["evaluation,cost,best_cost", *(f"{n},{f!r},{b!r}" for n, f, b in result.history)]
+    run_folder.write_text(out / "optimization.csv", "\n".join(rows) + "\n")
     run_folder.write_summary(out, summary, default=float)
     return summary

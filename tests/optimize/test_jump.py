@@ -109,10 +109,11 @@ def test_the_height_without_take_off_joins_the_jump_height_at_take_off():
     assert h_full - 1e-3 <= h_cut < h_full + 0.05
 
 
-def test_a_simulation_past_its_wall_time_counts_as_failed():
-    problem = JumpProblem("hill", duration_s=1.0, max_wall_s=0.05)
+def test_a_simulation_past_its_step_budget_counts_as_failed():
     x = encode(POSTURE, ExcitationPattern.from_json(data_file("default_excitations.json")))
-    assert problem(x) == FAILED_COST
+    steps = JumpProblem("hill", duration_s=1.0).simulate(x).n_steps
+    assert JumpProblem("hill", duration_s=1.0, max_steps=steps)(x) < FAILED_COST
+    assert JumpProblem("hill", duration_s=1.0, max_steps=steps // 2)(x) == FAILED_COST
 
 
 def test_tracking_target_from_opensim_files_matches_the_csv_target(short_run):

@@ -135,3 +135,124 @@ def test_resume_without_checkpoint_is_a_clear_error(tmp_path):
         minimize(
             sphere, np.zeros(5), *BOX, checkpoint=tmp_path / "none.json", resume=True, progress=None
         )
+
+
+def test_every_seed_is_deterministic_and_out_of_range_seeds_are_refused():
+    args = (sphere, np.zeros(5), *BOX, "cmaes")
+    for seed in (0, 2**32 - 1):
+        np.random.seed(1)  # the global numpy state plays no part
+        a = minimize(*args, budget=60, seed=seed, progress=None)
+        np.random.seed(2)
+        b = minimize(*args, budget=60, seed=seed, progress=None)
+        assert a.history == b.history
+    assert minimize(*args, budget=60, seed=1, progress=None).history != a.history
+    for seed in (-1, 2**32, 1.5, True):
+        with pytest.raises(ValueError, match="seed must be"):
+            minimize(*args, budget=60, seed=seed, progress=None)
+    sa = [minimize(sphere, np.zeros(5), *BOX, "sa", 40, 2**32 - 1, progress=None) for _ in "ab"]
+    assert sa[0].history == sa[1].history
+
+
+def _checkpointed_run(tmp_path, **kwargs):
+    ckpt = tmp_path / "ckpt.json"
+    run = dict(budget=40, seed=4, checkpoint=ckpt, progress=None, **kwargs)
+    first = minimize(sphere, np.zeros(5), *BOX, "cmaes", **run)
+    return ckpt, run, first
+
+
+def test_resume_refuses_a_checkpoint_of_other_settings_naming_them(tmp_path):
+    ckpt, run, first = _checkpointed_run(tmp_path, fingerprint={"model": "a"})
+    again = minimize(sphere, np.zeros(5), *BOX, "cmaes", resume=True, **run)
+    assert again.history == first.history
+    for change, message in (
+        ({"budget": 41}, "budget: 40 in the checkpoint, 41 now"),
+        ({"seed": 5}, "seed: 4 in the checkpoint, 5 now"),
+        ({"fingerprint": {"model": "b"}}, "model: 'a' in the checkpoint, 'b' now"),
+        ({"sigma0": 0.3}, "sigma0: 0.2 in the checkpoint, 0.3 now"),
+    ):
+        with pytest.raises(ValueError, match=message) as exc:
+            minimize(sphere, np.zeros(5), *BOX, "cmaes", resume=True, **{**run, **change})
+        assert str(ckpt) in str(exc.value)
+    with pytest.raises(ValueError, match="start: "):
+        minimize(sphere, np.full(5, 0.1), *BOX, "cmaes", resume=True, **run)
+
+
+def test_a_damaged_checkpoint_is_refused_naming_the_file(tmp_path):
+    import json
+
+    from histmuscle.optimize.optimizers import _content_digest
+
+    ckpt, run, _ = _checkpointed_run(tmp_path)
+    saved = json.loads(ckpt.read_text())
+
+    def resume_with(content) -> str:
+        ckpt.write_text(json.dumps(content) if not isinstance(content, str) else content)
+        with pytest.raises(ValueError) as exc:
+            minimize(sphere, np.zeros(5), *BOX, "cmaes", resume=True, **run)
+        assert str(ckpt) in str(exc.value)
+        return str(exc.value)
+
+    assert "not an optimiser checkpoint" in resume_with([1, 2])
+    assert "not JSON" in resume_with('{"x": [')
+    assert "no fingerprint" in resume_with({"x": saved["x"], "f": saved["f"]})
+    edited = {**saved, "f": [saved["f"][0] - 1.0, *saved["f"][1:]]}
+    assert "edited" in resume_with(edited)
+    nan_f = [float("nan"), *saved["f"][1:]]
+    digest = _content_digest(saved["fingerprint"], saved["x"], nan_f)
+    assert "NaN" in resume_with({**saved, "f": nan_f, "digest": digest})
+    short_x = [x[:3] for x in saved["x"]]
+    digest = _content_digest(saved["fingerprint"], short_x, saved["f"])
+    assert "vectors of 5" in resume_with({**saved, "x": short_x, "digest": digest})
+
+
+def test_a_checkpoint_is_written_after_each_batch_and_at_most_every_interval(tmp_path):
+    import json
+
+    ckpt = tmp_path / "ckpt.json"
+    sizes = []
+
+    def watched(x: np.ndarray) -> float:
+        sizes.append(len(json.loads(ckpt.read_text())["f"]) if ckpt.exists() else 0)
+        return sphere(x)
+
+    run = dict(budget=30, seed=4, checkpoint=ckpt, progress=None, popsize=5)
+    minimize(watched, np.zeros(5), *BOX, "cmaes", checkpoint_interval_s=0.0, **run)
+    # the start is saved before the first generation, every generation before the next
+    assert sizes[:11] == [0, 1, 1, 1, 1, 1, 6, 6, 6, 6, 6]
+    sizes.clear()
+    minimize(watched, np.zeros(5), *BOX, "cmaes", checkpoint_interval_s=3600.0, **run)
+    assert sizes[1:11] == [1] * 10  # within the interval only the first batch is saved
+
+
+def test_an_unreachable_dask_scheduler_is_a_clear_error():
+    pytest.importorskip("distributed")
+    from histmuscle.optimize.executors import DaskExecutor
+
+    t0 = time.monotonic()
+    with pytest.raises(RuntimeError, match="no Dask scheduler reachable at 'tcp://127.0.0.1:9'"):
+        DaskExecutor("tcp://127.0.0.1:9", connect_timeout_s=1.0)
+    assert time.monotonic() - t0 < 20
+
+
+def test_a_dask_run_without_workers_fails_with_a_clear_error_keeping_its_checkpoint(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    from histmuscle.optimize.executors import DaskExecutor
+
+    ckpt = tmp_path / "ckpt.json"
+    with distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None) as lc:
+        ex = DaskExecutor(lc.scheduler_address, no_worker_timeout_s=1.0)
+        try:
+            with pytest.raises(RuntimeError, match="no worker for 1 s"):
+                minimize(
+                    sphere,
+                    np.zeros(5),
+                    *BOX,
+                    "cmaes",
+                    50,
+                    executor=ex,
+                    checkpoint=ckpt,
+                    progress=None,
+                )
+        finally:
+            ex.terminate()
+    assert ckpt.is_file()  # the start, evaluated here, is kept
