@@ -36,16 +36,15 @@ vertical GRF and the COM height it implies), as the tracking control of
 
 from __future__ import annotations
 
-import inspect
 import json
 import math
 from dataclasses import dataclass
-from functools import cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from histmuscle.blas import one_thread
 from histmuscle.io import run_dir as run_folder
 from histmuscle.io.force_plate import GrfTarget, flight_height_m, movement_onset_index
 from histmuscle.model.excitations import GROUPS, MAX_BURSTS, ExcitationPattern
@@ -283,7 +282,6 @@ class JumpProblem:
         jumper = _jumper(self.muscle_model, self.muscle_options)
         jumper.set_excitation(pattern)
         y0, d0 = jumper.initial_state(posture.q)
-        budget = {"max_steps": self.max_steps} if _simulate_takes_max_steps() else {}
         traj = simulate(
             jumper,
             y0,
@@ -293,9 +291,9 @@ class JumpProblem:
             standing_com_y_m=posture.com_y_m,
             collapse_below_m=posture.com_y_m - COLLAPSE_DROP_M,
             jit=self.jit,
-            **budget,
+            max_steps=self.max_steps,
         )
-        n_steps = getattr(traj, "n_steps", None)
+        n_steps = getattr(traj, "n_steps", None)  # the reference engine has no budget
         if n_steps is not None and n_steps > self.max_steps:
             raise RuntimeError(f"the simulation took {n_steps} > max_steps = {self.max_steps}")
         return traj
@@ -357,15 +355,6 @@ def _jumper(muscle_model: str, options: tuple = ()):
             registry.get(muscle_model, **dict(options)), ExcitationPattern.zeros()
         )
     return _JUMPERS[key]
-
-
-@cache
-def _simulate_takes_max_steps() -> bool:
-    """Whether :func:`histmuscle.simulate.jumper.simulate` has the ``max_steps`` budget (it
-    stops the integration there; without it the budget is checked on the finished run)."""
-    from histmuscle.simulate.jumper import simulate
-
-    return "max_steps" in inspect.signature(simulate).parameters
 
 
 def tracking_errors(traj, target: TrackingTarget) -> dict[str, float]:
@@ -566,9 +555,16 @@ def run_jump(
         stale.unlink(missing_ok=True)  # left by a run killed while writing its checkpoint
     t0 = time.perf_counter()
     try:
-        result = minimize(
-            problem, x0, *BOUNDS, executor=executor, resume=resume, progress=progress, **settings
-        )
+        with one_thread():  # the optimiser's linear algebra the same on any machine
+            result = minimize(
+                problem,
+                x0,
+                *BOUNDS,
+                executor=executor,
+                resume=resume,
+                progress=progress,
+                **settings,
+            )
     except BaseException as exc:
         if executor is not None:
             executor.terminate()
