@@ -44,10 +44,13 @@ def _duration(text: str) -> float:
 
 
 def _check_outputs(args: argparse.Namespace) -> None:
-    """Refuse output folders that cannot be written (a file, inside a file, read-only)."""
+    """Refuse output folders that cannot be written (a file, inside a file, read-only); a
+    command whose ``--out`` is a file (``out_is_file``) checks it itself."""
     from histmuscle.io import run_dir
 
     for option in ("out", "warm_start_out"):
+        if option == "out" and getattr(args, "out_is_file", False):
+            continue
         path = getattr(args, option, None)
         if path is not None:
             run_dir.check_out_dir(path, "--" + option.replace("_", "-"))
@@ -69,6 +72,29 @@ def _print_table(rows: list[dict], columns: tuple[str, ...]) -> None:
     print("  ".join(c.ljust(w) for c, w in zip(columns, widths)))
     for row in cells:
         print("  ".join(v.ljust(w) for v, w in zip(row, widths)))
+
+
+# The outcomes a jump command prints (all of them are in its summary.json).
+JUMP_OUTCOMES = (
+    "status",
+    "jump_height_m",
+    "takeoff_com_velocity_m_per_s",
+    "com_apex_rise_m",
+    "com_lowering_m",
+    "peak_vertical_grf_bw",
+    "takeoff_time_s",
+    "end_time_s",
+)
+
+
+def _print_outcomes(summary: dict, keys: tuple[str, ...], out: Path, files: str) -> None:
+    """A headed, rounded table of ``keys`` of ``summary``, then where the results are."""
+    width = max(len(k) for k in keys)
+    print(f"{'quantity':{width}s}  value")
+    for k in keys:
+        v = summary.get(k)
+        print(f"{k:{width}s}  {f'{v:.4g}' if isinstance(v, float) else v}")
+    print(f"results in {out}: {files}")
 
 
 def cmd_plugins(args: argparse.Namespace) -> int:
@@ -145,8 +171,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         engine=args.engine,
         jit=args.jit,
     )
-    for k, v in summary.items():
-        print(f"{k:24s} {v}")
+    _print_outcomes(
+        summary,
+        (*JUMP_OUTCOMES, "engine", "wall_time_s"),
+        args.out,
+        "summary.json, kinematics.csv, grf.csv, muscles.csv, OpenSim .mot files, plots",
+    )
     return 0
 
 
@@ -187,18 +217,20 @@ def cmd_jump(args: argparse.Namespace) -> int:
         )
         print(f"\nhistmuscle jump: interrupted; {kept}", file=sys.stderr)
         return 130
-    for k in (
-        "mode",
-        "muscle_model",
-        "optimizer",
-        "evaluations",
-        "best_cost",
-        "jump_height_m",
-        "peak_vertical_grf_bw",
-        "com_lowering_m",
-        "optimization_wall_time_s",
-    ):
-        print(f"{k:26s} {summary.get(k)}")
+    _print_outcomes(
+        summary,
+        (
+            "mode",
+            "muscle_model",
+            "optimizer",
+            "evaluations",
+            "best_cost",
+            *JUMP_OUTCOMES,
+            "optimization_wall_time_s",
+        ),
+        args.out,
+        "summary.json, best_excitations.json, optimization.csv, the best jump's run files",
+    )
     return 0
 
 
@@ -287,8 +319,13 @@ def cmd_collocate(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 130
-    for k, v in summary.items():
-        print(f"{k:26s} {v}")
+    keys = ("status", "iterations", "objective", "jump_height_m", "max_constraint_violation")
+    _print_outcomes(
+        summary,
+        tuple(k for k in (*keys, *(k for k in summary if k.startswith("track_"))) if k in summary),
+        args.out,
+        "summary.json, solution.npz, the solution's run files (and its forward replay)",
+    )
     return 0
 
 
@@ -296,8 +333,7 @@ def cmd_moment_arms(args: argparse.Namespace) -> int:
     from histmuscle.peers.moment_arm_report import moment_arms_to_dir
 
     summary = moment_arms_to_dir(args.out, args.osim)
-    for k, v in summary.items():
-        print(f"{k:16s} {v}")
+    _print_outcomes(summary, tuple(summary), args.out, "moment-arm tables and plots")
     return 0
 
 
@@ -567,7 +603,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=MUSCLE_CLASSES[0],
         help="OpenSim muscle class of every MTU (default: %(default)s)",
     )
-    p.set_defaults(func=cmd_export_osim)
+    p.set_defaults(func=cmd_export_osim, out_is_file=True)
 
     p = sub.add_parser(
         "animate",
@@ -597,7 +633,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--speed", type=float, default=1.0, help="playback speed, 0.25: 4x slow motion (default: 1)"
     )
-    p.set_defaults(func=cmd_animate)
+    p.set_defaults(func=cmd_animate, out_is_file=True)
     return ap
 
 

@@ -1,7 +1,8 @@
 """The run-folder format: what a simulation, an optimisation or a collocation writes into its
 output folder, and what tracking, replays and comparisons read back.
 
-- ``summary.json`` (:data:`SUMMARY`): the run's scalar results, a JSON object;
+- ``summary.json`` (:data:`SUMMARY`): the run's scalar results, a JSON object, with how the
+  run was made under ``provenance`` (:func:`provenance`);
 - ``kinematics.csv``, ``grf.csv``, ``muscles.csv`` (:data:`KINEMATICS`, :data:`GRF`,
   :data:`MUSCLES`): a header row of column names (the first ``time_s``), then one row per
   output time, every value with 9 significant digits.
@@ -19,10 +20,15 @@ import csv
 import fnmatch
 import json
 import os
+import platform
 import shutil
+import subprocess
+import sys
 import uuid
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
+from datetime import datetime, timezone
+from functools import cache
 from pathlib import Path
 from typing import IO, Any
 
@@ -133,9 +139,48 @@ def write_summary(
     final_newline: bool = True,
     default: Callable[[Any], Any] | None = None,
 ) -> None:
-    """Write ``run_dir/summary.json`` (``indent``, ``default``: as for :func:`json.dumps`)."""
+    """Write ``run_dir/summary.json`` (``indent``, ``default``: as for :func:`json.dumps`), with
+    :func:`provenance` under ``provenance`` (its ``seed`` the summary's, None if it has none:
+    a deterministic run)."""
+    summary = {**summary, "provenance": {**provenance(), "seed": summary.get("seed")}}
     text = json.dumps(summary, indent=indent, default=default) + ("\n" if final_newline else "")
     _write_atomic(Path(run_dir) / SUMMARY, lambda fh: fh.write(text))
+
+
+@cache
+def _source_commit() -> str | None:
+    """The git commit of the source tree histmuscle runs from (``+dirty`` with uncommitted
+    changes), None outside a git checkout."""
+    here = Path(__file__).resolve().parent
+    try:
+        head = subprocess.run(
+            ["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5
+        )
+        if head.returncode != 0:
+            return None
+        dirty = subprocess.run(
+            ["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head.stdout.strip() + ("+dirty" if dirty else "")
+
+
+def provenance() -> dict[str, Any]:
+    """How a run was made: the package version, the source's git commit (None outside a
+    checkout), the command line, the Python version and the UTC time of writing."""
+    from histmuscle import __version__
+
+    return {
+        "histmuscle_version": __version__,
+        "git_commit": _source_commit(),
+        "command": [Path(sys.argv[0]).name, *sys.argv[1:]] if sys.argv else [],
+        "python": platform.python_version(),
+        "written_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+    }
 
 
 def read_summary(run_dir: str | Path) -> dict[str, Any]:

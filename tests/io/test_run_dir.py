@@ -112,3 +112,18 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def test_a_summary_says_how_the_run_was_made(tmp_path, monkeypatch) -> None:
+    from importlib.metadata import version
+
+    monkeypatch.setattr("sys.argv", ["/usr/bin/histmuscle", "simulate", "--out", "x"])
+    run_dir.write_summary(tmp_path, {"jump_height_m": 0.2, "seed": 7})
+    made = run_dir.read_summary(tmp_path)["provenance"]
+    assert made["histmuscle_version"] == version("histmuscle")
+    assert made["command"] == ["histmuscle", "simulate", "--out", "x"]
+    assert made["seed"] == 7
+    commit = made["git_commit"]
+    assert commit is None or len(commit.removesuffix("+dirty")) == 40
+    run_dir.write_summary(tmp_path, {"jump_height_m": 0.2})
+    assert run_dir.read_summary(tmp_path)["provenance"]["seed"] is None

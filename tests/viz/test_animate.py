@@ -222,3 +222,10 @@ def test_html_script_draws_every_segment(run, tmp_path):
             xy = [float(v) for p in points for v in p.split(",")]
             assert len(points) == 2 and np.all(np.isfinite(xy))
         assert {"x1", "y1", "x2", "y2"} <= set(attrs[f"grf-{r}"])
+
+
+def test_an_existing_animation_is_replaced(run, tmp_path):
+    out = tmp_path / "jump.gif"
+    out.write_bytes(b"old")
+    assert main(["animate", str(run), "--out", str(out)]) == 0
+    assert out.read_bytes()[:3] == b"GIF"
