@@ -1,4 +1,4 @@
-"""Calibrate and cross-validate the force-depression law of ``hill_fd`` (REFERENCE section 3).
+"""Calibrate and cross-validate the force-depression law of ``hill_fd`` (McGowan et al. 2010).
 
 Data: Herzog & Leonard (1997) J Biomech 30:865, Fig. 1A, cat soleus, digitised
 (``../shared/data/herzog_leonard_1997/``): 4 mm of active shortening (+4 -> 0 mm) at five

@@ -1,6 +1,6 @@
 """Fit the in situ cat soleus to the isometric and passive trials of Herzog & Leonard (2002).
 
-REFERENCE section 4: 0 mm of these traces is not l_opt (the isometric force at +9 mm is only
+In these traces (McGowan et al. 2013, Fig. 2) 0 mm is not l_opt (the isometric force at +9 mm is
 ~0.84x that at 0 mm, flatter than the force-length curve allows if 0 mm were l_opt), the
 passive force at +9 mm is ~6 N (stiffer than the default passive curve), and force rises
 slowly for 1-2 s after stimulation onset. Fitted on the trials that contain NO active stretch

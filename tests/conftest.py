@@ -19,7 +19,7 @@ from histmuscle.muscles.params import MuscleParams  # noqa: E402
 settings.register_profile("histmuscle", derandomize=True)
 settings.load_profile("histmuscle")
 
-# Cat soleus, McGowan, Neptune & Herzog (2013), in situ section (REFERENCE section 1).
+# Cat soleus, McGowan, Neptune & Herzog (2013), in situ simulations.
 CAT_SOLEUS = dict(
     fmax_N=28.6, l_opt_m=0.036, tendon_slack_m=0.074, vmax_lopt_per_s=3.3, pennation_rad=0.0
 )

@@ -7,7 +7,7 @@ x-y). For an element at world position ``p`` moving with velocity ``v``:
 * penetration (m): ``d = max(0, y_ground - p_y)``, smoothed by the C1 ramp :func:`smooth_ramp`
   of width ``penetration_smoothing_m`` (exactly 0 above ground, exactly ``d`` beyond the width);
 * penetration rate (m/s): ``d_dot = -v_y``;
-* normal force (N), the SIMM element used by Neptune et al. (2000) (REFERENCE section 5)::
+* normal force (N), the SIMM element used by Neptune et al. (2000)::
 
       f_n = A * ramp_F( a d^b + c d^dd |d_dot|^e sign(d_dot) )
 

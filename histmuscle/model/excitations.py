@@ -4,7 +4,8 @@ A burst with onset ``t_on`` (s), offset ``t_off`` (s) and magnitude ``M`` (0..1)
 
     u(t) = M/2 (1 - cos(2 pi (t - t_on) / (t_off - t_on)))   for t_on <= t <= t_off, else 0
 
-(REFERENCE section 5; the shape is inferred, the Rankin et al. 2011 definition was not found).
+(McGowan et al. 2013, after Rankin et al. 2011; the shape is inferred, Rankin's definition
+was not found).
 Its peak is ``M`` at the burst centre and its integral ``M (t_off - t_on) / 2``. A group's
 excitation is the sum of its bursts clipped to ``[min_excitation, max_excitation]``;
 ``min_excitation`` is 0 and ``max_excitation`` 1 by default (the paper's clip to [0, 1]);

@@ -30,7 +30,7 @@ from histmuscle.muscles.params import MuscleParams
 
 # Lower bound on a * f_L in the force-velocity inversion, so an inactive fibre cannot divide by 0.
 _MIN_ACTIVE_FORCE = 1e-3
-# Fibres with zero pennation still need a lower length bound (REFERENCE section 7 pitfalls).
+# Fibres with zero pennation still need a lower length bound (nothing geometric bounds them).
 _MIN_FIBRE_LENGTH = 0.2
 # Time constant, s, in which a fibre below that bound (an integrator's overshoot) returns to it.
 _FLOOR_RETURN_S = 1e-3

@@ -15,7 +15,7 @@ Forces are normalised by Fmax, lengths by l_opt (the paper's rest length L0):
 - FE_trans = A exp(k t) (default) or max(A (1 + k t), 0) (option ``fe_transient_form``), with
   A = FE_dyn - FE_res and dL at the end of the stretch, t the time since then and
   k = 9.61 dL^2 - 5.44 dL per s (Eq. 4). The paper's Eq. 3 is missing from its text; the
-  exponential form with Eq. 4's k fits Herzog & Leonard (2002) (REFERENCE section 2).
+  exponential form with Eq. 4's k fits the Herzog & Leonard (2002) traces.
 - FE_total (Eq. 5) = FE_dyn while lengthening, FE_res + FE_trans while isometric after a
   stretch, 0 while shortening, before any active stretch, and after deactivation.
   "Lengthening/isometric/shortening" uses the MTU velocity with a dead band of

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 # Activation time constants: SIMM / Dynamics Pipeline defaults used by the Neptune group
-# (REFERENCE section 1: tau_act ~ 11 ms, tau_deact ~ 68 ms).
+# (tau_act ~ 11 ms, tau_deact ~ 68 ms; literature values span 10-20 ms and 30-60 ms).
 DEFAULT_TAU_ACT_S = 0.011
 DEFAULT_TAU_DEACT_S = 0.068
 # DeGroote-Fregly / OpenSim defaults: tendon strain 4.9 % and passive fibre strain 60 % at 1 Fmax.

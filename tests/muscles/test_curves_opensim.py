@@ -105,7 +105,7 @@ def test_curves_match_opensim(opensim_curves: dict, case: int) -> None:
 
 
 def test_reference_values_from_opensim(opensim_curves: dict) -> None:
-    """Guard against the grids silently missing the interesting region: REFERENCE section 1."""
+    """Guard against the grids silently missing the interesting region: OpenSim 4.6's values."""
     l_ref = np.array([0.5, 0.7, 0.9, 1.0, 1.1, 1.3, 1.5])
     np.testing.assert_allclose(
         curves.active_force_length(NUMPY, l_ref),

@@ -530,7 +530,7 @@ def test_smooth_fd_forms_approach_the_sharp_ones(smooth_vs_sharp: dict, form: st
 
 def test_net_work_makes_depression_smaller_after_a_stretch(smooth_vs_sharp: dict) -> None:
     """Stretch before shortening: the net-work transient starts below zero and the depression
-    after the shortening is smaller than with the shortening-work drive (REFERENCE section 3:
+    after the shortening is smaller than with the shortening-work drive (Lee et al. 2001:
     FD is smaller after a stretch-shortening cycle)."""
     p = MuscleParams(
         ("soleus",),
