@@ -12,7 +12,7 @@ from histmuscle import __version__
 from histmuscle.resources import data_file
 
 # One BLAS thread per simulation process (set before numpy loads): with default threading and
-# a second busy process, one simulation ran 15x slower (REFERENCE section 7).
+# a second busy process, one simulation ran 15x slower on a 2-core machine.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 

@@ -22,7 +22,7 @@ NO_WORKER_TIMEOUT_S = 60.0
 
 def _single_thread_blas() -> None:
     # One BLAS thread per worker: with default threading and a second busy process, one
-    # simulation ran 15x slower here (REFERENCE section 7).
+    # simulation ran 15x slower on a 2-core machine.
     os.environ["OPENBLAS_NUM_THREADS"] = "1"
     os.environ["OMP_NUM_THREADS"] = "1"
 

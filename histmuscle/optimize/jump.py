@@ -56,11 +56,11 @@ BURST_BOUNDS = ((-0.1, 1.0), (0.0, 0.8), (0.0, 1.0))
 POSTURE_BOUNDS = ((0.0, 0.5), (0.05, 0.6))  # hip, knee flexion (rad)
 FAILED_COST = 1e3
 MIN_EXCITATION = 0.01
-# Human countermovement jumps peak at 2.0-3.4 BW (REFERENCE section 6); more is a crash.
+# Human countermovement jumps peak at 2.0-3.4 BW on force plates; more is a crash.
 MAX_PLAUSIBLE_GRF_BW = 3.5  # excitation floor, as the standing posture's activation bound
 G = 9.81
 # A COM this far below standing is a collapse, not a countermovement (human CMJs lower it
-# 0.15-0.4 m; REFERENCE section 6): the simulation stops there and the candidate scores as
+# 0.15-0.4 m on force plates): the simulation stops there and the candidate scores as
 # a jump without take-off.
 COLLAPSE_DROP_M = 0.5
 # Solver steps a candidate may take (CVODES steps tried over the run) before it counts as

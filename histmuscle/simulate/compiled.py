@@ -2,8 +2,8 @@
 
 Why: the Pinocchio/numpy right-hand side of :class:`~histmuscle.simulate.reference.Jumper` costs
 ~0.35 ms per call in Python overhead and scipy's BDF adds its own per-step overhead, which
-caps the jumper at ~0.3x real time (REFERENCE section 7: "an implicit integrator in compiled
-code with an analytic sparse Jacobian is the route past ~4x"). Here the same model is
+caps the jumper at ~0.3x real time; an implicit integrator in compiled code with an analytic
+sparse Jacobian is the route past that. Here the same model is
 written once more *as a graph*, not as a second copy of any number or equation:
 
 * skeleton: :class:`~histmuscle.model.symbolic_body.SymbolicBody`, generated from the

@@ -14,7 +14,7 @@ The right-hand side does, at ``(t, y)``:
 
 Integration is stiff (BDF by default, with the structured Jacobian of :meth:`Jumper.jacobian`:
 finite differences over the 26 q/v columns, and each muscle-state type perturbed in all muscles
-at once because muscles are independent; REFERENCE section 7). Discrete history states of
+at once because muscles are independent). Discrete history states of
 ``hill_fd_fe`` go through :func:`histmuscle.simulate.hybrid.integrate_hybrid`'s
 switching/update. Watched events: take-off (total vertical GRF falls below a threshold) and
 apex (vertical COM velocity crosses zero while airborne; terminal by default).
