@@ -98,7 +98,7 @@ def perturbed_patterns(
     """``n`` variants of the default excitations (seeded): every burst in use shifted by
     N(0, ``shift_sd_s``) at each end and its magnitude scaled by U(1 -+ ``gain_spread``).
     Standing bursts (onset < 0, peak at t = 0) are kept: they hold the posture's equilibrium
-    (session 11's variants clamped their onsets to 0, and every body collapsed from standing).
+    (with their onsets clamped to 0, every body collapsed from standing).
     The defaults make other jumps (``hill`` 0.19-0.22 m; ``hill_fd_fe``'s default jump,
     0.098 m, is near failing, and a few of its variants do not take off: counted), to see
     whether a speed holds beyond the one default jump; with

@@ -40,9 +40,8 @@ Pieces, in the order they build on each other:
   :func:`solve_continuation` (tracking weight ``beta`` of the warm start's kinematics/GRF
   lowered stage by stage to 0).
 
-Status (2026-12-12, 2 cores shared with another job): see ``bench/bench_collocation.py``
-and the report of issue 5; the exact Hessian with the scaled NLP, the consistent warm start
-and a monotone barrier converges on tracking problems in ~100 iterations (50 nodes).
+With the exact Hessian of the scaled NLP, a consistent warm start and a monotone barrier,
+tracking problems on 50 nodes converge in about 100 iterations (``bench/bench_collocation.py``).
 
 Importing this module imports CasADi (never import OpenSim in the same process).
 """

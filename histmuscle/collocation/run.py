@@ -96,7 +96,7 @@ CONTINUATION = (1.0, 0.1, 0.01, 0.001, 0.0)
 """Weights of the tracking term (of the warm start's kinematics and GRF) in the predictive
 continuation; the last stage (0) is the pure predictive problem."""
 RESIM_TOLERANCE_M = 0.01
-"""The cross-check of the two solvers (issue 5): the optimal excitations replayed in the forward
+"""The cross-check of the two solvers: the optimal excitations replayed in the forward
 simulator reproduce the stance-phase hip height within this RMSE, else ``collocate_to_dir``
 warns and ``summary["resim_within_tolerance"]`` is False (seen: 50 radau2 nodes, an optimum
 of 0.404 m that replays 4.1 cm off and jumps 0.152 m)."""

@@ -93,7 +93,10 @@ class Jumper:
         excitation: callable ``u(t) -> (n_mtu,)`` excitations in [0, 1]; or an
             :class:`ExcitationPattern` (both legs share a group's column via
             :meth:`ExcitationPattern.columns`).
-        muscles_on / contact_on / gravity_on / passive_on: switch force sources off (tests).
+        muscles_on: False switches the muscle forces off (tests).
+        contact_on: False switches the ground contact off (tests).
+        gravity_on: False switches gravity off (tests).
+        passive_on: False switches the passive joint torques off (tests).
 
     Like ``pin.Data``, one instance per thread. ``engines``: engines built on this set-up,
     kept across runs (:func:`histmuscle.simulate.compiled.compiled_jumper`).

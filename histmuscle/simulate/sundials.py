@@ -126,11 +126,9 @@ def integrate_warm(
     takes 1375 right-hand sides instead of 1914, at the same accuracy.
 
     CVODES checks the rows at every internal step end and locates a sign change on its
-    interpolant (to ~1e-14 s); the Python side runs only at output times and roots. Until
-    2026-12-19 this loop took one internal step per call and located the crossings itself:
-    default jumps over 1 s, the same step paths, side by side, fastest of 6 (compiled graph):
-    ``hill`` 0.38 -> 0.29 s, ``hill_fd`` 0.62 -> 0.49 s, ``hill_fd_fe`` 0.94 -> 0.84 s
-    (bench/README.md).
+    interpolant (to ~1e-14 s); the Python side runs only at output times and roots (a loop
+    taking one internal step per call and locating the crossings itself was 1.1-1.3x slower
+    on the default jumps).
     """
     sksundae = _sksundae()
     t_eval = np.asarray(t_eval, dtype=float)
