@@ -16,6 +16,24 @@ from histmuscle.resources import data_file
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows an option's default, unless it has none or its help already says it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if action.default in (None, False, argparse.SUPPRESS) or "default" in text:
+            return text
+        return super()._get_help_string(action) or text
+
+
+class _CommandParser(argparse.ArgumentParser):
+    """A subcommand's parser: its help shows the defaults."""
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+
+
 def _plugins(text: str) -> tuple[str, ...]:
     from histmuscle.muscles import registry
 
@@ -371,7 +389,13 @@ def build_parser() -> argparse.ArgumentParser:
         description="Muscle-driven simulation with history-dependent muscle properties.",
     )
     ap.add_argument("--version", action="version", version=f"histmuscle {__version__}")
-    sub = ap.add_subparsers(dest="command", required=True)
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=_CommandParser)
+    from histmuscle.muscles import registry
+
+    models = ", ".join(registry.available())
+    model_help = f"muscle model (registered: {models})"
+    plugins_help = f"comma-separated muscle models (registered: {models})"
+    out_help = "output folder (replaced whole by the new run)"
 
     p = sub.add_parser("plugins", help="list the registered muscle models")
     p.set_defaults(func=cmd_plugins)
@@ -388,8 +412,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="folder of the measured traces; without it the "
         "nine stretches run as protocols against the published summary values",
     )
-    p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--plugins", type=_plugins, default=("hill", "hill_fd", "hill_fd_fe"))
+    p.add_argument("--out", type=Path, required=True, help=out_help)
+    p.add_argument(
+        "--plugins",
+        type=_plugins,
+        default=("hill", "hill_fd", "hill_fd_fe"),
+        help=plugins_help,
+    )
     p.add_argument(
         "--scale-to-reference",
         action="store_true",
@@ -399,13 +428,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_insitu)
 
     p = sub.add_parser("cycles", help="stretch-shorten and shorten-stretch cycles (paper Fig. 3)")
-    p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--plugins", type=_plugins, default=("hill", "hill_fd", "hill_fd_fe"))
+    p.add_argument("--out", type=Path, required=True, help=out_help)
+    p.add_argument(
+        "--plugins",
+        type=_plugins,
+        default=("hill", "hill_fd", "hill_fd_fe"),
+        help=plugins_help,
+    )
     p.add_argument("--muscle", type=Path, default=None, help=muscle_help)
     p.set_defaults(func=cmd_cycles)
 
     p = sub.add_parser("simulate", help="forward simulation of the planar jumper")
-    p.add_argument("--muscle-model", type=lambda s: _plugins(s)[0], default="hill")
+    p.add_argument("--muscle-model", type=lambda s: _plugins(s)[0], default="hill", help=model_help)
     p.add_argument(
         "--excitations",
         type=Path,
@@ -428,12 +462,17 @@ def build_parser() -> argparse.ArgumentParser:
         "sundials where the compiled graph applies, else pinocchio",
     )
     p.add_argument("--jit", action="store_true", help=_JIT_HELP)
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=Path, required=True, help=out_help)
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("jump", help="optimise a countermovement jump (paper Figs. 5-6)")
-    p.add_argument("--muscle-model", type=lambda s: _plugins(s)[0], default="hill")
-    p.add_argument("--optimizer", choices=("sa", "cmaes"), default="cmaes")
+    p.add_argument("--muscle-model", type=lambda s: _plugins(s)[0], default="hill", help=model_help)
+    p.add_argument(
+        "--optimizer",
+        choices=("sa", "cmaes"),
+        default="cmaes",
+        help="cmaes: CMA-ES; sa: simulated annealing",
+    )
     p.add_argument("--budget", type=_positive_int, default=2000, help="number of simulations")
     p.add_argument("--seed", type=_seed, default=0, help="random seed, 0..4294967295")
     p.add_argument(
@@ -464,11 +503,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--quick", action="store_true", help=f"a {QUICK_BUDGET}-simulation demo (a few minutes)"
     )
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=Path, required=True, help=out_help)
     p.set_defaults(func=cmd_jump)
 
     p = sub.add_parser("collocate", help="direct collocation of the jump (CasADi + IPOPT)")
-    p.add_argument("--muscle-model", choices=_collocation_models(), default="hill")
+    p.add_argument(
+        "--muscle-model",
+        choices=_collocation_models(),
+        default="hill",
+        help="muscle model (the plugins with smooth equations)",
+    )
     p.add_argument(
         "--smoothing-scale",
         type=float,
@@ -576,11 +620,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="go on from OUT/checkpoint.npz (written every 10 IPOPT iterations; "
         "run with the same arguments)",
     )
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=Path, required=True, help=out_help)
     p.set_defaults(func=cmd_collocate)
 
     p = sub.add_parser("moment-arms", help="moment arm of each muscle group over its joints")
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=Path, required=True, help=out_help)
     p.add_argument(
         "--osim",
         type=Path,

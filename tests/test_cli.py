@@ -366,3 +366,22 @@ def test_simulate_killed_mid_write_leaves_the_earlier_run_whole(tmp_path):
     assert proc.returncode == -9
     assert sorted(p.name for p in out.iterdir()) == sorted(names)
     assert all((out / n).read_text() == "old" for n in names)
+
+
+def test_every_option_help_shows_its_default_and_the_registered_models() -> None:
+    import argparse
+
+    from histmuscle import muscles
+    from histmuscle.cli import build_parser
+
+    parser = build_parser()
+    commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, sub in commands.choices.items():
+        text = " ".join(sub.format_help().split())
+        for action in sub._actions:
+            if not action.option_strings or action.default in (None, False, argparse.SUPPRESS):
+                continue
+            assert action.help, (name, action.option_strings)
+            assert "default" in sub._get_formatter()._get_help_string(action), (name, action.dest)
+        if any(a.dest == "muscle_model" and a.choices is None for a in sub._actions):
+            assert all(m in text for m in muscles.available()), name
