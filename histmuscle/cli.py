@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import io
 import os
 import sys
 import time
 from pathlib import Path
+from typing import TextIO
 
 from histmuscle import __version__
 from histmuscle.resources import data_file
@@ -16,7 +18,7 @@ from histmuscle.resources import data_file
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
-class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
     """Shows an option's default, unless it has none or its help already says it."""
 
     def _get_help_string(self, action: argparse.Action) -> str:
@@ -387,6 +389,13 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="histmuscle",
         description="Muscle-driven simulation with history-dependent muscle properties.",
+        epilog="examples:\n"
+        "  histmuscle plugins\n"
+        "  histmuscle simulate --muscle-model hill_fd_fe --out out/jump\n"
+        "  histmuscle animate out/jump --out out/jump.gif\n"
+        "  histmuscle insitu --out out/insitu\n"
+        "  histmuscle <command> --help",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     ap.add_argument("--version", action="version", version=f"histmuscle {__version__}")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_CommandParser)
@@ -404,7 +413,13 @@ def build_parser() -> argparse.ArgumentParser:
         "muscle JSON (default: data/cat_soleus_fitted.json; the paper's parameters "
         "are data/cat_soleus.json)"
     )
-    p = sub.add_parser("insitu", help="in situ stretches of Herzog & Leonard 2002 (paper Fig. 2)")
+    p = sub.add_parser(
+        "insitu",
+        help="in situ stretches of Herzog & Leonard 2002 (paper Fig. 2)",
+        epilog="example:\n"
+        "  histmuscle insitu --out out/insitu\n"
+        "  histmuscle insitu --traces DIR --scale-to-reference --out out/insitu_traces",
+    )
     p.add_argument("--manifest", type=Path, help="trial manifest CSV (default: the shipped one)")
     p.add_argument(
         "--traces",
@@ -427,7 +442,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--muscle", type=Path, default=None, help=muscle_help)
     p.set_defaults(func=cmd_insitu)
 
-    p = sub.add_parser("cycles", help="stretch-shorten and shorten-stretch cycles (paper Fig. 3)")
+    p = sub.add_parser(
+        "cycles",
+        help="stretch-shorten and shorten-stretch cycles (paper Fig. 3)",
+        epilog="example:\n  histmuscle cycles --plugins hill_fd_fe --out out/cycles",
+    )
     p.add_argument("--out", type=Path, required=True, help=out_help)
     p.add_argument(
         "--plugins",
@@ -438,7 +457,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--muscle", type=Path, default=None, help=muscle_help)
     p.set_defaults(func=cmd_cycles)
 
-    p = sub.add_parser("simulate", help="forward simulation of the planar jumper")
+    p = sub.add_parser(
+        "simulate",
+        help="forward simulation of the planar jumper",
+        epilog="example:\n"
+        "  histmuscle simulate --muscle-model hill_fd_fe --out out/jump\n"
+        "  histmuscle simulate --excitations my_pattern.json --duration 1.0 --out out/mine",
+    )
     p.add_argument("--muscle-model", type=lambda s: _plugins(s)[0], default="hill", help=model_help)
     p.add_argument(
         "--excitations",
@@ -465,7 +490,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help=out_help)
     p.set_defaults(func=cmd_simulate)
 
-    p = sub.add_parser("jump", help="optimise a countermovement jump (paper Figs. 5-6)")
+    p = sub.add_parser(
+        "jump",
+        help="optimise a countermovement jump (paper Figs. 5-6)",
+        epilog="example:\n"
+        "  histmuscle jump --quick --out out/opt\n"
+        "  histmuscle jump --muscle-model hill_fd_fe --target-run out/opt --out out/opt_fe",
+    )
     p.add_argument("--muscle-model", type=lambda s: _plugins(s)[0], default="hill", help=model_help)
     p.add_argument(
         "--optimizer",
@@ -506,7 +537,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help=out_help)
     p.set_defaults(func=cmd_jump)
 
-    p = sub.add_parser("collocate", help="direct collocation of the jump (CasADi + IPOPT)")
+    p = sub.add_parser(
+        "collocate",
+        help="direct collocation of the jump (CasADi + IPOPT)",
+        epilog="example:\n"
+        "  histmuscle collocate --nodes 50 --warm-start out/jump --out out/colloc\n"
+        "  histmuscle collocate --track-grf data/human_cmj_target.csv --target-scale 0.75 "
+        "--out out/track",
+    )
     p.add_argument(
         "--muscle-model",
         choices=_collocation_models(),
@@ -681,14 +719,41 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+class _Tee(io.TextIOBase):
+    """A stream that writes to ``stream`` and keeps a copy (for ``run.log``)."""
+
+    def __init__(self, stream: TextIO, copy: io.StringIO) -> None:
+        self.stream, self.copy = stream, copy
+
+    def write(self, text: str) -> int:
+        self.copy.write(text)
+        return self.stream.write(text)
+
+    def flush(self) -> None:
+        self.stream.flush()
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    log = io.StringIO()
+    out_dir = None if getattr(args, "out_is_file", False) else getattr(args, "out", None)
+    streams = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = _Tee(sys.stdout, log), _Tee(sys.stderr, log)
     try:
         _check_outputs(args)
-        return args.func(args)
+        code = args.func(args)
     except (ValueError, OSError, KeyError, RuntimeError) as exc:
         print(f"histmuscle {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        code = 2
+    finally:
+        sys.stdout, sys.stderr = streams
+    # what the command printed, beside its results (a failed run leaves the folder as it was)
+    if code in (0, 130) and out_dir is not None and Path(out_dir).is_dir():
+        from histmuscle.io import run_dir
+
+        command = " ".join(["histmuscle", *(sys.argv[1:] if argv is None else argv)])
+        run_dir.write_text(Path(out_dir) / run_dir.RUN_LOG, f"$ {command}\n{log.getvalue()}")
+    return code
 
 
 if __name__ == "__main__":

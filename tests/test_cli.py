@@ -289,7 +289,7 @@ def test_insitu_with_a_good_manifest_writes_its_table(tmp_path, capsys):
     out = tmp_path / "out"
     args = ["--manifest", str(manifest), "--traces", str(traces), "--out", str(out)]
     assert main(["insitu", "--plugins", "hill", *args]) == 0
-    assert _listing(out) == ["insitu_rmse.csv", "insitu_tr.png"]
+    assert _listing(out) == ["insitu_rmse.csv", "insitu_tr.png", "run.log"]
     with open(out / "insitu_rmse.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert [r["window"] for r in rows] == ["stimulated", "from_stretch"]
@@ -385,3 +385,30 @@ def test_every_option_help_shows_its_default_and_the_registered_models() -> None
             assert "default" in sub._get_formatter()._get_help_string(action), (name, action.dest)
         if any(a.dest == "muscle_model" and a.choices is None for a in sub._actions):
             assert all(m in text for m in muscles.available()), name
+
+
+def test_a_run_folder_keeps_what_the_command_printed(tmp_path, capsys) -> None:
+    out = tmp_path / "run"
+    assert main(["simulate", "--duration", "0.05", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    log = (out / "run.log").read_text()
+    assert log.startswith("$ histmuscle simulate --duration 0.05") and printed in log
+    assert f"results in {out}" in log
+    # a failed command into the same folder leaves it (and its log) as it was
+    assert (
+        main(
+            [
+                "simulate",
+                "--duration",
+                "0.05",
+                "--engine",
+                "sundials",
+                "--excitations",
+                str(tmp_path / "missing.json"),
+                "--out",
+                str(out),
+            ]
+        )
+        == 2
+    )
+    assert (out / "run.log").read_text() == log

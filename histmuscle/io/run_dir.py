@@ -40,7 +40,10 @@ KINEMATICS = "kinematics.csv"
 GRF = "grf.csv"
 MUSCLES = "muscles.csv"
 
+RUN_LOG = "run.log"
 PROJECT_FILES = (
+    # every command: what it printed
+    RUN_LOG,
     # simulate (and the best candidate of jump, the replay of collocate)
     SUMMARY,
     KINEMATICS,
