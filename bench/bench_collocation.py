@@ -47,20 +47,22 @@ def run_one(
     jit: bool = False,
     hessian_shift: float | None = None,
 ) -> dict:
-    from histmuscle.collocation.run import collocate_to_dir
+    from histmuscle.collocation.run import CollocationOptions, collocate_to_dir
 
     return collocate_to_dir(
         plugin,
         nodes,
         out / f"{plugin}_{nodes}_{legs}",
-        max_iter=max_iter,
-        replay_solution=replay,
-        warm_start_dir=warm_start,
-        ipopt_options={"max_wall_time": float(max_wall_s)},
-        symmetric=legs == "one",
-        jit=jit,
-        hessian_shift=hessian_shift,
-        **({"scheme": scheme} if scheme else {}),
+        CollocationOptions(
+            max_iter=max_iter,
+            replay_solution=replay,
+            warm_start_dir=warm_start,
+            ipopt_options={"max_wall_time": float(max_wall_s)},
+            symmetric=legs == "one",
+            jit=jit,
+            hessian_shift=hessian_shift,
+            **{"scheme": scheme} if scheme else {},
+        ),
     )
 
 

@@ -18,13 +18,15 @@ import tempfile
 import warnings
 from pathlib import Path
 
-from histmuscle.collocation.run import collocate_to_dir
+from histmuscle.collocation.run import CollocationOptions, collocate_to_dir
 
 
 def main(out_dir: Path) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # the coarse mesh's replay warning
-        s = collocate_to_dir("hill", 20, out_dir, scheme="first_order", presolve=False)
+        s = collocate_to_dir(
+            "hill", 20, out_dir, CollocationOptions(scheme="first_order", presolve=False)
+        )
     print(f"IPOPT: {s['status']} after {s['iterations']} iterations, {s['solve_time_s']:.1f} s")
     for stage in s.get("continuation", []):
         print(f"  stage beta={stage['beta']:g}: {stage['status']}, {stage['iterations']} it")

@@ -294,7 +294,7 @@ _JIT_HELP = (
 
 
 def cmd_collocate(args: argparse.Namespace) -> int:
-    from histmuscle.collocation.run import CHECKPOINT_FILE, collocate_to_dir
+    from histmuscle.collocation.run import CHECKPOINT_FILE, CollocationOptions, collocate_to_dir
     from histmuscle.io.force_plate import GrfTarget
 
     if args.track and args.track_grf:
@@ -311,21 +311,23 @@ def cmd_collocate(args: argparse.Namespace) -> int:
             args.muscle_model,
             args.nodes,
             args.out,
-            args.warm_start_out,
-            track_dir=args.track,
-            track_target=target,
-            max_excitation=args.max_excitation,
-            objective=args.objective,
-            hessian=args.hessian,
-            max_iter=args.max_iter,
-            warm_start_dir=args.warm_start,
-            print_level=5 if args.verbose else 0,
-            smoothing_scale=args.smoothing_scale,
-            symmetric=not args.both_legs,
-            jit=args.jit,
-            resume=args.resume,
-            hessian_shift=args.hessian_shift,
-            **({"scheme": args.scheme} if args.scheme else {}),
+            CollocationOptions(
+                track_dir=args.track,
+                track_target=target,
+                max_excitation=args.max_excitation,
+                objective=args.objective,
+                hessian=args.hessian,
+                max_iter=args.max_iter,
+                warm_start_dir=args.warm_start,
+                print_level=5 if args.verbose else 0,
+                smoothing_scale=args.smoothing_scale,
+                symmetric=not args.both_legs,
+                jit=args.jit,
+                resume=args.resume,
+                hessian_shift=args.hessian_shift,
+                **{"scheme": args.scheme} if args.scheme else {},
+            ),
+            warm_start_out=args.warm_start_out,
         )
     except KeyboardInterrupt:
         kept = [

@@ -83,11 +83,13 @@ def main(argv: list[str] | None = None) -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     colloc = args.collocation
     if colloc is None:
-        from histmuscle.collocation.run import collocate_to_dir
+        from histmuscle.collocation.run import CollocationOptions, collocate_to_dir
 
         colloc = args.out / "collocation"
         # the shooting run's excitations, take-off time and standing posture start it
-        collocate_to_dir(args.muscle_model, args.nodes, colloc, warm_start_dir=args.shooting)
+        collocate_to_dir(
+            args.muscle_model, args.nodes, colloc, CollocationOptions(warm_start_dir=args.shooting)
+        )
     rows = compare(args.shooting, colloc)
     path = args.out / "collocation_vs_shooting.csv"
     with path.open("w", newline="") as fh:

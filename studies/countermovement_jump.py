@@ -177,7 +177,7 @@ def main() -> None:
 
 
 def track(args: argparse.Namespace, target: GrfTarget) -> None:
-    from histmuscle.collocation.run import collocate_to_dir, replay_to_dir
+    from histmuscle.collocation.run import CollocationOptions, collocate_to_dir, replay_to_dir
 
     out = args.out
     cap = CONTROL_MAX_EXCITATION if args.max_excitation is None else args.max_excitation
@@ -212,13 +212,15 @@ def track(args: argparse.Namespace, target: GrfTarget) -> None:
                 "hill",
                 args.control_nodes,
                 col,
-                warm_start_dir=start,
-                track_target=target.scaled(k),
-                target_onset_s=TARGET_ONSET_S,
-                max_excitation=cap,
-                replay_solution=False,
-                jit=jit,
-                **quick,
+                CollocationOptions(
+                    warm_start_dir=start,
+                    track_target=target.scaled(k),
+                    target_onset_s=TARGET_ONSET_S,
+                    max_excitation=cap,
+                    replay_solution=False,
+                    jit=jit,
+                    **quick,
+                ),
             )
             traj = replay_to_dir(col, "hill", col / "run")
             err = grf_tracking_errors(traj, target.scaled(k), TARGET_ONSET_S)
@@ -285,11 +287,13 @@ def track(args: argparse.Namespace, target: GrfTarget) -> None:
             "hill_fd_fe_smooth",
             args.nodes,
             mcol,
-            warm_start_dir=start,
-            track_dir=out / "control",
-            replay_solution=False,
-            jit=jit,
-            **quick,
+            CollocationOptions(
+                warm_start_dir=start,
+                track_dir=out / "control",
+                replay_solution=False,
+                jit=jit,
+                **quick,
+            ),
         )
         replay_to_dir(mcol, "hill_fd_fe", out / "modified")
     times["modified"] = time.perf_counter() - t0
@@ -320,7 +324,7 @@ def predictive_start(out: Path, cap: float, jit: bool) -> Path:
     (``data/cmj_max_height``). The tracking's result depends on this start (from a maximal
     jump solved afresh, 0.234 m instead of the shipped 0.229 m, k = 0.75 replayed with a GRF
     RMSE of 0.20 BW instead of 0.14 BW)."""
-    from histmuscle.collocation.run import collocate_to_dir
+    from histmuscle.collocation.run import CollocationOptions, collocate_to_dir
 
     shipped = DATA_DIR / "cmj_predictive"
     if json.loads((shipped / "start.json").read_text())["max_excitation"] == cap:
@@ -337,11 +341,13 @@ def predictive_start(out: Path, cap: float, jit: bool) -> Path:
             "hill",
             50,
             pred,
-            warm_start_dir=shooting,
-            max_excitation=cap,
-            objective="flight_height",
-            replay_solution=False,
-            jit=jit,
+            CollocationOptions(
+                warm_start_dir=shooting,
+                max_excitation=cap,
+                objective="flight_height",
+                replay_solution=False,
+                jit=jit,
+            ),
         )
     return pred
 
@@ -685,7 +691,7 @@ def max_height(args: argparse.Namespace) -> None:
     """The maximal flight-height jump by collocation with ``hill`` and with history effects
     at FD scaled by :data:`FD_SCALES` (``hill_fd_fe_smooth`` optimised, its excitations
     replayed with ``hill_fd_fe`` at the same options)."""
-    from histmuscle.collocation.run import collocate_to_dir, replay_to_dir
+    from histmuscle.collocation.run import CollocationOptions, collocate_to_dir, replay_to_dir
     from histmuscle.muscles.registry import get
 
     out = args.out
@@ -715,25 +721,29 @@ def max_height(args: argparse.Namespace) -> None:
                     model,
                     args.nodes,
                     start,
-                    warm_start_dir=hill / "replay",
-                    track_dir=hill / "replay",
-                    max_excitation=cap,
-                    muscle_options=options,
-                    replay_solution=False,
-                    jit=jit,
-                    max_iter=300 if args.quick else 500,
+                    CollocationOptions(
+                        warm_start_dir=hill / "replay",
+                        track_dir=hill / "replay",
+                        max_excitation=cap,
+                        muscle_options=options,
+                        replay_solution=False,
+                        jit=jit,
+                        max_iter=300 if args.quick else 500,
+                    ),
                 )
             collocate_to_dir(
                 model,
                 args.nodes,
                 col,
-                warm_start_dir=start,
-                max_excitation=cap,
-                objective="flight_height",
-                muscle_options=options,
-                replay_solution=False,
-                jit=jit,
-                **quick,
+                CollocationOptions(
+                    warm_start_dir=start,
+                    max_excitation=cap,
+                    objective="flight_height",
+                    muscle_options=options,
+                    replay_solution=False,
+                    jit=jit,
+                    **quick,
+                ),
             )
         s = json.loads((col / "summary.json").read_text())
         sharp = "hill" if model == "hill" else "hill_fd_fe"

@@ -932,6 +932,10 @@ def build_standing(
     return nlp
 
 
+OBJECTIVES = ("flight_height", "com_apex_rise")
+"""The predictive problem's objectives (:func:`build_jump`)."""
+
+
 def build_jump(
     cm: CollocationModel,
     n_nodes: int = 50,
@@ -1089,7 +1093,7 @@ def build_jump(
                 (VC[1, :] - ca.DM(vref)) / tw["com_velocity_m_per_s"]
             )
         tracking_cost = tracking_cost / N
-    if objective not in ("com_apex_rise", "flight_height"):
+    if objective not in OBJECTIVES:
         raise ValueError(f"objective must be 'com_apex_rise' or 'flight_height', got {objective!r}")
     if predictive:
         J = (-height if objective == "com_apex_rise" else -(vy**2) / (2 * G)) + regularisation

@@ -41,6 +41,7 @@ import math
 import time
 import warnings
 import zipfile
+from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -51,6 +52,7 @@ from histmuscle.collocation.hessian import checked_hessian_shift
 from histmuscle.collocation.mesh import Mesh
 from histmuscle.collocation.problem import (
     GRF_RATE_WEIGHT,
+    OBJECTIVES,
     SKELETON_SCHEME,
     CollocationModel,
     G,
@@ -653,53 +655,20 @@ def _warm_start(
     return guess, info
 
 
-def collocate_to_dir(
-    muscle_model: str,
-    nodes: int,
-    out_dir: str | Path,
-    warm_start_out: str | Path | None = None,
-    *,
-    track_dir: str | Path | None = None,
-    replay_solution: bool = True,
-    hessian: str = "exact",
-    max_iter: int = 3000,
-    print_level: int = 0,
-    tol: float = 1e-6,
-    scheme: Any = None,
-    ipopt_options: dict | None = None,
-    cm: CollocationModel | None = None,
-    continuation: tuple | None = None,
-    warm_start_dir: str | Path | None = None,
-    takeoff_grf_bw: float | None = TAKEOFF_GRF_BW,
-    presolve: bool = True,
-    smoothing_scale: float | None = None,
-    symmetric: bool = True,
-    jit: bool = False,
-    grf_rate_weight: float = GRF_RATE_WEIGHT,
-    resume: bool = False,
-    hessian_shift: float | None = None,
-    track_target: GrfTarget | None = None,
-    target_onset_s: float = 0.1,
-    max_excitation: float = 1.0,
-    effort_weight: float | None = None,
-    trunk_pitch_bounds_rad: tuple[float, float] | None = None,
-    objective: str = "flight_height",
-    muscle_options: dict[str, Any] | None = None,
-) -> dict:
-    """Solve the predictive countermovement jump (or track ``track_dir``); write ``out_dir``.
+@dataclass(frozen=True)
+class CollocationOptions:
+    """How :func:`collocate_to_dir` solves: the predictive countermovement jump, or tracking
+    a reference. Validated when made; change one with :func:`dataclasses.replace`.
 
-    ``warm_start_out``: if given, the warm-start forward simulation is written there (the
-    simulator's own files). ``track_dir``: a ``histmuscle simulate`` / ``jump`` output folder
-    to track (kinematics and GRF, see :func:`reference_from_dir`) instead of maximising the
-    height. Returns the summary dict (also ``out_dir/summary.json``): ``status``,
-    ``iterations``, ``solve_time_s``, ``jump_height_m`` (``v_y^2 / 2g`` at the end of stance,
-    the force-plate convention), ``com_apex_rise_m`` (COM height at the end of stance plus
-    ``v_y^2 / 2g`` above standing),
-    ``takeoff_time_s``, ``resim_hip_height_rmse_m`` (replay),
-    ``muscle_model``, ``nodes``, timings; with tracking also the tracking RMSEs; for the
-    predictive problem ``continuation`` (status, iterations, time of each stage; the
-    top-level ``iterations`` and ``solve_time_s`` are their sums and ``status`` is the last
-    stage's). ``max_iter`` is per stage.
+    ``track_dir``: a ``histmuscle simulate`` / ``jump`` output folder to track (kinematics
+    and GRF, see :func:`reference_from_dir`) instead of maximising the height. The summary
+    has ``status``, ``iterations``, ``solve_time_s``, ``jump_height_m`` (``v_y^2 / 2g`` at the
+    end of stance, the force-plate convention), ``com_apex_rise_m`` (COM height at the end of
+    stance plus ``v_y^2 / 2g`` above standing), ``takeoff_time_s``,
+    ``resim_hip_height_rmse_m`` (replay), ``muscle_model``, ``nodes``, timings; with tracking
+    also the tracking RMSEs; for the predictive problem ``continuation`` (status, iterations,
+    time of each stage; the top-level ``iterations`` and ``solve_time_s`` are their sums and
+    ``status`` is the last stage's). ``max_iter`` is per stage.
 
     The jump starts from the standing posture of ``warm_start_dir`` (else of ``track_dir``) if
     that run recorded one (:data:`POSTURE_FILES`), else from the default; it is written to
@@ -727,7 +696,7 @@ def collocate_to_dir(
 
     ``smoothing_scale``: for ``hill_fd_fe_smooth``, its widths times this (default
     :data:`SMOOTHING_SCALE`; see :func:`collocation_plugin`); the options used are in the
-    summary (``muscle_options``). ``cm`` overrides the model (and so the plugin instance).
+    summary (``muscle_options``).
 
     ``symmetric``: solve for the base and right-leg variables only
     (:class:`~histmuscle.collocation.symmetric.SymmetricCollocationModel`: both legs share
@@ -761,16 +730,96 @@ def collocate_to_dir(
     same arguments; ValueError if it belongs to another problem); a finished first-order
     presolve is reused. A summary of a resumed run says where it resumed (``resumed_from``).
     """
+
+    track_dir: str | Path | None = None
+    replay_solution: bool = True
+    hessian: str = "exact"
+    max_iter: int = 3000
+    print_level: int = 0
+    tol: float = 1e-6
+    scheme: Any = None
+    ipopt_options: dict | None = None
+    continuation: tuple | None = None
+    warm_start_dir: str | Path | None = None
+    takeoff_grf_bw: float | None = TAKEOFF_GRF_BW
+    presolve: bool = True
+    smoothing_scale: float | None = None
+    symmetric: bool = True
+    jit: bool = False
+    grf_rate_weight: float = GRF_RATE_WEIGHT
+    resume: bool = False
+    hessian_shift: float | None = None
+    track_target: GrfTarget | None = None
+    target_onset_s: float = 0.1
+    max_excitation: float = 1.0
+    effort_weight: float | None = None
+    trunk_pitch_bounds_rad: tuple[float, float] | None = None
+    objective: str = "flight_height"
+    muscle_options: dict[str, Any] | None = None
+
+    def __post_init__(self) -> None:
+        if self.hessian not in ("exact", "limited-memory"):
+            raise ValueError(f"hessian must be 'exact' or 'limited-memory', got {self.hessian!r}")
+        if self.hessian_shift is not None:
+            object.__setattr__(self, "hessian_shift", checked_hessian_shift(self.hessian_shift))
+        if self.hessian_shift and self.hessian != "exact":
+            raise ValueError(f"hessian_shift applies to the exact Hessian, not {self.hessian!r}")
+        if self.track_dir is not None and self.track_target is not None:
+            raise ValueError("give track_dir or track_target, not both")
+        if not 0.01 < self.max_excitation <= 1.0:
+            raise ValueError(f"max_excitation must be in (0.01, 1], got {self.max_excitation}")
+        if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
+            raise ValueError(f"max_iter must be a positive integer, got {self.max_iter!r}")
+        if not (math.isfinite(self.tol) and self.tol > 0):
+            raise ValueError(f"tol must be positive and finite, got {self.tol!r}")
+        if not (math.isfinite(self.grf_rate_weight) and self.grf_rate_weight >= 0):
+            raise ValueError(f"grf_rate_weight must be >= 0, got {self.grf_rate_weight!r}")
+        if self.objective not in OBJECTIVES:
+            raise ValueError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
+
+
+def collocate_to_dir(
+    muscle_model: str,
+    nodes: int,
+    out_dir: str | Path,
+    options: CollocationOptions | None = None,
+    *,
+    warm_start_out: str | Path | None = None,
+    cm: CollocationModel | None = None,
+) -> dict:
+    """Solve the predictive countermovement jump (or track a reference) with ``muscle_model``
+    on ``nodes`` mesh nodes as ``options`` say (:class:`CollocationOptions`, its defaults if
+    None); write ``out_dir``. ``warm_start_out``: if given, the warm-start forward simulation is
+    written there (the simulator's own files). ``cm`` overrides the model (and so the plugin
+    instance). Returns the summary dict (also ``out_dir/summary.json``)."""
+    o = options if options is not None else CollocationOptions()
+    track_dir = o.track_dir
+    replay_solution = o.replay_solution
+    hessian = o.hessian
+    max_iter = o.max_iter
+    print_level = o.print_level
+    tol = o.tol
+    scheme = o.scheme
+    ipopt_options = o.ipopt_options
+    continuation = o.continuation
+    warm_start_dir = o.warm_start_dir
+    takeoff_grf_bw = o.takeoff_grf_bw
+    presolve = o.presolve
+    smoothing_scale = o.smoothing_scale
+    symmetric = o.symmetric
+    jit = o.jit
+    grf_rate_weight = o.grf_rate_weight
+    resume = o.resume
+    hessian_shift = o.hessian_shift
+    track_target = o.track_target
+    target_onset_s = o.target_onset_s
+    max_excitation = o.max_excitation
+    effort_weight = o.effort_weight
+    trunk_pitch_bounds_rad = o.trunk_pitch_bounds_rad
+    objective = o.objective
+    muscle_options = o.muscle_options
     from histmuscle.model.posture import standing_posture
 
-    if hessian_shift is not None:
-        hessian_shift = checked_hessian_shift(hessian_shift)  # refused before any output
-    if hessian_shift and hessian != "exact":
-        raise ValueError(f"hessian_shift applies to the exact Hessian, not {hessian!r}")
-    if track_dir is not None and track_target is not None:
-        raise ValueError("give track_dir or track_target, not both")
-    if not 0.01 < max_excitation <= 1.0:
-        raise ValueError(f"max_excitation must be in (0.01, 1], got {max_excitation}")
     for option, folder in (("warm_start_dir", warm_start_dir), ("track_dir", track_dir)):
         if folder is not None and not Path(folder).is_dir():
             raise FileNotFoundError(
@@ -808,31 +857,15 @@ def collocate_to_dir(
                 muscle_model,
                 nodes,
                 fo,
-                warm_start_out,
-                track_dir=track_dir,
-                replay_solution=False,
-                hessian=hessian,
-                max_iter=max_iter,
-                print_level=print_level,
-                tol=tol,
-                scheme=FIRST_ORDER_SCHEME,
-                ipopt_options=ipopt_options,
+                replace(
+                    o,
+                    replay_solution=False,
+                    scheme=FIRST_ORDER_SCHEME,
+                    presolve=False,
+                    hessian_shift=hessian_shift,
+                ),
+                warm_start_out=warm_start_out,
                 cm=cm,
-                continuation=continuation,
-                warm_start_dir=warm_start_dir,
-                takeoff_grf_bw=takeoff_grf_bw,
-                presolve=False,
-                jit=jit,
-                grf_rate_weight=grf_rate_weight,
-                resume=resume,
-                hessian_shift=hessian_shift,
-                track_target=track_target,
-                target_onset_s=target_onset_s,
-                max_excitation=max_excitation,
-                effort_weight=effort_weight,
-                trunk_pitch_bounds_rad=trunk_pitch_bounds_rad,
-                objective=objective,
-                muscle_options=muscle_options,
             )
         warm_start_dir, continuation = fo, None
     mesh = mesh_of(nodes, scheme)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -19,6 +20,7 @@ from histmuscle.collocation.problem import (  # noqa: E402
     build_standing,
     solve,
 )
+from histmuscle.collocation.run import CollocationOptions  # noqa: E402
 from histmuscle.model.body import load_body  # noqa: E402
 from histmuscle.model.paths import (  # noqa: E402
     MusclePaths,
@@ -560,7 +562,11 @@ def test_collocate_runs_the_first_order_presolve_then_radau(
     stage, and the standing posture of the warm start's run is kept."""
     import json
 
-    from histmuscle.collocation.run import CONTINUATION_FROM_SOLUTION, collocate_to_dir
+    from histmuscle.collocation.run import (
+        CONTINUATION_FROM_SOLUTION,
+        CollocationOptions,
+        collocate_to_dir,
+    )
 
     run = default_jump[0]
     (run / "best_posture.json").write_text(
@@ -568,7 +574,11 @@ def test_collocate_runs_the_first_order_presolve_then_radau(
     )
     out = tmp_path / "colloc"
     s = collocate_to_dir(
-        "hill", 6, out, cm=cm, warm_start_dir=run, max_iter=3, replay_solution=False
+        "hill",
+        6,
+        out,
+        CollocationOptions(warm_start_dir=run, max_iter=3, replay_solution=False),
+        cm=cm,
     )
     assert s["scheme"] == "radau2" and s["points"] == 11 and s["nodes"] == 6
     assert s["first_order"]["scheme"] == ["trapezoidal", "backward_euler"]
@@ -593,7 +603,7 @@ def test_collocate_checkpoints_and_resumes_where_it_stopped(
 
     src = default_jump[0]
     out = tmp_path / "colloc"
-    args = dict(cm=cm, warm_start_dir=src, scheme="first_order", max_iter=8, replay_solution=False)
+    args = dict(warm_start_dir=src, scheme="first_order", max_iter=8, replay_solution=False)
     monkeypatch.setattr(run, "CHECKPOINT_EVERY", 2)
     save, saved = run._save_checkpoint, []
 
@@ -605,7 +615,7 @@ def test_collocate_checkpoints_and_resumes_where_it_stopped(
 
     monkeypatch.setattr(run, "_save_checkpoint", save_then_interrupt)
     with pytest.raises(KeyboardInterrupt):
-        run.collocate_to_dir("hill", 6, out, **args)
+        run.collocate_to_dir("hill", 6, out, CollocationOptions(**args), cm=cm)
     assert (out / CHECKPOINT_FILE).exists() and not (out / "summary.json").exists()
     assert len(CONTINUATION_FROM_RUN) == 2 and saved[-1]["stage"] == 1
 
@@ -618,7 +628,7 @@ def test_collocate_checkpoints_and_resumes_where_it_stopped(
         return real_solve(nlp, w0=w0, p=p, lam0=lam0, **kw)
 
     monkeypatch.setattr(problem, "solve", spy)
-    s = run.collocate_to_dir("hill", 6, out, resume=True, **args)
+    s = run.collocate_to_dir("hill", 6, out, CollocationOptions(resume=True, **args), cm=cm)
     assert len(calls) == 1  # stage 0 is not solved again
     assert np.array_equal(calls[0][0], saved[-1]["w"]) and calls[0][1] == 0.0
     assert calls[0][2] is not None  # mid-stage: its multipliers too
@@ -635,7 +645,7 @@ def test_collocate_checkpoints_and_resumes_where_it_stopped(
         fingerprint="another problem",
     )
     with pytest.raises(ValueError, match="another problem"):
-        run.collocate_to_dir("hill", 6, out, resume=True, **args)
+        run.collocate_to_dir("hill", 6, out, CollocationOptions(resume=True, **args), cm=cm)
 
 
 def test_resume_reuses_a_finished_first_order_presolve(
@@ -648,7 +658,7 @@ def test_resume_reuses_a_finished_first_order_presolve(
 
     src = default_jump[0]
     out = tmp_path / "colloc"
-    args = dict(cm=cm, warm_start_dir=src, max_iter=3, replay_solution=False)
+    args = dict(warm_start_dir=src, max_iter=3, replay_solution=False)
     save = run._save_checkpoint
 
     def interrupt_in_radau(path, fingerprint, state):
@@ -658,13 +668,13 @@ def test_resume_reuses_a_finished_first_order_presolve(
 
     monkeypatch.setattr(run, "_save_checkpoint", interrupt_in_radau)
     with pytest.raises(KeyboardInterrupt):
-        run.collocate_to_dir("hill", 6, out, **args)
+        run.collocate_to_dir("hill", 6, out, CollocationOptions(**args), cm=cm)
     fo = out / "first_order"
     assert (fo / "summary.json").exists() and not (fo / CHECKPOINT_FILE).exists()
     assert (out / CHECKPOINT_FILE).exists()
     stamp = (fo / "summary.json").stat().st_mtime_ns
     monkeypatch.setattr(run, "_save_checkpoint", save)
-    s = run.collocate_to_dir("hill", 6, out, resume=True, **args)
+    s = run.collocate_to_dir("hill", 6, out, CollocationOptions(resume=True, **args), cm=cm)
     assert s["scheme"] == "radau2" and s["resumed_from"]["stage"] == 0
     assert s["first_order"]["scheme"] == ["trapezoidal", "backward_euler"]
     assert (fo / "summary.json").stat().st_mtime_ns == stamp  # not solved again
@@ -676,7 +686,7 @@ def test_tracking_runs_as_one_stage_without_parameter(
 ) -> None:
     """``track_dir`` solves the tracking NLP (one stage, no continuation parameter; the
     plumbing on a tiny mesh) and reports its tracking errors; no checkpoint is left."""
-    from histmuscle.collocation.run import CHECKPOINT_FILE, collocate_to_dir
+    from histmuscle.collocation.run import CHECKPOINT_FILE, CollocationOptions, collocate_to_dir
 
     src = default_jump[0]
     out = tmp_path / "track"
@@ -684,11 +694,8 @@ def test_tracking_runs_as_one_stage_without_parameter(
         "hill",
         6,
         out,
+        CollocationOptions(track_dir=src, scheme="first_order", max_iter=3, replay_solution=False),
         cm=cm,
-        track_dir=src,
-        scheme="first_order",
-        max_iter=3,
-        replay_solution=False,
     )
     assert s["mode"] == "track" and "continuation" not in s and s["iterations"] == 3
     assert np.isfinite(s["track_hip_height_rmse_m"]) and s["track_dir"] == str(src)
@@ -740,10 +747,12 @@ def test_default_scheme_is_radau_without_history_states() -> None:
 
 @pytest.mark.parametrize("option", ["warm_start_dir", "track_dir"])
 def test_collocate_names_a_missing_run_folder(tmp_path, option):
-    from histmuscle.collocation.run import collocate_to_dir
+    from histmuscle.collocation.run import CollocationOptions, collocate_to_dir
 
     with pytest.raises(FileNotFoundError, match=f"{option} .*missing: no such folder"):
-        collocate_to_dir("hill", 6, tmp_path / "out", **{option: tmp_path / "missing"})
+        collocate_to_dir(
+            "hill", 6, tmp_path / "out", CollocationOptions(**{option: tmp_path / "missing"})
+        )
     assert not (tmp_path / "out").exists()  # refused before writing anything
 
 
@@ -756,10 +765,10 @@ def test_collocate_names_a_missing_run_folder(tmp_path, option):
     ],
 )
 def test_collocate_refuses_a_bad_hessian_shift(tmp_path, kwargs, message):
-    from histmuscle.collocation.run import collocate_to_dir
+    from histmuscle.collocation.run import CollocationOptions, collocate_to_dir
 
     with pytest.raises(ValueError, match=message):
-        collocate_to_dir("hill", 6, tmp_path / "out", **kwargs)
+        collocate_to_dir("hill", 6, tmp_path / "out", CollocationOptions(**kwargs))
     assert not (tmp_path / "out").exists()  # refused before writing anything
 
 
@@ -850,7 +859,7 @@ def test_collocate_tracks_a_force_plate_target_and_replays_it(
     """``track_target``: one tracking stage over [0, onset + take-off] with the take-off
     constraint, reporting GRF and COM errors (no joint angles); ``replay_to_dir`` then drives
     any plugin with the solution's excitations, held as the NLP sees them."""
-    from histmuscle.collocation.run import collocate_to_dir, replay_to_dir
+    from histmuscle.collocation.run import CollocationOptions, collocate_to_dir, replay_to_dir
     from histmuscle.io.force_plate import GrfTarget
     from histmuscle.io.run_dir import read_columns as read_csv
 
@@ -861,14 +870,16 @@ def test_collocate_tracks_a_force_plate_target_and_replays_it(
         "hill",
         6,
         out,
+        CollocationOptions(
+            track_target=target,
+            target_onset_s=0.05,
+            warm_start_dir=run,
+            scheme="first_order",
+            max_iter=3,
+            replay_solution=False,
+            max_excitation=0.9,
+        ),
         cm=cm,
-        track_target=target,
-        target_onset_s=0.05,
-        warm_start_dir=run,
-        scheme="first_order",
-        max_iter=3,
-        replay_solution=False,
-        max_excitation=0.9,
     )
     assert s["mode"] == "track" and s["takeoff_time_s"] == pytest.approx(0.05 + target.takeoff_s)
     assert np.isfinite(s["track_grf_rmse_bw"]) and np.isfinite(s["track_com_height_rmse_m"])
@@ -882,7 +893,9 @@ def test_collocate_tracks_a_force_plate_target_and_replays_it(
     u = np.interp(mus["time_s"][1:] - 1e-9, replayed["time_s"], replayed["vas_lat_r_excitation"])
     assert np.allclose(u, mus["vas_lat_r_excitation"][1:], atol=0.02)
     with pytest.raises(ValueError, match="not both"):
-        collocate_to_dir("hill", 6, tmp_path / "x", cm=cm, track_target=target, track_dir=run)
+        collocate_to_dir(
+            "hill", 6, tmp_path / "x", CollocationOptions(track_target=target, track_dir=run), cm=cm
+        )
 
 
 def test_a_solve_does_not_depend_on_blas_threads() -> None:
@@ -910,3 +923,22 @@ def test_a_solve_does_not_depend_on_blas_threads() -> None:
         for n in ("1", "2")
     }
     assert out["1"] == out["2"], out
+
+
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        ({"hessian": "bfgs"}, "hessian must be"),
+        ({"max_iter": 0}, "max_iter must be a positive integer"),
+        ({"tol": -1.0}, "tol must be positive"),
+        ({"max_excitation": 1.5}, "max_excitation must be in"),
+        ({"objective": "fastest"}, "objective must be one of"),
+        ({"grf_rate_weight": float("nan")}, "grf_rate_weight must be >= 0"),
+    ],
+)
+def test_collocation_options_are_validated_when_made(options, message):
+    with pytest.raises(ValueError, match=message):
+        CollocationOptions(**options)
+    # a valid change of a valid set is validated again
+    with pytest.raises(ValueError, match=message):
+        dataclasses.replace(CollocationOptions(), **options)

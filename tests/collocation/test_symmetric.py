@@ -155,13 +155,17 @@ def test_symmetric_collocation_writes_both_legs_and_warm_starts_from_them(tmp_pa
     """The pipeline on the reduced model (a few iterations: the plumbing): the outputs carry
     every coordinate and MTU, the left leg's equal the right's, and the saved solution (full
     layout) warm-starts a reduced run again."""
-    from histmuscle.collocation.run import collocate_to_dir
+    from histmuscle.collocation.run import CollocationOptions, collocate_to_dir
     from histmuscle.io.run_dir import read_columns as read_csv
 
     _, sym = _models("hill")
     out = tmp_path / "a"
     s = collocate_to_dir(
-        "hill", 6, out, cm=sym, max_iter=3, replay_solution=False, scheme="first_order"
+        "hill",
+        6,
+        out,
+        CollocationOptions(max_iter=3, replay_solution=False, scheme="first_order"),
+        cm=sym,
     )
     assert s["symmetric"] is True
     kin, mus = read_csv(out / "kinematics.csv"), read_csv(out / "muscles.csv")
@@ -173,11 +177,10 @@ def test_symmetric_collocation_writes_both_legs_and_warm_starts_from_them(tmp_pa
         "hill",
         6,
         tmp_path / "b",
+        CollocationOptions(
+            max_iter=2, replay_solution=False, scheme="first_order", warm_start_dir=out
+        ),
         cm=sym,
-        max_iter=2,
-        replay_solution=False,
-        scheme="first_order",
-        warm_start_dir=out,
     )
     assert s2["warm_start"].startswith(f"solution in {out}")
     assert json.loads((tmp_path / "b" / "summary.json").read_text())["symmetric"] is True
