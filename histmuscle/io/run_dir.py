@@ -21,6 +21,7 @@ import fnmatch
 import json
 import os
 import platform
+import re
 import shutil
 import subprocess
 import sys
@@ -232,6 +233,30 @@ def _check_replaceable(out: Path, option: str) -> None:
         )
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's
+        return True
+    return True
+
+
+def _clean_after_killed_runs(out: Path) -> None:
+    """Remove what runs killed mid-write left beside ``out`` (their processes are gone): a
+    staging folder; an earlier run moved aside for the swap goes back if ``out`` is missing."""
+    pattern = re.compile(rf"\.{re.escape(out.name)}\.(\d+)\.[0-9a-f]{{32}}\.(staging|old)")
+    for path in sorted(out.parent.iterdir()):
+        found = pattern.fullmatch(path.name)
+        if found is None or _alive(int(found.group(1))):
+            continue
+        if found.group(2) == "old" and not out.exists():
+            os.replace(path, out)
+        else:
+            shutil.rmtree(path, ignore_errors=True)
+
+
 @contextmanager
 def staged(out: str | Path, option: str = "--out") -> Iterator[Path]:
     """Write a run folder atomically: yields a new temporary folder beside ``out``; when the
@@ -245,13 +270,14 @@ def staged(out: str | Path, option: str = "--out") -> Iterator[Path]:
     out = Path(out).absolute()
     _check_replaceable(out, option)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex}.staging")
+    _clean_after_killed_runs(out)
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.{uuid.uuid4().hex}.staging")
     tmp.mkdir()
     try:
         yield tmp
         _check_replaceable(out, option)
         if out.exists():
-            old = out.with_name(f".{out.name}.{uuid.uuid4().hex}.old")
+            old = out.with_name(f".{out.name}.{os.getpid()}.{uuid.uuid4().hex}.old")
             os.replace(out, old)
             os.replace(tmp, out)
             shutil.rmtree(old, ignore_errors=True)

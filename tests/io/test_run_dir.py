@@ -127,3 +127,32 @@ def test_a_summary_says_how_the_run_was_made(tmp_path, monkeypatch) -> None:
     assert commit is None or len(commit.removesuffix("+dirty")) == 40
     run_dir.write_summary(tmp_path, {"jump_height_m": 0.2})
     assert run_dir.read_summary(tmp_path)["provenance"]["seed"] is None
+
+
+def test_what_a_killed_run_left_is_cleaned_up(tmp_path) -> None:
+    """A run killed mid-write leaves its staging folder; one killed between the two renames
+    of the swap leaves the earlier run moved aside and no ``out``. The next run into ``out``
+    removes the first and puts the second back before replacing it; a live run's are kept."""
+    import subprocess
+    import sys
+
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    pid = int(dead.stdout)
+    out = tmp_path / "run"
+    hexes = iter(["a" * 32, "b" * 32, "c" * 32])
+    staging = tmp_path / f".run.{pid}.{next(hexes)}.staging"
+    moved = tmp_path / f".run.{pid}.{next(hexes)}.old"
+    live = tmp_path / f".run.{os.getpid()}.{next(hexes)}.staging"
+    for d in (staging, moved, live):
+        d.mkdir()
+    (moved / run_dir.SUMMARY).write_text("{}")
+    with run_dir.staged(out) as tmp:
+        assert (out / run_dir.SUMMARY).exists()  # the earlier run back in place meanwhile
+        (tmp / run_dir.SUMMARY).write_text('{"new": 1}')
+    assert run_dir.read_summary(out) == {"new": 1}
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([live.name, "run"])
