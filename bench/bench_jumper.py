@@ -29,6 +29,7 @@ import argparse
 import cProfile
 import os
 import pstats
+import sys
 import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -331,7 +332,7 @@ def main() -> None:
                     tr.n_restarts,
                 )
             )
-            print(rows[-1], flush=True)
+            print(f"  {plugin} {engine}: {tr.wall_time_s:.3f} s", file=sys.stderr, flush=True)
     span = " (to the apex)" if args.apex else ""
     print(
         f"\ndefault jump, up to {args.duration} s{span}, one core; "
