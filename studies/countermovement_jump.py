@@ -21,8 +21,9 @@
 ``--objective max-height``: the maximal (predictive) jump, flight height = take-off
 velocity^2 / 2g, by collocation with ``hill`` and with ``hill_fd_fe_smooth`` at its force
 depression scaled by :data:`FD_SCALES`, each replayed with the sharp plugin: the
-sensitivity of the maximal jump to force depression (``max_height_table.csv``). All start
-from the shooting optimiser's maximal jump shipped in ``data/cmj_max_height``.
+sensitivity of the maximal jump to force depression (``max_height_table.csv``,
+``max_height.gif``). All start from the shooting optimiser's maximal jump shipped in
+``data/cmj_max_height``.
 
 ``--quick`` starts from the optimised results shipped in ``data/`` (``cmj_control``,
 ``cmj_modified``) with short solves; the full study regenerates them (``--save-start data``)
@@ -185,13 +186,17 @@ def track(args: argparse.Namespace, target: GrfTarget) -> None:
     quick = {"max_iter": 300} if args.quick else {}
     times: dict[str, float] = {}
 
-    def stage(name: str) -> bool:  # True: run it (not already written with --resume)
-        done = (out / name / "summary.json").is_file()
-        return not (args.resume and done)
+    def stage(number: int, name: str, what: str) -> bool:
+        """Announce stage ``number`` of 3; True: run it (not already written with --resume)."""
+        if args.resume and (out / name / "summary.json").is_file():
+            print(f"[{number}/3] {name}: kept from the earlier run (--resume)", flush=True)
+            return False
+        print(f"[{number}/3] {name}: {what}", flush=True)
+        return True
 
     # 1. control
     t0 = time.perf_counter()
-    if stage("control"):
+    if stage(1, "control", f"hill tracks the human target, excitations <= {cap:g}"):
         if args.target_scale is not None:
             ladder: tuple[float, ...] = (args.target_scale,)
         elif args.quick:
@@ -202,11 +207,7 @@ def track(args: argparse.Namespace, target: GrfTarget) -> None:
         start = DATA_DIR / "cmj_control" if args.quick else predictive_start(out, cap, jit)
         trials = []
         for k in ladder:
-            print(
-                f"control: hill tracking the human target scaled by k = {k:g} "
-                f"(excitations <= {cap:g})",
-                flush=True,
-            )
+            print(f"  k = {k:g}:", flush=True)
             col = out / "control_collocation" / f"k{k:g}"
             s = collocate_to_dir(
                 "hill",
@@ -258,28 +259,27 @@ def track(args: argparse.Namespace, target: GrfTarget) -> None:
         )
         write_summary(out / "control", control)
     times["control"] = time.perf_counter() - t0
+    print(f"  ({times['control']:.0f} s)", flush=True)
     control = read_summary(out / "control")
     k = float(control["human_target_scale"])
     col = Path(control["collocation"])
 
     # 2. replay: the control's excitations with history effects, no re-optimisation
-    if stage("replay"):
-        print("replay: the control's excitations with hill_fd_fe", flush=True)
+    if stage(2, "replay", "the control's excitations with hill_fd_fe"):
         replay_to_dir(col, "hill_fd_fe", out / "replay")
 
     # 3. modified: hill_fd_fe_smooth tracks the control; replayed with hill_fd_fe
     t0 = time.perf_counter()
-    if stage("modified"):
-        print(
-            "modified: hill_fd_fe_smooth tracking the control (excitations <= 1), replayed "
-            "with hill_fd_fe",
-            flush=True,
-        )
+    if stage(
+        3,
+        "modified",
+        "hill_fd_fe_smooth tracks the control (excitations <= 1), replayed with hill_fd_fe",
+    ):
         mcol = out / "modified_collocation"
         # from the shipped modified jump (a previous full run's); without one, from the
         # control's excitations integrated with the history model, which collapses (COM
         # 0.21 m below standing for the 75-node k = 0.75 control: IPOPT then ran 3000
-        # iterations to a 0.80 BW GRF error) (a start from the control's motion with zero
+        # iterations to a 0.80 BW GRF error; a start from the control's motion with zero
         # history diverged)
         shipped = DATA_DIR / "cmj_modified"
         start = shipped if (shipped / "solution.npz").is_file() else out / "control"
@@ -297,6 +297,7 @@ def track(args: argparse.Namespace, target: GrfTarget) -> None:
         )
         replay_to_dir(mcol, "hill_fd_fe", out / "modified")
     times["modified"] = time.perf_counter() - t0
+    print(f"  ({times['modified']:.0f} s)", flush=True)
 
     if args.save_start is not None:
         save_start(args.save_start, col, out / "modified_collocation", k, target)
@@ -768,8 +769,13 @@ def max_height(args: argparse.Namespace) -> None:
         )
     fields = tuple(rows[0])
     write_table(out / "max_height_table.csv", rows, fields)
+    names = [c[0] for c in cases]
+    animate([out / n / "replay" for n in names], out / "max_height.gif", labels=names, speed=0.5)
     print_table(rows, fields)
-    print(f"results in {out}: max_height_table.csv and one collocation folder per row")
+    print(
+        f"results in {out}: max_height_table.csv, max_height.gif (the replays side by side, "
+        "half speed) and one collocation folder per row"
+    )
 
 
 if __name__ == "__main__":
