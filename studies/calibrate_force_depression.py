@@ -57,7 +57,7 @@ from scipy.optimize import least_squares  # noqa: E402
 from histmuscle.experiments.insitu import InSituMuscle, rmse, write_csv  # noqa: E402
 from histmuscle.io.traces import read_digitized_blocks  # noqa: E402
 from histmuscle.muscles import registry  # noqa: E402
-from histmuscle.muscles.hill_fd import CALIBRATION_FILE  # noqa: E402
+from histmuscle.muscles.fd_laws import CALIBRATION_FILE  # noqa: E402
 from histmuscle.simulate.ergometer import (  # noqa: E402
     LengthProtocol,
     Stimulation,

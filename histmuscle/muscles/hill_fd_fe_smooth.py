@@ -2,7 +2,7 @@
 
 The equations are those of :mod:`hill_fd_fe` (McGowan, Neptune & Herzog 2013, Eqs. 1-6) and
 :mod:`hill_fd` (work-based force depression), with the same option constants and
-the same laws (Eqs. 1a-1c and 4 from :mod:`history_laws`, FD through :meth:`HillFD.depression`).
+the same laws (Eqs. 1a-1c and 4 from :mod:`history_laws`, FD from :mod:`fd_laws`).
 What changes is how the history is carried: there are no discrete states and no events
 (:meth:`switching_functions` returns None);
 every switch of Eq. 5 is a smooth function with a width option, and the history is four ODE
@@ -15,7 +15,7 @@ History states (all >= 0 by construction, but z with the ``net_work`` drive; zer
 activity):
 
 - ``fd_work`` W and ``fd_transient`` z: as in :mod:`hill_fd` (the same rate and depression
-  functions, :meth:`HillFD.fd_rates` and :meth:`HillFD.depression_level`, and the same FD form
+  functions, :func:`fd_laws.fd_rates` and :func:`fd_laws.depression_level`, and the same FD form
   options), dW/dt = P, dz/dt = c_trans P_z - z / tau_trans, with the shortening power
   P = f_act^+ v_sh^+ gated smoothly by the activation switch instead of
   ``where(a >= threshold)`` (and P_z = P, or P minus the lengthening power f_act^+ v_len^+ for
@@ -94,7 +94,17 @@ from typing import Any
 
 from histmuscle.maths import MathNamespace
 from histmuscle.muscles.base import MuscleContext, MuscleModel
-from histmuscle.muscles.hill_fd import HillFD
+from histmuscle.muscles.fd_laws import (
+    FD_FORM_CHOICES,
+    FD_NONNEGATIVE_OPTIONS,
+    FD_OPTION_DEFAULTS,
+    FD_OPTION_RANGES,
+    check_fd_options,
+    crossbridge_factor,
+    depression_level,
+    fd_rates,
+    subtracted_depression,
+)
 from histmuscle.muscles.history_laws import (
     FE_NONNEGATIVE_OPTIONS,
     FE_OPTION_CHOICES,
@@ -134,36 +144,36 @@ def smooth_min(m: MathNamespace, x: Any, cap: Any, width: Any) -> Any:
 
 
 @register("hill_fd_fe_smooth")
-class HillFDFESmooth(HillFD):
+class HillFDFESmooth(MuscleModel):
     """Smooth hill_fd_fe for direct collocation: FE/FD history as ODE states, no events."""
 
     history_states = ("fd_work", "fd_transient", "fe_stretch", "fe_transient_factor")
     option_defaults = MappingProxyType(
         {
-            **HillFD.option_defaults,
+            **FD_OPTION_DEFAULTS,
             **{k: v for k, v in FE_OPTION_DEFAULTS.items() if k not in _DROPPED},
             **SMOOTHING_DEFAULTS,
         }
     )
     nonnegative_options = (
-        HillFD.nonnegative_options
+        FD_NONNEGATIVE_OPTIONS
         + tuple(k for k in FE_NONNEGATIVE_OPTIONS if k not in _DROPPED)
         + tuple(SMOOTHING_DEFAULTS)
     )
-    option_choices = MappingProxyType({**HillFD.option_choices, **FE_OPTION_CHOICES})
+    option_choices = MappingProxyType({**FD_FORM_CHOICES, **FE_OPTION_CHOICES})
     option_ranges = MappingProxyType(
         {
-            **HillFD.option_ranges,
+            **FD_OPTION_RANGES,
             **{k: v for k, v in FE_OPTION_RANGES.items() if k not in _DROPPED},
         }
     )
 
-    fd_gate_is_discrete = False  # the after-shortening gate is transient_gate's smooth switch
     collocation = True
     smoothing_widths = tuple(SMOOTHING_DEFAULTS)
 
     def __init__(self, **options: Any) -> None:
         super().__init__(**options)
+        check_fd_options(self.name, self.options)
         zero = [k for k in SMOOTHING_DEFAULTS if self.options[k] <= 0]
         if zero:
             raise ValueError(
@@ -195,9 +205,24 @@ class HillFDFESmooth(HillFD):
         """1 - S_sh: the smooth "MTU not shortening" of the after-shortening FD timing."""
         return 1.0 - self.switches(m, p, s)["shortening"]
 
-    def fd_positive(self, m: MathNamespace, x: Any) -> Any:
-        """The smooth positive part (width ``smooth_force_width``) for the net-work max(z, 0)."""
-        return positive_part(m, x, self.options["smooth_force_width"])
+    def depression_level(
+        self, m: MathNamespace, p: MuscleParams, s: MuscleContext, h: Mapping
+    ) -> Any:
+        """d_eff (hill_fd's law) with the smooth after-shortening gate and the smooth positive
+        part (width ``smooth_force_width``) for the net-work max(z, 0)."""
+        return depression_level(
+            self.options,
+            m,
+            h["fd_work"],
+            h["fd_transient"],
+            lambda: self.transient_gate(m, p, s, {}),
+            lambda z: positive_part(m, z, self.options["smooth_force_width"]),
+        )
+
+    def crossbridge_factor(
+        self, m: MathNamespace, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
+    ) -> Any:
+        return crossbridge_factor(self.options, m, lambda: self.depression_level(m, p, s, h))
 
     def capped_stretch(self, m: MathNamespace, h: Mapping) -> Any:
         """dL_eff = smin(dL, fe_max_stretch) (l_opt)."""
@@ -227,7 +252,10 @@ class HillFDFESmooth(HillFD):
     def history_forces(
         self, m: MathNamespace, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
     ) -> tuple[Any, Any]:
-        return self.enhancement_smooth(m, s, h), self.depression(m, p, s, h, d)
+        fd = subtracted_depression(
+            self.options, s.activation, lambda: self.depression_level(m, p, s, h)
+        )
+        return self.enhancement_smooth(m, s, h), fd
 
     def history_rates(
         self, m: MathNamespace, p: MuscleParams, s: MuscleContext, h: Mapping, d: Mapping
@@ -243,7 +271,7 @@ class HillFDFESmooth(HillFD):
         drive = power
         if o["fd_transient_drive"] == "net_work":
             drive = power - act * force * positive_part(m, s.fibre_velocity, wv)
-        fd = self.fd_rates(power, drive, h["fd_transient"])
+        fd = fd_rates(o, power, drive, h["fd_transient"])
         fd_reset = (1.0 - act) / tau
         # FE history: stretch length and transient factor.
         stretching = act * sw["lengthening"]
@@ -266,5 +294,3 @@ class HillFDFESmooth(HillFD):
         }
 
     # No discrete states: the deactivation reset is the smooth relaxation in history_rates.
-    switching_functions = MuscleModel.switching_functions
-    update_discrete = MuscleModel.update_discrete

@@ -22,7 +22,7 @@ import pytest
 from histmuscle.maths import NUMPY
 from histmuscle.muscles import curves, get, mtu_dynamics
 from histmuscle.muscles.base import context, depression_force, fibre_equilibrium_residual
-from histmuscle.muscles.hill_fd import FD_FORM_CHOICES, MIN_CROSSBRIDGE_FACTOR
+from histmuscle.muscles.fd_laws import FD_FORM_CHOICES, MIN_CROSSBRIDGE_FACTOR
 from histmuscle.muscles.hill_fd_fe_smooth import SMOOTHING_DEFAULTS
 from histmuscle.muscles.params import MuscleParams
 from histmuscle.simulate.ergometer import LengthProtocol, Stimulation, run_ergometer
