@@ -312,6 +312,7 @@ def cmd_collocate(args: argparse.Namespace) -> int:
             args.nodes,
             args.out,
             CollocationOptions(
+                progress=not args.verbose,
                 track_dir=args.track,
                 track_target=target,
                 max_excitation=args.max_excitation,

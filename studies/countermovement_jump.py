@@ -220,6 +220,7 @@ def track(args: argparse.Namespace, target: GrfTarget) -> None:
                     max_excitation=cap,
                     replay_solution=False,
                     jit=jit,
+                    progress=True,
                     **quick,
                 ),
             )
@@ -292,6 +293,7 @@ def track(args: argparse.Namespace, target: GrfTarget) -> None:
                 track_dir=out / "control",
                 replay_solution=False,
                 jit=jit,
+                progress=True,
                 **quick,
             ),
         )
@@ -348,6 +350,7 @@ def predictive_start(out: Path, cap: float, jit: bool) -> Path:
                 objective="flight_height",
                 replay_solution=False,
                 jit=jit,
+                progress=True,
             ),
         )
     return pred
@@ -729,6 +732,7 @@ def max_height(args: argparse.Namespace) -> None:
                         muscle_options=options,
                         replay_solution=False,
                         jit=jit,
+                        progress=True,
                         max_iter=300 if args.quick else 500,
                     ),
                 )
@@ -743,6 +747,7 @@ def max_height(args: argparse.Namespace) -> None:
                     muscle_options=options,
                     replay_solution=False,
                     jit=jit,
+                    progress=True,
                     **quick,
                 ),
             )

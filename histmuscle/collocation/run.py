@@ -38,11 +38,11 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import sys
 import time
 import warnings
 import zipfile
 from dataclasses import dataclass, replace
-from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -471,6 +471,38 @@ def _save_checkpoint(path: Path, fingerprint: str, state: dict) -> None:
     tmp.replace(path)
 
 
+PROGRESS_EVERY = 100
+"""IPOPT iterations between two progress lines (a multiple of :data:`CHECKPOINT_EVERY`)."""
+
+
+class _Progress:
+    """The collocation's ``on_progress``: saves the checkpoint and, with ``report``, prints
+    where the solve is every :data:`PROGRESS_EVERY` iterations."""
+
+    def __init__(
+        self, checkpoint: Path, fingerprint: str, n_stages: int, max_iter: int, report: bool
+    ) -> None:
+        self.checkpoint, self.fingerprint = checkpoint, fingerprint
+        self.n_stages, self.max_iter, self.report = n_stages, max_iter, report
+        self.stage, self.calls, self.t0 = -1, 0, time.perf_counter()
+
+    def __call__(self, state: dict) -> None:
+        _save_checkpoint(self.checkpoint, self.fingerprint, state)
+        if state["stage"] != self.stage:
+            self.stage, self.calls = state["stage"], 0
+            return
+        self.calls += 1
+        iteration = self.calls * CHECKPOINT_EVERY
+        if self.report and iteration % PROGRESS_EVERY == 0:
+            print(
+                f"  IPOPT stage {self.stage + 1}/{self.n_stages}: iteration {iteration} "
+                f"(at most {self.max_iter}), objective {state['objective']:.6g}, "
+                f"{time.perf_counter() - self.t0:.0f} s",
+                file=sys.stderr,
+                flush=True,
+            )
+
+
 def _read_checkpoint(path: Path) -> tuple[str, dict]:
     """The fingerprint and the state saved in ``path``; ValueError naming the file if it is
     not a complete checkpoint (empty, truncated, another file)."""
@@ -719,7 +751,8 @@ class CollocationOptions:
     there (default: :data:`TARGET_TRUNK_PITCH_BOUNDS_RAD` with ``track_target``, else free).
     ``objective``: of the predictive problem, ``com_apex_rise`` or ``flight_height`` (see
     :func:`~histmuscle.collocation.problem.build_jump`). ``muscle_options``: the plugin's
-    options (e.g. a scaled force depression).
+    options (e.g. a scaled force depression). ``progress``: a line on stderr every
+    :data:`PROGRESS_EVERY` IPOPT iterations (stage, iteration, objective, time so far).
 
     With ``replay_solution`` the forward replay is also written as a run folder,
     ``out_dir/replay`` (the files of ``histmuscle simulate``), integrated past the stance to
@@ -756,6 +789,7 @@ class CollocationOptions:
     trunk_pitch_bounds_rad: tuple[float, float] | None = None
     objective: str = "flight_height"
     muscle_options: dict[str, Any] | None = None
+    progress: bool = False
 
     def __post_init__(self) -> None:
         if self.hessian not in ("exact", "limited-memory"):
@@ -954,7 +988,7 @@ def collocate_to_dir(
         nlp,
         stages,
         resume=state,
-        on_progress=partial(_save_checkpoint, checkpoint, fingerprint),
+        on_progress=_Progress(checkpoint, fingerprint, len(stages), max_iter, o.progress),
         **kw,
     )
     if ref is None:

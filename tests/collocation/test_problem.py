@@ -942,3 +942,29 @@ def test_collocation_options_are_validated_when_made(options, message):
     # a valid change of a valid set is validated again
     with pytest.raises(ValueError, match=message):
         dataclasses.replace(CollocationOptions(), **options)
+
+
+def test_a_collocation_reports_its_progress(
+    cm: CollocationModel, default_jump: tuple, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """With ``progress``, a line per PROGRESS_EVERY IPOPT iterations of each stage, naming the
+    stage and the iteration; the count matches the iterations the solve reports."""
+    from histmuscle.collocation import run
+
+    monkeypatch.setattr(run, "CHECKPOINT_EVERY", 2)
+    monkeypatch.setattr(run, "PROGRESS_EVERY", 4)
+    options = CollocationOptions(
+        warm_start_dir=default_jump[0],
+        scheme="first_order",
+        max_iter=9,
+        replay_solution=False,
+        progress=True,
+    )
+    s = run.collocate_to_dir("hill", 6, tmp_path / "c", options, cm=cm)
+    lines = [x for x in capsys.readouterr().err.splitlines() if "IPOPT stage" in x]
+    expected = [
+        f"stage {i + 1}/{len(s['continuation'])}: iteration {k}"
+        for i, stage in enumerate(s["continuation"])
+        for k in range(4, stage["iterations"] + 1, 4)
+    ]
+    assert expected and [x.split("IPOPT ")[1].split(" (")[0] for x in lines] == expected
