@@ -288,8 +288,8 @@ QUICK_BUDGET = 60
 # Longest `simulate --duration`, s: a jump takes ~1.5 s; every 10 ms is an output row.
 MAX_DURATION_S = 60.0
 _JIT_HELP = (
-    "compile the simulator's graph to C (gcc): ~70-90 s the first time, then loaded "
-    "from ~/.cache/histmuscle/jit; 1.7-2.3x faster simulations"
+    "compile the simulator's graph to C (gcc): 20-40 s per muscle model the first time, "
+    "then loaded from ~/.cache/histmuscle/jit; about 2x faster simulations (bench/README.md)"
 )
 
 
@@ -535,7 +535,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--jit", action="store_true", help=_JIT_HELP)
     p.add_argument(
-        "--quick", action="store_true", help=f"a {QUICK_BUDGET}-simulation demo (a few minutes)"
+        "--quick",
+        action="store_true",
+        help=f"a demo with a budget of {QUICK_BUDGET} simulations (CMA-ES stops at the last "
+        "whole generation within it; under a minute)",
     )
     p.add_argument("--out", type=Path, required=True, help=out_help)
     p.set_defaults(func=cmd_jump)
