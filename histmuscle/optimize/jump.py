@@ -264,7 +264,7 @@ class JumpProblem:
     # impacts); past this many solver steps it counts as failed (see MAX_STEPS).
     max_steps: int = MAX_STEPS
     # compile the jumper's graph to C (see histmuscle.simulate.jumper.simulate): the first
-    # process compiles (~70-90 s), every later one loads it from the disk cache
+    # process compiles (20-40 s), every later one loads it from the disk cache
     jit: bool = False
     max_excitation: float = 1.0
     muscle_options: tuple[tuple[str, float | str], ...] = ()

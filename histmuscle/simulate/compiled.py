@@ -141,8 +141,8 @@ class CompiledJumper:
         jit: compile every function here (the right-hand side and its Jacobian, the probe,
             event-row and recorded-output functions) to C with the system compiler
             (``gcc -O1`` through CasADi's "shell" JIT; -O2 and -Os were no faster) instead of
-            CasADi's virtual machine: the default jump's integration ~1.8x (``hill``) and
-            ~1.7x (``hill_fd_fe``) faster on sundials. The first build compiles (~70-90 s per
+            CasADi's virtual machine: the default jump's integration ~2.3x (``hill``) and
+            ~2.2x (``hill_fd_fe``) faster on sundials. The first build compiles (20-40 s per
             plugin set-up); the compiled functions are kept in :func:`jit_cache_dir` and later
             processes load them in a few seconds.
         has_switching: True if the plugin has switching functions (evaluated in the graph,

@@ -99,8 +99,8 @@ def simulate(
     within 1e-8 s of an event with it (the only one of these that applies to sundials, whose
     own loop skips null updates and restarts only where needed); False gives the
     cold-restart/bisection reference.
-    ``jit`` (sundials): compile the graph to C first (:class:`CompiledJumper`; ~70-90 s the
-    first time, then loaded from a disk cache; 1.7-2.3x faster). ``collapse_below_m``: stop
+    ``jit`` (sundials): compile the graph to C first (:class:`CompiledJumper`; 20-40 s the
+    first time, then loaded from a disk cache; about 2x faster). ``collapse_below_m``: stop
     when the COM falls below this height (see :meth:`Jumper.events`; the trajectory then
     records ``collapse_time_s`` in ``extra``). ``max_steps`` (sundials): the budget of solver
     steps over the run, past which it fails (a limit on work, not on wall time, so the result
