@@ -9,7 +9,6 @@ sections of suites not run kept), with the machine and the date it was measured 
 from __future__ import annotations
 
 import argparse
-import io
 import os
 import platform
 import re
@@ -20,23 +19,11 @@ from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+from histmuscle.io import run_dir  # noqa: E402
+
 SUITES = ("insitu", "opensim_insitu", "optimizers", "opensim_jumper", "jumper", "collocation")
 README = Path(__file__).with_name("README.md")
 _SECTION = re.compile(r"<!-- bench:(\w+) -->\n.*?<!-- /bench:\1 -->\n", re.S)
-
-
-class _Tee(io.TextIOBase):
-    """Writes to the terminal and keeps a copy."""
-
-    def __init__(self, terminal: io.TextIOBase) -> None:
-        self.terminal, self.copy = terminal, io.StringIO()
-
-    def write(self, text: str) -> int:
-        self.copy.write(text)
-        return self.terminal.write(text)
-
-    def flush(self) -> None:
-        self.terminal.flush()
 
 
 def machine() -> str:
@@ -62,9 +49,7 @@ def write_readme(outputs: dict[str, str]) -> None:
     for name in SUITES:
         if name in outputs and name not in present:
             text = text.rstrip("\n") + "\n\n" + outputs[name]
-    tmp = README.with_suffix(".md.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, README)
+    run_dir.write_text(README, text)
 
 
 def main() -> None:
@@ -86,15 +71,14 @@ def main() -> None:
         print(f"\n=== {name} ===", flush=True)
         t0 = time.perf_counter()
         saved, sys.argv = sys.argv, [f"bench_{name}"]
-        tee = _Tee(sys.stdout)
-        sys.stdout = tee
         try:
-            module.main()
+            with run_dir.tee_output("stdout") as printed:
+                module.main()
         finally:
-            sys.stdout, sys.argv = tee.terminal, saved
+            sys.argv = saved
         wall = time.perf_counter() - t0
         print(f"({wall:.0f} s)", flush=True)
-        outputs[name] = section(name, tee.copy.getvalue(), wall)
+        outputs[name] = section(name, printed.getvalue(), wall)
         if args.write:  # after each suite: a later failure keeps the earlier ones
             write_readme({name: outputs[name]})
 

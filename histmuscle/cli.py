@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import io
+import math
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import TextIO
+from typing import Any
 
 from histmuscle import __version__
 from histmuscle.resources import data_file
@@ -50,17 +51,33 @@ def _plugins(text: str) -> tuple[str, ...]:
     return names
 
 
-def _duration(text: str) -> float:
-    """A simulated duration in (0, MAX_DURATION_S] s."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (0.0 < value <= MAX_DURATION_S):
-        raise argparse.ArgumentTypeError(
-            f"{text} s: give a simulated time in (0, {MAX_DURATION_S:g}] s (a jump takes ~1.5 s)"
-        )
-    return value
+def _number(cast: type, valid: Callable[[Any], bool], rule: str) -> Callable[[str], Any]:
+    """An argparse type: the text as ``cast`` (int or float), refused with ``rule`` unless
+    ``valid``."""
+
+    def parse(text: str) -> Any:
+        try:
+            value = cast(text)
+        except ValueError:
+            kind = "an integer" if cast is int else "a number"
+            raise argparse.ArgumentTypeError(f"not {kind}: {text!r}") from None
+        if not valid(value):
+            raise argparse.ArgumentTypeError(f"{text}: {rule}")
+        return value
+
+    return parse
+
+
+# Longest `simulate --duration`, s: a jump takes ~1.5 s; every 10 ms is an output row.
+MAX_DURATION_S = 60.0
+_duration = _number(
+    float,
+    lambda v: 0.0 < v <= MAX_DURATION_S,
+    f"give a simulated time in (0, {MAX_DURATION_S:g}] s (a jump takes ~1.5 s)",
+)
+_seed = _number(int, lambda v: 0 <= v <= 2**32 - 1, f"must be in 0..{2**32 - 1}")
+_positive_int = _number(int, lambda v: v >= 1, "must be >= 1")
+_positive_float = _number(float, lambda v: 0.0 < v < math.inf, "must be positive and finite")
 
 
 def _check_outputs(args: argparse.Namespace) -> None:
@@ -254,39 +271,7 @@ def cmd_jump(args: argparse.Namespace) -> int:
     return 0
 
 
-def _seed(text: str) -> int:
-    try:
-        seed = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if not 0 <= seed <= 2**32 - 1:
-        raise argparse.ArgumentTypeError(f"must be in 0..{2**32 - 1}, got {seed}")
-    return seed
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (value > 0 and value < float("inf")):
-        raise argparse.ArgumentTypeError(f"must be positive and finite, got {text}")
-    return value
-
-
 QUICK_BUDGET = 60
-# Longest `simulate --duration`, s: a jump takes ~1.5 s; every 10 ms is an output row.
-MAX_DURATION_S = 60.0
 _JIT_HELP = (
     "compile the simulator's graph to C (gcc): 20-40 s per muscle model the first time, "
     "then loaded from ~/.cache/histmuscle/jit; about 2x faster simulations (bench/README.md)"
@@ -725,38 +710,20 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-class _Tee(io.TextIOBase):
-    """A stream that writes to ``stream`` and keeps a copy (for ``run.log``)."""
-
-    def __init__(self, stream: TextIO, copy: io.StringIO) -> None:
-        self.stream, self.copy = stream, copy
-
-    def write(self, text: str) -> int:
-        self.copy.write(text)
-        return self.stream.write(text)
-
-    def flush(self) -> None:
-        self.stream.flush()
-
-
 def main(argv: list[str] | None = None) -> int:
+    from histmuscle.io import run_dir
+
     args = build_parser().parse_args(argv)
-    log = io.StringIO()
     out_dir = None if getattr(args, "out_is_file", False) else getattr(args, "out", None)
-    streams = sys.stdout, sys.stderr
-    sys.stdout, sys.stderr = _Tee(sys.stdout, log), _Tee(sys.stderr, log)
-    try:
-        _check_outputs(args)
-        code = args.func(args)
-    except (ValueError, OSError, KeyError, RuntimeError) as exc:
-        print(f"histmuscle {args.command}: error: {exc}", file=sys.stderr)
-        code = 2
-    finally:
-        sys.stdout, sys.stderr = streams
+    with run_dir.tee_output("stdout", "stderr") as log:
+        try:
+            _check_outputs(args)
+            code = args.func(args)
+        except (ValueError, OSError, KeyError, RuntimeError) as exc:
+            print(f"histmuscle {args.command}: error: {exc}", file=sys.stderr)
+            code = 2
     # what the command printed, beside its results (a failed run leaves the folder as it was)
     if code in (0, 130) and out_dir is not None and Path(out_dir).is_dir():
-        from histmuscle.io import run_dir
-
         command = " ".join(["histmuscle", *(sys.argv[1:] if argv is None else argv)])
         run_dir.write_text(Path(out_dir) / run_dir.RUN_LOG, f"$ {command}\n{log.getvalue()}")
     return code

@@ -826,35 +826,14 @@ def collocate_to_dir(
     None); write ``out_dir``. ``warm_start_out``: if given, the warm-start forward simulation is
     written there (the simulator's own files). ``cm`` overrides the model (and so the plugin
     instance). Returns the summary dict (also ``out_dir/summary.json``)."""
-    o = options if options is not None else CollocationOptions()
-    track_dir = o.track_dir
-    replay_solution = o.replay_solution
-    hessian = o.hessian
-    max_iter = o.max_iter
-    print_level = o.print_level
-    tol = o.tol
-    scheme = o.scheme
-    ipopt_options = o.ipopt_options
-    continuation = o.continuation
-    warm_start_dir = o.warm_start_dir
-    takeoff_grf_bw = o.takeoff_grf_bw
-    presolve = o.presolve
-    smoothing_scale = o.smoothing_scale
-    symmetric = o.symmetric
-    jit = o.jit
-    grf_rate_weight = o.grf_rate_weight
-    resume = o.resume
-    hessian_shift = o.hessian_shift
-    track_target = o.track_target
-    target_onset_s = o.target_onset_s
-    max_excitation = o.max_excitation
-    effort_weight = o.effort_weight
-    trunk_pitch_bounds_rad = o.trunk_pitch_bounds_rad
-    objective = o.objective
-    muscle_options = o.muscle_options
     from histmuscle.model.posture import standing_posture
 
-    for option, folder in (("warm_start_dir", warm_start_dir), ("track_dir", track_dir)):
+    o = options if options is not None else CollocationOptions()
+    # the settings whose defaults are resolved below
+    scheme, continuation, hessian_shift = o.scheme, o.continuation, o.hessian_shift
+    warm_start_dir, trunk_pitch_bounds_rad = o.warm_start_dir, o.trunk_pitch_bounds_rad
+
+    for option, folder in (("warm_start_dir", warm_start_dir), ("track_dir", o.track_dir)):
         if folder is not None and not Path(folder).is_dir():
             raise FileNotFoundError(
                 f"{option} {folder}: no such folder (give a `histmuscle "
@@ -862,29 +841,29 @@ def collocate_to_dir(
             )
     t_all = time.perf_counter()
     out = Path(out_dir)
-    if resume:  # an unreadable checkpoint is refused before any work
+    if o.resume:  # an unreadable checkpoint is refused before any work
         for saved in (out / CHECKPOINT_FILE, out / "first_order" / CHECKPOINT_FILE):
             if saved.exists():
                 _read_checkpoint(saved)
     out.mkdir(parents=True, exist_ok=True)
-    posture_args = _posture_args(warm_start_dir if warm_start_dir is not None else track_dir)
+    posture_args = _posture_args(warm_start_dir if warm_start_dir is not None else o.track_dir)
     posture = standing_posture(**posture_args)
     (out / "posture.json").write_text(json.dumps(posture_args, indent=1) + "\n")
     t0 = time.perf_counter()
     if cm is None:
-        plugin = collocation_plugin(muscle_model, smoothing_scale, muscle_options)
+        plugin = collocation_plugin(muscle_model, o.smoothing_scale, o.muscle_options)
         cm = CollocationModel(plugin, paths=default_paths(plugin))
-        if symmetric:
+        if o.symmetric:
             cm = SymmetricCollocationModel(cm)
     t_model = time.perf_counter() - t0
     scheme = default_scheme(cm.plugin) if scheme is None else scheme
     if hessian_shift is None:
-        hessian_shift = default_hessian_shift(cm.plugin) if hessian == "exact" else 0.0
+        hessian_shift = default_hessian_shift(cm.plugin) if o.hessian == "exact" else 0.0
     first_order = None
-    if presolve and mesh_of(2, scheme).degree > 1 and not _is_solution(cm, warm_start_dir):
+    if o.presolve and mesh_of(2, scheme).degree > 1 and not _is_solution(cm, warm_start_dir):
         # solve the first-order problem on the same nodes, then start from its solution
         fo = out / "first_order"
-        if resume and (fo / run_dir.SUMMARY).exists() and not (fo / CHECKPOINT_FILE).exists():
+        if o.resume and (fo / run_dir.SUMMARY).exists() and not (fo / CHECKPOINT_FILE).exists():
             first_order = run_dir.read_summary(fo)  # finished before
         else:
             first_order = collocate_to_dir(
@@ -903,13 +882,13 @@ def collocate_to_dir(
             )
         warm_start_dir, continuation = fo, None
     mesh = mesh_of(nodes, scheme)
-    if track_target is not None:
-        ref = reference_from_target(track_target, cm, mesh.n_points, target_onset_s, mesh.tau)
-    elif track_dir is not None:
-        ref = reference_from_dir(track_dir, cm, mesh.n_points, mesh.tau, mesh.control_tau)
+    if o.track_target is not None:
+        ref = reference_from_target(o.track_target, cm, mesh.n_points, o.target_onset_s, mesh.tau)
+    elif o.track_dir is not None:
+        ref = reference_from_dir(o.track_dir, cm, mesh.n_points, mesh.tau, mesh.control_tau)
     else:
         ref = None
-    takeoff_N = None if takeoff_grf_bw is None else float(takeoff_grf_bw) * cm.mass_kg * G
+    takeoff_N = None if o.takeoff_grf_bw is None else float(o.takeoff_grf_bw) * cm.mass_kg * G
     guess, info = _warm_start(
         cm, nodes, posture, scheme, ref, warm_start_out, warm_start_dir, takeoff_N
     )
@@ -922,8 +901,8 @@ def collocate_to_dir(
             else CONTINUATION_FROM_RUN
         )
     t0 = time.perf_counter()
-    weights: dict[str, Any] = {} if effort_weight is None else {"effort_weight": effort_weight}
-    if trunk_pitch_bounds_rad is None and track_target is not None:
+    weights: dict[str, Any] = {} if o.effort_weight is None else {"effort_weight": o.effort_weight}
+    if trunk_pitch_bounds_rad is None and o.track_target is not None:
         trunk_pitch_bounds_rad = TARGET_TRUNK_PITCH_BOUNDS_RAD
     weights["trunk_pitch_bounds_rad"] = trunk_pitch_bounds_rad
     if ref is None:  # predictive, with the continuation from the warm start
@@ -936,9 +915,9 @@ def collocate_to_dir(
             track=guess_reference(guess),
             predictive=True,
             takeoff_grf_N=takeoff_N,
-            grf_rate_weight=grf_rate_weight,
-            max_excitation=max_excitation,
-            objective=objective,
+            grf_rate_weight=o.grf_rate_weight,
+            max_excitation=o.max_excitation,
+            objective=o.objective,
             **weights,
         )
     else:
@@ -949,8 +928,8 @@ def collocate_to_dir(
             posture=posture,
             scheme=scheme,
             track=ref,
-            grf_rate_weight=grf_rate_weight,
-            max_excitation=max_excitation,
+            grf_rate_weight=o.grf_rate_weight,
+            max_excitation=o.max_excitation,
             takeoff_grf_N=takeoff_N if ref["ends_at_takeoff"] else None,
             **weights,
         )
@@ -961,21 +940,21 @@ def collocate_to_dir(
         **IPOPT_WARM,
         **(IPOPT_WITH_SHIFT if hessian_shift else {}),
         **(IPOPT_FROM_SOLUTION if from_solution else {}),
-        **(ipopt_options or {}),
+        **(o.ipopt_options or {}),
     }
     kw = {
-        "max_iter": max_iter,
-        "hessian": hessian,
-        "print_level": print_level,
-        "tol": tol,
+        "max_iter": o.max_iter,
+        "hessian": o.hessian,
+        "print_level": o.print_level,
+        "tol": o.tol,
         "extra": opts,
-        "jit": jit,
+        "jit": o.jit,
         "on_iterate_every": CHECKPOINT_EVERY,
         "hessian_shift": hessian_shift,
     }
     stages = continuation if ref is None else (None,)  # tracking: one stage, no parameter
     checkpoint, fingerprint = out / CHECKPOINT_FILE, _fingerprint(nlp, stages, cm, scheme)
-    state = _load_checkpoint(checkpoint, fingerprint) if resume else None
+    state = _load_checkpoint(checkpoint, fingerprint) if o.resume else None
     if state is not None:
         info["resumed_from"] = {"stage": state["stage"], "objective": state["objective"]}
     elif checkpoint.exists():
@@ -988,7 +967,7 @@ def collocate_to_dir(
         nlp,
         stages,
         resume=state,
-        on_progress=_Progress(checkpoint, fingerprint, len(stages), max_iter, o.progress),
+        on_progress=_Progress(checkpoint, fingerprint, len(stages), o.max_iter, o.progress),
         **kw,
     )
     if ref is None:
@@ -1027,10 +1006,10 @@ def collocate_to_dir(
         "max_constraint_violation": sol.stats["max_constraint_violation"],
         "inf_pr": sol.stats["inf_pr"],
         "inf_du": sol.stats["inf_du"],
-        "hessian_approximation": hessian,
+        "hessian_approximation": o.hessian,
         "hessian_shift": hessian_shift,
-        "jit": jit,
-        "grf_rate_weight": grf_rate_weight,
+        "jit": o.jit,
+        "grf_rate_weight": o.grf_rate_weight,
         "scheme": list(scheme) if not isinstance(scheme, str) else scheme,
         "standing_posture": posture_args or "default",
         "warm_start_height_m": float(np.array(nlp.info["outputs"](w_guess)[0]).ravel()[0]),
@@ -1064,17 +1043,17 @@ def collocate_to_dir(
         summary["track_grf_rmse_bw"] = rms(GRF[grows] - ref["grf"][grows]) / weight
         if "com_rise_m" in ref:
             summary["track_com_height_rmse_m"] = rms(C[1] - posture.com_y_m - ref["com_rise_m"])
-        summary["track_dir"] = None if track_dir is None else str(track_dir)
-        if track_target is not None:
+        summary["track_dir"] = None if o.track_dir is None else str(o.track_dir)
+        if o.track_target is not None:
             summary["track_target"] = {
-                "source": track_target.source,
-                "scale": track_target.scale,
-                "onset_s": target_onset_s,
+                "source": o.track_target.source,
+                "scale": o.track_target.scale,
+                "onset_s": o.target_onset_s,
             }
-    summary["max_excitation"] = max_excitation
-    summary["objective_kind"] = objective if ref is None else "tracking"
+    summary["max_excitation"] = o.max_excitation
+    summary["objective_kind"] = o.objective if ref is None else "tracking"
     summary["trunk_pitch_bounds_rad"] = trunk_pitch_bounds_rad
-    summary["effort_weight"] = effort_weight
+    summary["effort_weight"] = o.effort_weight
     # from here on every coordinate and MTU (the full model's layout)
     sol, F, FE, FD = (
         cm.expand_solution(sol),
@@ -1083,7 +1062,7 @@ def collocate_to_dir(
         cm.expand_mtu(FD),
     )
     cm = cm.full
-    if replay_solution:
+    if o.replay_solution:
         try:
             metrics, traj = replay(cm, sol, posture)
         except RuntimeError as exc:  # report, do not hide

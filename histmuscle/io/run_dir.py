@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import csv
 import fnmatch
+import io
 import json
 import os
 import platform
@@ -94,6 +95,35 @@ def _write_atomic(path: Path, write: Callable[[IO[str]], None]) -> None:
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+class _Tee(io.TextIOBase):
+    """Writes to ``stream`` and to ``copy``."""
+
+    def __init__(self, stream: IO[str], copy: io.StringIO) -> None:
+        self.stream, self.copy = stream, copy
+
+    def write(self, text: str) -> int:
+        self.copy.write(text)
+        return self.stream.write(text)
+
+    def flush(self) -> None:
+        self.stream.flush()
+
+
+@contextmanager
+def tee_output(*streams: str) -> Iterator[io.StringIO]:
+    """Inside, what is printed to ``sys.<stream>`` (e.g. ``"stdout"``, ``"stderr"``) is still
+    printed and also kept in the yielded buffer (what a command writes to its ``run.log``)."""
+    copy = io.StringIO()
+    saved = {name: getattr(sys, name) for name in streams}
+    for name, stream in saved.items():
+        setattr(sys, name, _Tee(stream, copy))
+    try:
+        yield copy
+    finally:
+        for name, stream in saved.items():
+            setattr(sys, name, stream)
 
 
 def write_text(path: str | Path, text: str) -> None:

@@ -898,13 +898,10 @@ def test_collocate_tracks_a_force_plate_target_and_replays_it(
         )
 
 
-def test_a_solve_does_not_depend_on_blas_threads() -> None:
+def test_a_solve_does_not_depend_on_blas_threads(printed_with_blas_threads) -> None:
     """IPOPT (MUMPS on CasADi's OpenBLAS) run with 1 or 2 BLAS threads takes the same path to
     the same optimum (its rounding, and so its path among this NLP's many optima, otherwise
     follows the thread count: 97 iterations with 2 threads, 203 with 1)."""
-    import subprocess
-    import sys
-
     code = (
         "from histmuscle.collocation.problem import CollocationModel, build_standing, "
         "solve_continuation as s;"
@@ -912,16 +909,7 @@ def test_a_solve_does_not_depend_on_blas_threads() -> None:
         "r,_=s(nlp,(None,),max_iter=500,tol=1e-4,extra={'constr_viol_tol':1e-6});"
         "print(r.iterations, float(r.objective).hex())"
     )
-    out = {
-        n: subprocess.run(
-            [sys.executable, "-c", code],
-            env={**os.environ, "OPENBLAS_NUM_THREADS": n, "OMP_NUM_THREADS": n},
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.splitlines()[-1]
-        for n in ("1", "2")
-    }
+    out = printed_with_blas_threads(code)
     assert out["1"] == out["2"], out
 
 

@@ -2,10 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
@@ -40,7 +36,7 @@ def test_the_structured_jacobian_equals_finite_differences_of_the_whole_residual
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-7 * np.abs(ref).max())
 
 
-def test_standing_posture_does_not_depend_on_blas_threads() -> None:
+def test_standing_posture_does_not_depend_on_blas_threads(printed_with_blas_threads) -> None:
     """Solved with 1 or 2 BLAS threads, the posture is the same to the bit (OpenBLAS's thread
     split changes the rounding of SLSQP's and lstsq's factorisations by ~1e-12 otherwise, and
     a jump from it can take another step path)."""
@@ -48,14 +44,5 @@ def test_standing_posture_does_not_depend_on_blas_threads() -> None:
         "from histmuscle.model.posture import standing_posture as s;"
         "p=s();print([float(x).hex() for x in [*p.q, *p.activation, *p.fibre_length]])"
     )
-    out = {
-        n: subprocess.run(
-            [sys.executable, "-c", code],
-            env={**os.environ, "OPENBLAS_NUM_THREADS": n, "OMP_NUM_THREADS": n},
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout
-        for n in ("1", "2")
-    }
+    out = printed_with_blas_threads(code)
     assert out["1"] and out["1"] == out["2"]
