@@ -207,7 +207,7 @@ def per_call_table(
     for plugin in plugins:
         for jit in (False, True) if plugin in jit_plugins else (False,):
             j = jumper(plugin)
-            c = compiled_jumper(j, jit=jit)
+            c = compiled_jumper(j.model, j.pattern, jit)
             y0, d0 = j.initial_state(posture.q)
             p = c.parameters(d0, j.pattern)
             roots = c.roots_function(2)
@@ -295,7 +295,7 @@ def main() -> None:
     rows, builds = [], []
     for plugin in plugins:
         t0 = time.perf_counter()
-        c = compiled_jumper(jumper(plugin))
+        c = compiled_jumper(jumper(plugin).model, jumper(plugin).pattern)
         c.jacobian_function()
         builds.append((plugin, c.build_time_s, time.perf_counter() - t0))
         ref = run(plugin, args.duration, "sundials", args.ref_rtol, 0.1 * args.ref_rtol, args.apex)
@@ -306,7 +306,7 @@ def main() -> None:
             base, jit = engine.removesuffix("+jit"), engine.endswith("+jit")
             if jit:  # compile outside the timing
                 t1 = time.perf_counter()
-                c = compiled_jumper(jumper(plugin), jit=True)
+                c = compiled_jumper(jumper(plugin).model, jumper(plugin).pattern, jit=True)
                 c.jacobian_function()
                 builds.append((f"{plugin} (jit)", 0.0, time.perf_counter() - t1))
             trs = [

@@ -249,7 +249,7 @@ def _simulate_held(
     from histmuscle.simulate.jumper import Jumper, simulate
 
     jumper = Jumper(plugin)
-    group_index = np.array([GROUPS.index(g) for g in jumper.table.groups], dtype=np.intp)
+    group_index = np.array([GROUPS.index(g) for g in jumper.model.table.groups], dtype=np.intp)
     jumper.set_excitation(held_excitation(time_s, u_groups, group_index))
     y0, d0 = jumper.initial_state(posture.q, activation=np.maximum(posture.activation, 0.01))
     T = float(time_s[-1])

@@ -40,7 +40,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -48,6 +48,9 @@ from histmuscle.blas import one_thread
 from histmuscle.io import run_dir as run_folder
 from histmuscle.io.force_plate import GrfTarget, flight_height_m, movement_onset_index
 from histmuscle.model.excitations import GROUPS, MAX_BURSTS, ExcitationPattern
+
+if TYPE_CHECKING:  # pragma: no cover
+    from histmuscle.simulate.reference import Jumper
 
 STANDING_BURST = (-0.3, 0.3)  # s
 FREE_BURSTS = MAX_BURSTS - 1
@@ -340,10 +343,10 @@ class JumpProblem:
         return c if math.isfinite(c) else FAILED_COST
 
 
-_JUMPERS: dict[tuple, object] = {}
+_JUMPERS: dict[tuple, Jumper] = {}
 
 
-def _jumper(muscle_model: str, options: tuple = ()):
+def _jumper(muscle_model: str, options: tuple = ()) -> Jumper:
     """One Jumper per process, plugin and options, reused by every evaluation: its compiled
     graph and its Jacobian are built once (~1 s) and the bursts are graph parameters."""
     from histmuscle.muscles import registry

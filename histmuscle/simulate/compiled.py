@@ -33,6 +33,7 @@ of a Pinocchio pass. Small functions are called through CasADi's function buffer
 from __future__ import annotations
 
 import time
+import weakref
 from collections.abc import Callable
 from typing import Any
 
@@ -44,9 +45,10 @@ from histmuscle.jit import jit_function
 from histmuscle.maths import NUMPY, MathNamespace, casadi_namespace
 from histmuscle.model.contact import pressure_moment_and_centre
 from histmuscle.model.excitations import MAX_BURSTS, ExcitationPattern, hann_bursts
+from histmuscle.model.jumper_model import JumperModel
 from histmuscle.model.symbolic_body import SymbolicBody
 from histmuscle.muscles.base import context, mtu_dynamics
-from histmuscle.simulate.reference import Jumper, watched_event_values
+from histmuscle.simulate.reference import watched_event_values
 
 __all__ = ["CompiledJumper", "compiled_jumper"]
 
@@ -109,7 +111,7 @@ class _Buffered:
 
 def _symbolic_switching(
     m: MathNamespace,
-    jumper: Jumper,
+    model: JumperModel,
     t: ca.SX,
     L: ca.SX,
     Ld: ca.SX,
@@ -119,21 +121,24 @@ def _symbolic_switching(
     """The plugin's switching functions (flat, as :meth:`Jumper.switching` returns them) on
     the graph's symbols; None if it has none (:meth:`CompiledJumper._check_switching`
     compares the result with the numpy evaluation)."""
-    s = context(m, jumper.params, t, L, Ld, states["activation"], states["fibre_length"])
+    s = context(m, model.params, t, L, Ld, states["activation"], states["fibre_length"])
     try:
-        g = jumper.plugin.switching_functions(m, jumper.params, s, states, d_sym)
+        g = model.plugin.switching_functions(m, model.params, s, states, d_sym)
         return None if g is None else ca.vec(ca.SX(g))
     except (TypeError, ValueError, NotImplementedError, RuntimeError) as exc:
         raise TypeError(
-            f"muscle model {jumper.plugin.name!r}: its switching_functions do not "
+            f"muscle model {model.plugin.name!r}: its switching_functions do not "
             "evaluate on CasADi symbols; write them against the namespace m "
             f"(m.where, m.stack, ...), not numpy: {exc}"
         ) from exc
 
 
 class CompiledJumper:
-    """The right-hand side of ``jumper`` (a :class:`Jumper` with an :class:`ExcitationPattern`)
-    as CasADi functions. Build once per Jumper (a few s).
+    """The right-hand side of the jumper ``model`` excited by burst patterns with the group
+    layout of ``pattern`` (its groups, mapped to the MTUs by
+    :meth:`~histmuscle.model.jumper_model.JumperModel.excitation_columns`) as CasADi functions:
+    the burst values are parameters, so one graph serves every pattern of that layout. Built
+    once per model and layout (a few s; :func:`compiled_jumper` keeps it).
 
     Attributes:
         rhs: ``(t, y, p) -> ydot``; ``p`` = :meth:`parameters` (discrete states, bursts).
@@ -149,29 +154,26 @@ class CompiledJumper:
             :meth:`roots_function`; checked against their numpy evaluation when built).
     """
 
-    def __init__(self, jumper: Jumper, jit: bool = False) -> None:
-        if not jumper.compilable:
+    def __init__(self, model: JumperModel, pattern: ExcitationPattern, jit: bool = False) -> None:
+        if not model.all_forces_on:
             raise ValueError(
-                "the compiled engine needs an ExcitationPattern (burst "
-                "parameters, not an excitation callable) and the full jumper "
-                "(contact, muscles, passive torques and gravity on); use "
-                "engine='pinocchio'"
+                "the compiled engine needs the full jumper (contact, muscles, passive torques "
+                "and gravity on); use engine='pinocchio'"
             )
         t0 = time.perf_counter()
-        self.jumper = jumper
+        columns = model.excitation_columns(pattern)
         self.jit = bool(jit)
         m = casadi_namespace()
-        sb = SymbolicBody(jumper.body)
+        sb = SymbolicBody(model.body)
         self.sb = sb
         q, v = sb.q_symbol, sb.v_symbol
-        nq, nv, n = jumper.nq, jumper.nv, jumper.n_mtu
+        nq, nv, n = model.nq, model.nv, model.n_mtu
         t = ca.SX.sym("t")
-        x = ca.SX.sym("x", jumper.layout.size)
+        x = ca.SX.sym("x", model.layout.size)
         y = ca.vertcat(q, v, x)
         # discrete history states and burst parameters
-        self._d_names = tuple(jumper.plugin.discrete_states)
+        self._d_names = tuple(model.plugin.discrete_states)
         d_sym = {k: ca.SX.sym(k, n) for k in self._d_names}
-        pattern = jumper.pattern
         self._n_slots = len(pattern.groups) * MAX_BURSTS
         self._n_groups = len(pattern.groups)
         onset = ca.SX.sym("onset", self._n_slots)
@@ -185,24 +187,24 @@ class CompiledJumper:
             ca.sum1(contrib[g * MAX_BURSTS : (g + 1) * MAX_BURSTS]) for g in range(self._n_groups)
         ]
         u_groups = [ca.fmin(ca.fmax(ug, umin), umax) for ug in u_groups]
-        u = ca.vertcat(*[u_groups[int(i)] for i in jumper.pattern_columns])
+        u = ca.vertcat(*[u_groups[int(i)] for i in columns])
         # paths, muscles, forces
-        L = sb.mtu_lengths(jumper.paths)
+        L = sb.mtu_lengths(model.paths)
         Ld = ca.jtimes(L, q, v)
-        states = {k: x[i * n : (i + 1) * n] for i, k in enumerate(jumper.layout.names)}
-        rates, out, ctx = mtu_dynamics(m, jumper.plugin, jumper.params, t, u, L, Ld, states, d_sym)
+        states = {k: x[i * n : (i + 1) * n] for i, k in enumerate(model.layout.names)}
+        rates, out, ctx = mtu_dynamics(m, model.plugin, model.params, t, u, L, Ld, states, d_sym)
         F = out.tendon_force_N
         tau = -ca.jtimes(L, q, F, True)  # R^T F with R = -dL/dq
-        cf = sb.contact_functions(jumper.cm)
+        cf = sb.contact_functions(model.contact)
         fc, tau_c = cf.forces(q, v)
         tau = tau + tau_c
-        tau = tau + jumper.passive.torques(jumper.body, q, v, m)
+        tau = tau + model.passive.torques(model.body, q, v, m)
         M = sb.mass_matrix(q)
         h = sb.nonlinear_effects(q, v)
         acc = sb.solve_mass_matrix(M, tau - h)
-        xdot = ca.vertcat(*[rates[k] for k in jumper.layout.names])
+        xdot = ca.vertcat(*[rates[k] for k in model.layout.names])
         ydot = ca.vertcat(v, acc, xdot)
-        self.n_y = nq + nv + jumper.layout.size
+        self.n_y = nq + nv + model.layout.size
         self.rhs = ca.Function("jumper_rhs", [t, y, p], [ydot], ["t", "y", "p"], ["ydot"])
         # What the discrete updates and the event rows need, without a Pinocchio pass:
         # kinematics, GRF, COM and (if the plugin's switching functions trace to CasADi) the
@@ -210,7 +212,7 @@ class CompiledJumper:
         com = sb.center_of_mass(q)
         vcom = ca.jtimes(com, q, v)
         grf = ca.sum1(fc[:, :2]).T  # (x, y) summed over the elements
-        g = _symbolic_switching(m, jumper, t, L, Ld, states, d_sym)
+        g = _symbolic_switching(m, model, t, L, Ld, states, d_sym)
         self.has_switching = g is not None
         probe = ca.Function(
             "jumper_probe",
@@ -219,7 +221,7 @@ class CompiledJumper:
             ["y"],
             ["L", "Ldot", "grf_y", "com_y", "vcom_y"],
         )
-        self._n_groups_layout = (self._n_groups, tuple(int(i) for i in jumper.pattern_columns))
+        self.layout_key = (self._n_groups, tuple(int(i) for i in columns))
         self.stats: dict[str, float] = {}  # right-hand-side and Jacobian evaluations
         rhs = self.rhs
         if self.jit:
@@ -243,9 +245,9 @@ class CompiledJumper:
         # (0.14 ms per state against 0.77 ms for the numpy/Pinocchio pass; built on first use)
         pos, _ = cf.points(q, v)
         feet, cops = [], []  # rows r, l; columns x, y, z
-        yg = jumper.cm.params.ground_height_m
+        yg = model.contact.params.ground_height_m
         for side in ("_r", "_l"):
-            sel = jumper.cm.indices(side).tolist()
+            sel = model.contact.indices(side).tolist()
             f = [fc[sel, k] for k in range(3)]
             total = [ca.sum1(c) for c in f]
             _, (cop_x, cop_z) = pressure_moment_and_centre(
@@ -263,7 +265,7 @@ class CompiledJumper:
                 "fd_N": out.fd_N,
                 "activation": ctx.activation,
                 "excitation": u,
-                "fibre_length_m": ctx.fibre_length * ca.DM(jumper.params.l_opt_m),
+                "fibre_length_m": ctx.fibre_length * ca.DM(model.params.l_opt_m),
                 "grf_N": grf,
                 "grf_feet_N": ca.vertcat(*feet),
                 "cop_feet_m": ca.vertcat(*cops),
@@ -274,13 +276,13 @@ class CompiledJumper:
         )
         self._outputs: _Buffered | None = None
         if self.has_switching:
-            self._check_switching()
+            self._check_switching(model, pattern)
         self.build_time_s = time.perf_counter() - t0
 
-    def _check_switching(self) -> None:
+    def _check_switching(self, j: JumperModel, pattern: ExcitationPattern) -> None:
         """ValueError unless the graph's switching functions equal the plugin's numpy ones at
         a sample state (code that traces into something else, e.g. a numpy-only branch)."""
-        j, rng = self.jumper, np.random.default_rng(0)
+        rng = np.random.default_rng(0)
         y = np.zeros(self.n_y)
         y[j.nq : j.nq + j.nv] = rng.normal(0.0, 0.5, j.nv)
         x = j.layout.unpack(np.full(j.layout.size, 0.01))
@@ -293,7 +295,7 @@ class CompiledJumper:
         ref = np.asarray(
             j.plugin.switching_functions(NUMPY, j.params, s, x, d), dtype=float
         ).ravel()
-        got = self.roots_function(0)(0.1, y, self.parameters(d, j.pattern))
+        got = self.roots_function(0)(0.1, y, self.parameters(d, pattern))
         if got.shape != ref.shape or not np.allclose(got, ref, rtol=1e-12, atol=1e-12):
             raise ValueError(
                 f"muscle model {j.plugin.name!r}: its switching functions give "
@@ -382,11 +384,6 @@ class CompiledJumper:
         L, Ld, fy, cy, vy = self._probe_fast(y)
         return L, Ld, float(fy[0]), float(cy[0]), float(vy[0])
 
-    def accepts_layout(self, n_groups: int, columns: np.ndarray) -> bool:
-        """True if a pattern of ``n_groups`` groups mapped to the MTUs by ``columns`` fits
-        the graph (the burst values are parameters; the layout is built in)."""
-        return self._n_groups_layout == (n_groups, tuple(int(i) for i in columns))
-
     def parameters(self, d: dict[str, np.ndarray], pattern: ExcitationPattern) -> np.ndarray:
         """The parameter vector ``p`` for discrete states ``d`` and the burst ``pattern``."""
         if len(pattern.groups) != self._n_groups:
@@ -404,18 +401,21 @@ class CompiledJumper:
         return np.concatenate(parts)
 
 
-def compiled_jumper(jumper: Jumper, jit: bool | None = None) -> CompiledJumper:
-    """The :class:`CompiledJumper` of ``jumper``, built on first use and kept in
-    ``jumper.engines``; rebuilt when ``jumper``'s excitation pattern has another group layout
-    than the graph's, or when ``jit`` True/False differs from how it was built."""
-    c = jumper.engines.get("compiled")
-    if (
-        not isinstance(c, CompiledJumper)
-        or (jit is not None and c.jit != jit)
-        or (
-            jumper.pattern is not None
-            and not c.accepts_layout(len(jumper.pattern.groups), jumper.pattern_columns)
-        )
-    ):
-        c = jumper.engines["compiled"] = CompiledJumper(jumper, jit=bool(jit))
-    return c
+# The graphs built for each model, by excitation layout and JIT; weak: a model no longer used
+# drops its graphs (which keep no reference to it).
+_GRAPHS: weakref.WeakKeyDictionary[JumperModel, dict[tuple, CompiledJumper]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def compiled_jumper(
+    model: JumperModel, pattern: ExcitationPattern, jit: bool = False
+) -> CompiledJumper:
+    """The :class:`CompiledJumper` of ``model`` for ``pattern``'s group layout, built on first
+    use and kept while ``model`` lives (one per layout and ``jit``)."""
+    graphs = _GRAPHS.setdefault(model, {})
+    columns = model.excitation_columns(pattern)
+    key = (len(pattern.groups), tuple(int(i) for i in columns), bool(jit))
+    if key not in graphs:
+        graphs[key] = CompiledJumper(model, pattern, jit=bool(jit))
+    return graphs[key]

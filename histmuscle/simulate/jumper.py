@@ -19,7 +19,7 @@ from histmuscle.muscles.base import MuscleModel
 from histmuscle.resources import DATA_DIR
 from histmuscle.simulate.compiled import compiled_jumper
 from histmuscle.simulate.hybrid import HybridSystem, integrate_hybrid
-from histmuscle.simulate.reference import Jumper, build_jumper
+from histmuscle.simulate.reference import Jumper
 from histmuscle.simulate.results import Trajectory
 
 __all__ = [
@@ -29,7 +29,6 @@ __all__ = [
     "auto_engine",
     "Jumper",
     "Trajectory",
-    "build_jumper",
     "simulate",
     "simulate_jump",
     "simulate_to_dir",
@@ -124,7 +123,12 @@ def simulate(
     if t_eval[-1] < duration_s - 1e-12:
         t_eval = np.append(t_eval, duration_s)
     if compiled:  # the graph, its Jacobian and event rows built before the clock starts
-        c = compiled_jumper(jumper, jit)  # kept on the jumper
+        if jumper.pattern is None:
+            raise ValueError(
+                "engine 'sundials' needs an ExcitationPattern (burst parameters, not an "
+                "excitation callable); use engine='pinocchio'"
+            )
+        c = compiled_jumper(jumper.model, jumper.pattern, jit)  # kept while the model lives
         c.jacobian_function()
         c.roots_function(0)
     jac = (
@@ -185,13 +189,15 @@ def simulate(
                     coalesce_s=coalesce,
                 )
     except (RuntimeError, FloatingPointError, ValueError, np.linalg.LinAlgError) as exc:
-        raise RuntimeError(f"jumper integration failed ({jumper.plugin.name}): {exc}") from exc
+        raise RuntimeError(
+            f"jumper integration failed ({jumper.model.plugin.name}): {exc}"
+        ) from exc
     wall = time.perf_counter() - wall0
+    n_rhs1, n_jac1 = counts()  # before the outputs pass, which evaluates the right-hand side
     traj = Trajectory.from_solution(
         jumper, sol, standing_com_y_m=standing_com_y_m, compiled=c if compiled else None
     )
     traj.wall_time_s = wall
-    n_rhs1, n_jac1 = counts()
     traj.n_rhs, traj.n_jac = n_rhs1 - n_rhs0, n_jac1 - n_jac0
     traj.n_steps = sol.n_steps
     traj.n_null_events = sol.n_null_events

@@ -1,4 +1,6 @@
-"""The whole-body jumper: 13-DOF planar skeleton, 50 MTUs, foot-ground contact.
+"""The reference evaluator of the whole-body jumper (numpy and Pinocchio): 13-DOF planar
+skeleton, 50 MTUs, foot-ground contact, as a :class:`~histmuscle.model.jumper_model.JumperModel`
+holds them.
 
 State vector ``y = [q (13), v (13), muscle states (name-major, see MuscleStateLayout)]``.
 The right-hand side does, at ``(t, y)``:
@@ -23,7 +25,6 @@ apex (vertical COM velocity crosses zero while airborne; terminal by default).
 from __future__ import annotations
 
 from collections.abc import Callable
-from functools import cache
 from typing import Any
 
 import numpy as np
@@ -31,19 +32,11 @@ import pinocchio as pin
 from scipy import sparse
 
 from histmuscle.maths import NUMPY, MathNamespace
-from histmuscle.model.body import Body, load_body
-from histmuscle.model.contact import (
-    ContactModel,
-    ContactParams,
-    ContactPointTable,
-    contact_dynamics,
-)
-from histmuscle.model.excitations import GROUPS, ExcitationPattern
+from histmuscle.model.contact import contact_dynamics
+from histmuscle.model.excitations import ExcitationPattern
+from histmuscle.model.jumper_model import JumperModel
 from histmuscle.model.paths import (
-    MusclePaths,
-    MuscleTable,
     PathKinematics,
-    load_muscle_table,
     moment_arms,
     mtu_lengths_and_velocities,
     path_generalized_forces,
@@ -51,14 +44,9 @@ from histmuscle.model.paths import (
     segment_directions,
     world_points,
 )
-from histmuscle.model.posture import JointPassive
-from histmuscle.muscles import registry
 from histmuscle.muscles.base import MuscleModel, context, mtu_dynamics, static_fibre_length
-from histmuscle.muscles.params import MuscleParams
-from histmuscle.muscles.state import MuscleStateLayout
-from histmuscle.resources import data_file
 
-__all__ = ["Jumper", "Probe", "build_jumper", "watched_event_values"]
+__all__ = ["Jumper", "Probe", "watched_event_values"]
 
 _TAKEOFF_FORCE_N = 1.0  # total vertical GRF below which the body counts as airborne
 # What an engine's state probe returns for a state y: MTU lengths (m) and lengthening
@@ -86,67 +74,36 @@ def watched_event_values(
 
 
 class Jumper:
-    """Set-up of one whole-body simulation: body, paths, contact, muscles (model, not state).
+    """The reference evaluator of a :class:`~histmuscle.model.jumper_model.JumperModel`: its
+    right-hand side, Jacobian, discrete updates and watched events with numpy and Pinocchio.
 
     Args:
-        muscle_model: registry name or plugin instance (``hill``, ``hill_fd``, ``hill_fd_fe``).
+        model: the jumper, or a muscle model (registry name or plugin instance) to build one
+            from with ``build_options`` (:meth:`JumperModel.build`: ``body``, ``table``,
+            ``contact_params``, ``passive``, ``muscles_on``, ``contact_on``, ``gravity_on``,
+            ``passive_on``).
         excitation: callable ``u(t) -> (n_mtu,)`` excitations in [0, 1]; or an
             :class:`ExcitationPattern` (both legs share a group's column via
-            :meth:`ExcitationPattern.columns`).
-        muscles_on: False switches the muscle forces off (tests).
-        contact_on: False switches the ground contact off (tests).
-        gravity_on: False switches gravity off (tests).
-        passive_on: False switches the passive joint torques off (tests).
+            :meth:`JumperModel.excitation_columns`); None: no excitation.
 
-    Like ``pin.Data``, one instance per thread. ``engines``: engines built on this set-up,
-    kept across runs (:func:`histmuscle.simulate.compiled.compiled_jumper`).
+    Like ``pin.Data``, it is the evaluation state (Pinocchio workspace, caches, the counters
+    ``n_rhs`` and ``n_jac``, the excitation): one instance per thread. Jumpers that share a
+    model share its compiled graph (:func:`histmuscle.simulate.compiled.compiled_jumper`).
     """
 
     def __init__(
         self,
-        muscle_model: str | MuscleModel,
+        model: JumperModel | str | MuscleModel,
         excitation: ExcitationPattern | Callable[[float], np.ndarray] | None = None,
-        body: Body | None = None,
-        table: MuscleTable | None = None,
-        contact_params: ContactParams | None = None,
-        passive: JointPassive | None = None,
-        muscles_on: bool = True,
-        contact_on: bool = True,
-        gravity_on: bool = True,
-        passive_on: bool = True,
+        **build_options: Any,
     ) -> None:
-        self.plugin = registry.get(muscle_model) if isinstance(muscle_model, str) else muscle_model
-        self.body = body if body is not None else _default_body()
-        self.model = self.body.model
-        self.data = self.body.new_data()
-        if not gravity_on:
-            self.model = self.model.copy()
-            self.model.gravity.linear = np.zeros(3)
-            self.data = self.model.createData()
-        self.nq, self.nv = self.model.nq, self.model.nv
-        self.table = table if table is not None else load_muscle_table()
-        self.paths = MusclePaths(self.body, self.table)
-        t = self.table
-        self.params = MuscleParams(
-            t.names, t.fmax_N, t.l_opt_m, t.tendon_slack_m, t.pennation_rad, t.vmax_lopt_per_s
-        )
-        self.n_mtu = t.n
-        self.layout = MuscleStateLayout.of(self.plugin, self.n_mtu)
-        self.n_y = self.nq + self.nv + self.layout.size
-        self.cm = ContactModel(
-            self.model,
-            ContactPointTable.from_csv(data_file("jumper_contact_points.csv")),
-            contact_params
-            if contact_params is not None
-            else ContactParams.from_json(data_file("contact_default.json")),
-        )
-        self.passive = passive if passive is not None else JointPassive()
-        self._pj = self.passive.arrays(self.body)
-        self.muscles_on, self.contact_on, self.passive_on = muscles_on, contact_on, passive_on
-        self.mass_kg = float(sum(i.mass for i in self.model.inertias))
-        self.engines: dict[str, object] = {}
+        if not isinstance(model, JumperModel):
+            model = JumperModel.build(model, **build_options)
+        elif build_options:
+            raise TypeError(f"options {sorted(build_options)} apply when building a model")
+        self.model = model
+        self.data = model.pin_model.createData()
         self.set_excitation(excitation)
-        self._setup_force_map()
         self.n_rhs = 0
         self.n_jac = 0
         self._grf_cache: tuple[np.ndarray, float] | None = None
@@ -161,12 +118,7 @@ class Jumper:
             excitation = ExcitationPattern.zeros()
         self._u_cache: tuple[float, np.ndarray] | None = None
         if isinstance(excitation, ExcitationPattern):
-            cols = {s: excitation.columns(s) for s in set(self.table.sides)}
-            gi = {g: i for i, g in enumerate(GROUPS)}
-            idx = np.array(
-                [cols[s][gi[g]] for g, s in zip(self.table.groups, self.table.sides, strict=True)],
-                dtype=np.intp,
-            )
+            idx = self.model.excitation_columns(excitation)
             pattern = excitation
             self.pattern_columns = idx  # pattern column of each MTU
             self.excitation: Callable[[float], np.ndarray] = lambda t: pattern.evaluate(float(t))[
@@ -180,33 +132,7 @@ class Jumper:
     @property
     def compilable(self) -> bool:
         """True if the compiled engine applies (a burst pattern, all force sources on)."""
-        return (
-            self.pattern is not None
-            and self.contact_on
-            and self.muscles_on
-            and self.passive_on
-            and self.model.gravity.linear[1] != 0.0
-        )
-
-    # -- force mapping (muscle point forces -> generalised forces) ----------------------------
-    def _setup_force_map(self) -> None:
-        m = self.model
-        # subtree incidence: T[a, b] = 1 if joint b is in the subtree of joint a
-        nj = m.njoints
-        T = np.zeros((nj, nj))
-        for b in range(nj):
-            a = b
-            while True:
-                T[a, b] = 1.0
-                if a == 0:
-                    break
-                a = m.parents[a]
-        self._joint_of_dof = np.empty(m.nv, dtype=np.intp)
-        for j in range(1, nj):
-            iv, n = m.joints[j].idx_v, m.joints[j].nv
-            self._joint_of_dof[iv : iv + n] = j
-        # rows of T for each dof, restricted to the joints that carry path points
-        self._T_dof = T[self._joint_of_dof][:, self.paths.point_joints]  # (nv, n_path_joints)
+        return self.pattern is not None and self.model.all_forces_on
 
     def muscle_generalized_forces(
         self, q: np.ndarray, force_N: np.ndarray, kin: PathKinematics | None = None
@@ -219,10 +145,11 @@ class Jumper:
         motion subspaces (``data.J``); equal to ``moment_arms(...).T @ F`` (tested). With
         ``kin`` (:func:`path_kinematics` at the same ``q``) the path geometry is reused.
         """
+        jm = self.model
         if kin is not None:
-            return path_generalized_forces(self.paths, self.data, kin, force_N)
+            return path_generalized_forces(jm.paths, self.data, kin, force_N)
         # Uses the path set-up arrays of MusclePaths to avoid building R.
-        P = self.paths
+        P = jm.paths
         pts, _r, rot, dp = world_points(P, self.data, q)
         _, u = segment_directions(P, pts)
         fseg = u * force_N[P.segment_muscle][:, None]  # tension pulls a towards b
@@ -233,7 +160,7 @@ class Jumper:
         wr[:, 4] = pts[:, 2] * f[:, 0] - pts[:, 0] * f[:, 2]
         wr[:, 5] = pts[:, 0] * f[:, 1] - pts[:, 1] * f[:, 0]
         W = P.point_to_slot @ wr
-        W_dof = self._T_dof @ W  # (nv, 6) subtree wrench seen by each dof
+        W_dof = jm.dof_subtree @ W  # (nv, 6) subtree wrench seen by each dof
         tau = np.einsum("kv,vk->v", self.data.J, W_dof)
         if dp is not None:
             mi = P.moving_index
@@ -256,36 +183,38 @@ class Jumper:
     # -- passive torques ----------------------------------------------------------------------
     def passive_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Soft joint limits, springs and damping (nv,), N m (see :class:`JointPassive`)."""
-        return self.passive.torques(self.body, q, v, arrays=self._pj)  # arrays once: hot path
+        jm = self.model
+        return jm.passive.torques(jm.body, q, v, arrays=jm.passive_arrays)  # arrays once: hot path
 
     # -- the right-hand side ------------------------------------------------------------------
     def evaluate(self, t: float, y: np.ndarray, d: dict, full: bool = False) -> dict[str, Any]:
         """Everything at ``(t, y)``: ``ydot`` and, with ``full``, forces for the results."""
-        nq, nv = self.nq, self.nv
+        jm = self.model
+        nq, nv = jm.nq, jm.nv
         q, v = y[:nq], y[nq : nq + nv]
-        x = self.layout.unpack(y[nq + nv :])
-        model, data = self.model, self.data
+        x = jm.layout.unpack(y[nq + nv :])
+        model, data = jm.pin_model, self.data
         # One kinematics pass: joint placements and world Jacobians serve contact and paths.
-        if self.contact_on:
-            cs = contact_dynamics(self.cm, model, data, q, v)  # computeJointJacobians first
+        if jm.contact_on:
+            cs = contact_dynamics(jm.contact, model, data, q, v)  # computeJointJacobians first
             tau = cs.generalized.copy()
         else:
             cs = None
             pin.computeJointJacobians(model, data, q)
             tau = np.zeros(nv)
-        kin = path_kinematics(self.paths, data, q, v)
+        kin = path_kinematics(jm.paths, data, q, v)
         L, Ld = kin.L, kin.Ld
         u = self._excitation_at(t)
-        rates, out, ctx = mtu_dynamics(NUMPY, self.plugin, self.params, t, u, L, Ld, x, d)
-        if self.muscles_on:
-            tau += path_generalized_forces(self.paths, data, kin, np.asarray(out.tendon_force_N))
-        if self.passive_on:
+        rates, out, ctx = mtu_dynamics(NUMPY, jm.plugin, jm.params, t, u, L, Ld, x, d)
+        if jm.muscles_on:
+            tau += path_generalized_forces(jm.paths, data, kin, np.asarray(out.tendon_force_N))
+        if jm.passive_on:
             tau += self.passive_torques(q, v)
         a = pin.aba(model, data, q, v, tau)
         ydot = np.empty_like(y)
         ydot[:nq] = v
         ydot[nq : nq + nv] = a
-        ydot[nq + nv :] = self.layout.pack(rates)
+        ydot[nq + nv :] = jm.layout.pack(rates)
         res: dict[str, Any] = {"ydot": ydot}
         if full:
             res.update(
@@ -316,11 +245,12 @@ class Jumper:
         ``M^-1 R^T diag(dF/dl_M)``. Activation does not enter the tendon force. Returned sparse
         (CSC) so that BDF factorises it with SuperLU.
         """
+        jm = self.model
         self.n_jac += 1
-        nq, nv, n = self.nq, self.nv, self.n_mtu
+        nq, nv, n = jm.nq, jm.nv, jm.n_mtu
         nb = nq + nv
         f0 = self.evaluate(t, y, d)["ydot"]
-        cols = np.empty((self.n_y, nb))
+        cols = np.empty((jm.n_y, nb))
         for j in range(nb):
             h = 1e-7 * max(1.0, abs(y[j]))
             yp = y.copy()
@@ -328,13 +258,13 @@ class Jumper:
             cols[:, j] = (self.evaluate(t, yp, d)["ydot"] - f0) / h
         # muscle block: fixed kinematics
         q, v = y[:nq], y[nq:nb]
-        L, Ld = mtu_lengths_and_velocities(self.paths, self.data, q, v)
+        L, Ld = mtu_lengths_and_velocities(jm.paths, self.data, q, v)
         u = np.clip(self.excitation(t), 0.0, 1.0)
-        x0 = self.layout.unpack(y[nb:])
-        r0, o0, _ = mtu_dynamics(NUMPY, self.plugin, self.params, t, u, L, Ld, x0, d)
-        r0p = self.layout.pack(r0)
+        x0 = jm.layout.unpack(y[nb:])
+        r0, o0, _ = mtu_dynamics(NUMPY, jm.plugin, jm.params, t, u, L, Ld, x0, d)
+        r0p = jm.layout.pack(r0)
         F0 = np.asarray(o0.tendon_force_N)
-        names = self.layout.names
+        names = jm.layout.names
         k = len(names)
         diag_blocks = np.zeros((k, k, n))  # [row type, col type, muscle]
         dF_dlm = np.zeros(n)
@@ -342,8 +272,8 @@ class Jumper:
             xs = {kk: vv.copy() for kk, vv in x0.items()}
             h = 1e-7 * np.maximum(1.0, np.abs(xs[name]))
             xs[name] = xs[name] + h
-            rp, op, _ = mtu_dynamics(NUMPY, self.plugin, self.params, t, u, L, Ld, xs, d)
-            dr = (self.layout.pack(rp) - r0p).reshape(k, n) / h
+            rp, op, _ = mtu_dynamics(NUMPY, jm.plugin, jm.params, t, u, L, Ld, xs, d)
+            dr = (jm.layout.pack(rp) - r0p).reshape(k, n) / h
             diag_blocks[:, ci, :] = dr
             if name == "fibre_length":
                 dF_dlm = (np.asarray(op.tendon_force_N) - F0) / h
@@ -361,9 +291,9 @@ class Jumper:
                 rows.append(nb + ri * n + idx[nz])
                 colsi.append(nb + ci * n + idx[nz])
                 vals.append(dv[nz])
-        if self.muscles_on:
-            R = moment_arms(self.paths, self.data, q)  # (n, nv)
-            M = pin.crba(self.model, self.data, q)
+        if jm.muscles_on:
+            R = moment_arms(jm.paths, self.data, q)  # (n, nv)
+            M = pin.crba(jm.pin_model, self.data, q)
             M = np.triu(M) + np.triu(M, 1).T
             block = np.linalg.solve(M, R.T * dF_dlm[None, :])  # (nv, n)
             li = names.index("fibre_length")
@@ -373,22 +303,23 @@ class Jumper:
             vals.append(block[rr, cc])
         J = sparse.coo_matrix(
             (np.concatenate(vals), (np.concatenate(rows), np.concatenate(colsi))),
-            shape=(self.n_y, self.n_y),
+            shape=(jm.n_y, jm.n_y),
         )
         return J.tocsc()
 
     # -- discrete history ------------------------------------------------------------------------
     def _context(self, t: float, y: np.ndarray, probe: Probe | None = None) -> tuple:
-        nq, nv = self.nq, self.nv
+        jm = self.model
+        nq, nv = jm.nq, jm.nv
         q, v = y[:nq], y[nq : nq + nv]
         if probe is not None:  # an engine's MTU kinematics (Pinocchio's to round-off)
             L, Ld = probe(y)[:2]
         else:
-            pin.computeJointJacobians(self.model, self.data, q)
-            kin = path_kinematics(self.paths, self.data, q, v)
+            pin.computeJointJacobians(jm.pin_model, self.data, q)
+            kin = path_kinematics(jm.paths, self.data, q, v)
             L, Ld = kin.L, kin.Ld
-        x = self.layout.unpack(y[nq + nv :])
-        s = context(NUMPY, self.params, t, L, Ld, x["activation"], x["fibre_length"])
+        x = jm.layout.unpack(y[nq + nv :])
+        s = context(NUMPY, jm.params, t, L, Ld, x["activation"], x["fibre_length"])
         return s, x
 
     def switching(
@@ -396,13 +327,14 @@ class Jumper:
     ) -> np.ndarray | None:
         """Switching functions of the plugin's discrete history (flat) or None. ``probe``:
         MTU kinematics from an engine (:data:`Probe`) instead of Pinocchio."""
+        jm = self.model
         if (
-            not self.plugin.discrete_states
-            and type(self.plugin).switching_functions is MuscleModel.switching_functions
+            not jm.plugin.discrete_states
+            and type(jm.plugin).switching_functions is MuscleModel.switching_functions
         ):
             return None
         s, x = self._context(t, y, probe)
-        g = self.plugin.switching_functions(NUMPY, self.params, s, x, d)
+        g = jm.plugin.switching_functions(NUMPY, jm.params, s, x, d)
         return None if g is None else np.asarray(g).ravel()
 
     def update(
@@ -410,28 +342,30 @@ class Jumper:
     ) -> tuple[np.ndarray, dict]:
         """Discrete update of the plugin at ``(t, y)``: new (y, d) (``probe``: as in
         :meth:`switching`)."""
+        jm = self.model
         s, x = self._context(t, y, probe)
-        h, d2 = self.plugin.update_discrete(self.params, s, {k: v.copy() for k, v in x.items()}, d)
+        h, d2 = jm.plugin.update_discrete(jm.params, s, {k: v.copy() for k, v in x.items()}, d)
         y2 = y.copy()
-        y2[self.nq + self.nv :] = self.layout.pack(h)
+        y2[jm.nq + jm.nv :] = jm.layout.pack(h)
         return y2, d2
 
     def same_dynamics(self, d1: dict, d2: dict) -> bool:
         """True if the right-hand side is the same under discrete states ``d1`` and ``d2``
         (the plugin's :meth:`~histmuscle.muscles.base.MuscleModel.dynamics_discrete` views
         agree): an update between them needs no solver restart."""
-        v1, v2 = self.plugin.dynamics_discrete(d1), self.plugin.dynamics_discrete(d2)
+        v1, v2 = self.model.plugin.dynamics_discrete(d1), self.model.plugin.dynamics_discrete(d2)
         return v1.keys() == v2.keys() and all(np.array_equal(v1[k], v2[k]) for k in v1)
 
     # -- events ----------------------------------------------------------------------------------
     def vertical_grf(self, y: np.ndarray) -> float:
         """Total vertical ground reaction (N) at state ``y`` (the last result is cached:
         the take-off and apex events ask for the same state)."""
+        jm = self.model
         c = self._grf_cache
         if c is not None and np.array_equal(c[0], y):
             return c[1]
-        q, v = y[: self.nq], y[self.nq : self.nq + self.nv]
-        cs = contact_dynamics(self.cm, self.model, self.data, q, v)
+        q, v = y[: jm.nq], y[jm.nq : jm.nq + jm.nv]
+        cs = contact_dynamics(jm.contact, jm.pin_model, self.data, q, v)
         f = float(cs.forces[:, 1].sum())
         self._grf_cache = (np.array(y, dtype=float, copy=True), f)
         return f
@@ -439,11 +373,12 @@ class Jumper:
     def com(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Centre of mass (3,) m and its velocity (3,) m/s at state ``y`` (the last result is
         cached, as for :meth:`vertical_grf`)."""
+        jm = self.model
         c = self._com_cache
         if c is not None and np.array_equal(c[0], y):
             return c[1]
-        q, v = y[: self.nq], y[self.nq : self.nq + self.nv]
-        com = pin.centerOfMass(self.model, self.data, q, v)
+        q, v = y[: jm.nq], y[jm.nq : jm.nq + jm.nv]
+        com = pin.centerOfMass(jm.pin_model, self.data, q, v)
         out = (np.array(com), np.array(self.data.vcom[0]))
         self._com_cache = (np.array(y, dtype=float, copy=True), out)
         return out
@@ -501,24 +436,19 @@ class Jumper:
         self, q0: np.ndarray, v0: np.ndarray | None = None, activation: np.ndarray | None = None
     ) -> tuple[np.ndarray, dict]:
         """State with fibres in static equilibrium at ``activation`` (default: u(0))."""
-        v0 = np.zeros(self.nv) if v0 is None else np.asarray(v0, float)
+        jm = self.model
+        v0 = np.zeros(jm.nv) if v0 is None else np.asarray(v0, float)
         a0 = (
             np.clip(self.excitation(0.0), 0.0, 1.0)
             if activation is None
             else np.asarray(activation, float)
         )
-        L, _ = mtu_lengths_and_velocities(self.paths, self.data, q0, v0)
-        lm = static_fibre_length(self.params, L, a0)
-        x = {"activation": a0, "fibre_length": lm, **self.plugin.initial_history(self.n_mtu)}
-        y0 = np.concatenate([q0, v0, self.layout.pack(x)])
-        return y0, self.plugin.initial_discrete(self.n_mtu)
-
-
-@cache
-def _default_body() -> Body:
-    return load_body()
-
-
-def build_jumper(muscle_model: str | MuscleModel, **kwargs: Any) -> Jumper:
-    """A :class:`Jumper` (convenience alias)."""
-    return Jumper(muscle_model, **kwargs)
+        L, _ = mtu_lengths_and_velocities(jm.paths, self.data, q0, v0)
+        lm = static_fibre_length(jm.params, L, a0)
+        x = {
+            "activation": a0,
+            "fibre_length": lm,
+            **jm.plugin.initial_history(jm.n_mtu),
+        }
+        y0 = np.concatenate([q0, v0, jm.layout.pack(x)])
+        return y0, jm.plugin.initial_discrete(jm.n_mtu)

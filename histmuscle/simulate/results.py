@@ -31,6 +31,7 @@ def _numpy_outputs(
     from histmuscle.model.contact import ground_reaction
 
     r = jumper.evaluate(t, y, d, full=True)
+    jm = jumper.model
     out, ctx = r["outputs"], r["ctx"]
     feet, cops = np.zeros((2, 3)), np.zeros((2, 3))
     grf = np.zeros(2)
@@ -38,17 +39,17 @@ def _numpy_outputs(
         cs = r["contact"]
         grf = cs.forces[:, :2].sum(axis=0)
         for k, sel in enumerate(sides):
-            gr = ground_reaction(jumper.cm, cs.forces, cs.positions, select=sel)
+            gr = ground_reaction(jm.contact, cs.forces, cs.positions, select=sel)
             feet[k] = gr.force
             cops[k] = np.nan_to_num(gr.cop) if gr.force[1] > 0 else 0.0
-    com = pin.centerOfMass(jumper.model, jumper.data, r["q"], r["v"], r["a"])
+    com = pin.centerOfMass(jm.pin_model, jumper.data, r["q"], r["v"], r["a"])
     return {
         "force_N": out.tendon_force_N,
         "fe_N": out.fe_N,
         "fd_N": out.fd_N,
         "activation": ctx.activation,
         "excitation": r["excitation"],
-        "fibre_length_m": ctx.fibre_length * jumper.params.l_opt_m,
+        "fibre_length_m": ctx.fibre_length * jm.params.l_opt_m,
         "grf_N": grf,
         "grf_feet_N": feet,
         "cop_feet_m": cops,
@@ -114,11 +115,11 @@ class Trajectory:
         """Evaluate forces, GRF and COM at every output sample of ``sol``: with Pinocchio and
         numpy (:meth:`Jumper.evaluate`), or with ``compiled``'s graph
         (:meth:`CompiledJumper.outputs_at`, the same quantities, ~5x faster per sample)."""
-        n_t, nq, nv = sol.t.size, jumper.nq, jumper.nv
-        counters = (jumper.n_rhs, jumper.n_jac)
+        jm = jumper.model
+        n_t, nq, nv = sol.t.size, jm.nq, jm.nv
         if compiled is None:
             sample = partial(
-                _numpy_outputs, jumper, [jumper.cm.indices(f"_{side}") for side in ("r", "l")]
+                _numpy_outputs, jumper, [jm.contact.indices(f"_{side}") for side in ("r", "l")]
             )
         else:
             last: list[Any] = [None, None]  # samples share a discrete state between events
@@ -134,20 +135,19 @@ class Trajectory:
                 if i == 0:
                     arrs[k] = np.empty((n_t, *np.shape(val)))
                 arrs[k][i] = val
-        jumper.n_rhs, jumper.n_jac = counters
         takeoff = sol.t_events[0][0] if sol.t_events and sol.t_events[0] else None
         apex = None
         if len(sol.t_events) > 1 and sol.t_events[1]:
             apex = sol.t_events[1][0]
         return cls(
-            muscle_model=jumper.plugin.name,
+            muscle_model=jm.plugin.name,
             time_s=np.asarray(sol.t, dtype=float),
-            coordinate_names=jumper.body.coordinate_names,
+            coordinate_names=jm.body.coordinate_names,
             q=sol.y[:, :nq].copy(),
             v=sol.y[:, nq : nq + nv].copy(),
-            mtu_names=jumper.table.names,
+            mtu_names=jm.table.names,
             **arrs,
-            body_mass_kg=jumper.mass_kg,
+            body_mass_kg=jm.mass_kg,
             standing_com_y_m=float(
                 arrs["com_m"][0, 1] if standing_com_y_m is None else standing_com_y_m
             ),

@@ -10,6 +10,7 @@ import pytest
 
 from histmuscle.model.contact import contact_dynamics
 from histmuscle.model.excitations import ExcitationPattern
+from histmuscle.model.jumper_model import JumperModel
 from histmuscle.model.paths import path_kinematics
 from histmuscle.model.posture import standing_posture
 from histmuscle.muscles.hill_fd_fe import AFTER_STRETCH, DESCENDING
@@ -47,15 +48,15 @@ def test_state_function_equals_the_function_and_returns_new_arrays():
 
 def _random_state(j: Jumper, y0: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     y = y0.copy()
-    y[: j.nq] += rng.normal(0.0, 0.05, j.nq)
-    y[j.nq : j.nq + j.nv] = rng.normal(0.0, 1.0, j.nv)
-    n = j.n_mtu
-    x = j.layout.unpack(y[j.nq + j.nv :])
+    y[: j.model.nq] += rng.normal(0.0, 0.05, j.model.nq)
+    y[j.model.nq : j.model.nq + j.model.nv] = rng.normal(0.0, 1.0, j.model.nv)
+    n = j.model.n_mtu
+    x = j.model.layout.unpack(y[j.model.nq + j.model.nv :])
     x["activation"] = rng.uniform(0.02, 1.0, n)
     x["fibre_length"] = x["fibre_length"] * rng.uniform(0.97, 1.03, n)
-    for k in j.plugin.history_states:
+    for k in j.model.plugin.history_states:
         x[k] = rng.uniform(0.0, 0.05, n)
-    y[j.nq + j.nv :] = j.layout.pack(x)
+    y[j.model.nq + j.model.nv :] = j.model.layout.pack(x)
     return y
 
 
@@ -63,10 +64,10 @@ def _random_discrete(j: Jumper, d0: dict, rng: np.random.Generator) -> dict:
     """hill_fd_fe: every phase and limb, stretches in progress or ended; else ``d0``."""
     d = {k: v.copy() for k, v in d0.items()}
     if "fe_phase" in d:
-        n = j.n_mtu
+        n = j.model.n_mtu
         d["fe_phase"] = rng.integers(0, 3, n).astype(float)
         d["fe_limb"] = rng.integers(0, 3, n).astype(float)
-        d["fe_start_length_m"] = 0.9 * j.paths.table.tendon_slack_m
+        d["fe_start_length_m"] = 0.9 * j.model.paths.table.tendon_slack_m
         d["fe_stretch_end"] = rng.uniform(0.0, 0.2, n)
         d["fe_end_time_s"] = np.full(n, 0.1)
         d["fe_amp"] = rng.uniform(0.0, 0.05, n)
@@ -79,7 +80,7 @@ def test_compiled_rhs_equals_pinocchio_rhs(plugin, posture, pattern):
     rng = np.random.default_rng(3)
     j = Jumper(plugin, pattern)
     y0, d0 = j.initial_state(posture.q)
-    c = compiled_jumper(j)
+    c = compiled_jumper(j.model, j.pattern)
     for _ in range(3):
         y = _random_state(j, y0, rng)
         d = _random_discrete(j, d0, rng)
@@ -97,8 +98,8 @@ def test_recorded_outputs_from_the_graph_equal_the_pinocchio_pass(plugin, postur
     rng = np.random.default_rng(5)
     j = Jumper(plugin, pattern)
     y0, d0 = j.initial_state(posture.q)
-    c = compiled_jumper(j)
-    sides = [j.cm.indices(f"_{side}") for side in ("r", "l")]
+    c = compiled_jumper(j.model, j.pattern)
+    sides = [j.model.contact.indices(f"_{side}") for side in ("r", "l")]
     states = [(0.0, y0, d0)] + [
         (float(rng.uniform(0.0, 0.8)), _random_state(j, y0, rng), _random_discrete(j, d0, rng))
         for _ in range(3)
@@ -123,13 +124,13 @@ def test_probe_equals_pinocchio_kinematics(posture, pattern):
     y0, _ = j.initial_state(posture.q)
     y = _random_state(j, y0, rng)
     y[1] -= 0.01  # press the feet into the ground: contact forces on
-    q, v = y[: j.nq], y[j.nq : j.nq + j.nv]
-    L, Ld, fy, com_y, vcom_y = compiled_jumper(j).probe(y)
-    pin.computeJointJacobians(j.model, j.data, q)
-    kin = path_kinematics(j.paths, j.data, q, v)
+    q, v = y[: j.model.nq], y[j.model.nq : j.model.nq + j.model.nv]
+    L, Ld, fy, com_y, vcom_y = compiled_jumper(j.model, j.pattern).probe(y)
+    pin.computeJointJacobians(j.model.pin_model, j.data, q)
+    kin = path_kinematics(j.model.paths, j.data, q, v)
     np.testing.assert_allclose(L, kin.L, rtol=0, atol=1e-12)
     np.testing.assert_allclose(Ld, kin.Ld, rtol=0, atol=1e-11)
-    cs = contact_dynamics(j.cm, j.model, j.data, q, v)
+    cs = contact_dynamics(j.model.contact, j.model.pin_model, j.data, q, v)
     assert fy > 100.0
     assert fy == pytest.approx(float(cs.forces[:, 1].sum()), rel=1e-10)
     c, vc = j.com(y)
@@ -144,7 +145,7 @@ def test_graph_switching_equals_numpy_switching(plugin, posture, pattern):
     rng = np.random.default_rng(6)
     j = Jumper(plugin, pattern)
     y0, d0 = j.initial_state(posture.q)
-    c = compiled_jumper(j)
+    c = compiled_jumper(j.model, j.pattern)
     assert c.has_switching
     switching = c.roots_function(0)
     ys = [_random_state(j, y0, rng) for _ in range(5)]
@@ -161,7 +162,7 @@ def test_graph_switching_equals_numpy_switching(plugin, posture, pattern):
 
 @pytest.mark.parametrize("plugin", ["hill", "hill_fd_fe_smooth"])
 def test_plugins_without_events_have_no_graph_switching(plugin, pattern):
-    assert not compiled_jumper(Jumper(plugin, pattern)).has_switching
+    assert not compiled_jumper(JumperModel.build(plugin), pattern).has_switching
 
 
 def test_tree_ltdl_solve_equals_dense_solve(posture):
@@ -170,15 +171,15 @@ def test_tree_ltdl_solve_equals_dense_solve(posture):
     from histmuscle.model.symbolic_body import SymbolicBody
 
     j = Jumper("hill", None)
-    sb = SymbolicBody(j.body)
+    sb = SymbolicBody(j.model.body)
     q = sb.q_symbol
-    b = ca.SX.sym("b", j.nv, 2)
+    b = ca.SX.sym("b", j.model.nv, 2)
     f = ca.Function("f", [q, b], [sb.solve_mass_matrix(sb.mass_matrix(q), b)])
     rng = np.random.default_rng(5)
     for _ in range(3):
-        qq = posture.q + rng.normal(0.0, 0.3, j.nq)
-        bb = rng.normal(0.0, 10.0, (j.nv, 2))
-        M = pin.crba(j.model, j.data, qq)
+        qq = posture.q + rng.normal(0.0, 0.3, j.model.nq)
+        bb = rng.normal(0.0, 10.0, (j.model.nv, 2))
+        M = pin.crba(j.model.pin_model, j.data, qq)
         M = np.triu(M) + np.triu(M, 1).T
         np.testing.assert_allclose(
             np.array(f(qq, bb)), np.linalg.solve(M, bb), rtol=1e-9, atol=1e-9
@@ -213,26 +214,26 @@ def test_compiled_engine_keeps_a_symmetric_jump_symmetric(posture, pattern):
     j = Jumper("hill", pattern)
     y0, d0 = j.initial_state(posture.q)
     tr = simulate(j, y0, d0, 1.0, engine="sundials", standing_com_y_m=posture.com_y_m)
-    names = list(j.body.coordinate_names)
-    mirror_q = np.arange(j.nq)
+    names = list(j.model.body.coordinate_names)
+    mirror_q = np.arange(j.model.nq)
     for i, n in enumerate(names):
         if n.endswith(("_l", "_r")):
             mirror_q[i] = names.index(n[:-2] + ("_r" if n.endswith("_l") else "_l"))
-    mtu = list(j.paths.table.names)
+    mtu = list(j.model.paths.table.names)
     mirror_m = np.array([mtu.index(n[:-2] + ("_l" if n.endswith("_r") else "_r")) for n in mtu])
-    assert np.count_nonzero(mirror_q != np.arange(j.nq)) == 10 and len(mtu) == 50
+    assert np.count_nonzero(mirror_q != np.arange(j.model.nq)) == 10 and len(mtu) == 50
     up = tr.time_s <= tr.takeoff_time_s
     assert np.max(np.abs(tr.q[up] - tr.q[up][:, mirror_q])) < 1e-5
-    c = compiled_jumper(j)
+    c = compiled_jumper(j.model, j.pattern)
     p = c.parameters(d0, pattern)
-    mirror_x = np.concatenate([mirror_m, mirror_m + j.n_mtu])  # activation, fibre length
-    assert j.layout.names == ("activation", "fibre_length")
+    mirror_x = np.concatenate([mirror_m, mirror_m + j.model.n_mtu])  # activation, fibre length
+    assert j.model.layout.names == ("activation", "fibre_length")
     for k in range(0, tr.time_s.size, 5):
         q, v = (0.5 * (z[k] + z[k][mirror_q]) for z in (tr.q, tr.v))
         a, lm = (0.5 * (z[k] + z[k][mirror_m]) for z in (tr.activation, tr.fibre_length_m))
-        x = j.layout.pack({"activation": a, "fibre_length": lm / j.params.l_opt_m})
+        x = j.model.layout.pack({"activation": a, "fibre_length": lm / j.model.params.l_opt_m})
         ydot = c.rhs_at(float(tr.time_s[k]), np.concatenate([q, v, x]), p)
-        acc, xdot = ydot[j.nq : j.nq + j.nv], ydot[j.nq + j.nv :]
+        acc, xdot = ydot[j.model.nq : j.model.nq + j.model.nv], ydot[j.model.nq + j.model.nv :]
         np.testing.assert_array_equal(acc, acc[mirror_q])
         np.testing.assert_array_equal(xdot, xdot[mirror_x])
 
@@ -260,7 +261,7 @@ def test_graph_jacobian_equals_finite_differences(posture, pattern):
     rng = np.random.default_rng(8)
     j = Jumper("hill_fd_fe", pattern)
     y0, d0 = j.initial_state(posture.q)
-    c = compiled_jumper(j)
+    c = compiled_jumper(j.model, j.pattern)
     S = c.jacobian_sparsity()
     for _ in range(2):
         y, d = _random_state(j, y0, rng), _random_discrete(j, d0, rng)
@@ -286,7 +287,7 @@ def test_event_rows_in_one_call_equal_the_event_functions(posture, pattern):
     rng = np.random.default_rng(11)
     j = Jumper("hill_fd_fe", pattern)
     y0, d0 = j.initial_state(posture.q)
-    c = compiled_jumper(j)
+    c = compiled_jumper(j.model, j.pattern)
     floor = posture.com_y_m - 0.3
     watched = j.events(True, collapse_below_m=floor)
     roots = c.roots_function(len(watched), floor)
@@ -298,7 +299,7 @@ def test_event_rows_in_one_call_equal_the_event_functions(posture, pattern):
         got = roots(t, y, c.parameters(d, pattern))
         np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-9)
     # standing in equilibrium: the take-off row is body weight less the 1 N threshold
-    weight = pin.computeTotalMass(j.model) * 9.81
+    weight = pin.computeTotalMass(j.model.pin_model) * 9.81
     assert roots(0.0, y0, c.parameters(d0, pattern))[-3] == pytest.approx(weight - 1.0, rel=0.01)
     assert c.roots_function(2)(0.1, y0, c.parameters(d0, pattern)).size == want.size - 1
 
@@ -439,7 +440,7 @@ def test_switching_functions_that_do_not_trace_are_refused(pattern):
             return np.vstack([np.asarray(s.activation, dtype=float) - 0.05])
 
     with pytest.raises(TypeError, match="'hill_fd_fe'.*namespace m"):
-        compiled_jumper(Jumper(NumpyOnly(), pattern))
+        compiled_jumper(JumperModel.build(NumpyOnly()), pattern)
 
 
 def test_an_excitation_cap_is_the_same_in_the_graph(posture, pattern):
@@ -450,7 +451,7 @@ def test_an_excitation_cap_is_the_same_in_the_graph(posture, pattern):
     )
     j = Jumper("hill", capped)
     y0, d0 = j.initial_state(posture.q)
-    c = compiled_jumper(j)
+    c = compiled_jumper(j.model, j.pattern)
     times = np.linspace(0.0, 0.8, 41)
     full = pattern.evaluate(times)
     assert full.max() > 0.3  # the cap binds somewhere

@@ -41,40 +41,40 @@ def _free_jumper() -> Jumper:
 
 def _momenta(j: Jumper, y: np.ndarray) -> tuple[np.ndarray, float, float]:
     """Linear momentum (2,), angular momentum about the COM (z), and total energy."""
-    q, v = y[: j.nq], y[j.nq : j.nq + j.nv]
-    pin.computeCentroidalMomentum(j.model, j.data, q, v)
+    q, v = y[: j.model.nq], y[j.model.nq : j.model.nq + j.model.nv]
+    pin.computeCentroidalMomentum(j.model.pin_model, j.data, q, v)
     h = j.data.hg
-    ke = pin.computeKineticEnergy(j.model, j.data, q, v)
-    pe = pin.computePotentialEnergy(j.model, j.data, q)
+    ke = pin.computeKineticEnergy(j.model.pin_model, j.data, q, v)
+    pe = pin.computePotentialEnergy(j.model.pin_model, j.data, q)
     return np.array(h.linear[:2]), float(h.angular[2]), float(ke + pe)
 
 
 def test_aba_agrees_with_rnea_and_crba(posture):
     j = _free_jumper()
     rng = np.random.default_rng(1)
-    q = posture.q + rng.normal(0, 0.2, j.nq)
-    v = rng.normal(0, 1.0, j.nv)
-    tau = rng.normal(0, 10.0, j.nv)
-    a = pin.aba(j.model, j.data, q, v, tau)
-    assert np.allclose(pin.rnea(j.model, j.data, q, v, a), tau, atol=1e-9)
-    M = pin.crba(j.model, j.data, q)
+    q = posture.q + rng.normal(0, 0.2, j.model.nq)
+    v = rng.normal(0, 1.0, j.model.nv)
+    tau = rng.normal(0, 10.0, j.model.nv)
+    a = pin.aba(j.model.pin_model, j.data, q, v, tau)
+    assert np.allclose(pin.rnea(j.model.pin_model, j.data, q, v, a), tau, atol=1e-9)
+    M = pin.crba(j.model.pin_model, j.data, q)
     M = np.triu(M) + np.triu(M, 1).T
-    nle = pin.nonLinearEffects(j.model, j.data, q, v)
+    nle = pin.nonLinearEffects(j.model.pin_model, j.data, q, v)
     assert np.allclose(M @ a + nle, tau, atol=1e-9)
 
 
 def test_free_flight_conserves_momentum_and_energy(posture):
     j = _free_jumper()
     rng = np.random.default_rng(2)
-    y0 = np.zeros(j.n_y)
-    y0[: j.nq] = posture.q + rng.normal(0, 0.1, j.nq)
-    y0[j.nq : j.nq + j.nv] = rng.normal(0, 1.0, j.nv)
-    y0[j.nq + j.nv :] = j.initial_state(posture.q)[0][j.nq + j.nv :]
+    y0 = np.zeros(j.model.n_y)
+    y0[: j.model.nq] = posture.q + rng.normal(0, 0.1, j.model.nq)
+    y0[j.model.nq : j.model.nq + j.model.nv] = rng.normal(0, 1.0, j.model.nv)
+    y0[j.model.nq + j.model.nv :] = j.initial_state(posture.q)[0][j.model.nq + j.model.nv :]
     p0, l0, e0 = _momenta(j, y0)
     t_end = 0.5
     from scipy.integrate import solve_ivp
 
-    nb = j.nq + j.nv
+    nb = j.model.nq + j.model.nv
     muscle = y0[nb:]
 
     def rhs(t: float, x: np.ndarray) -> np.ndarray:  # skeleton only (muscles are off)
@@ -83,7 +83,7 @@ def test_free_flight_conserves_momentum_and_energy(posture):
     sol = solve_ivp(rhs, (0.0, t_end), y0[:nb], method="DOP853", rtol=1e-10, atol=1e-10)
     y_end = np.concatenate([sol.y[:, -1], muscle])
     p1, l1, e1 = _momenta(j, y_end)
-    m = j.mass_kg
+    m = j.model.mass_kg
     assert abs(p1[0] - p0[0]) < 1e-8 * m
     assert abs(p1[1] - (p0[1] - m * 9.81 * t_end)) < 1e-6 * m
     assert abs(l1 - l0) < 1e-6 * max(1.0, abs(l0))
@@ -94,12 +94,12 @@ def test_muscle_force_map_equals_moment_arms(posture):
     j = Jumper("hill", lambda t: posture.activation)
     y0, d0 = j.initial_state(posture.q, activation=posture.activation)
     rng = np.random.default_rng(3)
-    q = posture.q + rng.normal(0, 0.2, j.nq)
-    y0[: j.nq] = q
+    q = posture.q + rng.normal(0, 0.2, j.model.nq)
+    y0[: j.model.nq] = q
     r = j.evaluate(0.0, y0, d0, full=True)  # kinematics at q
-    F = rng.uniform(0, 1000.0, j.n_mtu)
+    F = rng.uniform(0, 1000.0, j.model.n_mtu)
     tau = j.muscle_generalized_forces(q, F)
-    R = moment_arms(j.paths, j.data, q)
+    R = moment_arms(j.model.paths, j.data, q)
     assert r["ydot"].shape == y0.shape
     np.testing.assert_allclose(tau, R.T @ F, atol=1e-9 * np.abs(R.T @ F).max())
 
@@ -109,15 +109,15 @@ def test_fused_path_evaluation_equals_reference_functions(posture):
     j = Jumper("hill")
     rng = np.random.default_rng(5)
     for _ in range(4):
-        q = posture.q + rng.normal(0, 0.3, j.nq)
-        v = rng.normal(0, 1.5, j.nv)
-        F = rng.uniform(0, 2000.0, j.n_mtu)
-        L, Ld = mtu_lengths_and_velocities(j.paths, j.data, q, v)
-        R = moment_arms(j.paths, j.data, q)  # also computeJointJacobians at q
-        kin = path_kinematics(j.paths, j.data, q, v)
+        q = posture.q + rng.normal(0, 0.3, j.model.nq)
+        v = rng.normal(0, 1.5, j.model.nv)
+        F = rng.uniform(0, 2000.0, j.model.n_mtu)
+        L, Ld = mtu_lengths_and_velocities(j.model.paths, j.data, q, v)
+        R = moment_arms(j.model.paths, j.data, q)  # also computeJointJacobians at q
+        kin = path_kinematics(j.model.paths, j.data, q, v)
         np.testing.assert_allclose(kin.L, L, rtol=0, atol=1e-12)
         np.testing.assert_allclose(kin.Ld, Ld, rtol=0, atol=1e-12 * max(1.0, np.abs(Ld).max()))
-        tau = path_generalized_forces(j.paths, j.data, kin, F)
+        tau = path_generalized_forces(j.model.paths, j.data, kin, F)
         ref = R.T @ F
         np.testing.assert_allclose(tau, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
         # the old two-pass force mapping of the Jumper agrees too
@@ -126,7 +126,7 @@ def test_fused_path_evaluation_equals_reference_functions(posture):
         )
         # and the RHS uses exactly these lengths
         y, d = j.initial_state(q)
-        y[j.nq : j.nq + j.nv] = v
+        y[j.model.nq : j.model.nq + j.model.nv] = v
         r = j.evaluate(0.0, y, d, full=True)
         np.testing.assert_array_equal(r["L"], kin.L)
 
@@ -195,8 +195,8 @@ def test_structured_jacobian_matches_finite_differences(posture):
     j = Jumper("hill_fd", lambda t: np.full(50, 0.3))
     y, d = j.initial_state(posture.q, activation=posture.activation)
     rng = np.random.default_rng(4)
-    y[j.nq : j.nq + j.nv] += rng.normal(0, 0.3, j.nv)
-    y[j.nq + j.nv + 50 : j.nq + j.nv + 100] *= 1.02
+    y[j.model.nq : j.model.nq + j.model.nv] += rng.normal(0, 0.3, j.model.nv)
+    y[j.model.nq + j.model.nv + 50 : j.model.nq + j.model.nv + 100] *= 1.02
     J = j.jacobian(0.0, y, d).toarray()
     f0 = j.rhs(0.0, y, d)
     D = np.empty_like(J)
@@ -217,7 +217,7 @@ def test_quiet_standing_moves_com_less_than_5_mm(posture):
     y0, d0 = j.initial_state(posture.q, activation=a)
     # A tiny push (1 um/s up) so that the solver has to work. The posture is an unstable
     # equilibrium (a 1 mm/s push grows to ~4 cm in 1 s: low co-contraction, no reflexes).
-    y0[j.nq + 1] += 1e-6
+    y0[j.model.nq + 1] += 1e-6
     tr = simulate(j, y0, d0, 1.0, output_dt_s=0.01, stop_at_apex=False)
     drift = np.max(np.linalg.norm(tr.com_m - tr.com_m[0], axis=1))
     assert drift < 5e-3, drift

@@ -200,4 +200,4 @@ def test_a_falling_optimiser_candidate_is_within_a_millimetre_of_a_tight_run():
     n = min(len(ref.time_s), len(got.time_s))
     dev = np.max(np.linalg.norm(got.com_m[:n] - ref.com_m[:n], axis=1))
     assert dev < 1e-3, f"COM {dev * 1e3:.2f} mm off"
-    assert (got.fibre_length_m / j.params.l_opt_m).min() > 0.19  # no fibre through its bound
+    assert (got.fibre_length_m / j.model.params.l_opt_m).min() > 0.19  # no fibre through its bound
