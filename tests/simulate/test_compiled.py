@@ -459,3 +459,20 @@ def test_an_excitation_cap_is_the_same_in_the_graph(posture, pattern):
         got = np.asarray(c.outputs_at(float(t), y0, c.parameters(d0, capped))["excitation"])
         np.testing.assert_allclose(got, capped.evaluate(float(t))[j.pattern_columns], atol=1e-12)
         assert got.max() <= 0.3 + 1e-12
+
+
+def test_jumpers_of_one_model_share_its_graph_and_it_goes_with_the_model(pattern):
+    """The compiled graph is kept per model (not per evaluator) and holds no reference to it:
+    a model no longer used releases its graphs."""
+    import gc
+    import weakref
+
+    model = JumperModel.build("hill")
+    a, b = Jumper(model, pattern), Jumper(model, ExcitationPattern.zeros())
+    graph = compiled_jumper(a.model, a.pattern)
+    assert compiled_jumper(b.model, b.pattern) is graph  # same layout: same graph
+    assert compiled_jumper(JumperModel.build("hill"), pattern) is not graph
+    gone = weakref.ref(graph)
+    del a, b, graph, model
+    gc.collect()
+    assert gone() is None
