@@ -190,6 +190,35 @@ def test_a_plugin_of_one_class_appears_everywhere(private_registry: dict, capsys
     assert "invalid choice" in capsys.readouterr().err
 
 
+def test_an_entry_point_plugin_reaches_the_tests_and_the_studies(tmp_path: Path) -> None:
+    """A plugin installed as an entry point, with no edit to this repository, is run by the
+    parametrised numeric/symbolic test and by a study (Fig. 2's in situ protocols)."""
+    import csv
+    import os
+    import subprocess
+
+    repo = Path(__file__).resolve().parents[2]
+    _write_plugin_distribution(tmp_path, "everywhere")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(repo)])}
+
+    def run(*args: str) -> str:
+        done = subprocess.run(
+            [sys.executable, *args], cwd=repo, env=env, capture_output=True, text=True, timeout=300
+        )
+        assert done.returncode == 0, done.stdout + done.stderr
+        return done.stdout
+
+    said = run(
+        "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:xdist", "-k", "twitchy",
+        "tests/muscles/test_numeric_symbolic.py",
+    )  # fmt: skip
+    assert " 2 passed" in f" {said}", said  # both discrete-state variants of twitchy
+    run("studies/insitu_stretches.py", "--plugins", "twitchy", "--out", str(tmp_path / "out"))
+    with open(tmp_path / "out" / "insitu_protocols.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert rows and {r["plugin"] for r in rows} == {"twitchy"}
+
+
 def test_each_plugin_describes_itself() -> None:
     """A subclass's description is its own docstring's first line, not its parent's."""
     descriptions = [muscles.get_class(name).description for name in muscles.available()]
