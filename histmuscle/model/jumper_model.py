@@ -48,8 +48,6 @@ class JumperModel:
         muscles_on, contact_on, passive_on: False switches that force source off (tests).
         layout: the muscle-state layout of ``plugin`` over the MTUs.
         nq, nv, n_mtu, n_y: sizes (``n_y = nq + nv + layout.size``); ``mass_kg``: total mass.
-        dof_subtree: (nv, n path joints) 1 where a path point's joint is in the subtree of the
-            dof's joint (maps the path points' wrenches to generalised forces).
     """
 
     plugin: MuscleModel
@@ -65,7 +63,6 @@ class JumperModel:
     params: MuscleParams = field(init=False)
     layout: MuscleStateLayout = field(init=False)
     passive_arrays: tuple[np.ndarray, ...] = field(init=False)
-    dof_subtree: np.ndarray = field(init=False)
     nq: int = field(init=False)
     nv: int = field(init=False)
     n_mtu: int = field(init=False)
@@ -82,7 +79,6 @@ class JumperModel:
             ),
             "layout": MuscleStateLayout.of(self.plugin, t.n),
             "passive_arrays": self.passive.arrays(self.body),
-            "dof_subtree": _dof_subtree(m, paths.point_joints),
             "nq": m.nq,
             "nv": m.nv,
             "n_mtu": t.n,
@@ -151,22 +147,3 @@ class JumperModel:
             [cols[s][gi[g]] for g, s in zip(self.table.groups, self.table.sides, strict=True)],
             dtype=np.intp,
         )
-
-
-def _dof_subtree(m: pin.Model, point_joints: np.ndarray) -> np.ndarray:
-    """Rows of the joint subtree incidence (T[a, b] = 1 if joint b is in the subtree of joint
-    a) for each dof, restricted to the joints that carry path points."""
-    nj = m.njoints
-    T = np.zeros((nj, nj))
-    for b in range(nj):
-        a = b
-        while True:
-            T[a, b] = 1.0
-            if a == 0:
-                break
-            a = m.parents[a]
-    joint_of_dof = np.empty(m.nv, dtype=np.intp)
-    for j in range(1, nj):
-        iv, n = m.joints[j].idx_v, m.joints[j].nv
-        joint_of_dof[iv : iv + n] = j
-    return T[joint_of_dof][:, point_joints]

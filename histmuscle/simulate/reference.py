@@ -36,13 +36,10 @@ from histmuscle.model.contact import contact_dynamics
 from histmuscle.model.excitations import ExcitationPattern
 from histmuscle.model.jumper_model import JumperModel
 from histmuscle.model.paths import (
-    PathKinematics,
     moment_arms,
     mtu_lengths_and_velocities,
     path_generalized_forces,
     path_kinematics,
-    segment_directions,
-    world_points,
 )
 from histmuscle.muscles.base import MuscleModel, context, mtu_dynamics, static_fibre_length
 
@@ -133,42 +130,6 @@ class Jumper:
     def compilable(self) -> bool:
         """True if the compiled engine applies (a burst pattern, all force sources on)."""
         return self.pattern is not None and self.model.all_forces_on
-
-    def muscle_generalized_forces(
-        self, q: np.ndarray, force_N: np.ndarray, kin: PathKinematics | None = None
-    ) -> np.ndarray:
-        """``R(q)^T F`` (nv,), N m / N, for MTU tensions ``force_N`` (n_mtu,).
-
-        Requires forward kinematics and ``pin.computeJointJacobians`` at ``q`` in ``self.data``
-        (done by the RHS). Point forces along the path segments are reduced to wrenches about
-        the world origin per joint, summed over subtrees and projected on the joints' world
-        motion subspaces (``data.J``); equal to ``moment_arms(...).T @ F`` (tested). With
-        ``kin`` (:func:`path_kinematics` at the same ``q``) the path geometry is reused.
-        """
-        jm = self.model
-        if kin is not None:
-            return path_generalized_forces(jm.paths, self.data, kin, force_N)
-        # Uses the path set-up arrays of MusclePaths to avoid building R.
-        P = jm.paths
-        pts, _r, rot, dp = world_points(P, self.data, q)
-        _, u = segment_directions(P, pts)
-        fseg = u * force_N[P.segment_muscle][:, None]  # tension pulls a towards b
-        f = P.segment_to_point @ fseg  # point force = sum of +-u F
-        wr = np.empty((P.n_points, 6))
-        wr[:, :3] = f
-        wr[:, 3] = pts[:, 1] * f[:, 2] - pts[:, 2] * f[:, 1]
-        wr[:, 4] = pts[:, 2] * f[:, 0] - pts[:, 0] * f[:, 2]
-        wr[:, 5] = pts[:, 0] * f[:, 1] - pts[:, 1] * f[:, 0]
-        W = P.point_to_slot @ wr
-        W_dof = jm.dof_subtree @ W  # (nv, 6) subtree wrench seen by each dof
-        tau = np.einsum("kv,vk->v", self.data.J, W_dof)
-        if dp is not None:
-            mi = P.moving_index
-            tau_mov = np.einsum(
-                "ki,ki->k", np.einsum("kij,kj->ki", rot[P.point_slot[mi]], dp), f[mi]
-            )
-            np.add.at(tau, P.moving_v, tau_mov)
-        return tau
 
     def _excitation_at(self, t: float) -> np.ndarray:
         """Clipped excitations at ``t``, cached for repeated calls at the same time."""

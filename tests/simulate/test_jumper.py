@@ -98,7 +98,8 @@ def test_muscle_force_map_equals_moment_arms(posture):
     y0[: j.model.nq] = q
     r = j.evaluate(0.0, y0, d0, full=True)  # kinematics at q
     F = rng.uniform(0, 1000.0, j.model.n_mtu)
-    tau = j.muscle_generalized_forces(q, F)
+    kin = path_kinematics(j.model.paths, j.data, q, y0[j.model.nq : j.model.nq + j.model.nv])
+    tau = path_generalized_forces(j.model.paths, j.data, kin, F)
     R = moment_arms(j.model.paths, j.data, q)
     assert r["ydot"].shape == y0.shape
     np.testing.assert_allclose(tau, R.T @ F, atol=1e-9 * np.abs(R.T @ F).max())
@@ -120,10 +121,6 @@ def test_fused_path_evaluation_equals_reference_functions(posture):
         tau = path_generalized_forces(j.model.paths, j.data, kin, F)
         ref = R.T @ F
         np.testing.assert_allclose(tau, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
-        # the old two-pass force mapping of the Jumper agrees too
-        np.testing.assert_allclose(
-            j.muscle_generalized_forces(q, F), ref, rtol=0, atol=1e-12 * np.abs(ref).max()
-        )
         # and the RHS uses exactly these lengths
         y, d = j.initial_state(q)
         y[j.model.nq : j.model.nq + j.model.nv] = v
