@@ -21,7 +21,15 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from histmuscle.io import run_dir  # noqa: E402
 
-SUITES = ("insitu", "opensim_insitu", "optimizers", "opensim_jumper", "jumper", "collocation")
+SUITES = (
+    "insitu",
+    "opensim_insitu",
+    "optimizers",
+    "opensim_jumper",
+    "jumper",
+    "collocation",
+    "baseline",
+)
 README = Path(__file__).with_name("README.md")
 _SECTION = re.compile(r"<!-- bench:(\w+) -->\n.*?<!-- /bench:\1 -->\n", re.S)
 
