@@ -83,7 +83,7 @@ def structured_derivatives(
     faster; about a minute to compile, once per model: the point function does not depend on
     the scaling or the mesh). ``hessian_shift``: added to every diagonal entry of ``hess_lag``
     (in ``w``'s units), a fixed Levenberg-Marquardt-like convexification (see
-    :func:`histmuscle.collocation.problem.solve`).
+    :func:`histmuscle.collocation.solver.solve`).
     """
     hessian_shift = checked_hessian_shift(hessian_shift)
     nz, N = index.shape

@@ -4,7 +4,7 @@ An alternative path model for the collocation (``CollocationModel(paths="surroga
 default is the exact paths of :mod:`histmuscle.model.paths` written symbolically,
 :meth:`~histmuscle.model.symbolic_body.SymbolicBody.mtu_lengths`: their fit errors,
 0.5 % of the moment arms, grow in the unstable stance to centimetres of replay error, see
-:data:`histmuscle.collocation.problem.PATH_MODELS`). Here
+:data:`histmuscle.collocation.model.PATH_MODELS`). Here
 each MTU length ``L(q)`` (m) is replaced by a polynomial of total degree ``d`` in the scaled
 coordinates ``x_i = (q_i - c_i) / h_i`` in ``[-1, 1]`` of the coordinates it crosses, written
 in the tensor Chebyshev basis ``prod_i T_{e_i}(x_i)``, ``sum e_i <= d`` (well conditioned up

@@ -9,11 +9,11 @@ output.
    own excitations (``muscles.csv``) and take-off time are used instead, and with
    ``warm_start_dir`` those of an earlier run. The NLP's own discretised dynamics are then
    integrated node by node for these excitations
-   (:func:`histmuscle.collocation.problem.consistent_guess`), the predictive stance ending
+   (:func:`histmuscle.collocation.guess.consistent_guess`), the predictive stance ending
    where they take off on this mesh (:func:`_takeoff_stance`), so IPOPT starts feasible; or an
    earlier solution of the same plugin is interpolated to the new mesh
    (:func:`interpolated_solution`);
-2. :func:`histmuscle.collocation.problem.build_jump` (predictive: maximum height; with
+2. :func:`histmuscle.collocation.transcription.build_jump` (predictive: maximum height; with
    ``track_dir``: least-squares tracking of the reference's joint angles, hip height and GRF),
    solved with IPOPT (MUMPS, exact Hessian, monotone barrier). The predictive problem is
    solved by continuation (:data:`CONTINUATION`): a tracking term of the warm start's own
@@ -48,24 +48,24 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from histmuscle.collocation.hessian import checked_hessian_shift
-from histmuscle.collocation.mesh import Mesh
-from histmuscle.collocation.problem import (
-    GRF_RATE_WEIGHT,
-    OBJECTIVES,
-    SKELETON_SCHEME,
-    CollocationModel,
-    G,
-    Solution,
-    build_jump,
+from histmuscle.collocation.guess import (
     consistent_guess,
     excitations_from_trajectory,
     group_excitations,
     guess_reference,
-    mesh_of,
-    solve_continuation,
 )
+from histmuscle.collocation.hessian import checked_hessian_shift
+from histmuscle.collocation.mesh import Mesh
+from histmuscle.collocation.model import CollocationModel, G, Solution
+from histmuscle.collocation.solver import solve_continuation
 from histmuscle.collocation.symmetric import SymmetricCollocationModel
+from histmuscle.collocation.transcription import (
+    GRF_RATE_WEIGHT,
+    OBJECTIVES,
+    SKELETON_SCHEME,
+    build_jump,
+    mesh_of,
+)
 from histmuscle.io import run_dir
 from histmuscle.io.force_plate import GrfTarget, flight_height_m
 from histmuscle.model.posture import StandingPosture
@@ -91,7 +91,7 @@ the default scheme of plugins with history states (:func:`default_scheme`)."""
 IPOPT_WARM = {"bound_push": 1e-8, "bound_frac": 1e-8, "mu_init": 1e-4, "mu_strategy": "monotone"}
 """IPOPT options: keep the (feasible) warm start instead of pushing it off the bounds, and a
 monotone barrier (the adaptive strategy raised mu to ~25 within 3 iterations on the jump and
-never recovered). Termination: :func:`histmuscle.collocation.problem.solve`."""
+never recovered). Termination: :func:`histmuscle.collocation.solver.solve`."""
 
 
 CONTINUATION = (1.0, 0.1, 0.01, 0.001, 0.0)
@@ -174,7 +174,7 @@ def default_scheme(plugin: MuscleModel) -> Any:
 
 
 HISTORY_HESSIAN_SHIFT = 0.01
-"""The Hessian shift (:func:`histmuscle.collocation.problem.solve`, scaled variables) of
+"""The Hessian shift (:func:`histmuscle.collocation.solver.solve`, scaled variables) of
 plugins with history states: IPOPT regularised the smooth plugin's Hessian at nearly every
 iteration, after a first, failed factorisation without (2.7 MUMPS factorisations per
 iteration). Larger shifts stop sooner and lower (0.03: 4.6 min, 0.122 m; 0.1: 2.0 min,
@@ -202,7 +202,7 @@ def default_hessian_shift(plugin: MuscleModel) -> float:
 
 
 def default_paths(plugin: MuscleModel) -> str:
-    """The collocation's path model (:data:`~histmuscle.collocation.problem.PATH_MODELS`)
+    """The collocation's path model (:data:`~histmuscle.collocation.model.PATH_MODELS`)
     for ``plugin``: ``exact``, or ``surrogate`` for a plugin with history states. Why: the
     smooth plugin's 100-node jump (first order, from the re-optimised ``hill_fd_fe`` jump,
     ``--jit``) converges with the surrogates in 453 iterations (5.5 min, replay 0.6 mm),
@@ -734,12 +734,12 @@ class CollocationOptions:
     (:class:`~histmuscle.collocation.symmetric.SymmetricCollocationModel`: both legs share
     the excitations and start alike, so the left leg's variables are copies; the outputs
     have every coordinate and MTU). False solves for both legs' variables. ``jit``: the
-    point derivatives compiled to C (see :func:`histmuscle.collocation.problem.solve`; the
+    point derivatives compiled to C (see :func:`histmuscle.collocation.solver.solve`; the
     first run of a model compiles for about a minute, later ones load from the cache).
     ``grf_rate_weight``: the objective's GRF-rate regularisation (see
-    :data:`~histmuscle.collocation.problem.GRF_RATE_WEIGHT`; 0 switches it off).
+    :data:`~histmuscle.collocation.transcription.GRF_RATE_WEIGHT`; 0 switches it off).
     ``hessian_shift``: added to the exact Hessian's diagonal (see
-    :func:`histmuscle.collocation.problem.solve`); default :func:`default_hessian_shift`.
+    :func:`histmuscle.collocation.solver.solve`); default :func:`default_hessian_shift`.
 
     ``track_target``: track a force-plate jump instead (vertical GRF and COM height, see
     :func:`reference_from_target`; its movement onset at ``target_onset_s``), the stance
@@ -747,10 +747,10 @@ class CollocationOptions:
     run that took off, or ``track_target``) gets the take-off constraint of the predictive
     problem (``takeoff_grf_bw``). ``max_excitation``: upper bound of the excitations;
     ``effort_weight``: of the integrated squared excitation (default that of
-    :func:`~histmuscle.collocation.problem.build_jump`); ``trunk_pitch_bounds_rad``: see
+    :func:`~histmuscle.collocation.transcription.build_jump`); ``trunk_pitch_bounds_rad``: see
     there (default: :data:`TARGET_TRUNK_PITCH_BOUNDS_RAD` with ``track_target``, else free).
     ``objective``: of the predictive problem, ``com_apex_rise`` or ``flight_height`` (see
-    :func:`~histmuscle.collocation.problem.build_jump`). ``muscle_options``: the plugin's
+    :func:`~histmuscle.collocation.transcription.build_jump`). ``muscle_options``: the plugin's
     options (e.g. a scaled force depression). ``progress``: a line on stderr every
     :data:`PROGRESS_EVERY` IPOPT iterations (stage, iteration, objective, time so far).
 

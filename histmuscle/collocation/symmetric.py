@@ -36,7 +36,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from histmuscle.collocation.problem import CollocationModel
+from histmuscle.collocation.model import CollocationModel
 from histmuscle.muscles.params import MuscleParams
 from histmuscle.muscles.state import MuscleStateLayout
 

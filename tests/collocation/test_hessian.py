@@ -104,14 +104,10 @@ def test_hessian_shift_adds_to_the_diagonal_only() -> None:
 
 
 def _small_jump(scheme: str):
-    from histmuscle.collocation.problem import (
-        CollocationModel,
-        build_jump,
-        consistent_guess,
-        guess_reference,
-        mesh_of,
-    )
+    from histmuscle.collocation.guess import consistent_guess, guess_reference
+    from histmuscle.collocation.model import CollocationModel
     from histmuscle.collocation.symmetric import SymmetricCollocationModel
+    from histmuscle.collocation.transcription import build_jump, mesh_of
     from histmuscle.model.posture import standing_posture
 
     cm = SymmetricCollocationModel(CollocationModel("hill"))

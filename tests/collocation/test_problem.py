@@ -13,14 +13,11 @@ import pytest
 
 ca = pytest.importorskip("casadi")
 
+from histmuscle.collocation.model import CollocationModel  # noqa: E402
 from histmuscle.collocation.path_surrogates import fit_path_surrogates  # noqa: E402
-from histmuscle.collocation.problem import (  # noqa: E402
-    CollocationModel,
-    build_jump,
-    build_standing,
-    solve,
-)
 from histmuscle.collocation.run import CollocationOptions  # noqa: E402
+from histmuscle.collocation.solver import solve  # noqa: E402
+from histmuscle.collocation.transcription import build_jump, build_standing  # noqa: E402
 from histmuscle.model.body import load_body  # noqa: E402
 from histmuscle.model.paths import (  # noqa: E402
     MusclePaths,
@@ -211,7 +208,7 @@ def test_a_resumed_solve_reaches_the_uninterrupted_optimum(cm: CollocationModel)
     level) / 11, 0.07 / 0 / 0 / 0 % off. Restarting from the primal iterate alone moves its
     first iterate 1e-2 (scaled) and the objective by ~100 %, and took 71-229 more
     iterations, landing up to 5 % off."""
-    from histmuscle.collocation.problem import solve_continuation
+    from histmuscle.collocation.solver import solve_continuation
 
     nlp = build_standing(cm, n_nodes=8, duration_s=0.15)
     every = 5  # IPOPT iterations between reported states
@@ -268,7 +265,7 @@ def test_jump_nlp_builds_and_evaluates(cm: CollocationModel) -> None:
 
 def test_scaled_variables_unpack_to_si(cm: CollocationModel) -> None:
     """The NLP sees w / scale; unpack returns SI values equal to the guess packed in."""
-    from histmuscle.collocation.problem import default_scaling
+    from histmuscle.collocation.transcription import default_scaling
 
     N = 5
     rng = np.random.default_rng(5)
@@ -306,7 +303,8 @@ def test_consistent_guess_satisfies_the_nlp(cm: CollocationModel, scheme, nodes)
     """The interval-by-interval integration of the discretised dynamics is feasible for the
     NLP (evaluated by the NLP's own constraint function, not by the integrator), also the
     held excitations of a Radau mesh."""
-    from histmuscle.collocation.problem import consistent_guess, mesh_of
+    from histmuscle.collocation.guess import consistent_guess
+    from histmuscle.collocation.transcription import mesh_of
 
     post = standing_posture()
     T = 0.2
@@ -325,7 +323,7 @@ def test_discretised_jump_close_to_forward_simulation(cm: CollocationModel) -> N
     """The NLP's discretisation (trapezoidal q, backward-Euler v and muscles, 50 nodes) driven
     by the default jump's excitations stays within 1 cm (hip height RMSE) of the forward
     simulator's BDF integration of the same jump, up to take-off."""
-    from histmuscle.collocation.problem import consistent_guess, guess_from_trajectory
+    from histmuscle.collocation.guess import consistent_guess, guess_from_trajectory
     from histmuscle.collocation.run import FIRST_ORDER_SCHEME
     from histmuscle.simulate.jumper import simulate_jump
 
@@ -346,13 +344,10 @@ def test_radau_discretisation_converges_to_the_forward_simulation(cm: Collocatio
     forward simulator (CVODES) replaying exactly those excitations. With 61 points, Radau IIA
     (radau2, 30 intervals) stays within 5 mm (hip height RMSE, up to take-off; measured
     0.6 mm) and is at least 3x closer than the first-order scheme on 61 nodes (9.5 mm)."""
-    from histmuscle.collocation.problem import (
-        Solution,
-        consistent_guess,
-        guess_from_trajectory,
-        mesh_of,
-    )
+    from histmuscle.collocation.guess import consistent_guess, guess_from_trajectory
+    from histmuscle.collocation.model import Solution
     from histmuscle.collocation.run import FIRST_ORDER_SCHEME, replay
+    from histmuscle.collocation.transcription import mesh_of
     from histmuscle.simulate.jumper import simulate_jump
 
     traj = simulate_jump("hill")
@@ -391,7 +386,7 @@ def test_radau_discretisation_converges_to_the_forward_simulation(cm: Collocatio
 
 def test_replay_excitation_is_the_backward_euler_hold(cm: CollocationModel) -> None:
     """On (t_k, t_k+1] the replayed excitation is node k+1's (the NLP's activation dynamics)."""
-    from histmuscle.collocation.problem import Solution
+    from histmuscle.collocation.model import Solution
     from histmuscle.collocation.run import _mtu_excitation
 
     N = 4
@@ -501,7 +496,7 @@ def test_interpolated_solution_refines_the_mesh(tmp_path) -> None:
 def test_takeoff_constraint_bounds_the_final_vertical_grf(cm: CollocationModel) -> None:
     """``takeoff_grf_N``: the predictive NLP gets one more constraint, the vertical GRF at the
     last node, bounded above by that force (evaluated by the NLP's own constraint function)."""
-    from histmuscle.collocation.problem import consistent_guess
+    from histmuscle.collocation.guess import consistent_guess
 
     post = standing_posture()
     N, T = 8, 0.2
@@ -518,7 +513,9 @@ def test_grf_rate_term_is_the_integrated_squared_grf_rate(cm: CollocationModel) 
     """The objective's GRF-rate regularisation equals the weight times the sum over the point
     intervals of (dGRF / BW)^2 / dt, computed here from the consistent guess's own GRF (the
     forward integration) and the mesh times, on a Radau mesh (unequal point spacing)."""
-    from histmuscle.collocation.problem import G, consistent_guess, mesh_of
+    from histmuscle.collocation.guess import consistent_guess
+    from histmuscle.collocation.model import G
+    from histmuscle.collocation.transcription import mesh_of
 
     post = standing_posture()
     nodes, T, w = 5, 0.2, 3e-5
@@ -598,7 +595,7 @@ def test_collocate_checkpoints_and_resumes_where_it_stopped(
     ``resume=True`` solves only the unfinished stage, from exactly the saved iterate, and
     removes the checkpoint once the results are written; a checkpoint of another problem is
     refused by name."""
-    from histmuscle.collocation import problem, run
+    from histmuscle.collocation import run, solver
     from histmuscle.collocation.run import CHECKPOINT_FILE, CONTINUATION_FROM_RUN
 
     src = default_jump[0]
@@ -621,13 +618,13 @@ def test_collocate_checkpoints_and_resumes_where_it_stopped(
 
     monkeypatch.setattr(run, "_save_checkpoint", save)
     calls = []
-    real_solve = problem.solve
+    real_solve = solver.solve
 
     def spy(nlp, w0=None, p=None, lam0=None, **kw):
         calls.append((np.array(w0), p, lam0))
         return real_solve(nlp, w0=w0, p=p, lam0=lam0, **kw)
 
-    monkeypatch.setattr(problem, "solve", spy)
+    monkeypatch.setattr(solver, "solve", spy)
     s = run.collocate_to_dir("hill", 6, out, CollocationOptions(resume=True, **args), cm=cm)
     assert len(calls) == 1  # stage 0 is not solved again
     assert np.array_equal(calls[0][0], saved[-1]["w"]) and calls[0][1] == 0.0
@@ -740,9 +737,9 @@ def test_default_scheme_is_radau_without_history_states() -> None:
     assert default_hessian_shift(collocation_plugin("hill")) == 0.0
     smooth = collocation_plugin("hill_fd_fe_smooth")
     assert default_hessian_shift(smooth) == HISTORY_HESSIAN_SHIFT > 0
-    from histmuscle.collocation.problem import _block_schemes
+    from histmuscle.collocation.transcription import block_schemes
 
-    assert _block_schemes("first_order", None) == _block_schemes(FIRST_ORDER_SCHEME, None)
+    assert block_schemes("first_order", None) == block_schemes(FIRST_ORDER_SCHEME, None)
 
 
 @pytest.mark.parametrize("option", ["warm_start_dir", "track_dir"])
@@ -800,7 +797,7 @@ def test_excitation_cap_and_trunk_pitch_bound_the_variables(cm: CollocationModel
 def test_flight_height_objective_leaves_out_the_rise_before_take_off(cm: CollocationModel) -> None:
     """The two predictive objectives differ by the COM's height above standing at T; the
     default is the flight height."""
-    from histmuscle.collocation.problem import consistent_guess
+    from histmuscle.collocation.guess import consistent_guess
 
     post = standing_posture()
     g = consistent_guess(cm, np.full((13, 8), 0.3), 0.25, post)
@@ -903,8 +900,9 @@ def test_a_solve_does_not_depend_on_blas_threads(printed_with_blas_threads) -> N
     the same optimum (its rounding, and so its path among this NLP's many optima, otherwise
     follows the thread count: 97 iterations with 2 threads, 203 with 1)."""
     code = (
-        "from histmuscle.collocation.problem import CollocationModel, build_standing, "
-        "solve_continuation as s;"
+        "from histmuscle.collocation.model import CollocationModel;"
+        "from histmuscle.collocation.transcription import build_standing;"
+        "from histmuscle.collocation.solver import solve_continuation as s;"
         "nlp=build_standing(CollocationModel('hill'),n_nodes=8,duration_s=0.15);"
         "r,_=s(nlp,(None,),max_iter=500,tol=1e-4,extra={'constr_viol_tol':1e-6});"
         "print(r.iterations, float(r.objective).hex())"

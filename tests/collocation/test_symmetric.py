@@ -10,14 +10,10 @@ import pytest
 
 ca = pytest.importorskip("casadi")
 
-from histmuscle.collocation.problem import (  # noqa: E402
-    CollocationModel,
-    build_jump,
-    consistent_guess,
-    guess_reference,
-    mesh_of,
-)
+from histmuscle.collocation.guess import consistent_guess, guess_reference  # noqa: E402
+from histmuscle.collocation.model import CollocationModel  # noqa: E402
 from histmuscle.collocation.symmetric import SymmetricCollocationModel  # noqa: E402
+from histmuscle.collocation.transcription import build_jump, mesh_of  # noqa: E402
 from histmuscle.model.posture import standing_posture  # noqa: E402
 
 
