@@ -230,11 +230,6 @@ def held_excitation(time_s: np.ndarray, u_groups: np.ndarray, group_index: np.nd
     return u
 
 
-def _mtu_excitation(cm: CollocationModel, sol: Solution):
-    """:func:`held_excitation` of a solution."""
-    return held_excitation(sol.time_s, sol.u, cm.group_index)
-
-
 def _simulate_held(
     plugin: str | MuscleModel,
     time_s: np.ndarray,
@@ -285,7 +280,7 @@ def replay_to_dir(
     traj = _simulate_held(muscle_model, T * tau, u, standing_posture(**posture_args), after_s)
     out = Path(out_dir)
     traj.write(out)
-    (out / "posture.json").write_text(json.dumps(posture_args, indent=1) + "\n")
+    _write_posture(out, posture_args)
     return traj
 
 
@@ -538,6 +533,11 @@ def _load_checkpoint(path: Path, fingerprint: str) -> dict | None:
             "differ); delete it or run without resume"
         )
     return state
+
+
+def _write_posture(folder: Path, posture_args: dict[str, float]) -> None:
+    """Record the standing posture of a run (``standing_posture`` keyword arguments)."""
+    run_dir.write_text(folder / POSTURE_FILES[0], json.dumps(posture_args, indent=1) + "\n")
 
 
 def _posture_args(run_dir: str | Path | None) -> dict[str, float]:
@@ -848,7 +848,7 @@ def collocate_to_dir(
     out.mkdir(parents=True, exist_ok=True)
     posture_args = _posture_args(warm_start_dir if warm_start_dir is not None else o.track_dir)
     posture = standing_posture(**posture_args)
-    (out / "posture.json").write_text(json.dumps(posture_args, indent=1) + "\n")
+    _write_posture(out, posture_args)
     t0 = time.perf_counter()
     if cm is None:
         plugin = collocation_plugin(muscle_model, o.smoothing_scale, o.muscle_options)
@@ -1070,7 +1070,7 @@ def collocate_to_dir(
         else:
             summary.update(metrics)
             traj.write(out / "replay")
-            (out / "replay" / "posture.json").write_text(json.dumps(posture_args, indent=1) + "\n")
+            _write_posture(out / "replay", posture_args)
         rmse = summary.get("resim_hip_height_rmse_m")
         summary["resim_within_tolerance"] = rmse is not None and rmse <= RESIM_TOLERANCE_M
         if not summary["resim_within_tolerance"]:

@@ -169,18 +169,22 @@ class NLP:
     w0: np.ndarray
     unpack: ca.Function  # w_tilde -> (T, Q, V, A, X, U, VM), SI
     free_time: bool
-    kind: str
     info: dict = field(default_factory=dict)
     scale_w: np.ndarray | None = None
     scaling: Scaling | None = None
 
+    def _scaled(self, guess: dict) -> tuple[np.ndarray, list[np.ndarray]]:
+        """The scaled, unclipped vector of a node guess and its SI blocks (``T``, ``q``...)."""
+        T0 = np.atleast_1d(guess["T"]) if self.free_time else np.zeros(0)
+        parts = [T0] + [np.asarray(guess[k], float) for k in _BLOCKS]
+        w = _stack(*parts)
+        s = self.scale_w if self.scale_w is not None else np.ones_like(w)
+        return w / s, parts
+
     def pack(self, guess: dict) -> np.ndarray:
         """Scaled vector of a node guess dict (SI: ``T``, ``q, v, a, x, u, vm``), clipped to
         the bounds."""
-        T0 = np.atleast_1d(guess["T"]) if self.free_time else np.zeros(0)
-        w = _stack(T0, *(guess[k] for k in _BLOCKS))
-        s = self.scale_w if self.scale_w is not None else np.ones_like(w)
-        return np.clip(w / s, self.lbw, self.ubw)
+        return np.clip(self._scaled(guess)[0], self.lbw, self.ubw)
 
     def derivatives(self, jit: bool = False, hessian_shift: float = 0.0) -> dict[str, ca.Function]:
         """IPOPT's Hessian of the Lagrangian, constraint Jacobian and gradient from the NLP's
@@ -210,11 +214,8 @@ class NLP:
         """Entries of a node guess that :meth:`pack` clips, per block (``T``, ``q``, ... ``vm``):
         a warm start integrated past a bound (e.g. a slack fibre shortening below its length
         bound) is no longer consistent with the dynamics where it was clipped."""
-        T0 = np.atleast_1d(guess["T"]) if self.free_time else np.zeros(0)
-        parts = [T0] + [np.asarray(guess[k], float) for k in _BLOCKS]
-        w = _stack(*parts)
-        s = self.scale_w if self.scale_w is not None else np.ones_like(w)
-        out = (w / s < self.lbw) | (w / s > self.ubw)
+        w, parts = self._scaled(guess)
+        out = (w < self.lbw) | (w > self.ubw)
         sizes = np.cumsum([0] + [p.size for p in parts])
         names = ("T",) + _BLOCKS
         return {
@@ -451,6 +452,22 @@ def standing_guess(cm: CollocationModel, posture: StandingPosture, N: int) -> di
     }
 
 
+def _posture_and_mesh(
+    cm: CollocationModel,
+    posture: StandingPosture | None,
+    n_nodes: int,
+    scheme: Any,
+    muscle_scheme: str | None,
+) -> tuple[StandingPosture, Mesh]:
+    """The start posture in the model's layout (None: the default standing posture) and the
+    mesh of an NLP."""
+    if posture is None:
+        from histmuscle.model.posture import standing_posture
+
+        posture = standing_posture()
+    return cm.reduce_posture(posture), mesh_of(n_nodes, scheme, muscle_scheme)
+
+
 def build_standing(
     cm: CollocationModel,
     n_nodes: int = 25,
@@ -468,12 +485,7 @@ def build_standing(
     over nodes (group excitations ``u_g`` weighted by their MTU count ``n_g``); the velocity
     term makes the standing quiet. Muscle states at t = 0 are free.
     """
-    if posture is None:
-        from histmuscle.model.posture import standing_posture
-
-        posture = standing_posture()
-    posture = cm.reduce_posture(posture)
-    mesh = mesh_of(n_nodes, scheme, muscle_scheme)
+    posture, mesh = _posture_and_mesh(cm, posture, n_nodes, scheme, muscle_scheme)
     N = mesh.n_points
     h = duration_s / mesh.n_intervals
     guess = standing_guess(cm, posture, N)
@@ -514,7 +526,6 @@ def build_standing(
         np.zeros_like(lbw),
         unpack,
         False,
-        "standing",
         {
             "duration_s": duration_s,
             "posture": posture,
@@ -608,12 +619,7 @@ def build_jump(
     """
     if predictive is None:
         predictive = track is None
-    if posture is None:
-        from histmuscle.model.posture import standing_posture
-
-        posture = standing_posture()
-    posture = cm.reduce_posture(posture)
-    mesh = mesh_of(n_nodes, scheme, muscle_scheme)
+    posture, mesh = _posture_and_mesh(cm, posture, n_nodes, scheme, muscle_scheme)
     N = mesh.n_points
     if guess is None:
         guess = standing_guess(cm, posture, N)
@@ -752,7 +758,6 @@ def build_jump(
         np.zeros_like(lbw),
         unpack,
         True,
-        "jump" if predictive else "track",
         {
             "posture": posture,
             "countermovement_node": countermovement_node,

@@ -386,15 +386,12 @@ def test_radau_discretisation_converges_to_the_forward_simulation(cm: Collocatio
 
 def test_replay_excitation_is_the_backward_euler_hold(cm: CollocationModel) -> None:
     """On (t_k, t_k+1] the replayed excitation is node k+1's (the NLP's activation dynamics)."""
-    from histmuscle.collocation.model import Solution
-    from histmuscle.collocation.run import _mtu_excitation
+    from histmuscle.collocation.run import held_excitation
 
     N = 4
     t = np.linspace(0.0, 0.3, N)
     u = np.arange(N * 13, dtype=float).reshape(N, 13) / (N * 13)
-    z = np.zeros((N, 1))
-    sol = Solution("x", True, 0, 0.0, 0.0, t, z, z, z, z, u, z)
-    f = _mtu_excitation(cm, sol)
+    f = held_excitation(t, u, cm.group_index)
     assert np.allclose(f(0.0), u[0, cm.group_index])
     assert np.allclose(f(0.05), u[1, cm.group_index])
     assert np.allclose(f(0.1), u[1, cm.group_index])
