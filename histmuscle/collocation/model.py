@@ -36,17 +36,11 @@ import numpy as np
 
 from histmuscle.collocation.path_surrogates import PathSurrogates, fit_path_surrogates
 from histmuscle.maths import casadi_namespace
-from histmuscle.model.body import Body, load_body
-from histmuscle.model.contact import ContactModel, ContactParams, ContactPointTable
 from histmuscle.model.excitations import GROUPS
-from histmuscle.model.paths import MusclePaths, MuscleTable, load_muscle_table
-from histmuscle.model.posture import JointPassive, StandingPosture
+from histmuscle.model.jumper_model import JumperModel
+from histmuscle.model.posture import StandingPosture
 from histmuscle.model.symbolic_body import SymbolicBody
-from histmuscle.muscles import registry
 from histmuscle.muscles.base import MuscleModel, mtu_dynamics
-from histmuscle.muscles.params import MuscleParams
-from histmuscle.muscles.state import MuscleStateLayout
-from histmuscle.resources import data_file
 
 __all__ = ["G", "MIN_EXCITATION", "PATH_MODELS", "CollocationModel", "Solution"]
 
@@ -67,57 +61,49 @@ error. With the exact paths the optima replayed within 1.3-4.2 mm (90-100 nodes,
 
 
 class CollocationModel:
-    """The symbolic jumper (see the module docstring). Build once (a few s).
+    """The symbolic jumper (see the module docstring) of a
+    :class:`~histmuscle.model.jumper_model.JumperModel`, or of one built from a muscle model
+    and ``build_options`` (:meth:`JumperModel.build`). Build once (a few s).
 
     ``paths``: one of :data:`PATH_MODELS`, or fitted :class:`PathSurrogates` to use."""
 
     def __init__(
         self,
-        muscle_model: str | MuscleModel = "hill",
-        body: Body | None = None,
-        table: MuscleTable | None = None,
+        model: JumperModel | str | MuscleModel = "hill",
         paths: str | PathSurrogates = "exact",
-        contact_params: ContactParams | None = None,
-        passive: JointPassive | None = None,
+        **build_options: Any,
     ) -> None:
         if not isinstance(paths, PathSurrogates) and paths not in PATH_MODELS:
             raise ValueError(
                 f"unknown path model {paths!r}; choose from {PATH_MODELS} or pass PathSurrogates"
             )
         t0 = time.perf_counter()
-        self.plugin = registry.get(muscle_model) if isinstance(muscle_model, str) else muscle_model
-        self.body = body if body is not None else load_body()
-        self.table = table if table is not None else load_muscle_table()
+        if not isinstance(model, JumperModel):
+            model = JumperModel.build(model, **build_options)
+        elif build_options:
+            raise TypeError(f"options {sorted(build_options)} apply when building a model")
+        if not model.all_forces_on:
+            raise ValueError("the collocation needs the full jumper (every force source on)")
+        self.jumper = model
+        self.plugin, self.body, self.table = model.plugin, model.body, model.table
+        self.params, self.layout, self.n_mtu = model.params, model.layout, model.n_mtu
+        self.cm, self.passive = model.contact, model.passive
         t = self.table
-        # as histmuscle.simulate.jumper.Jumper builds them
-        self.params = MuscleParams(
-            t.names, t.fmax_N, t.l_opt_m, t.tendon_slack_m, t.pennation_rad, t.vmax_lopt_per_s
-        )
-        self.n_mtu = t.n
-        self.layout = MuscleStateLayout.of(self.plugin, self.n_mtu)
         self.nx = self.layout.size
         self.nq = self.body.nq
         self.nv = self.body.nv
-        self.cm = ContactModel(
-            self.body.model,
-            ContactPointTable.from_csv(data_file("jumper_contact_points.csv")),
-            contact_params
-            if contact_params is not None
-            else ContactParams.from_json(data_file("contact_default.json")),
-        )
-        self.passive = passive if passive is not None else JointPassive()
         self.sb = SymbolicBody(self.body)
         self.contact = self.sb.contact_functions(self.cm)
         q = self.sb.q_symbol
         if paths == "exact":
             self.surrogates = None
-            L = self.sb.mtu_lengths(MusclePaths(self.body, t), drop_root=True)
+            L = self.sb.mtu_lengths(model.paths, drop_root=True)
             self.path_function = ca.Function("mtu_paths", [q], [L, -ca.jacobian(L, q)])
         else:
             self.surrogates = (
                 paths
                 if isinstance(paths, PathSurrogates)
-                else fit_path_surrogates(self.body, t, MusclePaths(self.body, t), seed=0)
+                else fit_path_surrogates(self.body, t, model.paths, seed=0)
             )
             self.path_function = self.surrogates.casadi_function()
         # group excitations -> MTU excitations (both legs share a group)
