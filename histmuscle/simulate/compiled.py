@@ -20,8 +20,9 @@ written once more *as a graph*, not as a second copy of any number or equation:
 * passive joint torques: :meth:`JointPassive.joint_torques`.
 
 The graph's right-hand side and sparse Jacobian serve
-:func:`histmuscle.simulate.sundials.integrate_warm`, which keeps CVODES (scikit-sundae) warm
-across the discrete events that leave the right-hand side continuous.
+:func:`~histmuscle.simulate.hybrid.integrate_hybrid` with ``method="CVODES"``
+(:meth:`CompiledJumper.hybrid_system`), which keeps CVODES (scikit-sundae) warm across the
+discrete events that leave the right-hand side continuous.
 
 The plugin's switching functions are traced into the graph too, next to the kinematics, GRF and
 COM that the watched events need: CVODES evaluates every event row in one compiled call, and a
@@ -46,6 +47,7 @@ from histmuscle.model.contact import pressure_moment_and_centre
 from histmuscle.model.excitations import MAX_BURSTS, ExcitationPattern, hann_bursts
 from histmuscle.model.symbolic_body import SymbolicBody
 from histmuscle.muscles.base import context, mtu_dynamics
+from histmuscle.simulate.hybrid import Discrete, HybridSystem
 from histmuscle.simulate.reference import Jumper, watched_event_values
 
 __all__ = ["CompiledJumper", "compiled_jumper"]
@@ -402,6 +404,39 @@ class CompiledJumper:
             [pattern.min_excitation, pattern.max_excitation],
         ]
         return np.concatenate(parts)
+
+    def hybrid_system(self, n_watched: int, collapse_below_m: float | None = None) -> HybridSystem:
+        """The jumper on the graph as a :class:`~histmuscle.simulate.hybrid.HybridSystem` (for
+        ``method="CVODES"``): right-hand side, Jacobian nonzeros (:meth:`jacobian_sparsity`),
+        switching functions and event rows (:meth:`roots_function`) under the parameters of
+        the jumper's pattern and the discrete states ``d``, computed once per discrete state
+        (for the last ``d`` object seen); updates with the graph's MTU kinematics."""
+        j, rows = self.jumper, self.roots_function(n_watched, collapse_below_m)
+        n_sw = self._n_switching
+        last: list[Any] = [None, None]  # the last discrete state and its parameters
+
+        def params(d: Discrete) -> np.ndarray:
+            last[:] = [d, self.parameters(d, j.pattern)]
+            return last[1]
+
+        def rhs(t: float, y: np.ndarray, d: Discrete) -> np.ndarray:
+            return self.rhs_at(t, y, last[1] if d is last[0] else params(d))
+
+        def jac(t: float, y: np.ndarray, d: Discrete) -> np.ndarray:
+            return self.jacobian_at(t, y, last[1] if d is last[0] else params(d))
+
+        def event_rows(t: float, y: np.ndarray, d: Discrete) -> np.ndarray:
+            return rows(t, y, last[1] if d is last[0] else params(d))
+
+        def switching(t: float, y: np.ndarray, d: Discrete) -> np.ndarray:
+            return event_rows(t, y, d)[:n_sw]
+
+        def update(t: float, y: np.ndarray, d: Discrete) -> tuple[np.ndarray, Discrete]:
+            return j.update(t, y, d, probe=self.probe)
+
+        return HybridSystem(
+            rhs, switching, update, jac, j.same_dynamics, event_rows, self.jacobian_sparsity()
+        )
 
 
 def compiled_jumper(jumper: Jumper, jit: bool | None = None) -> CompiledJumper:

@@ -6,7 +6,6 @@ run folder."""
 from __future__ import annotations
 
 import time
-from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +17,7 @@ from histmuscle.muscles import registry
 from histmuscle.muscles.base import MuscleModel
 from histmuscle.resources import DATA_DIR
 from histmuscle.simulate.compiled import compiled_jumper
-from histmuscle.simulate.hybrid import HybridSystem, integrate_hybrid
+from histmuscle.simulate.hybrid import CVODES, HybridSystem, integrate_hybrid
 from histmuscle.simulate.reference import Jumper, build_jumper
 from histmuscle.simulate.results import Trajectory
 
@@ -85,7 +84,7 @@ def simulate(
     sources on; ``method`` is ignored), the graph and its sparse Jacobian as callbacks of
     SUNDIALS CVODES (scikit-sundae), whose own root finding stops at the discrete events,
     going on without a restart where an event leaves the right-hand side continuous
-    (:func:`histmuscle.simulate.sundials.integrate_warm`; BDF order <= 3); ``"pinocchio"``
+    (:func:`integrate_hybrid` with ``method="CVODES"``; BDF order <= 3); ``"pinocchio"``
     evaluates it with ``pin.aba`` and numpy and integrates with scipy's ``method`` (the
     reference); ``"auto"`` (default): :func:`auto_engine`. Default tolerances
     (``_DEFAULT_RTOL``; ``atol`` a tenth): 1e-5 (centre of mass of the default jumps over
@@ -146,44 +145,27 @@ def simulate(
             )
             coalesce = _COALESCE_S if fast_events else 0.0
             if compiled:
-                from histmuscle.simulate.sundials import integrate_warm
-
-                sol = integrate_warm(
-                    c.roots_function(len(events), collapse_below_m),
-                    partial(jumper.update, probe=c.probe),
-                    c.rhs_at,
-                    c.jacobian_at,
-                    c.jacobian_sparsity(),
-                    partial(c.parameters, pattern=jumper.pattern),
-                    y0,
-                    d0,
-                    t_eval,
-                    rtol=rtol,
-                    atol=atol,
-                    max_step=max_step,
-                    events=events,
-                    coalesce_s=coalesce,
-                    max_steps=max_steps,
-                )
+                system = c.hybrid_system(len(events), collapse_below_m)
             else:
                 system = HybridSystem(
                     jumper.rhs, jumper.switching, jumper.update, jac, jumper.same_dynamics
                 )
-                sol = integrate_hybrid(
-                    system,
-                    y0,
-                    d0,
-                    t_eval,
-                    method=method,
-                    rtol=rtol,
-                    atol=atol,
-                    max_step=max_step,
-                    events=events,
-                    skip_null_events=fast_events,
-                    warm_restart=fast_events,
-                    crossing="illinois" if fast_events else "bisection",
-                    coalesce_s=coalesce,
-                )
+            sol = integrate_hybrid(
+                system,
+                y0,
+                d0,
+                t_eval,
+                method=CVODES if compiled else method,
+                rtol=rtol,
+                atol=atol,
+                max_step=max_step,
+                events=events,
+                skip_null_events=fast_events,
+                warm_restart=fast_events,
+                crossing="illinois" if fast_events else "bisection",
+                coalesce_s=coalesce,
+                max_steps=max_steps,
+            )
     except (RuntimeError, FloatingPointError, ValueError, np.linalg.LinAlgError) as exc:
         raise RuntimeError(f"jumper integration failed ({jumper.plugin.name}): {exc}") from exc
     wall = time.perf_counter() - wall0

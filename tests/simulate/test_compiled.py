@@ -313,7 +313,7 @@ def test_sundials_holds_its_openmp_runtime_to_one_thread():
     code = """
 import ctypes, os
 os.environ["OMP_NUM_THREADS"] = "2"
-from histmuscle.simulate.sundials import _sksundae
+from histmuscle.simulate.hybrid import _sksundae
 _sksundae()
 libs = {line.split()[-1] for line in open("/proc/self/maps") if "libgomp" in line}
 mine = [p for p in libs if "sundae" in p]

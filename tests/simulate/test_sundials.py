@@ -1,5 +1,5 @@
-"""The sundials engine: its warm hybrid integrator on a system with a known solution, and the
-engine on a falling optimiser candidate against a tight run."""
+"""The sundials engine: integrate_hybrid's CVODES stepping (kept warm across events) on systems
+with known solutions, and the engine on a falling optimiser candidate against a tight run."""
 
 from __future__ import annotations
 
@@ -12,28 +12,39 @@ from scipy import sparse
 from histmuscle.model.excitations import ExcitationPattern
 from histmuscle.model.posture import standing_posture
 from histmuscle.optimize.jump import BOUNDS, COLLAPSE_DROP_M, decode, encode
+from histmuscle.simulate.hybrid import HybridSystem, integrate_hybrid
 from histmuscle.simulate.jumper import DATA_DIR, Jumper, simulate
-from histmuscle.simulate.sundials import integrate_warm
 
 T_CROSS = np.log(2.0)  # y = exp(-t) reaches 0.5
+ONE_BY_ONE = sparse.csc_matrix(np.ones((1, 1)))
 
 
-def _switched_decay(dc: float, rtol: float = 1e-6, atol: float = 1e-9):
+def _cvodes(rows, update, rhs, jac, y0, d0, t_eval, events=(), method="CVODES", **options):
+    """integrate_hybrid (CVODES) on the system of event rows ``rows``: the switching functions
+    and then a row per watched event of ``events``; the Jacobian's one nonzero ``jac``."""
+
+    def switching(tt, y, d):
+        return rows(tt, y, d)[: rows(tt, y, d).size - len(events)]
+
+    system = HybridSystem(rhs, switching, update, jac, event_rows=rows, jac_sparsity=ONE_BY_ONE)
+    return integrate_hybrid(system, y0, d0, t_eval, method=method, events=events, **options)
+
+
+def _switched_decay(dc: float, rtol: float = 1e-6, atol: float = 1e-9, method: str = "CVODES"):
     """y' = -y + c, c = 0 until y falls to 0.5 (at ln 2), then c = ``dc`` (latched): the
     right-hand side jumps by ``dc`` at the event. Returns (solution, t, exact y)."""
     t = np.linspace(0.0, 2.0, 201)
-    sol = integrate_warm(
-        roots=lambda tt, y, p: np.array([y[0] - 0.5]),
+    sol = _cvodes(
+        rows=lambda tt, y, d: np.array([y[0] - 0.5]),
         update=lambda tt, y, d: (y, {"on": np.array([1.0 if (y[0] < 0.5 or d["on"][0]) else 0.0])}),
-        rhs=lambda tt, y, p: np.array([-y[0] + p[0]]),
-        jac=lambda tt, y, p: np.array([-1.0]),
-        sparsity=sparse.csc_matrix(np.ones((1, 1))),
-        params=lambda d: np.array([dc * d["on"][0]]),
+        rhs=lambda tt, y, d: np.array([-y[0] + dc * d["on"][0]]),
+        jac=lambda tt, y, d: np.array([-1.0]),
         y0=np.array([1.0]),
         d0={"on": np.array([0.0])},
         t_eval=t,
         rtol=rtol,
         atol=atol,
+        method=method,
     )
     after = t > T_CROSS
     exact = np.where(after, dc + (0.5 - dc) * np.exp(-(t - T_CROSS)), np.exp(-t))
@@ -52,15 +63,22 @@ def test_a_jump_the_error_test_absorbs_steps_on_and_a_large_one_restarts(dc, res
     assert err.max() < 2e-5, f"largest error {err.max():.2e}"
 
 
+def test_one_system_integrates_alike_on_scipy_and_on_cvodes():
+    """The switched decay as one HybridSystem (its Jacobian as the nonzeros of a sparse
+    pattern) on scipy's BDF and on CVODES: one event at ln 2 and the exact solution on both."""
+    for method in ("BDF", "CVODES"):
+        sol, t, exact = _switched_decay(0.3, method=method)
+        assert sol.n_events == 1 and abs(sol.event_times[0] - T_CROSS) < 1e-5, method
+        assert np.abs(sol.y[:, 0] - exact).max() < 2e-5, method
+
+
 def _decay(roots, events=()):
     """y' = -y from y = 1 on [0, 2] with no discrete state, event rows ``roots``."""
-    return integrate_warm(
-        roots=roots,
+    return _cvodes(
+        rows=roots,
         update=lambda tt, y, d: (y, d),
-        rhs=lambda tt, y, p: -y,
-        jac=lambda tt, y, p: np.array([-1.0]),
-        sparsity=sparse.csc_matrix(np.ones((1, 1))),
-        params=lambda d: np.zeros(1),
+        rhs=lambda tt, y, d: -y,
+        jac=lambda tt, y, d: np.array([-1.0]),
         y0=np.array([1.0]),
         d0={},
         t_eval=np.linspace(0.0, 2.0, 201),
@@ -101,13 +119,11 @@ def test_a_row_that_stays_exactly_zero_after_its_root_restarts_instead_of_failin
     near t", CV_ILL_INPUT; seen once in the quick study's optimiser). The engine restarts
     there and goes on: the exact line to the end, one root (a null event), one restart, and
     SUNDIALS's message of the handled error is not printed."""
-    sol = integrate_warm(
-        roots=lambda tt, y, p: np.array([max(y[0] - 0.5, 0.0)]),
+    sol = _cvodes(
+        rows=lambda tt, y, d: np.array([max(y[0] - 0.5, 0.0)]),
         update=lambda tt, y, d: (y, d),
-        rhs=lambda tt, y, p: np.array([-1.0]),
-        jac=lambda tt, y, p: np.array([0.0]),
-        sparsity=sparse.csc_matrix(np.ones((1, 1))),
-        params=lambda d: np.zeros(1),
+        rhs=lambda tt, y, d: np.array([-1.0]),
+        jac=lambda tt, y, d: np.array([0.0]),
         y0=np.array([1.0]),
         d0={},
         t_eval=np.linspace(0.0, 1.0, 11),
@@ -128,13 +144,11 @@ def test_threads_integrate_alike_and_leave_stdout_alone():
     from concurrent.futures import ThreadPoolExecutor
 
     def one(_):
-        return integrate_warm(
-            roots=lambda tt, y, p: np.array([max(y[0] - 0.5, 0.0)]),
+        return _cvodes(
+            rows=lambda tt, y, d: np.array([max(y[0] - 0.5, 0.0)]),
             update=lambda tt, y, d: (y, d),
-            rhs=lambda tt, y, p: np.array([-1.0]),
-            jac=lambda tt, y, p: np.array([0.0]),
-            sparsity=sparse.csc_matrix(np.ones((1, 1))),
-            params=lambda d: np.zeros(1),
+            rhs=lambda tt, y, d: np.array([-1.0]),
+            jac=lambda tt, y, d: np.array([0.0]),
             y0=np.array([1.0]),
             d0={},
             t_eval=np.linspace(0.0, 1.0, 11),
@@ -158,13 +172,11 @@ def test_an_update_that_reads_the_state_sees_the_crossed_side():
     hill_fd_fe jump with updates at the root was 15 mm off); applied just past it, it
     happens."""
     t = np.linspace(0.0, 1.0, 101)
-    sol = integrate_warm(
-        roots=lambda tt, y, p: np.array([round(y[0], 12) - 0.5]),
+    sol = _cvodes(
+        rows=lambda tt, y, d: np.array([round(y[0], 12) - 0.5]),
         update=lambda tt, y, d: (y, {"on": np.array([1.0 if (y[0] < 0.5 or d["on"][0]) else 0.0])}),
-        rhs=lambda tt, y, p: np.array([-1.0 - p[0]]),
-        jac=lambda tt, y, p: np.array([0.0]),
-        sparsity=sparse.csc_matrix(np.ones((1, 1))),
-        params=lambda d: d["on"].copy(),
+        rhs=lambda tt, y, d: np.array([-1.0 - d["on"][0]]),
+        jac=lambda tt, y, d: np.array([0.0]),
         y0=np.array([1.0]),
         d0={"on": np.array([0.0])},
         t_eval=t,
