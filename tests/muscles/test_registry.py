@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 import sys
 import textwrap
 from pathlib import Path
@@ -212,7 +213,7 @@ def test_an_entry_point_plugin_reaches_the_tests_and_the_studies(tmp_path: Path)
         "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:xdist", "-k", "twitchy",
         "tests/muscles/test_numeric_symbolic.py",
     )  # fmt: skip
-    assert " 2 passed" in f" {said}", said  # both discrete-state variants of twitchy
+    assert re.search(r"(^|\s)2 passed", said), said  # twitchy's two discrete-state variants
     run("studies/insitu_stretches.py", "--plugins", "twitchy", "--out", str(tmp_path / "out"))
     with open(tmp_path / "out" / "insitu_protocols.csv", newline="") as f:
         rows = list(csv.DictReader(f))
