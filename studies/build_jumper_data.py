@@ -82,7 +82,6 @@ MIDFOOT_FRACTION = 0.40
 MIDFOOT_Y_CALCN_M = 0.02
 MIDFOOT_RANGE_RAD = (-0.35, 0.35)  # ~ +-20 deg, midtarsal sagittal range (assumed)
 KNEE_FIT_RANGE_RAD = (-2.0944, 0.0)
-VMAX = 10.0
 CITE = "gait2392_thelen2003muscle.osim (Delp et al. 1990; Anderson & Pandy 1999)"
 
 # (jumper name, group, representative gait2392 muscle, [(other part, share of its Fmax)])

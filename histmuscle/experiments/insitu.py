@@ -321,8 +321,6 @@ def plot_trials(results: list[TrialResult], out_dir: str | Path) -> list[Path]:
 def run_protocols(
     plugins: tuple[str, ...] = DEFAULT_PLUGINS,
     muscle: InSituMuscle | None = None,
-    summary_path: str | Path | None = None,
-    stim_on_s: float = 1.0,
 ) -> list[dict]:
     """The nine stretches as ideal ramps (no traces needed), against the published values.
 
@@ -330,7 +328,7 @@ def run_protocols(
     for the isometric reference at +9 mm and the steady force enhancement.
     """
     muscle = muscle or InSituMuscle.from_json()
-    with open(summary_path or data_file("herzog_leonard_2002_summary.csv"), newline="") as fh:
+    with open(data_file("herzog_leonard_2002_summary.csv"), newline="") as fh:
         published = list(csv.DictReader(line for line in fh if not line.startswith("#")))
     rows = []
     for plugin in plugins:
@@ -338,7 +336,7 @@ def run_protocols(
         for p in published:
             speed, stretch = float(p["speed_mm_per_s"]), float(p["stretch_mm"])
             end, off = float(p["ramp_end_s"]), float(p["stim_off_s"])
-            stim = Stimulation(stim_on_s, off)
+            stim = Stimulation(1.0, off)
             if speed not in refs:
                 iso = LengthProtocol(np.array([0.0]), np.array([9e-3]))
                 r = simulate_trial(plugin, muscle, iso, stim, off)
@@ -411,11 +409,10 @@ CYCLES = {
 }
 
 
-def cycle_protocol(
-    cycle: str, preceding_mm: int, speed_mm_per_s: float = 4.0, start_s: float = 1.5
-) -> LengthProtocol:
-    """Herzog & Leonard (2000) / Lee et al. (2001) cycle: length changes at 4 mm/s, ending at
-    optimal length (0 mm). Lengths in m relative to 0 mm."""
+def cycle_protocol(cycle: str, preceding_mm: int) -> LengthProtocol:
+    """Herzog & Leonard (2000) / Lee et al. (2001) cycle: length changes at 4 mm/s from 1.5 s,
+    ending at optimal length (0 mm). Lengths in m relative to 0 mm."""
+    speed_mm_per_s, start_s = 4.0, 1.5
     try:
         a, b, c = CYCLES[(cycle, preceding_mm)]
     except KeyError:

@@ -119,30 +119,29 @@ def body_weight_N(
     time_s: np.ndarray,
     force_N: np.ndarray,
     source: str | Path = "force record",
-    window_s: float = QUIET_WINDOW_S,
 ) -> float:
-    """Mean force over the first ``window_s`` of quiet standing (N). Raises
+    """Mean force over the first :data:`QUIET_WINDOW_S` of quiet standing (N). Raises
     :class:`ForcePlateError` if that window is shorter than 10 samples, its mean is not
     positive, or it varies by more than 2 % of its mean (not quiet standing)."""
-    quiet = force_N[time_s - time_s[0] <= window_s]
+    quiet = force_N[time_s - time_s[0] <= QUIET_WINDOW_S]
     if quiet.size < 10:
         raise ForcePlateError(
             source,
-            f"only {quiet.size} samples in the first {window_s} s: "
+            f"only {quiet.size} samples in the first {QUIET_WINDOW_S} s: "
             "the body weight cannot be estimated",
         )
     mean, sd = float(np.mean(quiet)), float(np.std(quiet))
     if not mean > 0.0:
         raise ForcePlateError(
             source,
-            f"mean force over the first {window_s} s is {mean:.4g} N:"
+            f"mean force over the first {QUIET_WINDOW_S} s is {mean:.4g} N:"
             " the body weight cannot be estimated (no one standing?)",
         )
     if sd > QUIET_MAX_RELATIVE_SD * mean:
         raise ForcePlateError(
             source,
             f"the force varies by {100 * sd / mean:.1f} % of its mean "
-            f"over the first {window_s} s (quiet standing varies by "
+            f"over the first {QUIET_WINDOW_S} s (quiet standing varies by "
             f"< {100 * QUIET_MAX_RELATIVE_SD:g} %): the body weight "
             "cannot be estimated",
         )
@@ -230,10 +229,10 @@ class GrfTarget:
         )
 
     @classmethod
-    def from_force_record(cls, path: str | Path, before_onset_s: float = 0.2) -> GrfTarget:
+    def from_force_record(cls, path: str | Path) -> GrfTarget:
         """From a measured CMJ (:func:`read_vertical_force`): body weight from the first
-        0.3 s, movement onset, take-off, COM motion from rest; cut to ``before_onset_s``
-        before onset through take-off. Raises :class:`ForcePlateError` (naming the file) if
+        0.3 s, movement onset, take-off, COM motion from rest; cut to 0.2 s before onset
+        through take-off. Raises :class:`ForcePlateError` (naming the file) if
         any of these cannot be found."""
         t, f = read_vertical_force(path)
         weight = body_weight_N(t, f, path)
@@ -254,7 +253,7 @@ class GrfTarget:
             )
         vel, height = com_motion(t, f_bw)
         height = height - height[onset]  # standing height: where the movement starts
-        keep = slice(int(np.searchsorted(t, t[onset] - before_onset_s)), first_air + 1)
+        keep = slice(int(np.searchsorted(t, t[onset] - 0.2)), first_air + 1)
         return cls(
             t[keep] - t[onset],
             f_bw[keep],

@@ -255,47 +255,6 @@ class OsimMuscleTable:
         """Messages for every unsupported point."""
         return tuple(u.message for u in self.unsupported)
 
-    def to_rows(self) -> list[dict[str, str | float | int]]:
-        """One dict per muscle, for :class:`csv.DictWriter` (units in the column names)."""
-        rows: list[dict[str, str | float | int]] = []
-        for m in self.muscles:
-            rows.append(
-                {
-                    "name": m.name,
-                    "type": m.type,
-                    "max_isometric_force_N": m.max_isometric_force,
-                    "optimal_fiber_length_m": m.optimal_fiber_length,
-                    "tendon_slack_length_m": m.tendon_slack_length,
-                    "pennation_angle_at_optimal_rad": m.pennation_angle_at_optimal,
-                    "max_contraction_velocity_lopt_per_s": m.max_contraction_velocity,
-                    "applies_force": int(m.applies_force),
-                    "n_path_points": len(m.path_points),
-                    "bodies": ";".join(m.bodies),
-                    "n_unsupported_points": len(m.unsupported),
-                    "unsupported_points": ";".join(f"{u.name}:{u.kind}" for u in m.unsupported),
-                }
-            )
-        return rows
-
-    def path_rows(self) -> list[dict[str, str | float | int]]:
-        """One dict per fixed path point (muscle, index, point, body, frame, x/y/z in m)."""
-        rows: list[dict[str, str | float | int]] = []
-        for m in self.muscles:
-            for p in m.path_points:
-                rows.append(
-                    {
-                        "muscle": m.name,
-                        "index": p.index,
-                        "point": p.name,
-                        "body": p.body,
-                        "frame": p.frame,
-                        "x_m": p.location[0],
-                        "y_m": p.location[1],
-                        "z_m": p.location[2],
-                    }
-                )
-        return rows
-
 
 # --------------------------------------------------------------------------------------------
 # Parsing

@@ -88,9 +88,9 @@ def read_manifest(path: str | Path) -> list[Trial]:
     return trials
 
 
-def read_trace(trial: Trial, traces_dir: str | Path, length_unit_m: float = 1e-3) -> Trace:
+def read_trace(trial: Trial, traces_dir: str | Path) -> Trace:
     """Columns of one trial; rows without a time value are dropped (an appended second
-    recording in Herzog & Leonard's 3 mm/s file has none). Lengths in mm by default.
+    recording in Herzog & Leonard's 3 mm/s file has none); lengths read in mm.
     ValueError naming the file for an empty file, a missing column, fewer than 10 complete
     rows or times that go back."""
     path = Path(traces_dir) / trial.file
@@ -125,7 +125,7 @@ def read_trace(trial: Trial, traces_dir: str | Path, length_unit_m: float = 1e-3
             f"{path}: time column {trial.time_col!r} goes back at line {k + 2} "
             f"({t[keep][back[0]]:g} s, then {t[k]:g} s); the rows must be in time order"
         )
-    return Trace(t[keep], cols[trial.length_col][keep] * length_unit_m, cols[trial.force_col][keep])
+    return Trace(t[keep], cols[trial.length_col][keep] * 1e-3, cols[trial.force_col][keep])
 
 
 def _number(text: str) -> float:

@@ -61,9 +61,6 @@ class LocalPool(ProcessPoolExecutor):
     def __init__(self, max_workers: int) -> None:
         super().__init__(max_workers=max_workers, initializer=_worker_init, initargs=(os.getpid(),))
 
-    def worker_pids(self) -> list[int]:
-        return [p.pid for p in list((self._processes or {}).values())]
-
     def terminate(self) -> None:
         processes = list((self._processes or {}).values())
         self.shutdown(wait=False, cancel_futures=True)

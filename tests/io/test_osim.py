@@ -9,7 +9,6 @@ OpenSim itself in a subprocess (skipped only if opensim is not importable there)
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import pytest
@@ -308,25 +307,6 @@ def test_class_defaults_when_everything_missing(tmp_path: Path) -> None:
     assert m.path_points == () and m.unsupported == ()
     assert set(m.defaulted) == set(OPENSIM_MUSCLE_DEFAULTS)
     assert m.max_isometric_force == 1000.0 and m.tendon_slack_length == 0.2
-
-
-def test_rows_for_csv(osim4: Path, tmp_path: Path) -> None:
-    table = read_osim_muscles(osim4)
-    rows = table.to_rows()
-    out = tmp_path / "muscles.csv"
-    with open(out, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    with open(out, newline="") as fh:
-        back = list(csv.DictReader(fh))
-    assert [r["name"] for r in back] == list(table.names)
-    assert float(back[0]["max_isometric_force_N"]) == MUSCLES_4[0]["fmax"]
-    assert back[0]["unsupported_points"] == "vasti_r-P2:ConditionalPathPoint"
-    assert back[2]["bodies"] == "tibia_r;calcn_r;calcn_r" and back[1]["applies_force"] == "0"
-    prow = table.path_rows()
-    assert len(prow) == sum(len(m.path_points) for m in table)
-    assert prow[-1]["z_m"] == 3.0 and prow[-1]["index"] == 2
 
 
 # --------------------------------------------------------------------------------------------
