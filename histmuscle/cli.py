@@ -362,12 +362,7 @@ def cmd_animate(args: argparse.Namespace) -> int:
 
     labels = [s.strip() for s in args.labels.split(",")] if args.labels else None
     path = animate(
-        args.run_dirs,
-        args.out,
-        labels=labels,
-        fps=args.fps,
-        speed=args.speed,
-        overlay=args.overlay,
+        args.run_dirs, args.out, labels=labels, fps=args.fps, speed=args.speed, overlay=args.overlay
     )
     print(f"wrote {path}")
     return 0
@@ -417,17 +412,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", type=Path, required=True, help=out_help)
     p.add_argument(
-        "--plugins",
-        type=_plugins,
-        default=("hill", "hill_fd", "hill_fd_fe"),
-        help=plugins_help,
+        "--plugins", type=_plugins, default=("hill", "hill_fd", "hill_fd_fe"), help=plugins_help
     )
     p.add_argument(
         "--scale-to-reference",
         action="store_true",
         help="scale Fmax so the simulated reference trial matches the measured one",
     )
-    p.add_argument("--muscle", type=Path, default=None, help=muscle_help)
+    p.add_argument("--muscle", type=Path, help=muscle_help)
     p.set_defaults(func=cmd_insitu)
 
     p = sub.add_parser(
@@ -437,12 +429,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", type=Path, required=True, help=out_help)
     p.add_argument(
-        "--plugins",
-        type=_plugins,
-        default=("hill", "hill_fd", "hill_fd_fe"),
-        help=plugins_help,
+        "--plugins", type=_plugins, default=("hill", "hill_fd", "hill_fd_fe"), help=plugins_help
     )
-    p.add_argument("--muscle", type=Path, default=None, help=muscle_help)
+    p.add_argument("--muscle", type=Path, help=muscle_help)
     p.set_defaults(func=cmd_cycles)
 
     p = sub.add_parser(
@@ -454,10 +443,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--muscle-model", type=lambda s: _plugins(s)[0], default="hill", help=model_help)
     p.add_argument(
-        "--excitations",
-        type=Path,
-        default=None,
-        help="excitation JSON (default: data/default_excitations.json)",
+        "--excitations", type=Path, help="excitation JSON (default: data/default_excitations.json)"
     )
     p.add_argument(
         "--duration",
@@ -507,7 +493,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--workers",
         type=_positive_int,
-        default=None,
         help="parallel simulations (default: every core for cmaes, whose result "
         "does not depend on it; 1 for sa, one chain per worker)",
     )
@@ -545,7 +530,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--smoothing-scale",
         type=float,
-        default=None,
         help="hill_fd_fe_smooth: its smoothing widths times this factor (default "
         "3: converges where 1 did not; see collocation.run.SMOOTHING_SCALE)",
     )
@@ -558,7 +542,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--scheme",
-        default=None,
         help="collocation scheme: radau2 (default for hill), radau3 (Radau IIA, "
         "every state; solved from a first-order solution on the same nodes), "
         "first_order (trapezoidal q, backward-Euler v and muscles; default "
@@ -568,26 +551,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--warm-start",
         type=Path,
-        default=None,
         help="start from an earlier solution's folder (a `collocate` output at any "
         "node count, or a `simulate`/`jump` output) instead of the default jump",
     )
     p.add_argument(
         "--warm-start-out",
         type=Path,
-        default=None,
         help="folder to also write the warm-start forward simulation into",
     )
     p.add_argument(
         "--track",
         type=Path,
-        default=None,
         help="a `histmuscle simulate`/`jump` output folder to track instead of maximising the jump",
     )
     p.add_argument(
         "--track-grf",
         type=Path,
-        default=None,
         help="a measured countermovement jump to track instead (CSV of time_s and "
         "vertical force fz_N, or an OpenSim GRF .mot): its vertical GRF in "
         "body weights and the COM height it implies, aligned at movement onset",
@@ -595,7 +574,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--target-scale",
         type=float,
-        default=None,
         help="with --track-grf: scale its deviation from body weight, "
         "F* = 1 + k (F - 1), k in (0, 1]",
     )
@@ -625,7 +603,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--hessian-shift",
         type=float,
-        default=None,
         help="constant added to the exact Hessian's diagonal (scaled variables; "
         "default 0.01 for plugins with history states, 0 for hill; saves "
         "IPOPT's failed factorisations where it regularises every iteration)",
@@ -655,10 +632,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("moment-arms", help="moment arm of each muscle group over its joints")
     p.add_argument("--out", type=Path, required=True, help=out_help)
     p.add_argument(
-        "--osim",
-        type=Path,
-        default=None,
-        help="gait2392 .osim model: draw OpenSim 4.6's curves beside ours",
+        "--osim", type=Path, help="gait2392 .osim model: draw OpenSim 4.6's curves beside ours"
     )
     p.set_defaults(func=cmd_moment_arms)
 
@@ -679,8 +653,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_export_osim, out_is_file=True)
 
     p = sub.add_parser(
-        "animate",
-        help="stick-figure animation of run folders (.gif, .mp4 or .html)",
+        "animate", help="stick-figure animation of run folders (.gif, .mp4 or .html)"
     )
     p.add_argument(
         "run_dirs",

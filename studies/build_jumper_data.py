@@ -720,7 +720,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--strength-from",
         type=Path,
-        default=None,
         help="DynamicJumperModel.osim: take the jumping model's strength for VAS, "
         "GAS, soleus and HAM (see the module docstring)",
     )

@@ -481,7 +481,6 @@ def main() -> None:
     ap.add_argument(
         "--form",
         choices=sorted(FORMS),
-        default=None,
         help="form to fit on all ten curves (default: the one in data/fd_calibration.json)",
     )
     ap.add_argument(
@@ -497,7 +496,7 @@ def main() -> None:
         help="forms to cross-validate (default: all)",
     )
     ap.add_argument("--workers", type=int, default=2, help="processes for the fits (2)")
-    ap.add_argument("--figure-dir", type=Path, default=None)
+    ap.add_argument("--figure-dir", type=Path)
     args = ap.parse_args()
     if args.workers < 1:
         ap.error("--workers must be >= 1")

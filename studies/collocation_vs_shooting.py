@@ -75,7 +75,7 @@ def compare(shooting: str | Path, collocation: str | Path) -> list[dict]:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--shooting", type=Path, required=True)
-    ap.add_argument("--collocation", type=Path, default=None)
+    ap.add_argument("--collocation", type=Path)
     ap.add_argument("--muscle-model", default="hill", choices=("hill", "hill_fd_fe_smooth"))
     ap.add_argument("--nodes", type=int, default=50)
     ap.add_argument("--out", type=Path, default=Path("out/studies/collocation_vs_shooting"))

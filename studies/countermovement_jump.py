@@ -103,14 +103,12 @@ def main() -> None:
     ap.add_argument(
         "--target-grf",
         type=Path,
-        default=None,
         help="measured CMJ: CSV of time_s and vertical force (fz_N), or an OpenSim "
         "GRF .mot (default: data/human_cmj_target.csv)",
     )
     ap.add_argument(
         "--target-scale",
         type=float,
-        default=None,
         help="k of F* = 1 + k (F - 1) (default: the largest of the ladder the "
         "control reproduces; with --quick, the shipped control's)",
     )
@@ -130,21 +128,18 @@ def main() -> None:
     ap.add_argument(
         "--jit",
         action=argparse.BooleanOptionalAction,
-        default=None,
         help="compile the collocation derivatives to C (a minute per model the "
         "first time, then cached; default: on, off with --quick)",
     )
     ap.add_argument(
         "--save-start",
         type=Path,
-        default=None,
         help="also write the control and modified solutions there as the quick "
         "form's start (DIR/cmj_control, DIR/cmj_modified; e.g. data)",
     )
     ap.add_argument(
         "--max-excitation",
         type=float,
-        default=None,
         help="cap of every excitation (default: 0.9 for the tracking control, 1 for max-height)",
     )
     ap.add_argument("--resume", action="store_true", help="keep the stages already written")

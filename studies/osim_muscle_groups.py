@@ -92,10 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("osim", type=Path, help="gait2392_thelen2003muscle.osim (or similar)")
     ap.add_argument("--side", default="r", choices=("r", "l"))
     ap.add_argument(
-        "--jumper",
-        type=Path,
-        default=None,
-        help="jumper muscle table (default: data/jumper_muscles.csv)",
+        "--jumper", type=Path, help="jumper muscle table (default: data/jumper_muscles.csv)"
     )
     args = ap.parse_args(argv)
 

@@ -90,9 +90,7 @@ def _check_name(name: str | None, path: Path) -> str:
     if (
         not isinstance(name, str)
         or not name.strip()
-        or "=" in name
-        or "\n" in name
-        or "\r" in name
+        or any(c in name for c in "=\n\r")
         or name.strip() == "endheader"
     ):
         raise ValueError(f"table name must be a non-empty single line without '=', got {name!r}")
@@ -147,15 +145,34 @@ def _check_columns(
 
 
 def _fmt(x: float) -> str:
-    if math.isfinite(x):
-        return repr(x)
-    return "NaN"
+    return repr(x) if math.isfinite(x) else "NaN"
 
 
 def _write(
-    path: Path, header: list[str], t: np.ndarray, labels: list[str], data: np.ndarray
+    path: str | Path,
+    time_s: Sequence[float] | np.ndarray,
+    columns: Mapping[str, Sequence[float] | np.ndarray],
+    name: str | None,
+    in_degrees: bool,
+    allow_nan: bool,
+    extra_header: Sequence[str] = (),
 ) -> Path:
-    lines = [*header, "endheader", "\t".join(["time", *labels])]
+    """The Storage file of :func:`write_mot` and :func:`write_sto` (``extra_header`` lines
+    after ``inDegrees``)."""
+    path = _check_path(path)
+    name = _check_name(name, path)
+    t = _check_time(time_s)
+    labels, data = _check_columns(columns, t.size, allow_nan)
+    lines = [
+        name,
+        "version=1",
+        f"nRows={t.size}",
+        f"nColumns={len(labels) + 1}",
+        f"inDegrees={'yes' if in_degrees else 'no'}",
+        *extra_header,
+        "endheader",
+        "\t".join(["time", *labels]),
+    ]
     for ti, row in zip(t.tolist(), data.tolist()):
         lines.append("\t".join([_fmt(ti), *map(_fmt, row)]))
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -179,18 +196,7 @@ def write_mot(
     the file's units: angles in degrees when ``in_degrees`` is true (as OpenSim's IK output),
     radians otherwise; translations in m. ``name`` (default: the file stem) is the first line.
     """
-    path = _check_path(path)
-    name = _check_name(name, path)
-    t = _check_time(time_s)
-    labels, data = _check_columns(columns, t.size, allow_nan)
-    header = [
-        name,
-        "version=1",
-        f"nRows={t.size}",
-        f"nColumns={len(labels) + 1}",
-        f"inDegrees={'yes' if in_degrees else 'no'}",
-    ]
-    return _write(path, header, t, labels, data)
+    return _write(path, time_s, columns, name, in_degrees, allow_nan)
 
 
 def write_sto(
@@ -210,18 +216,7 @@ def write_sto(
     ``key=value`` (``TimeSeriesTable.getTableMetaDataString(key)``). Units as
     :func:`write_mot`: time in s, angles in radians unless ``in_degrees``.
     """
-    path = _check_path(path)
-    name = _check_name(name, path)
-    t = _check_time(time_s)
-    labels, data = _check_columns(columns, t.size, allow_nan)
-    header = [
-        name,
-        "version=1",
-        f"nRows={t.size}",
-        f"nColumns={len(labels) + 1}",
-        f"inDegrees={'yes' if in_degrees else 'no'}",
-        "DataType=double",
-    ]
+    header = ["DataType=double"]
     for key, value in (metadata or {}).items():
         key, value = str(key), str(value)
         if (
@@ -237,7 +232,7 @@ def write_sto(
         if key in _RESERVED or key == "name":
             raise ValueError(f"metadata key {key!r} is written by write_sto itself")
         header.append(f"{key}={value}")
-    return _write(path, header, t, labels, data)
+    return _write(path, time_s, columns, name, in_degrees, allow_nan, header)
 
 
 def _torque_prefix(prefix: str) -> str:

@@ -415,24 +415,6 @@ def grf_tracking_errors(traj, target: GrfTarget, onset_s: float | None = None) -
 CHECKPOINT = "checkpoint.json"
 
 
-def _check_out_dir(out: Path) -> None:
-    """ValueError unless ``out`` is a folder or can be made one."""
-    for p in (out, *out.parents):
-        if p.exists():
-            if not p.is_dir():
-                what = "is a file" if p == out else f"is inside the file {p}"
-                raise ValueError(f"output folder {out} {what}")
-            if not _writable(p):
-                raise ValueError(f"output folder {out}: {p} is not writable")
-            return
-
-
-def _writable(p: Path) -> bool:
-    import os
-
-    return os.access(p, os.W_OK | os.X_OK)
-
-
 def _read_start(start: str | Path | None) -> tuple[dict[str, float], ExcitationPattern]:
     from histmuscle.resources import data_file
 
@@ -521,7 +503,7 @@ def run_jump(
         isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
     ):
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-    _check_out_dir(out)
+    run_folder.check_out_dir(out, "out_dir")
     checkpoint = out / CHECKPOINT
     if resume and not checkpoint.is_file():
         raise FileNotFoundError(f"nothing to resume: {checkpoint} does not exist")
