@@ -45,9 +45,8 @@ import shutil
 import time
 from pathlib import Path
 
-# One BLAS thread per simulation process, set before numpy loads (OpenBLAS reads it once; the
-# workers inherit it), as the CLI does: with default threading and a second busy process one
-# simulation ran 15x slower.
+# One BLAS thread per simulation process, as the CLI sets it: before numpy loads (OpenBLAS
+# reads it once; the workers inherit it).
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
@@ -272,11 +271,8 @@ def track(args: argparse.Namespace, target: GrfTarget) -> None:
         "hill_fd_fe_smooth tracks the control (excitations <= 1), replayed with hill_fd_fe",
     ):
         mcol = out / "modified_collocation"
-        # from the shipped modified jump (a previous full run's); without one, from the
-        # control's excitations integrated with the history model, which collapses (COM
-        # 0.21 m below standing for the 75-node k = 0.75 control: IPOPT then ran 3000
-        # iterations to a 0.80 BW GRF error; a start from the control's motion with zero
-        # history diverged)
+        # from the shipped modified jump (a previous full run's): the control's excitations
+        # under the history model collapse (COM 0.21 m below standing; IPOPT then failed)
         shipped = DATA_DIR / "cmj_modified"
         start = shipped if (shipped / "solution.npz").is_file() else out / "control"
         collocate_to_dir(

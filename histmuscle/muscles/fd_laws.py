@@ -71,11 +71,7 @@ FD_OPTION_DEFAULTS: Mapping[str, Any] = MappingProxyType(
 )
 """The FD options and their defaults."""
 FD_NONNEGATIVE_OPTIONS = (
-    "fd_work_coefficient",
-    "fd_transient_coefficient",
-    "fd_transient_time_constant_s",
-    "fd_saturation",
-    "fd_transient_shortening_fraction",
+    *FD_CONSTANT_KEYS,
     "active_threshold",
     "velocity_tolerance_lopt_per_s",
 )

@@ -76,14 +76,10 @@ As in hill_fd_fe, FE and FD are multiplied by the activation.
 
 Sharp limit: as every width and fast time constant -> 0 the model approaches hill_fd_fe
 (``tests/muscles/test_smooth_plugin.py``: force RMSE on the nine Herzog & Leonard 2002 ramps
-and a stretch-shorten cycle falls with the width, <= 0.16 N at the defaults). Two residual
-differences do not vanish with the width, both from hill_fd_fe's limb switch: (1) its
-hysteresis moves the L = 1 and L = 0.85 switches to +-0.005 l_opt (the smooth limit is the
-paper's switch at exactly 1 and 0.85; against hill_fd_fe with a near-zero hysteresis the
-RMSE keeps falling); (2) its FE jump at L = 1 (plateau cap -> Eq. 1a, ~4 N for the cat soleus)
-makes the fibre recoil by ~0.002 l_opt, and that shortening is counted as FD work (~0.3 N
-transient FD, 0.08 N lasting), whatever the hysteresis; the smooth model crosses L = 1 with FE
-rising continuously and does no such work (the 9 mm stretches keep an RMSE floor ~0.1 N).
+and a stretch-shorten cycle falls with the width, <= 0.16 N at the defaults). Two differences
+remain at any width, both from hill_fd_fe's limb switch: its hysteresis (+-0.005 l_opt at
+L = 1 and 0.85), and its FE jump at L = 1 (~4 N for the cat soleus), whose fibre recoil it
+counts as FD work (an RMSE floor ~0.1 N on the 9 mm stretches).
 """
 
 from __future__ import annotations

@@ -20,13 +20,6 @@ CONNECT_TIMEOUT_S = 30.0
 NO_WORKER_TIMEOUT_S = 60.0
 
 
-def _single_thread_blas() -> None:
-    # One BLAS thread per worker: with default threading and a second busy process, one
-    # simulation ran 15x slower on a 2-core machine.
-    os.environ["OPENBLAS_NUM_THREADS"] = "1"
-    os.environ["OMP_NUM_THREADS"] = "1"
-
-
 def _exit_when_orphaned(parent_pid: int) -> None:
     while True:
         if os.getppid() != parent_pid:
@@ -51,7 +44,10 @@ def _worker_init(parent_pid: int) -> None:
         threading.Thread(target=_exit_when_orphaned, args=(parent_pid,), daemon=True).start()
     if os.getppid() != parent_pid:  # the parent died before the signal was armed
         os._exit(1)
-    _single_thread_blas()
+    # One BLAS thread per worker: with default threading and a second busy process, one
+    # simulation ran 15x slower on a 2-core machine.
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"
+    os.environ["OMP_NUM_THREADS"] = "1"
 
 
 class LocalPool(ProcessPoolExecutor):

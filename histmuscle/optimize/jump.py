@@ -464,13 +464,12 @@ def run_jump(
     muscles.csv, plots) for the best candidate, plus ``optimization.csv``
     (evaluation,cost,best_cost), ``best_excitations.json``, ``best_posture.json`` and the
     checkpoint ``checkpoint.json`` (``resume=True`` continues from it; it is refused if it
-    was written with other settings). ``sigma0``: the
-    initial CMA-ES step, as a fraction of each variable's range (0.05: starting from a jump
-    that works, larger steps mostly sample falls). ``start``: a folder
-    with a previous run's best_excitations.json/best_posture.json to start from (default:
-    ``data/default_excitations.json`` at the default posture). ``jit``: simulate with the
-    compiled graph (:attr:`JumpProblem.jit`). ``max_excitation``, ``muscle_options``: see
-    :class:`JumpProblem`. ``workers``: parallel simulations; default
+    was written with other settings). ``sigma0``: the initial CMA-ES step, as a fraction of
+    each variable's range (0.05: starting from a jump that works, larger steps mostly sample
+    falls). ``start``: a folder with a previous run's best_excitations.json/best_posture.json
+    to start from (default: ``data/default_excitations.json`` at the default posture).
+    ``jit``: simulate with the compiled graph (:attr:`JumpProblem.jit`). ``max_excitation``,
+    ``muscle_options``: see :class:`JumpProblem`. ``workers``: parallel simulations; default
     every core for ``cmaes`` (it evaluates a generation at once: the same result for any
     number) and 1 for ``sa`` (its chains are its workers, so the count changes the result).
 

@@ -103,14 +103,8 @@ def read_run(path: str | Path, body: Body, label: str | None = None) -> RunMotio
         grf = run_dir.read_columns(folder / run_dir.GRF)
     except (ValueError, IndexError) as exc:
         raise AnimationError(f"{folder}: unreadable table: {exc}") from None
-    columns = []
-    absent = []
-    for name in body.coordinate_names:
-        found = [c for c in (f"{name}_m", f"{name}_rad") if c in kin]
-        if found:
-            columns.append(found[0])
-        else:
-            absent.append(name)
+    found = {n: [c for c in (f"{n}_m", f"{n}_rad") if c in kin] for n in body.coordinate_names}
+    absent = [name for name, cols in found.items() if not cols]
     if absent:
         raise AnimationError(
             f"{folder / run_dir.KINEMATICS}: no column for coordinate(s) {', '.join(absent)}"
@@ -127,7 +121,7 @@ def read_run(path: str | Path, body: Body, label: str | None = None) -> RunMotio
         raise AnimationError(f"{folder / run_dir.KINEMATICS}: no rows")
     if grf["time_s"].shape != t.shape or not np.allclose(grf["time_s"], t):
         raise AnimationError(f"{folder}: grf.csv and kinematics.csv have different times")
-    q = np.column_stack([kin[c] for c in columns])
+    q = np.column_stack([kin[cols[0]] for cols in found.values()])
     cop = grf.get("cop_x_m")
     return RunMotion(
         label or folder.resolve().name,
@@ -442,10 +436,7 @@ def _render_matplotlib(scene: Scene, tmp: Path, fmt: str, fps: float, overlay: b
         return []
 
     anim = animation.FuncAnimation(fig, draw, frames=scene.time_s.size, blit=False)
-    if fmt == ".gif":
-        writer = animation.PillowWriter(fps=fps)
-    else:
-        writer = animation.FFMpegWriter(fps=fps)
+    writer = (animation.PillowWriter if fmt == ".gif" else animation.FFMpegWriter)(fps=fps)
     try:
         anim.save(str(tmp), writer=writer, dpi=80)
     finally:
