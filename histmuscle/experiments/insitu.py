@@ -319,8 +319,7 @@ def plot_trials(results: list[TrialResult], out_dir: str | Path) -> list[Path]:
 
 
 def run_protocols(
-    plugins: tuple[str, ...] = DEFAULT_PLUGINS,
-    muscle: InSituMuscle | None = None,
+    plugins: tuple[str, ...] = DEFAULT_PLUGINS, muscle: InSituMuscle | None = None
 ) -> list[dict]:
     """The nine stretches as ideal ramps (no traces needed), against the published values.
 

@@ -116,9 +116,7 @@ def _check_samples(source: str | Path, t: np.ndarray, f: np.ndarray) -> None:
 
 
 def body_weight_N(
-    time_s: np.ndarray,
-    force_N: np.ndarray,
-    source: str | Path = "force record",
+    time_s: np.ndarray, force_N: np.ndarray, source: str | Path = "force record"
 ) -> float:
     """Mean force over the first :data:`QUIET_WINDOW_S` of quiet standing (N). Raises
     :class:`ForcePlateError` if that window is shorter than 10 samples, its mean is not

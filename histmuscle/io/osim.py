@@ -86,9 +86,7 @@ OPENSIM_MUSCLE_DEFAULTS: Mapping[str, float] = MappingProxyType(
 
 # Older (OpenSim 1.x/2.x) spellings of the same properties.
 _ALIASES: Mapping[str, tuple[str, ...]] = MappingProxyType(
-    {
-        "pennation_angle_at_optimal": ("pennation_angle",),
-    }
+    {"pennation_angle_at_optimal": ("pennation_angle",)}
 )
 
 # Elements naming a path point's frame: 4.x socket, 4.0-beta connectee names, 3.x body.
@@ -288,7 +286,7 @@ def read_osim_muscles(path: str | Path, *, strict: bool = False) -> OsimMuscleTa
     for el in elements:
         if not isinstance(el.tag, str) or not _is_muscle(el):
             continue
-        default_el = _default_object(defaults, el.tag)
+        default_el = None if defaults is None else defaults.find(el.tag)
         muscles.append(_read_muscle(el, default_el, fs_source, strict))
     unsupported = tuple(u for m in muscles for u in m.unsupported)
     return OsimMuscleTable(
@@ -306,10 +304,7 @@ def _parse_xml(path: Path) -> ET.Element:
     raw = path.read_bytes()
     # OpenSim writes nested-class tags such as <HuntCrossleyForce::ContactParameters>, which
     # are not valid XML names; rename them (same length of lines, so positions still hold).
-    while True:
-        fixed = _SCOPED_TAG.sub(rb"\1__\2", raw)
-        if fixed == raw:
-            break
+    while (fixed := _SCOPED_TAG.sub(rb"\1__\2", raw)) != raw:
         raw = fixed
     try:
         return ET.fromstring(raw)
@@ -347,12 +342,6 @@ def _is_muscle(el: ET.Element) -> bool:
     if el.tag in MUSCLE_TYPES or "Muscle" in el.tag:
         return True
     return el.find("max_isometric_force") is not None and el.find("GeometryPath") is not None
-
-
-def _default_object(defaults: ET.Element | None, tag: str) -> ET.Element | None:
-    if defaults is None:
-        return None
-    return defaults.find(tag)
 
 
 def _text(el: ET.Element | None) -> str | None:

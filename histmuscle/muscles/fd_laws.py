@@ -70,18 +70,14 @@ FD_OPTION_DEFAULTS: Mapping[str, Any] = MappingProxyType(
     }
 )
 """The FD options and their defaults."""
-FD_NONNEGATIVE_OPTIONS = (
-    *FD_CONSTANT_KEYS,
-    "active_threshold",
-    "velocity_tolerance_lopt_per_s",
-)
+FD_NONNEGATIVE_OPTIONS = (*FD_CONSTANT_KEYS, "active_threshold", "velocity_tolerance_lopt_per_s")
 FD_OPTION_RANGES: Mapping[str, tuple[float, float, str]] = MappingProxyType(
     {
         "active_threshold": (
             0.0,
             1.0,
             "an activation: at 1 or above the muscle never counts as active",
-        ),
+        )
     }
 )
 

@@ -158,10 +158,7 @@ class HillFDFESmooth(MuscleModel):
     )
     option_choices = MappingProxyType({**FD_FORM_CHOICES, **FE_OPTION_CHOICES})
     option_ranges = MappingProxyType(
-        {
-            **FD_OPTION_RANGES,
-            **{k: v for k, v in FE_OPTION_RANGES.items() if k not in _DROPPED},
-        }
+        {**FD_OPTION_RANGES, **{k: v for k, v in FE_OPTION_RANGES.items() if k not in _DROPPED}}
     )
 
     collocation = True
