@@ -86,9 +86,7 @@ OPENSIM_MUSCLE_DEFAULTS: Mapping[str, float] = MappingProxyType(
 
 # Older (OpenSim 1.x/2.x) spellings of the same properties.
 _ALIASES: Mapping[str, tuple[str, ...]] = MappingProxyType(
-    {
-        "pennation_angle_at_optimal": ("pennation_angle",),
-    }
+    {"pennation_angle_at_optimal": ("pennation_angle",)}
 )
 
 # Elements naming a path point's frame: 4.x socket, 4.0-beta connectee names, 3.x body.
@@ -255,47 +253,6 @@ class OsimMuscleTable:
         """Messages for every unsupported point."""
         return tuple(u.message for u in self.unsupported)
 
-    def to_rows(self) -> list[dict[str, str | float | int]]:
-        """One dict per muscle, for :class:`csv.DictWriter` (units in the column names)."""
-        rows: list[dict[str, str | float | int]] = []
-        for m in self.muscles:
-            rows.append(
-                {
-                    "name": m.name,
-                    "type": m.type,
-                    "max_isometric_force_N": m.max_isometric_force,
-                    "optimal_fiber_length_m": m.optimal_fiber_length,
-                    "tendon_slack_length_m": m.tendon_slack_length,
-                    "pennation_angle_at_optimal_rad": m.pennation_angle_at_optimal,
-                    "max_contraction_velocity_lopt_per_s": m.max_contraction_velocity,
-                    "applies_force": int(m.applies_force),
-                    "n_path_points": len(m.path_points),
-                    "bodies": ";".join(m.bodies),
-                    "n_unsupported_points": len(m.unsupported),
-                    "unsupported_points": ";".join(f"{u.name}:{u.kind}" for u in m.unsupported),
-                }
-            )
-        return rows
-
-    def path_rows(self) -> list[dict[str, str | float | int]]:
-        """One dict per fixed path point (muscle, index, point, body, frame, x/y/z in m)."""
-        rows: list[dict[str, str | float | int]] = []
-        for m in self.muscles:
-            for p in m.path_points:
-                rows.append(
-                    {
-                        "muscle": m.name,
-                        "index": p.index,
-                        "point": p.name,
-                        "body": p.body,
-                        "frame": p.frame,
-                        "x_m": p.location[0],
-                        "y_m": p.location[1],
-                        "z_m": p.location[2],
-                    }
-                )
-        return rows
-
 
 # --------------------------------------------------------------------------------------------
 # Parsing
@@ -329,7 +286,7 @@ def read_osim_muscles(path: str | Path, *, strict: bool = False) -> OsimMuscleTa
     for el in elements:
         if not isinstance(el.tag, str) or not _is_muscle(el):
             continue
-        default_el = _default_object(defaults, el.tag)
+        default_el = None if defaults is None else defaults.find(el.tag)
         muscles.append(_read_muscle(el, default_el, fs_source, strict))
     unsupported = tuple(u for m in muscles for u in m.unsupported)
     return OsimMuscleTable(
@@ -347,10 +304,7 @@ def _parse_xml(path: Path) -> ET.Element:
     raw = path.read_bytes()
     # OpenSim writes nested-class tags such as <HuntCrossleyForce::ContactParameters>, which
     # are not valid XML names; rename them (same length of lines, so positions still hold).
-    while True:
-        fixed = _SCOPED_TAG.sub(rb"\1__\2", raw)
-        if fixed == raw:
-            break
+    while (fixed := _SCOPED_TAG.sub(rb"\1__\2", raw)) != raw:
         raw = fixed
     try:
         return ET.fromstring(raw)
@@ -388,12 +342,6 @@ def _is_muscle(el: ET.Element) -> bool:
     if el.tag in MUSCLE_TYPES or "Muscle" in el.tag:
         return True
     return el.find("max_isometric_force") is not None and el.find("GeometryPath") is not None
-
-
-def _default_object(defaults: ET.Element | None, tag: str) -> ET.Element | None:
-    if defaults is None:
-        return None
-    return defaults.find(tag)
 
 
 def _text(el: ET.Element | None) -> str | None:

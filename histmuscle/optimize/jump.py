@@ -418,24 +418,6 @@ def grf_tracking_errors(traj, target: GrfTarget, onset_s: float | None = None) -
 CHECKPOINT = "checkpoint.json"
 
 
-def _check_out_dir(out: Path) -> None:
-    """ValueError unless ``out`` is a folder or can be made one."""
-    for p in (out, *out.parents):
-        if p.exists():
-            if not p.is_dir():
-                what = "is a file" if p == out else f"is inside the file {p}"
-                raise ValueError(f"output folder {out} {what}")
-            if not _writable(p):
-                raise ValueError(f"output folder {out}: {p} is not writable")
-            return
-
-
-def _writable(p: Path) -> bool:
-    import os
-
-    return os.access(p, os.W_OK | os.X_OK)
-
-
 def _read_start(start: str | Path | None) -> tuple[dict[str, float], ExcitationPattern]:
     from histmuscle.resources import data_file
 
@@ -485,13 +467,12 @@ def run_jump(
     muscles.csv, plots) for the best candidate, plus ``optimization.csv``
     (evaluation,cost,best_cost), ``best_excitations.json``, ``best_posture.json`` and the
     checkpoint ``checkpoint.json`` (``resume=True`` continues from it; it is refused if it
-    was written with other settings). ``sigma0``: the
-    initial CMA-ES step, as a fraction of each variable's range (0.05: starting from a jump
-    that works, larger steps mostly sample falls). ``start``: a folder
-    with a previous run's best_excitations.json/best_posture.json to start from (default:
-    ``data/default_excitations.json`` at the default posture). ``jit``: simulate with the
-    compiled graph (:attr:`JumpProblem.jit`). ``max_excitation``, ``muscle_options``: see
-    :class:`JumpProblem`. ``workers``: parallel simulations; default
+    was written with other settings). ``sigma0``: the initial CMA-ES step, as a fraction of
+    each variable's range (0.05: starting from a jump that works, larger steps mostly sample
+    falls). ``start``: a folder with a previous run's best_excitations.json/best_posture.json
+    to start from (default: ``data/default_excitations.json`` at the default posture).
+    ``jit``: simulate with the compiled graph (:attr:`JumpProblem.jit`). ``max_excitation``,
+    ``muscle_options``: see :class:`JumpProblem`. ``workers``: parallel simulations; default
     every core for ``cmaes`` (it evaluates a generation at once: the same result for any
     number) and 1 for ``sa`` (its chains are its workers, so the count changes the result).
 
@@ -524,7 +505,7 @@ def run_jump(
         isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
     ):
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-    _check_out_dir(out)
+    run_folder.check_out_dir(out, "out_dir")
     checkpoint = out / CHECKPOINT
     if resume and not checkpoint.is_file():
         raise FileNotFoundError(f"nothing to resume: {checkpoint} does not exist")
