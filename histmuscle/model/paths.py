@@ -211,13 +211,6 @@ class MuscleTable:
         except ValueError:
             raise KeyError(f"no MTU {name!r}; available: {', '.join(self.names)}") from None
 
-    def group_indices(self, group: str) -> np.ndarray:
-        """Rows belonging to ``group`` (e.g. 'VAS')."""
-        idx = np.flatnonzero(np.asarray(self.groups) == group)
-        if idx.size == 0:
-            raise KeyError(f"no group {group!r}; available: {sorted(set(self.groups))}")
-        return idx
-
 
 def _read_csv(path: Path) -> list[dict[str, str]]:
     """CSV rows as dicts, skipping ``#`` comment lines; errors name the file."""
@@ -375,7 +368,6 @@ class MusclePaths:
         self.n_points = len(local)
         self.local_points = np.array(local)
         mop = np.array(muscle_of_point)
-        self._muscle_of_point = mop
         self._starts = np.flatnonzero(np.r_[True, mop[1:] != mop[:-1]])
         # Segments between consecutive points of the same muscle.
         same = mop[1:] == mop[:-1]

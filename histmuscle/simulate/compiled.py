@@ -223,7 +223,6 @@ class CompiledJumper:
             ["y"],
             ["L", "Ldot", "grf_y", "com_y", "vcom_y"],
         )
-        self.layout_key = (self._n_groups, tuple(int(i) for i in columns))
         self.stats: dict[str, float] = {}  # right-hand-side and Jacobian evaluations
         rhs = self.rhs
         if self.jit:
