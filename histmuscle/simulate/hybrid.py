@@ -177,19 +177,31 @@ def integrate_hybrid(
     t0, t1 = float(t_eval[0]), float(t_eval[-1])
     stops = sorted({float(s) for s in tstops if t0 < s < t1} | {t1})
     y, d = system.update(t0, np.array(y0, dtype=float), d0)
+    if method == CVODES and len(stops) > 1:
+        raise ValueError("method 'CVODES' takes no tstops")
     run = _Run(t_eval, y, d, list(events), atol, max_events)
-    if method == CVODES:
-        if len(stops) > 1:
-            raise ValueError("method 'CVODES' takes no tstops")
-        steps: _ScipySteps | _CvodesSteps = _CvodesSteps(
-            system, run, y, d, rtol, atol, max_step, coalesce_s, max_order, max_steps
-        )
-    else:
-        flags = (skip_null_events, warm_restart, crossing == "illinois")
-        steps = _ScipySteps(system, run, y, d, method, rtol, atol, max_step, coalesce_s, *flags)
+    flags = (skip_null_events, warm_restart, crossing == "illinois")
+    o = _Options(method, rtol, atol, max_step, coalesce_s, max_order, max_steps, *flags)
+    steps = (_CvodesSteps if method == CVODES else _ScipySteps)(system, run, y, d, o)
     run.record_now(t0, y, d)
     y, d = steps.integrate(stops)
     return run.solution(y, d, steps.n_rhs)
+
+
+@dataclass(frozen=True)
+class _Options:
+    """The options of :func:`integrate_hybrid` that its steppers read."""
+
+    method: str
+    rtol: float
+    atol: float | np.ndarray
+    max_step: float
+    coalesce_s: float
+    max_order: int
+    max_steps: int
+    skip_null_events: bool
+    warm_restart: bool
+    regula_falsi: bool
 
 
 class _Run:
@@ -275,29 +287,10 @@ class _ScipySteps:
     """scipy's ``method`` stepped by hand from stop to stop, the crossings of the switching
     functions and watched events located on its dense output after each accepted step."""
 
-    def __init__(
-        self,
-        system: HybridSystem,
-        run: _Run,
-        y: np.ndarray,
-        d: Discrete,
-        method: str,
-        rtol: float,
-        atol: float | np.ndarray,
-        max_step: float,
-        coalesce_s: float,
-        skip_null_events: bool,
-        warm_restart: bool,
-        regula_falsi: bool,
-    ) -> None:
-        self.system, self.run = system, run
+    def __init__(self, system: HybridSystem, run: _Run, y: np.ndarray, d: Discrete, o: _Options):
+        self.system, self.run, self.o = system, run, o
         self.t, self.y, self.d = float(run.t_eval[0]), y, d
-        self.skip_null_events, self.warm_restart = skip_null_events, warm_restart
-        self.regula_falsi = regula_falsi
-        self.solver_class = _METHODS[method]
-        self.options: dict[str, Any] = {"rtol": rtol, "atol": atol, "max_step": max_step}
-        self.first_step = method != "LSODA"  # LSODA takes no first_step
-        self.jac = system.jac if method in ("BDF", "Radau", "LSODA") else None
+        self.jac = system.jac if o.method in ("BDF", "Radau", "LSODA") else None
         sp = system.jac_sparsity
         if self.jac is not None and sp is not None:  # the nonzeros as a matrix
             nonzeros = self.jac
@@ -306,7 +299,6 @@ class _ScipySteps:
                 return sparse.csc_matrix((nonzeros(t, y, d), sp.indices, sp.indptr), sp.shape)
 
             self.jac = matrix
-        self.coalesce_s = coalesce_s
         self.n_rhs = 0
         self.last_jac: list[Any] = [None]  # last Jacobian evaluated by a solver (warm restarts)
         self.h_last: float | None = None  # step size of the solver before the last event
@@ -339,14 +331,15 @@ class _ScipySteps:
             self.n_rhs += 1
             return system.rhs(min(tt, t_cap), yy, d)
 
-        kwargs = dict(self.options)
-        warm = self.warm_restart and self.h_last is not None
+        o = self.o
+        kwargs: dict[str, Any] = {"rtol": o.rtol, "atol": o.atol, "max_step": o.max_step}
+        warm = o.warm_restart and self.h_last is not None
         if self.jac is not None:
             reuse = warm and self.last_jac[0] is not None
             kwargs["jac"] = _jac_wrapper(self.jac, d, t_cap, self.last_jac, reuse_first=reuse)
-        if warm and self.first_step:
+        if warm and o.method != "LSODA":  # LSODA takes no first_step
             kwargs["first_step"] = min(float(self.h_last), stop - t)  # type: ignore[arg-type]
-        solver = self.solver_class(fun, t, y, stop, **kwargs)
+        solver = _METHODS[o.method](fun, t, y, stop, **kwargs)
         self.run.n_restarts += 1
         self.v, self.g = self._switching(t, y, d)
         while solver.status == "running":
@@ -402,13 +395,13 @@ class _ScipySteps:
                 return _values(system.switching(tt, dense(tt), _d))
 
             t_hi, _ = _first_crossing(
-                values, g_lo, t_lo, solver.t, self.regula_falsi, v_lo, self.v_end
+                values, g_lo, t_lo, solver.t, self.o.regula_falsi, v_lo, self.v_end
             )
-            if self.coalesce_s > 0.0:
-                t_hi = _coalesce(values, g_lo, t_hi, min(t_hi + self.coalesce_s, solver.t))
+            if self.o.coalesce_s > 0.0:
+                t_hi = _coalesce(values, g_lo, t_hi, min(t_hi + self.o.coalesce_s, solver.t))
             y_hi = dense(t_hi)
             y2, d2 = system.update(t_hi, y_hi, d)
-            if not (self.skip_null_events and run.unchanged(y_hi, y2, d, d)):  # y moved
+            if not (self.o.skip_null_events and run.unchanged(y_hi, y2, d, d)):  # y moved
                 return t_hi, y2, d2
             if run.unchanged(y_hi, y2, d, d2):
                 run.n_null += 1
@@ -455,26 +448,13 @@ class _CvodesSteps:
     """CVODES (scikit-sundae) from output time to output time and from root to root of the
     event rows, kept warm across updates that leave the right-hand side continuous enough."""
 
-    def __init__(
-        self,
-        system: HybridSystem,
-        run: _Run,
-        y: np.ndarray,
-        d: Discrete,
-        rtol: float,
-        atol: float | np.ndarray,
-        max_step: float,
-        coalesce_s: float,
-        max_order: int,
-        max_steps: int,
-    ) -> None:
+    def __init__(self, system: HybridSystem, run: _Run, y: np.ndarray, d: Discrete, o: _Options):
         rows, jac, sp = system.event_rows, system.jac, system.jac_sparsity
         if rows is None or jac is None or sp is None:
             raise ValueError("method 'CVODES' needs event_rows, jac and jac_sparsity")
-        self.system, self.run = system, run
+        self.system, self.run, self.o = system, run, o
         self.t, self.y, self.d = float(run.t_eval[0]), y, d
         self.t_end = float(run.t_eval[-1])
-        self.rtol, self.atol, self.coalesce_s, self.max_steps = rtol, atol, coalesce_s, max_steps
         self.n_rhs = 0  # CVODES's evaluations are the system's to count
         # t_a, t_b: the last two distinct times the right-hand side was called at (last step)
         self.data: dict[str, Any] = {"d": d, "t_a": self.t, "t_b": self.t, "n_steps": 0}
@@ -501,14 +481,14 @@ class _CvodesSteps:
         self.rowsfn = rowsfn
         options: dict[str, Any] = {
             "userdata": self.data,
-            "rtol": rtol,
-            "atol": atol,
+            "rtol": o.rtol,
+            "atol": o.atol,
             "linsolver": "sparse",
             "sparsity": sp,
             "jacfn": jacfn,
-            "max_num_steps": int(max_steps),
-            "max_order": int(max_order),
-            "max_step": 0.0 if not np.isfinite(max_step) else float(max_step),
+            "max_num_steps": int(o.max_steps),
+            "max_order": int(o.max_order),
+            "max_step": 0.0 if not np.isfinite(o.max_step) else float(o.max_step),
         }
         if n_rows:
             options.update(eventsfn=rowsfn, num_events=n_rows)
@@ -567,9 +547,9 @@ class _CvodesSteps:
             sys.stdout.write(said)
         if not r.success:
             raise RuntimeError(f"CVODES failed after t = {t:.6g} s: {r.message}")
-        if self.data["n_steps"] > self.max_steps:
+        if self.data["n_steps"] > self.o.max_steps:
             raise RuntimeError(
-                f"CVODES took more than max_steps = {self.max_steps} steps by t = {t:.6g} s"
+                f"CVODES took more than max_steps = {self.o.max_steps} steps by t = {t:.6g} s"
             )
         self.after_root = r.status == _ROOT_RETURN
         hit = np.asarray(r.i_events[-1]) != 0 if self.after_root else None
@@ -591,7 +571,7 @@ class _CvodesSteps:
         """The update a little past a root of the switching rows, handling the roots up to
         there (an output time on the way is recorded before it); CVODES restarted if needed."""
         run, data = self.run, self.data
-        t_c = min(self.t + max(self.coalesce_s, _PAST_ROOT_S), self.t_end)
+        t_c = min(self.t + max(self.o.coalesce_s, _PAST_ROOT_S), self.t_end)
         while self.t < t_c and run.t_terminal is None:
             run.record_now(self.t, self.y, self.d)
             self.t, self.y, more = self._advance(min(t_c, float(run.t_eval[run.k])))
@@ -607,7 +587,7 @@ class _CvodesSteps:
         run.event(t)
         f_old, f_new = self.system.rhs(t, y, d), self.system.rhs(t, y2, d2)
         h = abs(data["t_b"] - data["t_a"])
-        jump = h * (f_new - f_old) / (self.rtol * np.abs(y) + self.atol)
+        jump = h * (f_new - f_old) / (self.o.rtol * np.abs(y) + self.o.atol)
         data["d"] = self.d = d2
         self.y = y2
         if np.any(np.abs(y2 - y) > run.null_tol) or np.sqrt(np.mean(jump * jump)) > _JUMP_WRMS:

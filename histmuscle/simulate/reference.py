@@ -103,8 +103,7 @@ class Jumper:
         self.set_excitation(excitation)
         self.n_rhs = 0
         self.n_jac = 0
-        self._grf_cache: tuple[np.ndarray, float] | None = None
-        self._com_cache: tuple[np.ndarray, tuple[np.ndarray, np.ndarray]] | None = None
+        self._watched_cache: tuple[np.ndarray, tuple[float, float, float]] | None = None
 
     # -- excitations -------------------------------------------------------------------------
     def set_excitation(
@@ -178,18 +177,8 @@ class Jumper:
         ydot[nq + nv :] = jm.layout.pack(rates)
         res: dict[str, Any] = {"ydot": ydot}
         if full:
-            res.update(
-                q=q,
-                v=v,
-                a=np.array(a),
-                excitation=u,
-                outputs=out,
-                ctx=ctx,
-                contact=cs,
-                tau=tau,
-                L=L,
-                Ld=Ld,
-            )
+            res.update(q=q, v=v, a=np.array(a), excitation=u, outputs=out, ctx=ctx, contact=cs)
+            res.update(tau=tau, L=L, Ld=Ld)
         return res
 
     def rhs(self, t: float, y: np.ndarray, d: dict) -> np.ndarray:
@@ -318,79 +307,47 @@ class Jumper:
         return v1.keys() == v2.keys() and all(np.array_equal(v1[k], v2[k]) for k in v1)
 
     # -- events ----------------------------------------------------------------------------------
-    def vertical_grf(self, y: np.ndarray) -> float:
-        """Total vertical ground reaction (N) at state ``y`` (the last result is cached:
-        the take-off and apex events ask for the same state)."""
+    def com(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Centre of mass (3,) m and its velocity (3,) m/s at state ``y``."""
         jm = self.model
-        c = self._grf_cache
+        com = pin.centerOfMass(jm.pin_model, self.data, y[: jm.nq], y[jm.nq : jm.nq + jm.nv])
+        return np.array(com), np.array(self.data.vcom[0])
+
+    def _watched(self, y: np.ndarray) -> tuple[float, float, float]:
+        """Total vertical GRF (N), COM height (m) and vertical COM velocity (m/s) at ``y``; the
+        last result is cached (every watched event asks for the same state)."""
+        c = self._watched_cache
         if c is not None and np.array_equal(c[0], y):
             return c[1]
+        jm = self.model
         q, v = y[: jm.nq], y[jm.nq : jm.nq + jm.nv]
         cs = contact_dynamics(jm.contact, jm.pin_model, self.data, q, v)
-        f = float(cs.forces[:, 1].sum())
-        self._grf_cache = (np.array(y, dtype=float, copy=True), f)
-        return f
-
-    def com(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Centre of mass (3,) m and its velocity (3,) m/s at state ``y`` (the last result is
-        cached, as for :meth:`vertical_grf`)."""
-        jm = self.model
-        c = self._com_cache
-        if c is not None and np.array_equal(c[0], y):
-            return c[1]
-        q, v = y[: jm.nq], y[jm.nq : jm.nq + jm.nv]
-        com = pin.centerOfMass(jm.pin_model, self.data, q, v)
-        out = (np.array(com), np.array(self.data.vcom[0]))
-        self._com_cache = (np.array(y, dtype=float, copy=True), out)
+        com, vcom = self.com(y)
+        out = (float(cs.forces[:, 1].sum()), float(com[1]), float(vcom[1]))
+        self._watched_cache = (np.array(y, dtype=float, copy=True), out)
         return out
 
     def events(
-        self,
-        stop_at_apex: bool,
-        probe: Probe | None = None,
-        collapse_below_m: float | None = None,
+        self, stop_at_apex: bool, probe: Probe | None = None, collapse_below_m: float | None = None
     ) -> list[Callable[[float, np.ndarray, dict], float]]:
         """[take-off, apex(, collapse)] watched event functions for
         :func:`~histmuscle.simulate.hybrid.integrate_hybrid` (``probe``: GRF and COM from an
         engine, :data:`Probe`). ``collapse_below_m``: a terminal event when the COM falls
         below this height (m): a candidate that collapses stops there instead of grinding
         through the impact on its joint limits."""
-        if probe is not None:
-
-            def grf(y: np.ndarray) -> float:
-                return probe(y)[2]
-
-            def vcom_y(y: np.ndarray) -> float:
-                return probe(y)[4]
-
-            def com_y(y: np.ndarray) -> float:
-                return probe(y)[3]
-        else:
-            grf = self.vertical_grf
-
-            def vcom_y(y: np.ndarray) -> float:
-                return float(self.com(y)[1][1])
-
-            def com_y(y: np.ndarray) -> float:
-                return float(self.com(y)[0][1])
-
+        watched = self._watched if probe is None else (lambda y: probe(y)[2:])
         floor = -np.inf if collapse_below_m is None else float(collapse_below_m)
 
-        def row(i: int) -> Callable[[float, np.ndarray, dict], float]:
+        def row(i: int, terminal: bool) -> Callable[[float, np.ndarray, dict], float]:
             def g(t: float, y: np.ndarray, d: dict) -> float:
-                return float(watched_event_values(NUMPY, grf(y), com_y(y), vcom_y(y), floor)[i])
+                grf, com_y, vcom_y = watched(y)
+                return float(watched_event_values(NUMPY, grf, com_y, vcom_y, floor)[i])
 
+            g.direction, g.terminal = -1, terminal  # type: ignore[attr-defined]
             return g
 
-        takeoff, apex, collapse = row(0), row(1), row(2)
-        takeoff.direction = -1  # type: ignore[attr-defined]
-        apex.direction = -1  # type: ignore[attr-defined]
-        apex.terminal = stop_at_apex  # type: ignore[attr-defined]
-        if collapse_below_m is None:
-            return [takeoff, apex]
-        collapse.direction = -1  # type: ignore[attr-defined]
-        collapse.terminal = True  # type: ignore[attr-defined]
-        return [takeoff, apex, collapse]
+        rows = [row(0, False), row(1, stop_at_apex), row(2, True)]
+        return rows if collapse_below_m is not None else rows[:2]
 
     # -- initial state -------------------------------------------------------------------------
     def initial_state(

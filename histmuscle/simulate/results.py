@@ -135,10 +135,7 @@ class Trajectory:
                 if i == 0:
                     arrs[k] = np.empty((n_t, *np.shape(val)))
                 arrs[k][i] = val
-        takeoff = sol.t_events[0][0] if sol.t_events and sol.t_events[0] else None
-        apex = None
-        if len(sol.t_events) > 1 and sol.t_events[1]:
-            apex = sol.t_events[1][0]
+        takeoff, apex = ([ts[0] if ts else None for ts in sol.t_events] + [None, None])[:2]
         return cls(
             muscle_model=jm.plugin.name,
             time_s=np.asarray(sol.t, dtype=float),
@@ -247,19 +244,14 @@ class Trajectory:
         for i, name in enumerate(self.coordinate_names):
             unit = "m" if name in ("trunk_tx", "trunk_ty") else "rad"
             cols[f"{name}_{unit}"] = self.q[:, i]
-        cols["com_x_m"] = self.com_m[:, 0]
-        cols["com_y_m"] = self.com_m[:, 1]
+        cols["com_x_m"], cols["com_y_m"] = self.com_m[:, 0], self.com_m[:, 1]
         return cols
 
     def muscle_columns(self) -> dict[str, np.ndarray]:
         cols = {"time_s": self.time_s}
+        fields = ("force_N", "fe_N", "fd_N", "activation", "excitation", "fibre_length_m")
         for i, name in enumerate(self.mtu_names):
-            cols[f"{name}_force_N"] = self.force_N[:, i]
-            cols[f"{name}_fe_N"] = self.fe_N[:, i]
-            cols[f"{name}_fd_N"] = self.fd_N[:, i]
-            cols[f"{name}_activation"] = self.activation[:, i]
-            cols[f"{name}_excitation"] = self.excitation[:, i]
-            cols[f"{name}_fibre_length_m"] = self.fibre_length_m[:, i]
+            cols.update({f"{name}_{f}": getattr(self, f)[:, i] for f in fields})
         return cols
 
     def write(self, out_dir: str | Path, plots: bool = True) -> None:
