@@ -39,10 +39,9 @@ or all at once with :func:`contact_dynamics`.
 from __future__ import annotations
 
 import csv
-import json
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -198,20 +197,6 @@ def element_forces(
 # parameters
 # ---------------------------------------------------------------------------------------------
 
-_PARAM_UNITS = {
-    "stiffness": "N / m^stiffness_exponent (per element, before area factor)",
-    "stiffness_exponent": "1",
-    "damping": "N / (m^damping_penetration_exponent (m/s)^damping_velocity_exponent)",
-    "damping_penetration_exponent": "1",
-    "damping_velocity_exponent": "1",
-    "area_factor": "1",
-    "friction_coefficient": "1",
-    "slip_velocity_m_per_s": "m/s",
-    "ground_height_m": "m",
-    "penetration_smoothing_m": "m",
-    "force_smoothing_N": "N",
-}
-
 
 @dataclass(frozen=True)
 class ContactParams:
@@ -289,16 +274,6 @@ class ContactParams:
         if not isinstance(values, dict):
             raise ValueError(f"{path}: expected a JSON object of ContactParams fields")
         return cls.from_dict(values)
-
-    def to_json(self, path: str | Path, sources: dict[str, str] | None = None) -> None:
-        """Write the fields (plus ``_units`` and optional ``_sources``) as JSON."""
-        out: dict = asdict(self)
-        out["_units"] = dict(_PARAM_UNITS)
-        if sources:
-            out["_sources"] = dict(sources)
-        with open(path, "w", encoding="utf-8") as fh:
-            json.dump(out, fh, indent=2)
-            fh.write("\n")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -74,11 +74,6 @@ class FMMSpline:
         i, h = self._interval(x)
         return self.a[i] + h * (self.b[i] + h * (self.c[i] + h * self.d[i]))
 
-    def derivative(self, x: float | np.ndarray) -> np.ndarray:
-        """First derivative at ``x``."""
-        i, h = self._interval(x)
-        return self.b[i] + h * (2.0 * self.c[i] + 3.0 * h * self.d[i])
-
     def _interval(self, x: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         x = np.asarray(x, dtype=float)
         i = np.clip(np.searchsorted(self.knots, x, side="right") - 1, 0, len(self.knots) - 2)

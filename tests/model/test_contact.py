@@ -438,12 +438,7 @@ def test_params_zero_slip_velocity_rejected_and_negative_ground_allowed():
         ContactParams(ground_height_m=float("inf"))
 
 
-def test_params_json_round_trip_and_default_file(tmp_path):
-    p = ContactParams(stiffness=2e5, friction_coefficient=0.6, ground_height_m=0.01)
-    path = tmp_path / "c.json"
-    p.to_json(path, sources={"stiffness": "test"})
-    assert ContactParams.from_json(path) == p
-    assert json.loads(path.read_text())["_sources"] == {"stiffness": "test"}
+def test_params_default_file(tmp_path):
     default = ContactParams.from_json(DATA_DIR / "contact_default.json")
     assert default == ContactParams()
     raw = json.loads((DATA_DIR / "contact_default.json").read_text())
