@@ -149,11 +149,7 @@ def normal_force(
 
 
 def friction_force(
-    m: MathNamespace,
-    params: ContactParams,
-    f_n: Any,
-    slip_x: Any,
-    slip_z: Any | None = None,
+    m: MathNamespace, params: ContactParams, f_n: Any, slip_x: Any, slip_z: Any | None = None
 ) -> tuple[Any, Any]:
     """Smoothed Coulomb friction (N) opposing the tangential velocity, ``|f_t| < mu f_n``.
 

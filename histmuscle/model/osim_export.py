@@ -123,13 +123,7 @@ def jumper_osim_records(
             )
         joints.append(
             OsimJointSpec(
-                name,
-                kind,
-                link_of[int(model.parents[jid])],
-                link,
-                coords,
-                location,
-                orientation,
+                name, kind, link_of[int(model.parents[jid])], link, coords, location, orientation
             )
         )
 
@@ -137,12 +131,7 @@ def jumper_osim_records(
     for i, name in enumerate(table.names):
         points = tuple(
             OsimPointSpec(
-                p.segment,
-                p.position_m,
-                p.coordinate,
-                p.knots_rad,
-                p.x_values_m,
-                p.y_values_m,
+                p.segment, p.position_m, p.coordinate, p.knots_rad, p.x_values_m, p.y_values_m
             )
             for p in table.paths[i]
         )

@@ -52,6 +52,7 @@ __all__ = ["JointPassive", "StandingPosture", "standing_posture", "MIN_ACTIVATIO
 _NP = 5  # posture unknowns: ty, rz, midfoot, toe, hindfoot pitch
 MIN_ACTIVATION = 0.01
 """Lower bound of the standing activations (the usual excitation floor)."""
+_LEG_JOINTS = ("hip", "knee", "ankle", "midfoot", "toe")
 
 # ---------------------------------------------------------------------------------------------
 # passive joint torques
@@ -80,42 +81,18 @@ class JointPassive:
     """
 
     lower_rad: dict[str, float] = field(
-        default_factory=lambda: {
-            "hip": -0.35,
-            "knee": -2.09,
-            "ankle": -0.87,
-            "midfoot": -0.35,
-            "toe": -0.52,
-        }
+        default_factory=lambda: dict(zip(_LEG_JOINTS, (-0.35, -2.09, -0.87, -0.35, -0.52)))
     )
     upper_rad: dict[str, float] = field(
-        default_factory=lambda: {
-            "hip": 2.09,
-            "knee": 0.0,
-            "ankle": 0.52,
-            "midfoot": 0.35,
-            "toe": 1.05,
-        }
+        default_factory=lambda: dict(zip(_LEG_JOINTS, (2.09, 0.0, 0.52, 0.35, 1.05)))
     )
     limit_torque_Nm: float = 1.0
     limit_sharpness_per_rad: float = 30.0
     spring_Nm_per_rad: dict[str, float] = field(
-        default_factory=lambda: {
-            "hip": 0.0,
-            "knee": 0.0,
-            "ankle": 0.0,
-            "midfoot": 200.0,
-            "toe": 30.0,
-        }
+        default_factory=lambda: dict(zip(_LEG_JOINTS, (0.0, 0.0, 0.0, 200.0, 30.0)))
     )
     damping_Nms_per_rad: dict[str, float] = field(
-        default_factory=lambda: {
-            "hip": 0.1,
-            "knee": 0.1,
-            "ankle": 0.1,
-            "midfoot": 0.05,
-            "toe": 0.05,
-        }
+        default_factory=lambda: dict(zip(_LEG_JOINTS, (0.1, 0.1, 0.1, 0.05, 0.05)))
     )
 
     def arrays(self, body: Body) -> tuple[np.ndarray, ...]:

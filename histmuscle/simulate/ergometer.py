@@ -259,8 +259,7 @@ def run_ergometer(
         cols["activation"][i] = s.activation[0]
         cols["fibre_velocity_m_per_s"][i] = out.fibre_velocity_lopt_per_s[0] * params.l_opt_m[0]
     return _within_fibre_domain(
-        ErgometerResult(model.name, sol.t, n_rhs=sol.n_rhs, n_events=sol.n_events, **cols),
-        params,
+        ErgometerResult(model.name, sol.t, n_rhs=sol.n_rhs, n_events=sol.n_events, **cols), params
     )
 
 

@@ -363,10 +363,6 @@ class Jumper:
         )
         L, _ = mtu_lengths_and_velocities(jm.paths, self.data, q0, v0)
         lm = static_fibre_length(jm.params, L, a0)
-        x = {
-            "activation": a0,
-            "fibre_length": lm,
-            **jm.plugin.initial_history(jm.n_mtu),
-        }
+        x = {"activation": a0, "fibre_length": lm, **jm.plugin.initial_history(jm.n_mtu)}
         y0 = np.concatenate([q0, v0, jm.layout.pack(x)])
         return y0, jm.plugin.initial_discrete(jm.n_mtu)
