@@ -21,7 +21,7 @@ pattern; a side-specific override is a group named ``"<GROUP>_r"`` or ``"<GROUP>
 JSON: ``{"VAS": [{"onset_s": 0.1, "offset_s": 0.4, "magnitude": 0.8}, ...], ...}``; keys
 starting with ``_`` are comments, except ``"_min_excitation"`` and ``"_max_excitation"``.
 
-Decision vector (optimiser, :meth:`ExcitationPattern.to_vector`): group-major in the
+Decision vector (optimiser, :meth:`ExcitationPattern.from_vector`): group-major in the
 pattern's group order, then burst 1..4, then ``(onset_s, offset_s, magnitude)``; entry
 ``12 g + 3 k + j`` for group ``g``, burst ``k``, field ``j``; 13 x 4 x 3 = 156 values for the
 default groups. Unused burst slots are ``(0, 0, 0)``.
@@ -29,7 +29,6 @@ default groups. Unused burst slots are ``(0, 0, 0)``.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -353,24 +352,9 @@ class ExcitationPattern:
             out["_max_excitation"] = self.max_excitation
         return out
 
-    def to_json(self, path: str | Path) -> None:
-        """Write :meth:`to_dict` as JSON."""
-        with open(path, "w", encoding="utf-8") as fh:
-            json.dump(self.to_dict(), fh, indent=2)
-            fh.write("\n")
-
-    def to_vector(self) -> np.ndarray:
-        """The (n_groups * 12,) decision vector (a copy)."""
-        return self.params.reshape(-1).copy()
-
     # ---------------------------------------------------------------------------------------
     # lookup and evaluation
     # ---------------------------------------------------------------------------------------
-
-    @property
-    def group_index(self) -> dict[str, int]:
-        """Column of each group name in :meth:`evaluate`'s output."""
-        return dict(self._group_index)  # type: ignore[attr-defined]
 
     def columns(self, side: str | None = None, groups: Sequence[str] = GROUPS) -> np.ndarray:
         """Column per base group for ``side`` (``"r"``/``"l"``): its override if present."""
@@ -396,12 +380,7 @@ class ExcitationPattern:
             if tt.ndim != 1:
                 raise ValueError(f"t must be a scalar or a 1-D array, got shape {tt.shape}")
             tt = tt[:, None]
-        phase = burst_phase(
-            NUMPY,
-            tt,
-            self.slot_onset_s,  # type: ignore[attr-defined]
-            self.slot_omega_rad_per_s,
-        )  # type: ignore[attr-defined]
+        phase = burst_phase(NUMPY, tt, self.slot_onset_s, self.slot_omega_rad_per_s)  # type: ignore[attr-defined]
         u = self._half_sum - NUMPY.cos(phase) @ self._sel_T  # type: ignore[attr-defined]
         _maximum(u, self.min_excitation, out=u)
         _minimum(u, self.max_excitation, out=u)

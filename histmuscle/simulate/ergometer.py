@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import csv
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -184,13 +185,7 @@ def run_ergometer(
     The fibre starts in static equilibrium at the baseline activation. History states are
     integrated with the rest; discrete history changes are located as events.
     """
-    if isinstance(model, str):
-        model = registry.get(model)
-    if params.n != 1:
-        raise ValueError(f"the ergometer drives one MTU; got {params.n}")
-    if np.any(protocol.corner_lengths_m <= 0):
-        raise ValueError("the ergometer needs positive MTU lengths (m) in the protocol")
-    _check_protocol_length(params, protocol)
+    model = _checked(model, params, [protocol])
     if not (np.isfinite(t_end_s) and t_end_s > t_start_s):
         raise ValueError(f"t_end_s ({t_end_s}) must be finite and after t_start_s ({t_start_s})")
     m = NUMPY
@@ -207,40 +202,15 @@ def run_ergometer(
     def rhs(t: float, y: np.ndarray, d: dict) -> np.ndarray:
         return layout.pack(dynamics(t, y, d)[0])
 
-    def ctx(t: float, y: np.ndarray) -> tuple:
-        x = layout.unpack(y)
-        s = context(
-            m,
-            params,
-            t,
-            protocol.length(t),
-            protocol.velocity(t),
-            x["activation"],
-            x["fibre_length"],
-        )
-        return s, x
+    def kinematics(t: float) -> tuple[np.ndarray, np.ndarray]:
+        return protocol.length(t), protocol.velocity(t)
 
-    def switching(t: float, y: np.ndarray, d: dict) -> np.ndarray | None:
-        s, x = ctx(t, y)
-        g = model.switching_functions(m, params, s, x, d)
-        return None if g is None else g.ravel()
-
-    def update(t: float, y: np.ndarray, d: dict):
-        s, x = ctx(t, y)
-        h, d = model.update_discrete(params, s, {k: v.copy() for k, v in x.items()}, d)
-        return layout.pack(h), d
-
+    switching, update = _discrete(model, params, layout, kinematics)
     a0 = np.array([stimulation.baseline])
-    l0 = protocol.length(t_start_s)
-    x0 = {
-        "activation": a0,
-        "fibre_length": static_fibre_length(params, l0, a0),
-        **model.initial_history(1),
-    }
     tstops = [*protocol.corner_times_s, stimulation.on_s, stimulation.off_s]
     sol = integrate_hybrid(
         HybridSystem(rhs, switching, update),
-        layout.pack(x0),
+        _initial_state(model, params, layout, protocol.length(t_start_s), a0),
         model.initial_discrete(1),
         t_eval,
         tstops,
@@ -261,6 +231,57 @@ def run_ergometer(
     return _within_fibre_domain(
         ErgometerResult(model.name, sol.t, n_rhs=sol.n_rhs, n_events=sol.n_events, **cols), params
     )
+
+
+def _checked(
+    model: MuscleModel | str, params: MuscleParams, protocols: Sequence[LengthProtocol]
+) -> MuscleModel:
+    """The plugin ``model`` names, after checking that ``params`` is one MTU and that the
+    ``protocols`` keep the fibre in the curves' domain."""
+    model = registry.get(model) if isinstance(model, str) else model
+    if params.n != 1:
+        raise ValueError(f"the ergometer drives one MTU; got {params.n}")
+    if any(np.any(q.corner_lengths_m <= 0) for q in protocols):
+        raise ValueError("the ergometer needs positive MTU lengths (m) in the protocol")
+    for q in protocols:
+        _check_protocol_length(params, q)
+    return model
+
+
+def _discrete(
+    model: MuscleModel,
+    params: MuscleParams,
+    layout: MuscleStateLayout,
+    kinematics: Callable[[float], tuple[np.ndarray, np.ndarray]],
+) -> tuple[Callable, Callable]:
+    """``switching(t, y, d)`` and ``update(t, y, d)`` of :class:`HybridSystem` for MTUs whose
+    lengths and lengthening velocities are ``kinematics(t)``."""
+
+    def ctx(t: float, y: np.ndarray) -> tuple:
+        x = layout.unpack(y)
+        ell, v = kinematics(t)
+        return context(NUMPY, params, t, ell, v, x["activation"], x["fibre_length"]), x
+
+    def switching(t: float, y: np.ndarray, d: dict) -> np.ndarray | None:
+        s, x = ctx(t, y)
+        g = model.switching_functions(NUMPY, params, s, x, d)
+        return None if g is None else np.asarray(g).ravel()
+
+    def update(t: float, y: np.ndarray, d: dict) -> tuple[np.ndarray, dict]:
+        s, x = ctx(t, y)
+        h, d = model.update_discrete(params, s, {k: v.copy() for k, v in x.items()}, d)
+        return layout.pack(h), d
+
+    return switching, update
+
+
+def _initial_state(
+    model: MuscleModel, params: MuscleParams, layout: MuscleStateLayout, l0: Any, a0: np.ndarray
+) -> np.ndarray:
+    """Muscle states at MTU lengths ``l0`` and activations ``a0``, fibres in static
+    equilibrium."""
+    lm = static_fibre_length(params, l0, a0)
+    return layout.pack({"activation": a0, "fibre_length": lm, **model.initial_history(params.n)})
 
 
 def _check_protocol_length(params: MuscleParams, protocol: LengthProtocol) -> None:
@@ -323,17 +344,10 @@ def run_ergometer_group(
     MTUs) instead of one per protocol, ~3x faster for five protocols. The same equations; the
     results differ from separate runs only by the integration error (a shared step size and
     the restarts of every protocol's corners and events). Starts at t = 0."""
-    if isinstance(model, str):
-        model = registry.get(model)
-    if params.n != 1:
-        raise ValueError(f"the ergometer drives one MTU; got {params.n}")
+    model = _checked(model, params, protocols)
     n = len(protocols)
     if n < 1:
         raise ValueError("run_ergometer_group needs at least one protocol")
-    if any(np.any(q.corner_lengths_m <= 0) for q in protocols):
-        raise ValueError("the ergometer needs positive MTU lengths (m) in the protocol")
-    for q in protocols:
-        _check_protocol_length(params, q)
     if not (np.isfinite(t_end_s) and t_end_s > 0.0):
         raise ValueError(f"t_end_s ({t_end_s}) must be finite and > 0")
     p = MuscleParams(
@@ -394,35 +408,15 @@ def run_ergometer_group(
                 out[i * n + rows, j * n + rows] = df[i]
         return out
 
-    def ctx(t: float, y: np.ndarray) -> tuple:
-        x = layout.unpack(y)
-        ell, v = kinematics(t)
-        return context(m, p, t, ell, v, x["activation"], x["fibre_length"]), x
-
-    def switching(t: float, y: np.ndarray, d: dict) -> np.ndarray | None:
-        s, x = ctx(t, y)
-        g = model.switching_functions(m, p, s, x, d)
-        return None if g is None else np.asarray(g).ravel()
-
-    def update(t: float, y: np.ndarray, d: dict):
-        s, x = ctx(t, y)
-        h, d = model.update_discrete(p, s, {kk: vv.copy() for kk, vv in x.items()}, d)
-        return layout.pack(h), d
-
+    switching, update = _discrete(model, p, layout, kinematics)
     a0 = np.full(n, stimulation.baseline)
-    l0 = kinematics(0.0)[0]
-    x0 = {
-        "activation": a0,
-        "fibre_length": static_fibre_length(p, l0, a0),
-        **model.initial_history(n),
-    }
     tstops = sorted(
         {float(c) for q in protocols for c in q.corner_times_s}
         | {stimulation.on_s, stimulation.off_s}
     )
     sol = integrate_hybrid(
         HybridSystem(rhs, switching, update, jac=jac),
-        layout.pack(x0),
+        _initial_state(model, p, layout, kinematics(0.0)[0], a0),
         model.initial_discrete(n),
         t_eval,
         tstops,

@@ -37,7 +37,7 @@ def single(group="VAS", onset=0.1, offset=0.5, magnitude=0.8, **kw) -> Excitatio
 
 
 def col(p: ExcitationPattern, g: str) -> int:
-    return p.group_index[g]
+    return p.groups.index(g)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -48,9 +48,9 @@ def col(p: ExcitationPattern, g: str) -> int:
 def test_groups_and_vector_size():
     assert len(GROUPS) == 13
     p = ExcitationPattern.zeros()
-    assert p.to_vector().shape == (156,)
+    assert p.params.reshape(-1).shape == (156,)
     assert p.params.shape == (13, MAX_BURSTS, 3)
-    assert p.group_index == {g: i for i, g in enumerate(GROUPS)}
+    assert p.groups == GROUPS
 
 
 def test_peak_at_centre_zero_outside():
@@ -192,7 +192,7 @@ def _example_spec():
 def test_json_round_trip(tmp_path):
     p = ExcitationPattern.from_dict(_example_spec(), min_excitation=0.01)
     path = tmp_path / "exc.json"
-    p.to_json(path)
+    path.write_text(json.dumps(p.to_dict()))
     q = ExcitationPattern.from_json(path)
     assert q == p
     assert q.min_excitation == 0.01
@@ -211,14 +211,14 @@ def test_vector_round_trip_and_ordering():
     x[..., 2] = rng.uniform(0, 1, (13, 4))
     v = x.reshape(-1)
     p = ExcitationPattern.from_vector(v)
-    np.testing.assert_array_equal(p.to_vector(), v)
+    np.testing.assert_array_equal(p.params.reshape(-1), v)
     # documented ordering: entry 12 g + 3 k + j
     g, k = GROUPS.index("GAS"), 2
     assert tuple(v[12 * g + 3 * k : 12 * g + 3 * k + 3]) == tuple(p.params[g, k])
-    assert ExcitationPattern.from_vector(p.to_vector()) == p
+    assert ExcitationPattern.from_vector(p.params.reshape(-1)) == p
     # a JSON pattern maps to the vector with zero-padded slots and back
     q = ExcitationPattern.from_dict(_example_spec(), groups=GROUPS + ("SOL_r",))
-    back = ExcitationPattern.from_vector(q.to_vector(), groups=q.groups)
+    back = ExcitationPattern.from_vector(q.params.reshape(-1), groups=q.groups)
     np.testing.assert_array_equal(
         back.evaluate(np.linspace(0, 1, 51)), q.evaluate(np.linspace(0, 1, 51))
     )
@@ -335,10 +335,10 @@ def test_max_excitation_caps_the_sum_and_survives_json(tmp_path):
     p = ExcitationPattern.from_dict(spec, max_excitation=0.9, min_excitation=0.01)
     t = np.linspace(-0.1, 0.5, 301)
     ref = hann_burst(t, 0.0, 0.4, 0.8) + hann_burst(t, 0.1, 0.3, 0.6)
-    col = p.group_index["VAS"]
+    col = p.groups.index("VAS")
     np.testing.assert_allclose(p.evaluate(t)[:, col], np.clip(ref, 0.01, 0.9), atol=1e-12)
     assert ref.max() > 0.9
-    p.to_json(tmp_path / "capped.json")
+    (tmp_path / "capped.json").write_text(json.dumps(p.to_dict()))
     assert ExcitationPattern.from_json(tmp_path / "capped.json") == p
     for bad in (0.0, 1.5, float("nan"), 0.01):
         with pytest.raises(ValueError, match="max_excitation"):
