@@ -153,6 +153,9 @@ class PathPoint:
     y_values_m: tuple[float, ...] = ()
 
 
+_NUMERIC_COLUMNS = ("fmax_N", "l_opt_m", "tendon_slack_m", "pennation_rad", "vmax_lopt_per_s")
+
+
 @dataclass(frozen=True)
 class MuscleTable:
     """Rows of ``data/jumper_muscles.csv`` with their paths; arrays are (n_mtu,) in SI units."""
@@ -177,7 +180,7 @@ class MuscleTable:
         for attr in ("groups", "sides", "paths"):
             if len(getattr(self, attr)) != n:
                 raise ValueError(f"muscle table: {attr} has {len(getattr(self, attr))} != {n}")
-        for attr in ("fmax_N", "l_opt_m", "tendon_slack_m", "pennation_rad", "vmax_lopt_per_s"):
+        for attr in _NUMERIC_COLUMNS:
             arr = np.asarray(getattr(self, attr), dtype=float)
             if arr.shape != (n,) or not np.all(np.isfinite(arr)):
                 raise ValueError(f"muscle table: {attr} must be {n} finite numbers")
@@ -240,21 +243,11 @@ def load_muscle_table(
     paths_path, moving_path = Path(paths_path), Path(moving_path)
 
     rows = _read_csv(path)
-    need = {
-        "name",
-        "group",
-        "side",
-        "fmax_N",
-        "l_opt_m",
-        "tendon_slack_m",
-        "pennation_rad",
-        "vmax_lopt_per_s",
-    }
-    missing = need - set(rows[0])
+    missing = {"name", "group", "side", *_NUMERIC_COLUMNS} - set(rows[0])
     if missing:
         raise ValueError(f"{path}: missing columns {sorted(missing)}")
     try:
-        num = {k: np.array([float(r[k]) for r in rows]) for k in need - {"name", "group", "side"}}
+        num = {k: np.array([float(r[k]) for r in rows]) for k in _NUMERIC_COLUMNS}
     except ValueError as exc:
         raise ValueError(f"{path}: non-numeric value ({exc})") from None
     names = tuple(r["name"] for r in rows)
@@ -279,33 +272,16 @@ def load_muscle_table(
         kx, ky = knots.get((m, order, "x")), knots.get((m, order, "y"))
         if not kx or not ky:
             raise ValueError(f"{moving_path}: no spline knots for moving point {m} #{order}")
-        kx.sort()
-        ky.sort()
-        if [k for k, _ in kx] != [k for k, _ in ky]:
+        (knots_x, xs), (knots_y, ys) = zip(*sorted(kx)), zip(*sorted(ky))
+        if knots_x != knots_y:
             raise ValueError(f"{moving_path}: x and y knots of {m} #{order} differ")
-        pts[m].append(
-            (
-                order,
-                PathPoint(
-                    r["segment"],
-                    pos,
-                    coord,
-                    tuple(k for k, _ in kx),
-                    tuple(v for _, v in kx),
-                    tuple(v for _, v in ky),
-                ),
-            )
-        )
+        pts[m].append((order, PathPoint(r["segment"], pos, coord, knots_x, xs, ys)))
     paths = tuple(tuple(p for _, p in sorted(pts[n], key=lambda t: t[0])) for n in names)
     return MuscleTable(
         names=names,
         groups=tuple(r["group"] for r in rows),
         sides=tuple(r["side"] for r in rows),
-        fmax_N=num["fmax_N"],
-        l_opt_m=num["l_opt_m"],
-        tendon_slack_m=num["tendon_slack_m"],
-        pennation_rad=num["pennation_rad"],
-        vmax_lopt_per_s=num["vmax_lopt_per_s"],
+        **num,
         paths=paths,
         sources=tuple(r.get("source", "") for r in rows),
     )

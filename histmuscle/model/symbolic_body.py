@@ -630,15 +630,8 @@ class SymbolicBody:
         p = cm.params
         m = casadi_namespace()
         area = ca.DM(cm.area)
-        fn, fx, fz = element_forces(
-            m,
-            p,
-            p.ground_height_m - pos[:, 1],
-            -vel[:, 1],
-            vel[:, 0],
-            None if planar_friction else vel[:, 2],
-            area,
-        )
+        depth, slip_z = p.ground_height_m - pos[:, 1], None if planar_friction else vel[:, 2]
+        fn, fx, fz = element_forces(m, p, depth, -vel[:, 1], vel[:, 0], slip_z, area)
         if fz is None:
             fz = ca.SX.zeros(cm.n_points)
         forces = ca.horzcat(fx, fn, fz)
