@@ -199,9 +199,7 @@ class _Statics:
         self.gidx = np.array([GROUPS.index(g) for g in t.groups])
         self.gcount = np.bincount(self.gidx, minlength=len(GROUPS)).astype(float)
         ci = body.coordinate_index
-        self.eq = [ci("trunk_ty"), ci("trunk_rz")] + [
-            ci(f"{j}_r") for j in ("hip", "knee", "ankle", "midfoot", "toe")
-        ]
+        self.eq = [ci("trunk_ty"), ci("trunk_rz"), *(ci(f"{j}_r") for j in _LEG_JOINTS)]
 
     def q_of(self, z: np.ndarray) -> np.ndarray:
         ci = self.body.coordinate_index

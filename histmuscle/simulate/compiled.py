@@ -183,7 +183,6 @@ class CompiledJumper:
         half = ca.SX.sym("half", self._n_slots)
         umin, umax = ca.SX.sym("umin"), ca.SX.sym("umax")
         p = ca.vertcat(*[d_sym[k] for k in self._d_names], onset, omega, half, umin, umax)
-        self.n_p = int(p.numel())
         contrib = hann_bursts(m, t, onset, omega, half)
         u_groups = [
             ca.sum1(contrib[g * MAX_BURSTS : (g + 1) * MAX_BURSTS]) for g in range(self._n_groups)
