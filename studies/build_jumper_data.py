@@ -63,7 +63,6 @@ from __future__ import annotations
 import argparse
 import csv
 import sys
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -72,7 +71,15 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from histmuscle.io.osim import OsimMuscleTable, read_osim_muscles  # noqa: E402
+from histmuscle.io.osim import (  # noqa: E402
+    OsimBody,
+    OsimConditionalPoint,
+    OsimModel,
+    OsimMovingPoint,
+    OsimMuscleTable,
+    read_osim_model,
+    read_osim_muscles,
+)
 from histmuscle.model.paths import fmm_spline  # noqa: E402
 
 SOURCE_HEIGHT_M = 1.80
@@ -123,17 +130,23 @@ JUMPING_SOURCES: dict[str, tuple[str, tuple[str, ...]]] = {
     **dict.fromkeys(("med_ham", "bifemlh"), ("bifemlh", ("semimem", "semiten", "bifemlh"))),
 }
 
+# path point classes the jumper reads besides fixed points (see the module docstring)
+_READ_KINDS = ("ConditionalPathPoint", "MovingPathPoint")
+
 # gait2392 coordinate -> jumper joint (same sign conventions)
 COORD_MAP = {"knee_angle": "knee", "hip_flexion": "hip", "ankle_angle": "ankle", "mtp_angle": "toe"}
 
 
-def vec(text: str | None) -> np.ndarray:
-    return np.array([float(t) for t in (text or "").split()])
+def mass_properties(body: OsimBody) -> tuple[float, np.ndarray, np.ndarray]:
+    """(mass, COM, 3x3 inertia about the COM) of a gait2392 body."""
+    ixx, iyy, izz, ixy, ixz, iyz = body.inertia
+    inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    return body.mass, np.array(body.mass_center), inertia
 
 
-def inertia_matrix(six: np.ndarray) -> np.ndarray:
-    ixx, iyy, izz, ixy, ixz, iyz = six
-    return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+def parent_offset(osim: OsimModel, joint: str) -> np.ndarray:
+    """Position (m) of joint ``joint``'s parent frame in its parent body."""
+    return np.array(osim.joints[joint].parent.translation)
 
 
 def combine(parts: list[tuple[float, np.ndarray, np.ndarray]]):
@@ -147,76 +160,8 @@ def combine(parts: list[tuple[float, np.ndarray, np.ndarray]]):
     return m, com, inertia
 
 
-class Gait2392:
-    """The bits of gait2392 the jumper needs, read with xml.etree."""
-
-    def __init__(self, path: Path) -> None:
-        model = ET.parse(path).getroot().find("Model")
-        if model is None:
-            raise ValueError(f"{path}: no <Model> element")
-        self.bodies = {}
-        for b in model.iter("Body"):
-            self.bodies[b.get("name")] = (
-                float(b.findtext("mass")),
-                vec(b.findtext("mass_center")),
-                inertia_matrix(vec(b.findtext("inertia"))),
-            )
-        self.joints = {}
-        for j in model.find("JointSet").find("objects"):
-            frames = {
-                f.get("name"): (
-                    f.findtext("socket_parent").split("/")[-1],
-                    vec(f.findtext("translation")),
-                )
-                for f in j.find("frames")
-            }
-            coords = {c.get("name"): vec(c.findtext("range")) for c in j.find("coordinates")}
-            splines = {}
-            for ta in j.find("SpatialTransform"):
-                fn = list(ta)[-1]
-                if fn.tag == "SimmSpline":
-                    splines[ta.get("name")] = (vec(fn.findtext("x")), vec(fn.findtext("y")))
-            parent = frames[j.findtext("socket_parent_frame")]
-            self.joints[j.get("name")] = {
-                "parent_offset": parent[1],
-                "coords": coords,
-                "splines": splines,
-            }
-        self.muscles = {}
-        for mu in model.iter("Thelen2003Muscle"):
-            pts = []
-            for pp in mu.find("GeometryPath").find("PathPointSet").find("objects"):
-                body = pp.findtext("socket_parent_frame").split("/")[-1]
-                entry = {"kind": pp.tag, "body": body}
-                if pp.tag == "MovingPathPoint":
-                    coord = pp.findtext("socket_x_coordinate").split("/")[-1]
-                    xs = pp.find("x_location")[0]
-                    ys = pp.find("y_location")[0]
-                    zs = pp.find("z_location")[0]
-                    entry.update(
-                        coord=coord,
-                        x=(vec(xs.findtext("x")), vec(xs.findtext("y"))),
-                        y=(vec(ys.findtext("x")), vec(ys.findtext("y"))),
-                        z=float(np.mean(vec(zs.findtext("y")))),
-                    )
-                else:
-                    entry["loc"] = vec(pp.findtext("location"))
-                if pp.tag == "ConditionalPathPoint":
-                    entry["coord"] = pp.findtext("socket_coordinate").split("/")[-1]
-                    entry["range"] = vec(pp.findtext("range"))
-                pts.append(entry)
-            self.muscles[mu.get("name")] = {
-                "fmax": float(mu.findtext("max_isometric_force")),
-                "lopt": float(mu.findtext("optimal_fiber_length")),
-                "lts": float(mu.findtext("tendon_slack_length")),
-                "penn": float(mu.findtext("pennation_angle_at_optimal")),
-                "vmax": float(mu.findtext("max_contraction_velocity")),
-                "points": pts,
-            }
-
-
 def jumping_strength(
-    osim: Gait2392, jumping: OsimMuscleTable, name: str, side: str
+    osim: OsimModel, jumping: OsimMuscleTable, name: str, side: str
 ) -> tuple[float, float, str] | None:
     """(Fmax factor, l_opt factor, note) for jumper MTU ``name`` from the jumping model, or None
     if it keeps gait2392's values (see the module docstring)."""
@@ -228,10 +173,13 @@ def jumping_strength(
     src = jumping[f"{actuator}_{side}"]
     gait_act = osim.muscles[f"{actuator}_{side}"]
     lopt, lts = src.optimal_fiber_length, src.tendon_slack_length
-    if abs(lopt + lts - gait_act["lopt"] - gait_act["lts"]) > 1e-3:
+    gait_lopt, gait_lts = gait_act.optimal_fiber_length, gait_act.tendon_slack_length
+    if abs(lopt + lts - gait_lopt - gait_lts) > 1e-3:
         raise ValueError(f"{actuator}_{side}: l_opt + tendon slack differs from gait2392's")
-    f_factor = src.max_isometric_force / sum(osim.muscles[f"{m}_{side}"]["fmax"] for m in lumped)
-    l_factor = lopt / gait_act["lopt"]
+    f_factor = src.max_isometric_force / sum(
+        osim.muscles[f"{m}_{side}"].max_isometric_force for m in lumped
+    )
+    l_factor = lopt / gait_lopt
     return (
         f_factor,
         l_factor,
@@ -243,14 +191,15 @@ def jumping_strength(
     )
 
 
-def fit_knee_centre(osim: Gait2392, side: str) -> tuple[np.ndarray, np.ndarray, float]:
+def fit_knee_centre(osim: OsimModel, side: str) -> tuple[np.ndarray, np.ndarray, float]:
     """Least-squares fixed knee centre: c_f (femur frame) and c_t (tibia frame), 2-D, metres.
 
     Minimises sum_i |p(th_i) + R(th_i) c_t - c_f|^2 where p(th) is gait2392's tibia origin in
     the femur frame (translation splines) and R(th) the rotation by th about z.
     """
-    spl = osim.joints[f"knee_{side}"]["splines"]
-    sx, sy = fmm_spline(*spl["translation1"]), fmm_spline(*spl["translation2"])
+    knee = osim.joints[f"knee_{side}"]
+    sx, sy = (knee.transform_axis(t).function for t in ("translation1", "translation2"))
+    sx, sy = (fmm_spline(np.array(f.x), np.array(f.y)) for f in (sx, sy))
     th = np.linspace(*KNEE_FIT_RANGE_RAD, 121)
     rows, rhs = [], []
     for t in th:
@@ -273,18 +222,18 @@ def z0(p: np.ndarray) -> np.ndarray:
 
 
 def build(osim_path: Path, out_root: Path, strength_path: Path | None = None) -> dict:
-    osim = Gait2392(osim_path)
+    osim = read_osim_model(osim_path)
     jumping = read_osim_muscles(strength_path) if strength_path is not None else None
     s_len = SUBJECT_HEIGHT_M / SOURCE_HEIGHT_M
-    m_src = sum(b[0] for b in osim.bodies.values())
+    m_src = sum(b.mass for b in osim.bodies.values())
     s_mass = SUBJECT_MASS_KG / m_src
     s_inertia = s_mass * s_len**2
     s_force = s_mass ** (2.0 / 3.0)
 
     segments = []  # dicts: name, parent, joint, joint_xyz, lower, upper, mass, com, inertia
     body_map: dict[str, tuple[str, np.ndarray]] = {}  # gait body -> (segment, offset) ; calcn
-    pelvis, torso = osim.bodies["pelvis"], osim.bodies["torso"]
-    back = osim.joints["back"]["parent_offset"]
+    pelvis, torso = (mass_properties(osim.bodies[b]) for b in ("pelvis", "torso"))
+    back = parent_offset(osim, "back")
     m, com, inertia = combine(
         [(pelvis[0], pelvis[1], pelvis[2]), (torso[0], torso[1] + back, torso[2])]
     )
@@ -305,17 +254,18 @@ def build(osim_path: Path, out_root: Path, strength_path: Path | None = None) ->
     body_map["torso"] = ("trunk", back)
     knee_info = {}
     for side in ("r", "l"):
-        hip = osim.joints[f"hip_{side}"]
         c_f, c_t, rms = fit_knee_centre(osim, side)
         knee_info[side] = (c_f, c_t, rms)
         c_f3, c_t3 = np.r_[c_f, 0.0], np.r_[c_t, 0.0]
-        ankle_in_tibia = osim.joints[f"ankle_{side}"]["parent_offset"]
-        subtalar = osim.joints[f"subtalar_{side}"]["parent_offset"]  # calcn origin in talus
-        mtp = osim.joints[f"mtp_{side}"]["parent_offset"]  # toes origin in calcn
+        ankle_in_tibia = parent_offset(osim, f"ankle_{side}")
+        subtalar = parent_offset(osim, f"subtalar_{side}")  # calcn origin in talus
+        mtp = parent_offset(osim, f"mtp_{side}")  # toes origin in calcn
         mid = np.array([MIDFOOT_FRACTION * mtp[0], MIDFOOT_Y_CALCN_M, 0.0])  # in calcn
 
-        fem, tib, tal = (osim.bodies[f"{b}_{side}"] for b in ("femur", "tibia", "talus"))
-        cal, toe = osim.bodies[f"calcn_{side}"], osim.bodies[f"toes_{side}"]
+        fem, tib, tal, cal, toe = (
+            mass_properties(osim.bodies[f"{b}_{side}"])
+            for b in ("femur", "tibia", "talus", "calcn", "toes")
+        )
         # calcn split at x = mid[0]
         length = mtp[0]
         lh, lm = mid[0], length - mid[0]
@@ -334,7 +284,7 @@ def build(osim_path: Path, out_root: Path, strength_path: Path | None = None) ->
         # hindfoot frame = talus frame (origin at the ankle centre); calcn origin at `subtalar`
         hm, hcom, hin = combine([(tal[0], tal[1], tal[2]), (mh, ch + subtalar, ih)])
         jl = {
-            k: osim.joints[f"{j}_{side}"]["coords"][f"{k}_{side}"]
+            k: np.array(osim.joints[f"{j}_{side}"].coordinate(f"{k}_{side}").range)
             for j, k in (
                 ("hip", "hip_flexion"),
                 ("knee", "knee_angle"),
@@ -347,7 +297,7 @@ def build(osim_path: Path, out_root: Path, strength_path: Path | None = None) ->
                 name=f"thigh_{side}",
                 parent="trunk",
                 joint=f"hip_{side}",
-                xyz=hip["parent_offset"],
+                xyz=parent_offset(osim, f"hip_{side}"),
                 lim=jl["hip_flexion"],
                 mass=fem[0],
                 com=fem[1],
@@ -425,12 +375,14 @@ def build(osim_path: Path, out_root: Path, strength_path: Path | None = None) ->
     for side in ("r", "l"):
         for name, group, rep, extra in ACTUATORS:
             src = osim.muscles[f"{rep}_{side}"]
-            fmax = src["fmax"] + sum(
-                share * osim.muscles[f"{o}_{side}"]["fmax"] for o, share in extra
+            if any(u.kind not in _READ_KINDS for u in src.unsupported):
+                raise ValueError(f"{src.name}: path point classes other than {_READ_KINDS}")
+            fmax = src.max_isometric_force + sum(
+                share * osim.muscles[f"{o}_{side}"].max_isometric_force for o, share in extra
             )
             note = f"{rep}_{side}" + "".join(f" + {share:g} {o}_{side} Fmax" for o, share in extra)
             jname = f"{name}_{side}"
-            lopt, lts = src["lopt"], src["lts"]
+            lopt, lts = src.optimal_fiber_length, src.tendon_slack_length
             strength = jumping_strength(osim, jumping, name, side) if jumping is not None else None
             if strength is not None:
                 f_factor, l_factor, how = strength
@@ -444,30 +396,28 @@ def build(osim_path: Path, out_root: Path, strength_path: Path | None = None) ->
                     fmax_N=fmax * s_force,
                     l_opt_m=lopt * s_len,
                     tendon_slack_m=lts * s_len,
-                    pennation_rad=src["penn"],
-                    vmax_lopt_per_s=src["vmax"],
+                    pennation_rad=src.pennation_angle_at_optimal,
+                    vmax_lopt_per_s=src.max_contraction_velocity,
                     source=f"{note}; {CITE}; scaled",
                 )
             )
             order = 0
-            for p in src["points"]:
-                if p["kind"] == "ConditionalPathPoint":
-                    lo, hi = p["range"]
-                    if not lo <= 0.0 <= hi:
-                        continue
-                if p["kind"] == "MovingPathPoint":
-                    seg, off = body_map[p["body"]]
-                    kn, xv = p["x"]
-                    kn2, yv = p["y"]
+            for p in src.points:
+                if isinstance(p, OsimConditionalPoint) and not p.range[0] <= 0.0 <= p.range[1]:
+                    continue
+                if isinstance(p, OsimMovingPoint):
+                    seg, off = body_map[p.body]
+                    kn, xv = np.array(p.x_location.x), np.array(p.x_location.y)
+                    kn2, yv = np.array(p.y_location.x), np.array(p.y_location.y)
                     if not np.allclose(kn, kn2):
                         raise ValueError(f"{jname}: x and y splines on different knots")
-                    coord = p["coord"].rsplit("_", 1)[0]
+                    coord = p.x_coordinate.rsplit("_", 1)[0]
                     joint = f"{COORD_MAP[coord]}_{side}"
                     xv_s = (xv + off[0]) * s_len
                     yv_s = (yv + off[1]) * s_len
                     x0 = float(fmm_spline(kn, xv_s)(0.0))
                     y0 = float(fmm_spline(kn, yv_s)(0.0))
-                    zv = p["z"] + off[2] if KEEP_Z else 0.0
+                    zv = float(np.mean(p.z_location.y)) + off[2] if KEEP_Z else 0.0
                     points.append(
                         dict(
                             muscle=jname,
@@ -487,7 +437,7 @@ def build(osim_path: Path, out_root: Path, strength_path: Path | None = None) ->
                             dict(muscle=jname, order=order, axis="y", knot_rad=k, value_m=yvi)
                         )
                 else:
-                    seg, loc = map_point(p["body"], p["loc"])
+                    seg, loc = map_point(p.body, np.array(p.location))
                     points.append(
                         dict(
                             muscle=jname,

@@ -74,7 +74,7 @@ def scale_factors(comments: list[str]) -> tuple[float | None, float | None]:
     return (float(fmax.group(1)) if fmax else None, float(length.group(1)) if length else None)
 
 
-# How studies/build_jumper_data.py handles the points histmuscle.io.osim reports unsupported.
+# How studies/build_jumper_data.py handles the points histmuscle.io.osim reports as not fixed.
 _JUMPER_HANDLING = {
     "ConditionalPathPoint": "the jumper keeps it always active if it is active in upright "
     "standing (all coordinates 0), else drops it",
@@ -153,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
             cut = [f"{u.muscle}:{u.name}" for m in members for u in m.unsupported if u.kind == kind]
             if cut:
                 notes.append(
-                    f"{group}: {kind} not read by histmuscle.io.osim ({', '.join(cut)}); {how}"
+                    f"{group}: {kind} not a fixed point in io.osim ({', '.join(cut)}); {how}"
                 )
     grouped = {m.name for v in groups.values() for m in v}
     others = [n for n in table.names if n.endswith(f"_{args.side}") and n not in grouped]

@@ -1,9 +1,10 @@
-"""Read the muscles of an OpenSim ``.osim`` model without OpenSim.
+"""Read an OpenSim ``.osim`` model without OpenSim: its muscles, bodies and joints.
 
 The model file is parsed with :mod:`xml.etree.ElementTree` (``opensim`` is never imported, so
-this works next to ``casadi`` in one process). For every muscle of the model's ``ForceSet``
-we read the five Hill-type parameters shared by all OpenSim muscle classes and the ordered
-path points of its ``GeometryPath``:
+this works next to ``casadi`` in one process). :func:`read_osim_muscles` reads the muscles;
+:func:`read_osim_model` reads the bodies and joints as well (see :class:`OsimModel`). For
+every muscle of the model's ``ForceSet`` we read the five Hill-type parameters shared by all
+OpenSim muscle classes and the ordered path points of its ``GeometryPath``:
 
 ========================================  ==============================================
 OpenSim property                          :class:`OsimMuscle` field (unit)
@@ -30,12 +31,21 @@ path such as ``/bodyset/femur_r``); OpenSim 3.x uses ``<body>femur_r</body>``. B
 :attr:`OsimPathPoint.frame` keeps the text as written and :attr:`OsimPathPoint.body` the body
 name. A ``<ForceSet file="...">`` reference (3.x) is followed relative to the model file.
 
-Not supported (reported, never silently dropped): ``ConditionalPathPoint`` (active only over
-a coordinate range) and ``MovingPathPoint`` (location given by splines of a coordinate) -- or
-any other point class. Each one becomes an :class:`UnsupportedPoint` in the muscle's
+Only ``PathPoint`` is a fixed point (:attr:`OsimMuscle.path_points`). ``ConditionalPathPoint``
+(active only over a coordinate range), ``MovingPathPoint`` (location given by functions of
+coordinates) and any other point class are left out of the fixed path and reported, never
+silently dropped: each one becomes an :class:`UnsupportedPoint` in the muscle's
 :attr:`OsimMuscle.unsupported` and in :attr:`OsimMuscleTable.unsupported`; with
-``strict=True`` :func:`read_osim_muscles` raises :class:`OsimError` instead. Wrapping surfaces
-are ignored for lengths; their names are listed in :attr:`OsimMuscle.wrap_objects`.
+``strict=True`` :func:`read_osim_muscles` raises :class:`OsimError` instead. The data of
+conditional and moving points is kept in :attr:`OsimMuscle.conditional_points` and
+:attr:`OsimMuscle.moving_points` (:attr:`OsimMuscle.points` lists all read points in path
+order). Wrapping surfaces are ignored for lengths; their names are listed in
+:attr:`OsimMuscle.wrap_objects`.
+
+Bodies and joints (:func:`read_osim_model`) are read from the OpenSim 4.x layout (a
+``<JointSet>`` whose joints name their parent and child frames, usually offset frames of the
+joint's ``<frames>``); OpenSim 3.x models, whose joints are nested in the bodies, are refused
+with an :class:`OsimError`.
 
 :func:`group_muscles` gathers muscles into excitation groups; :data:`MCGOWAN_GROUPS` holds the
 13 groups of McGowan, Neptune & Herzog (2013) in gait2392 names (without the side suffix).
@@ -50,17 +60,28 @@ from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
+from typing import TypeVar
 
 __all__ = [
     "MCGOWAN_GROUPS",
     "MUSCLE_TYPES",
     "OPENSIM_MUSCLE_DEFAULTS",
+    "OsimBody",
+    "OsimConditionalPoint",
+    "OsimCoordinate",
     "OsimError",
+    "OsimFrame",
+    "OsimFunction",
+    "OsimJoint",
+    "OsimModel",
+    "OsimMovingPoint",
     "OsimMuscle",
     "OsimMuscleTable",
     "OsimPathPoint",
+    "OsimTransformAxis",
     "UnsupportedPoint",
     "group_muscles",
+    "read_osim_model",
     "read_osim_muscles",
 ]
 
@@ -146,6 +167,61 @@ class OsimPathPoint:
 
 
 @dataclass(frozen=True)
+class OsimFunction:
+    """A function of coordinates as written in the file (``kind`` is its XML tag).
+
+    Functions given by points (``SimmSpline``, ``NaturalCubicSpline``, ``GCVSpline``,
+    ``PiecewiseLinearFunction``, ...) hold their knots ``x`` (coordinate values, rad or m) and
+    values ``y`` (m or rad). ``coefficients`` are polynomial coefficients, highest degree
+    first: a ``LinearFunction`` gives (slope, intercept), a ``Constant`` (value,). Other
+    classes keep only ``kind``.
+    """
+
+    kind: str
+    x: tuple[float, ...] = ()
+    y: tuple[float, ...] = ()
+    coefficients: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
+class OsimConditionalPoint:
+    """A path point active only while ``coordinate`` lies in ``range`` (rad or m).
+
+    ``location`` (m) is in the frame ``frame`` of body ``body`` (as for
+    :class:`OsimPathPoint`); ``coordinate`` is the coordinate's name (the last component of
+    its path); ``index`` is the position in the ``PathPointSet``.
+    """
+
+    name: str
+    body: str
+    frame: str
+    location: tuple[float, float, float]
+    index: int
+    coordinate: str
+    range: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class OsimMovingPoint:
+    """A path point whose x, y and z (m) in ``frame`` are functions of coordinates.
+
+    ``x_location`` is a function of coordinate ``x_coordinate`` (its name), and likewise for
+    y and z; ``index`` is the position in the ``PathPointSet``.
+    """
+
+    name: str
+    body: str
+    frame: str
+    index: int
+    x_coordinate: str
+    y_coordinate: str
+    z_coordinate: str
+    x_location: OsimFunction
+    y_location: OsimFunction
+    z_location: OsimFunction
+
+
+@dataclass(frozen=True)
 class UnsupportedPoint:
     """A path point this reader does not model (conditional, moving or unknown class).
 
@@ -175,7 +251,8 @@ class OsimMuscle:
     """One muscle of the model (SI units; velocity in optimal fibre lengths per second).
 
     ``path_points`` holds the fixed points in path order; ``unsupported`` the points left
-    out; ``defaulted`` the properties absent from the file (filled with defaults);
+    out of them; ``conditional_points`` and ``moving_points`` the data of the conditional and
+    moving ones; ``defaulted`` the properties absent from the file (filled with defaults);
     ``applies_force`` is ``appliesForce`` (4.x) or ``not isDisabled`` (3.x).
     """
 
@@ -191,11 +268,23 @@ class OsimMuscle:
     applies_force: bool = True
     defaulted: tuple[str, ...] = ()
     wrap_objects: tuple[str, ...] = ()
+    conditional_points: tuple[OsimConditionalPoint, ...] = ()
+    moving_points: tuple[OsimMovingPoint, ...] = ()
 
     @property
     def warnings(self) -> tuple[str, ...]:
         """Messages for the unsupported points of this muscle."""
         return tuple(u.message for u in self.unsupported)
+
+    @property
+    def points(self) -> tuple[OsimPathPoint | OsimConditionalPoint | OsimMovingPoint, ...]:
+        """Fixed, conditional and moving points in path order (other classes left out)."""
+        return tuple(
+            sorted(
+                (*self.path_points, *self.conditional_points, *self.moving_points),
+                key=lambda p: p.index,
+            )
+        )
 
     @property
     def bodies(self) -> tuple[str, ...]:
@@ -254,6 +343,98 @@ class OsimMuscleTable:
         return tuple(u.message for u in self.unsupported)
 
 
+@dataclass(frozen=True)
+class OsimBody:
+    """A body: ``mass`` (kg), ``mass_center`` (m, body frame) and ``inertia`` about the mass
+    centre in body axes (kg m^2: Ixx, Iyy, Izz, Ixy, Ixz, Iyz)."""
+
+    name: str
+    mass: float
+    mass_center: tuple[float, float, float]
+    inertia: tuple[float, float, float, float, float, float]
+
+
+@dataclass(frozen=True)
+class OsimFrame:
+    """A joint's parent or child frame, fixed in body ``body``.
+
+    ``name`` is the frame's name (the body's own name if the joint attaches to the body
+    directly); ``translation`` (m) and ``orientation`` (rad, body-fixed x-y-z rotations) place
+    it in the body frame.
+    """
+
+    name: str
+    body: str
+    translation: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    orientation: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class OsimCoordinate:
+    """A generalised coordinate: ``range`` and ``default_value`` in rad (rotations) or m."""
+
+    name: str
+    range: tuple[float, float]
+    default_value: float = 0.0
+
+
+@dataclass(frozen=True)
+class OsimTransformAxis:
+    """One axis of a ``CustomJoint``'s ``SpatialTransform`` (``rotation1`` ... ``translation3``).
+
+    The rotation (rad) or translation (m) along the unit ``axis`` is ``function`` of
+    ``coordinates`` (``None`` if the file gives no function).
+    """
+
+    name: str
+    coordinates: tuple[str, ...]
+    axis: tuple[float, float, float]
+    function: OsimFunction | None
+
+
+@dataclass(frozen=True)
+class OsimJoint:
+    """A joint of the ``JointSet``: ``type`` is its XML tag (``CustomJoint``, ``PinJoint``, ...).
+
+    ``parent`` and ``child`` are its frames; ``transform_axes`` is empty except for a
+    ``CustomJoint``.
+    """
+
+    name: str
+    type: str
+    parent: OsimFrame
+    child: OsimFrame
+    coordinates: tuple[OsimCoordinate, ...]
+    transform_axes: tuple[OsimTransformAxis, ...] = ()
+
+    def coordinate(self, name: str) -> OsimCoordinate:
+        """The coordinate called ``name`` (KeyError naming the joint if absent)."""
+        for c in self.coordinates:
+            if c.name == name:
+                return c
+        raise KeyError(f"joint {self.name!r} has no coordinate {name!r}")
+
+    def transform_axis(self, name: str) -> OsimTransformAxis:
+        """The transform axis called ``name`` (KeyError naming the joint if absent)."""
+        for t in self.transform_axes:
+            if t.name == name:
+                return t
+        raise KeyError(f"joint {self.name!r} has no transform axis {name!r}")
+
+
+@dataclass(frozen=True)
+class OsimModel:
+    """Bodies, joints and muscles of one ``.osim`` file (file order; SI units).
+
+    ``bodies`` and ``joints`` map names to records; ``muscles`` is what
+    :func:`read_osim_muscles` returns for the file (with the file name and model name).
+    """
+
+    bodies: Mapping[str, OsimBody]
+    joints: Mapping[str, OsimJoint]
+    muscles: OsimMuscleTable
+
+
 # --------------------------------------------------------------------------------------------
 # Parsing
 # --------------------------------------------------------------------------------------------
@@ -269,10 +450,51 @@ def read_osim_muscles(path: str | Path, *, strict: bool = False) -> OsimMuscleTa
     file (and the muscle/property where relevant).
     """
     path = Path(path)
+    root, model = _parse_model(path)
+    return _read_muscle_table(root, model, path, strict)
+
+
+def read_osim_model(path: str | Path) -> OsimModel:
+    """Read the bodies, joints and muscles of the OpenSim 4.x ``.osim`` model at ``path``.
+
+    The muscles are read as by :func:`read_osim_muscles` (``strict=False``). Raises
+    :class:`FileNotFoundError` for a missing file and :class:`OsimError` for a file
+    :func:`read_osim_muscles` refuses, one without ``<BodySet>`` or ``<JointSet>``, or a
+    missing or malformed body or joint property; every message names the file and the
+    element.
+    """
+    path = Path(path)
+    root, model = _parse_model(path)
+    muscles = _read_muscle_table(root, model, path, False)
+    name = model.get("name", "")
+    bodyset = model.find("BodySet/objects")
+    if bodyset is None:
+        raise OsimError(f"{path}: model {name!r} has no <BodySet>")
+    jointset = model.find("JointSet/objects")
+    if jointset is None:
+        raise OsimError(
+            f"{path}: model {name!r} has no <JointSet> (OpenSim 3.x models nest their "
+            "joints in the bodies; only the 4.x layout is read)"
+        )
+    bodies = _by_name([_read_body(b, path) for b in bodyset if b.tag == "Body"], path, "body")
+    joints = _by_name(
+        [_read_joint(j, path) for j in jointset if isinstance(j.tag, str)], path, "joint"
+    )
+    return OsimModel(bodies=bodies, joints=joints, muscles=muscles)
+
+
+def _parse_model(path: Path) -> tuple[ET.Element, ET.Element]:
+    """The document root and its ``<Model>`` element."""
     root = _parse_xml(path)
     model = root if root.tag == "Model" else root.find("Model")
     if model is None:
         raise OsimError(f"{path}: not an OpenSim model (no <Model> element under <{root.tag}>)")
+    return root, model
+
+
+def _read_muscle_table(
+    root: ET.Element, model: ET.Element, path: Path, strict: bool
+) -> OsimMuscleTable:
     version = _document_version(root)
     forceset = model.find("ForceSet")
     if forceset is None:
@@ -454,6 +676,8 @@ def _read_muscle(
     geom = el.find("GeometryPath")
     points: list[OsimPathPoint] = []
     unsupported: list[UnsupportedPoint] = []
+    conditional: list[OsimConditionalPoint] = []
+    moving: list[OsimMovingPoint] = []
     wraps: list[str] = []
     if geom is not None:
         pset = geom.find("PathPointSet/objects")
@@ -483,6 +707,11 @@ def _read_muscle(
             if strict:
                 raise OsimError(f"{source}: {u.message} (strict=True)")
             unsupported.append(u)
+            pwhere = f"{where}, path point {pname!r} ({pt.tag})"
+            if pt.tag == "ConditionalPathPoint":
+                conditional.append(_read_conditional(pt, pname, body, frame, index, pwhere))
+            elif pt.tag == "MovingPathPoint":
+                moving.append(_read_moving(pt, pname, body, frame, index, pwhere))
         wset = geom.find("PathWrapSet/objects")
         if wset is not None:
             for w in wset:
@@ -501,6 +730,146 @@ def _read_muscle(
         applies_force=_applies_force(el, where),
         defaulted=tuple(defaulted),
         wrap_objects=tuple(wraps),
+        conditional_points=tuple(conditional),
+        moving_points=tuple(moving),
+    )
+
+
+def _leaf(path: str) -> str:
+    """Last component of a component path: ``/jointset/knee_r/knee_angle_r`` -> ``knee_angle_r``."""
+    return path.rstrip("/").rsplit("/", 1)[-1]
+
+
+def _required(el: ET.Element, tags: Sequence[str], where: str) -> str:
+    """Text of the first of ``tags`` present in ``el`` (OsimError naming them if none is)."""
+    for tag in tags:
+        text = _text(el.find(tag))
+        if text is not None:
+            return text
+    raise OsimError(f"{where}: no {' or '.join(f'<{t}>' for t in tags)}")
+
+
+def _vector(el: ET.Element, tag: str, where: str, n: int) -> tuple[float, ...]:
+    return _floats(_required(el, (tag,), where), f"{where}, <{tag}>", n)
+
+
+def _read_conditional(
+    pt: ET.Element, name: str, body: str, frame: str, index: int, where: str
+) -> OsimConditionalPoint:
+    if not frame:
+        raise OsimError(f"{where}: no <socket_parent_frame> or <body>")
+    x, y, z = _vector(pt, "location", where, 3)
+    lo, hi = _vector(pt, "range", where, 2)
+    coordinate = _leaf(_required(pt, ("socket_coordinate", "coordinate"), where))
+    return OsimConditionalPoint(name, body, frame, (x, y, z), index, coordinate, (lo, hi))
+
+
+def _read_moving(
+    pt: ET.Element, name: str, body: str, frame: str, index: int, where: str
+) -> OsimMovingPoint:
+    if not frame:
+        raise OsimError(f"{where}: no <socket_parent_frame> or <body>")
+    coords: list[str] = []
+    functions: list[OsimFunction] = []
+    for axis in "xyz":
+        tags = (f"socket_{axis}_coordinate", f"{axis}_coordinate", f"{axis}Coordinate")
+        coords.append(_leaf(_required(pt, tags, where)))
+        function = _read_function(pt.find(f"{axis}_location"), f"{where}, <{axis}_location>")
+        if function is None:
+            raise OsimError(f"{where}: no function in <{axis}_location>")
+        functions.append(function)
+    (cx, cy, cz), (fx, fy, fz) = coords, functions
+    return OsimMovingPoint(name, body, frame, index, cx, cy, cz, fx, fy, fz)
+
+
+def _read_function(
+    holder: ET.Element | None, where: str, skip: Sequence[str] = ()
+) -> OsimFunction | None:
+    """The function: the first element inside ``holder`` not in ``skip`` (``None`` if none)."""
+    elements = () if holder is None else holder
+    fn = next((c for c in elements if isinstance(c.tag, str) and c.tag not in skip), None)
+    if fn is None:
+        return None
+    fwhere = f"{where}, <{fn.tag}>"
+    x_text, y_text = _text(fn.find("x")), _text(fn.find("y"))
+    if x_text is not None or y_text is not None:
+        x = _floats(x_text or "", f"{fwhere}, <x>")
+        y = _floats(y_text or "", f"{fwhere}, <y>", len(x))
+        return OsimFunction(fn.tag, x=x, y=y)
+    for tag in ("coefficients", "value"):
+        text = _text(fn.find(tag))
+        if text is not None:
+            return OsimFunction(fn.tag, coefficients=_floats(text, f"{fwhere}, <{tag}>"))
+    return OsimFunction(fn.tag)
+
+
+_Named = TypeVar("_Named", OsimBody, OsimJoint)
+
+
+def _by_name(records: Sequence[_Named], path: Path, what: str) -> Mapping[str, _Named]:
+    out: dict[str, _Named] = {}
+    for r in records:
+        if r.name in out:
+            raise OsimError(f"{path}: {what} name {r.name!r} appears twice")
+        out[r.name] = r
+    return MappingProxyType(out)
+
+
+def _read_body(el: ET.Element, path: Path) -> OsimBody:
+    name = el.get("name", "")
+    if not name:
+        raise OsimError(f"{path}: a <Body> has no name attribute")
+    where = f"{path}: body {name!r}"
+    (mass,) = _vector(el, "mass", where, 1)
+    cx, cy, cz = _vector(el, "mass_center", where, 3)
+    ixx, iyy, izz, ixy, ixz, iyz = _vector(el, "inertia", where, 6)
+    return OsimBody(name, mass, (cx, cy, cz), (ixx, iyy, izz, ixy, ixz, iyz))
+
+
+def _read_joint(el: ET.Element, path: Path) -> OsimJoint:
+    name = el.get("name", "")
+    if not name:
+        raise OsimError(f"{path}: a <{el.tag}> joint has no name attribute")
+    where = f"{path}: joint {name!r} ({el.tag})"
+    offsets: dict[str, OsimFrame] = {}
+    for f in el.findall("frames/*"):
+        fname = f.get("name", "")
+        fwhere = f"{where}, frame {fname!r}"
+        tx, ty, tz = _vector(f, "translation", fwhere, 3)
+        rx, ry, rz = _vector(f, "orientation", fwhere, 3)
+        parent = _body_name(_required(f, ("socket_parent",), fwhere))
+        offsets[fname] = OsimFrame(fname, parent, (tx, ty, tz), (rx, ry, rz))
+
+    def frame(tag: str) -> OsimFrame:
+        """The joint's own offset frame named by ``tag``, else the body it names."""
+        text = _required(el, (tag,), where)
+        key = text.removeprefix("./").removeprefix(f"/jointset/{name}/")
+        if key in offsets:
+            return offsets[key]
+        return OsimFrame(_body_name(text), _body_name(text))
+
+    coords: list[OsimCoordinate] = []
+    for c in el.findall("coordinates/Coordinate"):
+        cname = c.get("name", "")
+        cwhere = f"{where}, coordinate {cname!r}"
+        lo, hi = _vector(c, "range", cwhere, 2)
+        text = _text(c.find("default_value"))
+        default = 0.0 if text is None else _floats(text, f"{cwhere}, <default_value>", 1)[0]
+        coords.append(OsimCoordinate(cname, (lo, hi), default))
+    axes: list[OsimTransformAxis] = []
+    for ta in el.findall("SpatialTransform/TransformAxis"):
+        twhere = f"{where}, transform axis {ta.get('name', '')!r}"
+        ax, ay, az = _vector(ta, "axis", twhere, 3)
+        names = tuple((_text(ta.find("coordinates")) or "").split())
+        function = _read_function(ta, twhere, skip=("coordinates", "axis"))
+        axes.append(OsimTransformAxis(ta.get("name", ""), names, (ax, ay, az), function))
+    return OsimJoint(
+        name=name,
+        type=el.tag,
+        parent=frame("socket_parent_frame"),
+        child=frame("socket_child_frame"),
+        coordinates=tuple(coords),
+        transform_axes=tuple(axes),
     )
 
 

@@ -1,10 +1,12 @@
-"""Tests of histmuscle.io.osim: reading muscles from .osim files without OpenSim.
+"""Tests of histmuscle.io.osim: reading .osim models without OpenSim.
 
 (a) Small models written here (OpenSim 4 and 3 layouts) parse back to exactly what was
 written, with conditional/moving points reported, defaults and ``<defaults>`` honoured;
-(b) clear errors for missing / malformed / incomplete files; (c) McGowan groups;
-(d) gait2392 (if ``../shared/opensim-models`` exists): 92 muscles, cross-checked against
-OpenSim itself in a subprocess (skipped only if opensim is not importable there).
+(b) clear errors for missing / malformed / incomplete files; (c) bodies, joints (offset
+frames, coordinates, spline transforms), conditional and moving points of a small model, and
+errors naming the element; (d) McGowan groups; (e) gait2392 (if ``../shared/opensim-models``
+exists): 92 muscles, cross-checked against OpenSim itself in a subprocess (skipped only if
+opensim is not importable there).
 """
 
 from __future__ import annotations
@@ -16,9 +18,18 @@ import pytest
 from histmuscle.io.osim import (
     MCGOWAN_GROUPS,
     OPENSIM_MUSCLE_DEFAULTS,
+    OsimBody,
+    OsimConditionalPoint,
+    OsimCoordinate,
     OsimError,
+    OsimFrame,
+    OsimFunction,
+    OsimModel,
+    OsimMovingPoint,
     OsimMuscleTable,
+    OsimPathPoint,
     group_muscles,
+    read_osim_model,
     read_osim_muscles,
 )
 from histmuscle.peers.runner import opensim_available, run_python_json
@@ -371,7 +382,236 @@ def test_forceset_file_reference(tmp_path: Path) -> None:
 
 
 # --------------------------------------------------------------------------------------------
-# (c) groups
+# (c) bodies, joints, conditional and moving points
+# --------------------------------------------------------------------------------------------
+
+# Two bodies; a CustomJoint between offset frames with a spline translation; a PinJoint on
+# the bodies directly; a muscle with a fixed, a conditional and a moving point.
+MODEL_FULL = """<?xml version="1.0" encoding="UTF-8" ?>
+<OpenSimDocument Version="40000">
+<Model name="leg">
+  <Ground name="ground" />
+  <BodySet><objects>
+    <Body name="femur_r">
+      <mass>9.3</mass><mass_center>0 -0.17 0</mass_center>
+      <inertia>0.13 0.034 0.13 0 0 0.001</inertia>
+    </Body>
+    <Body name="tibia_r">
+      <mass>3.7</mass><mass_center>0 -0.18 0</mass_center>
+      <inertia>0.05 0.005 0.05 0 0 0</inertia>
+    </Body>
+  </objects></BodySet>
+  <JointSet><objects>
+    <CustomJoint name="knee_r">
+      <socket_parent_frame>femur_r_offset</socket_parent_frame>
+      <socket_child_frame>tibia_r_offset</socket_child_frame>
+      <coordinates>
+        <Coordinate name="knee_angle_r">
+          <default_value>-0.1</default_value><range>-2.0944 0.1745</range>
+        </Coordinate>
+      </coordinates>
+      <frames>
+        <PhysicalOffsetFrame name="femur_r_offset">
+          <socket_parent>/bodyset/femur_r</socket_parent>
+          <translation>0 -0.4 0.01</translation><orientation>0 0 0.1</orientation>
+        </PhysicalOffsetFrame>
+        <PhysicalOffsetFrame name="tibia_r_offset">
+          <socket_parent>/bodyset/tibia_r</socket_parent>
+          <translation>0 0 0</translation><orientation>0 0 0</orientation>
+        </PhysicalOffsetFrame>
+      </frames>
+      <SpatialTransform>
+        <TransformAxis name="rotation1">
+          <coordinates>knee_angle_r</coordinates><axis>0 0 1</axis>
+          <!-- a comment -->
+          <LinearFunction name="function"><coefficients> 1 0</coefficients></LinearFunction>
+        </TransformAxis>
+        <TransformAxis name="translation1">
+          <coordinates>knee_angle_r</coordinates><axis>1 0 0</axis>
+          <SimmSpline name="function"><x> -2 -1 0</x><y> -0.003 0.004 -0.005</y></SimmSpline>
+        </TransformAxis>
+        <TransformAxis name="translation3">
+          <coordinates></coordinates><axis>0 0 1</axis>
+          <Constant name="function"><value>0.25</value></Constant>
+        </TransformAxis>
+      </SpatialTransform>
+    </CustomJoint>
+    <PinJoint name="ankle_r">
+      <socket_parent_frame>/bodyset/tibia_r</socket_parent_frame>
+      <socket_child_frame>/bodyset/femur_r</socket_child_frame>
+      <coordinates><Coordinate name="ankle_angle_r"><range>-1 1</range></Coordinate></coordinates>
+    </PinJoint>
+  </objects></JointSet>
+  <ForceSet><objects>
+    <Thelen2003Muscle name="vas_r">
+      <GeometryPath><PathPointSet><objects>
+        <PathPoint name="vas_r-P1">
+          <socket_parent_frame>/bodyset/femur_r</socket_parent_frame>
+          <location>0.03 -0.19 0.03</location>
+        </PathPoint>
+        <ConditionalPathPoint name="vas_r-P2">
+          <socket_parent_frame>/bodyset/femur_r</socket_parent_frame>
+          <location>0.034 -0.4 0.006</location>
+          <socket_coordinate>/jointset/knee_r/knee_angle_r</socket_coordinate>
+          <range>-2.6 -1.4</range>
+        </ConditionalPathPoint>
+        <MovingPathPoint name="vas_r-P3">
+          <socket_parent_frame>/bodyset/tibia_r</socket_parent_frame>
+          <socket_x_coordinate>/jointset/knee_r/knee_angle_r</socket_x_coordinate>
+          <socket_y_coordinate>/jointset/knee_r/knee_angle_r</socket_y_coordinate>
+          <socket_z_coordinate>/jointset/knee_r/knee_angle_r</socket_z_coordinate>
+          <x_location><SimmSpline><x>-2 0</x><y>0.01 0.06</y></SimmSpline></x_location>
+          <y_location><SimmSpline><x>-2 0</x><y>0.02 0.025</y></SimmSpline></y_location>
+          <z_location><Constant><value>0.0014</value></Constant></z_location>
+        </MovingPathPoint>
+      </objects></PathPointSet></GeometryPath>
+      <max_isometric_force>1000</max_isometric_force>
+    </Thelen2003Muscle>
+  </objects></ForceSet>
+</Model>
+</OpenSimDocument>
+"""
+
+
+def test_model_bodies_and_joints(tmp_path: Path) -> None:
+    path = tmp_path / "leg.osim"
+    path.write_text(MODEL_FULL)
+    model = read_osim_model(path)
+    assert isinstance(model, OsimModel) and model.muscles.model_name == "leg"
+    assert list(model.bodies) == ["femur_r", "tibia_r"]
+    assert model.bodies["femur_r"] == OsimBody(
+        "femur_r", 9.3, (0.0, -0.17, 0.0), (0.13, 0.034, 0.13, 0.0, 0.0, 0.001)
+    )
+    knee = model.joints["knee_r"]
+    assert knee.type == "CustomJoint"
+    assert knee.parent == OsimFrame("femur_r_offset", "femur_r", (0.0, -0.4, 0.01), (0, 0, 0.1))
+    assert knee.child.body == "tibia_r" and knee.child.translation == (0.0, 0.0, 0.0)
+    assert knee.coordinate("knee_angle_r") == OsimCoordinate(
+        "knee_angle_r", (-2.0944, 0.1745), -0.1
+    )
+    spline = knee.transform_axis("translation1")
+    assert spline.coordinates == ("knee_angle_r",) and spline.axis == (1.0, 0.0, 0.0)
+    assert spline.function == OsimFunction(
+        "SimmSpline", x=(-2.0, -1.0, 0.0), y=(-0.003, 0.004, -0.005)
+    )
+    assert knee.transform_axis("rotation1").function == OsimFunction(
+        "LinearFunction", coefficients=(1.0, 0.0)
+    )
+    constant = knee.transform_axis("translation3")
+    assert constant.coordinates == () and constant.function == OsimFunction(
+        "Constant", coefficients=(0.25,)
+    )
+    with pytest.raises(KeyError, match="knee_r.*rotation2"):
+        knee.transform_axis("rotation2")
+    ankle = model.joints["ankle_r"]  # frames named by body paths: no offset
+    assert ankle.parent == OsimFrame("tibia_r", "tibia_r") and ankle.transform_axes == ()
+    assert ankle.coordinate("ankle_angle_r").default_value == 0.0
+    assert model.muscles.names == ("vas_r",)
+
+
+def test_conditional_and_moving_points(tmp_path: Path, osim3: Path) -> None:
+    path = tmp_path / "leg.osim"
+    path.write_text(MODEL_FULL)
+    m = read_osim_model(path).muscles["vas_r"]
+    assert m == read_osim_muscles(path)["vas_r"]
+    assert [u.kind for u in m.unsupported] == ["ConditionalPathPoint", "MovingPathPoint"]
+    assert [type(p) for p in m.points] == [
+        OsimPathPoint,
+        OsimConditionalPoint,
+        OsimMovingPoint,
+    ]
+    assert m.conditional_points == (
+        OsimConditionalPoint(
+            "vas_r-P2",
+            "femur_r",
+            "/bodyset/femur_r",
+            (0.034, -0.4, 0.006),
+            1,
+            "knee_angle_r",
+            (-2.6, -1.4),
+        ),
+    )
+    (moving,) = m.moving_points
+    assert (moving.name, moving.body, moving.index) == ("vas_r-P3", "tibia_r", 2)
+    assert (moving.x_coordinate, moving.y_coordinate, moving.z_coordinate) == (
+        ("knee_angle_r",) * 3
+    )
+    assert moving.x_location == OsimFunction("SimmSpline", x=(-2.0, 0.0), y=(0.01, 0.06))
+    assert moving.y_location.y == (0.02, 0.025)
+    assert moving.z_location == OsimFunction("Constant", coefficients=(0.0014,))
+    # OpenSim 3.x layout: <body>, <coordinate>
+    (cond,) = read_osim_muscles(osim3)["semimem_r"].conditional_points
+    assert (cond.body, cond.coordinate, cond.range) == (
+        "tibia_r",
+        "knee_angle_r",
+        (-0.5585, 0.1745),
+    )
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ("<mass>9.3</mass>", "", r"leg\.osim: body 'femur_r': no <mass>"),
+        (
+            "<inertia>0.13 0.034 0.13 0 0 0.001</inertia>",
+            "<inertia>0.13 0.034 0.13</inertia>",
+            r"body 'femur_r', <inertia>: expected 6 numbers",
+        ),
+        (
+            "<y> -0.003 0.004 -0.005</y>",
+            "<y> -0.003 0.004</y>",
+            r"joint 'knee_r' \(CustomJoint\), transform axis 'translation1', <SimmSpline>, "
+            r"<y>: expected 3 numbers",
+        ),
+        (
+            "<range>-1 1</range>",
+            "<range>-1 one</range>",
+            r"joint 'ankle_r' \(PinJoint\), coordinate 'ankle_angle_r', <range>: non-numeric",
+        ),
+        (
+            "<range>-2.6 -1.4</range>",
+            "",
+            r"muscle 'vas_r' \(Thelen2003Muscle\), path point 'vas_r-P2' "
+            r"\(ConditionalPathPoint\): no <range>",
+        ),
+        (
+            "<y_location><SimmSpline><x>-2 0</x><y>0.02 0.025</y></SimmSpline></y_location>",
+            "<y_location />",
+            r"path point 'vas_r-P3' \(MovingPathPoint\): no function in <y_location>",
+        ),
+        (
+            "<socket_child_frame>tibia_r_offset</socket_child_frame>",
+            "",
+            r"joint 'knee_r' \(CustomJoint\): no <socket_child_frame>",
+        ),
+    ],
+    ids=["mass", "inertia", "spline", "range", "conditional", "moving", "child_frame"],
+)
+def test_model_errors_name_the_element(tmp_path: Path, old: str, new: str, message: str) -> None:
+    assert old in MODEL_FULL
+    path = tmp_path / "leg.osim"
+    path.write_text(MODEL_FULL.replace(old, new))
+    with pytest.raises(OsimError, match=message):
+        read_osim_model(path)
+
+
+def test_model_needs_opensim4_jointset(osim3: Path) -> None:
+    with pytest.raises(OsimError, match=r"tiny3\.osim: model 'tiny3' has no <BodySet>"):
+        read_osim_model(osim3)
+    path = osim3.with_name("nojoints.osim")
+    path.write_text(
+        MODEL_FULL.replace("<JointSet><objects>", "<X><objects>").replace(
+            "</objects></JointSet>", "</objects></X>"
+        )
+    )
+    with pytest.raises(
+        OsimError, match=r"nojoints\.osim: model 'leg' has no <JointSet> \(OpenSim 3"
+    ):
+        read_osim_model(path)
+
+
+# --------------------------------------------------------------------------------------------
+# (d) groups
 # --------------------------------------------------------------------------------------------
 
 
@@ -423,7 +663,7 @@ def test_group_muscles_sides_and_errors(tmp_path: Path) -> None:
 
 
 # --------------------------------------------------------------------------------------------
-# (d) gait2392 and OpenSim itself
+# (e) gait2392 and OpenSim itself
 # --------------------------------------------------------------------------------------------
 
 needs_gait2392 = pytest.mark.skipif(not GAIT2392.is_file(), reason=f"{GAIT2392} not present")
