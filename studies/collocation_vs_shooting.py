@@ -35,10 +35,8 @@ G = 9.81
 
 def outcomes(run_dir: str | Path) -> dict[str, float]:
     """Scalar outcomes of one output folder (either solver), up to take-off if known."""
-    d = Path(run_dir)
-    s = run_folder.read_summary(d)
-    grf = run_folder.read_columns(d / run_folder.GRF)
-    mus = run_folder.read_columns(d / run_folder.MUSCLES)
+    run = run_folder.read_run(run_dir, grf=("fy_N",), muscles=(), summary=())
+    s, grf, mus = run.summary, run.grf, run.muscles
     mass = s.get("body_mass_kg")
     if mass is None:
         from histmuscle.model.body import load_body

@@ -52,7 +52,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from histmuscle.io.force_plate import GrfTarget, embedded_human_target  # noqa: E402
-from histmuscle.io.run_dir import read_columns, read_summary, write_summary  # noqa: E402
+from histmuscle.io.run_dir import read_run, read_summary, write_summary  # noqa: E402
 from histmuscle.optimize.jump import grf_tracking_errors  # noqa: E402
 from histmuscle.resources import DATA_DIR  # noqa: E402
 from histmuscle.viz.animate import animate  # noqa: E402
@@ -408,10 +408,14 @@ class RunRecord:
     """A run folder's files as a trajectory (what the tracking errors and the table read)."""
 
     def __init__(self, run_dir: Path) -> None:
-        self.summary = read_summary(run_dir)
-        self.kin, self.grf, self.mus = (
-            read_columns(run_dir / f) for f in ("kinematics.csv", "grf.csv", "muscles.csv")
+        r = read_run(
+            run_dir,
+            kinematics=("com_x_m", "com_y_m"),
+            grf=("fx_N", "fy_N"),
+            muscles=(),
+            summary=("body_mass_kg", "standing_com_y_m"),
         )
+        self.summary, self.kin, self.grf, self.mus = r.summary, r.kinematics, r.grf, r.muscles
         self.time_s = self.kin["time_s"]
         skip = ("time_s", "com_x_m", "com_y_m")
         self.coordinate_names = tuple(k.rsplit("_", 1)[0] for k in self.kin if k not in skip)

@@ -12,6 +12,7 @@ Every write is atomic: the file is written beside its destination and moved into
 atomic by :func:`staged`: the run is written into a temporary folder beside ``--out`` and
 swapped into place when complete, so a folder never mixes two runs nor holds half a run.
 :func:`check_out_dir` refuses an output path that cannot become a folder before any work.
+:func:`read_run` reads a run folder back, checked, raising :class:`RunFolderError`.
 """
 
 from __future__ import annotations
@@ -27,8 +28,9 @@ import shutil
 import subprocess
 import sys
 import uuid
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from functools import cache
 from pathlib import Path
@@ -85,6 +87,11 @@ PROJECT_FILES = (
 )
 """Names (glob patterns) of what the commands write into a run folder: :func:`staged`
 replaces a folder holding only these, and refuses one holding anything else."""
+
+
+class RunFolderError(ValueError):
+    """A run folder or one of its files that cannot be read as asked (the message names the
+    folder, the file and the line, column or field)."""
 
 
 def _write_atomic(path: Path, write: Callable[[IO[str]], None]) -> None:
@@ -145,23 +152,27 @@ def write_columns(path: str | Path, columns: Mapping[str, ArrayLike]) -> None:
 
 
 def read_columns(path: str | Path) -> dict[str, np.ndarray]:
-    """The columns (name -> float array) of a CSV table of the run-folder format; ValueError
-    naming the file for an empty, ragged (e.g. cut mid-row) or non-numeric table."""
-    with Path(path).open(newline="", encoding="utf-8") as fh:
-        rows = list(csv.reader(fh))
+    """The columns (name -> float array) of a CSV table of the run-folder format;
+    RunFolderError naming the file for an empty, ragged (e.g. cut mid-row) or non-numeric
+    table."""
+    try:
+        with Path(path).open(newline="", encoding="utf-8") as fh:
+            rows = list(csv.reader(fh))
+    except UnicodeDecodeError as exc:
+        raise RunFolderError(f"{path}: not a text table ({exc})") from None
     if not rows:
-        raise ValueError(f"{path} is empty")
+        raise RunFolderError(f"{path} is empty")
     head = rows[0]
     for line, row in enumerate(rows[1:], start=2):
         if len(row) != len(head):
-            raise ValueError(
+            raise RunFolderError(
                 f"{path}: line {line} has {len(row)} values, the header {len(head)} "
                 "(a cut or damaged file?)"
             )
     try:
         body = np.array(rows[1:], dtype=float).reshape(len(rows) - 1, len(head))
     except ValueError as exc:
-        raise ValueError(f"{path}: {exc}") from None
+        raise RunFolderError(f"{path}: {exc}") from None
     return {k: body[:, i].copy() for i, k in enumerate(head)}
 
 
@@ -218,8 +229,72 @@ def provenance() -> dict[str, Any]:
 
 
 def read_summary(run_dir: str | Path) -> dict[str, Any]:
-    """The content of ``run_dir/summary.json``."""
-    return json.loads((Path(run_dir) / SUMMARY).read_text(encoding="utf-8"))
+    """The content of ``run_dir/summary.json``; RunFolderError if it is not a JSON object."""
+    path = Path(run_dir) / SUMMARY
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise RunFolderError(f"{path}: not JSON ({exc})") from None
+    if not isinstance(summary, dict):
+        raise RunFolderError(f"{path}: not a JSON object")
+    return summary
+
+
+@dataclass(frozen=True)
+class RunTables:
+    """A run folder's tables (column name -> values) and summary as :func:`read_run` read
+    them; one not asked for is empty."""
+
+    kinematics: dict[str, np.ndarray]
+    grf: dict[str, np.ndarray]
+    muscles: dict[str, np.ndarray]
+    summary: dict[str, Any]
+
+
+def read_run(
+    folder: str | Path,
+    *,
+    kinematics: Sequence[str | tuple[str, ...]] | None = None,
+    grf: Sequence[str | tuple[str, ...]] | None = None,
+    muscles: Sequence[str | tuple[str, ...]] | None = None,
+    summary: Sequence[str] | None = None,
+) -> RunTables:
+    """The tables and the summary of run folder ``folder``, each read if its argument is not
+    None, and checked: every table read has ``time_s`` and the listed columns (a tuple: one of
+    these names), at least 2 rows and the times of the others; the ``summary`` fields listed
+    are positive numbers.
+    RunFolderError naming the folder, the file and the line, column or field otherwise."""
+    d = Path(folder)
+    if not d.is_dir():
+        raise RunFolderError(f"{d}: not a run folder (no such directory)")
+    asked = {
+        n: c for n, c in ((KINEMATICS, kinematics), (GRF, grf), (MUSCLES, muscles)) if c is not None
+    }
+    files = [*asked, *([] if summary is None else [SUMMARY])]
+    missing = [n for n in files if not (d / n).is_file()]
+    if missing:
+        raise RunFolderError(
+            f"{d}: not a run folder (no {' or '.join(missing)}; a run folder is what "
+            "`histmuscle simulate --out DIR` writes)"
+        )
+    tables: dict[str, dict[str, np.ndarray]] = {}
+    first = next(iter(asked), KINEMATICS)
+    for name, columns in asked.items():
+        table = tables[name] = read_columns(d / name)
+        needed = [(c,) if isinstance(c, str) else c for c in ("time_s", *columns)]
+        lost = [" or ".join(c) for c in needed if not any(n in table for n in c)]
+        if lost:
+            raise RunFolderError(f"{d / name}: no column {', '.join(lost)}")
+        t, t0 = table["time_s"], tables[first]["time_s"]
+        if len(t) < 2:
+            raise RunFolderError(f"{d / name}: fewer than 2 rows")
+        if t.shape != t0.shape or not np.allclose(t, t0):
+            raise RunFolderError(f"{d}: {name} and {first} have different times")
+    fields = {} if summary is None else read_summary(d)
+    for key in summary or ():
+        if not (isinstance(v := fields.get(key), (int, float)) and 0 < v < float("inf")):
+            raise RunFolderError(f"{d / SUMMARY}: no positive '{key}'")
+    return RunTables(*(tables.get(n, {}) for n in (KINEMATICS, GRF, MUSCLES)), fields)
 
 
 def check_out_dir(path: str | Path, option: str = "--out") -> Path:

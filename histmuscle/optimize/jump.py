@@ -143,33 +143,15 @@ class TrackingTarget:
     @classmethod
     def from_run(cls, run_dir: str | Path) -> TrackingTarget:
         """From a ``histmuscle simulate``/``jump`` output folder (kinematics.csv, grf.csv,
-        summary.json)."""
-        run_dir = Path(run_dir)
-        for name in (run_folder.KINEMATICS, run_folder.GRF, run_folder.SUMMARY):
-            if not (run_dir / name).is_file():
-                raise FileNotFoundError(f"target run {run_dir} has no {name}")
-        kin = run_folder.read_columns(run_dir / run_folder.KINEMATICS)
-        grf = run_folder.read_columns(run_dir / run_folder.GRF)
-        try:
-            summary = run_folder.read_summary(run_dir)
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise ValueError(f"{run_dir / run_folder.SUMMARY}: not JSON ({exc})") from None
-        mass = summary.get("body_mass_kg") if isinstance(summary, dict) else None
-        if not (isinstance(mass, (int, float)) and math.isfinite(mass) and mass > 0):
-            raise ValueError(f"{run_dir / run_folder.SUMMARY}: no positive 'body_mass_kg'")
-        need = {
-            run_folder.KINEMATICS: (kin, ("time_s", "hip_r_rad", "knee_r_rad", "ankle_r_rad")),
-            run_folder.GRF: (grf, ("time_s", "fx_N", "fy_N")),
-        }
-        for name, (table, columns) in need.items():
-            missing = [c for c in columns if c not in table]
-            if missing:
-                raise ValueError(f"{run_dir / name}: no column {', '.join(missing)}")
-            if len(table["time_s"]) < 2:
-                raise ValueError(f"{run_dir / name}: fewer than 2 rows")
-        if "hip_height_m" not in kin and "trunk_ty_m" not in kin:
-            raise ValueError(f"{run_dir / run_folder.KINEMATICS}: no column trunk_ty_m")
-        weight = mass * G
+        summary.json); :class:`~histmuscle.io.run_dir.RunFolderError` if it lacks them."""
+        run = run_folder.read_run(
+            run_dir,
+            kinematics=("hip_r_rad", "knee_r_rad", "ankle_r_rad", ("hip_height_m", "trunk_ty_m")),
+            grf=("fx_N", "fy_N"),
+            summary=("body_mass_kg",),
+        )
+        kin, grf, summary = run.kinematics, run.grf, run.summary
+        weight = summary["body_mass_kg"] * G
         angles = {k: kin[f"{k}_r_rad"] for k in ("hip", "knee", "ankle")}
         end = summary.get("takeoff_time_s") or float(kin["time_s"][-1])
         return cls(

@@ -67,8 +67,8 @@ CONTACT_POINTS_FILE = DATA_DIR / "jumper_contact_points.csv"
 
 
 class AnimationError(ValueError):
-    """A run folder, an output file or an option that cannot be animated (the message says
-    which and why)."""
+    """An output file or an option that cannot be animated (the message says which and why);
+    a run folder that cannot be read raises :class:`~histmuscle.io.run_dir.RunFolderError`."""
 
 
 @dataclass(frozen=True)
@@ -86,46 +86,18 @@ class RunMotion:
 def read_run(path: str | Path, body: Body, label: str | None = None) -> RunMotion:
     """Read ``kinematics.csv`` and ``grf.csv`` of a run folder for ``body``.
 
-    AnimationError if ``path`` is not a folder, a file is missing, a coordinate of the body
-    has no column or the two tables disagree on their times.
+    :class:`~histmuscle.io.run_dir.RunFolderError` if ``path`` is not a folder, a file is
+    missing or unreadable, a coordinate of the body has no column or the two tables disagree
+    on their times.
     """
-    folder = Path(path)
-    if not folder.is_dir():
-        raise AnimationError(f"{folder}: not a run folder (no such directory)")
-    missing = [f for f in (run_dir.KINEMATICS, run_dir.GRF) if not (folder / f).is_file()]
-    if missing:
-        raise AnimationError(
-            f"{folder}: not a run folder (no {' or '.join(missing)}; a run folder is what "
-            "`histmuscle simulate --out DIR` writes)"
-        )
-    try:
-        kin = run_dir.read_columns(folder / run_dir.KINEMATICS)
-        grf = run_dir.read_columns(folder / run_dir.GRF)
-    except (ValueError, IndexError) as exc:
-        raise AnimationError(f"{folder}: unreadable table: {exc}") from None
-    found = {n: [c for c in (f"{n}_m", f"{n}_rad") if c in kin] for n in body.coordinate_names}
-    absent = [name for name, cols in found.items() if not cols]
-    if absent:
-        raise AnimationError(
-            f"{folder / run_dir.KINEMATICS}: no column for coordinate(s) {', '.join(absent)}"
-        )
-    for table, cols, name in (
-        (kin, ("time_s",), run_dir.KINEMATICS),
-        (grf, ("time_s", "fx_N", "fy_N"), run_dir.GRF),
-    ):
-        lost = [c for c in cols if c not in table]
-        if lost:
-            raise AnimationError(f"{folder / name}: no column {', '.join(lost)}")
-    t = kin["time_s"]
-    if t.size == 0:
-        raise AnimationError(f"{folder / run_dir.KINEMATICS}: no rows")
-    if grf["time_s"].shape != t.shape or not np.allclose(grf["time_s"], t):
-        raise AnimationError(f"{folder}: grf.csv and kinematics.csv have different times")
-    q = np.column_stack([kin[cols[0]] for cols in found.values()])
+    names = [(f"{n}_m", f"{n}_rad") for n in body.coordinate_names]
+    run = run_dir.read_run(path, kinematics=names, grf=("fx_N", "fy_N"))
+    kin, grf = run.kinematics, run.grf
+    q = np.column_stack([next(kin[c] for c in cols if c in kin) for cols in names])
     cop = grf.get("cop_x_m")
     return RunMotion(
-        label or folder.resolve().name,
-        t,
+        label or Path(path).resolve().name,
+        kin["time_s"],
         q,
         np.column_stack([grf["fx_N"], grf["fy_N"]]),
         None if cop is None else cop.copy(),
@@ -613,7 +585,8 @@ def animate(
     """Animate the runs in ``run_dirs`` into ``out`` (format from its extension, see
     :data:`FORMATS`), one panel per run or all in one with ``overlay``. ``labels`` name the
     runs (default: the folder names). Everything is checked before anything is written;
-    AnimationError names the problem. Returns the written path."""
+    AnimationError (RunFolderError for a run folder) names the problem. Returns the written
+    path."""
     path, fmt = check_output(out)
     if not run_dirs:
         raise AnimationError("give at least one run folder")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 
 import pytest
 
@@ -156,3 +157,34 @@ def test_what_a_killed_run_left_is_cleaned_up(tmp_path) -> None:
         (tmp / run_dir.SUMMARY).write_text('{"new": 1}')
     assert run_dir.read_summary(out) == {"new": 1}
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([live.name, "run"])
+
+
+def _run(folder, kin_times=(0.0, 0.1), grf_times=(0.0, 0.1), summary='{"body_mass_kg": 60}'):
+    folder.mkdir()
+    run_dir.write_columns(folder / run_dir.KINEMATICS, {"time_s": kin_times, "hip_m": kin_times})
+    run_dir.write_columns(folder / run_dir.GRF, {"time_s": grf_times, "fy_N": grf_times})
+    (folder / run_dir.SUMMARY).write_text(summary)
+    return folder
+
+
+@pytest.mark.parametrize(
+    ("damage", "ask", "message"),
+    [
+        ({}, {"muscles": ()}, "not a run folder (no muscles.csv"),
+        ({}, {"kinematics": (("hip_rad", "hip_deg"),)}, "kinematics.csv: no column hip_rad or"),
+        ({"kin_times": (0.0,), "grf_times": (0.0,)}, {}, "kinematics.csv: fewer than 2 rows"),
+        ({"grf_times": (0.0, 0.2)}, {}, "grf.csv and kinematics.csv have different times"),
+        ({"summary": "{"}, {"summary": ()}, "summary.json: not JSON"),
+        ({"summary": '{"body_mass_kg": 0}'}, {"summary": ["body_mass_kg"]}, "no positive 'body"),
+    ],
+)
+def test_a_run_folder_is_read_checked(tmp_path, damage, ask, message) -> None:
+    good = run_dir.read_run(_run(tmp_path / "good"), kinematics=("hip_m",), grf=(), summary=())
+    assert good.muscles == {} and good.summary == {"body_mass_kg": 60}
+    assert list(good.kinematics["hip_m"]) == [0.0, 0.1]
+    folder = _run(tmp_path / "bad", **damage)
+    with pytest.raises(run_dir.RunFolderError, match=re.escape(message)) as err:
+        run_dir.read_run(folder, **{"kinematics": (), "grf": (), **ask})
+    assert str(folder) in str(err.value)
+    with pytest.raises(run_dir.RunFolderError, match="no such directory"):
+        run_dir.read_run(tmp_path / "missing", kinematics=())
