@@ -311,6 +311,11 @@ def replay(
     }, traj
 
 
+def _kinematics_column(coordinate: str) -> str:
+    """The ``kinematics.csv`` column of a coordinate (m for the base translations, else rad)."""
+    return f"{coordinate}_{'m' if coordinate in ('trunk_tx', 'trunk_ty') else 'rad'}"
+
+
 def reference_from_dir(
     track_dir: str | Path,
     cm: CollocationModel,
@@ -339,18 +344,14 @@ def reference_from_dir(
     tn = float(T) * (np.linspace(0.0, 1.0, n_points) if tau is None else np.asarray(tau, float))
     q = np.full((cm.nq, n_points), np.nan)
     for i, name in enumerate(cm.body.coordinate_names):
-        if name == "trunk_tx":
-            continue
-        col = f"{name}_{'m' if name in ('trunk_tx', 'trunk_ty') else 'rad'}"
-        q[i] = np.interp(tn, kin["time_s"], kin[col])
+        if name != "trunk_tx":
+            q[i] = np.interp(tn, kin["time_s"], kin[_kinematics_column(name)])
     ref: dict[str, Any] = {
         "T": float(T),
         "time_s": tn,
         "q": q,
         "ends_at_takeoff": duration_s is None and summary.get("takeoff_time_s") is not None,
-        "grf": np.vstack(
-            [np.interp(tn, grf["time_s"], grf["fx_N"]), np.interp(tn, grf["time_s"], grf["fy_N"])]
-        ),
+        "grf": np.vstack([np.interp(tn, grf["time_s"], grf[k]) for k in ("fx_N", "fy_N")]),
     }
     mpath = d / run_dir.MUSCLES
     if mpath.is_file():
@@ -543,26 +544,19 @@ def _write_posture(folder: Path, posture_args: dict[str, float]) -> None:
 def _posture_args(run_dir: str | Path | None) -> dict[str, float]:
     """The standing posture of an earlier run (:data:`POSTURE_FILES`; {} = the default), so
     that a warm start or a tracking reference starts from the same quiet standing."""
-    for name in POSTURE_FILES:
-        path = None if run_dir is None else Path(run_dir) / name
-        if path is not None and path.is_file():
+    for name in POSTURE_FILES if run_dir is not None else ():
+        if (path := Path(run_dir) / name).is_file():
             args = json.loads(path.read_text())
             return {k: float(args[k]) for k in ("hip_flexion_rad", "knee_flexion_rad") if k in args}
     return {}
 
 
-def _solution_rows(run_dir: str | Path | None) -> int | None:
-    """Muscle-state rows of the collocation solution in ``run_dir`` (None: there is none)."""
-    path = None if run_dir is None else Path(run_dir) / SOLUTION_FILE
-    if path is None or not path.is_file():
-        return None
-    with np.load(path) as z:
-        return int(np.atleast_2d(z["x"]).shape[0])
-
-
 def _is_solution(cm: CollocationModel, run_dir: str | Path | None) -> bool:
     """True if ``run_dir`` holds a collocation solution of this plugin's state layout."""
-    return _solution_rows(run_dir) == cm.full.layout.size
+    if run_dir is None or not (path := Path(run_dir) / SOLUTION_FILE).is_file():
+        return False
+    with np.load(path) as z:
+        return int(np.atleast_2d(z["x"]).shape[0]) == cm.full.layout.size
 
 
 def _takeoff_stance(
@@ -882,12 +876,11 @@ def collocate_to_dir(
             )
         warm_start_dir, continuation = fo, None
     mesh = mesh_of(nodes, scheme)
+    ref = None
     if o.track_target is not None:
         ref = reference_from_target(o.track_target, cm, mesh.n_points, o.target_onset_s, mesh.tau)
     elif o.track_dir is not None:
         ref = reference_from_dir(o.track_dir, cm, mesh.n_points, mesh.tau, mesh.control_tau)
-    else:
-        ref = None
     takeoff_N = None if o.takeoff_grf_bw is None else float(o.takeoff_grf_bw) * cm.mass_kg * G
     guess, info = _warm_start(
         cm, nodes, posture, scheme, ref, warm_start_out, warm_start_dir, takeoff_N
@@ -905,52 +898,28 @@ def collocate_to_dir(
     if trunk_pitch_bounds_rad is None and o.track_target is not None:
         trunk_pitch_bounds_rad = TARGET_TRUNK_PITCH_BOUNDS_RAD
     weights["trunk_pitch_bounds_rad"] = trunk_pitch_bounds_rad
-    if ref is None:  # predictive, with the continuation from the warm start
-        nlp = build_jump(
-            cm,
-            nodes,
-            guess=guess,
-            posture=posture,
-            scheme=scheme,
-            track=guess_reference(guess),
-            predictive=True,
-            takeoff_grf_N=takeoff_N,
-            grf_rate_weight=o.grf_rate_weight,
-            max_excitation=o.max_excitation,
-            objective=o.objective,
-            **weights,
-        )
-    else:
-        nlp = build_jump(
-            cm,
-            nodes,
-            guess=guess,
-            posture=posture,
-            scheme=scheme,
-            track=ref,
-            grf_rate_weight=o.grf_rate_weight,
-            max_excitation=o.max_excitation,
-            takeoff_grf_N=takeoff_N if ref["ends_at_takeoff"] else None,
-            **weights,
-        )
+    # predictive: tracking the warm start with the continuation's weight; else the reference
+    nlp = build_jump(
+        cm,
+        nodes,
+        guess=guess,
+        posture=posture,
+        scheme=scheme,
+        track=guess_reference(guess) if ref is None else ref,
+        predictive=ref is None,
+        takeoff_grf_N=takeoff_N if ref is None or ref["ends_at_takeoff"] else None,
+        grf_rate_weight=o.grf_rate_weight,
+        max_excitation=o.max_excitation,
+        objective=o.objective,
+        **weights,
+    )
     t_build = time.perf_counter() - t0
     w_guess = nlp.w0.copy()
-    from_solution = _is_solution(cm, warm_start_dir)
     opts = {
         **IPOPT_WARM,
         **(IPOPT_WITH_SHIFT if hessian_shift else {}),
-        **(IPOPT_FROM_SOLUTION if from_solution else {}),
+        **(IPOPT_FROM_SOLUTION if _is_solution(cm, warm_start_dir) else {}),
         **(o.ipopt_options or {}),
-    }
-    kw = {
-        "max_iter": o.max_iter,
-        "hessian": o.hessian,
-        "print_level": o.print_level,
-        "tol": o.tol,
-        "extra": opts,
-        "jit": o.jit,
-        "on_iterate_every": CHECKPOINT_EVERY,
-        "hessian_shift": hessian_shift,
     }
     stages = continuation if ref is None else (None,)  # tracking: one stage, no parameter
     checkpoint, fingerprint = out / CHECKPOINT_FILE, _fingerprint(nlp, stages, cm, scheme)
@@ -968,7 +937,14 @@ def collocate_to_dir(
         stages,
         resume=state,
         on_progress=_Progress(checkpoint, fingerprint, len(stages), o.max_iter, o.progress),
-        **kw,
+        max_iter=o.max_iter,
+        hessian=o.hessian,
+        print_level=o.print_level,
+        tol=o.tol,
+        extra=opts,
+        jit=o.jit,
+        on_iterate_every=CHECKPOINT_EVERY,
+        hessian_shift=hessian_shift,
     )
     if ref is None:
         info["continuation"] = log
@@ -1017,17 +993,9 @@ def collocate_to_dir(
         **info,
     }
     if first_order is not None:
+        keys = "scheme status iterations solve_time_s nlp_build_time_s jump_height_m"
         summary["first_order"] = {
-            k: first_order.get(k)
-            for k in (
-                "scheme",
-                "status",
-                "iterations",
-                "solve_time_s",
-                "nlp_build_time_s",
-                "jump_height_m",
-                "total_wall_time_s",
-            )
+            k: first_order.get(k) for k in (*keys.split(), "total_wall_time_s")
         }
     if ref is not None:
         rows = [i for i in range(cm.nq) if np.all(np.isfinite(ref["q"][i]))]
@@ -1055,12 +1023,7 @@ def collocate_to_dir(
     summary["trunk_pitch_bounds_rad"] = trunk_pitch_bounds_rad
     summary["effort_weight"] = o.effort_weight
     # from here on every coordinate and MTU (the full model's layout)
-    sol, F, FE, FD = (
-        cm.expand_solution(sol),
-        cm.expand_mtu(F),
-        cm.expand_mtu(FE),
-        cm.expand_mtu(FD),
-    )
+    sol, (F, FE, FD) = cm.expand_solution(sol), (cm.expand_mtu(z) for z in (F, FE, FD))
     cm = cm.full
     if o.replay_solution:
         try:
@@ -1083,37 +1046,24 @@ def collocate_to_dir(
             )
     t = sol.time_s
     kin = {"time_s": t}
-    for i, name in enumerate(cm.body.coordinate_names):
-        kin[f"{name}_{'m' if name in ('trunk_tx', 'trunk_ty') else 'rad'}"] = sol.q[:, i]
+    kin.update(
+        (_kinematics_column(name), sol.q[:, i]) for i, name in enumerate(cm.body.coordinate_names)
+    )
     kin["com_x_m"], kin["com_y_m"] = C[0], C[1]
     run_dir.write_columns(out / run_dir.KINEMATICS, kin)
     run_dir.write_columns(out / run_dir.GRF, {"time_s": t, "fx_N": GRF[0], "fy_N": GRF[1]})
     n = cm.n_mtu
-    ia = cm.layout.names.index("activation")
-    il = cm.layout.names.index("fibre_length")
+    ia, il = (cm.layout.names.index(k) for k in ("activation", "fibre_length"))
     mus: dict[str, np.ndarray] = {"time_s": t}
     u_mtu = sol.u[:, cm.group_index]
     for k, name in enumerate(cm.table.names):
-        mus[f"{name}_force_N"] = F[k]
-        mus[f"{name}_fe_N"] = FE[k]
-        mus[f"{name}_fd_N"] = FD[k]
+        mus[f"{name}_force_N"], mus[f"{name}_fe_N"], mus[f"{name}_fd_N"] = F[k], FE[k], FD[k]
         mus[f"{name}_activation"] = sol.x[:, ia * n + k]
         mus[f"{name}_excitation"] = u_mtu[:, k]
         mus[f"{name}_fibre_length_m"] = sol.x[:, il * n + k] * cm.params.l_opt_m[k]
     run_dir.write_columns(out / run_dir.MUSCLES, mus)
-    np.savez(
-        out / SOLUTION_FILE,
-        T=float(sol.time_s[-1]),
-        tau=sol.time_s / sol.time_s[-1],
-        q=sol.q.T,
-        v=sol.v.T,
-        a=sol.a.T,
-        x=sol.x.T,
-        u=sol.u.T,
-        vm=sol.vm.T,
-        grf=GRF,
-        com_y=C[1],
-    )
+    nodes_t = {k: getattr(sol, k).T for k in ("q", "v", "a", "x", "u", "vm")}
+    np.savez(out / SOLUTION_FILE, T=float(t[-1]), tau=t / t[-1], **nodes_t, grf=GRF, com_y=C[1])
     summary["total_wall_time_s"] = time.perf_counter() - t_all
     summary = {
         k: (None if isinstance(v, float) and not math.isfinite(v) else v)

@@ -114,26 +114,15 @@ def default_scaling(
     weight = cm.mass_kg * G
     res = np.full(cm.nv, 0.1 * weight)
     res[:2] = weight
-    xs = np.ones(cm.nx)
-    xd = np.ones(cm.nx)
-    v = np.ones(cm.nv)
-    a = np.full(cm.nv, 10.0)
-    for i, k in enumerate(cm.layout.names):
-        sl = slice(i * n, (i + 1) * n)
-        if k == "activation":
-            xd[sl] = 1.0 / np.asarray(cm.params.tau_act_s, float) * np.ones(n)
-        elif k == "fibre_length":
-            xd[sl] = np.asarray(cm.params.vmax_lopt_per_s, float) * 0.5
-        else:
-            xs[sl] = 0.01
-            xd[sl] = 1.0
+    kind = np.repeat(cm.layout.names, n)  # the state of every row of x
+    hist = ~np.isin(kind, ("activation", "fibre_length"))
+    xs, xd = np.where(hist, 0.01, 1.0), np.ones(cm.nx)
+    xd[kind == "activation"] = 1.0 / np.asarray(cm.params.tau_act_s, float) * np.ones(n)
+    xd[kind == "fibre_length"] = np.asarray(cm.params.vmax_lopt_per_s, float) * 0.5
+    v, a = np.ones(cm.nv), np.full(cm.nv, 10.0)
     if guess is not None:
         v = np.maximum(np.max(np.abs(guess["v"]), axis=1), 1.0)
         a = np.maximum(np.max(np.abs(guess["a"]), axis=1), 10.0)
-        hist = np.ones(cm.nx, dtype=bool)
-        for i, k in enumerate(cm.layout.names):
-            if k in ("activation", "fibre_length"):
-                hist[i * n : (i + 1) * n] = False
         xs[hist] = np.maximum(np.max(np.abs(guess["x"][hist]), axis=1), 0.01)
         if "xdot" in guess:
             xd = np.maximum(np.max(np.abs(guess["xdot"]), axis=1), 1.0)
@@ -225,35 +214,29 @@ class NLP:
         }
 
 
+def _block_rows(cm: CollocationModel) -> list[int]:
+    """Rows of the blocks ``q, v, a, x, u, vm`` (:data:`_BLOCKS`) at one point."""
+    return [cm.nq, cm.nv, cm.nv, cm.nx, cm.n_groups, cm.n_mtu]
+
+
 def _variables(
-    cm: CollocationModel, N: int, free_time: bool, scaling: Scaling | None = None, sym: Any = None
-):
-    """Decision variables (SX by default: the NLP graph is built scalar, no expand step).
+    cm: CollocationModel, N: int, free_time: bool, scaling: Scaling | None = None
+) -> tuple:
+    """Decision variables (SX: the NLP graph is built scalar, no expand step).
 
     Returns ``w_tilde`` (the scaled NLP vector), the SI expressions ``T, Q, V, A, X, U, VM``
     and ``unpack: w_tilde -> SI``.
     """
-    sym = ca.SX if sym is None else sym
-    Tt = sym.sym("T", 1 if free_time else 0)
-    Qt = sym.sym("Q", cm.nq, N)
-    Vt = sym.sym("V", cm.nv, N)
-    At = sym.sym("A", cm.nv, N)
-    Xt = sym.sym("X", cm.nx, N)
-    Ut = sym.sym("U", cm.n_groups, N)
-    VMt = sym.sym("VM", cm.n_mtu, N)
-    w = ca.vertcat(Tt, ca.vec(Qt), ca.vec(Vt), ca.vec(At), ca.vec(Xt), ca.vec(Ut), ca.vec(VMt))
-    if scaling is None:
-        T, Q, V, A, X, U, VM = Tt, Qt, Vt, At, Xt, Ut, VMt
-    else:
-
-        def sc(Z, s):
-            return Z * ca.repmat(ca.DM(np.asarray(s, float)), 1, N)
-
-        T = Tt * scaling.T
-        Q, V, A = sc(Qt, scaling.q), sc(Vt, scaling.v), sc(At, scaling.a)
-        X, U, VM = sc(Xt, scaling.x), sc(Ut, scaling.u), sc(VMt, scaling.vm)
-    unpack = ca.Function("unpack", [w], [T, Q, V, A, X, U, VM])
-    return w, T, Q, V, A, X, U, VM, unpack
+    Tt = ca.SX.sym("T", 1 if free_time else 0)
+    Zt = [ca.SX.sym(k.upper(), r, N) for k, r in zip(_BLOCKS, _block_rows(cm), strict=True)]
+    w = ca.vertcat(Tt, *(ca.vec(Z) for Z in Zt))
+    si = [Tt, *Zt]
+    if scaling is not None:
+        si = [Tt * scaling.T] + [
+            Z * ca.repmat(ca.DM(np.asarray(getattr(scaling, k), float)), 1, N)
+            for k, Z in zip(_BLOCKS, Zt, strict=True)
+        ]
+    return w, *si, ca.Function("unpack", [w], si)
 
 
 def _stack(T0, Q0, V0, A0, X0, U0, VM0) -> np.ndarray:
@@ -264,34 +247,26 @@ def _stack(T0, Q0, V0, A0, X0, U0, VM0) -> np.ndarray:
 
 
 def _state_bounds(cm: CollocationModel, N: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    n = cm.n_mtu
-    xlo, xhi = [], []
-    for k in cm.layout.names:
-        if k == "activation":
-            # safeguards only: the dynamics keep a in [0.01, 1] for u in [0.01, 1], but a
-            # Radau polynomial's interior values overshoot where h >> the time constant
-            xlo.append(np.zeros(n))
-            xhi.append(np.full(n, ACTIVATION_MAX))
-        elif k == "fibre_length":
-            xlo.append(np.full(n, 0.2))
-            xhi.append(np.full(n, 1.8))
-        else:
-            xlo.append(np.full(n, -np.inf))
-            xhi.append(np.full(n, np.inf))
-    qlo = np.full(cm.nq, -np.pi)
-    qhi = np.full(cm.nq, np.pi)
-    qlo[:2], qhi[:2] = -2.0, 2.0
-    return {
-        "q": (np.tile(qlo[:, None], (1, N)), np.tile(qhi[:, None], (1, N))),
-        "v": (np.full((cm.nv, N), -50.0), np.full((cm.nv, N), 50.0)),
-        "a": (np.full((cm.nv, N), -1e5), np.full((cm.nv, N), 1e5)),
-        "x": (
-            np.tile(np.concatenate(xlo)[:, None], (1, N)),
-            np.tile(np.concatenate(xhi)[:, None], (1, N)),
-        ),
-        "u": (np.full((cm.n_groups, N), MIN_EXCITATION), np.ones((cm.n_groups, N))),
-        "vm": (np.full((cm.n_mtu, N), -1.0), np.ones((cm.n_mtu, N))),
+    """(lower, upper) bounds (rows x ``N`` points) of every block of :data:`_BLOCKS`."""
+    # activation: safeguards only: the dynamics keep a in [0.01, 1] for u in [0.01, 1], but a
+    # Radau polynomial's interior values overshoot where h >> the time constant
+    ranges = {"activation": (0.0, ACTIVATION_MAX), "fibre_length": (0.2, 1.8)}
+    x = [ranges.get(k, (-np.inf, np.inf)) for k in cm.layout.names]
+    q = np.where(np.arange(cm.nq) < 2, 2.0, np.pi)
+    per_row = {
+        "q": (-q, q),
+        "v": (np.full(cm.nv, -50.0), np.full(cm.nv, 50.0)),
+        "a": (np.full(cm.nv, -1e5), np.full(cm.nv, 1e5)),
+        "x": tuple(np.repeat([r[j] for r in x], cm.n_mtu) for j in (0, 1)),
+        "u": (np.full(cm.n_groups, MIN_EXCITATION), np.ones(cm.n_groups)),
+        "vm": (np.full(cm.n_mtu, -1.0), np.ones(cm.n_mtu)),
     }
+    return {k: tuple(np.tile(r[:, None], (1, N)) for r in lu) for k, lu in per_row.items()}
+
+
+def _fix_start(b: dict, block: str, value: Any, rows: Any = slice(None)) -> None:
+    """Fix ``rows`` of a block of bounds ``b`` (:func:`_state_bounds`) at the first point."""
+    b[block][0][rows, 0] = b[block][1][rows, 0] = value
 
 
 def block_schemes(scheme: Any, muscle_scheme: str | None) -> tuple[str, str, str]:
@@ -319,12 +294,6 @@ def start_rate_unused(scheme: str) -> bool:
     return not np.any(local_scheme(scheme)[2][0])
 
 
-def _integral(mesh: Mesh, scheme: Any, muscle_scheme: str | None, duration: Any, f: Any) -> Any:
-    """Integral over the stance of ``f`` (1, n_points) by the muscle scheme's quadrature."""
-    w = mesh.quadrature(block_schemes(scheme, muscle_scheme)[2])
-    return duration * ca.mtimes(f, ca.DM(w))
-
-
 def _point_function(
     cm: CollocationModel, N: int, free_time: bool, scaling: Scaling | None = None
 ) -> tuple[ca.Function, np.ndarray, np.ndarray]:
@@ -339,7 +308,7 @@ def _point_function(
     and ``scale``
     (nz,): SI = scale * w (ones without ``scaling``).
     """
-    rows = [cm.nq, cm.nv, cm.nv, cm.nx, cm.n_groups, cm.n_mtu]
+    rows = _block_rows(cm)
     z = ca.SX.sym("z", sum(rows))
     cut = np.cumsum([0] + rows)
     q, v, a, x, u, vm = (z[cut[i] : cut[i + 1]] for i in range(6))
@@ -368,68 +337,98 @@ def _point_function(
     return point, index, scale
 
 
-def _point_outputs(cm: CollocationModel, Y: Any) -> tuple:
-    """``(RES, XD, EQ, F, GRF, C, VC)`` rows of the point function's outputs ``Y``."""
-    rows = [cm.nv, cm.nx, cm.n_mtu, cm.n_mtu, 2, 3, 3]
-    cut = np.cumsum([0] + rows)
-    return tuple(Y[cut[i] : cut[i + 1], :] for i in range(len(rows)))
+class _Transcription:
+    """What both NLPs are built on: the variables (:func:`_variables`; the duration ``T`` is a
+    variable with ``duration_s`` None), the point function's outputs ``Y`` at every point (its
+    rows ``F, GRF, C, VC`` here) and the dynamics constraints ``g``: node residuals, fibre
+    force balances, defects (``h``: interval length) and, on a Radau mesh, the
+    piecewise-constant excitations, scaled. The NLP is ``outer(w, Y, p)`` with ``Y`` the
+    point function at every point: one source for the NLP and its structured Hessian
+    (:mod:`histmuscle.collocation.hessian`)."""
 
+    def __init__(
+        self,
+        cm: CollocationModel,
+        mesh: Mesh,
+        scaling: Scaling | None,
+        duration_s: float | None,
+        scheme: Any,
+        muscle_scheme: str | None,
+    ) -> None:
+        N, self.free = mesh.n_points, duration_s is None
+        self.cm, self.mesh, self.scaling, self.schemes = cm, mesh, scaling, (scheme, muscle_scheme)
+        self.w, self.T, self.Q, self.V, self.A, X, self.U, _, self.unpack = _variables(
+            cm, N, self.free, scaling
+        )
+        self.point, self.index, self.scale = _point_function(cm, N, self.free, scaling)
+        self.Y = ca.SX.sym("Y", self.point.size1_out(0), N)
+        cut = np.cumsum([0, cm.nv, cm.nx, cm.n_mtu, cm.n_mtu, 2, 3, 3])
+        RES, XD, EQ, self.F, self.GRF, self.C, self.VC = (
+            self.Y[i:j, :] for i, j in zip(cut[:-1], cut[1:])
+        )
+        Z = ca.reshape(self.w[self.index.ravel(order="F").tolist()], *self.index.shape)
+        self.Yw = self.point.map(N)(Z * ca.repmat(ca.DM(self.scale), 1, N))
 
-def _at_points(point: ca.Function, index: np.ndarray, scale: np.ndarray, w: Any) -> Any:
-    """The point function at every point of ``w`` (ny, N), inlined (SX)."""
-    Z = ca.reshape(w[index.ravel(order="F").tolist()], *index.shape)
-    return point.map(index.shape[1])(Z * ca.repmat(ca.DM(scale), 1, index.shape[1]))
+        def div(Z: Any, s: np.ndarray | None) -> Any:
+            return Z if s is None else Z / ca.repmat(ca.DM(np.asarray(s, float)), 1, Z.shape[1])
 
+        def defect_scale(rate: str, value: str) -> np.ndarray | None:
+            sc = scaling
+            return None if sc is None else np.minimum(sc.h * getattr(sc, rate), getattr(sc, value))
 
-def _dynamics_constraints(
-    cm: CollocationModel,
-    mesh: Mesh,
-    h,
-    Q,
-    V,
-    A,
-    X,
-    U,
-    RES,
-    XD,
-    EQ,
-    scaling: Scaling | None = None,
-    scheme: Any = SKELETON_SCHEME,
-    muscle_scheme: str | None = None,
-) -> list:
-    """Node residuals ``RES``, fibre force balances ``EQ``, defects (``h``: interval length,
-    s; ``XD`` the muscle-state rates) and, on a Radau mesh, the piecewise-constant
-    excitations, scaled: a list of constraint blocks."""
-    if scaling is None:
-        rs = np.full(cm.nv, 1.0 / _RES_SCALE)
-        dq = dv = dx = np.ones(0)
-    else:
-        rs = scaling.res
-        dq = np.minimum(scaling.h * scaling.v, scaling.q)
-        dv = np.minimum(scaling.h * scaling.a, scaling.v)
-        dx = np.minimum(scaling.h * scaling.xdot, scaling.x)
+        rs = np.full(cm.nv, 1.0 / _RES_SCALE) if scaling is None else scaling.res
+        h = (self.T if self.free else duration_s) / mesh.n_intervals
+        sq, sv, sx = block_schemes(scheme, muscle_scheme)
+        self.g = [ca.vec(div(RES, rs)), ca.vec(EQ)]
+        for Zb, D, sch, rate, value in (
+            (self.Q, self.V, sq, "v", "q"),
+            (self.V, self.A, sv, "a", "v"),
+            (X, XD, sx, "xdot", "x"),
+        ):
+            self.g.append(ca.vec(div(mesh.defects(Zb, D, h, sch), defect_scale(rate, value))))
+        pairs = mesh.hold_pairs(start_rate_unused(sx))
+        if pairs:
+            i, j = (list(z) for z in zip(*pairs, strict=True))
+            self.g.append(ca.vec(self.U[:, i] - self.U[:, j]))
 
-    def div(Z, s):
-        if s.size == 0:
-            return Z
-        return Z / ca.repmat(ca.DM(np.asarray(s, float)), 1, Z.shape[1])
+    def integral(self, duration: Any, f: Any) -> Any:
+        """Integral over the stance of ``f`` (1, n_points) by the muscle scheme's quadrature."""
+        w = self.mesh.quadrature(block_schemes(*self.schemes)[2])
+        return duration * ca.mtimes(f, ca.DM(w))
 
-    g = [ca.vec(div(RES, rs)), ca.vec(EQ)]
-    sq, sv, sx = block_schemes(scheme, muscle_scheme)
-    g.append(ca.vec(div(mesh.defects(Q, V, h, sq), dq)))
-    g.append(ca.vec(div(mesh.defects(V, A, h, sv), dv)))
-    g.append(ca.vec(div(mesh.defects(X, XD, h, sx), dx)))
-    pairs = mesh.hold_pairs(start_rate_unused(sx))
-    if pairs:
-        i, j = (list(z) for z in zip(*pairs, strict=True))
-        g.append(ca.vec(U[:, i] - U[:, j]))
-    return g
+    def at_points(self, name: str, exprs: list) -> list:
+        """Expressions of ``(w, Y)`` as expressions of ``w``."""
+        return ca.Function(name, [self.w, self.Y], exprs)(self.w, self.Yw)
 
-
-def _flat_bounds(cm, N, b, T_bounds):
-    lbw = _stack(T_bounds[0], *(b[k][0] for k in _BLOCKS))
-    ubw = _stack(T_bounds[1], *(b[k][1] for k in _BLOCKS))
-    return lbw, ubw
+    def nlp(
+        self,
+        J: Any,
+        g: list,
+        p: Any,
+        b: dict,
+        T_bounds: tuple,
+        guess: dict,
+        info: dict,
+        lbg: np.ndarray | None = None,
+        ubg: np.ndarray | None = None,
+    ) -> NLP:
+        """The NLP of objective ``J``, constraints ``g`` in [lbg, ubg] (default 0; of ``(w, Y,
+        p)``, ``p`` the parameter), bounds ``b`` (:func:`_state_bounds`) and ``T_bounds``, from
+        ``guess``."""
+        N = self.mesh.n_points
+        lbw, ubw = (_stack(T_bounds[j], *(b[k][j] for k in _BLOCKS)) for j in (0, 1))
+        sw = np.ones_like(lbw) if self.scaling is None else self.scaling.vector(N, self.free)
+        outer = ca.Function("outer", [self.w, self.Y, p], [J, ca.vertcat(*g)])
+        J, gg = outer(self.w, self.Yw, p)
+        info |= {"scheme": self.schemes[0], "muscle_scheme": self.schemes[1], "tau": self.mesh.tau}
+        info["structure"] = (self.point, self.index, self.scale, outer)
+        zero = np.zeros(gg.numel())
+        lbg, ubg = (zero if z is None else z for z in (lbg, ubg))
+        bounds = (lbw / sw, ubw / sw, lbg, ubg, np.zeros_like(lbw))
+        problem = {"x": self.w, "f": J, "g": gg, "p": p}
+        nlp = NLP(self.cm, N, problem, *bounds, self.unpack, self.free, info, sw, self.scaling)
+        nlp.w0 = nlp.pack(guess)
+        return nlp
 
 
 def standing_guess(cm: CollocationModel, posture: StandingPosture, N: int) -> dict[str, np.ndarray]:
@@ -487,58 +486,20 @@ def build_standing(
     """
     posture, mesh = _posture_and_mesh(cm, posture, n_nodes, scheme, muscle_scheme)
     N = mesh.n_points
-    h = duration_s / mesh.n_intervals
-    guess = standing_guess(cm, posture, N)
     scaling = default_scaling(cm, N, duration_s, n_intervals=mesh.n_intervals) if scaled else None
-    w, T, Q, V, A, X, U, VM, unpack = _variables(cm, N, False, scaling)
-    point, index, scale = _point_function(cm, N, False, scaling)
-    Y = ca.SX.sym("Y", point.size1_out(0), N)
-    RES, XD, EQ = _point_outputs(cm, Y)[:3]
-    g = _dynamics_constraints(
-        cm, mesh, h, Q, V, A, X, U, RES, XD, EQ, scaling, scheme, muscle_scheme
-    )
+    t = _Transcription(cm, mesh, scaling, duration_s, scheme, muscle_scheme)
     wg, wq = ca.DM(cm.group_mtu_counts), ca.DM(cm.coordinate_multiplicity)
-    J = _integral(
-        mesh,
-        scheme,
-        muscle_scheme,
+    J = t.integral(
         duration_s,
-        ca.mtimes(wg.T, U**2)
-        + accel_weight * ca.mtimes(wq.T, A**2)
-        + velocity_weight * ca.mtimes(wq.T, V**2),
+        ca.mtimes(wg.T, t.U**2)
+        + accel_weight * ca.mtimes(wq.T, t.A**2)
+        + velocity_weight * ca.mtimes(wq.T, t.V**2),
     )
     b = _state_bounds(cm, N)
-    b["q"][0][:, 0] = b["q"][1][:, 0] = posture.q
-    b["v"][0][:, 0] = b["v"][1][:, 0] = 0.0
-    lbw, ubw = _flat_bounds(cm, N, b, (np.zeros(0), np.zeros(0)))
-    sw = scaling.vector(N, False) if scaling is not None else np.ones_like(lbw)
-    p = ca.SX.sym("p", 0)
-    outer = ca.Function("outer", [w, Y, p], [J, ca.vertcat(*g)])
-    J, gg = outer(w, _at_points(point, index, scale, w), p)
-    nlp = NLP(
-        cm,
-        N,
-        {"x": w, "f": J, "g": gg, "p": p},
-        lbw / sw,
-        ubw / sw,
-        np.zeros(gg.numel()),
-        np.zeros(gg.numel()),
-        np.zeros_like(lbw),
-        unpack,
-        False,
-        {
-            "duration_s": duration_s,
-            "posture": posture,
-            "scheme": scheme,
-            "muscle_scheme": muscle_scheme,
-            "tau": mesh.tau,
-            "structure": (point, index, scale, outer),
-        },
-        sw,
-        scaling,
-    )
-    nlp.w0 = nlp.pack(guess)
-    return nlp
+    _fix_start(b, "q", posture.q)
+    _fix_start(b, "v", 0.0)
+    guess, info = standing_guess(cm, posture, N), {"duration_s": duration_s, "posture": posture}
+    return t.nlp(J, t.g, ca.SX.sym("p", 0), b, (np.zeros(0),) * 2, guess, info)
 
 
 OBJECTIVES = ("flight_height", "com_apex_rise")
@@ -630,41 +591,26 @@ def build_jump(
     scaling = (
         default_scaling(cm, N, T_guess, guess, n_intervals=mesh.n_intervals) if scaled else None
     )
-    w, T, Q, V, A, X, U, VM, unpack = _variables(cm, N, True, scaling)
-    # the NLP is outer(w, Y, beta) with Y = the point function at every point (one source for
-    # the NLP and for its structured Hessian, see histmuscle.collocation.hessian)
-    point, index, scale = _point_function(cm, N, True, scaling)
-    Y = ca.SX.sym("Y", point.size1_out(0), N)
-    RES, XD, EQ, F, GRF, C, VC = _point_outputs(cm, Y)
-    h = T / mesh.n_intervals
-    g = _dynamics_constraints(
-        cm, mesh, h, Q, V, A, X, U, RES, XD, EQ, scaling, scheme, muscle_scheme
-    )
+    t = _Transcription(cm, mesh, scaling, None, scheme, muscle_scheme)
+    T, Q, A, U, F, GRF, C, VC = t.T, t.Q, t.A, t.U, t.F, t.GRF, t.C, t.VC
     y0 = float(posture.com_y_m)
     if countermovement_node is None:
-        if "com_y" in guess:
-            countermovement_node = int(np.argmin(guess["com_y"]))
-        else:
-            countermovement_node = N // 2
+        countermovement_node = int(np.argmin(guess["com_y"])) if "com_y" in guess else N // 2
     vy = VC[1, N - 1]
     # vy^2 (not max(vy, 0)^2): v_y(T) >= 0 is a constraint of the predictive problem
     height = C[1, N - 1] + vy**2 / (2 * G) - y0
     # sums over MTUs and coordinates count every MTU and coordinate of the full body (the
     # symmetric model's leg coordinates twice)
     wg, wq = ca.DM(cm.group_mtu_counts), ca.DM(cm.coordinate_multiplicity)
-    regularisation = _integral(
-        mesh,
-        scheme,
-        muscle_scheme,
-        T,
-        effort_weight * ca.mtimes(wg.T, U**2) + accel_weight * ca.mtimes(wq.T, A**2),
+    regularisation = t.integral(
+        T, effort_weight * ca.mtimes(wg.T, U**2) + accel_weight * ca.mtimes(wq.T, A**2)
     )
     if grf_rate_weight:
         # integral of the squared GRF rate (BW/s)^2 dt between consecutive points
         dgrf = (GRF[:, 1:] - GRF[:, :-1]) / (cm.mass_kg * G)
         dtau = ca.DM(np.diff(mesh.tau)).T
         regularisation = regularisation + grf_rate_weight * ca.sum2(ca.sum1(dgrf**2) / dtau) / T
-    gl = [ca.vertcat(*g)]
+    gl = [ca.vertcat(*t.g)]
     n_dyn = int(gl[0].numel())
     lb: list[Any] = [np.zeros(n_dyn)]
     ub: list[Any] = [np.zeros(n_dyn)]
@@ -727,53 +673,26 @@ def build_jump(
         rz = cm.body.coordinate_names.index("trunk_rz")
         b["q"][0][rz] = posture.q[rz] + trunk_pitch_bounds_rad[0]
         b["q"][1][rz] = posture.q[rz] + trunk_pitch_bounds_rad[1]
-    b["q"][0][:, 0] = b["q"][1][:, 0] = posture.q
-    b["v"][0][:, 0] = b["v"][1][:, 0] = 0.0
-    na = cm.n_mtu
-    ia = cm.layout.names.index("activation")
-    b["x"][0][ia * na : (ia + 1) * na, 0] = np.maximum(posture.activation, MIN_EXCITATION)
-    b["x"][1][ia * na : (ia + 1) * na, 0] = np.maximum(posture.activation, MIN_EXCITATION)
+    _fix_start(b, "q", posture.q)
+    _fix_start(b, "v", 0.0)
     # start as the forward simulator does: fibres in static equilibrium (vm = 0; the fibre
     # lengths follow from the force balance) and no history yet
-    b["vm"][0][:, 0] = b["vm"][1][:, 0] = 0.0
-    h0 = cm.plugin.initial_history(na)
-    for k, val in h0.items():
+    _fix_start(b, "vm", 0.0)
+    na = cm.n_mtu
+    start = {"activation": np.maximum(posture.activation, MIN_EXCITATION)}
+    for k, val in {**start, **cm.plugin.initial_history(na)}.items():
         i = cm.layout.names.index(k)
-        b["x"][0][i * na : (i + 1) * na, 0] = b["x"][1][i * na : (i + 1) * na, 0] = val
-    lbw, ubw = _flat_bounds(cm, N, b, (np.array([T_bounds[0]]), np.array([T_bounds[1]])))
-    sw = scaling.vector(N, True) if scaling is not None else np.ones_like(lbw)
-    outer = ca.Function("outer", [w, Y, beta], [J, ca.vertcat(*gl)])
-    outputs = ca.Function("outer_outputs", [w, Y], [height, C, VC, F, GRF, tracking_cost])
-    Yw = _at_points(point, index, scale, w)
-    J, gg = outer(w, Yw, beta)
-    outs = outputs(w, Yw)
-    nlp = NLP(
-        cm,
-        N,
-        {"x": w, "f": J, "g": gg, "p": beta},
-        lbw / sw,
-        ubw / sw,
-        np.concatenate(lb),
-        np.concatenate(ub),
-        np.zeros_like(lbw),
-        unpack,
-        True,
-        {
-            "posture": posture,
-            "countermovement_node": countermovement_node,
-            "standing_com_y_m": y0,
-            "scheme": scheme,
-            "muscle_scheme": muscle_scheme,
-            "tau": mesh.tau,
-            "n_dynamics_constraints": n_dyn,
-            "outputs": ca.Function("outputs", [w], outs[:5]),
-            "tracking_cost": (
-                None if track is None else ca.Function("tracking_cost", [w], [outs[5]])
-            ),
-            "structure": (point, index, scale, outer),
-        },
-        sw,
-        scaling,
-    )
-    nlp.w0 = nlp.pack(guess)
-    return nlp
+        _fix_start(b, "x", val, slice(i * na, (i + 1) * na))
+    outs = t.at_points("outer_outputs", [height, C, VC, F, GRF, tracking_cost])
+    info = {
+        "posture": posture,
+        "countermovement_node": countermovement_node,
+        "standing_com_y_m": y0,
+        "n_dynamics_constraints": n_dyn,
+        "outputs": ca.Function("outputs", [t.w], outs[:5]),
+        "tracking_cost": (
+            None if track is None else ca.Function("tracking_cost", [t.w], [outs[5]])
+        ),
+    }
+    T_range = (np.array([T_bounds[0]]), np.array([T_bounds[1]]))
+    return t.nlp(J, gl, beta, b, T_range, guess, info, np.concatenate(lb), np.concatenate(ub))
