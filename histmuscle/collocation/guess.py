@@ -89,22 +89,12 @@ def guess_from_trajectory(
         / cm.params.vmax_lopt_per_s[:, None]
     )
     x = {"activation": act, "fibre_length": lm}
-    for k in cm.plugin.history_states:
-        x[k] = np.zeros_like(act)
+    x.update((k, np.zeros_like(act)) for k in cm.plugin.history_states)
     X = np.concatenate([x[k] for k in cm.layout.names])
     U = excitations_from_trajectory(cm_red, traj, n_points, t_end, tau)
-    return cm_red.reduce_guess(
-        {
-            "T": np.array([t_end]),
-            "q": q,
-            "v": v,
-            "a": a,
-            "x": X,
-            "u": U,
-            "vm": np.clip(vm, -1.0, 1.0),
-            "com_y": interp(traj.com_m)[1],
-        }
-    )
+    vm, com_y = np.clip(vm, -1.0, 1.0), interp(traj.com_m)[1]
+    guess = {"T": np.array([t_end]), "q": q, "v": v, "a": a, "x": X, "u": U, "vm": vm}
+    return cm_red.reduce_guess({**guess, "com_y": com_y})
 
 
 def group_excitations(cm: CollocationModel, exc: np.ndarray) -> np.ndarray:
@@ -198,21 +188,11 @@ def consistent_guess(
     # KINSOL's line-search Newton (plain Newton overshoots on the smooth history switches)
     # trial points of a failing step may be NaN: the step is then retried (or reported), so
     # the solvers' own per-evaluation warnings are noise (thousands of lines)
-    quiet = {"show_eval_warnings": False}
+    quiet = {"show_eval_warnings": False, "abstol": 1e-9}
+    kinsol = {"max_iter": 200, "strategy": "linesearch", "disable_internal_warnings": True}
     solvers = [
-        ca.rootfinder(
-            "step_ls",
-            "kinsol",
-            step,
-            {
-                "abstol": 1e-9,
-                "max_iter": 200,
-                "strategy": "linesearch",
-                "disable_internal_warnings": True,
-                **quiet,
-            },
-        ),
-        ca.rootfinder("step", "newton", step, {"abstol": 1e-9, "max_iter": 100, **quiet}),
+        ca.rootfinder("step_ls", "kinsol", step, {**kinsol, **quiet}),
+        ca.rootfinder("step", "newton", step, {"max_iter": 100, **quiet}),
     ]
 
     def one_step(

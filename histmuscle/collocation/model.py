@@ -27,7 +27,6 @@ Importing this module imports CasADi (never import OpenSim in the same process).
 from __future__ import annotations
 
 import dataclasses
-import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -77,7 +76,6 @@ class CollocationModel:
             raise ValueError(
                 f"unknown path model {paths!r}; choose from {PATH_MODELS} or pass PathSurrogates"
             )
-        t0 = time.perf_counter()
         if not isinstance(model, JumperModel):
             model = JumperModel.build(model, **build_options)
         elif build_options:
@@ -89,9 +87,7 @@ class CollocationModel:
         self.params, self.layout, self.n_mtu = model.params, model.layout, model.n_mtu
         self.cm, self.passive = model.contact, model.passive
         t = self.table
-        self.nx = self.layout.size
-        self.nq = self.body.nq
-        self.nv = self.body.nv
+        self.nx, self.nq, self.nv = self.layout.size, self.body.nq, self.body.nv
         self.sb = SymbolicBody(self.body)
         self.contact = self.sb.contact_functions(self.cm)
         q = self.sb.q_symbol
@@ -109,14 +105,9 @@ class CollocationModel:
         # group excitations -> MTU excitations (both legs share a group)
         self.group_index = np.array([GROUPS.index(g) for g in t.groups], dtype=np.intp)
         self.n_groups = len(GROUPS)
-        gm = np.zeros((self.n_mtu, self.n_groups))
-        gm[np.arange(self.n_mtu), self.group_index] = 1.0
-        self.group_matrix = gm
+        self.group_matrix = np.eye(self.n_groups)[self.group_index]  # (n_mtu, n_groups)
         self.mass_kg = self.sb.total_mass
-        self._core: ca.Function | None = None
-        self._node: ca.Function | None = None
-        self._implicit: ca.Function | None = None
-        self.build_time_s = time.perf_counter() - t0
+        self._core = self._node = self._implicit = None
 
     # -- coordinates: the identity here, the symmetric model's reduction in its subclass -----
     @property

@@ -189,6 +189,16 @@ class MtuPolynomial:
         return length, dq
 
 
+_NPZ_FIELDS = {
+    "coordinates": "coordinates",
+    "center": "center_rad",
+    "half_width": "half_width_rad",
+    "exponents": "exponents",
+    "coefficients": "coefficients",
+}
+"""The :class:`MtuPolynomial` fields in a saved file (``c<k>_<key>`` arrays)."""
+
+
 def _component(q: Any, j: int) -> Any:
     if isinstance(q, np.ndarray):
         return q[..., j]
@@ -268,9 +278,7 @@ class PathSurrogates:
 
     def lengths(self, q: np.ndarray) -> np.ndarray:
         """MTU lengths (..., n_mtu), m, for q of shape (..., nq)."""
-        q = np.asarray(q, dtype=float)
-        lengths, _ = self.evaluate(NUMPY, q)
-        return np.stack([np.broadcast_to(x, q.shape[:-1]) for x in lengths], axis=-1)
+        return self.lengths_and_moment_arms(q)[0]
 
     def moment_arms(self, q: np.ndarray) -> np.ndarray:
         """Moment arms (..., n_mtu, nq), m: ``r = -dL/dq``."""
@@ -332,13 +340,11 @@ class PathSurrogates:
         """Write the coefficients and metadata as ``.npz`` (directories are created)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        arrays: dict[str, np.ndarray] = {}
-        for k, p in enumerate(self.polys):
-            arrays[f"c{k}_coordinates"] = p.coordinates
-            arrays[f"c{k}_center"] = p.center_rad
-            arrays[f"c{k}_half_width"] = p.half_width_rad
-            arrays[f"c{k}_exponents"] = p.exponents
-            arrays[f"c{k}_coefficients"] = p.coefficients
+        arrays = {
+            f"c{k}_{key}": getattr(p, field)
+            for k, p in enumerate(self.polys)
+            for key, field in _NPZ_FIELDS.items()
+        }
         meta = {
             "format": FORMAT_VERSION,
             "names": list(self.names),
@@ -360,28 +366,17 @@ class PathSurrogates:
             meta = json.loads(str(z["meta"]))
             if meta.get("format") != FORMAT_VERSION:
                 raise ValueError(f"{path}: unsupported surrogate format {meta.get('format')}")
-            polys = [
-                MtuPolynomial(
-                    coordinates=z[f"c{k}_coordinates"].astype(int),
-                    center_rad=z[f"c{k}_center"],
-                    half_width_rad=z[f"c{k}_half_width"],
-                    exponents=z[f"c{k}_exponents"].astype(int),
-                    coefficients=z[f"c{k}_coefficients"],
-                    degree=int(meta["degrees"][k]),
-                )
-                for k in range(len(meta["names"]))
-            ]
+            polys = []
+            for k in range(len(meta["names"])):
+                fields = {f: z[f"c{k}_{key}"] for key, f in _NPZ_FIELDS.items()}
+                for f in ("coordinates", "exponents"):
+                    fields[f] = fields[f].astype(int)
+                polys.append(MtuPolynomial(**fields, degree=int(meta["degrees"][k])))
         errs = {
             k: (np.asarray(v) if k != "ranges_rad" else v) for k, v in meta["fit_errors"].items()
         }
-        return cls(
-            meta["names"],
-            meta["nq"],
-            polys,
-            errs,
-            meta.get("key", ""),
-            meta.get("coordinate_names", ()),
-        )
+        names, key = meta["names"], meta.get("key", "")
+        return cls(names, meta["nq"], polys, errs, key, meta.get("coordinate_names", ()))
 
 
 # ---------------------------------------------------------------------------------------------

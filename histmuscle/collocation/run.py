@@ -4,31 +4,27 @@ output.
 :func:`collocate_to_dir`:
 
 1. warm start: the forward simulation of the default jump (``data/default_excitations.json``,
-   plugin ``hill``: with the history plugins these excitations do not make a jump) gives the
-   stance duration and the group excitations at the nodes; with ``track_dir`` the reference's
-   own excitations (``muscles.csv``) and take-off time are used instead, and with
-   ``warm_start_dir`` those of an earlier run. The NLP's own discretised dynamics are then
-   integrated node by node for these excitations
-   (:func:`histmuscle.collocation.guess.consistent_guess`), the predictive stance ending
-   where they take off on this mesh (:func:`_takeoff_stance`), so IPOPT starts feasible; or an
-   earlier solution of the same plugin is interpolated to the new mesh
+   plugin ``hill``: with the history plugins these excitations do not make a jump), or the
+   excitations and take-off time of ``track_dir`` or ``warm_start_dir``, integrated node by
+   node by the NLP's own discretised dynamics
+   (:func:`histmuscle.collocation.guess.consistent_guess`; the predictive stance ends where
+   they take off on this mesh, :func:`_takeoff_stance`), so IPOPT starts feasible; or an
+   earlier solution of the same plugin interpolated to the new mesh
    (:func:`interpolated_solution`);
 2. :func:`histmuscle.collocation.transcription.build_jump` (predictive: maximum height; with
    ``track_dir``: least-squares tracking of the reference's joint angles, hip height and GRF),
    solved with IPOPT (MUMPS, exact Hessian, monotone barrier). The predictive problem is
    solved by continuation (:data:`CONTINUATION`): a tracking term of the warm start's own
-   kinematics and GRF with weight 1, 0.1, 0.01, 0.001, then 0 (the pure problem), each stage
-   warm-started from the previous one (straight from the warm start, or ending the
-   continuation at 0.01, IPOPT wandered off with huge dual infeasibility; L-BFGS did not
-   converge either); the iterate and its multipliers are checkpointed into
-   ``out_dir/checkpoint.npz`` as it goes, and ``resume=True`` continues from there;
+   kinematics and GRF with weight 1, 0.1, 0.01, 0.001, then 0, each stage warm-started from
+   the previous one (straight from the warm start, or ending at 0.01, IPOPT wandered off with
+   huge dual infeasibility; L-BFGS did not converge either); checkpointed into
+   ``out_dir/checkpoint.npz`` as it goes (``resume=True`` continues from there);
 3. ``summary.json``, ``kinematics.csv``, ``grf.csv``, ``muscles.csv`` (node values, the
-   columns of ``histmuscle simulate``), ``solution.npz`` (every node array, the warm start
-   of a finer mesh: ``warm_start_dir``) and, with ``replay_solution``, the optimal excitations
-   replayed in the forward simulator (:class:`histmuscle.simulate.jumper.Jumper` with a
-   per-MTU excitation callable, held piecewise constant as the NLP's backward-Euler
-   activation dynamics see it): ``resim_hip_height_rmse_m`` is the
-   RMSE of the hip (pelvis, ``trunk_ty``) height between the two at the nodes.
+   columns of ``histmuscle simulate``), ``solution.npz`` (every node array: the warm start of
+   a finer mesh) and, with ``replay_solution``, the optimal excitations replayed in the
+   forward simulator (held piecewise constant, as the NLP's activation dynamics see them):
+   ``resim_hip_height_rmse_m`` is the RMSE of the hip (``trunk_ty``) height between the two
+   at the nodes.
 
 Imports CasADi (never import OpenSim in the same process).
 """
@@ -692,12 +688,12 @@ class CollocationOptions:
     end of stance, the force-plate convention), ``com_apex_rise_m`` (COM height at the end of
     stance plus ``v_y^2 / 2g`` above standing), ``takeoff_time_s``,
     ``resim_hip_height_rmse_m`` (replay), ``muscle_model``, ``nodes``, timings; with tracking
-    also the tracking RMSEs; for the predictive problem ``continuation`` (status, iterations,
-    time of each stage; the top-level ``iterations`` and ``solve_time_s`` are their sums and
-    ``status`` is the last stage's). ``max_iter`` is per stage.
+    the tracking RMSEs; for the predictive problem ``continuation`` (status, iterations, time
+    of each stage; the top-level ``iterations`` and ``solve_time_s`` are their sums,
+    ``status`` the last stage's). ``max_iter`` is per stage.
 
-    The jump starts from the standing posture of ``warm_start_dir`` (else of ``track_dir``) if
-    that run recorded one (:data:`POSTURE_FILES`), else from the default; it is written to
+    The jump starts from the standing posture recorded by ``warm_start_dir`` (else
+    ``track_dir``; :data:`POSTURE_FILES`), else the default; it is written to
     ``out_dir/posture.json``.
 
     ``takeoff_grf_bw``: the predictive stance ends at take-off, the vertical ground reaction
@@ -705,42 +701,41 @@ class CollocationOptions:
     ``warm_start_dir``: start from an earlier run's folder instead of the default jump: a
     ``collocate`` output of the same plugin (its :data:`SOLUTION_FILE`, interpolated to this
     node count: mesh refinement), else (another plugin's solution, a ``simulate``/``jump``
-    folder) its excitations and take-off time, integrated at this node count as above. The
-    predictive continuation then defaults to :data:`CONTINUATION_FROM_SOLUTION` (the start is
-    already near an optimum) with :data:`IPOPT_FROM_SOLUTION`, or for another run's
-    excitations to :data:`CONTINUATION_FROM_RUN`; without a warm start to
-    :data:`CONTINUATION`.
+    folder) its excitations and take-off time, integrated at this node count. The predictive
+    continuation then defaults to :data:`CONTINUATION_FROM_SOLUTION` (the start is already
+    near an optimum) with :data:`IPOPT_FROM_SOLUTION`, or for another run's excitations to
+    :data:`CONTINUATION_FROM_RUN`; without a warm start to :data:`CONTINUATION`.
 
     ``scheme``: default :func:`default_scheme` of the plugin (radau2 for ``hill``),
-    ``"first_order"`` (:data:`FIRST_ORDER_SCHEME`, the same pair), or any of
+    ``"first_order"`` (:data:`FIRST_ORDER_SCHEME`), or any of
     :data:`histmuscle.collocation.mesh.SCHEMES`; ``nodes`` are mesh nodes (interval
     boundaries; a Radau scheme adds its collocation points between them). With ``presolve``
     and a Radau scheme, unless ``warm_start_dir`` already holds a solution of this plugin, the
-    same problem is first solved with :data:`FIRST_ORDER_SCHEME` on the same nodes (into
+    problem is first solved with :data:`FIRST_ORDER_SCHEME` on the same nodes (into
     ``out_dir/first_order``, summarised under ``first_order``) and the Radau problem starts
     from that solution.
 
     ``smoothing_scale``: for ``hill_fd_fe_smooth``, its widths times this (default
-    :data:`SMOOTHING_SCALE`; see :func:`collocation_plugin`); the options used are in the
-    summary (``muscle_options``).
+    :data:`SMOOTHING_SCALE`, see :func:`collocation_plugin`; the options used are the
+    summary's ``muscle_options``).
 
     ``symmetric``: solve for the base and right-leg variables only
     (:class:`~histmuscle.collocation.symmetric.SymmetricCollocationModel`: both legs share
     the excitations and start alike, so the left leg's variables are copies; the outputs
-    have every coordinate and MTU). False solves for both legs' variables. ``jit``: the
-    point derivatives compiled to C (see :func:`histmuscle.collocation.solver.solve`; the
-    first run of a model compiles for about a minute, later ones load from the cache).
+    have every coordinate and MTU); False solves for both legs. ``jit``: the point
+    derivatives compiled to C (see :func:`histmuscle.collocation.solver.solve`; the first run
+    of a model compiles for about a minute, later ones load from the cache).
     ``grf_rate_weight``: the objective's GRF-rate regularisation (see
     :data:`~histmuscle.collocation.transcription.GRF_RATE_WEIGHT`; 0 switches it off).
     ``hessian_shift``: added to the exact Hessian's diagonal (see
     :func:`histmuscle.collocation.solver.solve`); default :func:`default_hessian_shift`.
 
     ``track_target``: track a force-plate jump instead (vertical GRF and COM height, see
-    :func:`reference_from_target`; its movement onset at ``target_onset_s``), the stance
-    ending at take-off. A tracking reference that ends at its take-off (``track_dir`` of a
-    run that took off, or ``track_target``) gets the take-off constraint of the predictive
-    problem (``takeoff_grf_bw``). ``max_excitation``: upper bound of the excitations;
-    ``effort_weight``: of the integrated squared excitation (default that of
+    :func:`reference_from_target`; its movement onset at ``target_onset_s``). A tracking
+    reference that ends at its take-off (``track_dir`` of a run that took off, or
+    ``track_target``) gets the predictive problem's take-off constraint (``takeoff_grf_bw``).
+    ``max_excitation``: upper bound of the excitations; ``effort_weight``: of the integrated
+    squared excitation (default that of
     :func:`~histmuscle.collocation.transcription.build_jump`); ``trunk_pitch_bounds_rad``: see
     there (default: :data:`TARGET_TRUNK_PITCH_BOUNDS_RAD` with ``track_target``, else free).
     ``objective``: of the predictive problem, ``com_apex_rise`` or ``flight_height`` (see
@@ -748,14 +743,14 @@ class CollocationOptions:
     options (e.g. a scaled force depression). ``progress``: a line on stderr every
     :data:`PROGRESS_EVERY` IPOPT iterations (stage, iteration, objective, time so far).
 
-    With ``replay_solution`` the forward replay is also written as a run folder,
-    ``out_dir/replay`` (the files of ``histmuscle simulate``), integrated past the stance to
-    its take-off and apex with the last excitations held.
+    ``replay_solution``: also write the forward replay as a run folder, ``out_dir/replay``
+    (the files of ``histmuscle simulate``), integrated on to take-off and apex with the last
+    excitations held.
 
     The solve checkpoints into ``out_dir`` (:data:`CHECKPOINT_FILE`, every
     :data:`CHECKPOINT_EVERY` IPOPT iterations). ``resume``: go on from that checkpoint (the
     same arguments; ValueError if it belongs to another problem); a finished first-order
-    presolve is reused. A summary of a resumed run says where it resumed (``resumed_from``).
+    presolve is reused. A resumed run's summary says where it resumed (``resumed_from``).
     """
 
     track_dir: str | Path | None = None
@@ -885,14 +880,10 @@ def collocate_to_dir(
     guess, info = _warm_start(
         cm, nodes, posture, scheme, ref, warm_start_out, warm_start_dir, takeoff_N
     )
+    from_solution = _is_solution(cm, warm_start_dir)
     if continuation is None:
-        continuation = (
-            CONTINUATION
-            if warm_start_dir is None
-            else CONTINUATION_FROM_SOLUTION
-            if _is_solution(cm, warm_start_dir)
-            else CONTINUATION_FROM_RUN
-        )
+        from_run = CONTINUATION if warm_start_dir is None else CONTINUATION_FROM_RUN
+        continuation = CONTINUATION_FROM_SOLUTION if from_solution else from_run
     t0 = time.perf_counter()
     weights: dict[str, Any] = {} if o.effort_weight is None else {"effort_weight": o.effort_weight}
     if trunk_pitch_bounds_rad is None and o.track_target is not None:
@@ -918,7 +909,7 @@ def collocate_to_dir(
     opts = {
         **IPOPT_WARM,
         **(IPOPT_WITH_SHIFT if hessian_shift else {}),
-        **(IPOPT_FROM_SOLUTION if _is_solution(cm, warm_start_dir) else {}),
+        **(IPOPT_FROM_SOLUTION if from_solution else {}),
         **(o.ipopt_options or {}),
     }
     stages = continuation if ref is None else (None,)  # tracking: one stage, no parameter

@@ -98,7 +98,7 @@ def _sigint_noted() -> Iterator[list]:
         yield hits
         return
 
-    def handler(signum: int, frame: Any) -> None:
+    def handler(signum: int, _frame: Any) -> None:
         hits.append(signum)
         raise KeyboardInterrupt
 
@@ -195,14 +195,11 @@ def solve(
         (expand, structured, jit, hessian_shift)
     )
     cache = nlp.info.setdefault("_solvers", {})
+    np_ = int(nlp.problem["p"].numel()) if "p" in nlp.problem else 0
     t0 = time.perf_counter()
     if key not in cache:
         # every solver gets the sink (idle without on_iterate): one solver per option set
-        sink = _IterateSink(
-            int(nlp.problem["x"].numel()),
-            int(nlp.problem["g"].numel()),
-            int(nlp.problem["p"].numel()) if "p" in nlp.problem else 0,
-        )
+        sink = _IterateSink(int(nlp.problem["x"].numel()), int(nlp.problem["g"].numel()), np_)
         opts.update(iteration_callback=sink)
         if structured:
             d = nlp.derivatives(jit, hessian_shift)
@@ -213,7 +210,6 @@ def solve(
         cache[key] = (ca.nlpsol("colloc", "ipopt", nlp.problem, opts), sink)
     solver, sink = cache[key]
     t_build = time.perf_counter() - t0
-    np_ = int(nlp.problem["p"].numel()) if "p" in nlp.problem else 0
     pv = np.zeros(np_) if p is None else np.atleast_1d(np.asarray(p, float))
     sink.target, sink.every = on_iterate, int(on_iterate_every)
     sink.count, sink.error = 0, None
@@ -222,15 +218,8 @@ def solve(
     try:
         # one BLAS thread: IPOPT's path (and optimum) depends on the thread count
         with _sigint_noted() as interrupted, one_thread():
-            r = solver(
-                x0=nlp.w0 if w0 is None else w0,
-                lbx=nlp.lbw,
-                ubx=nlp.ubw,
-                lbg=nlp.lbg,
-                ubg=nlp.ubg,
-                p=pv,
-                **duals,
-            )
+            x0 = nlp.w0 if w0 is None else w0
+            r = solver(x0=x0, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg, p=pv, **duals)
     finally:
         sink.target = None
     if interrupted:
@@ -239,8 +228,7 @@ def solve(
         raise sink.error
     t_solve = time.perf_counter() - t1
     st = solver.stats()
-    T, Q, V, A, X, U, VM = (np.array(z) for z in nlp.unpack(r["x"]))
-    N = nlp.n_points
+    T, *blocks = (np.array(z) for z in nlp.unpack(r["x"]))
     dur = float(T.ravel()[0]) if nlp.free_time else float(nlp.info["duration_s"])
     it = st.get("iterations", {})
     gv = np.array(r["g"]).ravel()
@@ -259,13 +247,8 @@ def solve(
         iterations=int(st.get("iter_count", -1)),
         solve_time_s=t_solve,
         objective=float(r["f"]),
-        time_s=dur * nlp.info.get("tau", np.linspace(0.0, 1.0, N)),
-        q=Q.T,
-        v=V.T,
-        a=A.T,
-        x=X.T,
-        u=U.T,
-        vm=VM.T,
+        time_s=dur * nlp.info.get("tau", np.linspace(0.0, 1.0, nlp.n_points)),
+        **{k: z.T for k, z in zip(("q", "v", "a", "x", "u", "vm"), blocks, strict=True)},
         stats=stats,
     )
 

@@ -74,17 +74,7 @@ class SymmetricCollocationModel(CollocationModel):
         if isinstance(full, SymmetricCollocationModel):
             raise ValueError("SymmetricCollocationModel: the model is already reduced")
         self._full = full
-        for k in (
-            "plugin",
-            "body",
-            "table",
-            "cm",
-            "passive",
-            "sb",
-            "contact",
-            "mass_kg",
-            "surrogates",
-        ):
+        for k in "plugin body table cm passive sb contact mass_kg surrogates".split():
             setattr(self, k, getattr(full, k))
         names = tuple(full.body.coordinate_names)
         self.coordinate_index, self._q_source = _mirror_index(names)
@@ -110,7 +100,6 @@ class SymmetricCollocationModel(CollocationModel):
         self.n_groups = full.n_groups
         self.group_matrix = full.group_matrix[keep]
         self._core = self._node = self._implicit = None
-        self.build_time_s = 0.0
 
     def _check_mirrored(self, full: CollocationModel) -> None:
         """ValueError unless each left MTU has its right twin's parameters and group."""

@@ -610,10 +610,8 @@ def build_jump(
         dgrf = (GRF[:, 1:] - GRF[:, :-1]) / (cm.mass_kg * G)
         dtau = ca.DM(np.diff(mesh.tau)).T
         regularisation = regularisation + grf_rate_weight * ca.sum2(ca.sum1(dgrf**2) / dtau) / T
-    gl = [ca.vertcat(*t.g)]
-    n_dyn = int(gl[0].numel())
-    lb: list[Any] = [np.zeros(n_dyn)]
-    ub: list[Any] = [np.zeros(n_dyn)]
+    n_dyn = int(ca.vertcat(*t.g).numel())
+    constraints = [(ca.vertcat(*t.g), np.zeros(n_dyn), np.zeros(n_dyn))]  # (g, lower, upper)
     tracking_cost = ca.SX(0)
     beta = ca.SX.sym("beta", 1 if (track is not None and predictive) else 0)
     if track is not None:
@@ -646,25 +644,19 @@ def build_jump(
         tracking_cost = tracking_cost / N
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be 'com_apex_rise' or 'flight_height', got {objective!r}")
+    if not (predictive or track is not None):
+        raise ValueError("build_jump: predictive=False needs a tracking reference")
     if predictive:
         J = (-height if objective == "com_apex_rise" else -(vy**2) / (2 * G)) + regularisation
         if track is not None:
             J = J + beta * tracking_cost
-        gl += [C[1, countermovement_node] - (y0 - countermovement_m), vy]
-        lb += [[-np.inf], [0.0]]
-        ub += [[0.0], [np.inf]]
-        if takeoff_grf_N is not None:
-            gl.append(GRF[1, N - 1])
-            lb.append([-np.inf])
-            ub.append([float(takeoff_grf_N)])
+        constraints.append((C[1, countermovement_node] - (y0 - countermovement_m), -np.inf, 0.0))
     else:
-        if track is None:
-            raise ValueError("build_jump: predictive=False needs a tracking reference")
         J = tracking_cost + regularisation
-        if takeoff_grf_N is not None:
-            gl += [vy, GRF[1, N - 1]]
-            lb += [[0.0], [-np.inf]]
-            ub += [[np.inf], [float(takeoff_grf_N)]]
+    if predictive or takeoff_grf_N is not None:  # the stance ends at take-off
+        constraints.append((vy, 0.0, np.inf))
+    if takeoff_grf_N is not None:
+        constraints.append((GRF[1, N - 1], -np.inf, float(takeoff_grf_N)))
     b = _state_bounds(cm, N)
     if not MIN_EXCITATION < max_excitation <= 1.0:
         raise ValueError(f"max_excitation must be in ({MIN_EXCITATION}, 1], got {max_excitation}")
@@ -695,4 +687,6 @@ def build_jump(
         ),
     }
     T_range = (np.array([T_bounds[0]]), np.array([T_bounds[1]]))
-    return t.nlp(J, gl, beta, b, T_range, guess, info, np.concatenate(lb), np.concatenate(ub))
+    gl, lb, ub = zip(*constraints, strict=True)
+    lbg, ubg = (np.concatenate([np.atleast_1d(z) for z in bound]) for bound in (lb, ub))
+    return t.nlp(J, list(gl), beta, b, T_range, guess, info, lbg, ubg)
