@@ -212,6 +212,14 @@ class CollocationModel:
         )
 
     # -- pieces -----------------------------------------------------------------------------
+    def _symbols(self) -> tuple:
+        """One node's SX symbols q, v, a, x, u (MTU excitations), vm and x's states by name."""
+        n = self.n_mtu
+        q, v, a = ca.SX.sym("q", self.nq), ca.SX.sym("v", self.nv), ca.SX.sym("a", self.nv)
+        x, u, vm = ca.SX.sym("x", self.nx), ca.SX.sym("u", n), ca.SX.sym("vm", n)
+        states = {k: x[i * n : (i + 1) * n] for i, k in enumerate(self.layout.names)}
+        return q, v, a, x, u, vm, states
+
     def passive_torques(self, q: Any, v: Any) -> ca.SX:
         """JointPassive's formula on CasADi symbols (nv,), N m (zero on the base)."""
         return self._generalized(
@@ -229,11 +237,9 @@ class CollocationModel:
         ``grf`` total ground reaction (fx, fy), N.
         """
         if self._core is None:
-            nq, nv, n = self.nq, self.nv, self.n_mtu
-            q, v, a = ca.SX.sym("q", nq), ca.SX.sym("v", nv), ca.SX.sym("a", nv)
-            x, u = ca.SX.sym("x", self.nx), ca.SX.sym("u", n)
-            L, Ld, R = ca.SX.sym("L", n), ca.SX.sym("Ldot", n), ca.SX.sym("R", n, nv)
-            states = {k: x[i * n : (i + 1) * n] for i, k in enumerate(self.layout.names)}
+            n = self.n_mtu
+            q, v, a, x, u, _, states = self._symbols()
+            L, Ld, R = ca.SX.sym("L", n), ca.SX.sym("Ldot", n), ca.SX.sym("R", n, self.nv)
             rates, out, _ = mtu_dynamics(
                 casadi_namespace(), self.plugin, self.params, 0.0, u, L, Ld, states, {}
             )
@@ -252,8 +258,7 @@ class CollocationModel:
     def node_function(self) -> ca.Function:
         """``(q, v, a, x, u) -> (res, xdot, F, grf)`` with the model's paths (SX)."""
         if self._node is None:
-            q, v, a = ca.SX.sym("q", self.nq), ca.SX.sym("v", self.nv), ca.SX.sym("a", self.nv)
-            x, u = ca.SX.sym("x", self.nx), ca.SX.sym("u", self.n_mtu)
+            q, v, a, x, u, _, _ = self._symbols()
             L, R = self._path_kinematics(q)
             Ld = -ca.mtimes(R, v)
             outs = self.core_function()(q, v, a, x, u, L, Ld, R)
@@ -297,12 +302,9 @@ class CollocationModel:
             )
 
             m = casadi_namespace()
-            nq, nv, n = self.nq, self.nv, self.n_mtu
-            q, v, a = ca.SX.sym("q", nq), ca.SX.sym("v", nv), ca.SX.sym("a", nv)
-            x, u, vm = ca.SX.sym("x", self.nx), ca.SX.sym("u", n), ca.SX.sym("vm", n)
+            q, v, a, x, u, vm, states = self._symbols()
             L, R = self._path_kinematics(q)
             Ld = -ca.mtimes(R, v)
-            states = {k: x[i * n : (i + 1) * n] for i, k in enumerate(self.layout.names)}
             p = self.params
             act, lm = states["activation"], states["fibre_length"]
             s = context(m, p, 0.0, L, Ld, act, lm)
@@ -334,10 +336,8 @@ class CollocationModel:
 
         m = casadi_namespace()
         n = self.n_mtu
-        q, v = ca.SX.sym("q", self.nq), ca.SX.sym("v", self.nv)
-        x, vm = ca.SX.sym("x", self.nx), ca.SX.sym("vm", n)
+        q, v, _, x, _, vm, states = self._symbols()
         L, R = self._path_kinematics(q)
-        states = {k: x[i * n : (i + 1) * n] for i, k in enumerate(self.layout.names)}
         s = context(
             m, self.params, 0.0, L, -ca.mtimes(R, v), states["activation"], states["fibre_length"]
         )

@@ -186,16 +186,9 @@ class NLP:
             from histmuscle.collocation.hessian import structured_derivatives
 
             point, index, scale, outer = self.info["structure"]
+            n_w, n_p, n_g = (int(self.problem[k].numel()) for k in ("x", "p", "g"))
             cache[key] = structured_derivatives(
-                point,
-                index,
-                outer,
-                int(self.problem["x"].numel()),
-                int(self.problem["p"].numel()),
-                int(self.problem["g"].numel()),
-                scale,
-                jit,
-                hessian_shift,
+                point, index, outer, n_w, n_p, n_g, scale, jit, hessian_shift
             )
         return cache[key]
 
@@ -300,13 +293,11 @@ def _point_function(
     """The NLP's nonlinear functions at one point and where each point's variables are.
 
     Returns ``point``: a point's SI variables ``[q, v, a, x, u, vm]`` -> ``[res, xdot, eq, F,
-    grf, com, vcom]``
-    (:meth:`~histmuscle.collocation.model.CollocationModel.implicit_node_function` with the
-    group excitations, and
-    :meth:`~histmuscle.collocation.model.CollocationModel.com_function`; SI), ``index``
-    (nz, N): the positions of point k's variables in ``w`` (layout of :func:`_variables`),
-    and ``scale``
-    (nz,): SI = scale * w (ones without ``scaling``).
+    grf, com, vcom]`` (:meth:`~histmuscle.collocation.model.CollocationModel.implicit_node_function`
+    with the group excitations, and
+    :meth:`~histmuscle.collocation.model.CollocationModel.com_function`; SI), ``index`` (nz,
+    N): the positions of point k's variables in ``w`` (layout of :func:`_variables`), and
+    ``scale`` (nz,): SI = scale * w (ones without ``scaling``).
     """
     rows = _block_rows(cm)
     z = ca.SX.sym("z", sum(rows))
@@ -319,21 +310,12 @@ def _point_function(
     point = ca.Function("point", [z], [ca.vertcat(res, xd, eq, F, grf, c, vc)])
     offsets = (1 if free_time else 0) + np.cumsum([0] + [r * N for r in rows])
     index = np.concatenate(
-        [
-            off + np.arange(r)[:, None] + r * np.arange(N)[None, :]
-            for off, r in zip(offsets, rows, strict=False)
-        ]
+        [off + np.arange(r)[:, None] + r * np.arange(N)[None, :] for off, r in zip(offsets, rows)]
     )
-    scale = (
-        np.ones(sum(rows))
-        if scaling is None
-        else np.concatenate(
-            [
-                np.asarray(getattr(scaling, k), float) * np.ones(r)
-                for k, r in zip(_BLOCKS, rows, strict=True)
-            ]
-        )
-    )
+    if scaling is None:
+        return point, index, np.ones(sum(rows))
+    blocks = zip(_BLOCKS, rows, strict=True)
+    scale = np.concatenate([np.asarray(getattr(scaling, k), float) * np.ones(r) for k, r in blocks])
     return point, index, scale
 
 
