@@ -855,19 +855,10 @@ def collocate_to_dir(
         if o.resume and (fo / run_dir.SUMMARY).exists() and not (fo / CHECKPOINT_FILE).exists():
             first_order = run_dir.read_summary(fo)  # finished before
         else:
+            fo_settings = {"scheme": FIRST_ORDER_SCHEME, "hessian_shift": hessian_shift}
+            fo_options = replace(o, replay_solution=False, presolve=False, **fo_settings)
             first_order = collocate_to_dir(
-                muscle_model,
-                nodes,
-                fo,
-                replace(
-                    o,
-                    replay_solution=False,
-                    scheme=FIRST_ORDER_SCHEME,
-                    presolve=False,
-                    hessian_shift=hessian_shift,
-                ),
-                warm_start_out=warm_start_out,
-                cm=cm,
+                muscle_model, nodes, fo, fo_options, warm_start_out=warm_start_out, cm=cm
             )
         warm_start_dir, continuation = fo, None
     mesh = mesh_of(nodes, scheme)
