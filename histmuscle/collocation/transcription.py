@@ -355,8 +355,9 @@ class _Transcription:
             return Z if s is None else Z / ca.repmat(ca.DM(np.asarray(s, float)), 1, Z.shape[1])
 
         def defect_scale(rate: str, value: str) -> np.ndarray | None:
-            sc = scaling
-            return None if sc is None else np.minimum(sc.h * getattr(sc, rate), getattr(sc, value))
+            if scaling is None:
+                return None
+            return np.minimum(scaling.h * getattr(scaling, rate), getattr(scaling, value))
 
         rs = np.full(cm.nv, 1.0 / _RES_SCALE) if scaling is None else scaling.res
         h = (self.T if self.free else duration_s) / mesh.n_intervals
