@@ -27,7 +27,6 @@ Importing this module imports CasADi (never import OpenSim in the same process).
 from __future__ import annotations
 
 import dataclasses
-import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -77,7 +76,6 @@ class CollocationModel:
             raise ValueError(
                 f"unknown path model {paths!r}; choose from {PATH_MODELS} or pass PathSurrogates"
             )
-        t0 = time.perf_counter()
         if not isinstance(model, JumperModel):
             model = JumperModel.build(model, **build_options)
         elif build_options:
@@ -89,9 +87,7 @@ class CollocationModel:
         self.params, self.layout, self.n_mtu = model.params, model.layout, model.n_mtu
         self.cm, self.passive = model.contact, model.passive
         t = self.table
-        self.nx = self.layout.size
-        self.nq = self.body.nq
-        self.nv = self.body.nv
+        self.nx, self.nq, self.nv = self.layout.size, self.body.nq, self.body.nv
         self.sb = SymbolicBody(self.body)
         self.contact = self.sb.contact_functions(self.cm)
         q = self.sb.q_symbol
@@ -109,14 +105,9 @@ class CollocationModel:
         # group excitations -> MTU excitations (both legs share a group)
         self.group_index = np.array([GROUPS.index(g) for g in t.groups], dtype=np.intp)
         self.n_groups = len(GROUPS)
-        gm = np.zeros((self.n_mtu, self.n_groups))
-        gm[np.arange(self.n_mtu), self.group_index] = 1.0
-        self.group_matrix = gm
+        self.group_matrix = np.eye(self.n_groups)[self.group_index]  # (n_mtu, n_groups)
         self.mass_kg = self.sb.total_mass
-        self._core: ca.Function | None = None
-        self._node: ca.Function | None = None
-        self._implicit: ca.Function | None = None
-        self.build_time_s = time.perf_counter() - t0
+        self._core = self._node = self._implicit = None
 
     # -- coordinates: the identity here, the symmetric model's reduction in its subclass -----
     @property
@@ -221,6 +212,14 @@ class CollocationModel:
         )
 
     # -- pieces -----------------------------------------------------------------------------
+    def _symbols(self) -> tuple:
+        """One node's SX symbols q, v, a, x, u (MTU excitations), vm and x's states by name."""
+        n = self.n_mtu
+        q, v, a = ca.SX.sym("q", self.nq), ca.SX.sym("v", self.nv), ca.SX.sym("a", self.nv)
+        x, u, vm = ca.SX.sym("x", self.nx), ca.SX.sym("u", n), ca.SX.sym("vm", n)
+        states = {k: x[i * n : (i + 1) * n] for i, k in enumerate(self.layout.names)}
+        return q, v, a, x, u, vm, states
+
     def passive_torques(self, q: Any, v: Any) -> ca.SX:
         """JointPassive's formula on CasADi symbols (nv,), N m (zero on the base)."""
         return self._generalized(
@@ -238,11 +237,9 @@ class CollocationModel:
         ``grf`` total ground reaction (fx, fy), N.
         """
         if self._core is None:
-            nq, nv, n = self.nq, self.nv, self.n_mtu
-            q, v, a = ca.SX.sym("q", nq), ca.SX.sym("v", nv), ca.SX.sym("a", nv)
-            x, u = ca.SX.sym("x", self.nx), ca.SX.sym("u", n)
-            L, Ld, R = ca.SX.sym("L", n), ca.SX.sym("Ldot", n), ca.SX.sym("R", n, nv)
-            states = {k: x[i * n : (i + 1) * n] for i, k in enumerate(self.layout.names)}
+            n = self.n_mtu
+            q, v, a, x, u, _, states = self._symbols()
+            L, Ld, R = ca.SX.sym("L", n), ca.SX.sym("Ldot", n), ca.SX.sym("R", n, self.nv)
             rates, out, _ = mtu_dynamics(
                 casadi_namespace(), self.plugin, self.params, 0.0, u, L, Ld, states, {}
             )
@@ -261,8 +258,7 @@ class CollocationModel:
     def node_function(self) -> ca.Function:
         """``(q, v, a, x, u) -> (res, xdot, F, grf)`` with the model's paths (SX)."""
         if self._node is None:
-            q, v, a = ca.SX.sym("q", self.nq), ca.SX.sym("v", self.nv), ca.SX.sym("a", self.nv)
-            x, u = ca.SX.sym("x", self.nx), ca.SX.sym("u", self.n_mtu)
+            q, v, a, x, u, _, _ = self._symbols()
             L, R = self._path_kinematics(q)
             Ld = -ca.mtimes(R, v)
             outs = self.core_function()(q, v, a, x, u, L, Ld, R)
@@ -306,12 +302,9 @@ class CollocationModel:
             )
 
             m = casadi_namespace()
-            nq, nv, n = self.nq, self.nv, self.n_mtu
-            q, v, a = ca.SX.sym("q", nq), ca.SX.sym("v", nv), ca.SX.sym("a", nv)
-            x, u, vm = ca.SX.sym("x", self.nx), ca.SX.sym("u", n), ca.SX.sym("vm", n)
+            q, v, a, x, u, vm, states = self._symbols()
             L, R = self._path_kinematics(q)
             Ld = -ca.mtimes(R, v)
-            states = {k: x[i * n : (i + 1) * n] for i, k in enumerate(self.layout.names)}
             p = self.params
             act, lm = states["activation"], states["fibre_length"]
             s = context(m, p, 0.0, L, Ld, act, lm)
@@ -343,10 +336,8 @@ class CollocationModel:
 
         m = casadi_namespace()
         n = self.n_mtu
-        q, v = ca.SX.sym("q", self.nq), ca.SX.sym("v", self.nv)
-        x, vm = ca.SX.sym("x", self.nx), ca.SX.sym("vm", n)
+        q, v, _, x, _, vm, states = self._symbols()
         L, R = self._path_kinematics(q)
-        states = {k: x[i * n : (i + 1) * n] for i, k in enumerate(self.layout.names)}
         s = context(
             m, self.params, 0.0, L, -ca.mtimes(R, v), states["activation"], states["fibre_length"]
         )

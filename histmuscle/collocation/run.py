@@ -4,31 +4,27 @@ output.
 :func:`collocate_to_dir`:
 
 1. warm start: the forward simulation of the default jump (``data/default_excitations.json``,
-   plugin ``hill``: with the history plugins these excitations do not make a jump) gives the
-   stance duration and the group excitations at the nodes; with ``track_dir`` the reference's
-   own excitations (``muscles.csv``) and take-off time are used instead, and with
-   ``warm_start_dir`` those of an earlier run. The NLP's own discretised dynamics are then
-   integrated node by node for these excitations
-   (:func:`histmuscle.collocation.guess.consistent_guess`), the predictive stance ending
-   where they take off on this mesh (:func:`_takeoff_stance`), so IPOPT starts feasible; or an
-   earlier solution of the same plugin is interpolated to the new mesh
+   plugin ``hill``: with the history plugins these excitations do not make a jump), or the
+   excitations and take-off time of ``track_dir`` or ``warm_start_dir``, integrated node by
+   node by the NLP's own discretised dynamics
+   (:func:`histmuscle.collocation.guess.consistent_guess`; the predictive stance ends where
+   they take off on this mesh, :func:`_takeoff_stance`), so IPOPT starts feasible; or an
+   earlier solution of the same plugin interpolated to the new mesh
    (:func:`interpolated_solution`);
 2. :func:`histmuscle.collocation.transcription.build_jump` (predictive: maximum height; with
    ``track_dir``: least-squares tracking of the reference's joint angles, hip height and GRF),
    solved with IPOPT (MUMPS, exact Hessian, monotone barrier). The predictive problem is
    solved by continuation (:data:`CONTINUATION`): a tracking term of the warm start's own
-   kinematics and GRF with weight 1, 0.1, 0.01, 0.001, then 0 (the pure problem), each stage
-   warm-started from the previous one (straight from the warm start, or ending the
-   continuation at 0.01, IPOPT wandered off with huge dual infeasibility; L-BFGS did not
-   converge either); the iterate and its multipliers are checkpointed into
-   ``out_dir/checkpoint.npz`` as it goes, and ``resume=True`` continues from there;
+   kinematics and GRF with weight 1, 0.1, 0.01, 0.001, then 0, each stage warm-started from
+   the previous one (straight from the warm start, or ending at 0.01, IPOPT wandered off with
+   huge dual infeasibility; L-BFGS did not converge either); checkpointed into
+   ``out_dir/checkpoint.npz`` as it goes (``resume=True`` continues from there);
 3. ``summary.json``, ``kinematics.csv``, ``grf.csv``, ``muscles.csv`` (node values, the
-   columns of ``histmuscle simulate``), ``solution.npz`` (every node array, the warm start
-   of a finer mesh: ``warm_start_dir``) and, with ``replay_solution``, the optimal excitations
-   replayed in the forward simulator (:class:`histmuscle.simulate.jumper.Jumper` with a
-   per-MTU excitation callable, held piecewise constant as the NLP's backward-Euler
-   activation dynamics see it): ``resim_hip_height_rmse_m`` is the
-   RMSE of the hip (pelvis, ``trunk_ty``) height between the two at the nodes.
+   columns of ``histmuscle simulate``), ``solution.npz`` (every node array: the warm start of
+   a finer mesh) and, with ``replay_solution``, the optimal excitations replayed in the
+   forward simulator (held piecewise constant, as the NLP's activation dynamics see them):
+   ``resim_hip_height_rmse_m`` is the RMSE of the hip (``trunk_ty``) height between the two
+   at the nodes.
 
 Imports CasADi (never import OpenSim in the same process).
 """
@@ -311,6 +307,11 @@ def replay(
     }, traj
 
 
+def _kinematics_column(coordinate: str) -> str:
+    """The ``kinematics.csv`` column of a coordinate (m for the base translations, else rad)."""
+    return f"{coordinate}_{'m' if coordinate in ('trunk_tx', 'trunk_ty') else 'rad'}"
+
+
 def reference_from_dir(
     track_dir: str | Path,
     cm: CollocationModel,
@@ -339,18 +340,14 @@ def reference_from_dir(
     tn = float(T) * (np.linspace(0.0, 1.0, n_points) if tau is None else np.asarray(tau, float))
     q = np.full((cm.nq, n_points), np.nan)
     for i, name in enumerate(cm.body.coordinate_names):
-        if name == "trunk_tx":
-            continue
-        col = f"{name}_{'m' if name in ('trunk_tx', 'trunk_ty') else 'rad'}"
-        q[i] = np.interp(tn, kin["time_s"], kin[col])
+        if name != "trunk_tx":
+            q[i] = np.interp(tn, kin["time_s"], kin[_kinematics_column(name)])
     ref: dict[str, Any] = {
         "T": float(T),
         "time_s": tn,
         "q": q,
         "ends_at_takeoff": duration_s is None and summary.get("takeoff_time_s") is not None,
-        "grf": np.vstack(
-            [np.interp(tn, grf["time_s"], grf["fx_N"]), np.interp(tn, grf["time_s"], grf["fy_N"])]
-        ),
+        "grf": np.vstack([np.interp(tn, grf["time_s"], grf[k]) for k in ("fx_N", "fy_N")]),
     }
     mpath = d / run_dir.MUSCLES
     if mpath.is_file():
@@ -543,26 +540,19 @@ def _write_posture(folder: Path, posture_args: dict[str, float]) -> None:
 def _posture_args(run_dir: str | Path | None) -> dict[str, float]:
     """The standing posture of an earlier run (:data:`POSTURE_FILES`; {} = the default), so
     that a warm start or a tracking reference starts from the same quiet standing."""
-    for name in POSTURE_FILES:
-        path = None if run_dir is None else Path(run_dir) / name
-        if path is not None and path.is_file():
+    for name in POSTURE_FILES if run_dir is not None else ():
+        if (path := Path(run_dir) / name).is_file():
             args = json.loads(path.read_text())
             return {k: float(args[k]) for k in ("hip_flexion_rad", "knee_flexion_rad") if k in args}
     return {}
 
 
-def _solution_rows(run_dir: str | Path | None) -> int | None:
-    """Muscle-state rows of the collocation solution in ``run_dir`` (None: there is none)."""
-    path = None if run_dir is None else Path(run_dir) / SOLUTION_FILE
-    if path is None or not path.is_file():
-        return None
-    with np.load(path) as z:
-        return int(np.atleast_2d(z["x"]).shape[0])
-
-
 def _is_solution(cm: CollocationModel, run_dir: str | Path | None) -> bool:
     """True if ``run_dir`` holds a collocation solution of this plugin's state layout."""
-    return _solution_rows(run_dir) == cm.full.layout.size
+    if run_dir is None or not (path := Path(run_dir) / SOLUTION_FILE).is_file():
+        return False
+    with np.load(path) as z:
+        return int(np.atleast_2d(z["x"]).shape[0]) == cm.full.layout.size
 
 
 def _takeoff_stance(
@@ -698,12 +688,12 @@ class CollocationOptions:
     end of stance, the force-plate convention), ``com_apex_rise_m`` (COM height at the end of
     stance plus ``v_y^2 / 2g`` above standing), ``takeoff_time_s``,
     ``resim_hip_height_rmse_m`` (replay), ``muscle_model``, ``nodes``, timings; with tracking
-    also the tracking RMSEs; for the predictive problem ``continuation`` (status, iterations,
-    time of each stage; the top-level ``iterations`` and ``solve_time_s`` are their sums and
-    ``status`` is the last stage's). ``max_iter`` is per stage.
+    the tracking RMSEs; for the predictive problem ``continuation`` (status, iterations, time
+    of each stage; the top-level ``iterations`` and ``solve_time_s`` are their sums,
+    ``status`` the last stage's). ``max_iter`` is per stage.
 
-    The jump starts from the standing posture of ``warm_start_dir`` (else of ``track_dir``) if
-    that run recorded one (:data:`POSTURE_FILES`), else from the default; it is written to
+    The jump starts from the standing posture recorded by ``warm_start_dir`` (else
+    ``track_dir``; :data:`POSTURE_FILES`), else the default; it is written to
     ``out_dir/posture.json``.
 
     ``takeoff_grf_bw``: the predictive stance ends at take-off, the vertical ground reaction
@@ -711,42 +701,41 @@ class CollocationOptions:
     ``warm_start_dir``: start from an earlier run's folder instead of the default jump: a
     ``collocate`` output of the same plugin (its :data:`SOLUTION_FILE`, interpolated to this
     node count: mesh refinement), else (another plugin's solution, a ``simulate``/``jump``
-    folder) its excitations and take-off time, integrated at this node count as above. The
-    predictive continuation then defaults to :data:`CONTINUATION_FROM_SOLUTION` (the start is
-    already near an optimum) with :data:`IPOPT_FROM_SOLUTION`, or for another run's
-    excitations to :data:`CONTINUATION_FROM_RUN`; without a warm start to
-    :data:`CONTINUATION`.
+    folder) its excitations and take-off time, integrated at this node count. The predictive
+    continuation then defaults to :data:`CONTINUATION_FROM_SOLUTION` (the start is already
+    near an optimum) with :data:`IPOPT_FROM_SOLUTION`, or for another run's excitations to
+    :data:`CONTINUATION_FROM_RUN`; without a warm start to :data:`CONTINUATION`.
 
     ``scheme``: default :func:`default_scheme` of the plugin (radau2 for ``hill``),
-    ``"first_order"`` (:data:`FIRST_ORDER_SCHEME`, the same pair), or any of
+    ``"first_order"`` (:data:`FIRST_ORDER_SCHEME`), or any of
     :data:`histmuscle.collocation.mesh.SCHEMES`; ``nodes`` are mesh nodes (interval
     boundaries; a Radau scheme adds its collocation points between them). With ``presolve``
     and a Radau scheme, unless ``warm_start_dir`` already holds a solution of this plugin, the
-    same problem is first solved with :data:`FIRST_ORDER_SCHEME` on the same nodes (into
+    problem is first solved with :data:`FIRST_ORDER_SCHEME` on the same nodes (into
     ``out_dir/first_order``, summarised under ``first_order``) and the Radau problem starts
     from that solution.
 
     ``smoothing_scale``: for ``hill_fd_fe_smooth``, its widths times this (default
-    :data:`SMOOTHING_SCALE`; see :func:`collocation_plugin`); the options used are in the
-    summary (``muscle_options``).
+    :data:`SMOOTHING_SCALE`, see :func:`collocation_plugin`; the options used are the
+    summary's ``muscle_options``).
 
     ``symmetric``: solve for the base and right-leg variables only
     (:class:`~histmuscle.collocation.symmetric.SymmetricCollocationModel`: both legs share
     the excitations and start alike, so the left leg's variables are copies; the outputs
-    have every coordinate and MTU). False solves for both legs' variables. ``jit``: the
-    point derivatives compiled to C (see :func:`histmuscle.collocation.solver.solve`; the
-    first run of a model compiles for about a minute, later ones load from the cache).
+    have every coordinate and MTU); False solves for both legs. ``jit``: the point
+    derivatives compiled to C (see :func:`histmuscle.collocation.solver.solve`; the first run
+    of a model compiles for about a minute, later ones load from the cache).
     ``grf_rate_weight``: the objective's GRF-rate regularisation (see
     :data:`~histmuscle.collocation.transcription.GRF_RATE_WEIGHT`; 0 switches it off).
     ``hessian_shift``: added to the exact Hessian's diagonal (see
     :func:`histmuscle.collocation.solver.solve`); default :func:`default_hessian_shift`.
 
     ``track_target``: track a force-plate jump instead (vertical GRF and COM height, see
-    :func:`reference_from_target`; its movement onset at ``target_onset_s``), the stance
-    ending at take-off. A tracking reference that ends at its take-off (``track_dir`` of a
-    run that took off, or ``track_target``) gets the take-off constraint of the predictive
-    problem (``takeoff_grf_bw``). ``max_excitation``: upper bound of the excitations;
-    ``effort_weight``: of the integrated squared excitation (default that of
+    :func:`reference_from_target`; its movement onset at ``target_onset_s``). A tracking
+    reference that ends at its take-off (``track_dir`` of a run that took off, or
+    ``track_target``) gets the predictive problem's take-off constraint (``takeoff_grf_bw``).
+    ``max_excitation``: upper bound of the excitations; ``effort_weight``: of the integrated
+    squared excitation (default that of
     :func:`~histmuscle.collocation.transcription.build_jump`); ``trunk_pitch_bounds_rad``: see
     there (default: :data:`TARGET_TRUNK_PITCH_BOUNDS_RAD` with ``track_target``, else free).
     ``objective``: of the predictive problem, ``com_apex_rise`` or ``flight_height`` (see
@@ -754,14 +743,14 @@ class CollocationOptions:
     options (e.g. a scaled force depression). ``progress``: a line on stderr every
     :data:`PROGRESS_EVERY` IPOPT iterations (stage, iteration, objective, time so far).
 
-    With ``replay_solution`` the forward replay is also written as a run folder,
-    ``out_dir/replay`` (the files of ``histmuscle simulate``), integrated past the stance to
-    its take-off and apex with the last excitations held.
+    ``replay_solution``: also write the forward replay as a run folder, ``out_dir/replay``
+    (the files of ``histmuscle simulate``), integrated on to take-off and apex with the last
+    excitations held.
 
     The solve checkpoints into ``out_dir`` (:data:`CHECKPOINT_FILE`, every
     :data:`CHECKPOINT_EVERY` IPOPT iterations). ``resume``: go on from that checkpoint (the
     same arguments; ValueError if it belongs to another problem); a finished first-order
-    presolve is reused. A summary of a resumed run says where it resumed (``resumed_from``).
+    presolve is reused. A resumed run's summary says where it resumed (``resumed_from``).
     """
 
     track_dir: str | Path | None = None
@@ -866,91 +855,53 @@ def collocate_to_dir(
         if o.resume and (fo / run_dir.SUMMARY).exists() and not (fo / CHECKPOINT_FILE).exists():
             first_order = run_dir.read_summary(fo)  # finished before
         else:
+            fo_settings = {"scheme": FIRST_ORDER_SCHEME, "hessian_shift": hessian_shift}
+            fo_options = replace(o, replay_solution=False, presolve=False, **fo_settings)
             first_order = collocate_to_dir(
-                muscle_model,
-                nodes,
-                fo,
-                replace(
-                    o,
-                    replay_solution=False,
-                    scheme=FIRST_ORDER_SCHEME,
-                    presolve=False,
-                    hessian_shift=hessian_shift,
-                ),
-                warm_start_out=warm_start_out,
-                cm=cm,
+                muscle_model, nodes, fo, fo_options, warm_start_out=warm_start_out, cm=cm
             )
         warm_start_dir, continuation = fo, None
     mesh = mesh_of(nodes, scheme)
+    ref = None
     if o.track_target is not None:
         ref = reference_from_target(o.track_target, cm, mesh.n_points, o.target_onset_s, mesh.tau)
     elif o.track_dir is not None:
         ref = reference_from_dir(o.track_dir, cm, mesh.n_points, mesh.tau, mesh.control_tau)
-    else:
-        ref = None
     takeoff_N = None if o.takeoff_grf_bw is None else float(o.takeoff_grf_bw) * cm.mass_kg * G
     guess, info = _warm_start(
         cm, nodes, posture, scheme, ref, warm_start_out, warm_start_dir, takeoff_N
     )
+    from_solution = _is_solution(cm, warm_start_dir)
     if continuation is None:
-        continuation = (
-            CONTINUATION
-            if warm_start_dir is None
-            else CONTINUATION_FROM_SOLUTION
-            if _is_solution(cm, warm_start_dir)
-            else CONTINUATION_FROM_RUN
-        )
+        from_run = CONTINUATION if warm_start_dir is None else CONTINUATION_FROM_RUN
+        continuation = CONTINUATION_FROM_SOLUTION if from_solution else from_run
     t0 = time.perf_counter()
     weights: dict[str, Any] = {} if o.effort_weight is None else {"effort_weight": o.effort_weight}
     if trunk_pitch_bounds_rad is None and o.track_target is not None:
         trunk_pitch_bounds_rad = TARGET_TRUNK_PITCH_BOUNDS_RAD
     weights["trunk_pitch_bounds_rad"] = trunk_pitch_bounds_rad
-    if ref is None:  # predictive, with the continuation from the warm start
-        nlp = build_jump(
-            cm,
-            nodes,
-            guess=guess,
-            posture=posture,
-            scheme=scheme,
-            track=guess_reference(guess),
-            predictive=True,
-            takeoff_grf_N=takeoff_N,
-            grf_rate_weight=o.grf_rate_weight,
-            max_excitation=o.max_excitation,
-            objective=o.objective,
-            **weights,
-        )
-    else:
-        nlp = build_jump(
-            cm,
-            nodes,
-            guess=guess,
-            posture=posture,
-            scheme=scheme,
-            track=ref,
-            grf_rate_weight=o.grf_rate_weight,
-            max_excitation=o.max_excitation,
-            takeoff_grf_N=takeoff_N if ref["ends_at_takeoff"] else None,
-            **weights,
-        )
+    # predictive: tracking the warm start with the continuation's weight; else the reference
+    nlp = build_jump(
+        cm,
+        nodes,
+        guess=guess,
+        posture=posture,
+        scheme=scheme,
+        track=guess_reference(guess) if ref is None else ref,
+        predictive=ref is None,
+        takeoff_grf_N=takeoff_N if ref is None or ref["ends_at_takeoff"] else None,
+        grf_rate_weight=o.grf_rate_weight,
+        max_excitation=o.max_excitation,
+        objective=o.objective,
+        **weights,
+    )
     t_build = time.perf_counter() - t0
     w_guess = nlp.w0.copy()
-    from_solution = _is_solution(cm, warm_start_dir)
     opts = {
         **IPOPT_WARM,
         **(IPOPT_WITH_SHIFT if hessian_shift else {}),
         **(IPOPT_FROM_SOLUTION if from_solution else {}),
         **(o.ipopt_options or {}),
-    }
-    kw = {
-        "max_iter": o.max_iter,
-        "hessian": o.hessian,
-        "print_level": o.print_level,
-        "tol": o.tol,
-        "extra": opts,
-        "jit": o.jit,
-        "on_iterate_every": CHECKPOINT_EVERY,
-        "hessian_shift": hessian_shift,
     }
     stages = continuation if ref is None else (None,)  # tracking: one stage, no parameter
     checkpoint, fingerprint = out / CHECKPOINT_FILE, _fingerprint(nlp, stages, cm, scheme)
@@ -968,7 +919,14 @@ def collocate_to_dir(
         stages,
         resume=state,
         on_progress=_Progress(checkpoint, fingerprint, len(stages), o.max_iter, o.progress),
-        **kw,
+        max_iter=o.max_iter,
+        hessian=o.hessian,
+        print_level=o.print_level,
+        tol=o.tol,
+        extra=opts,
+        jit=o.jit,
+        on_iterate_every=CHECKPOINT_EVERY,
+        hessian_shift=hessian_shift,
     )
     if ref is None:
         info["continuation"] = log
@@ -1017,17 +975,9 @@ def collocate_to_dir(
         **info,
     }
     if first_order is not None:
+        keys = "scheme status iterations solve_time_s nlp_build_time_s jump_height_m"
         summary["first_order"] = {
-            k: first_order.get(k)
-            for k in (
-                "scheme",
-                "status",
-                "iterations",
-                "solve_time_s",
-                "nlp_build_time_s",
-                "jump_height_m",
-                "total_wall_time_s",
-            )
+            k: first_order.get(k) for k in (*keys.split(), "total_wall_time_s")
         }
     if ref is not None:
         rows = [i for i in range(cm.nq) if np.all(np.isfinite(ref["q"][i]))]
@@ -1055,12 +1005,7 @@ def collocate_to_dir(
     summary["trunk_pitch_bounds_rad"] = trunk_pitch_bounds_rad
     summary["effort_weight"] = o.effort_weight
     # from here on every coordinate and MTU (the full model's layout)
-    sol, F, FE, FD = (
-        cm.expand_solution(sol),
-        cm.expand_mtu(F),
-        cm.expand_mtu(FE),
-        cm.expand_mtu(FD),
-    )
+    sol, (F, FE, FD) = cm.expand_solution(sol), (cm.expand_mtu(z) for z in (F, FE, FD))
     cm = cm.full
     if o.replay_solution:
         try:
@@ -1083,37 +1028,24 @@ def collocate_to_dir(
             )
     t = sol.time_s
     kin = {"time_s": t}
-    for i, name in enumerate(cm.body.coordinate_names):
-        kin[f"{name}_{'m' if name in ('trunk_tx', 'trunk_ty') else 'rad'}"] = sol.q[:, i]
+    kin.update(
+        (_kinematics_column(name), sol.q[:, i]) for i, name in enumerate(cm.body.coordinate_names)
+    )
     kin["com_x_m"], kin["com_y_m"] = C[0], C[1]
     run_dir.write_columns(out / run_dir.KINEMATICS, kin)
     run_dir.write_columns(out / run_dir.GRF, {"time_s": t, "fx_N": GRF[0], "fy_N": GRF[1]})
     n = cm.n_mtu
-    ia = cm.layout.names.index("activation")
-    il = cm.layout.names.index("fibre_length")
+    ia, il = (cm.layout.names.index(k) for k in ("activation", "fibre_length"))
     mus: dict[str, np.ndarray] = {"time_s": t}
     u_mtu = sol.u[:, cm.group_index]
     for k, name in enumerate(cm.table.names):
-        mus[f"{name}_force_N"] = F[k]
-        mus[f"{name}_fe_N"] = FE[k]
-        mus[f"{name}_fd_N"] = FD[k]
+        mus[f"{name}_force_N"], mus[f"{name}_fe_N"], mus[f"{name}_fd_N"] = F[k], FE[k], FD[k]
         mus[f"{name}_activation"] = sol.x[:, ia * n + k]
         mus[f"{name}_excitation"] = u_mtu[:, k]
         mus[f"{name}_fibre_length_m"] = sol.x[:, il * n + k] * cm.params.l_opt_m[k]
     run_dir.write_columns(out / run_dir.MUSCLES, mus)
-    np.savez(
-        out / SOLUTION_FILE,
-        T=float(sol.time_s[-1]),
-        tau=sol.time_s / sol.time_s[-1],
-        q=sol.q.T,
-        v=sol.v.T,
-        a=sol.a.T,
-        x=sol.x.T,
-        u=sol.u.T,
-        vm=sol.vm.T,
-        grf=GRF,
-        com_y=C[1],
-    )
+    nodes_t = {k: getattr(sol, k).T for k in ("q", "v", "a", "x", "u", "vm")}
+    np.savez(out / SOLUTION_FILE, T=float(t[-1]), tau=t / t[-1], **nodes_t, grf=GRF, com_y=C[1])
     summary["total_wall_time_s"] = time.perf_counter() - t_all
     summary = {
         k: (None if isinstance(v, float) and not math.isfinite(v) else v)
