@@ -57,6 +57,7 @@ from histmuscle.collocation.solver import solve_continuation
 from histmuscle.collocation.symmetric import SymmetricCollocationModel
 from histmuscle.collocation.transcription import (
     GRF_RATE_WEIGHT,
+    NLP,
     OBJECTIVES,
     SKELETON_SCHEME,
     build_jump,
@@ -801,6 +802,131 @@ class CollocationOptions:
             raise ValueError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
 
 
+def _tracking_errors(
+    cm: CollocationModel,
+    sol: Solution,
+    ref: dict,
+    C: np.ndarray,
+    GRF: np.ndarray,
+    standing_com_y_m: float,
+) -> dict[str, float]:
+    """RMSEs of the tracked quantities the reference gives: joint angles (deg), hip height (m),
+    GRF (BW) and COM height (m)."""
+    rows = [i for i in range(cm.nq) if np.all(np.isfinite(ref["q"][i]))]
+    ang = [i for i in rows if i >= 2]
+    rms = lambda e: float(np.sqrt(np.mean(np.square(e))))  # noqa: E731
+    out: dict[str, float] = {}
+    if ang:
+        out["track_joint_angle_rmse_deg"] = float(np.degrees(rms(sol.q[:, ang].T - ref["q"][ang])))
+    if 1 in rows:
+        out["track_hip_height_rmse_m"] = rms(sol.q[:, 1] - ref["q"][1])
+    grows = [i for i in range(2) if np.all(np.isfinite(ref["grf"][i]))]
+    out["track_grf_rmse_bw"] = rms(GRF[grows] - ref["grf"][grows]) / (cm.mass_kg * G)
+    if "com_rise_m" in ref:
+        out["track_com_height_rmse_m"] = rms(C[1] - standing_com_y_m - ref["com_rise_m"])
+    return out
+
+
+def _replay_into(
+    out: Path, cm: CollocationModel, sol: Solution, posture: StandingPosture, posture_args: dict
+) -> dict[str, Any]:
+    """Replay the optimum in the forward simulator (:func:`replay`) into ``out/replay``; its
+    metrics (or ``resim_error``) and ``resim_within_tolerance``, warning when it fails."""
+    res: dict[str, Any] = {}
+    try:
+        metrics, traj = replay(cm, sol, posture)
+    except RuntimeError as exc:  # report, do not hide
+        res["resim_error"] = str(exc)
+    else:
+        res.update(metrics)
+        traj.write(out / "replay")
+        _write_posture(out / "replay", posture_args)
+    rmse = res.get("resim_hip_height_rmse_m")
+    res["resim_within_tolerance"] = rmse is not None and rmse <= RESIM_TOLERANCE_M
+    if not res["resim_within_tolerance"]:
+        warnings.warn(
+            f"collocate: the optimum does not replay in the forward simulator "
+            f"(hip-height RMSE {rmse if rmse is None else f'{rmse:.4f} m'} > "
+            f"{RESIM_TOLERANCE_M} m): it leans on the discretisation; refine the "
+            "mesh or start elsewhere",
+            stacklevel=3,
+        )
+    return res
+
+
+def _write_tables(
+    out: Path,
+    cm: CollocationModel,
+    sol: Solution,
+    C: np.ndarray,
+    GRF: np.ndarray,
+    forces: tuple[np.ndarray, np.ndarray, np.ndarray],
+) -> None:
+    """The node values as the run folder's kinematics, GRF and muscle tables (the columns of
+    ``histmuscle simulate``) and ``solution.npz``; ``forces``: tendon force, FE and FD (N)."""
+    t = sol.time_s
+    kin = {"time_s": t}
+    kin.update(
+        (_kinematics_column(name), sol.q[:, i]) for i, name in enumerate(cm.body.coordinate_names)
+    )
+    kin["com_x_m"], kin["com_y_m"] = C[0], C[1]
+    run_dir.write_columns(out / run_dir.KINEMATICS, kin)
+    run_dir.write_columns(out / run_dir.GRF, {"time_s": t, "fx_N": GRF[0], "fy_N": GRF[1]})
+    n = cm.n_mtu
+    ia, il = (cm.layout.names.index(k) for k in ("activation", "fibre_length"))
+    mus: dict[str, np.ndarray] = {"time_s": t}
+    u_mtu = sol.u[:, cm.group_index]
+    F, FE, FD = forces
+    for k, name in enumerate(cm.table.names):
+        mus[f"{name}_force_N"], mus[f"{name}_fe_N"], mus[f"{name}_fd_N"] = F[k], FE[k], FD[k]
+        mus[f"{name}_activation"] = sol.x[:, ia * n + k]
+        mus[f"{name}_excitation"] = u_mtu[:, k]
+        mus[f"{name}_fibre_length_m"] = sol.x[:, il * n + k] * cm.params.l_opt_m[k]
+    run_dir.write_columns(out / run_dir.MUSCLES, mus)
+    nodes_t = {k: getattr(sol, k).T for k in ("q", "v", "a", "x", "u", "vm")}
+    np.savez(out / SOLUTION_FILE, T=float(t[-1]), tau=t / t[-1], **nodes_t, grf=GRF, com_y=C[1])
+
+
+def _solve_checkpointed(
+    nlp: NLP,
+    stages: tuple,
+    cm: CollocationModel,
+    scheme: Any,
+    hessian_shift: float,
+    ipopt_options: dict,
+    o: CollocationOptions,
+    checkpoint: Path,
+    info: dict,
+) -> tuple[Solution, list]:
+    """:func:`solve_continuation` over ``stages``, the iterate checkpointed into
+    ``checkpoint`` as it goes and, with ``o.resume``, resumed from it if it belongs to this
+    problem (``info["resumed_from"]`` then says where)."""
+    fingerprint = _fingerprint(nlp, stages, cm, scheme)
+    state = _load_checkpoint(checkpoint, fingerprint) if o.resume else None
+    if state is not None:
+        info["resumed_from"] = {"stage": state["stage"], "objective": state["objective"]}
+    elif checkpoint.exists():
+        warnings.warn(
+            f"collocate: {checkpoint} exists; starting afresh (resume=True, "
+            "--resume, goes on from it)",
+            stacklevel=3,
+        )
+    return solve_continuation(
+        nlp,
+        stages,
+        resume=state,
+        on_progress=_Progress(checkpoint, fingerprint, len(stages), o.max_iter, o.progress),
+        max_iter=o.max_iter,
+        hessian=o.hessian,
+        print_level=o.print_level,
+        tol=o.tol,
+        extra=ipopt_options,
+        jit=o.jit,
+        on_iterate_every=CHECKPOINT_EVERY,
+        hessian_shift=hessian_shift,
+    )
+
+
 def collocate_to_dir(
     muscle_model: str,
     nodes: int,
@@ -904,29 +1030,9 @@ def collocate_to_dir(
         **(o.ipopt_options or {}),
     }
     stages = continuation if ref is None else (None,)  # tracking: one stage, no parameter
-    checkpoint, fingerprint = out / CHECKPOINT_FILE, _fingerprint(nlp, stages, cm, scheme)
-    state = _load_checkpoint(checkpoint, fingerprint) if o.resume else None
-    if state is not None:
-        info["resumed_from"] = {"stage": state["stage"], "objective": state["objective"]}
-    elif checkpoint.exists():
-        warnings.warn(
-            f"collocate: {checkpoint} exists; starting afresh (resume=True, "
-            "--resume, goes on from it)",
-            stacklevel=2,
-        )
-    sol, log = solve_continuation(
-        nlp,
-        stages,
-        resume=state,
-        on_progress=_Progress(checkpoint, fingerprint, len(stages), o.max_iter, o.progress),
-        max_iter=o.max_iter,
-        hessian=o.hessian,
-        print_level=o.print_level,
-        tol=o.tol,
-        extra=opts,
-        jit=o.jit,
-        on_iterate_every=CHECKPOINT_EVERY,
-        hessian_shift=hessian_shift,
+    checkpoint = out / CHECKPOINT_FILE
+    sol, log = _solve_checkpointed(
+        nlp, stages, cm, scheme, hessian_shift, opts, o, checkpoint, info
     )
     if ref is None:
         info["continuation"] = log
@@ -980,19 +1086,7 @@ def collocate_to_dir(
             k: first_order.get(k) for k in (*keys.split(), "total_wall_time_s")
         }
     if ref is not None:
-        rows = [i for i in range(cm.nq) if np.all(np.isfinite(ref["q"][i]))]
-        ang = [i for i in rows if i >= 2]
-        rms = lambda e: float(np.sqrt(np.mean(np.square(e))))  # noqa: E731
-        if ang:
-            summary["track_joint_angle_rmse_deg"] = float(
-                np.degrees(rms(sol.q[:, ang].T - ref["q"][ang]))
-            )
-        if 1 in rows:
-            summary["track_hip_height_rmse_m"] = rms(sol.q[:, 1] - ref["q"][1])
-        grows = [i for i in range(2) if np.all(np.isfinite(ref["grf"][i]))]
-        summary["track_grf_rmse_bw"] = rms(GRF[grows] - ref["grf"][grows]) / weight
-        if "com_rise_m" in ref:
-            summary["track_com_height_rmse_m"] = rms(C[1] - posture.com_y_m - ref["com_rise_m"])
+        summary.update(_tracking_errors(cm, sol, ref, C, GRF, posture.com_y_m))
         summary["track_dir"] = None if o.track_dir is None else str(o.track_dir)
         if o.track_target is not None:
             summary["track_target"] = {
@@ -1008,44 +1102,8 @@ def collocate_to_dir(
     sol, (F, FE, FD) = cm.expand_solution(sol), (cm.expand_mtu(z) for z in (F, FE, FD))
     cm = cm.full
     if o.replay_solution:
-        try:
-            metrics, traj = replay(cm, sol, posture)
-        except RuntimeError as exc:  # report, do not hide
-            summary["resim_error"] = str(exc)
-        else:
-            summary.update(metrics)
-            traj.write(out / "replay")
-            _write_posture(out / "replay", posture_args)
-        rmse = summary.get("resim_hip_height_rmse_m")
-        summary["resim_within_tolerance"] = rmse is not None and rmse <= RESIM_TOLERANCE_M
-        if not summary["resim_within_tolerance"]:
-            warnings.warn(
-                f"collocate: the optimum does not replay in the forward simulator "
-                f"(hip-height RMSE {rmse if rmse is None else f'{rmse:.4f} m'} > "
-                f"{RESIM_TOLERANCE_M} m): it leans on the discretisation; refine the "
-                "mesh or start elsewhere",
-                stacklevel=2,
-            )
-    t = sol.time_s
-    kin = {"time_s": t}
-    kin.update(
-        (_kinematics_column(name), sol.q[:, i]) for i, name in enumerate(cm.body.coordinate_names)
-    )
-    kin["com_x_m"], kin["com_y_m"] = C[0], C[1]
-    run_dir.write_columns(out / run_dir.KINEMATICS, kin)
-    run_dir.write_columns(out / run_dir.GRF, {"time_s": t, "fx_N": GRF[0], "fy_N": GRF[1]})
-    n = cm.n_mtu
-    ia, il = (cm.layout.names.index(k) for k in ("activation", "fibre_length"))
-    mus: dict[str, np.ndarray] = {"time_s": t}
-    u_mtu = sol.u[:, cm.group_index]
-    for k, name in enumerate(cm.table.names):
-        mus[f"{name}_force_N"], mus[f"{name}_fe_N"], mus[f"{name}_fd_N"] = F[k], FE[k], FD[k]
-        mus[f"{name}_activation"] = sol.x[:, ia * n + k]
-        mus[f"{name}_excitation"] = u_mtu[:, k]
-        mus[f"{name}_fibre_length_m"] = sol.x[:, il * n + k] * cm.params.l_opt_m[k]
-    run_dir.write_columns(out / run_dir.MUSCLES, mus)
-    nodes_t = {k: getattr(sol, k).T for k in ("q", "v", "a", "x", "u", "vm")}
-    np.savez(out / SOLUTION_FILE, T=float(t[-1]), tau=t / t[-1], **nodes_t, grf=GRF, com_y=C[1])
+        summary.update(_replay_into(out, cm, sol, posture, posture_args))
+    _write_tables(out, cm, sol, C, GRF, (F, FE, FD))
     summary["total_wall_time_s"] = time.perf_counter() - t_all
     summary = {
         k: (None if isinstance(v, float) and not math.isfinite(v) else v)
