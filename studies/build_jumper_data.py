@@ -139,9 +139,9 @@ COORD_MAP = {"knee_angle": "knee", "hip_flexion": "hip", "ankle_angle": "ankle",
 
 def mass_properties(body: OsimBody) -> tuple[float, np.ndarray, np.ndarray]:
     """(mass, COM, 3x3 inertia about the COM) of a gait2392 body."""
-    ixx, iyy, izz, ixy, ixz, iyz = body.inertia
+    ixx, iyy, izz, ixy, ixz, iyz = body.inertia_kgm2
     inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    return body.mass, np.array(body.mass_center), inertia
+    return body.mass_kg, np.array(body.com_m), inertia
 
 
 def parent_offset(osim: OsimModel, joint: str) -> np.ndarray:
@@ -225,7 +225,7 @@ def build(osim_path: Path, out_root: Path, strength_path: Path | None = None) ->
     osim = read_osim_model(osim_path)
     jumping = read_osim_muscles(strength_path) if strength_path is not None else None
     s_len = SUBJECT_HEIGHT_M / SOURCE_HEIGHT_M
-    m_src = sum(b.mass for b in osim.bodies.values())
+    m_src = sum(b.mass_kg for b in osim.bodies.values())
     s_mass = SUBJECT_MASS_KG / m_src
     s_inertia = s_mass * s_len**2
     s_force = s_mass ** (2.0 / 3.0)

@@ -345,13 +345,14 @@ class OsimMuscleTable:
 
 @dataclass(frozen=True)
 class OsimBody:
-    """A body: ``mass`` (kg), ``mass_center`` (m, body frame) and ``inertia`` about the mass
-    centre in body axes (kg m^2: Ixx, Iyy, Izz, Ixy, Ixz, Iyz)."""
+    """A rigid body: ``mass_kg``; ``com_m`` in the body frame; ``inertia_kgm2`` about the COM
+    in the body frame as (Ixx, Iyy, Izz, Ixy, Ixz, Iyz), tensor elements (kg m^2). Read by
+    :func:`read_osim_model` and written by :func:`histmuscle.io.osim_model.write_osim_model`."""
 
     name: str
-    mass: float
-    mass_center: tuple[float, float, float]
-    inertia: tuple[float, float, float, float, float, float]
+    mass_kg: float
+    com_m: tuple[float, float, float]
+    inertia_kgm2: tuple[float, float, float, float, float, float]
 
 
 @dataclass(frozen=True)

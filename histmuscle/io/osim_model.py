@@ -1,6 +1,7 @@
 """Write an OpenSim 4 model file (``.osim``) as XML text, without OpenSim.
 
-The model is described by plain records (:class:`OsimBodySpec`, :class:`OsimJointSpec`,
+The model is described by plain records (:class:`~histmuscle.io.osim.OsimBody` and
+:class:`~histmuscle.io.osim.OsimCoordinate`, as the reader gives them, :class:`OsimJointSpec`,
 :class:`OsimMuscleSpec`) and written by :func:`write_osim_model` in the layout OpenSim 4.x
 reads (``OpenSimDocument Version="40000"``; sockets name frames by component path, e.g.
 ``/bodyset/thigh_r``)::
@@ -32,10 +33,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from histmuscle.io.osim import OsimBody, OsimCoordinate
+
 __all__ = [
     "MUSCLE_CLASSES",
-    "OsimBodySpec",
-    "OsimCoordinateSpec",
     "OsimJointSpec",
     "OsimMuscleSpec",
     "OsimPointSpec",
@@ -47,26 +48,6 @@ MUSCLE_CLASSES: tuple[str, ...] = ("Thelen2003Muscle", "DeGrooteFregly2016Muscle
 
 GROUND = "ground"
 _JOINT_KINDS = {"planar": ("PlanarJoint", 3), "pin": ("PinJoint", 1)}
-
-
-@dataclass(frozen=True)
-class OsimBodySpec:
-    """A rigid body: ``mass_kg``; ``com_m`` in the body frame; ``inertia_kgm2`` about the COM
-    in the body frame as (Ixx, Iyy, Izz, Ixy, Ixz, Iyz), tensor elements (kg m^2)."""
-
-    name: str
-    mass_kg: float
-    com_m: tuple[float, float, float]
-    inertia_kgm2: tuple[float, float, float, float, float, float]
-
-
-@dataclass(frozen=True)
-class OsimCoordinateSpec:
-    """A generalised coordinate: ``range`` and ``default_value`` in rad (rotations) or m."""
-
-    name: str
-    range: tuple[float, float]
-    default_value: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -83,7 +64,7 @@ class OsimJointSpec:
     kind: str
     parent: str
     child: str
-    coordinates: tuple[OsimCoordinateSpec, ...]
+    coordinates: tuple[OsimCoordinate, ...]
     location_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     orientation_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
@@ -157,7 +138,7 @@ def _check_vector(values: Sequence[float], n: int, what: str) -> None:
 
 
 def _validate(
-    bodies: Sequence[OsimBodySpec],
+    bodies: Sequence[OsimBody],
     joints: Sequence[OsimJointSpec],
     muscles: Sequence[OsimMuscleSpec],
     muscle_class: str,
@@ -323,7 +304,7 @@ def _muscle(
 
 def write_osim_model(
     path: str | Path,
-    bodies: Sequence[OsimBodySpec],
+    bodies: Sequence[OsimBody],
     joints: Sequence[OsimJointSpec],
     muscles: Sequence[OsimMuscleSpec] = (),
     *,

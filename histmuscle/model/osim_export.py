@@ -37,9 +37,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from histmuscle.io.osim import OsimBody, OsimCoordinate
 from histmuscle.io.osim_model import (
-    OsimBodySpec,
-    OsimCoordinateSpec,
     OsimJointSpec,
     OsimMuscleSpec,
     OsimPointSpec,
@@ -73,11 +72,11 @@ def _range(model: pin.Model, iq: int) -> tuple[float, float]:
 
 def jumper_osim_records(
     body: Body, table: MuscleTable
-) -> tuple[list[OsimBodySpec], list[OsimJointSpec], list[OsimMuscleSpec]]:
+) -> tuple[list[OsimBody], list[OsimJointSpec], list[OsimMuscleSpec]]:
     """Bodies, joints and muscles of ``body`` and ``table`` as :mod:`histmuscle.io.osim_model`
     records (see the module docstring for the mapping)."""
     model = body.model
-    bodies: list[OsimBodySpec] = []
+    bodies: list[OsimBody] = []
     joints: list[OsimJointSpec] = []
     link_of: dict[int, str] = {0: "ground"}
     for jid in range(1, model.njoints):
@@ -86,7 +85,7 @@ def jumper_osim_records(
         inertia = model.inertias[jid]
         tensor = np.asarray(inertia.inertia)
         bodies.append(
-            OsimBodySpec(
+            OsimBody(
                 link,
                 float(inertia.mass),
                 tuple(float(v) for v in inertia.lever),
@@ -108,13 +107,13 @@ def jumper_osim_records(
         if name == ROOT_JOINT_NAME and model.nqs[jid] == 3:
             tx, ty, rz = names
             coords = (
-                OsimCoordinateSpec(rz, TRUNK_ROTATION_RANGE_RAD),
-                OsimCoordinateSpec(tx, TRUNK_TRANSLATION_RANGE_M),
-                OsimCoordinateSpec(ty, TRUNK_TRANSLATION_RANGE_M),
+                OsimCoordinate(rz, TRUNK_ROTATION_RANGE_RAD),
+                OsimCoordinate(tx, TRUNK_TRANSLATION_RANGE_M),
+                OsimCoordinate(ty, TRUNK_TRANSLATION_RANGE_M),
             )
             kind = "planar"
         elif model.nqs[jid] == 1 and model.joints[jid].shortname() == "JointModelRZ":
-            coords = (OsimCoordinateSpec(names[0], _range(model, iq)),)
+            coords = (OsimCoordinate(names[0], _range(model, iq)),)
             kind = "pin"
         else:
             raise ValueError(

@@ -7,10 +7,8 @@ import dataclasses
 
 import pytest
 
-from histmuscle.io.osim import read_osim_muscles
+from histmuscle.io.osim import OsimBody, OsimCoordinate, read_osim_model, read_osim_muscles
 from histmuscle.io.osim_model import (
-    OsimBodySpec,
-    OsimCoordinateSpec,
     OsimJointSpec,
     OsimMuscleSpec,
     OsimPointSpec,
@@ -18,8 +16,8 @@ from histmuscle.io.osim_model import (
 )
 
 BODIES = [
-    OsimBodySpec("pelvis", 10.0, (0.0, 0.1, 0.0), (1.0, 1.0, 1.0, 0.0, 0.0, 0.0)),
-    OsimBodySpec("femur", 5.0, (0.0, -0.2, 0.0), (0.1, 0.01, 0.1, 0.0, 0.0, 0.0)),
+    OsimBody("pelvis", 10.0, (0.0, 0.1, 0.0), (1.0, 1.0, 1.0, 0.0, 0.0, 0.0)),
+    OsimBody("femur", 5.0, (0.0, -0.2, 0.0), (0.1, 0.01, 0.1, 0.0, 0.0, 0.0)),
 ]
 JOINTS = [
     OsimJointSpec(
@@ -28,9 +26,9 @@ JOINTS = [
         "ground",
         "pelvis",
         (
-            OsimCoordinateSpec("rz", (-3.0, 3.0)),
-            OsimCoordinateSpec("tx", (-5.0, 5.0)),
-            OsimCoordinateSpec("ty", (-5.0, 5.0)),
+            OsimCoordinate("rz", (-3.0, 3.0)),
+            OsimCoordinate("tx", (-5.0, 5.0)),
+            OsimCoordinate("ty", (-5.0, 5.0)),
         ),
     ),
     OsimJointSpec(
@@ -38,7 +36,7 @@ JOINTS = [
         "pin",
         "pelvis",
         "femur",
-        (OsimCoordinateSpec("hip", (-2.0, 2.0)),),
+        (OsimCoordinate("hip", (-2.0, 2.0)),),
         (0.0, -0.1, 0.08),
     ),
 ]
@@ -75,6 +73,9 @@ def test_round_trip_through_the_reader(tmp_path):
     )
     assert [(p.body, p.location) for p in m.path_points] == [("pelvis", (0.0, 0.0, 0.05))]
     assert [u.kind for u in m.unsupported] == ["MovingPathPoint"]
+    model = read_osim_model(path)  # the reader gives back the records the writer took
+    assert list(model.bodies.values()) == BODIES
+    assert [model.joints[j.name].coordinates for j in JOINTS] == [j.coordinates for j in JOINTS]
 
 
 def _muscle_with(**changes):
