@@ -274,8 +274,10 @@ def main() -> None:
     table = [result_row(s, args.tol) for s in results] + [time_row(s) for s in times]
     failed = sum(row[-1] == "DIFFERS" for row in table)
 
+    head = git("rev-parse", "--short=10", "HEAD").stdout.strip()
+    dirty = " with uncommitted changes" if git("status", "--porcelain").stdout.strip() else ""
     print(
-        f"old: {args.rev} ({commit[:10]}); new: {REPO} as on disk; runs per tree: "
+        f"old: {args.rev} ({commit[:10]}); new: this tree ({head}{dirty}); runs per tree: "
         f"{args.repeat}, alternating; simulate --duration {args.duration}; tolerance "
         f"{args.tol:g} relative"
     )
