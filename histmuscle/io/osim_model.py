@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 from histmuscle.io.osim import OsimBody, OsimCoordinate
@@ -106,6 +106,12 @@ class OsimMuscleSpec:
     passive_strain: float
     points: tuple[OsimPointSpec, ...]
     group: str | None = None
+
+
+# every number of a muscle record but its pennation, which may be 0
+_POSITIVE_MUSCLE_FIELDS = tuple(
+    f.name for f in fields(OsimMuscleSpec) if f.type == "float" and f.name != "pennation_rad"
+)
 
 
 def _num(x: float) -> str:
@@ -206,16 +212,7 @@ def _validate(
         if m.name in muscle_names or m.name in joint_names:
             raise ValueError(f"muscle name {m.name!r} used twice")
         muscle_names.add(m.name)
-        for attr in (
-            "fmax_N",
-            "l_opt_m",
-            "tendon_slack_m",
-            "vmax_lopt_per_s",
-            "tau_act_s",
-            "tau_deact_s",
-            "tendon_strain",
-            "passive_strain",
-        ):
+        for attr in _POSITIVE_MUSCLE_FIELDS:
             value = float(getattr(m, attr))
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"muscle {m.name!r}: {attr} must be positive, got {value!r}")

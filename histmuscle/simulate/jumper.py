@@ -122,10 +122,10 @@ def simulate(
     if t_eval[-1] < duration_s - 1e-12:
         t_eval = np.append(t_eval, duration_s)
     if compiled:  # the graph, its Jacobian and event rows built before the clock starts
-        if jumper.pattern is None:
+        if not jumper.compilable:
             raise ValueError(
                 "engine 'sundials' needs an ExcitationPattern (burst parameters, not an "
-                "excitation callable); use engine='pinocchio'"
+                "excitation callable) and every force source on; use engine='pinocchio'"
             )
         c = compiled_jumper(jumper.model, jumper.pattern, jit)  # kept while the model lives
         c.jacobian_function()

@@ -114,9 +114,8 @@ class Jumper:
             excitation = ExcitationPattern.zeros()
         self._u_cache: tuple[float, np.ndarray] | None = None
         if isinstance(excitation, ExcitationPattern):
-            idx = self.model.excitation_columns(excitation)
+            idx = self.model.excitation_columns(excitation)  # pattern column of each MTU
             pattern = excitation
-            self.pattern_columns = idx  # pattern column of each MTU
             self.excitation: Callable[[float], np.ndarray] = lambda t: pattern.evaluate(float(t))[
                 idx
             ]

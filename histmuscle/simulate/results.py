@@ -135,7 +135,8 @@ class Trajectory:
                 if i == 0:
                     arrs[k] = np.empty((n_t, *np.shape(val)))
                 arrs[k][i] = val
-        takeoff, apex = ([ts[0] if ts else None for ts in sol.t_events] + [None, None])[:2]
+        takeoff = sol.t_events[0][0] if sol.t_events and sol.t_events[0] else None
+        apex = sol.t_events[1][0] if len(sol.t_events) > 1 and sol.t_events[1] else None
         return cls(
             muscle_model=jm.plugin.name,
             time_s=np.asarray(sol.t, dtype=float),

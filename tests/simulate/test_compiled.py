@@ -455,9 +455,10 @@ def test_an_excitation_cap_is_the_same_in_the_graph(posture, pattern):
     times = np.linspace(0.0, 0.8, 41)
     full = pattern.evaluate(times)
     assert full.max() > 0.3  # the cap binds somewhere
+    columns = j.model.excitation_columns(capped)
     for t in times:
         got = np.asarray(c.outputs_at(float(t), y0, c.parameters(d0, capped))["excitation"])
-        np.testing.assert_allclose(got, capped.evaluate(float(t))[j.pattern_columns], atol=1e-12)
+        np.testing.assert_allclose(got, capped.evaluate(float(t))[columns], atol=1e-12)
         assert got.max() <= 0.3 + 1e-12
 
 
